@@ -1,0 +1,132 @@
+// One relaxation step of the pixel-migration mass-spring lattice: every node
+// gathers its (at most 4) spring forces (Eq. 4.5) and angular forces
+// (Eq. 4.6-4.7), applies damping (Eq. 4.8) and takes a forward (semi-implicit)
+// Euler step.  Reads *_in, writes *_out (ping-pong), no atomics: each node's
+// sum is formed in a fixed order, so results are deterministic.
+// Positions are in output pixels; node (i, j) rests at
+// ((j + 0.5) U - 0.5, (i + 0.5) U - 0.5).
+#pragma OPENCL FP_CONTRACT OFF
+
+typedef struct {
+    float spacing;        // U, rest distance between neighbours
+    float angular;        // alpha, weight of the angular force
+    float time_step;
+    float max_step;       // largest move of a node per step (px)
+    float tether_radius;  // beyond this distance from home a tether pulls back
+    float tether;         // tether stiffness
+    float max_offset;     // hard limit of the distance from home (px)
+    int pinned;           // rings of border nodes held at home
+    int mass_from_springs; // node mass = sum of incident stiffness (else 1)
+    int pad0, pad1, pad2;
+} relax_settings;
+
+// Force on end `a` of the spring a->b from its stretch and from the angular
+// spring; the force on `b` is exactly its negative.
+inline float2 spring_force_on_a(const float2 a, const float2 b,
+                                const float4 params, const float2 tangent,
+                                const float angular)
+{
+    const float2 e = b - a;
+    const float len = sqrt(e.x * e.x + e.y * e.y);
+    if (len <= 1e-12f) return (float2)(0.0f, 0.0f);
+    const float2 dir = e / len;
+    float2 force = (params.y * (len - params.x)) * dir;
+    // Angle of the (directionless) spring from the edge tangent, in
+    // [-pi/2, pi/2].  Only springs closer to the tangent than to the gradient
+    // are turned: a spring that crosses the edge is meant to collapse, not to
+    // turn.
+    float c = tangent.x * e.x + tangent.y * e.y;
+    float s = tangent.x * e.y - tangent.y * e.x;
+    if (c < 0.0f) { c = -c; s = -s; }
+    if (angular != 0.0f && c > fabs(s)) {
+        const float delta = atan2(s, c);
+        const float2 normal = (float2)(-dir.y, dir.x);
+        // Turn the spring by -delta: b moves along -normal, a along +normal.
+        force += (angular * delta) * normal;
+    }
+    return force;
+}
+
+__kernel void relax_step(__global const float2 *position_in,
+                         __global const float2 *velocity_in,
+                         __global float2 *position_out,
+                         __global float2 *velocity_out,
+                         __global const float4 *params_h,
+                         __global const float4 *params_v,
+                         __global const float2 *tangent_h,
+                         __global const float2 *tangent_v,
+                         const int rows, const int cols,
+                         const relax_settings cfg)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    const int node = row * cols + col;
+    const float2 home = (float2)((col + 0.5f) * cfg.spacing - 0.5f,
+                                 (row + 0.5f) * cfg.spacing - 0.5f);
+    const float2 p = position_in[node];
+    const float2 v = velocity_in[node];
+
+    const int pin = cfg.pinned;
+    if (row < pin || col < pin || row >= rows - pin || col >= cols - pin) {
+        position_out[node] = home;
+        velocity_out[node] = (float2)(0.0f, 0.0f);
+        return;
+    }
+
+    float2 force = (float2)(0.0f, 0.0f);
+    float damping = 0.0f, stiffness_sum = 0.0f;
+    float4 sp;
+    // Fixed order: left, right, up, down.
+    if (col > 0) {
+        const int s = row * (cols - 1) + col - 1;
+        sp = params_h[s];
+        force -= spring_force_on_a(position_in[node - 1], p, sp, tangent_h[s], cfg.angular);
+        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+    }
+    if (col + 1 < cols) {
+        const int s = row * (cols - 1) + col;
+        sp = params_h[s];
+        force += spring_force_on_a(p, position_in[node + 1], sp, tangent_h[s], cfg.angular);
+        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+    }
+    if (row > 0) {
+        const int s = (row - 1) * cols + col;
+        sp = params_v[s];
+        force -= spring_force_on_a(position_in[node - cols], p, sp, tangent_v[s], cfg.angular);
+        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+    }
+    if (row + 1 < rows) {
+        const int s = row * cols + col;
+        sp = params_v[s];
+        force += spring_force_on_a(p, position_in[node + cols], sp, tangent_v[s], cfg.angular);
+        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+    }
+
+    float2 offset = p - home;
+    float dist = sqrt(offset.x * offset.x + offset.y * offset.y);
+    if (dist > cfg.tether_radius)
+        force -= (cfg.tether * (dist - cfg.tether_radius) / dist) * offset;
+
+    const float mass = cfg.mass_from_springs ? fmax(stiffness_sum, 1e-3f) : 1.0f;
+    const float2 v_new = v + (cfg.time_step / mass) * (force - damping * v);
+    float2 step = cfg.time_step * v_new;
+    const float step_len = sqrt(step.x * step.x + step.y * step.y);
+    if (step_len > cfg.max_step) step *= cfg.max_step / step_len;
+    float2 q = p + step;
+
+    // Border nodes slide along the frame; nobody leaves the frame or strays
+    // further than max_offset from home (this bounds the interpolation search).
+    const float2 lo = (float2)(0.5f * cfg.spacing - 0.5f, 0.5f * cfg.spacing - 0.5f);
+    const float2 hi = (float2)((cols - 0.5f) * cfg.spacing - 0.5f,
+                               (rows - 0.5f) * cfg.spacing - 0.5f);
+    offset = q - home;
+    dist = sqrt(offset.x * offset.x + offset.y * offset.y);
+    if (dist > cfg.max_offset) q = home + (cfg.max_offset / dist) * offset;
+    q = clamp(q, lo, hi);
+    if (col == 0 || col == cols - 1) q.x = home.x;
+    if (row == 0 || row == rows - 1) q.y = home.y;
+    position_out[node] = q;
+    // The velocity is the move actually made, after every constraint.
+    velocity_out[node] = (q - p) / cfg.time_step;
+}

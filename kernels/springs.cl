@@ -1,0 +1,126 @@
+// Rank-based spring assignment (thesis Table 4.1).
+// Horizontal spring (row i, col j) joins nodes (i, j) and (i, j+1): there are
+// rows x (cols-1) of them.  Vertical spring (i, j) joins (i, j) and (i+1, j):
+// (rows-1) x cols.  A spring's strength is the gradient component along the
+// spring, averaged over its two ends: it measures the edge the spring crosses,
+// so springs that run along an edge are not elected.
+#pragma OPENCL FP_CONTRACT OFF
+
+// Strength M(s) and target tangent (unit edge direction, or 0 without gradient).
+__kernel void spring_strength(__global const float2 *gradient,
+                              __global float *strength_h,
+                              __global float *strength_v,
+                              __global float2 *tangent_h,
+                              __global float2 *tangent_v,
+                              const int rows, const int cols)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    const float2 ga = gradient[row * cols + col];
+    for (int vertical = 0; vertical < 2; ++vertical) {
+        if (vertical ? (row + 1 >= rows) : (col + 1 >= cols)) continue;
+        const float2 gb = vertical ? gradient[(row + 1) * cols + col]
+                                   : gradient[row * cols + col + 1];
+        const float along = vertical ? 0.5f * (fabs(ga.y) + fabs(gb.y))
+                                     : 0.5f * (fabs(ga.x) + fabs(gb.x));
+        // Gradients have an arbitrary sign in colour: align before summing.
+        const float2 g = (ga.x * gb.x + ga.y * gb.y < 0.0f) ? ga - gb : ga + gb;
+        const float norm = sqrt(g.x * g.x + g.y * g.y);
+        const float2 tangent = norm > 1e-12f ? (float2)(-g.y, g.x) / norm
+                                             : (float2)(0.0f, 0.0f);
+        if (vertical) {
+            strength_v[row * cols + col] = along;
+            tangent_v[row * cols + col] = tangent;
+        } else {
+            strength_h[row * (cols - 1) + col] = along;
+            tangent_h[row * (cols - 1) + col] = tangent;
+        }
+    }
+}
+
+typedef struct {
+    float rank_top, rank_mid, rest_min, spacing;
+    float stiffness, stiffness_weak, damping, damping_weak;
+} spring_table;
+
+// Rank = fraction of the other springs in the window that are at least as
+// strong (0 = strongest); ties therefore share the weaker rank, so a flat
+// area is all weak.  The window holds the springs whose midpoints are within
+// 2 nodes (Chebyshev) of this spring's midpoint: 25 of its own orientation and
+// 16 of the other in the interior.
+inline float spring_rank(__global const float *strength_h,
+                         __global const float *strength_v,
+                         const int rows, const int cols,
+                         const int row, const int col, const int vertical)
+{
+    const float own = vertical ? strength_v[row * cols + col]
+                               : strength_h[row * (cols - 1) + col];
+    int others = 0, at_least = 0;
+    // Same orientation: rows/cols within +-2.
+    // Other orientation: for a horizontal spring, vertical springs in rows
+    // row-2..row+1 and cols col-1..col+2; for a vertical one, horizontal
+    // springs in rows row-1..row+2 and cols col-2..col+1.
+    for (int dr = -2; dr <= 2; ++dr) {
+        for (int dc = -2; dc <= 2; ++dc) {
+            const int r = row + dr, c = col + dc;
+            if (dr == 0 && dc == 0) continue;
+            if (vertical) {
+                if (r < 0 || r >= rows - 1 || c < 0 || c >= cols) continue;
+                ++others;
+                at_least += strength_v[r * cols + c] >= own;
+            } else {
+                if (r < 0 || r >= rows || c < 0 || c >= cols - 1) continue;
+                ++others;
+                at_least += strength_h[r * (cols - 1) + c] >= own;
+            }
+        }
+    }
+    for (int dr = -2; dr <= 1; ++dr) {
+        for (int dc = -1; dc <= 2; ++dc) {
+            if (vertical) {
+                const int r = row + dr + 1, c = col + dc - 1;
+                if (r < 0 || r >= rows || c < 0 || c >= cols - 1) continue;
+                ++others;
+                at_least += strength_h[r * (cols - 1) + c] >= own;
+            } else {
+                const int r = row + dr, c = col + dc;
+                if (r < 0 || r >= rows - 1 || c < 0 || c >= cols) continue;
+                ++others;
+                at_least += strength_v[r * cols + c] >= own;
+            }
+        }
+    }
+    return others > 0 ? (float)at_least / (float)others : 1.0f;
+}
+
+inline float4 spring_parameters(const float rank, const spring_table t)
+{
+    if (rank <= t.rank_top)
+        return (float4)(t.rest_min, t.stiffness, t.damping, rank);
+    if (rank < t.rank_mid) {
+        const float ramp = (rank - t.rank_top) / (t.rank_mid - t.rank_top);
+        return (float4)(t.rest_min + (t.spacing - t.rest_min) * ramp,
+                        t.stiffness, t.damping, rank);
+    }
+    return (float4)(t.spacing, t.stiffness_weak, t.damping_weak, rank);
+}
+
+// Spring parameters (rest length, stiffness, damping, rank), per spring.
+__kernel void assign_springs(__global const float *strength_h,
+                             __global const float *strength_v,
+                             __global float4 *params_h,
+                             __global float4 *params_v,
+                             const int rows, const int cols,
+                             const spring_table table)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    if (col + 1 < cols)
+        params_h[row * (cols - 1) + col] = spring_parameters(
+            spring_rank(strength_h, strength_v, rows, cols, row, col, 0), table);
+    if (row + 1 < rows)
+        params_v[row * cols + col] = spring_parameters(
+            spring_rank(strength_h, strength_v, rows, cols, row, col, 1), table);
+}

@@ -1,0 +1,8 @@
+"""pixmig-cl: edge-preserving upsampling by pixel migration, on OpenCL."""
+
+from .runtime import choose_device, list_devices
+from .upsample import METHODS, PRESETS, MigrateParams, migrate_lattice, upsample
+
+__version__ = "0.1.0"
+__all__ = ["upsample", "migrate_lattice", "MigrateParams", "PRESETS", "METHODS",
+           "list_devices", "choose_device", "__version__"]

@@ -1,0 +1,255 @@
+"""OpenCL runtime: device choice, one context and queue per process, and
+programs built once per context with their kernels reused.
+
+Everything that touches platform discovery lives here, so that the choice of
+device is made in exactly one place.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import hashlib
+import os
+import tempfile
+import threading
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+INSTALL_HINT = 'no OpenCL platform found: install one with pip install "pixmig-cl[pocl]"'
+_NVIDIA_LIBRARY = "libnvidia-opencl.so.1"
+_SYSTEM_VENDORS = Path("/etc/OpenCL/vendors")
+
+
+class OpenCLUnavailable(RuntimeError):
+    """No OpenCL platform or no device that matches the request."""
+
+
+class KernelBuildError(RuntimeError):
+    """An OpenCL program failed to build; carries the log and the options."""
+
+
+def register_container_nvidia_icd(vendors_dir: Path = _SYSTEM_VENDORS) -> Path | None:
+    """Make an NVIDIA driver that ships without its ICD file visible.
+
+    Containers often carry ``libnvidia-opencl.so.1`` but no
+    ``/etc/OpenCL/vendors/nvidia.icd``.  If the library loads and no ICD
+    names it, write a private vendors folder holding an ``nvidia.icd`` plus
+    the system's own ICD files, and point ``OCL_ICD_VENDORS`` at the folder
+    (a folder, not a file, so PoCL and the rest stay visible).  Must run
+    before the first OpenCL call.  Returns the folder, or None if nothing
+    was needed.
+    """
+    if "OCL_ICD_VENDORS" in os.environ or "OCL_ICD_FILENAMES" in os.environ:
+        return None
+    existing = sorted(vendors_dir.glob("*.icd")) if vendors_dir.is_dir() else []
+    for icd in existing:
+        try:
+            if "nvidia" in icd.read_text().lower():
+                return None
+        except OSError:
+            continue
+    try:
+        ctypes.CDLL(_NVIDIA_LIBRARY)
+    except OSError:
+        return None
+    folder = Path(tempfile.gettempdir()) / f"pixmig-cl-icd-{os.getuid()}"
+    folder.mkdir(exist_ok=True)
+    for icd in existing:
+        (folder / icd.name).write_text(icd.read_text())
+    (folder / "nvidia.icd").write_text(_NVIDIA_LIBRARY + "\n")
+    os.environ["OCL_ICD_VENDORS"] = str(folder)
+    return folder
+
+
+def _cl():
+    register_container_nvidia_icd()
+    import pyopencl
+
+    return pyopencl
+
+
+@dataclass(frozen=True)
+class DeviceEntry:
+    index: int
+    platform: str
+    name: str
+    kind: str
+    compute_units: int
+    global_mem: int
+    max_alloc: int
+
+    @property
+    def label(self) -> str:
+        return f"{self.platform} / {self.name}"
+
+
+_KIND_SCORE = {"GPU": 3, "ACCELERATOR": 2, "CPU": 1}
+
+
+def _device_kind(device) -> str:
+    cl = _cl()
+    for name in ("GPU", "ACCELERATOR", "CPU"):
+        if device.type & getattr(cl.device_type, name):
+            return name
+    return "OTHER"
+
+
+def _all_devices():
+    cl = _cl()
+    try:
+        platforms = cl.get_platforms()
+    except cl.Error:  # the ICD loader reports "no platform" as an error
+        platforms = []
+    found = []
+    for platform in platforms:
+        try:
+            devices = platform.get_devices()
+        except cl.Error:
+            continue
+        for device in devices:
+            found.append((platform, device))
+    return found
+
+
+def list_devices() -> list[DeviceEntry]:
+    """Every OpenCL device of every platform, in the order `select` indexes them."""
+    entries = []
+    for index, (platform, device) in enumerate(_all_devices()):
+        entries.append(DeviceEntry(
+            index=index, platform=platform.name.strip(), name=device.name.strip(),
+            kind=_device_kind(device), compute_units=device.max_compute_units,
+            global_mem=device.global_mem_size, max_alloc=device.max_mem_alloc_size))
+    return entries
+
+
+def _match(spec: str, entries: list[DeviceEntry]) -> DeviceEntry:
+    spec = spec.strip()
+    if spec.isdigit():
+        index = int(spec)
+        if index < len(entries):
+            return entries[index]
+        raise OpenCLUnavailable(
+            f"device index {index} does not exist; `pixmig devices` lists {len(entries)}")
+    lowered = spec.lower()
+    hits = [e for e in entries if lowered in e.label.lower() or lowered == e.kind.lower()]
+    if not hits:
+        names = ", ".join(e.label for e in entries)
+        raise OpenCLUnavailable(f"no OpenCL device matches {spec!r}; available: {names}")
+    return max(hits, key=_score)
+
+
+def _score(entry: DeviceEntry):
+    return (_KIND_SCORE.get(entry.kind, 0), entry.compute_units, -entry.index)
+
+
+def choose_device(spec: str | None = None) -> DeviceEntry:
+    """The device that would be used.
+
+    Order of precedence: `spec` (the ``--device`` option), ``PIXMIG_DEVICE``,
+    ``PYOPENCL_CTX``, then the best device by kind (GPU first) and size.
+    A spec is a flat index from `list_devices`, pyopencl's ``P:D`` form, or
+    part of the platform or device name (case-insensitive).
+    """
+    entries = list_devices()
+    if not entries:
+        raise OpenCLUnavailable(INSTALL_HINT)
+    for candidate in (spec, os.environ.get("PIXMIG_DEVICE")):
+        if candidate:
+            return _match(candidate, entries)
+    ctx_spec = os.environ.get("PYOPENCL_CTX")
+    if ctx_spec:
+        return _match_pyopencl_ctx(ctx_spec, entries)
+    return max(entries, key=_score)
+
+
+def _match_pyopencl_ctx(spec: str, entries: list[DeviceEntry]) -> DeviceEntry:
+    platform_spec, _, device_spec = spec.partition(":")
+    platforms = list(dict.fromkeys(e.platform for e in entries))
+    if platform_spec.isdigit() and int(platform_spec) < len(platforms):
+        platform = platforms[int(platform_spec)]
+    else:
+        matching = [p for p in platforms if platform_spec.lower() in p.lower()]
+        if not matching:
+            raise OpenCLUnavailable(f"PYOPENCL_CTX={spec!r} names no platform; "
+                                    f"available: {', '.join(platforms)}")
+        platform = matching[0]
+    on_platform = [e for e in entries if e.platform == platform]
+    if not device_spec:
+        return on_platform[0]
+    if device_spec.isdigit() and int(device_spec) < len(on_platform):
+        return on_platform[int(device_spec)]
+    return _match(device_spec, on_platform)
+
+
+class Runtime:
+    """One context and queue, with its program and kernel caches."""
+
+    def __init__(self, entry: DeviceEntry):
+        cl = _cl()
+        _, device = _all_devices()[entry.index]
+        self.entry = entry
+        self.device = device
+        self.context = cl.Context([device])
+        self.queue = cl.CommandQueue(self.context)
+        self._programs: dict[tuple[str, str], object] = {}
+        self._kernels: dict[tuple[str, str, str], object] = {}
+        self._lock = threading.Lock()
+
+    def kernel(self, filename: str, name: str, options: tuple[str, ...] = ()):
+        """The cached `cl.Kernel` `name` of ``kernels/<filename>`` built with `options`."""
+        opts = " ".join(("-cl-std=CL1.2",) + tuple(options))
+        key = (filename, opts, name)
+        with self._lock:
+            kernel = self._kernels.get(key)
+            if kernel is None:
+                program = self._program(filename, opts)
+                kernel = self._kernels[key] = getattr(program, name)
+        return kernel
+
+    def _program(self, filename: str, options: str):
+        cl = _cl()
+        source = kernel_source(filename)
+        key = (hashlib.sha256(source.encode()).hexdigest(), options)
+        program = self._programs.get(key)
+        if program is None:
+            try:
+                program = cl.Program(self.context, source).build(options=options)
+            except cl.RuntimeError as error:
+                raise KernelBuildError(
+                    f"building kernels/{filename} with options {options!r} failed on "
+                    f"{self.entry.label}:\n{error}") from error
+            self._programs[key] = program
+        return program
+
+    def max_alloc(self) -> int:
+        return int(self.device.max_mem_alloc_size)
+
+
+def kernel_source(filename: str) -> str:
+    """Source of a kernel file: inside the installed package, else the checkout's `kernels/`."""
+    packaged = resources.files("pixmig_cl") / "kernels" / filename
+    if packaged.is_file():
+        return packaged.read_text()
+    checkout = Path(__file__).resolve().parent.parent / "kernels" / filename
+    if checkout.is_file():
+        return checkout.read_text()
+    raise FileNotFoundError(
+        f"kernel source {filename} is missing from the package and the checkout; reinstall pixmig-cl")
+
+
+_runtime: Runtime | None = None
+_runtime_lock = threading.Lock()
+
+
+def get_runtime(device: str | None = None) -> Runtime:
+    """The process-wide runtime, created on first use.
+
+    Asking for a different `device` than the current one replaces it.
+    """
+    global _runtime
+    with _runtime_lock:
+        if _runtime is None or (device is not None and choose_device(device) != _runtime.entry):
+            _runtime = Runtime(choose_device(device))
+        return _runtime

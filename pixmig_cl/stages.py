@@ -1,0 +1,186 @@
+"""Device stages of the pipeline, one function per kernel.
+
+Each function takes and returns device buffers, so a pipeline can chain them
+without bringing data back to the host.  Images on the device are float32,
+interleaved (row, column, channel), normalised to 0-1 for integer inputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .runtime import Runtime, _cl
+
+SPRING_TABLE = np.dtype([(name, np.float32) for name in (
+    "rank_top", "rank_mid", "rest_min", "spacing",
+    "stiffness", "stiffness_weak", "damping", "damping_weak")])
+
+RELAX_SETTINGS = np.dtype(
+    [(name, np.float32) for name in (
+        "spacing", "angular", "time_step", "max_step",
+        "tether_radius", "tether", "max_offset")]
+    + [(name, np.int32) for name in ("pinned", "mass_from_springs", "pad0", "pad1", "pad2")])
+
+OUTPUT_TYPES = {
+    np.dtype(np.uint8): ("uchar", "-DOUT_UCHAR"),
+    np.dtype(np.uint16): ("ushort", "-DOUT_USHORT"),
+    np.dtype(np.float32): ("float", "-DOUT_FLOAT"),
+}
+
+RESAMPLE_METHODS = {"nearest": 0, "bilinear": 1, "bicubic": 2}
+
+
+def to_device(rt: Runtime, array: np.ndarray):
+    """A read-write device buffer holding a copy of `array`."""
+    cl = _cl()
+    array = np.ascontiguousarray(array)
+    return cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
+                     hostbuf=array)
+
+
+def empty(rt: Runtime, nbytes: int):
+    cl = _cl()
+    return cl.Buffer(rt.context, cl.mem_flags.READ_WRITE, size=max(int(nbytes), 1))
+
+
+def from_device(rt: Runtime, buffer, shape, dtype) -> np.ndarray:
+    """Copy a device buffer into a new host array of `shape` and `dtype`."""
+    cl = _cl()
+    host = np.empty(shape, dtype)
+    if host.size:
+        cl.enqueue_copy(rt.queue, host, buffer)
+    return host
+
+
+def _grid(cols: int, rows: int):
+    return (max(int(cols), 1), max(int(rows), 1))
+
+
+def _channel_options(channels: int, out_dtype=None) -> tuple[str, ...]:
+    options = (f"-DCHANNELS={int(channels)}",)
+    if out_dtype is not None:
+        ctype, flag = OUTPUT_TYPES[np.dtype(out_dtype)]
+        options += (f"-DOUT_T={ctype}", flag)
+    return options
+
+
+def sobel_gradient(rt: Runtime, colour, rows: int, cols: int, channels: int):
+    """Per-pixel gradient (Gx, Gy) as float2; see kernels/sobel.cl."""
+    gradient = empty(rt, rows * cols * 8)
+    kernel = rt.kernel("sobel.cl", "sobel_gradient", _channel_options(channels))
+    kernel(rt.queue, _grid(cols, rows), None, colour, gradient, np.int32(rows), np.int32(cols))
+    return gradient
+
+
+@dataclass
+class SpringBuffers:
+    """Per-spring device buffers; horizontal is rows x (cols-1), vertical (rows-1) x cols."""
+    strength_h: object
+    strength_v: object
+    tangent_h: object
+    tangent_v: object
+    params_h: object = None
+    params_v: object = None
+
+
+def spring_strength(rt: Runtime, gradient, rows: int, cols: int) -> SpringBuffers:
+    """Spring strength M(s) and edge tangent for every spring."""
+    n_h, n_v = rows * (cols - 1), (rows - 1) * cols
+    springs = SpringBuffers(empty(rt, n_h * 4), empty(rt, n_v * 4),
+                            empty(rt, n_h * 8), empty(rt, n_v * 8))
+    kernel = rt.kernel("springs.cl", "spring_strength")
+    kernel(rt.queue, _grid(cols, rows), None, gradient, springs.strength_h, springs.strength_v,
+           springs.tangent_h, springs.tangent_v, np.int32(rows), np.int32(cols))
+    return springs
+
+
+def assign_springs(rt: Runtime, springs: SpringBuffers, rows: int, cols: int,
+                   table: dict) -> SpringBuffers:
+    """Rank the springs and fill their (rest, stiffness, damping, rank) parameters."""
+    springs.params_h = empty(rt, rows * (cols - 1) * 16)
+    springs.params_v = empty(rt, (rows - 1) * cols * 16)
+    packed = np.zeros((), SPRING_TABLE)
+    for name in SPRING_TABLE.names:
+        packed[name] = table[name]
+    kernel = rt.kernel("springs.cl", "assign_springs")
+    kernel(rt.queue, _grid(cols, rows), None, springs.strength_h, springs.strength_v,
+           springs.params_h, springs.params_v, np.int32(rows), np.int32(cols), packed)
+    return springs
+
+
+def rest_positions(rows: int, cols: int, spacing: float) -> np.ndarray:
+    """Rest position (x, y) of every node, in output pixels, shape (rows, cols, 2)."""
+    x = (np.arange(cols, dtype=np.float32) + 0.5) * spacing - 0.5
+    y = (np.arange(rows, dtype=np.float32) + 0.5) * spacing - 0.5
+    grid = np.empty((rows, cols, 2), np.float32)
+    grid[..., 0] = x[None, :]
+    grid[..., 1] = y[:, None]
+    return grid
+
+
+def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: dict,
+          iterations: int, position=None, progress=None):
+    """Run `iterations` relaxation steps from rest (or from `position`); returns positions."""
+    cl = _cl()
+    nbytes = rows * cols * 8
+    if position is None:
+        position = to_device(rt, rest_positions(rows, cols, settings["spacing"]))
+    velocity = empty(rt, nbytes)
+    cl.enqueue_fill_buffer(rt.queue, velocity, np.float32(0), 0, nbytes)
+    position_next, velocity_next = empty(rt, nbytes), empty(rt, nbytes)
+    packed = np.zeros((), RELAX_SETTINGS)
+    for name in RELAX_SETTINGS.names:
+        packed[name] = settings.get(name, 0)
+    kernel = rt.kernel("forces.cl", "relax_step")
+    kernel.set_args(position, velocity, position_next, velocity_next,
+                    springs.params_h, springs.params_v, springs.tangent_h, springs.tangent_v,
+                    np.int32(rows), np.int32(cols), packed)
+    for step in range(iterations):
+        cl.enqueue_nd_range_kernel(rt.queue, kernel, _grid(cols, rows), None)
+        position, position_next = position_next, position
+        velocity, velocity_next = velocity_next, velocity
+        kernel.set_arg(0, position)
+        kernel.set_arg(1, velocity)
+        kernel.set_arg(2, position_next)
+        kernel.set_arg(3, velocity_next)
+        if progress is not None:
+            progress(step + 1, iterations)
+    return position
+
+
+def choose_diagonals(rt: Runtime, colour, rows: int, cols: int, channels: int):
+    """Per-quad diagonal choice (uchar): 1 splits along the anti-diagonal."""
+    diagonal = empty(rt, (rows - 1) * (cols - 1))
+    kernel = rt.kernel("interpolate.cl", "choose_diagonals", _channel_options(channels))
+    kernel(rt.queue, _grid(cols - 1, rows - 1), None, colour, diagonal,
+           np.int32(rows), np.int32(cols))
+    return diagonal
+
+
+def interpolate_lattice(rt: Runtime, position, colour, diagonal, rows: int, cols: int,
+                        channels: int, spacing: int, out_dtype, search_rings: int,
+                        output=None):
+    """Barycentric interpolation of the deformed lattice onto (rows*U, cols*U)."""
+    out_rows, out_cols = rows * spacing, cols * spacing
+    if output is None:
+        output = empty(rt, out_rows * out_cols * channels * np.dtype(out_dtype).itemsize)
+    kernel = rt.kernel("interpolate.cl", "interpolate_lattice",
+                       _channel_options(channels, out_dtype))
+    kernel(rt.queue, _grid(out_cols, out_rows), None, position, colour, diagonal, output,
+           np.int32(rows), np.int32(cols), np.int32(out_rows), np.int32(out_cols),
+           np.float32(spacing), np.int32(search_rings))
+    return output
+
+
+def resample(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: int,
+             method: str, out_dtype):
+    """Nearest, bilinear or bicubic upsampling by the integer `scale`."""
+    out_rows, out_cols = rows * scale, cols * scale
+    output = empty(rt, out_rows * out_cols * channels * np.dtype(out_dtype).itemsize)
+    kernel = rt.kernel("resample.cl", "resample", _channel_options(channels, out_dtype))
+    kernel(rt.queue, _grid(out_cols, out_rows), None, colour, output,
+           np.int32(rows), np.int32(cols), np.int32(out_rows), np.int32(out_cols),
+           np.int32(scale), np.int32(RESAMPLE_METHODS[method]))
+    return output

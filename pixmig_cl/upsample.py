@@ -1,0 +1,237 @@
+"""Public upsampling API: image -> device buffers -> kernels -> image."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, replace
+
+import numpy as np
+
+from . import stages
+from .runtime import get_runtime
+
+METHODS = ("migrate", "bicubic", "bilinear", "nearest")
+MAX_SCALE = 32
+
+
+@dataclass(frozen=True)
+class MigrateParams:
+    """Parameters of pixel migration (thesis ch. 4); lengths in output pixels.
+
+    The defaults follow the author's published experimental code where it
+    differs from the thesis text (it is stable); ``PRESETS["thesis"]`` holds
+    the thesis's own values.  ``tether_radius`` and ``max_offset`` are in
+    units of the scale U.
+    """
+    iterations: int = 50
+    rank_top: float = 0.15
+    rank_mid: float = 0.6
+    rest_min: float = 0.1
+    stiffness: float = 1.0
+    stiffness_weak: float = 0.3
+    damping: float = 1.0
+    damping_weak: float = 0.3
+    angular: float = 0.1
+    time_step: float = 1.0
+    max_step: float = 1.0
+    tether_radius: float = 2.0
+    tether: float = 0.3
+    max_offset: float = 3.0
+    pinned: int = 2
+    mass_from_springs: bool = False
+
+    def search_rings(self) -> int:
+        # A node strays at most max_offset*U from home, so the quad holding a
+        # pixel lies within ceil(max_offset) + 1 cells of its rest cell.
+        return int(np.ceil(self.max_offset)) + 1
+
+
+PRESETS = {
+    "default": MigrateParams(),
+    # Thesis §4.2.3 exactly: no step limit, tether or pinned rings.
+    "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=1e30, tether=0.0,
+                            pinned=0),
+}
+
+
+def _params(preset: str | None, overrides: dict) -> MigrateParams:
+    if preset is None:
+        preset = "default"
+    if preset not in PRESETS:
+        raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+    base = PRESETS[preset]
+    known = set(asdict(base))
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise TypeError(f"unknown migrate parameter(s) {', '.join(unknown)}; "
+                        f"known: {', '.join(sorted(known))}")
+    params = replace(base, **{k: v for k, v in overrides.items() if v is not None})
+    if params.iterations < 0:
+        raise ValueError(f"iterations must be >= 0, got {params.iterations}")
+    return params
+
+
+def _as_float_image(image) -> tuple[np.ndarray, np.dtype, bool]:
+    """Normalise to float32 (rows, cols, channels) in 0-1 (integers) or as is (floats)."""
+    image = np.asarray(image)
+    if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
+        raise ValueError(f"image must have shape (rows, cols) or (rows, cols, 1-4 channels); "
+                         f"got {image.shape}")
+    if image.shape[0] < 1 or image.shape[1] < 1:
+        raise ValueError(f"image is empty: shape {image.shape}")
+    dtype = image.dtype
+    if dtype == np.uint8:
+        data = image.astype(np.float32) / np.float32(255)
+    elif dtype == np.uint16:
+        data = image.astype(np.float32) / np.float32(65535)
+    elif dtype == np.bool_:
+        data = image.astype(np.float32)
+    elif np.issubdtype(dtype, np.floating):
+        data = image.astype(np.float32)
+        if not np.all(np.isfinite(data)):
+            raise ValueError("image holds NaN or infinite values; replace them first")
+    else:
+        raise ValueError(f"unsupported image dtype {dtype}; use uint8, uint16 or float")
+    grey = data.ndim == 2
+    if grey:
+        data = data[:, :, None]
+    return np.ascontiguousarray(data), dtype, grey
+
+
+def _device_dtype(dtype: np.dtype) -> np.dtype:
+    if dtype in (np.uint8, np.uint16):
+        return np.dtype(dtype)
+    return np.dtype(np.float32)
+
+
+def _check_scale(scale) -> int:
+    if isinstance(scale, (bool, np.bool_)) or int(scale) != scale:
+        raise ValueError(f"scale must be an integer, got {scale!r}")
+    scale = int(scale)
+    if not 1 <= scale <= MAX_SCALE:
+        raise ValueError(f"scale must be between 1 and {MAX_SCALE}, got {scale}")
+    return scale
+
+
+def _check_fits(rt, rows, cols, channels, scale, dtype):
+    nbytes = rows * scale * cols * scale * channels * np.dtype(dtype).itemsize
+    if nbytes > rt.max_alloc():
+        raise ValueError(
+            f"the {cols * scale}x{rows * scale} output needs {nbytes / 2**20:.0f} MiB, more than "
+            f"the largest buffer {rt.entry.name} allows ({rt.max_alloc() / 2**20:.0f} MiB); "
+            f"use a smaller scale or image")
+
+
+def _spring_table(params: MigrateParams, scale: int) -> dict:
+    return dict(rank_top=params.rank_top, rank_mid=params.rank_mid,
+                rest_min=params.rest_min, spacing=scale, stiffness=params.stiffness,
+                stiffness_weak=params.stiffness_weak, damping=params.damping,
+                damping_weak=params.damping_weak)
+
+
+def _relax_settings(params: MigrateParams, scale: int) -> dict:
+    return dict(spacing=scale, angular=params.angular, time_step=params.time_step,
+                max_step=params.max_step, tether_radius=params.tether_radius * scale,
+                tether=params.tether, max_offset=params.max_offset * scale,
+                pinned=params.pinned, mass_from_springs=int(params.mass_from_springs))
+
+
+def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, progress):
+    gradient = stages.sobel_gradient(rt, colour_buf, rows, cols, channels)
+    springs = stages.spring_strength(rt, gradient, rows, cols)
+    stages.assign_springs(rt, springs, rows, cols, _spring_table(params, scale))
+    return stages.relax(rt, springs, rows, cols, _relax_settings(params, scale),
+                        params.iterations, progress=progress)
+
+
+def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **params):
+    """Node positions of the migrated lattice.
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols) or (rows, cols, channels)
+        Input image, uint8, uint16 or float.
+    scale : int
+        Upsampling factor U (1-32).
+    preset : {"default", "thesis"}, optional
+        Base parameter set; keyword `params` (see `MigrateParams`) override it.
+    device : str, optional
+        Device index or name substring (see `pixmig devices`).
+    progress : callable, optional
+        Called as ``progress(done, total)`` after each relaxation step.
+
+    Returns
+    -------
+    positions : ndarray of float32, shape (rows, cols, 2)
+        (row, column) of every input pixel on the upsampled plane, in output
+        pixels; pixel (i, j) starts at ((i + 0.5) U - 0.5, (j + 0.5) U - 0.5).
+    """
+    scale = _check_scale(scale)
+    settings = _params(preset, params)
+    colour, _, _ = _as_float_image(image)
+    rows, cols, channels = colour.shape
+    rt = get_runtime(device)
+    if rows < 2 or cols < 2:
+        xy = stages.rest_positions(rows, cols, scale)
+    else:
+        position = _migrate_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
+                                      scale, settings, progress)
+        xy = stages.from_device(rt, position, (rows, cols, 2), np.float32)
+    return np.ascontiguousarray(xy[..., ::-1])
+
+
+def upsample(image, scale, *, method="migrate", preset=None, device=None, progress=None,
+             **params):
+    """Upsample an image by an integer factor.
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols) or (rows, cols, channels)
+        Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float.  Every channel,
+        alpha included, goes through the same lattice.
+    scale : int
+        Upsampling factor U, 1-32.
+    method : {"migrate", "bicubic", "bilinear", "nearest"}
+        ``migrate`` is pixel migration (thesis ch. 4); the others are the
+        classic filters, run on the same device.
+    preset : {"default", "thesis"}, optional
+        Parameter set for ``migrate``; ``thesis`` is thesis §4.2.3 unchanged.
+    device : str, optional
+        Device index or name substring; see `pixmig devices`.
+    progress : callable, optional
+        ``progress(done, total)`` after each relaxation step.
+    **params
+        Overrides of `MigrateParams` fields, e.g. ``iterations=30``.
+
+    Returns
+    -------
+    ndarray
+        Shape (rows*U, cols*U[, channels]), the input's dtype.  Floats are not
+        clipped; integer outputs saturate.
+    """
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+    scale = _check_scale(scale)
+    settings = _params(preset, params) if method == "migrate" else None
+    if method != "migrate" and params:
+        raise TypeError(f"method {method!r} takes no parameters; got {', '.join(params)}")
+    colour, dtype, grey = _as_float_image(image)
+    rows, cols, channels = colour.shape
+    out_dtype = _device_dtype(dtype)
+    rt = get_runtime(device)
+    _check_fits(rt, rows, cols, channels, scale, out_dtype)
+    colour_buf = stages.to_device(rt, colour)
+    if method == "migrate" and rows >= 2 and cols >= 2:
+        position = _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, settings,
+                                      progress)
+        diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
+        output = stages.interpolate_lattice(rt, position, colour_buf, diagonal, rows, cols,
+                                            channels, scale, out_dtype,
+                                            settings.search_rings())
+    else:
+        # A lattice needs 2x2 nodes; a single row or column is piecewise linear.
+        output = stages.resample(rt, colour_buf, rows, cols, channels, scale,
+                                 "bilinear" if method == "migrate" else method, out_dtype)
+    result = stages.from_device(rt, output, (rows * scale, cols * scale, channels), out_dtype)
+    if grey:
+        result = result[:, :, 0]
+    return result if result.dtype == dtype else result.astype(dtype)
