@@ -1,0 +1,239 @@
+"""The `pixmig` command."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
+
+
+class UsageError(ValueError):
+    """Bad arguments or input: reported in one line, exit code 2."""
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    return value
+
+
+def _add_device(parser):
+    parser.add_argument("--device", help="OpenCL device: index or part of its name "
+                        "(see `pixmig devices`); default: PIXMIG_DEVICE, PYOPENCL_CTX, "
+                        "else the best GPU, else the CPU")
+
+
+def _add_migrate_options(parser):
+    parser.add_argument("--scale", "-s", type=_positive_int, required=True,
+                        help="integer upsampling factor U (1-32)")
+    parser.add_argument("--iterations", type=_positive_int,
+                        help="mass-spring iterations (default 50)")
+    parser.add_argument("--preset", choices=["default", "thesis"],
+                        help="parameter set: thesis = thesis §4.2.3 unchanged")
+    _add_device(parser)
+    parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+    from .upsample import METHODS
+
+    parser = argparse.ArgumentParser(
+        prog="pixmig", description="Edge-preserving upsampling by pixel migration, on OpenCL.")
+    parser.add_argument("--version", action="version", version=f"pixmig-cl {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    up = commands.add_parser("upsample", help="upsample an image",
+                             description="Upsample IN by --scale and write OUT.")
+    up.add_argument("input", metavar="IN")
+    up.add_argument("output", metavar="OUT")
+    up.add_argument("--method", "-m", choices=METHODS, default="migrate")
+    _add_migrate_options(up)
+
+    lattice = commands.add_parser(
+        "lattice", help="draw the migrated lattice nodes over the result",
+        description="Upsample IN with migrate and mark where every input pixel went.")
+    lattice.add_argument("input", metavar="IN")
+    lattice.add_argument("output", metavar="OUT")
+    _add_migrate_options(lattice)
+
+    devices = commands.add_parser("devices", help="list OpenCL devices")
+    _add_device(devices)
+
+    demo = commands.add_parser(
+        "demo", help="upsample a bundled photo 8x and write a side-by-side sheet",
+        description="Shrink a crop of scikit-image's astronaut photo 4x, upsample it "
+                    "back 8x with migrate and bicubic, and write the results.")
+    demo.add_argument("output_dir", metavar="DIR", nargs="?", default="pixmig-demo")
+    demo.add_argument("--scale", "-s", type=_positive_int, default=8)
+    _add_device(demo)
+    demo.add_argument("--quiet", "-q", action="store_true")
+    return parser
+
+
+class _Progress:
+    """Iteration progress on stderr, only for runs that last more than a second."""
+
+    def __init__(self, label: str, quiet: bool):
+        self.label, self.quiet, self.start = label, quiet, time.monotonic()
+        self.shown = False
+
+    def __call__(self, done: int, total: int):
+        if self.quiet or (not self.shown and time.monotonic() - self.start < 1.0):
+            return
+        self.shown = True
+        end = "\n" if done == total or not sys.stderr.isatty() else "\r"
+        if sys.stderr.isatty() or done == total:
+            print(f"{self.label}: {done}/{total} iterations", end=end, file=sys.stderr)
+
+
+def _check_paths(input_path, output_path):
+    from .imagefile import image_format, same_file
+
+    image_format(output_path)
+    if same_file(input_path, output_path):
+        raise UsageError(f"{output_path}: output would overwrite the input; choose another name")
+
+
+def _migrate_params(args) -> dict:
+    return {} if args.iterations is None else {"iterations": args.iterations}
+
+
+def _cmd_upsample(args) -> int:
+    from .imagefile import read_image, write_image
+    from .upsample import upsample
+
+    _check_paths(args.input, args.output)
+    image = read_image(args.input)
+    params = _migrate_params(args) if args.method == "migrate" else {}
+    if args.method != "migrate" and (args.iterations is not None or args.preset):
+        raise UsageError("--iterations and --preset apply to --method migrate only")
+    start = time.perf_counter()
+    result = upsample(image, args.scale, method=args.method, preset=args.preset,
+                      device=args.device, progress=_Progress(args.input, args.quiet), **params)
+    elapsed = time.perf_counter() - start
+    write_image(args.output, result)
+    if not args.quiet:
+        print(f"wrote {args.output} ({result.shape[1]}x{result.shape[0]}, {args.method}, "
+              f"{args.scale}x, {elapsed:.2f} s)", file=sys.stderr)
+    return EXIT_OK
+
+
+def draw_nodes(picture: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """RGB uint8 copy of `picture` with a red dot at every (row, col) in `positions`."""
+    from .imagefile import convert_depth
+
+    rgb = convert_depth(picture, np.uint8)
+    if rgb.ndim == 2:
+        rgb = np.dstack([rgb] * 3)
+    elif rgb.shape[2] == 2:
+        rgb = np.dstack([rgb[..., 0]] * 3)
+    rgb = np.ascontiguousarray(rgb[..., :3])
+    rows = np.clip(np.rint(positions[..., 0]).astype(int), 0, rgb.shape[0] - 1).ravel()
+    cols = np.clip(np.rint(positions[..., 1]).astype(int), 0, rgb.shape[1] - 1).ravel()
+    rgb[rows, cols] = (255, 0, 0)
+    return rgb
+
+
+def _cmd_lattice(args) -> int:
+    from .imagefile import read_image, write_image
+    from .upsample import migrate_lattice, upsample
+
+    _check_paths(args.input, args.output)
+    image = read_image(args.input)
+    params = _migrate_params(args)
+    progress = _Progress(args.input, args.quiet)
+    result = upsample(image, args.scale, preset=args.preset, device=args.device,
+                      progress=progress, **params)
+    positions = migrate_lattice(image, args.scale, preset=args.preset, device=args.device,
+                                **params)
+    write_image(args.output, draw_nodes(result, positions))
+    if not args.quiet:
+        print(f"wrote {args.output}: {positions.shape[0] * positions.shape[1]} nodes marked red",
+              file=sys.stderr)
+    return EXIT_OK
+
+
+def _cmd_devices(args) -> int:
+    from .runtime import INSTALL_HINT, choose_device, list_devices
+
+    entries = list_devices()
+    if not entries:
+        print(INSTALL_HINT, file=sys.stderr)
+        return EXIT_INTERNAL
+    chosen = choose_device(args.device)
+    for entry in entries:
+        mark = "*" if entry == chosen else " "
+        print(f"{mark} {entry.index}: [{entry.kind}] {entry.label}  "
+              f"({entry.compute_units} compute units, {entry.global_mem / 2**30:.1f} GiB, "
+              f"largest buffer {entry.max_alloc / 2**20:.0f} MiB)")
+    print(f"* = used by default (override with --device, PIXMIG_DEVICE or PYOPENCL_CTX)")
+    return EXIT_OK
+
+
+def _cmd_demo(args) -> int:
+    from skimage import data
+    from skimage.transform import downscale_local_mean
+
+    from .imagefile import write_image
+    from .upsample import upsample
+
+    out_dir = Path(args.output_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    photo = data.astronaut()[0:400, 100:400]  # the face and the helmet's rim
+    small = np.rint(downscale_local_mean(photo, (4, 4, 1))).astype(np.uint8)
+    write_image(out_dir / "input.png", small)
+    start = time.perf_counter()
+    migrated = upsample(small, args.scale, device=args.device,
+                        progress=_Progress("demo", args.quiet))
+    elapsed = time.perf_counter() - start
+    bicubic = upsample(small, args.scale, method="bicubic", device=args.device)
+    write_image(out_dir / f"migrate-{args.scale}x.png", migrated)
+    write_image(out_dir / f"bicubic-{args.scale}x.png", bicubic)
+    gap = np.full((migrated.shape[0], 8, 3), 255, np.uint8)
+    write_image(out_dir / "side-by-side.png", np.hstack([bicubic, gap, migrated]))
+    print(f"upsampled a {small.shape[1]}x{small.shape[0]} photo {args.scale}x with pixel "
+          f"migration in {elapsed:.2f} s; results in {out_dir.resolve()}/ "
+          f"(side-by-side.png: bicubic left, migrate right)")
+    return EXIT_OK
+
+
+COMMANDS = {"upsample": _cmd_upsample, "lattice": _cmd_lattice, "devices": _cmd_devices,
+            "demo": _cmd_demo}
+
+
+def main(argv=None) -> int:
+    from .imagefile import ImageFileError
+    from .runtime import KernelBuildError, OpenCLUnavailable
+
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (UsageError, ImageFileError, ValueError, TypeError) as error:
+        print(f"pixmig: error: {error}", file=sys.stderr)
+        return EXIT_USAGE
+    except OpenCLUnavailable as error:
+        print(f"pixmig: error: {error}", file=sys.stderr)
+        return EXIT_USAGE if "matches" in str(error) or "index" in str(error) else EXIT_INTERNAL
+    except KeyboardInterrupt:
+        print("pixmig: interrupted", file=sys.stderr)
+        return 130
+    except (KernelBuildError, Exception) as error:  # noqa: BLE001 - last-resort report
+        if os.environ.get("PIXMIG_DEBUG"):
+            raise
+        first = str(error).splitlines()[0] if str(error) else ""
+        print(f"pixmig: internal error: {type(error).__name__}: {first} "
+              f"(set PIXMIG_DEBUG=1 for the traceback)", file=sys.stderr)
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())
