@@ -175,7 +175,7 @@ def _cmd_devices(args) -> int:
         print(f"{mark} {entry.index}: [{entry.kind}] {entry.label}  "
               f"({entry.compute_units} compute units, {entry.global_mem / 2**30:.1f} GiB, "
               f"largest buffer {entry.max_alloc / 2**20:.0f} MiB)")
-    print(f"* = used by default (override with --device, PIXMIG_DEVICE or PYOPENCL_CTX)")
+    print("(* = the device used; choose another with --device, PIXMIG_DEVICE or PYOPENCL_CTX)")
     return EXIT_OK
 
 

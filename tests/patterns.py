@@ -1,0 +1,64 @@
+"""Structured test images and small device helpers shared by the kernel tests."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pixmig_cl import stages
+
+# Shapes (rows, cols) used across the suite: tiny, non-square, moderate.
+SHAPES = [(2, 2), (2, 7), (7, 2), (3, 5), (9, 6), (13, 17)]
+
+
+def _colourise(grey: np.ndarray, channels: int) -> np.ndarray:
+    """Give each channel a different affine version of `grey` (one flipped)."""
+    if channels == 1:
+        return grey[:, :, None].astype(np.float32)
+    planes = []
+    for c in range(channels):
+        if c % 3 == 1:
+            planes.append(1.0 - grey)                 # opposite-sign edge
+        elif c % 3 == 2:
+            planes.append(0.25 + 0.5 * grey)          # weaker edge
+        else:
+            planes.append(grey)
+    return np.stack(planes, axis=2).astype(np.float32)
+
+
+def structured(rows: int, cols: int, channels: int) -> dict[str, np.ndarray]:
+    """Steps, ramps, a disk and a checkerboard, float32 (rows, cols, channels)."""
+    r, c = np.mgrid[0:rows, 0:cols].astype(np.float64)
+    grey = {
+        "vstep": (c >= cols // 2).astype(np.float64),
+        "hstep": (r >= rows // 2).astype(np.float64),
+        "diagstep": (r + c >= (rows + cols) // 2).astype(np.float64),
+        "ramp": (0.03125 * c + 0.0625 * r),
+        "disk": ((r - rows / 2 + 0.3) ** 2 + (c - cols / 2 + 0.2) ** 2
+                 <= (min(rows, cols) / 3) ** 2).astype(np.float64),
+        "checker": ((r.astype(int) // 2 + c.astype(int) // 2) % 2).astype(np.float64),
+        "flat": np.full((rows, cols), 0.375),
+    }
+    return {name: _colourise(img, channels) for name, img in grey.items()}
+
+
+def random_image(rng, rows: int, cols: int, channels: int) -> np.ndarray:
+    return rng.random((rows, cols, channels), dtype=np.float32)
+
+
+def upload(rt, array):
+    return stages.to_device(rt, np.ascontiguousarray(array))
+
+
+def device_springs(rt, colour: np.ndarray, table: dict):
+    """Run sobel -> spring_strength -> assign_springs; return buffers and host arrays."""
+    rows, cols, channels = colour.shape
+    gradient = stages.sobel_gradient(rt, upload(rt, colour), rows, cols, channels)
+    springs = stages.spring_strength(rt, gradient, rows, cols)
+    stages.assign_springs(rt, springs, rows, cols, table)
+    host = dict(
+        params_h=stages.from_device(rt, springs.params_h, (rows, cols - 1, 4), np.float32),
+        params_v=stages.from_device(rt, springs.params_v, (rows - 1, cols, 4), np.float32),
+        tangent_h=stages.from_device(rt, springs.tangent_h, (rows, cols - 1, 2), np.float32),
+        tangent_v=stages.from_device(rt, springs.tangent_v, (rows - 1, cols, 2), np.float32),
+    )
+    return springs, host

@@ -1,0 +1,179 @@
+"""The pixmig command: exit codes, messages, formats and atomic writes."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pixmig_cl import cli
+from pixmig_cl.imagefile import read_image, write_image
+
+
+def run(argv, capsys):
+    code = cli.main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+@pytest.fixture
+def photo(tmp_path, rng):
+    path = tmp_path / "in.png"
+    image = rng.integers(0, 256, (12, 10, 3), dtype=np.uint8)
+    write_image(path, image)
+    return path, image
+
+
+def test_upsample_writes_result_with_same_channels(tmp_path, photo, capsys):
+    path, image = photo
+    out = tmp_path / "out.png"
+    code, _, err = run(["upsample", path, out, "--scale", "3"], capsys)
+    assert code == 0, err
+    result = read_image(out)
+    assert result.shape == (36, 30, 3) and result.dtype == np.uint8
+    assert f"wrote {out}" in err
+
+
+@pytest.mark.parametrize("shape", [(9, 8), (9, 8, 2), (9, 8, 3), (9, 8, 4)])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_png_keeps_depth_and_channels(tmp_path, rng, shape, dtype, capsys):
+    image = rng.integers(0, np.iinfo(dtype).max, shape, dtype=dtype, endpoint=True)
+    src, out = tmp_path / "in.png", tmp_path / "out.png"
+    write_image(src, image)
+    code, _, err = run(["upsample", src, out, "-s", "2", "-q"], capsys)
+    assert code == 0, err
+    result = read_image(out)
+    assert result.dtype == dtype and result.shape == (18, 16) + shape[2:]
+
+
+def test_float_tiff_round_trip(tmp_path, rng, capsys):
+    image = rng.random((6, 7, 3), dtype=np.float32)
+    src, out = tmp_path / "in.tif", tmp_path / "out.tif"
+    write_image(src, image)
+    assert run(["upsample", src, out, "-s", "2", "-q"], capsys)[0] == 0
+    result = read_image(out)
+    assert result.dtype == np.float32 and result.shape == (12, 14, 3)
+
+
+def _assert_usage_error(code, err, *needles):
+    assert code == 2
+    lines = [line for line in err.strip().splitlines() if line]
+    assert len(lines) == 1 and lines[0].startswith("pixmig: error:"), err
+    for needle in needles:
+        assert needle in lines[0]
+
+
+def test_missing_file(tmp_path, capsys):
+    code, _, err = run(["upsample", tmp_path / "nope.png", tmp_path / "o.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "no such file")
+
+
+def test_truncated_file(tmp_path, photo, capsys):
+    path, _ = photo
+    truncated = tmp_path / "cut.png"
+    truncated.write_bytes(path.read_bytes()[:60])
+    code, _, err = run(["upsample", truncated, tmp_path / "o.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "cannot read image")
+    assert not (tmp_path / "o.png").exists()
+
+
+def test_empty_file(tmp_path, capsys):
+    empty = tmp_path / "empty.png"
+    empty.write_bytes(b"")
+    code, _, err = run(["upsample", empty, tmp_path / "o.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "empty.png")
+
+
+def test_zero_size_image(tmp_path, capsys):
+    import tifffile
+
+    zero = tmp_path / "zero.tif"
+    with pytest.warns(UserWarning):  # tifffile calls such a file nonconformant
+        tifffile.imwrite(zero, np.zeros((0, 5), np.uint8))
+    code, _, err = run(["upsample", zero, tmp_path / "o.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "zero.tif")
+
+
+@pytest.mark.parametrize("scale", ["0", "1000", "-3"])
+def test_bad_scale(tmp_path, photo, scale, capsys):
+    path, _ = photo
+    code, _, err = run(["upsample", path, tmp_path / "o.png", "--scale", scale], capsys)
+    _assert_usage_error(code, err, "scale")
+
+
+def test_refuses_to_overwrite_input(photo, capsys):
+    path, _ = photo
+    before = path.read_bytes()
+    code, _, err = run(["upsample", path, path, "-s", "2"], capsys)
+    _assert_usage_error(code, err, "overwrite the input")
+    assert path.read_bytes() == before
+
+
+def test_unsupported_output_type(tmp_path, photo, capsys):
+    path, _ = photo
+    code, _, err = run(["upsample", path, tmp_path / "o.gifx", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "unsupported file type")
+
+
+def test_alpha_is_not_dropped_silently(tmp_path, rng, capsys):
+    src = tmp_path / "rgba.png"
+    write_image(src, rng.integers(0, 256, (5, 5, 4), dtype=np.uint8))
+    code, _, err = run(["upsample", src, tmp_path / "o.jpg", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "alpha")
+
+
+def test_failed_write_leaves_nothing_behind(tmp_path, monkeypatch):
+    import imageio.v3 as iio
+
+    def broken(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(iio, "imwrite", broken)
+    with pytest.raises(OSError):
+        write_image(tmp_path / "x.png", np.zeros((4, 4, 3), np.uint8))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_existing_output_is_replaced_whole(tmp_path, photo, capsys):
+    path, _ = photo
+    out = tmp_path / "o.png"
+    out.write_bytes(b"old")
+    assert run(["upsample", path, out, "-s", "2", "-q"], capsys)[0] == 0
+    assert read_image(out).shape == (24, 20, 3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.png", "o.png"]
+
+
+def test_lattice_draws_nodes(tmp_path, photo, capsys):
+    path, image = photo
+    out = tmp_path / "lattice.png"
+    assert run(["lattice", path, out, "-s", "4", "-q"], capsys)[0] == 0
+    drawn = read_image(out)
+    assert drawn.shape == (48, 40, 3)
+    red = np.all(drawn == (255, 0, 0), axis=2)
+    assert red.sum() >= 0.9 * image.shape[0] * image.shape[1]
+
+
+def test_devices_marks_the_chosen_one(capsys):
+    code, out, _ = run(["devices"], capsys)
+    assert code == 0
+    assert sum(line.startswith("* ") for line in out.splitlines()) == 1
+
+
+def test_unknown_device_is_a_usage_error(tmp_path, photo, capsys):
+    path, _ = photo
+    code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2",
+                        "--device", "no-such-device-xyz"], capsys)
+    _assert_usage_error(code, err, "no OpenCL device matches")
+
+
+def test_console_script_exit_code(tmp_path):
+    """The real process: a missing file exits 2 with one line on stderr."""
+    proc = subprocess.run([sys.executable, "-m", "pixmig_cl.cli", "upsample",
+                           str(tmp_path / "missing.png"), str(tmp_path / "o.png"), "-s", "2"],
+                          capture_output=True, text=True,
+                          cwd=Path(__file__).resolve().parent.parent,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0 and "no such file" in proc.stderr

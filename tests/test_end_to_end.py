@@ -1,0 +1,96 @@
+"""Whole-pipeline behaviour through the public API."""
+
+import numpy as np
+import pytest
+from skimage.transform import downscale_local_mean
+
+import pixmig_cl
+
+
+def _disk_scene(scale, size=40, supersample=4):
+    side = size * scale * supersample
+    yy, xx = (np.mgrid[:side, :side] + 0.5) / supersample
+    centre, radius = size * scale / 2 + 0.3 * scale, 0.3 * size * scale
+    fine = ((yy - centre) ** 2 + (xx - centre) ** 2 > radius ** 2).astype(np.float64)
+    truth = downscale_local_mean(fine, (supersample, supersample))
+    image = np.rint(downscale_local_mean(truth, (scale, scale)) * 200 + 30).astype(np.uint8)
+    return image, centre, radius
+
+
+def edge_width(result, centre, radius, lo=30.0, hi=230.0):
+    """10-90 % width (output px) of the radial profile across the disk's edge."""
+    value = (result.astype(np.float64) - lo) / (hi - lo)
+    yy, xx = np.mgrid[:result.shape[0], :result.shape[1]] + 0.5
+    r = np.hypot(yy - centre, xx - centre).ravel()
+    near = np.abs(r - radius) < 12
+    order = np.argsort(r[near])
+    r_sorted, v_sorted = r[near][order], value.ravel()[near][order]
+    bins = np.arange(radius - 12, radius + 12, 0.1)
+    profile = np.interp(bins, r_sorted, np.maximum.accumulate(
+        np.convolve(v_sorted, np.ones(51) / 51, mode="same")))
+    return bins[np.argmax(profile >= 0.9)] - bins[np.argmax(profile >= 0.1)]
+
+
+def test_migrate_edge_far_sharper_than_bicubic():
+    image, centre, radius = _disk_scene(8)
+    migrated = pixmig_cl.upsample(image, 8)
+    bicubic = pixmig_cl.upsample(image, 8, method="bicubic")
+    w_mig, w_bic = edge_width(migrated, centre, radius), edge_width(bicubic, centre, radius)
+    assert w_bic > 5.0, w_bic
+    assert w_mig < 0.5 * w_bic, (w_mig, w_bic)
+    assert migrated.dtype == np.uint8 and migrated.shape == (320, 320)
+
+
+@pytest.mark.parametrize("scale", [2, 3, 5, 8, 16])
+def test_every_scale_is_finite_and_in_range(scale, rng):
+    image = rng.random((9, 11, 3)).astype(np.float32)
+    result = pixmig_cl.upsample(image, scale)
+    assert result.shape == (9 * scale, 11 * scale, 3) and result.dtype == np.float32
+    assert np.all(np.isfinite(result))
+    # Barycentric weights are convex, so the result stays inside the input's range.
+    assert result.min() >= image.min() - 1e-5 and result.max() <= image.max() + 1e-5
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (1, 6), (5, 1), (2, 2), (7, 5, 2), (6, 4, 4)])
+def test_shapes_and_channels_are_kept(shape, rng):
+    image = rng.integers(0, 65536, shape, dtype=np.uint16)
+    result = pixmig_cl.upsample(image, 3)
+    assert result.dtype == np.uint16
+    assert result.shape == (shape[0] * 3, shape[1] * 3) + shape[2:]
+
+
+def test_flat_image_stays_flat():
+    image = np.full((8, 9, 3), 77, np.uint8)
+    assert np.all(pixmig_cl.upsample(image, 4) == 77)
+    nodes = pixmig_cl.migrate_lattice(image, 4)
+    rows, cols = np.mgrid[:8, :9]
+    assert np.allclose(nodes[..., 0], (rows + 0.5) * 4 - 0.5)
+    assert np.allclose(nodes[..., 1], (cols + 0.5) * 4 - 0.5)
+
+
+def test_results_are_deterministic(rng):
+    image = rng.integers(0, 256, (20, 24, 3), dtype=np.uint8)
+    assert np.array_equal(pixmig_cl.upsample(image, 4), pixmig_cl.upsample(image, 4))
+
+
+def test_thesis_preset_runs_and_differs(rng):
+    image, _, _ = _disk_scene(4, size=20)
+    default = pixmig_cl.upsample(image, 4)
+    thesis = pixmig_cl.upsample(image, 4, preset="thesis")
+    assert thesis.shape == default.shape and not np.array_equal(thesis, default)
+
+
+def test_api_errors_say_how_to_fix():
+    image = np.zeros((4, 4), np.uint8)
+    with pytest.raises(ValueError, match="between 1 and 32"):
+        pixmig_cl.upsample(image, 0)
+    with pytest.raises(ValueError, match="integer"):
+        pixmig_cl.upsample(image, 2.5)
+    with pytest.raises(ValueError, match="unknown method"):
+        pixmig_cl.upsample(image, 2, method="lanczos")
+    with pytest.raises(TypeError, match="unknown migrate parameter"):
+        pixmig_cl.upsample(image, 2, stiffnes=2)
+    with pytest.raises(ValueError, match="NaN"):
+        pixmig_cl.upsample(np.full((3, 3), np.nan, np.float32), 2)
+    with pytest.raises(ValueError, match="dtype"):
+        pixmig_cl.upsample(np.zeros((3, 3), np.int64), 2)

@@ -1,0 +1,115 @@
+"""Device choice, ICD registration, and the per-context program cache."""
+
+import re
+from pathlib import Path
+
+import pytest
+
+from pixmig_cl import runtime
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _entry(index, kind, name, units=4):
+    return runtime.DeviceEntry(index=index, platform=f"Plat{index}", name=name, kind=kind,
+                               compute_units=units, global_mem=1 << 30, max_alloc=1 << 28)
+
+
+ENTRIES = [_entry(0, "CPU", "pthread-Intel Xeon", 16), _entry(1, "GPU", "NVIDIA H100", 132),
+           _entry(2, "GPU", "Intel UHD", 24)]
+
+
+def test_best_device_prefers_gpu_then_size(monkeypatch):
+    monkeypatch.setattr(runtime, "list_devices", lambda: ENTRIES)
+    for var in ("PIXMIG_DEVICE", "PYOPENCL_CTX"):
+        monkeypatch.delenv(var, raising=False)
+    assert runtime.choose_device().name == "NVIDIA H100"
+
+
+def test_spec_by_index_name_and_kind(monkeypatch):
+    monkeypatch.setattr(runtime, "list_devices", lambda: ENTRIES)
+    assert runtime.choose_device("0").name == "pthread-Intel Xeon"
+    assert runtime.choose_device("uhd").name == "Intel UHD"
+    assert runtime.choose_device("cpu").index == 0
+    with pytest.raises(runtime.OpenCLUnavailable, match="no OpenCL device matches"):
+        runtime.choose_device("radeon")
+    with pytest.raises(runtime.OpenCLUnavailable, match="index 7"):
+        runtime.choose_device("7")
+
+
+def test_precedence_option_env_pyopencl_ctx(monkeypatch):
+    monkeypatch.setattr(runtime, "list_devices", lambda: ENTRIES)
+    monkeypatch.setenv("PYOPENCL_CTX", "2")  # platform 2 = Plat2
+    monkeypatch.delenv("PIXMIG_DEVICE", raising=False)
+    assert runtime.choose_device().name == "Intel UHD"
+    monkeypatch.setenv("PIXMIG_DEVICE", "xeon")
+    assert runtime.choose_device().index == 0
+    assert runtime.choose_device("h100").index == 1
+
+
+def test_no_platform_says_what_to_install(monkeypatch):
+    monkeypatch.setattr(runtime, "list_devices", lambda: [])
+    with pytest.raises(runtime.OpenCLUnavailable) as info:
+        runtime.choose_device()
+    assert 'pip install "pixmig-cl[pocl]"' in str(info.value)
+
+
+def test_nvidia_icd_registered_in_private_folder(monkeypatch, tmp_path):
+    vendors = tmp_path / "vendors"
+    vendors.mkdir()
+    (vendors / "pocl.icd").write_text("libpocl.so.2\n")
+    monkeypatch.delenv("OCL_ICD_VENDORS", raising=False)
+    monkeypatch.delenv("OCL_ICD_FILENAMES", raising=False)
+    monkeypatch.setattr(runtime.ctypes, "CDLL", lambda name: object())
+    monkeypatch.setattr(runtime.tempfile, "gettempdir", lambda: str(tmp_path))
+    folder = runtime.register_container_nvidia_icd(vendors)
+    assert folder is not None and folder.is_dir()
+    assert runtime.os.environ["OCL_ICD_VENDORS"] == str(folder)  # a folder, not a file
+    assert (folder / "nvidia.icd").read_text().strip() == "libnvidia-opencl.so.1"
+    assert (folder / "pocl.icd").read_text() == "libpocl.so.2\n"
+
+
+def test_nvidia_icd_left_alone_when_named_or_absent(monkeypatch, tmp_path):
+    monkeypatch.delenv("OCL_ICD_VENDORS", raising=False)
+    monkeypatch.delenv("OCL_ICD_FILENAMES", raising=False)
+    vendors = tmp_path / "vendors"
+    vendors.mkdir()
+    (vendors / "nvidia.icd").write_text("libnvidia-opencl.so.1\n")
+    monkeypatch.setattr(runtime.ctypes, "CDLL", lambda name: object())
+    assert runtime.register_container_nvidia_icd(vendors) is None
+
+    def missing(name):
+        raise OSError("not found")
+
+    (vendors / "nvidia.icd").unlink()
+    monkeypatch.setattr(runtime.ctypes, "CDLL", missing)
+    assert runtime.register_container_nvidia_icd(vendors) is None
+    assert "OCL_ICD_VENDORS" not in runtime.os.environ
+
+
+def test_kernels_are_built_once_and_reused(rt):
+    first = rt.kernel("sobel.cl", "sobel_gradient", ("-DCHANNELS=3",))
+    again = rt.kernel("sobel.cl", "sobel_gradient", ("-DCHANNELS=3",))
+    other = rt.kernel("sobel.cl", "sobel_gradient", ("-DCHANNELS=1",))
+    assert first is again and other is not first
+    assert runtime.get_runtime() is rt
+
+
+def test_build_error_carries_log_and_options(rt, monkeypatch):
+    monkeypatch.setattr(runtime, "kernel_source",
+                        lambda name: "__kernel void broken(__global float *x) { x[0] = y; }")
+    with pytest.raises(runtime.KernelBuildError) as info:
+        rt.kernel("broken.cl", "broken", ("-DMARKER=1",))
+    message = str(info.value)
+    assert "-DMARKER=1" in message and "broken.cl" in message
+    assert re.search(r"undeclared identifier|error", message)
+
+
+def test_every_loaded_kernel_file_exists():
+    loaded = set()
+    for source in (ROOT / "pixmig_cl").glob("*.py"):
+        loaded |= set(re.findall(r'"([a-z_]+\.cl)"', source.read_text()))
+    shipped = {p.name for p in (ROOT / "kernels").glob("*.cl")}
+    assert loaded and loaded <= shipped
+    for name in loaded:
+        assert runtime.kernel_source(name) == (ROOT / "kernels" / name).read_text()
