@@ -20,6 +20,14 @@ typedef struct {
     int pad0, pad1, pad2;
 } relax_settings;
 
+// atan(x) for |x| <= 1 within 0.0015 rad (a polynomial: cheaper than atan2
+// on CPUs, and identical on every device).
+inline float atan_unit(const float x)
+{
+    const float ax = fabs(x);
+    return 0.78539816f * x - x * (ax - 1.0f) * (0.2447f + 0.0663f * ax);
+}
+
 // Force on end `a` of the spring a->b from its stretch and from the angular
 // spring; the force on `b` is exactly its negative.
 inline float2 spring_force_on_a(const float2 a, const float2 b,
@@ -39,7 +47,7 @@ inline float2 spring_force_on_a(const float2 a, const float2 b,
     float s = tangent.x * e.y - tangent.y * e.x;
     if (c < 0.0f) { c = -c; s = -s; }
     if (angular != 0.0f && c > fabs(s)) {
-        const float delta = atan2(s, c);
+        const float delta = atan_unit(s / c);
         const float2 normal = (float2)(-dir.y, dir.x);
         // Turn the spring by -delta: b moves along -normal, a along +normal.
         force += (angular * delta) * normal;

@@ -42,6 +42,7 @@ __kernel void spring_strength(__global const float2 *gradient,
 typedef struct {
     float rank_top, rank_mid, rest_min, spacing;
     float stiffness, stiffness_weak, damping, damping_weak;
+    float min_strength;  // contrast floor: weaker springs are weak whatever their rank
 } spring_table;
 
 // Rank = fraction of the other springs in the window that are at least as
@@ -52,10 +53,12 @@ typedef struct {
 inline float spring_rank(__global const float *strength_h,
                          __global const float *strength_v,
                          const int rows, const int cols,
-                         const int row, const int col, const int vertical)
+                         const int row, const int col, const int vertical,
+                         const float min_strength)
 {
     const float own = vertical ? strength_v[row * cols + col]
                                : strength_h[row * (cols - 1) + col];
+    if (own < min_strength) return 1.0f;
     int others = 0, at_least = 0;
     // Same orientation: rows/cols within +-2.
     // Other orientation: for a horizontal spring, vertical springs in rows
@@ -119,8 +122,8 @@ __kernel void assign_springs(__global const float *strength_h,
     if (row >= rows || col >= cols) return;
     if (col + 1 < cols)
         params_h[row * (cols - 1) + col] = spring_parameters(
-            spring_rank(strength_h, strength_v, rows, cols, row, col, 0), table);
+            spring_rank(strength_h, strength_v, rows, cols, row, col, 0, table.min_strength), table);
     if (row + 1 < rows)
         params_v[row * cols + col] = spring_parameters(
-            spring_rank(strength_h, strength_v, rows, cols, row, col, 1), table);
+            spring_rank(strength_h, strength_v, rows, cols, row, col, 1, table.min_strength), table);
 }

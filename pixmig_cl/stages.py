@@ -15,7 +15,7 @@ from .runtime import Runtime, _cl
 
 SPRING_TABLE = np.dtype([(name, np.float32) for name in (
     "rank_top", "rank_mid", "rest_min", "spacing",
-    "stiffness", "stiffness_weak", "damping", "damping_weak")])
+    "stiffness", "stiffness_weak", "damping", "damping_weak", "min_strength")])
 
 RELAX_SETTINGS = np.dtype(
     [(name, np.float32) for name in (
@@ -103,7 +103,7 @@ def assign_springs(rt: Runtime, springs: SpringBuffers, rows: int, cols: int,
     springs.params_v = empty(rt, (rows - 1) * cols * 16)
     packed = np.zeros((), SPRING_TABLE)
     for name in SPRING_TABLE.names:
-        packed[name] = table[name]
+        packed[name] = table.get(name, 0.0)
     kernel = rt.kernel("springs.cl", "assign_springs")
     kernel(rt.queue, _grid(cols, rows), None, springs.strength_h, springs.strength_v,
            springs.params_h, springs.params_v, np.int32(rows), np.int32(cols), packed)
@@ -166,9 +166,13 @@ def interpolate_lattice(rt: Runtime, position, colour, diagonal, rows: int, cols
     out_rows, out_cols = rows * spacing, cols * spacing
     if output is None:
         output = empty(rt, out_rows * out_cols * channels * np.dtype(out_dtype).itemsize)
+    maps = empty(rt, (rows - 1) * (cols - 1) * 2 * 32)
+    rt.kernel("interpolate.cl", "triangle_maps", _channel_options(channels))(
+        rt.queue, _grid(cols - 1, rows - 1), None, position, diagonal, maps,
+        np.int32(rows), np.int32(cols))
     kernel = rt.kernel("interpolate.cl", "interpolate_lattice",
                        _channel_options(channels, out_dtype))
-    kernel(rt.queue, _grid(out_cols, out_rows), None, position, colour, diagonal, output,
+    kernel(rt.queue, _grid(out_cols, out_rows), None, maps, diagonal, colour, output,
            np.int32(rows), np.int32(cols), np.int32(out_rows), np.int32(out_cols),
            np.float32(spacing), np.int32(search_rings))
     return output

@@ -23,6 +23,7 @@ class MigrateParams:
     units of the scale U.
     """
     iterations: int = 50
+    min_strength: float = 0.0
     rank_top: float = 0.15
     rank_mid: float = 0.6
     rest_min: float = 0.1
@@ -31,7 +32,7 @@ class MigrateParams:
     damping: float = 1.0
     damping_weak: float = 0.3
     angular: float = 0.1
-    time_step: float = 1.0
+    time_step: float = 0.5
     max_step: float = 1.0
     tether_radius: float = 2.0
     tether: float = 0.3
@@ -125,7 +126,7 @@ def _spring_table(params: MigrateParams, scale: int) -> dict:
     return dict(rank_top=params.rank_top, rank_mid=params.rank_mid,
                 rest_min=params.rest_min, spacing=scale, stiffness=params.stiffness,
                 stiffness_weak=params.stiffness_weak, damping=params.damping,
-                damping_weak=params.damping_weak)
+                damping_weak=params.damping_weak, min_strength=params.min_strength)
 
 
 def _relax_settings(params: MigrateParams, scale: int) -> dict:

@@ -61,6 +61,25 @@ def core_count() -> str:
     return f"{usable}" if usable == logical else f"{usable} usable of {logical}"
 
 
+def checkout_state(pixmig_cl) -> str:
+    """Commit of the checkout the package was imported from, and whether its
+    pixmig_cl/ or kernels/ hold uncommitted changes ('' if not a checkout)."""
+    import subprocess
+
+    root = Path(pixmig_cl.__file__).resolve().parent.parent
+    if not (root / ".git").exists():
+        return ""
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
+                              capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--",
+                                "pixmig_cl", "kernels"],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return f"{head}{' + uncommitted changes in pixmig_cl/ or kernels/' if dirty else ''}"
+
+
 def system_info(pixmig_cl, device=None) -> list[tuple[str, str]]:
     """(label, value) pairs describing device, CPU and software versions.
 
@@ -93,12 +112,12 @@ def system_info(pixmig_cl, device=None) -> list[tuple[str, str]]:
         ("pyopencl", pyopencl.VERSION_TEXT),
         ("pixmig_cl", f"{getattr(pixmig_cl, '__version__', '?')} "
                       f"({Path(pixmig_cl.__file__).resolve().parent})"),
-    ]
+    ] + ([("checkout", state)] if (state := checkout_state(pixmig_cl)) else [])
 
 
 def print_system_info(info, markdown: bool) -> None:
     for label, value in info:
-        print(f"- {label}: {value}" if markdown else f"{label + ':':17s}{value}")
+        print(f"- {label}: {value}" if markdown else f"{label + ':':19s}{value}")
 
 
 # -------------------------------------------------------------------- tables

@@ -227,7 +227,8 @@ def main(argv=None):
           f"scales: {' '.join(map(str, args.scales))}; synthetic input "
           f"{QUICK_INPUT if args.quick else FULL_INPUT} px, truth 8x8 supersampled "
           f"(smooth field 2x2), float32; photos uint8 RGB; "
-          f"migrate {args.preset}: {pixmig_cl.PRESETS[args.preset]}")
+          f"migrate {args.preset}: {pixmig_cl.PRESETS[args.preset]}"
+          + ("" if args.preset == "thesis" else f"; thesis: {pixmig_cl.PRESETS['thesis']}"))
 
     input_size = QUICK_INPUT if args.quick else FULL_INPUT
     for scale in args.scales:

@@ -86,12 +86,10 @@ def interpolate_lattice(position, colour, diagonal, spacing, search_rings,
                         out_dtype=np.float32, return_details=False):
     """Reference output (rows*U, cols*U, channels) in `out_dtype`.
 
-    With return_details, also a dict holding the float64 values, the chosen
-    candidate per pixel, `found`, and `ambiguous`: pixels whose decision sits
-    within float32 noise of a threshold (a visited triangle's score near
-    -1e-6, near-tied best scores in the fallback, or a nearly degenerate
-    visited triangle), where a float32 kernel may legitimately choose another
-    triangle.
+    With return_details, also a dict holding the float64 `values`, the
+    `chosen` candidate and `found` per pixel, and what `plausible_values`
+    needs to list the other triangles a float32 kernel may legitimately pick
+    where a decision sits within float32 noise of a threshold.
     """
     position = np.asarray(position, np.float64)
     colour = np.asarray(colour, np.float64)
@@ -165,14 +163,43 @@ def interpolate_lattice(position, colour, diagonal, spacing, search_rings,
     if not return_details:
         return result
 
-    # Decisions near a float32 tie.
-    visited = np.where(found[:, None], np.arange(k)[None, :] <= first[:, None], True)
-    near_threshold = visited & valid & (np.abs(score + FOUND_EPS) < 1e-4)
-    thin = visited & (area_abs < 1e-3 * spacing * spacing)
-    sorted_scores = np.sort(np.where(valid, score, -np.inf), axis=1)
-    tie = ~found & (k > 1) & (sorted_scores[:, -1] - sorted_scores[:, -2] < 1e-4)
-    ambiguous = near_threshold.any(axis=1) | thin.any(axis=1) | tie
-    details = dict(values=values, found=found.reshape(out_rows, out_cols),
-                   chosen=chosen.reshape(out_rows, out_cols),
-                   ambiguous=ambiguous.reshape(out_rows, out_cols))
+    # Decisions within float32 noise of a threshold.  A score within NOISE of
+    # -1e-6 may fall on either side in float32, so every such candidate up to
+    # the first robustly containing one is a plausible winner; with no robust
+    # container, the fallback (best score, or any score within NOISE of it) is
+    # plausible too.
+    noise = 1e-4
+    near = valid & (np.abs(score + FOUND_EPS) < noise)
+    robust = valid & (score >= -FOUND_EPS + noise)
+    has_robust = robust.any(axis=1)
+    first_robust = np.where(has_robust, np.argmax(robust, axis=1), k)
+    order = np.arange(k)[None, :]
+    plausible = (near & (order <= first_robust[:, None])) | (order == first_robust[:, None])
+    fallback_plausible = ~has_robust & any_valid
+    plausible_fallback = fallback_plausible[:, None] & valid & (
+        score >= score[idx, best][:, None] - noise)
+    details = dict(
+        values=values, found=found.reshape(out_rows, out_cols),
+        chosen=chosen.reshape(out_rows, out_cols),
+        plausible=plausible.reshape(out_rows, out_cols, k),
+        plausible_fallback=plausible_fallback.reshape(out_rows, out_cols, k),
+        weights=weights.reshape(out_rows, out_cols, k, 3),
+        nodes=nodes.reshape(out_rows, out_cols, k, 3, 2),
+        colour=colour)
     return result, details
+
+
+def plausible_values(details, y, x) -> np.ndarray:
+    """Every float64 value pixel (y, x) may take under float32 noise, (m, channels)."""
+    colour = details["colour"]
+    out = [details["values"][y, x]]
+    for mask, clamp in ((details["plausible"][y, x], False),
+                        (details["plausible_fallback"][y, x], True)):
+        for n in np.flatnonzero(mask):
+            w = details["weights"][y, x, n]
+            if clamp:
+                w = np.maximum(w, 0.0)
+                w = w / w.sum()
+            corners = details["nodes"][y, x, n]
+            out.append(sum(w[v] * colour[corners[v, 0], corners[v, 1]] for v in range(3)))
+    return np.array(out)

@@ -1,0 +1,289 @@
+"""kernels/interpolate.cl (choose_diagonals, interpolate_lattice) against the float64 reference."""
+
+import numpy as np
+import pytest
+
+from pixmig_cl import stages
+from pixmig_cl.runtime import _cl
+from pixmig_cl.upsample import MigrateParams
+
+from .patterns import SHAPES, random_image, structured, upload
+from .reference import interpolate as ref
+from .reference import resample as ref_resample
+
+SEARCH_RINGS = MigrateParams().search_rings()
+
+
+def run_diagonals(rt, colour):
+    rows, cols, channels = colour.shape
+    buf = stages.choose_diagonals(rt, upload(rt, colour), rows, cols, channels)
+    return stages.from_device(rt, buf, (rows - 1, cols - 1), np.uint8)
+
+
+def run_interpolate(rt, position, colour, diagonal, scale, out_dtype=np.float32,
+                    search_rings=SEARCH_RINGS, output=None):
+    rows, cols, channels = colour.shape
+    out = stages.interpolate_lattice(
+        rt, upload(rt, position.astype(np.float32)), upload(rt, colour),
+        upload(rt, np.ascontiguousarray(diagonal, np.uint8)), rows, cols, channels, scale,
+        out_dtype, search_rings, output=output)
+    return stages.from_device(rt, out, (rows * scale, cols * scale, channels), out_dtype)
+
+
+# ---------------------------------------------------------------- diagonals
+
+@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("shape", SHAPES + [(24, 24)])
+def test_diagonals_random(rt, rng, shape, channels):
+    colour = random_image(rng, *shape, channels)
+    got, want = run_diagonals(rt, colour), ref.choose_diagonals(colour)
+    # Exact, except quads whose two diagonal differences are within float32
+    # rounding of each other (1e-5), which may go either way.
+    c = colour.astype(np.float64)
+    main = np.abs(c[:-1, :-1] - c[1:, 1:]).sum(axis=2)
+    anti = np.abs(c[:-1, 1:] - c[1:, :-1]).sum(axis=2)
+    keep = np.abs(main - anti) > 1e-5
+    np.testing.assert_array_equal(got[keep], want[keep])
+
+
+@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("shape", SHAPES)
+def test_diagonals_structured(rt, shape, channels):
+    for name, colour in structured(*shape, channels).items():
+        # Exact: structured values are exact in float32, ties go to the main diagonal.
+        np.testing.assert_array_equal(run_diagonals(rt, colour), ref.choose_diagonals(colour),
+                                      err_msg=name)
+
+
+def test_diagonal_follows_the_edge(rt):
+    # A diagonal step edge: the quad it crosses is split along the edge.
+    colour = np.array([[0, 0], [1, 0]], np.float32)[:, :, None]      # n10 differs
+    assert run_diagonals(rt, colour)[0, 0] == 0                       # main n00-n11 joins the 0s
+    colour = np.array([[1, 0], [0, 0]], np.float32)[:, :, None]      # n00 differs
+    assert run_diagonals(rt, colour)[0, 0] == 1                       # anti n01-n10 joins the 0s
+
+
+# ---------------------------------------------------------------- interpolation
+
+def deformed(rng, rows, cols, scale, amount):
+    """Rest positions plus uniform random displacements of +-amount*U, inside the frame."""
+    home = stages.rest_positions(rows, cols, scale).astype(np.float64)
+    pos = home + rng.uniform(-amount * scale, amount * scale, size=home.shape)
+    lo, hi = home[0, 0], home[-1, -1]
+    pos = np.clip(pos, lo, hi)
+    pos[:, 0, 0], pos[:, -1, 0] = home[:, 0, 0], home[:, -1, 0]      # frame columns
+    pos[0, :, 1], pos[-1, :, 1] = home[0, :, 1], home[-1, :, 1]      # frame rows
+    return pos.astype(np.float32)
+
+
+def compare(got, want, details, out_dtype, what):
+    """Kernel output against the reference, allowing float32-noise decisions.
+
+    Where the kernel differs from the reference's value, it must equal one of
+    the reference's plausible alternatives (a triangle whose score is within
+    1e-4 of the -1e-6 containment threshold, or a near-tie of the fallback).
+    """
+    if np.dtype(out_dtype) == np.float32:
+        # float32 barycentric weights of coordinates <= 100 px: ~1e-5; 1e-4 with margin.
+        tol = 1e-4
+    else:
+        # float32 v * max may round across a .5 boundary: one code value.
+        tol = 1
+    diff = np.abs(got.astype(np.float64) - want.astype(np.float64))
+    suspects = np.argwhere((diff > tol).any(axis=2))
+    unexplained = []
+    for y, x in suspects:
+        alternatives = ref.store(ref.plausible_values(details, y, x), out_dtype).astype(np.float64)
+        if not (np.abs(alternatives - got[y, x].astype(np.float64)) <= tol).all(axis=1).any():
+            unexplained.append((y, x))
+    assert not unexplained, (
+        f"{what}: {len(unexplained)} pixels differ (of {got.shape[0] * got.shape[1]}); first "
+        f"{unexplained[0]}: got {got[unexplained[0]]}, want {want[unexplained[0]]}")
+    # The escape hatch must stay rare, or the comparison says little.
+    assert len(suspects) <= 0.05 * got.shape[0] * got.shape[1], f"{what}: {len(suspects)} near-ties"
+
+
+@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("shape,scale", [((2, 2), 4), ((2, 7), 3), ((7, 2), 5), ((9, 6), 4),
+                                         ((16, 20), 4)])
+@pytest.mark.parametrize("amount", [0.0, 0.3, 1.5])
+def test_interpolate_random(rt, rng, shape, scale, channels, amount):
+    """Random colours on rest (0), mildly (0.3 U) and strongly (1.5 U, fold-overs) deformed lattices."""
+    rows, cols = shape
+    colour = random_image(rng, rows, cols, channels)
+    position = deformed(rng, rows, cols, scale, amount)
+    diagonal = ref.choose_diagonals(colour)
+    got = run_interpolate(rt, position, colour, diagonal, scale, np.float32)
+    want, details = ref.interpolate_lattice(position, colour, diagonal, scale, SEARCH_RINGS,
+                                            np.float32, return_details=True)
+    compare(got, want, details, np.float32, f"{shape} U={scale} c={channels} amount={amount}")
+
+
+@pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize("channels", [1, 4])
+@pytest.mark.parametrize("amount", [0.3, 1.5])
+def test_interpolate_random_integer_output(rt, rng, out_dtype, channels, amount):
+    rows, cols, scale = 9, 7, 4
+    # Values slightly outside 0-1 check saturation too.
+    colour = (rng.random((rows, cols, channels), dtype=np.float32) * 1.2 - 0.1).astype(np.float32)
+    position = deformed(rng, rows, cols, scale, amount)
+    diagonal = ref.choose_diagonals(colour)
+    got = run_interpolate(rt, position, colour, diagonal, scale, out_dtype)
+    want, details = ref.interpolate_lattice(position, colour, diagonal, scale, SEARCH_RINGS,
+                                            out_dtype, return_details=True)
+    assert got.dtype == out_dtype
+    compare(got, want, details, out_dtype, f"{np.dtype(out_dtype)} c={channels} amount={amount}")
+    assert (got == 0).any() and (got == np.iinfo(out_dtype).max).any()     # saturated both ways
+
+
+@pytest.mark.parametrize("rings", [0, 1])
+def test_interpolate_few_rings_uses_fallback(rt, rng, rings):
+    """With too few rings many pixels find no triangle: the clamped fallback is compared."""
+    rows, cols, scale = 10, 11, 4
+    colour = random_image(rng, rows, cols, 3)
+    position = deformed(rng, rows, cols, scale, 2.0)
+    diagonal = ref.choose_diagonals(colour)
+    got = run_interpolate(rt, position, colour, diagonal, scale, np.float32, search_rings=rings)
+    want, details = ref.interpolate_lattice(position, colour, diagonal, scale, rings,
+                                            np.float32, return_details=True)
+    assert (~details["found"]).mean() > 0.01            # the fallback is exercised
+    compare(got, want, details, np.float32, f"rings={rings}")
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+@pytest.mark.parametrize("image", ["vstep", "disk", "checker", "diagstep"])
+def test_interpolate_structured(rt, rng, image, channels):
+    rows, cols, scale = 12, 9, 4
+    colour = structured(rows, cols, channels)[image]
+    diagonal = run_diagonals(rt, colour)
+    for amount in (0.0, 0.4, 1.2):
+        position = deformed(rng, rows, cols, scale, amount)
+        for out_dtype in (np.float32, np.uint8):
+            got = run_interpolate(rt, position, colour, diagonal, scale, out_dtype)
+            want, details = ref.interpolate_lattice(position, colour, diagonal, scale,
+                                                    SEARCH_RINGS, out_dtype, return_details=True)
+            compare(got, want, details, out_dtype, f"{image} amount={amount}")
+
+
+def piecewise_linear(colour, diagonal, scale):
+    """Independent expectation for the undeformed lattice: locate each output
+    pixel's quad and triangle by its coordinates and interpolate linearly."""
+    rows, cols, channels = colour.shape
+    out = np.zeros((rows * scale, cols * scale, channels))
+    c64 = colour.astype(np.float64)
+    for y in range(rows * scale):
+        for x in range(cols * scale):
+            # Node coordinates of the pixel, clamped to the lattice.
+            u = min(max((x + 0.5) / scale - 0.5, 0.0), cols - 1.0)
+            v = min(max((y + 0.5) / scale - 0.5, 0.0), rows - 1.0)
+            j, i = min(int(np.floor(u)), cols - 2), min(int(np.floor(v)), rows - 2)
+            fx, fy = u - j, v - i
+            c00, c01, c10, c11 = c64[i, j], c64[i, j + 1], c64[i + 1, j], c64[i + 1, j + 1]
+            if diagonal[i, j] == 0:              # main diagonal n00-n11
+                if fx >= fy:                     # upper-right triangle (n00, n01, n11)
+                    out[y, x] = c00 + fx * (c01 - c00) + fy * (c11 - c01)
+                else:                            # lower-left (n00, n11, n10)
+                    out[y, x] = c00 + fy * (c10 - c00) + fx * (c11 - c10)
+            else:                                # anti-diagonal n01-n10
+                if fx + fy <= 1:                 # upper-left (n00, n01, n10)
+                    out[y, x] = c00 + fx * (c01 - c00) + fy * (c10 - c00)
+                else:                            # lower-right (n01, n11, n10)
+                    out[y, x] = c11 + (1 - fx) * (c10 - c11) + (1 - fy) * (c01 - c11)
+    return out
+
+
+@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("shape,scale", [((2, 2), 3), ((2, 7), 4), ((6, 5), 4), ((10, 12), 5),
+                                         ((4, 9), 8)])
+def test_undeformed_is_piecewise_linear(rt, rng, shape, scale, channels):
+    rows, cols = shape
+    colour = random_image(rng, rows, cols, channels)
+    diagonal = run_diagonals(rt, colour)
+    got = run_interpolate(rt, stages.rest_positions(rows, cols, scale), colour, diagonal, scale)
+    # float32 barycentrics of exact half-integer coordinates: 1e-5.
+    np.testing.assert_allclose(got, piecewise_linear(colour, diagonal, scale), rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("direction", ["horizontal", "vertical"])
+@pytest.mark.parametrize("shape,scale", [((2, 2), 4), ((2, 7), 3), ((7, 5), 4), ((9, 12), 6)])
+def test_undeformed_ramp_equals_bilinear(rt, shape, scale, direction):
+    rows, cols = shape
+    r, c = np.mgrid[0:rows, 0:cols]
+    ramp = (0.05 * c + 0.1) if direction == "horizontal" else (0.07 * r + 0.2)
+    colour = np.stack([ramp, 1 - ramp, 0.5 * ramp], axis=2).astype(np.float32)
+    diagonal = run_diagonals(rt, colour)
+    got = run_interpolate(rt, stages.rest_positions(rows, cols, scale), colour, diagonal, scale)
+    # float32 barycentrics and bilinear weights: 1e-5.
+    np.testing.assert_allclose(got, ref_resample.resample_float(colour, scale, "bilinear"),
+                               rtol=0, atol=1e-5)
+    out = stages.resample(rt, upload(rt, colour), rows, cols, 3, scale, "bilinear", np.float32)
+    device_bilinear = stages.from_device(rt, out, got.shape, np.float32)
+    np.testing.assert_allclose(got, device_bilinear, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_no_pixel_left_unwritten(rt, seed):
+    """NaN-filled float output, strongly folded lattice: every pixel must be written."""
+    cl = _cl()
+    rng = np.random.default_rng(seed)
+    rows, cols, scale, channels = 14, 11, 5, 3
+    colour = random_image(rng, rows, cols, channels)
+    home = stages.rest_positions(rows, cols, scale).astype(np.float64)
+    # Large displacements (up to 3 U, the default max_offset), anywhere in the
+    # frame: triangles fold over and leave holes in the plane.
+    pos = home + rng.uniform(-3 * scale, 3 * scale, size=home.shape)
+    pos = np.clip(pos, home[0, 0], home[-1, -1]).astype(np.float32)
+    nbytes = rows * scale * cols * scale * channels * 4
+    output = stages.empty(rt, nbytes)
+    cl.enqueue_fill_buffer(rt.queue, output, np.float32(np.nan), 0, nbytes)
+    diagonal = run_diagonals(rt, colour)
+    got = run_interpolate(rt, pos, colour, diagonal, scale, output=output)
+    assert not np.isnan(got).any(), f"{np.isnan(got).any(axis=2).sum()} pixels left unwritten"
+    # ... and the fill really was NaN (the check is not vacuous).
+    probe = stages.empty(rt, 16)
+    cl.enqueue_fill_buffer(rt.queue, probe, np.float32(np.nan), 0, 16)
+    assert np.isnan(stages.from_device(rt, probe, (4,), np.float32)).all()
+    # Values stay within the colour range: weights are convex (clamped in the fallback).
+    assert got.min() >= colour.min() - 1e-5 and got.max() <= colour.max() + 1e-5
+
+
+def test_fold_over_first_triangle_wins(rt):
+    """Hand-made fold-over: pixels lie in two triangles; the first in search order wins."""
+    rows, cols, scale = 4, 4, 4
+    rng = np.random.default_rng(5)
+    colour = rng.random((rows, cols, 1), dtype=np.float32)
+    diagonal = np.zeros((rows - 1, cols - 1), np.uint8)
+    pos = stages.rest_positions(rows, cols, scale).astype(np.float32)
+    # Node (1, 1) (rest (5.5, 5.5)) is pushed past node (1, 2) (rest (9.5, 5.5)):
+    # the triangles of quads (0, 1) and (1, 1) fold over those of (0, 0), (1, 0).
+    pos[1, 1] = (13.0, 6.1)
+    got = run_interpolate(rt, pos, colour, diagonal, scale, search_rings=2)
+    want, details = ref.interpolate_lattice(pos, colour, diagonal, scale, 2, np.float32,
+                                            return_details=True)
+    compare(got, want, details, np.float32, "hand-made fold-over")
+    # Independent check of the rule on the doubly covered pixels: the value is
+    # that of the first covering triangle in the pixel's own search order.
+    px, py, home_r, home_c = ref.frame_points(rows, cols, rows * scale, cols * scale, scale)
+    order = [(dr, dc, t) for dr, dc in ref.ring_offsets(2) for t in (0, 1)]
+    doubly = 0
+    for y in range(rows * scale):
+        for x in range(cols * scale):
+            covering, borderline = [], False
+            for dr, dc, t in order:
+                i, j = home_r[y, x] + dr, home_c[y, x] + dc
+                if not (0 <= i < rows - 1 and 0 <= j < cols - 1):
+                    continue
+                (a, b, c) = (pos[i + di, j + dj].astype(np.float64)
+                             for di, dj in ref.quad_triangles(0)[t])
+                m = np.array([[b[0] - a[0], c[0] - a[0]], [b[1] - a[1], c[1] - a[1]]])
+                wb, wc = np.linalg.solve(m, np.array([px[y, x] - a[0], py[y, x] - a[1]]))
+                w = np.array([1 - wb - wc, wb, wc])
+                if w.min() >= 1e-3:                      # robustly inside
+                    covering.append(sum(w[v] * colour[i + di, j + dj, 0] for v, (di, dj)
+                                        in enumerate(ref.quad_triangles(0)[t])))
+                elif w.min() > -1e-3 and not covering:   # on an edge, before any robust cover
+                    borderline = True
+            if len(covering) >= 2 and not borderline:
+                doubly += 1
+                np.testing.assert_allclose(got[y, x, 0], covering[0], atol=1e-4)
+    assert doubly >= 5, "the fold-over should cover some pixels twice"

@@ -1,0 +1,113 @@
+"""kernels/resample.cl (resample) against the float64 reference."""
+
+import numpy as np
+import pytest
+
+from pixmig_cl import stages
+
+from .patterns import SHAPES, random_image, structured, upload
+from .reference import resample as ref
+
+METHODS = ["nearest", "bilinear", "bicubic"]
+
+
+def run_resample(rt, colour, scale, method, out_dtype=np.float32):
+    rows, cols, channels = colour.shape
+    out = stages.resample(rt, upload(rt, colour), rows, cols, channels, scale, method, out_dtype)
+    return stages.from_device(rt, out, (rows * scale, cols * scale, channels), out_dtype)
+
+
+def check(got, want_float, out_dtype, what):
+    if np.dtype(out_dtype) == np.float32:
+        # <= 16 float32 products of weights <= 1.2 with values <= 1: 1e-5 absolute.
+        np.testing.assert_allclose(got, want_float, rtol=0, atol=1e-5, err_msg=what)
+        return
+    top = np.iinfo(out_dtype).max
+    want = ref.store(want_float, out_dtype).astype(np.int64)
+    diff = np.abs(got.astype(np.int64) - want)
+    # float32 v * max can round across a .5 boundary: one code value, and
+    # only where the float64 value is within the float tolerance (1e-5) of it.
+    assert diff.max(initial=0) <= 1, what
+    frac = np.abs((want_float * top) % 1.0 - 0.5)
+    assert np.all((diff == 0) | (frac < 1e-5 * top)), what
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("scale", [1, 3, 4, 7])
+@pytest.mark.parametrize("shape", [(2, 2), (2, 7), (9, 6), (13, 17)])
+def test_random_float(rt, rng, shape, scale, channels, method):
+    colour = random_image(rng, *shape, channels)
+    check(run_resample(rt, colour, scale, method), ref.resample_float(colour, scale, method),
+          np.float32, f"{method} {shape} U={scale} c={channels}")
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16])
+@pytest.mark.parametrize("channels", [1, 4])
+def test_random_integer_output(rt, rng, method, out_dtype, channels):
+    # Values a little outside 0-1 (bicubic overshoot, too) exercise saturation.
+    colour = (rng.random((11, 8, channels), dtype=np.float32) * 1.3 - 0.15).astype(np.float32)
+    got = run_resample(rt, colour, 4, method, out_dtype)
+    assert got.dtype == out_dtype
+    check(got, ref.resample_float(colour, 4, method), out_dtype, f"{method} {out_dtype}")
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("channels", [1, 3])
+@pytest.mark.parametrize("shape", SHAPES)
+def test_structured(rt, shape, channels, method):
+    for name, colour in structured(*shape, channels).items():
+        for scale in (2, 5):
+            check(run_resample(rt, colour, scale, method),
+                  ref.resample_float(colour, scale, method), np.float32, f"{name} U={scale}")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_scale_one_is_identity(rt, rng, method):
+    colour = random_image(rng, 6, 9, 3)
+    # At integer sample positions every kernel weight is exactly 0 or 1.
+    np.testing.assert_array_equal(run_resample(rt, colour, 1, method), colour)
+
+
+def test_nearest_replicates_blocks(rt, rng):
+    colour = random_image(rng, 5, 4, 2)
+    got = run_resample(rt, colour, 3, "nearest")
+    np.testing.assert_array_equal(got, np.repeat(np.repeat(colour, 3, axis=0), 3, axis=1))
+
+
+@pytest.mark.parametrize("method", ["bilinear", "bicubic"])
+def test_linear_ramp_is_reproduced(rt, method):
+    # Both bilinear and Keys (a = -0.5) reproduce linear functions exactly
+    # away from the edges (replication bends them within a pixel of the border).
+    rows, cols, scale = 9, 11, 4
+    r, c = np.mgrid[0:rows, 0:cols]
+    colour = (0.05 * c + 0.03 * r + 0.1).astype(np.float32)[:, :, None]
+    got = run_resample(rt, colour, scale, method)[..., 0]
+    y, x = np.mgrid[0:rows * scale, 0:cols * scale]
+    sx, sy = (x + 0.5) / scale - 0.5, (y + 0.5) / scale - 0.5
+    want = 0.05 * sx + 0.03 * sy + 0.1
+    margin = 2 * scale
+    # float32 sums of a few terms: 2e-6.
+    np.testing.assert_allclose(got[margin:-margin, margin:-margin],
+                               want[margin:-margin, margin:-margin], rtol=0, atol=2e-6)
+
+
+def test_keys_weights():
+    # The reference's own kernel: partition of unity and interpolation property.
+    t = np.linspace(0, 1, 17)
+    total = sum(ref.keys(t - k) for k in (-1, 0, 1, 2))
+    np.testing.assert_allclose(total, 1.0, atol=1e-12)
+    np.testing.assert_allclose(ref.keys(np.array([0.0, 1.0, 2.0, 0.5])),
+                               [1.0, 0.0, 0.0, 0.5625], atol=1e-12)
+
+
+def test_store_rounds_half_to_even_and_saturates(rt):
+    # 0.5 * 255 = 127.5 is exact in float32: rte gives 128; saturation at both ends.
+    colour = np.array([[0.5, -0.2, 1.7, 0.25]], np.float32).reshape(1, 4, 1)
+    got8 = run_resample(rt, colour, 1, "nearest", np.uint8)[0, :, 0]
+    np.testing.assert_array_equal(got8, [128, 0, 255, 64])     # 63.75 -> 64
+    got16 = run_resample(rt, colour, 1, "nearest", np.uint16)[0, :, 0]
+    np.testing.assert_array_equal(got16, [32768, 0, 65535, 16384])   # 32767.5 -> 32768 (even)
+    np.testing.assert_array_equal(ref.store(colour[0, :, 0].astype(np.float64), np.uint8), got8)
+    np.testing.assert_array_equal(ref.store(colour[0, :, 0].astype(np.float64), np.uint16), got16)

@@ -1,0 +1,214 @@
+#!/usr/bin/env python
+"""Time pixmig_cl.upsample on a 512x512 RGB photo against Pillow's bicubic.
+
+The photo is skimage.data.astronaut() resized to 512x512 (anti-aliased),
+uint8.  For each scale and method the script reports
+
+* first call: the first call of that (method, scale) in this process; the
+  very first one ("cold") also pays for OpenCL platform discovery, context
+  creation and the program builds;
+* warm: median (and min) of --repeats calls after a warm-up;
+* Pillow: median of --repeats ``Image.resize(BICUBIC)`` of the same image to
+  the same size, and the ratio of our warm median to it.
+
+Run it as a fresh process (``python tools/bench.py``) so that the cold time is
+real.  PoCL and pyopencl keep compiled kernels on disk between processes;
+--no-disk-cache turns those caches off to time a first-ever build.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _scenes as sc  # noqa: E402
+
+DEFAULT_METHODS = ("migrate", "bicubic", "nearest")
+
+
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeats", type=int, default=5, metavar="N",
+                        help="timed repeats per measurement, after one warm-up (default 5)")
+    parser.add_argument("--scales", type=int, nargs="+", default=[4, 8], metavar="U",
+                        help="upsampling factors (default: 4 8)")
+    parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS),
+                        choices=["migrate", "bicubic", "bilinear", "nearest"],
+                        help="device methods (default: migrate bicubic nearest); migrate "
+                             "uses the default preset")
+    parser.add_argument("--device", default=None, help="OpenCL device index or name part")
+    parser.add_argument("--size", type=int, default=512, help="photo side (default 512)")
+    parser.add_argument("--markdown", action="store_true",
+                        help="print markdown tables ready for docs/BENCHMARKS.md")
+    parser.add_argument("--no-stages", action="store_true",
+                        help="skip the per-stage timing of migrate")
+    parser.add_argument("--no-disk-cache", action="store_true",
+                        help="disable PoCL's and pyopencl's on-disk kernel caches "
+                             "(POCL_KERNEL_CACHE=0, PYOPENCL_NO_CACHE=1) so the cold call "
+                             "compiles from source")
+    args = parser.parse_args(argv)
+    if args.repeats < 1:
+        parser.error("--repeats must be >= 1")
+    return args
+
+
+def median_time(function, repeats: int) -> tuple[float, float]:
+    """(median, min) seconds of `repeats` calls."""
+    times = [sc.timed(function)[0] for _ in range(repeats)]
+    return statistics.median(times), min(times)
+
+
+def pillow_resize(image, scale):
+    from PIL import Image
+
+    picture = Image.fromarray(image)
+    size = (image.shape[1] * scale, image.shape[0] * scale)
+    return lambda: picture.resize(size, Image.BICUBIC)
+
+
+def stage_times(pixmig_cl, image, scale, device, repeats):
+    """Median seconds per migrate stage, each followed by queue.finish().
+
+    Rebuilds the pipeline of `pixmig_cl.upsample` from `pixmig_cl.stages`;
+    returns (list of (stage, seconds), whether the result equals upsample's)."""
+    import importlib
+
+    import numpy as np
+
+    stages = importlib.import_module("pixmig_cl.stages")
+    api = importlib.import_module("pixmig_cl.upsample")   # the module, not the function
+    get_runtime = importlib.import_module("pixmig_cl.runtime").get_runtime
+
+    rt = get_runtime(device)
+    params = api._params(None, {})
+    colour, dtype, _ = api._as_float_image(image)
+    rows, cols, channels = colour.shape
+    out_dtype = api._device_dtype(dtype)
+    samples: dict[str, list[float]] = {}
+    result = None
+
+    def step(name, function, *args):
+        start = time.perf_counter()
+        value = function(*args)
+        rt.queue.finish()
+        samples.setdefault(name, []).append(time.perf_counter() - start)
+        return value
+
+    for _ in range(repeats + 1):                      # the first pass is a warm-up
+        colour_buf = step("upload", stages.to_device, rt, colour)
+        gradient = step("sobel", stages.sobel_gradient, rt, colour_buf, rows, cols, channels)
+        springs = step("spring strength", stages.spring_strength, rt, gradient, rows, cols)
+        step("rank + assign springs", stages.assign_springs, rt, springs, rows, cols,
+             api._spring_table(params, scale))
+        position = step(f"relax ({params.iterations} steps)", stages.relax, rt, springs, rows,
+                        cols, api._relax_settings(params, scale), params.iterations)
+        diagonal = step("choose diagonals", stages.choose_diagonals, rt, colour_buf, rows,
+                        cols, channels)
+        output = step("interpolate lattice", stages.interpolate_lattice, rt, position,
+                      colour_buf, diagonal, rows, cols, channels, scale, out_dtype,
+                      params.search_rings())
+        result = step("download", stages.from_device, rt, output,
+                      (rows * scale, cols * scale, channels), out_dtype)
+    table = [(name, statistics.median(times[1:])) for name, times in samples.items()]
+    reference = pixmig_cl.upsample(image, scale, method="migrate", device=device)
+    return table, bool(np.array_equal(result, reference))
+
+
+def main(argv=None):
+    args = parse_args(argv)
+    if args.no_disk_cache:
+        os.environ["POCL_KERNEL_CACHE"] = "0"
+        os.environ["PYOPENCL_NO_CACHE"] = "1"
+
+    load_before = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    import_seconds, pixmig_cl = sc.timed(sc.import_pixmig)
+    image = sc.bench_photo(args.size)
+    rows, cols = image.shape[:2]
+
+    # ---- timings; nothing before this touches OpenCL
+    configs = [(u, m) for u in args.scales for m in args.methods]
+    results = []
+    cold = None
+    for scale, method in configs:
+        def call(scale=scale, method=method):
+            return pixmig_cl.upsample(image, scale, method=method, device=args.device)
+
+        first, output = sc.timed(call)
+        if cold is None:
+            cold = (method, scale, first)
+        assert output.shape == (rows * scale, cols * scale, 3) and output.dtype == image.dtype
+        call()                                                # warm-up
+        warm, warm_min = median_time(call, args.repeats)
+        resize = pillow_resize(image, scale)
+        resize()
+        pillow, _ = median_time(resize, args.repeats)
+        results.append((method, scale, first, warm, warm_min, pillow))
+
+    stages_table = []
+    if not args.no_stages and "migrate" in args.methods:
+        for scale in args.scales:
+            try:
+                stages_table.append((scale, *stage_times(pixmig_cl, image, scale, args.device,
+                                                         min(args.repeats, 3))))
+            except Exception as error:  # noqa: BLE001 - internal API may move
+                stages_table.append((scale, f"{type(error).__name__}: {error}", None))
+
+    # ---- report
+    md = args.markdown
+    print("## pixmig_cl benchmark\n" if md else "pixmig_cl benchmark")
+    sc.print_system_info(sc.system_info(pixmig_cl, args.device), md)
+    pillow_version = __import__("PIL").__version__
+    cache = "off (--no-disk-cache)" if args.no_disk_cache else "on (PoCL/pyopencl defaults)"
+    sc.print_system_info([
+        ("Pillow", pillow_version),
+        ("image", f"skimage astronaut resized to {cols}x{rows}, uint8 RGB"),
+        ("repeats", f"{args.repeats} (median; one warm-up first)"),
+        ("migrate preset", f"default = {pixmig_cl.PRESETS['default']}"),
+        ("kernel disk cache", cache),
+        ("import pixmig_cl", f"{import_seconds:.3f} s"),
+        ("load average", f"{load_before:.2f} before, "
+                         f"{os.getloadavg()[0] if hasattr(os, 'getloadavg') else float('nan'):.2f} "
+                         f"after (1 min; other work on the CPUs skews the times)")], md)
+    method, scale, first = cold
+    warm_same = next(r[3] for r in results if r[0] == method and r[1] == scale)
+    overhead = first - warm_same
+    cold_line = (f"cold start: first upsample of the process ({method}, U={scale}) took "
+                 f"{first:.3f} s, warm median {warm_same:.3f} s -> " + (
+                     f"start-up overhead {overhead:.3f} s (OpenCL init, context, program "
+                     f"builds)" if overhead > 0 else
+                     "no measurable start-up overhead (within the timing noise)"))
+    print(("\n" if md else "\n") + cold_line + ("\n" if md else ""))
+
+    headers = ["method", "U", "output", "first call s", "warm median s", "warm min s",
+               "Pillow bicubic s", "ours / Pillow"]
+    table = []
+    for method, scale, first, warm, warm_min, pillow in results:
+        label = "migrate (default)" if method == "migrate" else method
+        table.append([label, str(scale), f"{cols * scale}x{rows * scale}", sc.fmt(first, 3),
+                      sc.fmt(warm, 3), sc.fmt(warm_min, 3), sc.fmt(pillow, 3),
+                      f"{warm / pillow:.1f}x"])
+    print(sc.format_table(headers, table, md))
+
+    for scale, stage_rows, matches in stages_table:
+        sc.print_title(f"migrate stages, U={scale} (median of {min(args.repeats, 3)}, "
+                       f"each stage followed by queue.finish())", md)
+        if isinstance(stage_rows, str):
+            print(f"stage timing unavailable: {stage_rows}")
+            continue
+        total = sum(t for _, t in stage_rows)
+        print(sc.format_table(["stage", "s", "share"],
+                              [[name, sc.fmt(t, 4), f"{100 * t / total:.0f} %"]
+                               for name, t in stage_rows]
+                              + [["total", sc.fmt(total, 4), "100 %"]], md))
+        print(("\n" if md else "") + "stage pipeline output equals upsample(): "
+              + ("yes" if matches else "NO"))
+
+
+if __name__ == "__main__":
+    main()
