@@ -1,15 +1,20 @@
 // Triangle interpolation of the deformed lattice onto the output grid.
 // Each lattice quad (i, j)-(i+1, j+1) is split into two triangles along the
-// diagonal whose ends differ less in colour.  The kernel gathers: each output
-// pixel searches the quads near its rest cell, so every pixel is written
-// exactly once and none is left as a hole.  Under fold-over the first
-// containing triangle in the pixel's search order wins (rest cell, then
-// rings outward, row-major within a ring, then triangle 0 before 1); a pixel
-// no triangle contains takes the nearest one's clamped barycentric colour.
+// diagonal whose ends differ less in colour.  Triangles first claim the pixel
+// centres they cover (a watertight raster, claim_pixels); then every output
+// pixel is written exactly once (interpolate_lattice): from its owner if
+// exactly one triangle claimed it, else by the search.  The search is the
+// deterministic rule for fold-overs and gaps: the first triangle whose min
+// barycentric weight is >= -1e-5 in the order rest cell, then rings outward,
+// row-major within a ring, triangle 0 before 1; if none, the best-scoring
+// triangle's weights, clamped to >= 0 and renormalised.
 #pragma OPENCL FP_CONTRACT OFF
 
 #ifndef CHANNELS
 #error "build with -DCHANNELS=n"
+#endif
+#ifndef RUN
+#define RUN 8
 #endif
 #ifndef OUT_T
 #define OUT_T float
@@ -81,67 +86,214 @@ inline OUT_T store_value(const float v)
 #endif
 }
 
+// Barycentric weights of p in triangle t of `quad`; returns min weight (the
+// containment score), or -INFINITY for a degenerate triangle.
+inline float weigh(__global const float8 *maps, const int quad, const int t,
+                   const float px, const float py, float3 *w)
+{
+    const float8 m = maps[2 * quad + t];
+    if (m.s6 == 0.0f) return -INFINITY;
+    const float dx = px - m.s0, dy = py - m.s1;
+    const float wb = m.s2 * dx + m.s3 * dy;
+    const float wc = m.s4 * dx + m.s5 * dy;
+    *w = (float3)(1.0f - wb - wc, wb, wc);
+    return fmin(w->x, fmin(w->y, w->z));
+}
+
+#define INSIDE (-1e-5f)
+
+// The full, ordered search for a pixel (see the header comment).
+inline void search(__global const float8 *maps, const int rows, const int cols,
+                   const int home_row, const int home_col, const int search_rings,
+                   const float px, const float py, int *best_quad, int *best_t, float3 *best_w)
+{
+    float best_score = -INFINITY;
+    *best_quad = home_row * (cols - 1) + home_col; *best_t = 0;
+    *best_w = (float3)(1.0f, 0.0f, 0.0f);
+    for (int ring = 0; ring <= search_rings; ++ring) {
+        for (int dr = -ring; dr <= ring; ++dr) {
+            const int r = home_row + dr;
+            if (r < 0 || r >= rows - 1) continue;
+            // Interior rows of a ring visit only its two side columns.
+            const int dc_step = (dr == -ring || dr == ring) ? 1 : 2 * ring;
+            for (int dc = -ring; dc <= ring; dc += dc_step) {
+                const int c = home_col + dc;
+                if (c < 0 || c >= cols - 1) continue;
+                const int quad = r * (cols - 1) + c;
+                for (int t = 0; t < 2; ++t) {
+                    float3 w;
+                    const float score = weigh(maps, quad, t, px, py, &w);
+                    if (score > best_score) {
+                        best_score = score; *best_w = w; *best_quad = quad; *best_t = t;
+                        if (score >= INSIDE) return;
+                    }
+                }
+            }
+        }
+    }
+    // Nothing contains the pixel: the best triangle's weights, clamped.
+    *best_w = fmax(*best_w, (float3)(0.0f));
+    *best_w /= best_w->x + best_w->y + best_w->z;
+}
+
+#define NO_OWNER (-1)
+#define CONTESTED (-2)
+
+// A lattice edge in canonical form (from the lower node index to the higher),
+// so both triangles that share it evaluate bit-identical edge functions and
+// agree on which side every pixel lies: the raster is watertight.
+typedef struct { float ax, ay, dx, dy; } edge;
+
+inline edge make_edge(__global const float2 *position, int i, int j)
+{
+    if (i > j) { const int k = i; i = j; j = k; }
+    const float2 a = position[i], b = position[j];
+    edge e = {a.x, a.y, b.x - a.x, b.y - a.y};
+    return e;
+}
+
+// E(p) = dx (p.y - ay) - dy (p.x - ax); row_term is dx (p.y - ay).
+inline float edge_at(const edge e, const float row_term, const float x)
+{
+    return row_term - e.dy * (x - e.ax);
+}
+
+inline int side_of(const float e) { return e > 0.0f ? 1 : (e < 0.0f ? -1 : 0); }
+
+// Inside an edge: strictly on the triangle's side, or exactly on the edge when
+// the triangle lies on its canonical positive side (the tie rule).
+inline bool within(const float e, const int side)
+{
+    return side > 0 ? e >= 0.0f : e < 0.0f;
+}
+
+// Rasterise both triangles of a quad over the pixel centres they cover.
+// verify == 0: write the triangle id into owner (racy only where triangles
+// overlap).  verify == 1: every triangle re-reads the pixels it claims and
+// marks those it does not own CONTESTED; all such writes store the same
+// value, so the result does not depend on timing.
+__kernel void claim_pixels(__global const float2 *position,
+                           __global const uchar *diagonal,
+                           __global int *owner,
+                           const int rows, const int cols,
+                           const int out_rows, const int out_cols,
+                           const int verify)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows - 1 || col >= cols - 1) return;
+    const int quad = row * (cols - 1) + col;
+    for (int t = 0; t < 2; ++t) {
+        const int3 n = triangle_nodes(row * cols + col, cols, diagonal[quad], t);
+        const float2 a = position[n.x], b = position[n.y], c = position[n.z];
+        const edge e0 = make_edge(position, n.y, n.z);
+        const edge e1 = make_edge(position, n.z, n.x);
+        const edge e2 = make_edge(position, n.x, n.y);
+        // Which side of each canonical edge the opposite vertex is on.
+        const int s0 = side_of(edge_at(e0, e0.dx * (a.y - e0.ay), a.x));
+        const int s1 = side_of(edge_at(e1, e1.dx * (b.y - e1.ay), b.x));
+        const int s2 = side_of(edge_at(e2, e2.dx * (c.y - e2.ay), c.x));
+        if (s0 == 0 || s1 == 0 || s2 == 0) continue;  // degenerate
+        const int x0 = max((int)ceil(fmin(a.x, fmin(b.x, c.x))), 0);
+        const int x1 = min((int)floor(fmax(a.x, fmax(b.x, c.x))), out_cols - 1);
+        const int y0 = max((int)ceil(fmin(a.y, fmin(b.y, c.y))), 0);
+        const int y1 = min((int)floor(fmax(a.y, fmax(b.y, c.y))), out_rows - 1);
+        const int id = 2 * quad + t;
+        for (int y = y0; y <= y1; ++y) {
+            const float fy = (float)y;
+            const float r0 = e0.dx * (fy - e0.ay), r1 = e1.dx * (fy - e1.ay),
+                        r2 = e2.dx * (fy - e2.ay);
+            for (int x = x0; x <= x1; ++x) {
+                const float fx = (float)x;
+                if (!(within(edge_at(e0, r0, fx), s0) && within(edge_at(e1, r1, fx), s1)
+                      && within(edge_at(e2, r2, fx), s2))) continue;
+                const int pixel = y * out_cols + x;
+                if (!verify) owner[pixel] = id;
+                else if (owner[pixel] != id) owner[pixel] = CONTESTED;
+            }
+        }
+    }
+}
+
+inline float4 node_colour(__global const float *colour, const int node)
+{
+    float4 c = (float4)(0.0f);
+    c.x = colour[node * CHANNELS];
+#if CHANNELS > 1
+    c.y = colour[node * CHANNELS + 1];
+#endif
+#if CHANNELS > 2
+    c.z = colour[node * CHANNELS + 2];
+#endif
+#if CHANNELS > 3
+    c.w = colour[node * CHANNELS + 3];
+#endif
+    return c;
+}
+
+// Colour of every output pixel from its owning triangle; pixels with no
+// owner, a contested one, or outside the lattice frame take the search.
+// A work-item does a run of RUN pixels of a row: neighbours usually share
+// their triangle, so its map and corner colours are loaded once.
 __kernel void interpolate_lattice(__global const float8 *maps,
                                   __global const uchar *diagonal,
+                                  __global const int *owner,
                                   __global const float *colour,
                                   __global OUT_T *output,
                                   const int rows, const int cols,
                                   const int out_rows, const int out_cols,
                                   const float spacing, const int search_rings)
 {
-    const int x = get_global_id(0);
     const int y = get_global_id(1);
-    if (y >= out_rows || x >= out_cols) return;
+    const int x_first = get_global_id(0) * RUN;
+    if (y >= out_rows || x_first >= out_cols) return;
 
     // The lattice frame is fixed (border nodes slide along it); pixels in the
     // half-cell band outside it take the colour at the nearest frame point.
     const float origin = 0.5f * spacing - 0.5f;
-    const float px = clamp((float)x, origin, (cols - 0.5f) * spacing - 0.5f);
+    const float x_max = (cols - 0.5f) * spacing - 0.5f;
     const float py = clamp((float)y, origin, (rows - 0.5f) * spacing - 0.5f);
-    const int home_col = clamp((int)floor((px - origin) / spacing), 0, cols - 2);
-    const int home_row = clamp((int)floor((py - origin) / spacing), 0, rows - 2);
-
-    int best_quad = home_row * (cols - 1) + home_col, best_t = 0;
-    float3 best_w = (float3)(1.0f, 0.0f, 0.0f);
-    float best_score = -INFINITY;
-    bool found = false;
-    for (int ring = 0; ring <= search_rings && !found; ++ring) {
-        for (int dr = -ring; dr <= ring && !found; ++dr) {
-            const int r = home_row + dr;
-            if (r < 0 || r >= rows - 1) continue;
-            // Interior rows of a ring visit only its two side columns.
-            const int dc_step = (dr == -ring || dr == ring) ? 1 : 2 * ring;
-            for (int dc = -ring; dc <= ring && !found; dc += dc_step) {
-                const int c = home_col + dc;
-                if (c < 0 || c >= cols - 1) continue;
-                const int quad = r * (cols - 1) + c;
-                for (int t = 0; t < 2 && !found; ++t) {
-                    const float8 m = maps[2 * quad + t];
-                    if (m.s6 == 0.0f) continue;
-                    const float dx = px - m.s0, dy = py - m.s1;
-                    const float wb = m.s2 * dx + m.s3 * dy;
-                    const float wc = m.s4 * dx + m.s5 * dy;
-                    const float3 w = (float3)(1.0f - wb - wc, wb, wc);
-                    const float score = fmin(w.x, fmin(w.y, w.z));
-                    if (score > best_score) {
-                        best_score = score; best_w = w; best_quad = quad; best_t = t;
-                        found = score >= -1e-5f;
-                    }
-                }
-            }
+    int cached = NO_OWNER;
+    float8 m = (float8)(0.0f);
+    float4 ca = (float4)(0.0f), cb = ca, cc = ca;
+    const int x_stop = min(x_first + RUN, out_cols);
+    for (int x = x_first; x < x_stop; ++x) {
+        const int pixel = y * out_cols + x;
+        const float px = clamp((float)x, origin, x_max);
+        int id = owner[pixel];
+        float3 w;
+        if (id >= 0 && px == (float)x && py == (float)y) {
+            if (id != cached) m = maps[id];
+            const float dx = px - m.s0, dy = py - m.s1;
+            const float wb = m.s2 * dx + m.s3 * dy, wc = m.s4 * dx + m.s5 * dy;
+            w = (float3)(1.0f - wb - wc, wb, wc);
+        } else {
+            const int rest_col = clamp((int)floor((px - origin) / spacing), 0, cols - 2);
+            const int rest_row = clamp((int)floor((py - origin) / spacing), 0, rows - 2);
+            int quad, t;
+            search(maps, rows, cols, rest_row, rest_col, search_rings, px, py, &quad, &t, &w);
+            id = 2 * quad + t;
+            if (id != cached) m = maps[id];
         }
-    }
-    if (!found) {
-        best_w = fmax(best_w, (float3)(0.0f));
-        best_w /= best_w.x + best_w.y + best_w.z;
-    }
-    const int quad_row = best_quad / (cols - 1), quad_col = best_quad - quad_row * (cols - 1);
-    const int3 n = triangle_nodes(quad_row * cols + quad_col, cols, diagonal[best_quad], best_t);
-    const int out_index = (y * out_cols + x) * CHANNELS;
-    for (int ch = 0; ch < CHANNELS; ++ch) {
-        const float value = best_w.x * colour[n.x * CHANNELS + ch]
-                          + best_w.y * colour[n.y * CHANNELS + ch]
-                          + best_w.z * colour[n.z * CHANNELS + ch];
-        output[out_index + ch] = store_value(value);
+        if (id != cached) {
+            const int quad = id >> 1, quad_row = quad / (cols - 1);
+            const int3 n = triangle_nodes(quad_row * cols + quad - quad_row * (cols - 1), cols,
+                                          diagonal[quad], id & 1);
+            ca = node_colour(colour, n.x); cb = node_colour(colour, n.y);
+            cc = node_colour(colour, n.z);
+            cached = id;
+        }
+        const float4 value = w.x * ca + w.y * cb + w.z * cc;
+        const int out_index = pixel * CHANNELS;
+        output[out_index] = store_value(value.x);
+#if CHANNELS > 1
+        output[out_index + 1] = store_value(value.y);
+#endif
+#if CHANNELS > 2
+        output[out_index + 2] = store_value(value.z);
+#endif
+#if CHANNELS > 3
+        output[out_index + 3] = store_value(value.w);
+#endif
     }
 }

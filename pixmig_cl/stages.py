@@ -29,6 +29,8 @@ OUTPUT_TYPES = {
     np.dtype(np.float32): ("float", "-DOUT_FLOAT"),
 }
 
+INTERPOLATION_RUN = 8  # pixels per work-item of interpolate_lattice (kernels/interpolate.cl RUN)
+
 RESAMPLE_METHODS = {"nearest": 0, "bilinear": 1, "bicubic": 2}
 
 
@@ -163,17 +165,26 @@ def interpolate_lattice(rt: Runtime, position, colour, diagonal, rows: int, cols
                         channels: int, spacing: int, out_dtype, search_rings: int,
                         output=None):
     """Barycentric interpolation of the deformed lattice onto (rows*U, cols*U)."""
+    cl = _cl()
     out_rows, out_cols = rows * spacing, cols * spacing
+    pixels = out_rows * out_cols
     if output is None:
-        output = empty(rt, out_rows * out_cols * channels * np.dtype(out_dtype).itemsize)
+        output = empty(rt, pixels * channels * np.dtype(out_dtype).itemsize)
     maps = empty(rt, (rows - 1) * (cols - 1) * 2 * 32)
+    owner = empty(rt, pixels * 4)
+    cl.enqueue_fill_buffer(rt.queue, owner, np.int32(-1), 0, pixels * 4)
+    quads = _grid(cols - 1, rows - 1)
     rt.kernel("interpolate.cl", "triangle_maps", _channel_options(channels))(
-        rt.queue, _grid(cols - 1, rows - 1), None, position, diagonal, maps,
-        np.int32(rows), np.int32(cols))
+        rt.queue, quads, None, position, diagonal, maps, np.int32(rows), np.int32(cols))
+    claim = rt.kernel("interpolate.cl", "claim_pixels", _channel_options(channels))
+    for verify in (0, 1):
+        claim(rt.queue, quads, None, position, diagonal, owner, np.int32(rows),
+              np.int32(cols), np.int32(out_rows), np.int32(out_cols), np.int32(verify))
     kernel = rt.kernel("interpolate.cl", "interpolate_lattice",
-                       _channel_options(channels, out_dtype))
-    kernel(rt.queue, _grid(out_cols, out_rows), None, maps, diagonal, colour, output,
-           np.int32(rows), np.int32(cols), np.int32(out_rows), np.int32(out_cols),
+                       _channel_options(channels, out_dtype) + (f"-DRUN={INTERPOLATION_RUN}",))
+    kernel(rt.queue, _grid(-(-out_cols // INTERPOLATION_RUN), out_rows), None, maps, diagonal,
+           owner, colour,
+           output, np.int32(rows), np.int32(cols), np.int32(out_rows), np.int32(out_cols),
            np.float32(spacing), np.int32(search_rings))
     return output
 

@@ -76,25 +76,35 @@ def deformed(rng, rows, cols, scale, amount):
     return pos.astype(np.float32)
 
 
+def _target(values, out_dtype):
+    """The unrounded value a kernel output of `out_dtype` approximates, and its tolerance."""
+    if np.dtype(out_dtype) == np.float32:
+        # float32 barycentric weights of coordinates <= 100 px (measured
+        # <= 6e-6; OpenCL allows 2.5-ulp division on GPUs): 1e-4.
+        return values, 1e-4
+    top = np.iinfo(out_dtype).max
+    # Rounding to nearest: within 0.5 code of v * max (saturated), plus the
+    # float32 error of v (2e-5, measured <= 6e-6) times max.
+    return np.clip(values * top, 0, top), 0.5 + 2e-5 * top
+
+
 def compare(got, want, details, out_dtype, what):
     """Kernel output against the reference, allowing float32-noise decisions.
 
     Where the kernel differs from the reference's value, it must equal one of
-    the reference's plausible alternatives (a triangle whose score is within
-    1e-4 of the -1e-6 containment threshold, or a near-tie of the fallback).
+    the reference's plausible alternatives: a triangle whose containment of
+    the pixel centre is within 1e-4 of flipping (ownership), a search
+    candidate whose score is within 1e-4 of the -FOUND_EPS threshold, or a
+    near-tie of the fallback.  At most 5% of the pixels may need this.
     """
-    if np.dtype(out_dtype) == np.float32:
-        # float32 barycentric weights of coordinates <= 100 px: ~1e-5; 1e-4 with margin.
-        tol = 1e-4
-    else:
-        # float32 v * max may round across a .5 boundary: one code value.
-        tol = 1
-    diff = np.abs(got.astype(np.float64) - want.astype(np.float64))
-    suspects = np.argwhere((diff > tol).any(axis=2))
+    target, tol = _target(details["values"], out_dtype)
+    got64 = got.astype(np.float64)
+    assert np.array_equal(want, ref.store(details["values"], out_dtype))
+    suspects = np.argwhere((np.abs(got64 - target) > tol).any(axis=2))
     unexplained = []
     for y, x in suspects:
-        alternatives = ref.store(ref.plausible_values(details, y, x), out_dtype).astype(np.float64)
-        if not (np.abs(alternatives - got[y, x].astype(np.float64)) <= tol).all(axis=1).any():
+        alternatives, _ = _target(ref.plausible_values(details, y, x), out_dtype)
+        if not (np.abs(alternatives - got64[y, x]) <= tol).all(axis=1).any():
             unexplained.append((y, x))
     assert not unexplained, (
         f"{what}: {len(unexplained)} pixels differ (of {got.shape[0] * got.shape[1]}); first "
@@ -138,15 +148,18 @@ def test_interpolate_random_integer_output(rt, rng, out_dtype, channels, amount)
 
 @pytest.mark.parametrize("rings", [0, 1])
 def test_interpolate_few_rings_uses_fallback(rt, rng, rings):
-    """With too few rings many pixels find no triangle: the clamped fallback is compared."""
+    """Too few rings: pixels with a unique owner still take it (the raster
+    does not depend on the rings); the others - gaps and overlaps of the
+    folded lattice - often find no triangle in the search, so the clamped
+    fallback is compared."""
     rows, cols, scale = 10, 11, 4
     colour = random_image(rng, rows, cols, 3)
-    position = deformed(rng, rows, cols, scale, 2.0)
+    position = deformed(rng, rows, cols, scale, 3.0)
     diagonal = ref.choose_diagonals(colour)
     got = run_interpolate(rt, position, colour, diagonal, scale, np.float32, search_rings=rings)
     want, details = ref.interpolate_lattice(position, colour, diagonal, scale, rings,
                                             np.float32, return_details=True)
-    assert (~details["found"]).mean() > 0.01            # the fallback is exercised
+    assert (~details["found"] & ~details["owned"]).sum() >= 5     # the fallback is exercised
     compare(got, want, details, np.float32, f"rings={rings}")
 
 

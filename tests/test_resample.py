@@ -19,17 +19,18 @@ def run_resample(rt, colour, scale, method, out_dtype=np.float32):
 
 def check(got, want_float, out_dtype, what):
     if np.dtype(out_dtype) == np.float32:
-        # <= 16 float32 products of weights <= 1.2 with values <= 1: 1e-5 absolute.
+        # <= 16 float32 products of weights <= 1.2 with values <= 1.3
+        # (measured <= 1.2e-6): 1e-5 absolute.
         np.testing.assert_allclose(got, want_float, rtol=0, atol=1e-5, err_msg=what)
         return
     top = np.iinfo(out_dtype).max
-    want = ref.store(want_float, out_dtype).astype(np.int64)
-    diff = np.abs(got.astype(np.int64) - want)
-    # float32 v * max can round across a .5 boundary: one code value, and
-    # only where the float64 value is within the float tolerance (1e-5) of it.
-    assert diff.max(initial=0) <= 1, what
-    frac = np.abs((want_float * top) % 1.0 - 0.5)
-    assert np.all((diff == 0) | (frac < 1e-5 * top)), what
+    # Round to nearest, saturated: within 0.5 code of v * max, plus the float32
+    # error of v (5e-6) times max; truncation or an off-by-one fails this.
+    target = np.clip(want_float * top, 0, top)
+    err = np.abs(got.astype(np.float64) - target)
+    assert err.max(initial=0) <= 0.5 + 5e-6 * top, (what, err.max())
+    # And mostly exact against the float64 rounding.
+    assert np.mean(got == ref.store(want_float, out_dtype)) > 0.99, what
 
 
 @pytest.mark.parametrize("method", METHODS)

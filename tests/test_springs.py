@@ -104,6 +104,7 @@ TABLES = {
     "thesis-U3": _spring_table(MigrateParams(rank_top=0.2, rank_mid=0.5), 3),
     "wide-ramp-U8": dict(rank_top=0.05, rank_mid=0.95, rest_min=0.5, spacing=8,
                          stiffness=2.0, stiffness_weak=0.5, damping=0.9, damping_weak=0.2),
+    "floor-U4": _spring_table(MigrateParams(min_strength=1.5), 4),
 }
 
 
@@ -207,3 +208,23 @@ def test_horizontal_step_edge_rest_lengths(rt):
 def _device_springs(rt, colour, table):
     from .patterns import device_springs
     return device_springs(rt, colour, table)
+
+
+def test_contrast_floor(rt):
+    """Springs weaker than min_strength are weak (rank 1) even when locally strongest."""
+    rows, cols = 7, 8
+    sh = np.full((rows, cols - 1), 0.1)
+    sv = np.full((rows - 1, cols), 0.1)
+    sh[3, 3] = 1.0                     # locally strongest, but below the floor of 1.5
+    sh[3, 5] = 2.0                     # above the floor
+    table = _spring_table(MigrateParams(min_strength=1.5), 4)
+    ph, pv = run_assign(rt, sh, sv, table)
+    assert ph[3, 3, 3] == 1.0 and ph[3, 3, 0] == 4.0 and ph[3, 3, 1] == np.float32(0.3)
+    assert ph[3, 5, 3] == 0.0 and ph[3, 5, 0] == np.float32(0.1)
+    # The floored spring still counts in its neighbours' windows: h(3, 4)
+    # (0.1) sees 1.0 and 2.0 among its 40 others, all >= 0.1 anyway -> 1.0;
+    # a 0.1 spring is below the floor too.
+    assert np.all(ph[sh < 1.5][..., 3] == 1.0) and np.all(pv[..., 3] == 1.0)
+    # Without the floor the 1.0 spring ranks near the top: 1/40 others is stronger.
+    ph0, _ = run_assign(rt, sh, sv, _spring_table(MigrateParams(), 4))
+    np.testing.assert_allclose(ph0[3, 3, 3], 1 / 40, rtol=1e-6)

@@ -8,7 +8,9 @@ shape (rows, cols-1); vertical spring (i, j) joins (i, j) and (i+1, j), shape
 * tangent: g = ga + gb, or ga - gb when dot(ga, gb) < 0; tangent =
   (-g.y, g.x) / |g|, or (0, 0) when |g| <= 1e-12.
 * rank: (number of *other* springs in the window with strength >= own) /
-  (number of other springs in the window), 1.0 without others.  The window is
+  (number of other springs in the window), 1.0 without others; a spring
+  weaker than the table's contrast floor `min_strength` (default 0) has rank
+  1.0 whatever its neighbours (it still counts in their windows).  The window is
   every spring, of either orientation, whose midpoint lies within Chebyshev
   distance 2 of this spring's midpoint; midpoints are (i, j + 0.5) for
   horizontal and (i + 0.5, j) for vertical springs, in (row, col) node units.
@@ -55,7 +57,7 @@ def spring_strength(gradient: np.ndarray):
     return strength_h, strength_v, tangent_h, tangent_v
 
 
-def spring_ranks(strength_h: np.ndarray, strength_v: np.ndarray):
+def spring_ranks(strength_h: np.ndarray, strength_v: np.ndarray, min_strength: float = 0.0):
     """Rank of every spring; (rank_h, rank_v)."""
     strength_h = np.asarray(strength_h, np.float64)
     strength_v = np.asarray(strength_v, np.float64)
@@ -75,6 +77,8 @@ def spring_ranks(strength_h: np.ndarray, strength_v: np.ndarray):
         window[k] = False
         others = int(window.sum())
         rank = (np.count_nonzero(values[window] >= values[k]) / others) if others else 1.0
+        if values[k] < min_strength:
+            rank = 1.0
         (rank_v if kind else rank_h)[i, j] = rank
     return rank_h, rank_v
 
@@ -92,7 +96,7 @@ def spring_parameters(rank: float, table: dict) -> np.ndarray:
 
 def assign_springs(strength_h: np.ndarray, strength_v: np.ndarray, table: dict):
     """(params_h, params_v), shapes (rows, cols-1, 4) and (rows-1, cols, 4)."""
-    rank_h, rank_v = spring_ranks(strength_h, strength_v)
+    rank_h, rank_v = spring_ranks(strength_h, strength_v, table.get("min_strength", 0.0))
     params_h = np.zeros(rank_h.shape + (4,))
     params_v = np.zeros(rank_v.shape + (4,))
     for idx, r in np.ndenumerate(rank_h):
