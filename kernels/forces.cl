@@ -1,8 +1,10 @@
-// One relaxation step of the pixel-migration mass-spring lattice: every node
-// gathers its (at most 4) spring forces (Eq. 4.5) and angular forces
-// (Eq. 4.6-4.7), applies damping (Eq. 4.8) and takes a forward (semi-implicit)
-// Euler step.  Reads *_in, writes *_out (ping-pong), no atomics: each node's
-// sum is formed in a fixed order, so results are deterministic.
+// One relaxation step of the pixel-migration mass-spring lattice, in two
+// kernels: spring_forces evaluates every spring once (Eq. 4.5 plus the
+// angular force, Eq. 4.6-4.7), then relax_step has every node gather its (at
+// most 4) spring forces, apply damping (Eq. 4.8) and take a forward
+// (semi-implicit) Euler step.  Positions ping-pong between buffers; no
+// atomics: each node's sum is formed in a fixed order, so results are
+// deterministic.
 // Positions are in output pixels; node (i, j) rests at
 // ((j + 0.5) U - 0.5, (i + 0.5) U - 0.5).
 #pragma OPENCL FP_CONTRACT OFF
@@ -55,14 +57,44 @@ inline float2 spring_force_on_a(const float2 a, const float2 b,
     return force;
 }
 
+// Per node, the force its right and its down spring exert on it (end `a`);
+// the other end receives the negative.  Evaluating each spring once halves
+// the work of the gather below.
+__kernel void spring_forces(__global const float2 *position,
+                            __global const float4 *params_h,
+                            __global const float4 *params_v,
+                            __global const float2 *tangent_h,
+                            __global const float2 *tangent_v,
+                            __global float2 *force_h,
+                            __global float2 *force_v,
+                            const int rows, const int cols, const float angular)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    const int node = row * cols + col;
+    const float2 p = position[node];
+    if (col + 1 < cols) {
+        const int s = row * (cols - 1) + col;
+        force_h[s] = spring_force_on_a(p, position[node + 1], params_h[s], tangent_h[s], angular);
+    }
+    if (row + 1 < rows) {
+        const int s = row * cols + col;
+        force_v[s] = spring_force_on_a(p, position[node + cols], params_v[s], tangent_v[s],
+                                       angular);
+    }
+}
+
+// Gather the (at most 4) spring forces of each node, add the tether, damp
+// (Eq. 4.8) and take the Euler step under the constraints.
 __kernel void relax_step(__global const float2 *position_in,
                          __global const float2 *velocity_in,
                          __global float2 *position_out,
                          __global float2 *velocity_out,
                          __global const float4 *params_h,
                          __global const float4 *params_v,
-                         __global const float2 *tangent_h,
-                         __global const float2 *tangent_v,
+                         __global const float2 *force_h,
+                         __global const float2 *force_v,
                          const int rows, const int cols,
                          const relax_settings cfg)
 {
@@ -89,28 +121,27 @@ __kernel void relax_step(__global const float2 *position_in,
     if (col > 0) {
         const int s = row * (cols - 1) + col - 1;
         sp = params_h[s];
-        force -= spring_force_on_a(position_in[node - 1], p, sp, tangent_h[s], cfg.angular);
+        force -= force_h[s];
         damping = fmax(damping, sp.z); stiffness_sum += sp.y;
     }
     if (col + 1 < cols) {
         const int s = row * (cols - 1) + col;
         sp = params_h[s];
-        force += spring_force_on_a(p, position_in[node + 1], sp, tangent_h[s], cfg.angular);
+        force += force_h[s];
         damping = fmax(damping, sp.z); stiffness_sum += sp.y;
     }
     if (row > 0) {
         const int s = (row - 1) * cols + col;
         sp = params_v[s];
-        force -= spring_force_on_a(position_in[node - cols], p, sp, tangent_v[s], cfg.angular);
+        force -= force_v[s];
         damping = fmax(damping, sp.z); stiffness_sum += sp.y;
     }
     if (row + 1 < rows) {
         const int s = row * cols + col;
         sp = params_v[s];
-        force += spring_force_on_a(p, position_in[node + cols], sp, tangent_v[s], cfg.angular);
+        force += force_v[s];
         damping = fmax(damping, sp.z); stiffness_sum += sp.y;
     }
-
     float2 offset = p - home;
     float dist = sqrt(offset.x * offset.x + offset.y * offset.y);
     if (dist > cfg.tether_radius)

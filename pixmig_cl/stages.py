@@ -132,21 +132,27 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
     velocity = empty(rt, nbytes)
     cl.enqueue_fill_buffer(rt.queue, velocity, np.float32(0), 0, nbytes)
     position_next, velocity_next = empty(rt, nbytes), empty(rt, nbytes)
+    force_h, force_v = empty(rt, rows * (cols - 1) * 8), empty(rt, (rows - 1) * cols * 8)
     packed = np.zeros((), RELAX_SETTINGS)
     for name in RELAX_SETTINGS.names:
         packed[name] = settings.get(name, 0)
-    kernel = rt.kernel("forces.cl", "relax_step")
-    kernel.set_args(position, velocity, position_next, velocity_next,
-                    springs.params_h, springs.params_v, springs.tangent_h, springs.tangent_v,
-                    np.int32(rows), np.int32(cols), packed)
+    forces = rt.kernel("forces.cl", "spring_forces")
+    forces.set_args(position, springs.params_h, springs.params_v, springs.tangent_h,
+                    springs.tangent_v, force_h, force_v, np.int32(rows), np.int32(cols),
+                    np.float32(settings["angular"]))
+    step_kernel = rt.kernel("forces.cl", "relax_step")
+    step_kernel.set_args(position, velocity, position_next, velocity_next, springs.params_h,
+                         springs.params_v, force_h, force_v, np.int32(rows), np.int32(cols),
+                         packed)
+    grid = _grid(cols, rows)
     for step in range(iterations):
-        cl.enqueue_nd_range_kernel(rt.queue, kernel, _grid(cols, rows), None)
+        cl.enqueue_nd_range_kernel(rt.queue, forces, grid, None)
+        cl.enqueue_nd_range_kernel(rt.queue, step_kernel, grid, None)
         position, position_next = position_next, position
         velocity, velocity_next = velocity_next, velocity
-        kernel.set_arg(0, position)
-        kernel.set_arg(1, velocity)
-        kernel.set_arg(2, position_next)
-        kernel.set_arg(3, velocity_next)
+        forces.set_arg(0, position)
+        for index, buffer in enumerate((position, velocity, position_next, velocity_next)):
+            step_kernel.set_arg(index, buffer)
         if progress is not None:
             progress(step + 1, iterations)
     return position
