@@ -56,6 +56,30 @@ def from_device(rt: Runtime, buffer, shape, dtype) -> np.ndarray:
     return host
 
 
+def host_output(rt: Runtime, shape, dtype):
+    """A host array and a device buffer that shares its memory where the device can.
+
+    On CPU devices the kernels then write straight into the array, which saves
+    a copy of the (large) output; call `finish_host_output` before reading.
+    """
+    cl = _cl()
+    host = np.empty(shape, dtype)
+    if host.size == 0:
+        return host, empty(rt, 1)
+    return host, cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY | cl.mem_flags.USE_HOST_PTR,
+                           hostbuf=host)
+
+
+def finish_host_output(rt: Runtime, buffer, host: np.ndarray) -> np.ndarray:
+    """Make the device's writes to a `host_output` buffer visible in `host`."""
+    cl = _cl()
+    if host.size:
+        mapped, _ = cl.enqueue_map_buffer(rt.queue, buffer, cl.map_flags.READ, 0, host.shape,
+                                          host.dtype, is_blocking=True)
+        mapped.base.release()
+    return host
+
+
 def _grid(cols: int, rows: int):
     return (max(int(cols), 1), max(int(rows), 1))
 
@@ -196,10 +220,11 @@ def interpolate_lattice(rt: Runtime, position, colour, diagonal, rows: int, cols
 
 
 def resample(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: int,
-             method: str, out_dtype):
+             method: str, out_dtype, output=None):
     """Nearest, bilinear or bicubic upsampling by the integer `scale`."""
     out_rows, out_cols = rows * scale, cols * scale
-    output = empty(rt, out_rows * out_cols * channels * np.dtype(out_dtype).itemsize)
+    if output is None:
+        output = empty(rt, out_rows * out_cols * channels * np.dtype(out_dtype).itemsize)
     kernel = rt.kernel("resample.cl", "resample", _channel_options(channels, out_dtype))
     kernel(rt.queue, _grid(out_cols, out_rows), None, colour, output,
            np.int32(rows), np.int32(cols), np.int32(out_rows), np.int32(out_cols),

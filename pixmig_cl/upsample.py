@@ -221,18 +221,18 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
     rt = get_runtime(device)
     _check_fits(rt, rows, cols, channels, scale, out_dtype)
     colour_buf = stages.to_device(rt, colour)
+    result, output = stages.host_output(rt, (rows * scale, cols * scale, channels), out_dtype)
     if method == "migrate" and rows >= 2 and cols >= 2:
         position = _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, settings,
                                       progress)
         diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
-        output = stages.interpolate_lattice(rt, position, colour_buf, diagonal, rows, cols,
-                                            channels, scale, out_dtype,
-                                            settings.search_rings())
+        stages.interpolate_lattice(rt, position, colour_buf, diagonal, rows, cols, channels,
+                                   scale, out_dtype, settings.search_rings(), output=output)
     else:
         # A lattice needs 2x2 nodes; a single row or column is piecewise linear.
-        output = stages.resample(rt, colour_buf, rows, cols, channels, scale,
-                                 "bilinear" if method == "migrate" else method, out_dtype)
-    result = stages.from_device(rt, output, (rows * scale, cols * scale, channels), out_dtype)
+        stages.resample(rt, colour_buf, rows, cols, channels, scale,
+                        "bilinear" if method == "migrate" else method, out_dtype, output=output)
+    stages.finish_host_output(rt, output, result)
     if grey:
         result = result[:, :, 0]
     return result if result.dtype == dtype else result.astype(dtype)
