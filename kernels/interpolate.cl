@@ -2,8 +2,8 @@
 // Each lattice quad (i, j)-(i+1, j+1) is split into two triangles along the
 // diagonal whose ends differ less in colour.  Triangles first claim the pixel
 // centres they cover (a watertight raster, claim_pixels); then every output
-// pixel is written exactly once (interpolate_lattice): from its owner if
-// exactly one triangle claimed it, else by the search.  The search is the
+// pixel is written exactly once: from its owner if exactly one triangle
+// claimed it (interpolate_owned), else by the search (interpolate_rest).  The search is the
 // deterministic rule for fold-overs and gaps: the first triangle whose min
 // barycentric weight is >= -1e-5 in the order rest cell, then rings outward,
 // row-major within a ring, triangle 0 before 1; if none, the best-scoring
@@ -231,69 +231,93 @@ inline float4 node_colour(__global const float *colour, const int node)
     return c;
 }
 
-// Colour of every output pixel from its owning triangle; pixels with no
-// owner, a contested one, or outside the lattice frame take the search.
-// A work-item does a run of RUN pixels of a row: neighbours usually share
-// their triangle, so its map and corner colours are loaded once.
-__kernel void interpolate_lattice(__global const float8 *maps,
-                                  __global const uchar *diagonal,
-                                  __global const int *owner,
-                                  __global const float *colour,
-                                  __global OUT_T *output,
-                                  const int rows, const int cols,
-                                  const int out_rows, const int out_cols,
-                                  const float spacing, const int search_rings)
+inline void store_pixel(__global OUT_T *output, const int pixel, const float3 w,
+                        const float4 ca, const float4 cb, const float4 cc)
+{
+    const float4 value = w.x * ca + w.y * cb + w.z * cc;
+    const int out_index = pixel * CHANNELS;
+    output[out_index] = store_value(value.x);
+#if CHANNELS > 1
+    output[out_index + 1] = store_value(value.y);
+#endif
+#if CHANNELS > 2
+    output[out_index + 2] = store_value(value.z);
+#endif
+#if CHANNELS > 3
+    output[out_index + 3] = store_value(value.w);
+#endif
+}
+
+inline void colour_triangle(__global const float *colour, __global const uchar *diagonal,
+                            const int cols, const int id,
+                            float4 *ca, float4 *cb, float4 *cc)
+{
+    const int quad = id >> 1, quad_row = quad / (cols - 1);
+    const int3 n = triangle_nodes(quad_row * cols + quad - quad_row * (cols - 1), cols,
+                                  diagonal[quad], id & 1);
+    *ca = node_colour(colour, n.x); *cb = node_colour(colour, n.y);
+    *cc = node_colour(colour, n.z);
+}
+
+// Pixels with exactly one owner (all of them but fold-overs, gaps and the
+// border band).  A work-item does a run of RUN pixels of a row: neighbours
+// usually share a triangle, so its map and corner colours are loaded once.
+__kernel void interpolate_owned(__global const float8 *maps,
+                                __global const uchar *diagonal,
+                                __global const int *owner,
+                                __global const float *colour,
+                                __global OUT_T *output,
+                                const int cols, const int out_rows, const int out_cols)
 {
     const int y = get_global_id(1);
     const int x_first = get_global_id(0) * RUN;
-    if (y >= out_rows || x_first >= out_cols) return;
+    if (y >= out_rows) return;
+    const int x_stop = min(x_first + RUN, out_cols);
+    int cached = -1;
+    float8 m = (float8)(0.0f);
+    float4 ca = (float4)(0.0f), cb = ca, cc = ca;
+    for (int x = x_first; x < x_stop; ++x) {
+        const int pixel = y * out_cols + x;
+        const int id = owner[pixel];
+        if (id < 0) continue;
+        if (id != cached) {
+            m = maps[id];
+            colour_triangle(colour, diagonal, cols, id, &ca, &cb, &cc);
+            cached = id;
+        }
+        const float dx = (float)x - m.s0, dy = (float)y - m.s1;
+        const float wb = m.s2 * dx + m.s3 * dy, wc = m.s4 * dx + m.s5 * dy;
+        store_pixel(output, pixel, (float3)(1.0f - wb - wc, wb, wc), ca, cb, cc);
+    }
+}
 
+// The rest (no owner or contested, which includes the border band): the
+// search decides.
+__kernel void interpolate_rest(__global const float8 *maps,
+                               __global const uchar *diagonal,
+                               __global const int *owner,
+                               __global const float *colour,
+                               __global OUT_T *output,
+                               const int rows, const int cols,
+                               const int out_rows, const int out_cols,
+                               const float spacing, const int search_rings)
+{
+    const int x = get_global_id(0);
+    const int y = get_global_id(1);
+    if (y >= out_rows || x >= out_cols) return;
+    const int pixel = y * out_cols + x;
+    if (owner[pixel] >= 0) return;
     // The lattice frame is fixed (border nodes slide along it); pixels in the
     // half-cell band outside it take the colour at the nearest frame point.
     const float origin = 0.5f * spacing - 0.5f;
-    const float x_max = (cols - 0.5f) * spacing - 0.5f;
+    const float px = clamp((float)x, origin, (cols - 0.5f) * spacing - 0.5f);
     const float py = clamp((float)y, origin, (rows - 0.5f) * spacing - 0.5f);
-    int cached = NO_OWNER;
-    float8 m = (float8)(0.0f);
-    float4 ca = (float4)(0.0f), cb = ca, cc = ca;
-    const int x_stop = min(x_first + RUN, out_cols);
-    for (int x = x_first; x < x_stop; ++x) {
-        const int pixel = y * out_cols + x;
-        const float px = clamp((float)x, origin, x_max);
-        int id = owner[pixel];
-        float3 w;
-        if (id >= 0 && px == (float)x && py == (float)y) {
-            if (id != cached) m = maps[id];
-            const float dx = px - m.s0, dy = py - m.s1;
-            const float wb = m.s2 * dx + m.s3 * dy, wc = m.s4 * dx + m.s5 * dy;
-            w = (float3)(1.0f - wb - wc, wb, wc);
-        } else {
-            const int rest_col = clamp((int)floor((px - origin) / spacing), 0, cols - 2);
-            const int rest_row = clamp((int)floor((py - origin) / spacing), 0, rows - 2);
-            int quad, t;
-            search(maps, rows, cols, rest_row, rest_col, search_rings, px, py, &quad, &t, &w);
-            id = 2 * quad + t;
-            if (id != cached) m = maps[id];
-        }
-        if (id != cached) {
-            const int quad = id >> 1, quad_row = quad / (cols - 1);
-            const int3 n = triangle_nodes(quad_row * cols + quad - quad_row * (cols - 1), cols,
-                                          diagonal[quad], id & 1);
-            ca = node_colour(colour, n.x); cb = node_colour(colour, n.y);
-            cc = node_colour(colour, n.z);
-            cached = id;
-        }
-        const float4 value = w.x * ca + w.y * cb + w.z * cc;
-        const int out_index = pixel * CHANNELS;
-        output[out_index] = store_value(value.x);
-#if CHANNELS > 1
-        output[out_index + 1] = store_value(value.y);
-#endif
-#if CHANNELS > 2
-        output[out_index + 2] = store_value(value.z);
-#endif
-#if CHANNELS > 3
-        output[out_index + 3] = store_value(value.w);
-#endif
-    }
+    const int rest_col = clamp((int)floor((px - origin) / spacing), 0, cols - 2);
+    const int rest_row = clamp((int)floor((py - origin) / spacing), 0, rows - 2);
+    int quad, t;
+    float3 w;
+    search(maps, rows, cols, rest_row, rest_col, search_rings, px, py, &quad, &t, &w);
+    float4 ca, cb, cc;
+    colour_triangle(colour, diagonal, cols, 2 * quad + t, &ca, &cb, &cc);
+    store_pixel(output, pixel, w, ca, cb, cc);
 }

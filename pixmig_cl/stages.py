@@ -29,7 +29,7 @@ OUTPUT_TYPES = {
     np.dtype(np.float32): ("float", "-DOUT_FLOAT"),
 }
 
-INTERPOLATION_RUN = 8  # pixels per work-item of interpolate_lattice (kernels/interpolate.cl RUN)
+_RUN = 8  # pixels per work-item of interpolate_owned
 
 RESAMPLE_METHODS = {"nearest": 0, "bilinear": 1, "bicubic": 2}
 
@@ -210,12 +210,15 @@ def interpolate_lattice(rt: Runtime, position, colour, diagonal, rows: int, cols
     for verify in (0, 1):
         claim(rt.queue, quads, None, position, diagonal, owner, np.int32(rows),
               np.int32(cols), np.int32(out_rows), np.int32(out_cols), np.int32(verify))
-    kernel = rt.kernel("interpolate.cl", "interpolate_lattice",
-                       _channel_options(channels, out_dtype) + (f"-DRUN={INTERPOLATION_RUN}",))
-    kernel(rt.queue, _grid(-(-out_cols // INTERPOLATION_RUN), out_rows), None, maps, diagonal,
-           owner, colour,
-           output, np.int32(rows), np.int32(cols), np.int32(out_rows), np.int32(out_cols),
-           np.float32(spacing), np.int32(search_rings))
+    options = _channel_options(channels, out_dtype)
+    pixel_grid = _grid(out_cols, out_rows)
+    rt.kernel("interpolate.cl", "interpolate_owned", options + (f"-DRUN={_RUN}",))(
+        rt.queue, _grid(-(-out_cols // _RUN), out_rows), None, maps, diagonal, owner, colour, output, np.int32(cols),
+        np.int32(out_rows), np.int32(out_cols))
+    rt.kernel("interpolate.cl", "interpolate_rest", options)(
+        rt.queue, pixel_grid, None, maps, diagonal, owner, colour, output, np.int32(rows),
+        np.int32(cols), np.int32(out_rows), np.int32(out_cols), np.float32(spacing),
+        np.int32(search_rings))
     return output
 
 

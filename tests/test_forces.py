@@ -21,18 +21,40 @@ def pack_settings(settings):
 
 
 def run_step(rt, springs, position, velocity, settings):
-    """One relax_step with an arbitrary input velocity (stages.relax starts at 0)."""
+    """One step with an arbitrary input velocity (stages.relax starts at 0).
+
+    Mirrors one iteration of stages.relax: spring_forces (each spring once),
+    then relax_step (gather, damping, Euler step, constraints).
+    """
     cl = _cl()
     rows, cols, _ = position.shape
     pos_in, vel_in = upload(rt, position.astype(np.float32)), upload(rt, velocity.astype(np.float32))
     pos_out, vel_out = stages.empty(rt, rows * cols * 8), stages.empty(rt, rows * cols * 8)
-    kernel = rt.kernel("forces.cl", "relax_step")
-    kernel.set_args(pos_in, vel_in, pos_out, vel_out, springs.params_h, springs.params_v,
-                    springs.tangent_h, springs.tangent_v, np.int32(rows), np.int32(cols),
-                    pack_settings(settings))
-    cl.enqueue_nd_range_kernel(rt.queue, kernel, (cols, rows), None)
+    force_h = stages.empty(rt, rows * (cols - 1) * 8)
+    force_v = stages.empty(rt, (rows - 1) * cols * 8)
+    forces = rt.kernel("forces.cl", "spring_forces")
+    forces.set_args(pos_in, springs.params_h, springs.params_v, springs.tangent_h,
+                    springs.tangent_v, force_h, force_v, np.int32(rows), np.int32(cols),
+                    np.float32(settings["angular"]))
+    step = rt.kernel("forces.cl", "relax_step")
+    step.set_args(pos_in, vel_in, pos_out, vel_out, springs.params_h, springs.params_v,
+                  force_h, force_v, np.int32(rows), np.int32(cols), pack_settings(settings))
+    cl.enqueue_nd_range_kernel(rt.queue, forces, (cols, rows), None)
+    cl.enqueue_nd_range_kernel(rt.queue, step, (cols, rows), None)
     return (stages.from_device(rt, pos_out, (rows, cols, 2), np.float32),
             stages.from_device(rt, vel_out, (rows, cols, 2), np.float32))
+
+
+def test_one_step_helper_matches_stages_relax(rt, rng):
+    """run_step (used for non-zero velocities) is the same step stages.relax takes."""
+    rows, cols, scale = 9, 8, 4
+    springs, _ = lattice_case(rt, rng, (rows, cols), 3, scale)
+    settings = _relax_settings(replace(MigrateParams(), pinned=1), scale)
+    position = (ref.homes(rows, cols, scale)
+                + rng.normal(scale=0.5 * scale, size=(rows, cols, 2))).astype(np.float32)
+    mine, _ = run_step(rt, springs, position, np.zeros_like(position), settings)
+    theirs = run_relax(rt, springs, rows, cols, settings, 1, position=position)
+    assert mine.tobytes() == theirs.tobytes()
 
 
 def run_relax(rt, springs, rows, cols, settings, iterations, position=None):

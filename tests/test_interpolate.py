@@ -300,3 +300,37 @@ def test_fold_over_first_triangle_wins(rt):
                 doubly += 1
                 np.testing.assert_allclose(got[y, x, 0], covering[0], atol=1e-4)
     assert doubly >= 5, "the fold-over should cover some pixels twice"
+
+
+@pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16])
+def test_integer_rounding_on_rest_lattice(rt, rng, out_dtype):
+    """store_value rounds to nearest (rte) and saturates, checked where the float error is tiny."""
+    rows, cols, scale, channels = 7, 9, 4, 2
+    colour = (rng.random((rows, cols, channels), dtype=np.float32) * 1.2 - 0.1).astype(np.float32)
+    diagonal = run_diagonals(rt, colour)
+    got = run_interpolate(rt, stages.rest_positions(rows, cols, scale), colour, diagonal, scale,
+                          out_dtype).astype(np.float64)
+    top = np.iinfo(out_dtype).max
+    target = np.clip(piecewise_linear(colour, diagonal, scale) * top, 0, top)
+    # Round to nearest: within 0.5 code, plus float32 error at rest (< 1e-6) times max.
+    assert np.abs(got - target).max() <= 0.5 + 2e-6 * top
+    assert (got == 0).any() and (got == top).any()
+
+
+def test_degenerate_triangles(rt, rng):
+    """Coincident nodes (collapsed springs) make zero-area triangles: they are skipped."""
+    rows, cols, scale, channels = 8, 9, 4, 3
+    colour = random_image(rng, rows, cols, channels)
+    pos = stages.rest_positions(rows, cols, scale).astype(np.float32)
+    pos[2:6, 4] = pos[2:6, 5]          # column 4 collapses onto column 5 (rest length 0)
+    pos[3, 2] = pos[4, 2]              # and one vertical spring collapses
+    diagonal = run_diagonals(rt, colour)
+    got = run_interpolate(rt, pos, colour, diagonal, scale)
+    want, details = ref.interpolate_lattice(pos, colour, diagonal, scale, SEARCH_RINGS,
+                                            np.float32, return_details=True)
+    assert np.isfinite(got).all()
+    compare(got, want, details, np.float32, "degenerate")
+    # All candidates degenerate is impossible here; the zero-area ones were really there.
+    p = pos.astype(np.float64)
+    a, b, c = p[2, 4], p[2, 5], p[3, 5]                   # a quad's corners with a == b
+    assert np.cross(np.append(b - a, 0), np.append(c - a, 0))[2] == 0
