@@ -85,14 +85,46 @@ __kernel void spring_forces(__global const float2 *position,
     }
 }
 
+// Per node, constants of the whole relaxation: (damping, mass).  A node is
+// damped by the largest damping of its springs; its mass is 1, or the sum of
+// its springs' stiffness when mass_from_springs is set.
+__kernel void node_constants(__global const float4 *params_h,
+                             __global const float4 *params_v,
+                             __global float2 *constants,
+                             const int rows, const int cols, const int mass_from_springs)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    float damping = 0.0f, stiffness_sum = 0.0f;
+    float4 sp;
+    if (col > 0) {
+        sp = params_h[row * (cols - 1) + col - 1];
+        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+    }
+    if (col + 1 < cols) {
+        sp = params_h[row * (cols - 1) + col];
+        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+    }
+    if (row > 0) {
+        sp = params_v[(row - 1) * cols + col];
+        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+    }
+    if (row + 1 < rows) {
+        sp = params_v[row * cols + col];
+        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+    }
+    constants[row * cols + col] = (float2)(
+        damping, mass_from_springs ? fmax(stiffness_sum, 1e-3f) : 1.0f);
+}
+
 // Gather the (at most 4) spring forces of each node, add the tether, damp
 // (Eq. 4.8) and take the Euler step under the constraints.
 __kernel void relax_step(__global const float2 *position_in,
                          __global const float2 *velocity_in,
                          __global float2 *position_out,
                          __global float2 *velocity_out,
-                         __global const float4 *params_h,
-                         __global const float4 *params_v,
+                         __global const float2 *constants,
                          __global const float2 *force_h,
                          __global const float2 *force_v,
                          const int rows, const int cols,
@@ -114,40 +146,20 @@ __kernel void relax_step(__global const float2 *position_in,
         return;
     }
 
-    float2 force = (float2)(0.0f, 0.0f);
-    float damping = 0.0f, stiffness_sum = 0.0f;
-    float4 sp;
     // Fixed order: left, right, up, down.
-    if (col > 0) {
-        const int s = row * (cols - 1) + col - 1;
-        sp = params_h[s];
-        force -= force_h[s];
-        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
-    }
-    if (col + 1 < cols) {
-        const int s = row * (cols - 1) + col;
-        sp = params_h[s];
-        force += force_h[s];
-        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
-    }
-    if (row > 0) {
-        const int s = (row - 1) * cols + col;
-        sp = params_v[s];
-        force -= force_v[s];
-        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
-    }
-    if (row + 1 < rows) {
-        const int s = row * cols + col;
-        sp = params_v[s];
-        force += force_v[s];
-        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
-    }
+    float2 force = (float2)(0.0f, 0.0f);
+    if (col > 0) force -= force_h[row * (cols - 1) + col - 1];
+    if (col + 1 < cols) force += force_h[row * (cols - 1) + col];
+    if (row > 0) force -= force_v[(row - 1) * cols + col];
+    if (row + 1 < rows) force += force_v[row * cols + col];
+    const float2 node_constant = constants[node];
+    const float damping = node_constant.x, mass = node_constant.y;
+
     float2 offset = p - home;
     float dist = sqrt(offset.x * offset.x + offset.y * offset.y);
     if (dist > cfg.tether_radius)
         force -= (cfg.tether * (dist - cfg.tether_radius) / dist) * offset;
 
-    const float mass = cfg.mass_from_springs ? fmax(stiffness_sum, 1e-3f) : 1.0f;
     const float2 v_new = v + (cfg.time_step / mass) * (force - damping * v);
     float2 step = cfg.time_step * v_new;
     const float step_len = sqrt(step.x * step.x + step.y * step.y);

@@ -164,11 +164,14 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
     forces.set_args(position, springs.params_h, springs.params_v, springs.tangent_h,
                     springs.tangent_v, force_h, force_v, np.int32(rows), np.int32(cols),
                     np.float32(settings["angular"]))
-    step_kernel = rt.kernel("forces.cl", "relax_step")
-    step_kernel.set_args(position, velocity, position_next, velocity_next, springs.params_h,
-                         springs.params_v, force_h, force_v, np.int32(rows), np.int32(cols),
-                         packed)
     grid = _grid(cols, rows)
+    constants = empty(rt, nbytes)
+    rt.kernel("forces.cl", "node_constants")(
+        rt.queue, grid, None, springs.params_h, springs.params_v, constants, np.int32(rows),
+        np.int32(cols), np.int32(bool(settings.get("mass_from_springs"))))
+    step_kernel = rt.kernel("forces.cl", "relax_step")
+    step_kernel.set_args(position, velocity, position_next, velocity_next, constants,
+                         force_h, force_v, np.int32(rows), np.int32(cols), packed)
     for step in range(iterations):
         cl.enqueue_nd_range_kernel(rt.queue, forces, grid, None)
         cl.enqueue_nd_range_kernel(rt.queue, step_kernel, grid, None)

@@ -46,7 +46,10 @@ def random_image(rng, rows: int, cols: int, channels: int) -> np.ndarray:
 
 
 def upload(rt, array):
-    return stages.to_device(rt, np.ascontiguousarray(array))
+    array = np.ascontiguousarray(array)
+    if array.size == 0:            # e.g. the vertical springs of a 1-row lattice
+        return stages.empty(rt, 4)
+    return stages.to_device(rt, array)
 
 
 def device_springs(rt, colour: np.ndarray, table: dict):

@@ -278,6 +278,11 @@ def test_angular_force_of_one_spring(rt, angle_deg):
         # Exact: angular * delta * n; the kernel's angle is within 1.6e-3 rad.
         np.testing.assert_allclose(move, settings["angular"] * delta * normal, rtol=0,
                                    atol=settings["angular"] * ANGLE_ERR + 1e-5)
+        # Equal and opposite at end b (node (1, 2) is on the border column, so
+        # only its y may move): the pair turns the spring without moving its centre.
+        move_b = got_p[1, 2, 1].astype(np.float64) - pos[1, 2, 1]
+        np.testing.assert_allclose(move_b, -settings["angular"] * delta * normal[1], rtol=0,
+                                   atol=settings["angular"] * ANGLE_ERR + 1e-5)
     else:
         np.testing.assert_allclose(move, 0.0, atol=1e-5)
     np.testing.assert_allclose(got_p[1, 1], want_p[1, 1], rtol=0,

@@ -115,7 +115,7 @@ def compare(got, want, details, out_dtype, what):
 
 @pytest.mark.parametrize("channels", [1, 3, 4])
 @pytest.mark.parametrize("shape,scale", [((2, 2), 4), ((2, 7), 3), ((7, 2), 5), ((9, 6), 4),
-                                         ((16, 20), 4)])
+                                         ((16, 20), 4), ((11, 10), 2), ((12, 9), 1)])
 @pytest.mark.parametrize("amount", [0.0, 0.3, 1.5])
 def test_interpolate_random(rt, rng, shape, scale, channels, amount):
     """Random colours on rest (0), mildly (0.3 U) and strongly (1.5 U, fold-overs) deformed lattices."""
@@ -207,7 +207,7 @@ def piecewise_linear(colour, diagonal, scale):
 
 @pytest.mark.parametrize("channels", [1, 3, 4])
 @pytest.mark.parametrize("shape,scale", [((2, 2), 3), ((2, 7), 4), ((6, 5), 4), ((10, 12), 5),
-                                         ((4, 9), 8)])
+                                         ((4, 9), 8), ((5, 6), 1), ((6, 4), 2)])
 def test_undeformed_is_piecewise_linear(rt, rng, shape, scale, channels):
     rows, cols = shape
     colour = random_image(rng, rows, cols, channels)

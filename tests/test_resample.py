@@ -36,7 +36,7 @@ def check(got, want_float, out_dtype, what):
 @pytest.mark.parametrize("method", METHODS)
 @pytest.mark.parametrize("channels", [1, 3, 4])
 @pytest.mark.parametrize("scale", [1, 3, 4, 7])
-@pytest.mark.parametrize("shape", [(2, 2), (2, 7), (9, 6), (13, 17)])
+@pytest.mark.parametrize("shape", [(1, 1), (1, 5), (2, 7), (9, 6), (13, 17)])
 def test_random_float(rt, rng, shape, scale, channels, method):
     colour = random_image(rng, *shape, channels)
     check(run_resample(rt, colour, scale, method), ref.resample_float(colour, scale, method),

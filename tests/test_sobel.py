@@ -30,7 +30,7 @@ def well_conditioned(colour, min_ratio=1e-2):
 TOL_GREY = 2e-6
 
 
-@pytest.mark.parametrize("shape", SHAPES + [(24, 19)])
+@pytest.mark.parametrize("shape", SHAPES + [(24, 19), (1, 1), (1, 6), (5, 1)])
 def test_single_channel_random(rt, rng, shape):
     colour = random_image(rng, *shape, 1)
     np.testing.assert_allclose(run_sobel(rt, colour), ref.sobel_gradient(colour),
@@ -57,7 +57,7 @@ def _compare_multichannel(got, want, mask, what):
 
 
 @pytest.mark.parametrize("channels", [3, 4])
-@pytest.mark.parametrize("shape", SHAPES + [(20, 23)])
+@pytest.mark.parametrize("shape", SHAPES + [(20, 23), (1, 6), (5, 1)])
 def test_multichannel_random(rt, rng, shape, channels):
     colour = random_image(rng, *shape, channels)
     mask = well_conditioned(colour)

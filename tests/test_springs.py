@@ -6,7 +6,7 @@ import pytest
 from pixmig_cl import stages
 from pixmig_cl.upsample import MigrateParams, _spring_table
 
-from .patterns import SHAPES, structured, upload
+from .patterns import SHAPES, device_springs, structured, upload
 from .reference import sobel as ref_sobel
 from .reference import springs as ref
 
@@ -56,7 +56,7 @@ def check_strength(rt, gradient, what):
         np.testing.assert_allclose(g[keep], w[keep], rtol=0, atol=1e-6, err_msg=f"{what} {name}")
 
 
-@pytest.mark.parametrize("shape", SHAPES + [(24, 21)])
+@pytest.mark.parametrize("shape", SHAPES + [(24, 21), (1, 5), (6, 1)])
 def test_strength_random_gradient(rt, rng, shape):
     gradient = rng.normal(size=shape + (2,)) * 3
     gradient[rng.random(shape) < 0.1] = 0.0          # some zero gradients: tangent 0
@@ -109,7 +109,7 @@ TABLES = {
 
 
 @pytest.mark.parametrize("table", list(TABLES))
-@pytest.mark.parametrize("shape", SHAPES + [(24, 24)])
+@pytest.mark.parametrize("shape", SHAPES + [(24, 24), (1, 5), (6, 1)])
 def test_assign_random_strengths(rt, rng, shape, table):
     rows, cols = shape
     # Continuous strengths, and quantised ones (many ties: ">=" counts them).
@@ -179,7 +179,7 @@ def test_vertical_step_edge_rest_lengths(rt, shape, channels, scale):
     assert np.all(colour[:, edge - 1] != colour[:, edge])
     params = MigrateParams()
     table = _spring_table(params, scale)
-    _, host = _device_springs(rt, colour, table)
+    _, host = device_springs(rt, colour, table)
     ph, pv = host["params_h"], host["params_v"]
     # Horizontal springs (i, edge-1) cross the edge: strongest in their window
     # (rank 4/40 in the interior, 2/22 at the top/bottom row) -> rest_min.
@@ -200,14 +200,9 @@ def test_horizontal_step_edge_rest_lengths(rt):
     rows, cols, scale = 10, 7, 4
     colour = structured(rows, cols, 1)["hstep"]
     params = MigrateParams()
-    _, host = _device_springs(rt, colour, _spring_table(params, scale))
+    _, host = device_springs(rt, colour, _spring_table(params, scale))
     np.testing.assert_array_equal(host["params_v"][rows // 2 - 1, :, 0], np.float32(params.rest_min))
     np.testing.assert_array_equal(host["params_h"][..., 0], np.float32(scale))
-
-
-def _device_springs(rt, colour, table):
-    from .patterns import device_springs
-    return device_springs(rt, colour, table)
 
 
 def test_contrast_floor(rt):
