@@ -22,7 +22,7 @@ typedef struct {
     int pad0, pad1, pad2;
 } relax_settings;
 
-// atan(x) for |x| <= 1 within 0.0015 rad (a polynomial: cheaper than atan2
+// atan(x) for |x| <= 1 within 0.0016 rad (a polynomial: cheaper than atan2
 // on CPUs, and identical on every device).
 inline float atan_unit(const float x)
 {

@@ -38,6 +38,8 @@ def to_device(rt: Runtime, array: np.ndarray):
     """A read-write device buffer holding a copy of `array`."""
     cl = _cl()
     array = np.ascontiguousarray(array)
+    if array.size == 0:
+        return empty(rt, 0)
     return cl.Buffer(rt.context, cl.mem_flags.READ_WRITE | cl.mem_flags.COPY_HOST_PTR,
                      hostbuf=array)
 

@@ -1,4 +1,4 @@
-"""kernels/forces.cl (relax_step) against the float64 reference."""
+"""kernels/forces.cl (the relaxation step) against the float64 reference, through stages.relax."""
 
 from dataclasses import replace
 
@@ -6,55 +6,29 @@ import numpy as np
 import pytest
 
 from pixmig_cl import stages
-from pixmig_cl.runtime import _cl
 from pixmig_cl.upsample import PRESETS, MigrateParams, _relax_settings, _spring_table
 
 from .patterns import device_springs, random_image, structured, upload
 from .reference import forces as ref
 
 
-def pack_settings(settings):
-    packed = np.zeros((), stages.RELAX_SETTINGS)
-    for name in stages.RELAX_SETTINGS.names:
-        packed[name] = settings.get(name, 0)
-    return packed
+def velocity_of(before, after, settings):
+    """The velocity state relax_step leaves: the move actually made / dt, in float32."""
+    return ((after.astype(np.float32) - before.astype(np.float32))
+            / np.float32(settings["time_step"]))
 
 
-def run_step(rt, springs, position, velocity, settings):
-    """One step with an arbitrary input velocity (stages.relax starts at 0).
+def run_steps(rt, springs, position, settings, iterations):
+    """Positions after 0..iterations steps of stages.relax from `position` (velocity 0).
 
-    Mirrors one iteration of stages.relax: spring_forces (each spring once),
-    then relax_step (gather, damping, Euler step, constraints).
+    stages.relax is deterministic (tested below), so the run of k steps
+    passes through the states of the shorter runs; consecutive results give
+    the velocity state between steps without reaching into the kernels.
     """
-    cl = _cl()
     rows, cols, _ = position.shape
-    pos_in, vel_in = upload(rt, position.astype(np.float32)), upload(rt, velocity.astype(np.float32))
-    pos_out, vel_out = stages.empty(rt, rows * cols * 8), stages.empty(rt, rows * cols * 8)
-    force_h = stages.empty(rt, rows * (cols - 1) * 8)
-    force_v = stages.empty(rt, (rows - 1) * cols * 8)
-    forces = rt.kernel("forces.cl", "spring_forces")
-    forces.set_args(pos_in, springs.params_h, springs.params_v, springs.tangent_h,
-                    springs.tangent_v, force_h, force_v, np.int32(rows), np.int32(cols),
-                    np.float32(settings["angular"]))
-    step = rt.kernel("forces.cl", "relax_step")
-    step.set_args(pos_in, vel_in, pos_out, vel_out, springs.params_h, springs.params_v,
-                  force_h, force_v, np.int32(rows), np.int32(cols), pack_settings(settings))
-    cl.enqueue_nd_range_kernel(rt.queue, forces, (cols, rows), None)
-    cl.enqueue_nd_range_kernel(rt.queue, step, (cols, rows), None)
-    return (stages.from_device(rt, pos_out, (rows, cols, 2), np.float32),
-            stages.from_device(rt, vel_out, (rows, cols, 2), np.float32))
-
-
-def test_one_step_helper_matches_stages_relax(rt, rng):
-    """run_step (used for non-zero velocities) is the same step stages.relax takes."""
-    rows, cols, scale = 9, 8, 4
-    springs, _ = lattice_case(rt, rng, (rows, cols), 3, scale)
-    settings = _relax_settings(replace(MigrateParams(), pinned=1), scale)
-    position = (ref.homes(rows, cols, scale)
-                + rng.normal(scale=0.5 * scale, size=(rows, cols, 2))).astype(np.float32)
-    mine, _ = run_step(rt, springs, position, np.zeros_like(position), settings)
-    theirs = run_relax(rt, springs, rows, cols, settings, 1, position=position)
-    assert mine.tobytes() == theirs.tobytes()
+    return [position.astype(np.float32)] + [
+        run_relax(rt, springs, rows, cols, settings, k, position=position)
+        for k in range(1, iterations + 1)]
 
 
 def run_relax(rt, springs, rows, cols, settings, iterations, position=None):
@@ -107,24 +81,29 @@ def step_tolerance(settings):
     ((2, 2), 1, 4), ((2, 7), 3, 3), ((7, 2), 1, 2), ((6, 9), 4, 4), ((16, 13), 3, 5),
     ((24, 24), 1, 4)])
 def test_one_step_random_state(rt, rng, shape, channels, scale, variant):
+    """Step 1 from a random state at rest velocity, and step 2 from the
+    (non-zero) velocity step 1 left, each against one reference step."""
     rows, cols = shape
     settings = _relax_settings(VARIANTS[variant], scale)
     springs, host = lattice_case(rt, rng, shape, channels, scale)
     home = ref.homes(rows, cols, scale)
-    # Displacements up to ~1.5 U (beyond tether radius / max_offset in some
-    # variants) and random velocities: every branch of the step is exercised.
-    position = (home + rng.normal(scale=0.6 * scale, size=home.shape)).astype(np.float32)
-    velocity = rng.normal(scale=0.5, size=home.shape).astype(np.float32)
-    got_p, got_v = run_step(rt, springs, position, velocity, settings)
-    want_p, want_v = ref.relax_step(position, velocity, host["params_h"], host["params_v"],
-                                    host["tangent_h"], host["tangent_v"], settings)
-    # The angular term switches on at 45 degrees between spring and tangent;
-    # nodes with a spring within 1e-4 (relative) of that switch are excluded.
-    keep = ref.angular_gate_margin(position, host["tangent_h"], host["tangent_v"]) > 1e-4
-    assert keep.mean() > 0.9
+    # Displacements ~0.6 U (beyond tether radius / max_offset in some
+    # variants, step limit active): every branch of the step is exercised.
+    p0 = (home + rng.normal(scale=0.6 * scale, size=home.shape)).astype(np.float32)
+    p0, p1, p2 = run_steps(rt, springs, p0, settings, 2)
+    v0 = np.zeros_like(p0)
+    v1 = velocity_of(p0, p1, settings)
     tol = step_tolerance(settings)
-    np.testing.assert_allclose(got_p[keep], want_p[keep], rtol=0, atol=tol)
-    np.testing.assert_allclose(got_v[keep], want_v[keep], rtol=0, atol=tol / settings["time_step"])
+    for before, velocity, after, what in ((p0, v0, p1, "step 1"), (p1, v1, p2, "step 2")):
+        want, _ = ref.relax_step(before, velocity, host["params_h"], host["params_v"],
+                                 host["tangent_h"], host["tangent_v"], settings)
+        # The angular term switches on at 45 degrees between spring and
+        # tangent; nodes with a spring within 1e-4 (relative) of it are excluded.
+        keep = ref.angular_gate_margin(before, host["tangent_h"], host["tangent_v"]) > 1e-4
+        assert keep.mean() > 0.9
+        np.testing.assert_allclose(after[keep], want[keep], rtol=0, atol=tol, err_msg=what)
+    if variant not in ("thesis",) and rows > 2 * settings["pinned"] and cols > 2 * settings["pinned"]:
+        assert np.abs(v1).max() > 0.1              # step 2 really starts with a velocity
 
 
 @pytest.mark.parametrize("image", ["vstep", "disk", "checker", "diagstep"])
@@ -134,15 +113,15 @@ def test_one_step_structured(rt, rng, image, channels):
     settings = _relax_settings(replace(MigrateParams(), pinned=1), scale)
     springs, host = lattice_case(rt, rng, (rows, cols), channels, scale, image)
     home = ref.homes(rows, cols, scale)
-    position = (home + rng.normal(scale=0.3 * scale, size=home.shape)).astype(np.float32)
-    velocity = np.zeros_like(position)
-    got_p, got_v = run_step(rt, springs, position, velocity, settings)
-    want_p, want_v = ref.relax_step(position, velocity, host["params_h"], host["params_v"],
-                                    host["tangent_h"], host["tangent_v"], settings)
-    keep = ref.angular_gate_margin(position, host["tangent_h"], host["tangent_v"]) > 1e-4
+    p0 = (home + rng.normal(scale=0.3 * scale, size=home.shape)).astype(np.float32)
+    p0, p1, p2 = run_steps(rt, springs, p0, settings, 2)
     tol = step_tolerance(settings)
-    np.testing.assert_allclose(got_p[keep], want_p[keep], rtol=0, atol=tol)
-    np.testing.assert_allclose(got_v[keep], want_v[keep], rtol=0, atol=tol / settings["time_step"])
+    for before, velocity, after in ((p0, np.zeros_like(p0), p1),
+                                    (p1, velocity_of(p0, p1, settings), p2)):
+        want, _ = ref.relax_step(before, velocity, host["params_h"], host["params_v"],
+                                 host["tangent_h"], host["tangent_v"], settings)
+        keep = ref.angular_gate_margin(before, host["tangent_h"], host["tangent_v"]) > 1e-4
+        np.testing.assert_allclose(after[keep], want[keep], rtol=0, atol=tol)
 
 
 @pytest.mark.parametrize("angular", [0.0, None])
@@ -218,7 +197,8 @@ def test_single_node_hooke_by_hand(rt, dt):
     # compressed by 1 -> -0.5; the spring to (1, 1), now of length sqrt(17),
     # pulls with 0.5 (sqrt(17) - 4) along (-1, 4) / sqrt(17).
     position[0, 1, 0] += 1.0
-    got_p, got_v = run_step(rt, springs, position, np.zeros_like(position), settings)
+    _, got_p = run_steps(rt, springs, position, settings, 1)
+    got_v = velocity_of(position, got_p, settings)
     length = np.sqrt(17.0)
     fx = -0.5 - 0.5 - 0.5 * (length - 4) / length
     # Semi-implicit Euler from rest, mass 1: v' = dt F, move = dt v'.
@@ -266,7 +246,7 @@ def test_angular_force_of_one_spring(rt, angle_deg):
         params_v[i, j, 0] = np.hypot(*(pos[b] - pos[a]).astype(np.float64))
     springs = stages.SpringBuffers(None, None, upload(rt, tangent_h), upload(rt, tangent_v),
                                    upload(rt, params_h), upload(rt, params_v))
-    got_p, _ = run_step(rt, springs, pos, np.zeros_like(pos), settings)
+    _, got_p = run_steps(rt, springs, pos, settings, 1)
     want_p, _ = ref.relax_step(pos, np.zeros_like(pos), params_h, params_v, tangent_h,
                                tangent_v, settings)
     move = got_p[1, 1].astype(np.float64) - pos[1, 1]
