@@ -32,15 +32,16 @@ inline float atan_unit(const float x)
 
 // Force on end `a` of the spring a->b from its stretch and from the angular
 // spring; the force on `b` is exactly its negative.
-inline float2 spring_force_on_a(const float2 a, const float2 b,
-                                const float4 params, const float2 tangent,
+// spring = (rest length, stiffness, tangent.x, tangent.y).
+inline float2 spring_force_on_a(const float2 a, const float2 b, const float4 spring,
                                 const float angular)
 {
+    const float2 tangent = spring.zw;
     const float2 e = b - a;
     const float len = sqrt(e.x * e.x + e.y * e.y);
     if (len <= 1e-12f) return (float2)(0.0f, 0.0f);
     const float2 dir = e / len;
-    float2 force = (params.y * (len - params.x)) * dir;
+    float2 force = (spring.y * (len - spring.x)) * dir;
     // Angle of the (directionless) spring from the edge tangent, in
     // [-pi/2, pi/2].  Only springs closer to the tangent than to the gradient
     // are turned: a spring that crosses the edge is meant to collapse, not to
@@ -61,10 +62,8 @@ inline float2 spring_force_on_a(const float2 a, const float2 b,
 // the other end receives the negative.  Evaluating each spring once halves
 // the work of the gather below.
 __kernel void spring_forces(__global const float2 *position,
-                            __global const float4 *params_h,
-                            __global const float4 *params_v,
-                            __global const float2 *tangent_h,
-                            __global const float2 *tangent_v,
+                            __global const float4 *packed_h,
+                            __global const float4 *packed_v,
                             __global float2 *force_h,
                             __global float2 *force_v,
                             const int rows, const int cols, const float angular)
@@ -76,12 +75,11 @@ __kernel void spring_forces(__global const float2 *position,
     const float2 p = position[node];
     if (col + 1 < cols) {
         const int s = row * (cols - 1) + col;
-        force_h[s] = spring_force_on_a(p, position[node + 1], params_h[s], tangent_h[s], angular);
+        force_h[s] = spring_force_on_a(p, position[node + 1], packed_h[s], angular);
     }
     if (row + 1 < rows) {
         const int s = row * cols + col;
-        force_v[s] = spring_force_on_a(p, position[node + cols], params_v[s], tangent_v[s],
-                                       angular);
+        force_v[s] = spring_force_on_a(p, position[node + cols], packed_v[s], angular);
     }
 }
 

@@ -63,8 +63,15 @@ def register_container_nvidia_icd(vendors_dir: Path = _SYSTEM_VENDORS) -> Path |
     return folder
 
 
+_icd_checked = False
+
+
 def _cl():
-    register_container_nvidia_icd()
+    """pyopencl, imported after the container ICD check (done once per process)."""
+    global _icd_checked
+    if not _icd_checked:
+        register_container_nvidia_icd()
+        _icd_checked = True
     import pyopencl
 
     return pyopencl
