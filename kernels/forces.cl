@@ -58,6 +58,29 @@ inline float2 spring_force_on_a(const float2 a, const float2 b, const float4 spr
     return force;
 }
 
+// What the relaxation reads of a spring, in one load: (rest, stiffness,
+// tangent).
+__kernel void pack_springs(__global const float4 *params_h,
+                           __global const float4 *params_v,
+                           __global const float2 *tangent_h,
+                           __global const float2 *tangent_v,
+                           __global float4 *packed_h,
+                           __global float4 *packed_v,
+                           const int rows, const int cols)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    if (col + 1 < cols) {
+        const int s = row * (cols - 1) + col;
+        packed_h[s] = (float4)(params_h[s].xy, tangent_h[s]);
+    }
+    if (row + 1 < rows) {
+        const int s = row * cols + col;
+        packed_v[s] = (float4)(params_v[s].xy, tangent_v[s]);
+    }
+}
+
 // Per node, the force its right and its down spring exert on it (end `a`);
 // the other end receives the negative.  Evaluating each spring once halves
 // the work of the gather below.

@@ -109,34 +109,21 @@ inline float4 spring_parameters(const float rank, const spring_table t)
     return (float4)(t.spacing, t.stiffness_weak, t.damping_weak, rank);
 }
 
-// Spring parameters (rest length, stiffness, damping, rank), per spring, and
-// the same spring packed for the relaxation as (rest, stiffness, tangent).
+// Spring parameters (rest length, stiffness, damping, rank), per spring.
 __kernel void assign_springs(__global const float *strength_h,
                              __global const float *strength_v,
-                             __global const float2 *tangent_h,
-                             __global const float2 *tangent_v,
                              __global float4 *params_h,
                              __global float4 *params_v,
-                             __global float4 *packed_h,
-                             __global float4 *packed_v,
                              const int rows, const int cols,
                              const spring_table table)
 {
     const int col = get_global_id(0);
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
-    if (col + 1 < cols) {
-        const int s = row * (cols - 1) + col;
-        const float4 p = spring_parameters(
+    if (col + 1 < cols)
+        params_h[row * (cols - 1) + col] = spring_parameters(
             spring_rank(strength_h, strength_v, rows, cols, row, col, 0, table.min_strength), table);
-        params_h[s] = p;
-        packed_h[s] = (float4)(p.x, p.y, tangent_h[s]);
-    }
-    if (row + 1 < rows) {
-        const int s = row * cols + col;
-        const float4 p = spring_parameters(
+    if (row + 1 < rows)
+        params_v[row * cols + col] = spring_parameters(
             spring_rank(strength_h, strength_v, rows, cols, row, col, 1, table.min_strength), table);
-        params_v[s] = p;
-        packed_v[s] = (float4)(p.x, p.y, tangent_v[s]);
-    }
 }

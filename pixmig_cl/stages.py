@@ -111,8 +111,6 @@ class SpringBuffers:
     tangent_v: object
     params_h: object = None
     params_v: object = None
-    packed_h: object = None  # (rest, stiffness, tangent) for the relaxation
-    packed_v: object = None
 
 
 def spring_strength(rt: Runtime, gradient, rows: int, cols: int) -> SpringBuffers:
@@ -131,15 +129,12 @@ def assign_springs(rt: Runtime, springs: SpringBuffers, rows: int, cols: int,
     """Rank the springs and fill their (rest, stiffness, damping, rank) parameters."""
     springs.params_h = empty(rt, rows * (cols - 1) * 16)
     springs.params_v = empty(rt, (rows - 1) * cols * 16)
-    springs.packed_h = empty(rt, rows * (cols - 1) * 16)
-    springs.packed_v = empty(rt, (rows - 1) * cols * 16)
     packed = np.zeros((), SPRING_TABLE)
     for name in SPRING_TABLE.names:
         packed[name] = table.get(name, 0.0)
     kernel = rt.kernel("springs.cl", "assign_springs")
     kernel(rt.queue, _grid(cols, rows), None, springs.strength_h, springs.strength_v,
-           springs.tangent_h, springs.tangent_v, springs.params_h, springs.params_v,
-           springs.packed_h, springs.packed_v, np.int32(rows), np.int32(cols), packed)
+           springs.params_h, springs.params_v, np.int32(rows), np.int32(cols), packed)
     return springs
 
 
@@ -167,10 +162,14 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
     packed = np.zeros((), RELAX_SETTINGS)
     for name in RELAX_SETTINGS.names:
         packed[name] = settings.get(name, 0)
-    forces = rt.kernel("forces.cl", "spring_forces")
-    forces.set_args(position, springs.packed_h, springs.packed_v, force_h, force_v,
-                    np.int32(rows), np.int32(cols), np.float32(settings["angular"]))
     grid = _grid(cols, rows)
+    packed_h, packed_v = empty(rt, rows * (cols - 1) * 16), empty(rt, (rows - 1) * cols * 16)
+    rt.kernel("forces.cl", "pack_springs")(
+        rt.queue, grid, None, springs.params_h, springs.params_v, springs.tangent_h,
+        springs.tangent_v, packed_h, packed_v, np.int32(rows), np.int32(cols))
+    forces = rt.kernel("forces.cl", "spring_forces")
+    forces.set_args(position, packed_h, packed_v, force_h, force_v,
+                    np.int32(rows), np.int32(cols), np.float32(settings["angular"]))
     constants = empty(rt, nbytes)
     rt.kernel("forces.cl", "node_constants")(
         rt.queue, grid, None, springs.params_h, springs.params_v, constants, np.int32(rows),
