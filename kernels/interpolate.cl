@@ -16,9 +16,7 @@
 #ifndef RUN
 #define RUN 8
 #endif
-#ifndef OUT_T
-#define OUT_T float
-#endif
+#include "store.h"
 
 // 0: split along (i,j)-(i+1,j+1); 1: along (i,j+1)-(i+1,j).
 __kernel void choose_diagonals(__global const float *colour,
@@ -75,16 +73,6 @@ __kernel void triangle_maps(__global const float2 *position,
     }
 }
 
-inline OUT_T store_value(const float v)
-{
-#if defined(OUT_UCHAR)
-    return convert_uchar_sat_rte(v * 255.0f);
-#elif defined(OUT_USHORT)
-    return convert_ushort_sat_rte(v * 65535.0f);
-#else
-    return v;
-#endif
-}
 
 // Barycentric weights of p in triangle t of `quad`; returns min weight (the
 // containment score), or -INFINITY for a degenerate triangle.

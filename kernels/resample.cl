@@ -6,20 +6,8 @@
 #ifndef CHANNELS
 #error "build with -DCHANNELS=n"
 #endif
-#ifndef OUT_T
-#define OUT_T float
-#endif
+#include "store.h"
 
-inline OUT_T store_value(const float v)
-{
-#if defined(OUT_UCHAR)
-    return convert_uchar_sat_rte(v * 255.0f);
-#elif defined(OUT_USHORT)
-    return convert_ushort_sat_rte(v * 65535.0f);
-#else
-    return v;
-#endif
-}
 
 inline float keys_weight(float t)
 {

@@ -11,6 +11,7 @@ import ctypes
 import ctypes.util
 import hashlib
 import os
+import re
 import tempfile
 import threading
 from dataclasses import dataclass
@@ -235,7 +236,19 @@ class Runtime:
 
 
 def kernel_source(filename: str) -> str:
-    """Source of a kernel file: inside the installed package, else the checkout's `kernels/`."""
+    """Source of a kernel file with its ``#include "name"`` lines expanded.
+
+    Files come from inside the installed package, else the checkout's
+    `kernels/`; expanding here keeps the build independent of include paths
+    and makes the cache key cover the headers too.
+    """
+    return _INCLUDE.sub(lambda match: kernel_source(match.group(1)), _read_kernel_file(filename))
+
+
+_INCLUDE = re.compile(r'^#include "([A-Za-z0-9_.]+)"$', re.M)
+
+
+def _read_kernel_file(filename: str) -> str:
     packaged = resources.files("pixmig_cl") / "kernels" / filename
     if packaged.is_file():
         return packaged.read_text()

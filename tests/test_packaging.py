@@ -21,7 +21,8 @@ def test_wheel_ships_all_kernels(tmp_path):
     for source in (ROOT / "pixmig_cl").glob("*.py"):
         loaded |= set(re.findall(r'"([a-z_]+\.cl)"', source.read_text()))
     assert loaded
-    for name in sorted(loaded | {p.name for p in (ROOT / "kernels").glob("*.cl")}):
+    shipped = {p.name for p in (ROOT / "kernels").iterdir() if p.suffix in (".cl", ".h")}
+    for name in sorted(loaded | shipped):
         assert f"pixmig_cl/kernels/{name}" in names, name
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     assert "pixmig = pixmig_cl.cli:main" in zipfile.ZipFile(wheel).read(entry_points).decode()

@@ -112,4 +112,11 @@ def test_every_loaded_kernel_file_exists():
     shipped = {p.name for p in (ROOT / "kernels").glob("*.cl")}
     assert loaded and loaded <= shipped
     for name in loaded:
-        assert runtime.kernel_source(name) == (ROOT / "kernels" / name).read_text()
+        source = runtime.kernel_source(name)
+        assert '#include "' not in source
+        assert (ROOT / "kernels" / name).read_text().split("\n", 1)[0] in source
+
+
+def test_includes_are_expanded():
+    expanded = runtime.kernel_source("interpolate.cl")
+    assert (ROOT / "kernels" / "store.h").read_text() in expanded
