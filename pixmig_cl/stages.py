@@ -159,9 +159,9 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
     cl.enqueue_fill_buffer(rt.queue, velocity, np.float32(0), 0, nbytes)
     position_next, velocity_next = empty(rt, nbytes), empty(rt, nbytes)
     force_h, force_v = empty(rt, rows * (cols - 1) * 8), empty(rt, (rows - 1) * cols * 8)
-    packed = np.zeros((), RELAX_SETTINGS)
+    constants_struct = np.zeros((), RELAX_SETTINGS)
     for name in RELAX_SETTINGS.names:
-        packed[name] = settings.get(name, 0)
+        constants_struct[name] = settings.get(name, 0)
     grid = _grid(cols, rows)
     packed_h, packed_v = empty(rt, rows * (cols - 1) * 16), empty(rt, (rows - 1) * cols * 16)
     rt.kernel("forces.cl", "pack_springs")(
@@ -176,7 +176,7 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
         np.int32(cols), np.int32(bool(settings.get("mass_from_springs"))))
     step_kernel = rt.kernel("forces.cl", "relax_step")
     step_kernel.set_args(position, velocity, position_next, velocity_next, constants,
-                         force_h, force_v, np.int32(rows), np.int32(cols), packed)
+                         force_h, force_v, np.int32(rows), np.int32(cols), constants_struct)
     for step in range(iterations):
         cl.enqueue_nd_range_kernel(rt.queue, forces, grid, None)
         cl.enqueue_nd_range_kernel(rt.queue, step_kernel, grid, None)
@@ -185,7 +185,9 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
         forces.set_arg(0, position)
         for index, buffer in enumerate((position, velocity, position_next, velocity_next)):
             step_kernel.set_arg(index, buffer)
-        if progress is not None:
+        # Report progress as the device gets there, not as steps are queued.
+        if progress is not None and ((step + 1) % 10 == 0 or step + 1 == iterations):
+            rt.queue.finish()
             progress(step + 1, iterations)
     return position
 
