@@ -8,6 +8,7 @@
 // Positions are in output pixels; node (i, j) rests at
 // ((j + 0.5) U - 0.5, (i + 0.5) U - 0.5).
 #pragma OPENCL FP_CONTRACT OFF
+#include "builtins.h"
 
 typedef struct {
     float spacing;        // U, rest distance between neighbours
@@ -26,7 +27,7 @@ typedef struct {
 // on CPUs, and identical on every device).
 inline float atan_unit(const float x)
 {
-    const float ax = fabs(x);
+    const float ax = FABS(x);
     return 0.78539816f * x - x * (ax - 1.0f) * (0.2447f + 0.0663f * ax);
 }
 
@@ -38,7 +39,7 @@ inline float2 spring_force_on_a(const float2 a, const float2 b, const float4 spr
 {
     const float2 tangent = spring.zw;
     const float2 e = b - a;
-    const float len = sqrt(e.x * e.x + e.y * e.y);
+    const float len = SQRT(e.x * e.x + e.y * e.y);
     if (len <= 1e-12f) return (float2)(0.0f, 0.0f);
     const float2 dir = e / len;
     float2 force = (spring.y * (len - spring.x)) * dir;
@@ -49,7 +50,7 @@ inline float2 spring_force_on_a(const float2 a, const float2 b, const float4 spr
     float c = tangent.x * e.x + tangent.y * e.y;
     float s = tangent.x * e.y - tangent.y * e.x;
     if (c < 0.0f) { c = -c; s = -s; }
-    if (angular != 0.0f && c > fabs(s)) {
+    if (angular != 0.0f && c > FABS(s)) {
         const float delta = atan_unit(s / c);
         const float2 normal = (float2)(-dir.y, dir.x);
         // Turn the spring by -delta: b moves along -normal, a along +normal.
@@ -121,22 +122,22 @@ __kernel void node_constants(__global const float4 *params_h,
     float4 sp;
     if (col > 0) {
         sp = params_h[row * (cols - 1) + col - 1];
-        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+        damping = FMAX(damping, sp.z); stiffness_sum += sp.y;
     }
     if (col + 1 < cols) {
         sp = params_h[row * (cols - 1) + col];
-        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+        damping = FMAX(damping, sp.z); stiffness_sum += sp.y;
     }
     if (row > 0) {
         sp = params_v[(row - 1) * cols + col];
-        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+        damping = FMAX(damping, sp.z); stiffness_sum += sp.y;
     }
     if (row + 1 < rows) {
         sp = params_v[row * cols + col];
-        damping = fmax(damping, sp.z); stiffness_sum += sp.y;
+        damping = FMAX(damping, sp.z); stiffness_sum += sp.y;
     }
     constants[row * cols + col] = (float2)(
-        damping, mass_from_springs ? fmax(stiffness_sum, 1e-3f) : 1.0f);
+        damping, mass_from_springs ? FMAX(stiffness_sum, 1e-3f) : 1.0f);
 }
 
 // Gather the (at most 4) spring forces of each node, add the tether, damp
@@ -177,13 +178,13 @@ __kernel void relax_step(__global const float2 *position_in,
     const float damping = node_constant.x, mass = node_constant.y;
 
     float2 offset = p - home;
-    float dist = sqrt(offset.x * offset.x + offset.y * offset.y);
+    float dist = SQRT(offset.x * offset.x + offset.y * offset.y);
     if (dist > cfg.tether_radius)
         force -= (cfg.tether * (dist - cfg.tether_radius) / dist) * offset;
 
     const float2 v_new = v + (cfg.time_step / mass) * (force - damping * v);
     float2 step = cfg.time_step * v_new;
-    const float step_len = sqrt(step.x * step.x + step.y * step.y);
+    const float step_len = SQRT(step.x * step.x + step.y * step.y);
     if (step_len > cfg.max_step) step *= cfg.max_step / step_len;
     float2 q = p + step;
 
@@ -193,9 +194,9 @@ __kernel void relax_step(__global const float2 *position_in,
     const float2 hi = (float2)((cols - 0.5f) * cfg.spacing - 0.5f,
                                (rows - 0.5f) * cfg.spacing - 0.5f);
     offset = q - home;
-    dist = sqrt(offset.x * offset.x + offset.y * offset.y);
+    dist = SQRT(offset.x * offset.x + offset.y * offset.y);
     if (dist > cfg.max_offset) q = home + (cfg.max_offset / dist) * offset;
-    q = clamp(q, lo, hi);
+    q = (float2)(FMIN(FMAX(q.x, lo.x), hi.x), FMIN(FMAX(q.y, lo.y), hi.y));
     if (col == 0 || col == cols - 1) q.x = home.x;
     if (row == 0 || row == rows - 1) q.y = home.y;
     position_out[node] = q;

@@ -9,6 +9,7 @@
 // row-major within a ring, triangle 0 before 1; if none, the best-scoring
 // triangle's weights, clamped to >= 0 and renormalised.
 #pragma OPENCL FP_CONTRACT OFF
+#include "builtins.h"
 
 #ifndef CHANNELS
 #error "build with -DCHANNELS=n"
@@ -29,8 +30,8 @@ __kernel void choose_diagonals(__global const float *colour,
     const int n00 = row * cols + col;
     float main_diff = 0.0f, anti_diff = 0.0f;
     for (int c = 0; c < CHANNELS; ++c) {
-        main_diff += fabs(colour[n00 * CHANNELS + c] - colour[(n00 + cols + 1) * CHANNELS + c]);
-        anti_diff += fabs(colour[(n00 + 1) * CHANNELS + c] - colour[(n00 + cols) * CHANNELS + c]);
+        main_diff += FABS(colour[n00 * CHANNELS + c] - colour[(n00 + cols + 1) * CHANNELS + c]);
+        anti_diff += FABS(colour[(n00 + 1) * CHANNELS + c] - colour[(n00 + cols) * CHANNELS + c]);
     }
     diagonal[row * (cols - 1) + col] = anti_diff < main_diff ? 1 : 0;
 }
@@ -64,7 +65,7 @@ __kernel void triangle_maps(__global const float2 *position,
         const float area = cross2(ab, ac);
         float8 m = (float8)(0.0f);
         m.s0 = a.x; m.s1 = a.y;
-        if (fabs(area) >= 1e-12f) {
+        if (FABS(area) >= 1e-12f) {
             m.s2 = ac.y / area;  m.s3 = -ac.x / area;
             m.s4 = -ab.y / area; m.s5 = ab.x / area;
             m.s6 = 1.0f;
@@ -85,7 +86,7 @@ inline float weigh(__global const float8 *maps, const int quad, const int t,
     const float wb = m.s2 * dx + m.s3 * dy;
     const float wc = m.s4 * dx + m.s5 * dy;
     *w = (float3)(1.0f - wb - wc, wb, wc);
-    return fmin(w->x, fmin(w->y, w->z));
+    return FMIN(w->x, FMIN(w->y, w->z));
 }
 
 #define INSIDE (-1e-5f)
@@ -182,10 +183,10 @@ __kernel void claim_pixels(__global const float2 *position,
         const int s1 = side_of(edge_at(e1, e1.dx * (b.y - e1.ay), b.x));
         const int s2 = side_of(edge_at(e2, e2.dx * (c.y - e2.ay), c.x));
         if (s0 == 0 || s1 == 0 || s2 == 0) continue;  // degenerate
-        const int x0 = max((int)ceil(fmin(a.x, fmin(b.x, c.x))), 0);
-        const int x1 = min((int)floor(fmax(a.x, fmax(b.x, c.x))), out_cols - 1);
-        const int y0 = max((int)ceil(fmin(a.y, fmin(b.y, c.y))), 0);
-        const int y1 = min((int)floor(fmax(a.y, fmax(b.y, c.y))), out_rows - 1);
+        const int x0 = max((int)CEIL(FMIN(a.x, FMIN(b.x, c.x))), 0);
+        const int x1 = min((int)FLOOR(FMAX(a.x, FMAX(b.x, c.x))), out_cols - 1);
+        const int y0 = max((int)CEIL(FMIN(a.y, FMIN(b.y, c.y))), 0);
+        const int y1 = min((int)FLOOR(FMAX(a.y, FMAX(b.y, c.y))), out_rows - 1);
         const int id = 2 * quad + t;
         for (int y = y0; y <= y1; ++y) {
             const float fy = (float)y;
@@ -300,8 +301,8 @@ __kernel void interpolate_rest(__global const float8 *maps,
     const float origin = 0.5f * spacing - 0.5f;
     const float px = clamp((float)x, origin, (cols - 0.5f) * spacing - 0.5f);
     const float py = clamp((float)y, origin, (rows - 0.5f) * spacing - 0.5f);
-    const int rest_col = clamp((int)floor((px - origin) / spacing), 0, cols - 2);
-    const int rest_row = clamp((int)floor((py - origin) / spacing), 0, rows - 2);
+    const int rest_col = clamp((int)FLOOR((px - origin) / spacing), 0, cols - 2);
+    const int rest_row = clamp((int)FLOOR((py - origin) / spacing), 0, rows - 2);
     int quad, t;
     float3 w;
     search(maps, rows, cols, rest_row, rest_col, search_rings, px, py, &quad, &t, &w);

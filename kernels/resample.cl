@@ -2,6 +2,7 @@
 // (Keys, a = -0.5).  Output pixel x samples the input at (x + 0.5) / U - 0.5;
 // samples outside the image replicate the edge.
 #pragma OPENCL FP_CONTRACT OFF
+#include "builtins.h"
 
 #ifndef CHANNELS
 #error "build with -DCHANNELS=n"
@@ -12,7 +13,7 @@
 inline float keys_weight(float t)
 {
     const float a = -0.5f;
-    t = fabs(t);
+    t = FABS(t);
     if (t <= 1.0f) return ((a + 2.0f) * t - (a + 3.0f)) * t * t + 1.0f;
     if (t < 2.0f) return ((a * t - 5.0f * a) * t + 8.0f * a) * t - 4.0f * a;
     return 0.0f;
@@ -36,7 +37,7 @@ __kernel void resample(__global const float *colour, __global OUT_T *output,
     }
     const float sy = (y + 0.5f) / scale - 0.5f;
     const float sx = (x + 0.5f) / scale - 0.5f;
-    const int r0 = (int)floor(sy), c0 = (int)floor(sx);
+    const int r0 = (int)FLOOR(sy), c0 = (int)FLOOR(sx);
     const float fy = sy - r0, fx = sx - c0;
     float wy[4], wx[4];
     int lo, hi;

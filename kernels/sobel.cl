@@ -4,6 +4,7 @@
 // For one channel this is exactly the textbook Sobel (Gx, Gy).
 // Borders replicate the edge pixel.
 #pragma OPENCL FP_CONTRACT OFF
+#include "builtins.h"
 
 #ifndef CHANNELS
 #error "build with -DCHANNELS=n"
@@ -49,20 +50,20 @@ __kernel void sobel_gradient(__global const float *colour,
 #else
     // Largest eigenvalue and its eigenvector of [[sxx, sxy], [sxy, syy]].
     const float half_diff = 0.5f * (sxx - syy);
-    const float lambda = 0.5f * (sxx + syy) + sqrt(half_diff * half_diff + sxy * sxy);
+    const float lambda = 0.5f * (sxx + syy) + SQRT(half_diff * half_diff + sxy * sxy);
     float2 u = (float2)(sxy, lambda - sxx);
     const float2 v = (float2)(lambda - syy, sxy);
     if (dot(v, v) > dot(u, u)) u = v;
-    float norm = sqrt(dot(u, u));
+    float norm = SQRT(dot(u, u));
     if (norm <= 1e-20f) {
         // Isotropic or empty tensor: fall back to the summed response.
         u = (float2)(sum_x, sum_y);
-        norm = sqrt(dot(u, u));
+        norm = SQRT(dot(u, u));
         if (norm <= 1e-20f) { u = (float2)(1.0f, 0.0f); norm = 1.0f; }
     }
     u = u / norm;
     // The eigenvector has no sign; take the one the channels agree with.
     if (u.x * sum_x + u.y * sum_y < 0.0f) u = -u;
-    gradient[row * cols + col] = sqrt(lambda) * u;
+    gradient[row * cols + col] = SQRT(lambda) * u;
 #endif
 }

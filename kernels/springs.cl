@@ -5,6 +5,7 @@
 // spring, averaged over its two ends: it measures the edge the spring crosses,
 // so springs that run along an edge are not elected.
 #pragma OPENCL FP_CONTRACT OFF
+#include "builtins.h"
 
 // Strength M(s) and target tangent (unit edge direction, or 0 without gradient).
 __kernel void spring_strength(__global const float2 *gradient,
@@ -22,11 +23,11 @@ __kernel void spring_strength(__global const float2 *gradient,
         if (vertical ? (row + 1 >= rows) : (col + 1 >= cols)) continue;
         const float2 gb = vertical ? gradient[(row + 1) * cols + col]
                                    : gradient[row * cols + col + 1];
-        const float along = vertical ? 0.5f * (fabs(ga.y) + fabs(gb.y))
-                                     : 0.5f * (fabs(ga.x) + fabs(gb.x));
+        const float along = vertical ? 0.5f * (FABS(ga.y) + FABS(gb.y))
+                                     : 0.5f * (FABS(ga.x) + FABS(gb.x));
         // Gradients have an arbitrary sign in colour: align before summing.
         const float2 g = (ga.x * gb.x + ga.y * gb.y < 0.0f) ? ga - gb : ga + gb;
-        const float norm = sqrt(g.x * g.x + g.y * g.y);
+        const float norm = SQRT(g.x * g.x + g.y * g.y);
         const float2 tangent = norm > 1e-12f ? (float2)(-g.y, g.x) / norm
                                              : (float2)(0.0f, 0.0f);
         if (vertical) {

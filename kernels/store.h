@@ -3,13 +3,14 @@
 // Integer outputs saturate and round half to even, like convert_*_sat_rte,
 // written out by hand: the built-in costs as much as the interpolation on
 // PoCL.  NaN stores as 0.
+#include "builtins.h"
 #ifndef OUT_T
 #define OUT_T float
 #endif
 
 inline int round_half_even_sat(float x, const float top)
 {
-    x = fmin(fmax(x, 0.0f), top);  // fmax(NaN, 0) is 0
+    x = FMIN(FMAX(x, 0.0f), top);  // fmax(NaN, 0) is 0
     const float shifted = x + 0.5f;  // exact below 2^22
     const int r = (int)shifted;
     return r - ((r & 1) & ((float)r == shifted));

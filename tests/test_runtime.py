@@ -119,4 +119,5 @@ def test_every_loaded_kernel_file_exists():
 
 def test_includes_are_expanded():
     expanded = runtime.kernel_source("interpolate.cl")
-    assert (ROOT / "kernels" / "store.h").read_text() in expanded
+    assert runtime.kernel_source("store.h") in expanded
+    assert (ROOT / "kernels" / "builtins.h").read_text() in expanded
