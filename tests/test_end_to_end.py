@@ -94,3 +94,9 @@ def test_api_errors_say_how_to_fix():
         pixmig_cl.upsample(np.full((3, 3), np.nan, np.float32), 2)
     with pytest.raises(ValueError, match="dtype"):
         pixmig_cl.upsample(np.zeros((3, 3), np.int64), 2)
+
+
+def test_output_beyond_the_largest_buffer_is_a_clear_error(rt, monkeypatch):
+    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 1000)
+    with pytest.raises(ValueError, match="largest buffer"):
+        pixmig_cl.upsample(np.zeros((10, 10, 3), np.uint8), 4)
