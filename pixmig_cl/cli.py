@@ -145,16 +145,14 @@ def draw_nodes(picture: np.ndarray, positions: np.ndarray) -> np.ndarray:
 
 def _cmd_lattice(args) -> int:
     from .imagefile import read_image, write_image
-    from .upsample import migrate_lattice, upsample
+    from .upsample import _upsample
 
     _check_paths(args.input, args.output)
     image = read_image(args.input)
-    params = _migrate_params(args)
-    progress = _Progress(args.input, args.quiet)
-    result = upsample(image, args.scale, preset=args.preset, device=args.device,
-                      progress=progress, **params)
-    positions = migrate_lattice(image, args.scale, preset=args.preset, device=args.device,
-                                **params)
+    result, xy = _upsample(image, args.scale, "migrate", args.preset, args.device,
+                           _Progress(args.input, args.quiet), _migrate_params(args),
+                           with_positions=True)
+    positions = xy[..., ::-1]  # (row, col)
     write_image(args.output, draw_nodes(result, positions))
     if not args.quiet:
         print(f"wrote {args.output}: {positions.shape[0] * positions.shape[1]} nodes marked red",

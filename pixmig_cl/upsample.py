@@ -209,6 +209,11 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         Shape (rows*U, cols*U[, channels]), the input's dtype.  Floats are not
         clipped; integer outputs saturate.
     """
+    return _upsample(image, scale, method, preset, device, progress, params)[0]
+
+
+def _upsample(image, scale, method, preset, device, progress, params, with_positions=False):
+    """`upsample`, optionally also returning the lattice's (x, y) node positions."""
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
     scale = _check_scale(scale)
@@ -222,12 +227,15 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
     _check_fits(rt, rows, cols, channels, scale, out_dtype)
     colour_buf = stages.to_device(rt, colour)
     result, output = stages.host_output(rt, (rows * scale, cols * scale, channels), out_dtype)
+    positions = stages.rest_positions(rows, cols, scale)
     if method == "migrate" and rows >= 2 and cols >= 2:
         position = _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, settings,
                                       progress)
         diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
         stages.interpolate_lattice(rt, position, colour_buf, diagonal, rows, cols, channels,
                                    scale, out_dtype, settings.search_rings(), output=output)
+        if with_positions:
+            positions = stages.from_device(rt, position, (rows, cols, 2), np.float32)
     else:
         # A lattice needs 2x2 nodes; a single row or column is piecewise linear.
         stages.resample(rt, colour_buf, rows, cols, channels, scale,
@@ -235,4 +243,5 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
     stages.finish_host_output(rt, output, result)
     if grey:
         result = result[:, :, 0]
-    return result if result.dtype == dtype else result.astype(dtype)
+    result = result if result.dtype == dtype else result.astype(dtype)
+    return result, (positions if with_positions else None)
