@@ -128,3 +128,26 @@ __kernel void assign_springs(__global const float *strength_h,
         params_v[row * cols + col] = spring_parameters(
             spring_rank(strength_h, strength_v, rows, cols, row, col, 1, table.min_strength), table);
 }
+
+// Painterly warping (thesis ch. 5): springs from a per-pixel (rest length,
+// stiffness) map.  A spring takes the mean of its two end pixels' values, so
+// a spring inside a region takes the region's values and one that joins two
+// regions takes their average.  params = (rest, stiffness, damping, 0).
+__kernel void region_springs(__global const float2 *region_map,
+                             __global float4 *params_h,
+                             __global float4 *params_v,
+                             const int rows, const int cols, const float damping)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    const float2 here = region_map[row * cols + col];
+    if (col + 1 < cols) {
+        const float2 m = 0.5f * (here + region_map[row * cols + col + 1]);
+        params_h[row * (cols - 1) + col] = (float4)(m.x, m.y, damping, 0.0f);
+    }
+    if (row + 1 < rows) {
+        const float2 m = 0.5f * (here + region_map[(row + 1) * cols + col]);
+        params_v[row * cols + col] = (float4)(m.x, m.y, damping, 0.0f);
+    }
+}

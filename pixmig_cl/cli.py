@@ -65,6 +65,54 @@ def build_parser() -> argparse.ArgumentParser:
     lattice.add_argument("output", metavar="OUT")
     _add_migrate_options(lattice)
 
+    warp = commands.add_parser(
+        "warp", help="painterly warp: SLIC regions, random springs, watercolor",
+        description="Warp IN with random per-region springs (thesis ch. 5), then apply "
+                    "a painterly filter, and write OUT.")
+    warp.add_argument("input", metavar="IN")
+    warp.add_argument("output", metavar="OUT")
+    warp.add_argument("--seed", type=int, help="random seed (default: a fresh one, printed)")
+    warp.add_argument("--segment-size", type=float, default=40.0,
+                      help="superpixel diameter S in px (default 40; thesis 20-80)")
+    warp.add_argument("--strength", type=float, default=2.0,
+                      help="spring strength gamma (default 2; 0 = no warp)")
+    warp.add_argument("--alpha", type=float, default=0.5,
+                      help="rest-length exponent in [0, 1] (default 0.5)")
+    warp.add_argument("--iterations", type=_positive_int, default=50)
+    warp.add_argument("--style", choices=("none", "watercolor", "watercolor-full"),
+                      default="watercolor")
+    warp.add_argument("--no-smooth", action="store_true",
+                      help="skip the cross-bilateral smoothing of the spring parameters")
+    warp.add_argument("--variations", type=_positive_int, default=1,
+                      help="write a contact sheet of this many seeds instead of one picture")
+    warp.add_argument("--scale", type=_positive_int, default=1,
+                      help="upsample with migrate by this factor first (default 1)")
+    _add_device(warp)
+    warp.add_argument("--quiet", "-q", action="store_true")
+
+    water = commands.add_parser("watercolor", help="the watercolor filter on its own",
+                                description="Apply the morphological watercolor filter.")
+    water.add_argument("input", metavar="IN")
+    water.add_argument("output", metavar="OUT")
+    water.add_argument("--size", type=_positive_int, default=5,
+                       help="side of the square structuring element in px (default 5)")
+    water.add_argument("--full", action="store_true",
+                       help="add paper texture, pigment turbulence and edge darkening")
+    water.add_argument("--seed", type=int, default=0, help="seed of the paper and pigment noise")
+    _add_device(water)
+    water.add_argument("--quiet", "-q", action="store_true")
+
+    segments = commands.add_parser(
+        "segments", help="draw the SLIC regions before and after the warp",
+        description="Write a sheet: the regions on the input, and the same picture warped.")
+    segments.add_argument("input", metavar="IN")
+    segments.add_argument("output", metavar="OUT")
+    segments.add_argument("--seed", type=int, default=1)
+    segments.add_argument("--segment-size", type=float, default=40.0)
+    segments.add_argument("--strength", type=float, default=2.0)
+    _add_device(segments)
+    segments.add_argument("--quiet", "-q", action="store_true")
+
     devices = commands.add_parser("devices", help="list OpenCL devices")
     _add_device(devices)
 
@@ -204,8 +252,103 @@ def _cmd_demo(args) -> int:
     return EXIT_OK
 
 
+def _as_rgb8(image: np.ndarray) -> np.ndarray:
+    """RGB uint8 copy of any supported image, for sheets."""
+    from .imagefile import convert_depth
+
+    rgb = convert_depth(image, np.uint8)
+    if rgb.ndim == 2:
+        rgb = rgb[:, :, None]
+    if rgb.shape[2] in (1, 2):
+        rgb = np.repeat(rgb[:, :, :1], 3, axis=2)
+    return np.ascontiguousarray(rgb[:, :, :3])
+
+
+def contact_sheet(pictures, labels, columns=None) -> np.ndarray:
+    """Pictures side by side in a grid, each under a text label (RGB uint8)."""
+    from PIL import Image, ImageDraw
+
+    tiles = [_as_rgb8(p) for p in pictures]
+    rows_px, cols_px = tiles[0].shape[:2]
+    columns = columns or int(np.ceil(np.sqrt(len(tiles))))
+    grid_rows = int(np.ceil(len(tiles) / columns))
+    label_px, gap = 16, 6
+    sheet = Image.new("RGB", (columns * (cols_px + gap) + gap,
+                              grid_rows * (rows_px + label_px + gap) + gap), "white")
+    draw = ImageDraw.Draw(sheet)
+    for index, (tile, label) in enumerate(zip(tiles, labels)):
+        x = gap + (index % columns) * (cols_px + gap)
+        y = gap + (index // columns) * (rows_px + label_px + gap)
+        draw.text((x + 2, y + 2), label, fill="black")
+        sheet.paste(Image.fromarray(tile), (x, y + label_px))
+    return np.asarray(sheet)
+
+
+def _cmd_warp(args) -> int:
+    from .imagefile import read_image, write_image
+    from .upsample import upsample
+    from .warp import new_seed, segment, warp
+
+    _check_paths(args.input, args.output)
+    image = read_image(args.input)
+    if args.scale > 1:
+        image = upsample(image, args.scale, device=args.device,
+                         progress=_Progress(args.input, args.quiet))
+    seed = new_seed() if args.seed is None else args.seed
+    labels = segment(image, segment_size=args.segment_size)
+    options = dict(segment_size=args.segment_size, strength=args.strength, alpha=args.alpha,
+                   iterations=args.iterations, style=args.style, smooth=not args.no_smooth,
+                   labels=labels, device=args.device)
+    seeds = [seed + k for k in range(args.variations)]
+    pictures = [warp(image, seed=s, progress=_Progress(f"seed {s}", args.quiet), **options)
+                for s in seeds]
+    if args.variations > 1:
+        write_image(args.output, contact_sheet(pictures, [f"seed {s}" for s in seeds]))
+    else:
+        write_image(args.output, pictures[0])
+    if not args.quiet:
+        which = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seed}"
+        print(f"wrote {args.output} ({which}; --seed {seed} reproduces it)", file=sys.stderr)
+    return EXIT_OK
+
+
+def _cmd_watercolor(args) -> int:
+    from .imagefile import read_image, write_image
+    from .watercolor import watercolor
+
+    _check_paths(args.input, args.output)
+    result = watercolor(read_image(args.input), size=args.size, full=args.full,
+                        seed=args.seed, device=args.device)
+    write_image(args.output, result)
+    if not args.quiet:
+        print(f"wrote {args.output}", file=sys.stderr)
+    return EXIT_OK
+
+
+def _cmd_segments(args) -> int:
+    from skimage.segmentation import find_boundaries
+
+    from .imagefile import read_image, write_image
+    from .warp import segment, warp
+
+    _check_paths(args.input, args.output)
+    image = read_image(args.input)
+    labels = segment(image, segment_size=args.segment_size)
+    marked = _as_rgb8(image)
+    marked[find_boundaries(labels, mode="inner")] = (255, 0, 0)
+    # The marked picture warped like the photo shows where the regions went.
+    warped = warp(marked, seed=args.seed, segment_size=args.segment_size,
+                  strength=args.strength, style="none", labels=labels, device=args.device)
+    write_image(args.output, contact_sheet([marked, warped],
+                                           ["SLIC regions", f"warped (seed {args.seed})"], 2))
+    if not args.quiet:
+        print(f"wrote {args.output}: {labels.max() + 1} regions", file=sys.stderr)
+    return EXIT_OK
+
+
 COMMANDS = {"upsample": _cmd_upsample, "lattice": _cmd_lattice, "devices": _cmd_devices,
-            "demo": _cmd_demo}
+            "demo": _cmd_demo, "warp": _cmd_warp, "watercolor": _cmd_watercolor,
+            "segments": _cmd_segments}
 
 
 def main(argv=None) -> int:

@@ -138,6 +138,35 @@ def assign_springs(rt: Runtime, springs: SpringBuffers, rows: int, cols: int,
     return springs
 
 
+def region_springs(rt: Runtime, region_map, rows: int, cols: int,
+                   damping: float) -> SpringBuffers:
+    """Springs from a per-pixel (rest, stiffness) map (the warp), with no angular term."""
+    cl = _cl()
+    n_h, n_v = rows * (cols - 1), (rows - 1) * cols
+    springs = SpringBuffers(None, None, empty(rt, n_h * 8), empty(rt, n_v * 8),
+                            empty(rt, n_h * 16), empty(rt, n_v * 16))
+    for buffer, count in ((springs.tangent_h, n_h), (springs.tangent_v, n_v)):
+        if count:
+            cl.enqueue_fill_buffer(rt.queue, buffer, np.float32(0), 0, count * 8)
+    rt.kernel("springs.cl", "region_springs")(
+        rt.queue, _grid(cols, rows), None, region_map, springs.params_h, springs.params_v,
+        np.int32(rows), np.int32(cols), np.float32(damping))
+    return springs
+
+
+def cross_bilateral(rt: Runtime, values, guide, rows: int, cols: int, channels: int,
+                    sigma_spatial: float, sigma_range: float, stride: int):
+    """Cross-bilateral smoothing of a float2 map against `guide` (see kernels/smoothing.cl)."""
+    stride = max(int(stride), 1)
+    radius = stride * max(int(np.ceil(2.0 * sigma_spatial / stride)), 1)
+    smoothed = empty(rt, rows * cols * 8)
+    rt.kernel("smoothing.cl", "cross_bilateral", _channel_options(channels))(
+        rt.queue, _grid(cols, rows), None, values, guide, smoothed, np.int32(rows),
+        np.int32(cols), np.int32(radius), np.int32(stride),
+        np.float32(1.0 / (2.0 * sigma_spatial ** 2)), np.float32(1.0 / (2.0 * sigma_range ** 2)))
+    return smoothed
+
+
 def rest_positions(rows: int, cols: int, spacing: float) -> np.ndarray:
     """Rest position (x, y) of every node, in output pixels, shape (rows, cols, 2)."""
     x = (np.arange(cols, dtype=np.float32) + 0.5) * spacing - 0.5

@@ -1,0 +1,226 @@
+"""Painterly warping (thesis ch. 5): SLIC regions, random per-region springs,
+mass-spring relaxation on the original plane, then a painterly filter."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import stages
+from .imagefile import convert_depth
+from .runtime import get_runtime
+from .upsample import _as_float_image
+
+STYLES = ("none", "watercolor", "watercolor-full")
+
+
+@dataclass(frozen=True)
+class WarpParams:
+    """Parameters of the warp; lengths in pixels of the image being warped.
+
+    ``rest_min`` and ``rest_spread`` are x_min and x_d of Eq. 5.2 (rest lengths
+    range over rest_min .. rest_min + 2 rest_spread), ``alpha`` its exponent,
+    ``strength`` the gamma of Eq. 5.3.
+    """
+    segment_size: float = 40.0
+    compactness: float = 150.0
+    rest_min: float = 0.1
+    rest_spread: float = 0.9
+    alpha: float = 0.5
+    strength: float = 2.0
+    iterations: int = 50
+    smooth: bool = True
+    smooth_range: float = 20.0 / 255.0  # sigma_r of the smoothing, colour 0-1
+    # Lighter than ch. 4's mu = 1: regions move as wholes, a slow mode that a
+    # heavily damped lattice does not finish in 50 steps (mean move 0.8 px
+    # at mu = 1 against 1.65 px at 0.3, S = 40, gamma = 2; docs/DESIGN.md).
+    damping: float = 0.3
+    time_step: float = 0.5
+    max_step: float = 0.5
+
+    def check(self):
+        if not 4 <= self.segment_size <= 400:
+            raise ValueError(f"segment_size must be 4-400 px, got {self.segment_size}")
+        if not 0 <= self.alpha <= 1:
+            raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
+        if not (np.isfinite(self.strength) and self.strength >= 0):
+            raise ValueError(f"strength must be >= 0, got {self.strength}")
+        if self.rest_min <= 0 or self.rest_spread < 0:
+            raise ValueError("rest_min must be > 0 and rest_spread >= 0")
+        if int(self.iterations) != self.iterations or self.iterations < 0:
+            raise ValueError(f"iterations must be a whole number >= 0, got {self.iterations}")
+
+
+def _colour_channels(colour: np.ndarray) -> np.ndarray:
+    """The channels that carry colour (alpha, if any, is the last of 2 or 4)."""
+    channels = colour.shape[2]
+    return colour[..., : channels - 1] if channels in (2, 4) else colour
+
+
+def segment(image, *, segment_size=40.0, compactness=150.0) -> np.ndarray:
+    """SLIC superpixels with the thesis's distance (Eq. 5.1).
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols[, channels])
+        Grey, grey+alpha, RGB or RGBA; alpha does not take part.
+    segment_size : float
+        Approximate superpixel diameter S in pixels (the thesis uses 20-80).
+    compactness : float
+        m of Eq. 5.1, for colours on the 0-255 scale.
+
+    Returns
+    -------
+    labels : ndarray of int32, shape (rows, cols)
+        Region index of every pixel, from 0.
+
+    Notes
+    -----
+    Runs scikit-image's SLIC on the colours with a grid step of S and its
+    compactness scaled so that both terms of Eq. 5.1 carry the thesis's
+    weights (colour distance on 0-255 against (m/S) times the distance in
+    pixels); scikit-image combines them as sqrt(d_rgb^2 + ((m/S) d_xy)^2)
+    where the thesis adds them.
+    """
+    from skimage.segmentation import slic
+
+    colour, _, _ = _as_float_image(image)
+    rows, cols, _ = colour.shape
+    rgb = _colour_channels(colour).astype(np.float64) * 255.0
+    n_segments = max(int(round(rows * cols / float(segment_size) ** 2)), 1)
+    # scikit-image rescales the image to 0-1 and divides colour distances by
+    # its compactness, spatial ones by the grid step; this makes its ratio of
+    # the two terms the thesis's m/S for colours on 0-255.
+    span = max(float(rgb.max() - rgb.min()), 1e-6)
+    labels = slic(rgb, n_segments=n_segments, compactness=float(compactness) / span,
+                  convert2lab=False, start_label=0, channel_axis=-1, max_num_iter=10,
+                  enforce_connectivity=True)
+    return labels.astype(np.int32)
+
+
+def region_parameters(labels, *, seed, params: WarpParams = WarpParams()):
+    """Rest length and stiffness of every region (Eq. 5.2 and 5.3).
+
+    Returns ``(rest, stiffness)``, float32 arrays indexed by label. The draw
+    order is the label order, so a seed always gives the same values.
+    """
+    count = int(labels.max()) + 1
+    r = np.random.default_rng(seed).uniform(-1.0, 1.0, count)
+    mean = params.rest_min + params.rest_spread
+    rest = mean + params.rest_spread * np.abs(r) ** params.alpha * np.sign(r)
+    stiffness = params.strength * np.abs(rest - mean)
+    return rest.astype(np.float32), stiffness.astype(np.float32)
+
+
+def new_seed() -> int:
+    """A fresh random seed that can be printed and passed back to reproduce a warp."""
+    return int(np.random.SeedSequence().entropy % (2 ** 32))
+
+
+def _relax_settings(params: WarpParams, max_offset: float) -> dict:
+    return dict(spacing=1.0, angular=0.0, time_step=params.time_step,
+                max_step=params.max_step, tether_radius=1e30, tether=0.0,
+                max_offset=max_offset, pinned=0, mass_from_springs=0)
+
+
+def warp_on_device(rt, colour_buf, colour: np.ndarray, labels: np.ndarray, seed,
+                   params: WarpParams, progress=None):
+    """Relax the region springs; returns the device buffer of node positions."""
+    rows, cols, channels = colour.shape
+    rest, stiffness = region_parameters(labels, seed=seed, params=params)
+    region_map = stages.to_device(rt, np.dstack([rest[labels], stiffness[labels]]))
+    if params.smooth:
+        region_map = stages.cross_bilateral(
+            rt, region_map, colour_buf, rows, cols, channels,
+            sigma_spatial=params.segment_size / 4.0, sigma_range=params.smooth_range,
+            stride=max(int(params.segment_size) // 8, 1))
+    springs = stages.region_springs(rt, region_map, rows, cols, params.damping)
+    return stages.relax(rt, springs, rows, cols, _relax_settings(params, _max_offset(params)),
+                        int(params.iterations), progress=progress)
+
+
+def _max_offset(params: WarpParams) -> float:
+    # A region of diameter S that shrinks to rest_min moves its rim by S/2.
+    return max(float(params.segment_size), 2.0)
+
+
+def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterations=50,
+         style="watercolor", smooth=True, watercolor_size=5, labels=None, device=None,
+         progress=None, **params):
+    """Painterly warp of an image (thesis ch. 5).
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols[, channels])
+        Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float. Alpha is warped
+        with the colour.
+    seed : int, optional
+        Seed of the per-region random rest lengths; the same seed gives the
+        same picture. None draws a fresh one.
+    segment_size : float
+        Approximate superpixel diameter S in pixels (20-80 in the thesis).
+    strength : float
+        gamma of Eq. 5.3; larger warps more. 0 leaves the image unchanged.
+    alpha : float
+        Exponent of Eq. 5.2 in [0, 1]: lower values push rest lengths to the
+        extremes.
+    iterations : int
+        Relaxation steps.
+    style : {"watercolor", "watercolor-full", "none"}
+        The painterly filter after the warp: the thesis's morphological
+        watercolor, the same with paper, pigment turbulence and edge
+        darkening, or none.
+    smooth : bool
+        Cross-bilateral smoothing of the spring parameters against the image.
+    watercolor_size : int
+        Side of the watercolor filter's square structuring element, in px.
+    labels : ndarray of int, optional
+        Precomputed regions (from `segment`), to skip the segmentation.
+    device : str, optional
+        Device index or name substring; see `pixmig devices`.
+    progress : callable, optional
+        ``progress(done, total)`` during the relaxation.
+    **params
+        Other `WarpParams` fields.
+
+    Returns
+    -------
+    ndarray
+        The warped, filtered image: same shape and dtype as the input.
+    """
+    if style not in STYLES:
+        raise ValueError(f"unknown style {style!r}; choose one of {', '.join(STYLES)}")
+    settings = WarpParams(segment_size=float(segment_size), strength=float(strength),
+                          alpha=float(alpha), iterations=iterations, smooth=bool(smooth),
+                          **params)
+    settings.check()
+    colour, dtype, grey = _as_float_image(image)
+    rows, cols, channels = colour.shape
+    if labels is None:
+        labels = segment(image, segment_size=settings.segment_size,
+                         compactness=settings.compactness)
+    elif np.shape(labels) != (rows, cols):
+        raise ValueError(f"labels must have shape {(rows, cols)}, got {np.shape(labels)}")
+    rt = get_runtime(device)
+    colour_buf = stages.to_device(rt, colour)
+    result = stages.empty(rt, rows * cols * channels * 4)
+    if rows >= 2 and cols >= 2:
+        position = warp_on_device(rt, colour_buf, colour, np.asarray(labels), seed, settings,
+                                  progress)
+        diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
+        stages.interpolate_lattice(rt, position, colour_buf, diagonal, rows, cols, channels, 1,
+                                   np.float32, int(np.ceil(_max_offset(settings))) + 1,
+                                   output=result)
+    else:
+        result = colour_buf
+    if style != "none":
+        from .watercolor import watercolor_on_device
+
+        result = watercolor_on_device(rt, result, rows, cols, channels,
+                                      size=int(watercolor_size), full=style == "watercolor-full",
+                                      seed=0 if seed is None else int(seed))
+    out = stages.from_device(rt, result, (rows, cols, channels), np.float32)
+    if grey:
+        out = out[:, :, 0]
+    return out.astype(dtype) if dtype.kind == "f" else convert_depth(out, dtype)
