@@ -287,7 +287,7 @@ def contact_sheet(pictures, labels, columns=None) -> np.ndarray:
 def _cmd_warp(args) -> int:
     from .imagefile import read_image, write_image
     from .upsample import upsample
-    from .warp import new_seed, segment, warp
+    from .warping import new_seed, segment, warp
 
     _check_paths(args.input, args.output)
     image = read_image(args.input)
@@ -329,7 +329,7 @@ def _cmd_segments(args) -> int:
     from skimage.segmentation import find_boundaries
 
     from .imagefile import read_image, write_image
-    from .warp import segment, warp
+    from .warping import segment, warp
 
     _check_paths(args.input, args.output)
     image = read_image(args.input)

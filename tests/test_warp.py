@@ -1,0 +1,142 @@
+"""Painterly warping (thesis ch. 5): kernels against references, and properties."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import pixmig_cl
+from pixmig_cl import stages
+from pixmig_cl import warping as W
+
+from .reference import warp as ref
+
+
+def _photo(rng, rows=48, cols=64, channels=3):
+    """Blocks of colour with noise: regions SLIC can find."""
+    yy, xx = np.mgrid[:rows, :cols]
+    base = ((yy // 16 + xx // 16) % 3)[..., None] * np.array([0.3, 0.2, 0.25])[:channels]
+    return np.clip(base + 0.3 + 0.03 * rng.standard_normal((rows, cols, channels)), 0, 1)
+
+
+def test_region_parameters_follow_eq_5_2_and_5_3():
+    labels = np.arange(200).reshape(10, 20)
+    params = W.WarpParams(strength=2.5, alpha=0.5)
+    rest, stiffness = W.region_parameters(labels, seed=7, params=params)
+    want_rest, want_k = ref.region_parameters(labels, 7, 0.1, 0.9, 0.5, 2.5)
+    np.testing.assert_allclose(rest, want_rest, rtol=1e-6)  # float32 of float64
+    np.testing.assert_allclose(stiffness, want_k, rtol=1e-5, atol=1e-6)
+    assert rest.min() >= 0.1 - 1e-6 and rest.max() <= 1.9 + 1e-6
+    # alpha = 0.5 pushes values to the ends: fewer in the middle half than uniform.
+    middle = np.mean(np.abs(rest - 1.0) < 0.45)
+    assert middle < 0.4
+
+
+@pytest.mark.parametrize("shape", [(2, 2), (1, 5), (6, 1), (9, 13)])
+def test_region_springs_kernel(rt, rng, shape):
+    rows, cols = shape
+    region_map = rng.uniform(0.1, 2.0, (rows, cols, 2)).astype(np.float32)
+    springs = stages.region_springs(rt, stages.to_device(rt, region_map), rows, cols, 0.3)
+    want_h, want_v = ref.region_springs(region_map.astype(np.float64), 0.3)
+    got_h = stages.from_device(rt, springs.params_h, want_h.shape, np.float32)
+    got_v = stages.from_device(rt, springs.params_v, want_v.shape, np.float32)
+    # One float32 add and halving: within 1 ulp of values below 2.
+    np.testing.assert_allclose(got_h, want_h, atol=3e-7)
+    np.testing.assert_allclose(got_v, want_v, atol=3e-7)
+
+
+@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("stride", [1, 3])
+def test_cross_bilateral_kernel(rt, rng, channels, stride):
+    rows, cols = 14, 17
+    guide = rng.random((rows, cols, channels)).astype(np.float32)
+    guide[:, 8:] += 0.5  # an edge the smoothing must respect
+    values = rng.uniform(0.1, 2.0, (rows, cols, 2)).astype(np.float32)
+    sigma_s, sigma_r = 3.0, 0.2
+    got = stages.from_device(rt, stages.cross_bilateral(
+        rt, stages.to_device(rt, values), stages.to_device(rt, guide), rows, cols, channels,
+        sigma_spatial=sigma_s, sigma_range=sigma_r, stride=stride), (rows, cols, 2), np.float32)
+    radius = stride * int(np.ceil(2 * sigma_s / stride))
+    want = ref.cross_bilateral(values, guide, radius, stride, sigma_s, sigma_r)
+    # The kernel's exp is a polynomial within 3e-4 relative; weights normalise.
+    np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-4)
+
+
+def test_smoothing_keeps_dissimilar_regions_apart(rt):
+    rows, cols = 8, 20
+    guide = np.zeros((rows, cols, 1), np.float32)
+    guide[:, 10:] = 1.0
+    values = np.zeros((rows, cols, 2), np.float32)
+    values[:, 10:] = 2.0
+    got = stages.from_device(rt, stages.cross_bilateral(
+        rt, stages.to_device(rt, values), stages.to_device(rt, guide), rows, cols, 1,
+        sigma_spatial=4.0, sigma_range=0.1, stride=1), (rows, cols, 2), np.float32)
+    assert np.all(got[:, :10] < 1e-3) and np.all(got[:, 10:] > 2.0 - 1e-3)
+
+
+def test_same_seed_same_picture_and_other_seed_differs(rng):
+    image = (_photo(rng) * 255).astype(np.uint8)
+    a = pixmig_cl.warp(image, seed=5, segment_size=16)
+    b = pixmig_cl.warp(image, seed=5, segment_size=16)
+    c = pixmig_cl.warp(image, seed=6, segment_size=16)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_strength_zero_leaves_the_image_unchanged(rng):
+    image = (_photo(rng) * 65535).astype(np.uint16)
+    out = pixmig_cl.warp(image, seed=1, segment_size=16, strength=0.0, style="none")
+    assert np.array_equal(out, image)
+
+
+def test_every_pixel_written_and_in_range(rng):
+    image = _photo(rng).astype(np.float32)
+    out = pixmig_cl.warp(image, seed=2, segment_size=12, strength=4.0, style="none")
+    assert out.shape == image.shape and np.all(np.isfinite(out))
+    assert out.min() >= image.min() - 1e-5 and out.max() <= image.max() + 1e-5
+
+
+def test_regions_shrink_or_grow_with_the_sign_of_rest_minus_one(rt, rng):
+    image = _photo(rng, 64, 64).astype(np.float32)
+    labels = W.segment(image, segment_size=16)
+    params = dataclasses.replace(W.WarpParams(segment_size=16, strength=3.0), smooth=False)
+    rest, _ = W.region_parameters(labels, seed=3, params=params)
+    colour = np.ascontiguousarray(image)
+    buf = stages.to_device(rt, colour)
+    position = stages.from_device(rt, W.warp_on_device(rt, buf, colour, labels, 3, params),
+                                  (64, 64, 2), np.float32)
+    home = stages.rest_positions(64, 64, 1)
+
+    def spread(points):
+        return np.sqrt(np.mean(np.sum((points - points.mean(0)) ** 2, axis=1)))
+
+    grew = shrank = 0
+    for region in range(labels.max() + 1):
+        inside = labels == region
+        if inside.sum() < 40 or abs(rest[region] - 1.0) < 0.5:
+            continue
+        ratio = spread(position[inside]) / spread(home[inside])
+        if rest[region] > 1.0:
+            grew += ratio > 1.0
+        else:
+            shrank += ratio < 1.0
+        assert (ratio > 1.0) == (rest[region] > 1.0), (region, rest[region], ratio)
+    assert grew and shrank
+
+
+def test_alpha_grey_and_depth_are_kept(rng):
+    rgba = (rng.random((24, 30, 4)) * 255).astype(np.uint8)
+    assert pixmig_cl.warp(rgba, seed=1, segment_size=10).shape == rgba.shape
+    grey = (rng.random((24, 30)) * 65535).astype(np.uint16)
+    out = pixmig_cl.warp(grey, seed=1, segment_size=10, style="none")
+    assert out.shape == grey.shape and out.dtype == np.uint16
+
+
+def test_bad_arguments_say_how_to_fix():
+    image = np.zeros((8, 8, 3), np.uint8)
+    with pytest.raises(ValueError, match="style"):
+        pixmig_cl.warp(image, style="oil")
+    with pytest.raises(ValueError, match="alpha"):
+        pixmig_cl.warp(image, alpha=2.0)
+    with pytest.raises(ValueError, match="segment_size"):
+        pixmig_cl.warp(image, segment_size=1)
