@@ -2,6 +2,7 @@
 
 from .runtime import choose_device, list_devices
 from .upsample import METHODS, PRESETS, MigrateParams, migrate_lattice, upsample
+from .painterly import watercolor
 from .warping import WarpParams, segment, warp
 
 __version__ = "0.1.0"
@@ -9,11 +10,3 @@ __all__ = ["upsample", "migrate_lattice", "MigrateParams", "PRESETS", "METHODS",
            "warp", "segment", "WarpParams", "watercolor",
            "list_devices", "choose_device", "__version__"]
 
-
-def __getattr__(name):
-    # The watercolor module loads on first use, like every kernel.
-    if name == "watercolor":
-        from .watercolor import watercolor
-
-        return watercolor
-    raise AttributeError(f"module 'pixmig_cl' has no attribute {name!r}")

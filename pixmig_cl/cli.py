@@ -314,7 +314,7 @@ def _cmd_warp(args) -> int:
 
 def _cmd_watercolor(args) -> int:
     from .imagefile import read_image, write_image
-    from .watercolor import watercolor
+    from .painterly import watercolor
 
     _check_paths(args.input, args.output)
     result = watercolor(read_image(args.input), size=args.size, full=args.full,

@@ -215,7 +215,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     else:
         result = colour_buf
     if style != "none":
-        from .watercolor import watercolor_on_device
+        from .painterly import watercolor_on_device
 
         result = watercolor_on_device(rt, result, rows, cols, channels,
                                       size=int(watercolor_size), full=style == "watercolor-full",

@@ -48,6 +48,8 @@ def parse_args(argv=None):
                         help="print markdown tables ready for docs/BENCHMARKS.md")
     parser.add_argument("--no-stages", action="store_true",
                         help="skip the per-stage timing of migrate")
+    parser.add_argument("--warp", action="store_true",
+                        help="also time the painterly warp on a half-megapixel photo")
     parser.add_argument("--no-disk-cache", action="store_true",
                         help="disable PoCL's and pyopencl's on-disk kernel caches "
                              "(POCL_KERNEL_CACHE=0, PYOPENCL_NO_CACHE=1) so the cold call "
@@ -120,6 +122,39 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
     return table, bool(np.array_equal(result, reference))
 
 
+def warp_times(pixmig_cl, device, repeats):
+    """Warm medians for the painterly warp of a ~0.5 MP photo, and its parts.
+
+    Returns rows (part, seconds) and the peer: scipy.ndimage's closing then
+    opening (size 5) of the same photo, the thesis's filter on the host."""
+    import importlib
+
+    import numpy as np
+    from scipy import ndimage
+    from skimage import data
+    from skimage.transform import resize
+
+    warping = importlib.import_module("pixmig_cl.warping")
+    painterly = importlib.import_module("pixmig_cl.painterly")
+    photo = np.rint(resize(data.chelsea(), (560, 896), anti_aliasing=True) * 255).astype(np.uint8)
+    labels = warping.segment(photo)
+    parts = [
+        ("segmentation (scikit-image SLIC)", lambda: warping.segment(photo)),
+        ("springs + relaxation + interpolation",
+         lambda: warping.warp(photo, seed=1, style="none", labels=labels, device=device)),
+        ("watercolor filter", lambda: painterly.watercolor(photo, device=device)),
+        ("watercolor-full filter", lambda: painterly.watercolor(photo, full=True, device=device)),
+        ("total: warp + watercolor", lambda: warping.warp(photo, seed=1, device=device)),
+    ]
+    rows = []
+    for name, function in parts:
+        function()
+        rows.append((name, median_time(function, repeats)[0]))
+    peer = median_time(lambda: ndimage.grey_opening(
+        ndimage.grey_closing(photo, size=(5, 5, 1)), size=(5, 5, 1)), repeats)[0]
+    return photo.shape, rows, peer
+
+
 def main(argv=None):
     args = parse_args(argv)
     if args.no_disk_cache:
@@ -158,6 +193,8 @@ def main(argv=None):
                                                          min(args.repeats, 3))))
             except Exception as error:  # noqa: BLE001 - internal API may move
                 stages_table.append((scale, f"{type(error).__name__}: {error}", None))
+
+    warp_report = warp_times(pixmig_cl, args.device, args.repeats) if args.warp else None
 
     # ---- report
     md = args.markdown
@@ -208,6 +245,15 @@ def main(argv=None):
                               + [["total", sc.fmt(total, 4), "100 %"]], md))
         print(("\n" if md else "") + "stage pipeline output equals upsample(): "
               + ("yes" if matches else "NO"))
+
+    if warp_report:
+        shape, rows_, peer = warp_report
+        sc.print_title(f"painterly warp, chelsea resized to {shape[1]}x{shape[0]} "
+                       f"({shape[0] * shape[1] / 1e6:.2f} MP), warm median of {args.repeats}", md)
+        print(sc.format_table(["part", "s"], [[name, sc.fmt(t, 3)] for name, t in rows_], md))
+        filter_time = dict(rows_)["watercolor filter"]
+        print(("\n" if md else "") + f"peer: scipy.ndimage closing + opening (5x5) of the same "
+              f"photo {peer:.3f} s; ours / peer {filter_time / peer:.2f}x")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,147 @@
+"""Float64 reference of kernels/watercolor.cl.
+
+Spec (kernel header and thesis ch. 5, after Bousseau et al. 2006):
+
+* Filter: per channel, ``scipy.ndimage.grey_closing`` then ``grey_opening``
+  with ``size=(n, n)`` and ``mode='nearest'``.
+* Hash: ``mix`` is lowbias32 on uint32; the key of an octave is
+  ``mix(mix(seed) + 0x9e3779b9 * (octave + 1))`` and the lattice value at
+  integer (i, j) is ``(mix(mix(key ^ i) + j) >> 8) / 2**24``.
+* Value noise at integer (u, v) with cells pu x pv: bilinear interpolation
+  of the four surrounding lattice values with smoothstep weights.
+* paper = 0.75 * fbm + 0.25 * fibre; fbm = octaves 0-3 with periods 4, 8,
+  16, 32 px and weights 1, 1/2, 1/4, 1/8 (normalised); fibre = octave 4 at
+  (u, v) = (x + y, x - y) with cells 32 x 4.
+* turbulence = octaves 8-11 with periods 64, 32, 16, 8 px and weights 1,
+  1/2, 1/4, 1/8 of |2 n - 1|, normalised.
+* edge = |Sobel(luminance)| / 4 clipped to [0, 1]; luminance is channel 0
+  for 1-2 channels, 0.2125 R + 0.7154 G + 0.0721 B for 3-4; borders
+  replicate the edge pixel.
+* density: every colour channel C' = clip(C - (C - C^2)(d - 1), 0, 1) with
+  d - 1 = paper_s (paper - 1/2) + turbulence_s (turbulence - 1/2) + edge_s
+  edge; alpha (the last of 2 or 4 channels) is copied.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import ndimage as ndi
+
+_M32 = 0xFFFFFFFF
+
+
+def close_open(image: np.ndarray, size: int) -> np.ndarray:
+    image = np.asarray(image)
+    out = np.empty_like(image)
+    for c in range(image.shape[2]):
+        closed = ndi.grey_closing(image[..., c], size=(size, size), mode="nearest")
+        out[..., c] = ndi.grey_opening(closed, size=(size, size), mode="nearest")
+    return out
+
+
+def grey_filter(image: np.ndarray, size: int, take_max: bool) -> np.ndarray:
+    op = ndi.grey_dilation if take_max else ndi.grey_erosion
+    return np.stack([op(image[..., c], size=(size, size), mode="nearest")
+                     for c in range(image.shape[2])], axis=2)
+
+
+def _u32(a) -> np.ndarray:
+    return (np.asarray(a, np.int64) & _M32).astype(np.uint32)
+
+
+def mix(h) -> np.ndarray:
+    h = np.array(_u32(h), ndmin=1)
+    h ^= h >> np.uint32(16)
+    h *= np.uint32(0x7FEB352D)
+    h ^= h >> np.uint32(15)
+    h *= np.uint32(0x846CA68B)
+    h ^= h >> np.uint32(16)
+    return h
+
+
+def octave_key(seed: int, octave: int) -> np.ndarray:
+    return mix(mix(seed) + _u32(0x9E3779B9 * (octave + 1)))
+
+
+def lattice_value(key, i, j) -> np.ndarray:
+    h = mix(mix(key ^ _u32(i)) + _u32(j))
+    return (h >> np.uint32(8)).astype(np.float64) / 2.0**24
+
+
+def value_noise(key, u, v, pu: int, pv: int) -> np.ndarray:
+    iu, iv = np.floor_divide(u, pu), np.floor_divide(v, pv)
+    su, sv = (u - iu * pu) / pu, (v - iv * pv) / pv
+    su, sv = su * su * (3 - 2 * su), sv * sv * (3 - 2 * sv)
+    a, b = lattice_value(key, iu, iv), lattice_value(key, iu + 1, iv)
+    c, d = lattice_value(key, iu, iv + 1), lattice_value(key, iu + 1, iv + 1)
+    top = a + (b - a) * su
+    bottom = c + (d - c) * su
+    return top + (bottom - top) * sv
+
+
+def _coords(rows: int, cols: int):
+    y, x = np.mgrid[0:rows, 0:cols]
+    return x.astype(np.int64), y.astype(np.int64)
+
+
+def paper(rows: int, cols: int, seed: int) -> np.ndarray:
+    x, y = _coords(rows, cols)
+    fbm = np.zeros((rows, cols))
+    weights = [1.0, 0.5, 0.25, 0.125]
+    for octave, (weight, period) in enumerate(zip(weights, (4, 8, 16, 32))):
+        fbm += weight * value_noise(octave_key(seed, octave), x, y, period, period)
+    fbm /= sum(weights)
+    fibre = value_noise(octave_key(seed, 4), x + y, x - y, 32, 4)
+    return 0.75 * fbm + 0.25 * fibre
+
+
+def turbulence(rows: int, cols: int, seed: int) -> np.ndarray:
+    x, y = _coords(rows, cols)
+    total = np.zeros((rows, cols))
+    weights = [1.0, 0.5, 0.25, 0.125]
+    for k, (weight, period) in enumerate(zip(weights, (64, 32, 16, 8))):
+        n = value_noise(octave_key(seed, 8 + k), x, y, period, period)
+        total += weight * np.abs(2 * n - 1)
+    return total / sum(weights)
+
+
+def luminance(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image, np.float64)
+    if image.shape[2] >= 3:
+        return 0.2125 * image[..., 0] + 0.7154 * image[..., 1] + 0.0721 * image[..., 2]
+    return image[..., 0]
+
+
+def edge(image: np.ndarray) -> np.ndarray:
+    lum = luminance(image)
+    rows, cols = lum.shape
+    p = np.pad(lum, 1, mode="edge")
+
+    def at(dr, dc):
+        return p[1 + dr:1 + dr + rows, 1 + dc:1 + dc + cols]
+
+    gx = (at(-1, 1) + 2 * at(0, 1) + at(1, 1)) - (at(-1, -1) + 2 * at(0, -1) + at(1, -1))
+    gy = (at(1, -1) + 2 * at(1, 0) + at(1, 1)) - (at(-1, -1) + 2 * at(-1, 0) + at(-1, 1))
+    return np.clip(np.hypot(gx, gy) / 4, 0, 1)
+
+
+def density(image: np.ndarray, paper_s: float, turbulence_s: float, edge_s: float,
+            seed: int) -> np.ndarray:
+    image = np.asarray(image, np.float64)
+    rows, cols, channels = image.shape
+    excess = (paper_s * (paper(rows, cols, seed) - 0.5)
+              + turbulence_s * (turbulence(rows, cols, seed) - 0.5)
+              + edge_s * edge(image))
+    colours = channels - 1 if channels in (2, 4) else channels
+    out = image.copy()
+    c = image[..., :colours]
+    out[..., :colours] = np.clip(c - (c - c * c) * excess[..., None], 0, 1)
+    return out
+
+
+def watercolor(image: np.ndarray, size: int, full: bool = False, paper_s: float = 0.25,
+               turbulence_s: float = 0.35, edge_s: float = 0.6, seed: int = 0) -> np.ndarray:
+    filtered = close_open(np.asarray(image, np.float64), size)
+    if not full:
+        return filtered
+    return density(filtered, paper_s, turbulence_s, edge_s, seed)

@@ -1,0 +1,248 @@
+"""kernels/watercolor.cl and pixmig_cl.painterly against the float64 reference."""
+
+import numpy as np
+import pytest
+from scipy import ndimage as ndi
+
+from pixmig_cl import stages
+from pixmig_cl import painterly as wc
+
+from .patterns import SHAPES, random_image, structured, upload
+from .reference import watercolor as ref
+
+# Morphology only moves values around (min and max are exact): equality.
+# Noise: float32 lerps of 24-bit lattice values, errors ~1e-7; 1e-5 is margin.
+TOL_NOISE = 1e-5
+# Density: one float32 Sobel, sqrt and a few products of values <= ~2.
+TOL_DENSITY = 1e-5
+
+MORPH_SHAPES = [(1, 1), (2, 7), (7, 2), (1, 6), (5, 1), (3, 5), (13, 17), (24, 19)]
+SIZES = [1, 2, 3, 4, 5, 6, 9]
+
+
+def download(rt, buf, shape):
+    return stages.from_device(rt, buf, shape, np.float32)
+
+
+def device_close_open(rt, colour, size):
+    rows, cols, channels = colour.shape
+    buf = wc.close_open(rt, upload(rt, colour), rows, cols, channels, size)
+    return download(rt, buf, colour.shape)
+
+
+def device_density(rt, colour, **options):
+    rows, cols, channels = colour.shape
+    buf = wc.pigment_density(rt, upload(rt, colour), rows, cols, channels, **options)
+    return download(rt, buf, colour.shape).astype(np.float64)
+
+
+@pytest.mark.parametrize("size", range(1, 9))
+def test_window_is_scipys(size):
+    # Output i sees input 10 exactly when 10 - i is one of the window's offsets.
+    impulse = np.zeros(21)
+    impulse[10] = 1
+    dilated = ndi.grey_dilation(impulse, size=size, mode="nearest") == 1
+    eroded = ndi.grey_erosion(1 - impulse, size=size, mode="nearest") == 0
+    for take_max, seen in ((True, dilated), (False, eroded)):
+        lo, hi = wc.window(size, take_max)
+        assert sorted(10 - np.nonzero(seen)[0]) == list(range(-lo, hi + 1)), take_max
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_erosion_dilation_exact(rt, rng, channels):
+    for rows, cols in [(1, 1), (2, 7), (13, 17)]:
+        colour = random_image(rng, rows, cols, channels)
+        for size in (2, 3, 4, 7):
+            for take_max in (False, True):
+                buf = wc.grey_filter(rt, upload(rt, colour), rows, cols, channels, size,
+                                     take_max)
+                np.testing.assert_array_equal(download(rt, buf, colour.shape),
+                                              ref.grey_filter(colour, size, take_max),
+                                              err_msg=f"{(rows, cols)} size {size} max {take_max}")
+
+
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_close_open_random_exact(rt, rng, channels):
+    for shape in MORPH_SHAPES:
+        colour = random_image(rng, *shape, channels)
+        for size in SIZES:
+            np.testing.assert_array_equal(device_close_open(rt, colour, size),
+                                          ref.close_open(colour, size),
+                                          err_msg=f"{shape} size {size}")
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_close_open_structured_exact(rt, channels):
+    for shape in SHAPES + [(16, 16)]:
+        for name, colour in structured(*shape, channels).items():
+            for size in (2, 3, 4, 5):
+                np.testing.assert_array_equal(device_close_open(rt, colour, size),
+                                              ref.close_open(colour, size),
+                                              err_msg=f"{name} {shape} size {size}")
+
+
+def test_close_open_window_larger_than_image(rt, rng):
+    colour = random_image(rng, 5, 9, 2)
+    for size in (wc.MAX_SIZE, wc.MAX_SIZE - 1):
+        np.testing.assert_array_equal(device_close_open(rt, colour, size),
+                                      ref.close_open(colour, size))
+
+
+def test_close_open_reads_only_its_input(rt, rng):
+    colour = random_image(rng, 9, 6, 3)
+    buf = upload(rt, colour)
+    wc.watercolor_on_device(rt, buf, 9, 6, 3, size=4, full=True)
+    np.testing.assert_array_equal(download(rt, buf, colour.shape), colour)
+
+
+def device_noise(rt, rows, cols, seed):
+    paper, turbulence = wc.noise_fields(rt, rows, cols, seed)
+    return download(rt, paper, (rows, cols)), download(rt, turbulence, (rows, cols))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2**32 - 1])
+def test_noise_matches_reference(rt, seed):
+    rows, cols = 70, 131   # crosses the 64-px turbulence cells, odd width
+    paper, turbulence = device_noise(rt, rows, cols, seed)
+    np.testing.assert_allclose(paper, ref.paper(rows, cols, seed), rtol=0, atol=TOL_NOISE)
+    np.testing.assert_allclose(turbulence, ref.turbulence(rows, cols, seed), rtol=0,
+                               atol=TOL_NOISE)
+
+
+def test_noise_deterministic_and_seeded(rt):
+    first = device_noise(rt, 48, 80, 7)
+    again = device_noise(rt, 48, 80, 7)
+    other = device_noise(rt, 48, 80, 8)
+    for field, same, different in zip(first, again, other):
+        assert np.array_equal(field, same)               # bit-identical
+        assert np.mean(np.abs(field - different)) > 0.02
+        assert field.min() >= 0 and field.max() <= 1
+        assert field.std() > 0.02                        # a texture, not a constant
+    # The field at a pixel does not depend on the image size.
+    small = device_noise(rt, 20, 33, 7)
+    for field, part in zip(first, small):
+        assert np.array_equal(field[:20, :33], part)
+
+
+DENSITY_OPTIONS = [
+    dict(paper=0.25, turbulence=0.35, edges=0.6, seed=0),
+    dict(paper=1.5, turbulence=0.0, edges=2.0, seed=12345),
+    dict(paper=0.0, turbulence=1.0, edges=0.0, seed=2**32 - 1),
+]
+
+
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_density_matches_reference(rt, rng, channels):
+    images = [random_image(rng, 37, 70, channels), random_image(rng, 1, 1, channels),
+              random_image(rng, 2, 7, channels)]
+    images += list(structured(16, 21, channels).values())
+    for options in DENSITY_OPTIONS:
+        for colour in images:
+            want = ref.density(colour, options["paper"], options["turbulence"],
+                               options["edges"], options["seed"])
+            np.testing.assert_allclose(device_density(rt, colour, **options), want,
+                                       rtol=0, atol=TOL_DENSITY,
+                                       err_msg=f"{colour.shape} {options}")
+
+
+@pytest.mark.parametrize("channels", [2, 4])
+def test_density_leaves_alpha(rt, rng, channels):
+    colour = random_image(rng, 19, 23, channels)
+    got = device_density(rt, colour, paper=2.0, turbulence=2.0, edges=2.0, seed=3)
+    np.testing.assert_array_equal(got[..., -1], colour[..., -1])
+    assert not np.array_equal(got[..., 0], colour[..., 0])
+
+
+def test_density_with_zero_strengths_is_identity(rt, rng):
+    colour = random_image(rng, 17, 29, 3)
+    got = device_density(rt, colour, paper=0.0, turbulence=0.0, edges=0.0, seed=5)
+    np.testing.assert_array_equal(got, colour)
+
+
+def test_edge_term_of_a_full_step_is_one(rt):
+    # Mid grey on the left, black/white step on the right: only the edge darkens.
+    colour = np.zeros((6, 8, 1), np.float32)
+    colour[:, 4:] = 1.0
+    colour[:, :2] = 0.5
+    np.testing.assert_allclose(ref.edge(colour)[:, 3:5], 1.0)
+    got = device_density(rt, colour, paper=0.0, turbulence=0.0, edges=1.0, seed=0)
+    np.testing.assert_allclose(got, ref.density(colour, 0, 0, 1, 0), atol=TOL_DENSITY)
+
+
+@pytest.mark.parametrize("channels", [1, 4])
+def test_full_pipeline_matches_reference(rt, rng, channels):
+    colour = random_image(rng, 40, 53, channels)
+    rows, cols, _ = colour.shape
+    for size in (3, 4):
+        buf = wc.watercolor_on_device(rt, upload(rt, colour), rows, cols, channels,
+                                      size=size, full=True, seed=11)
+        np.testing.assert_allclose(download(rt, buf, colour.shape),
+                                   ref.watercolor(colour, size, True, seed=11),
+                                   rtol=0, atol=TOL_DENSITY)
+
+
+def test_zero_strengths_equal_the_plain_filter(rng):
+    image = (rng.random((21, 30, 3)) * 255).astype(np.uint8)
+    plain = wc.watercolor(image, size=4)
+    assert np.array_equal(wc.watercolor(image, size=4, full=True, paper=0, turbulence=0,
+                                        edges=0), plain)
+    assert not np.array_equal(wc.watercolor(image, size=4, full=True), plain)
+
+
+@pytest.mark.parametrize("channels", [None, 2, 3, 4])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
+def test_public_api_keeps_dtype_and_shape(rng, channels, dtype):
+    shape = (23, 31) if channels is None else (23, 31, channels)
+    if np.issubdtype(dtype, np.integer):
+        image = rng.integers(0, np.iinfo(dtype).max, shape, endpoint=True).astype(dtype)
+    else:
+        image = rng.random(shape).astype(dtype)
+    out = wc.watercolor(image, size=5)
+    assert out.shape == image.shape and out.dtype == image.dtype
+    # Min and max pick existing samples, so images round-trip exactly (float64
+    # goes through float32 on the device).
+    planes = image if channels else image[:, :, None]
+    if dtype == np.float64:
+        planes = planes.astype(np.float32).astype(np.float64)
+    want = ref.close_open(planes, 5)
+    np.testing.assert_array_equal(out if channels else out[:, :, None], want)
+    full = wc.watercolor(image, size=5, full=True, seed=2)
+    assert full.shape == image.shape and full.dtype == image.dtype
+    if np.issubdtype(dtype, np.integer):
+        top = np.iinfo(dtype).max
+        want_full = ref.watercolor(planes / top, 5, True, seed=2)
+        # Float32 on the device vs float64 here may round a half the other way.
+        got = (full if channels else full[:, :, None]).astype(np.int64)
+        assert np.abs(got - np.rint(want_full * top)).max() <= 1
+
+
+def test_size_one_is_identity(rng):
+    image = rng.random((9, 11, 3)).astype(np.float32)
+    np.testing.assert_array_equal(wc.watercolor(image, size=1), image)
+
+
+def test_floats_outside_unit_range_are_not_clipped_by_the_filter(rng):
+    image = (rng.random((12, 14)) * 3 - 1).astype(np.float32)
+    np.testing.assert_array_equal(wc.watercolor(image, size=3),
+                                  ref.close_open(image[:, :, None], 3)[:, :, 0])
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(size=0), "size must be an integer between 1 and 63"),
+    (dict(size=64), "size must be an integer between 1 and 63"),
+    (dict(size=2.5), "size must be an integer"),
+    (dict(size=True), "size must be an integer"),
+    (dict(paper=-0.1), "paper must be a finite number >= 0"),
+    (dict(turbulence=float("nan")), "turbulence must be a finite number >= 0"),
+    (dict(edges=float("inf")), "edges must be a finite number >= 0"),
+    (dict(seed=-1), "seed must be an integer between 0 and 2\\*\\*32 - 1"),
+    (dict(seed=2**32), "seed must be an integer"),
+])
+def test_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        wc.watercolor(np.zeros((4, 4), np.uint8), **kwargs)
+
+
+def test_bad_image():
+    with pytest.raises(ValueError, match="image must have shape"):
+        wc.watercolor(np.zeros((4, 4, 5), np.uint8))
