@@ -177,3 +177,73 @@ def test_console_script_exit_code(tmp_path):
                           env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and "no such file" in proc.stderr
+
+
+@pytest.fixture
+def blocks(tmp_path, rng):
+    """An RGB picture of coloured blocks, big enough for a few superpixels."""
+    yy, xx = np.mgrid[:60, :80]
+    image = np.stack([(yy // 20) * 90, (xx // 20) * 60, ((yy + xx) // 25) * 40], -1) + 20
+    image = np.clip(image + rng.integers(0, 8, image.shape), 0, 255).astype(np.uint8)
+    path = tmp_path / "blocks.png"
+    write_image(path, image)
+    return path, image
+
+
+def test_warp_is_reproducible_from_the_printed_seed(tmp_path, blocks, capsys):
+    path, image = blocks
+    code, _, err = run(["warp", path, tmp_path / "a.png", "--segment-size", "20"], capsys)
+    assert code == 0, err
+    seed = int(err.split("--seed ")[1].split()[0])
+    assert run(["warp", path, tmp_path / "b.png", "--segment-size", "20", "--seed", seed,
+                "-q"], capsys)[0] == 0
+    assert np.array_equal(read_image(tmp_path / "a.png"), read_image(tmp_path / "b.png"))
+    assert read_image(tmp_path / "a.png").shape == image.shape
+
+
+def test_warp_variations_make_a_labelled_sheet(tmp_path, blocks, capsys):
+    path, image = blocks
+    out = tmp_path / "sheet.png"
+    code, _, err = run(["warp", path, out, "--segment-size", "20", "--seed", "4",
+                        "--variations", "4", "--style", "none"], capsys)
+    assert code == 0, err
+    sheet = read_image(out)
+    assert sheet.shape[0] > 2 * image.shape[0] and sheet.shape[1] > 2 * image.shape[1]
+    assert "seeds 4-7" in err
+
+
+def test_warp_after_upsampling_in_one_call(tmp_path, blocks, capsys):
+    path, image = blocks
+    out = tmp_path / "big.png"
+    assert run(["warp", path, out, "--scale", "2", "--segment-size", "30", "--seed", "1",
+                "-q"], capsys)[0] == 0
+    assert read_image(out).shape == (120, 160, 3)
+
+
+def test_watercolor_and_segments_commands(tmp_path, blocks, capsys):
+    path, image = blocks
+    assert run(["watercolor", path, tmp_path / "w.png", "--size", "3", "-q"], capsys)[0] == 0
+    assert read_image(tmp_path / "w.png").shape == image.shape
+    code, _, err = run(["segments", path, tmp_path / "s.png", "--segment-size", "20"], capsys)
+    assert code == 0, err and "regions" in err
+    assert read_image(tmp_path / "s.png").shape[1] > 2 * image.shape[1]
+
+
+def test_warp_unknown_style_is_a_usage_error(tmp_path, blocks, capsys):
+    path, _ = blocks
+    with pytest.raises(SystemExit) as info:
+        cli.main(["warp", str(path), str(tmp_path / "o.png"), "--style", "oil"])
+    assert info.value.code == 2 and "invalid choice" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["warp", "{in}", "{out}", "--alpha", "3"], "alpha"),
+    (["warp", "{in}", "{out}", "--segment-size", "1"], "segment_size"),
+    (["watercolor", "{in}", "{out}", "--size", "99"], "size"),
+])
+def test_warp_bad_values_exit_2(tmp_path, blocks, capsys, argv, needle):
+    path, _ = blocks
+    argv = [a.format(**{"in": path, "out": tmp_path / "o.png"}) for a in argv]
+    code, _, err = run(argv, capsys)
+    _assert_usage_error(code, err, needle)
+    assert not (tmp_path / "o.png").exists()
