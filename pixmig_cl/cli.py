@@ -119,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo = commands.add_parser(
         "demo", help="upsample a bundled photo 8x and write a side-by-side sheet",
         description="Shrink a crop of scikit-image's astronaut photo 4x, upsample it "
-                    "back 8x with migrate and bicubic, and write the results.")
+                    "back 8x with migrate and bicubic, paint its cat photo with the "
+                    "warp, and write the results.")
     demo.add_argument("output_dir", metavar="DIR", nargs="?", default="pixmig-demo")
     demo.add_argument("--scale", "-s", type=_positive_int, default=8)
     _add_device(demo)
@@ -246,9 +247,18 @@ def _cmd_demo(args) -> int:
     write_image(out_dir / f"bicubic-{args.scale}x.png", bicubic)
     gap = np.full((migrated.shape[0], 8, 3), 255, np.uint8)
     write_image(out_dir / "side-by-side.png", np.hstack([bicubic, gap, migrated]))
+    from .warping import warp
+
+    cat = data.chelsea()
+    start = time.perf_counter()
+    painting = warp(cat, seed=7, device=args.device)
+    warp_seconds = time.perf_counter() - start
+    write_image(out_dir / "warp-before-after.png",
+                contact_sheet([cat, painting], ["photograph", "warp + watercolor, seed 7"], 2))
     print(f"upsampled a {small.shape[1]}x{small.shape[0]} photo {args.scale}x with pixel "
-          f"migration in {elapsed:.2f} s; results in {out_dir.resolve()}/ "
-          f"(side-by-side.png: bicubic left, migrate right)")
+          f"migration in {elapsed:.2f} s and painted a {cat.shape[1]}x{cat.shape[0]} photo "
+          f"in {warp_seconds:.2f} s; results in {out_dir.resolve()}/ (side-by-side.png: "
+          f"bicubic left, migrate right; warp-before-after.png)")
     return EXIT_OK
 
 
