@@ -1,0 +1,178 @@
+"""Bilateral roundup filtering (thesis §3.2.2-3.2.3): image in, image out.
+
+One roundup pass: every output pixel c (colour I(c), position X(c) on the
+sample plane) looks at the ``region`` x ``region`` square of sample pixels
+around the sample nearest to X(c), weighs each sample p by
+
+    W(p) = alpha |I(p) - I(c)| + |X(p) - X(c)| + edge_penalty |G(p)|
+
+(colours and the Sobel gradient G on the 0-255 scale, positions in sample
+pixels), keeps the ``mask`` samples with the smallest W (ties: row-major
+order) and outputs their mean colour.  See kernels/roundup.cl.
+
+`roundup` runs the thesis's upsampling pipeline: optional pre-filter of the
+original (mask 6, region 7), bicubic upsampling, a first pass that is either
+cross-filtered against the original (``cross=True``) or on the bicubic image,
+then ``passes - 1`` further passes on the previous result.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import stages
+from .runtime import Runtime, get_runtime
+from .upsample import _as_float_image, _check_fits, _check_scale, _device_dtype
+
+MAX_REGION = 31
+MAX_MASK = 256
+PREFILTER_MASK = 6
+PREFILTER_REGION = 7
+
+
+def default_region(mask: int) -> int:
+    """The odd side nearest to sqrt(9 * mask), at least 3 and at most 31."""
+    side = math.sqrt(9.0 * mask)
+    odd = 2 * int(math.floor((side - 1.0) / 2.0 + 0.5)) + 1
+    return int(min(max(odd, 3), MAX_REGION))
+
+
+def _is_int(value) -> bool:
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, np.integer))
+
+
+def check_settings(mask, region, alpha, passes, edge_penalty) -> tuple[int, int, float, int, float]:
+    """Validated (mask, region, alpha, passes, edge_penalty); region None -> default."""
+    if not _is_int(mask) or not 1 <= mask <= MAX_MASK:
+        raise ValueError(f"mask must be an integer from 1 to {MAX_MASK}, got {mask!r}")
+    mask = int(mask)
+    if region is None:
+        region = default_region(mask)
+    if not _is_int(region) or region < 1 or region % 2 == 0 or region > MAX_REGION:
+        raise ValueError(f"region must be an odd integer from 1 to {MAX_REGION}, got {region!r}; "
+                         f"pass region=None for the default")
+    region = int(region)
+    if region * region < mask:
+        raise ValueError(f"mask larger than region: a {region}x{region} region holds "
+                         f"{region * region} samples, fewer than mask={mask}; "
+                         f"use a larger region or a smaller mask")
+    if not (isinstance(alpha, (int, float, np.integer, np.floating))
+            and math.isfinite(alpha) and alpha >= 0):
+        raise ValueError(f"alpha must be a finite number >= 0, got {alpha!r}")
+    if not _is_int(passes) or passes < 1:
+        raise ValueError(f"passes must be an integer >= 1, got {passes!r}")
+    if not (isinstance(edge_penalty, (int, float, np.integer, np.floating))
+            and math.isfinite(edge_penalty) and edge_penalty >= 0):
+        raise ValueError(f"edge_penalty must be a finite number >= 0 (0 turns it off), "
+                         f"got {edge_penalty!r}")
+    return mask, region, float(alpha), int(passes), float(edge_penalty)
+
+
+def roundup_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, centres,
+                 scale: int, mask: int, region: int, alpha: float, edge_penalty: float = 0.0,
+                 out_dtype=np.float32, output=None):
+    """One roundup pass on device buffers.
+
+    `samples` is the (s_rows, s_cols) sample plane, `centres` the centre
+    plane of (s_rows*scale, s_cols*scale) pixels (scale 1 and the same buffer
+    for a plain, non-cross pass).  Returns the output buffer (centre-plane
+    shape, `out_dtype`).  Arguments are not validated here; see `check_settings`.
+    """
+    c_rows, c_cols = s_rows * scale, s_cols * scale
+    if output is None:
+        output = stages.empty(rt, c_rows * c_cols * channels * np.dtype(out_dtype).itemsize)
+    options = stages._channel_options(channels, out_dtype) + (f"-DREGION={int(region)}",)
+    args = [samples, centres]
+    if edge_penalty > 0:
+        options += ("-DEDGE_PENALTY",)
+        args.append(stages.sobel_gradient(rt, samples, s_rows, s_cols, channels))
+    kernel = rt.kernel("roundup.cl", "roundup", options)
+    kernel(rt.queue, stages._grid(c_cols, c_rows), None, *args, output,
+           np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),
+           np.int32(scale), np.int32(mask), np.float32(alpha * 255.0),
+           np.float32(edge_penalty * 255.0))
+    return output
+
+
+def roundup_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: int, *,
+                      mask: int = 25, region: int | None = None, alpha: float = 0.15,
+                      passes: int = 2, cross: bool = True, prefilter: bool = False,
+                      edge_penalty: float = 0.0, out_dtype=np.float32, output=None):
+    """The whole `roundup` pipeline on a float32 device buffer; returns the output buffer."""
+    mask, region, alpha, passes, edge_penalty = check_settings(
+        mask, region, alpha, passes, edge_penalty)
+    if prefilter:
+        colour = roundup_pass(rt, colour, rows, cols, channels, colour, 1, PREFILTER_MASK,
+                              PREFILTER_REGION, alpha, edge_penalty)
+    big = stages.resample(rt, colour, rows, cols, channels, scale, "bicubic", np.float32)
+    out_rows, out_cols = rows * scale, cols * scale
+    current = None
+    for index in range(passes):
+        last = index == passes - 1
+        dtype, target = (out_dtype, output) if last else (np.float32, None)
+        if index == 0 and cross:
+            current = roundup_pass(rt, colour, rows, cols, channels, big, scale, mask, region,
+                                   alpha, edge_penalty, dtype, target)
+        else:
+            source = big if index == 0 else current
+            current = roundup_pass(rt, source, out_rows, out_cols, channels, source, 1, mask,
+                                   region, alpha, edge_penalty, dtype, target)
+    return current
+
+
+def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=True,
+            prefilter=False, edge_penalty=0.0, device=None):
+    """Upsample by `scale` with bicubic interpolation and bilateral roundup filtering.
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols) or (rows, cols, channels)
+        uint8, uint16 or float (floats taken as 0-1 for the colour weight).
+    scale : int
+        Upsampling factor U, 1-32 (1 filters without upsampling).
+    mask : int
+        n, the number of samples averaged per pixel (1-256).
+    region : int, optional
+        Odd side of the square sampling region (<= 31); default the odd
+        integer nearest sqrt(9 * mask), e.g. 15 for mask 25.
+    alpha : float
+        Weight of the colour distance (0-255 scale) against the distance in
+        pixels; 0 makes a disk mean, the thesis uses 0.1-0.2.
+    passes : int
+        Roundup passes; the second and later run on the previous result.
+    cross : bool
+        First pass samples the original image at the bicubic pixels'
+        fractional positions (thesis "cross-filtering"); else it filters the
+        bicubic image itself.
+    prefilter : bool
+        First filter the original with mask 6, region 7.
+    edge_penalty : float
+        gamma, the weight of the sample's Sobel gradient magnitude (0-255).
+    device : str, optional
+        Device index or name substring; see `pixmig devices`.
+
+    Returns
+    -------
+    ndarray
+        Shape (rows*U, cols*U[, channels]) in the input's dtype; integer
+        outputs saturate, floats are not clipped.
+    """
+    scale = _check_scale(scale)
+    settings = dict(mask=mask, region=region, alpha=alpha, passes=passes,
+                    edge_penalty=edge_penalty)
+    check_settings(**settings)
+    colour, dtype, grey = _as_float_image(image)
+    rows, cols, channels = colour.shape
+    out_dtype = _device_dtype(dtype)
+    rt = get_runtime(device)
+    _check_fits(rt, rows, cols, channels, scale, np.float32)
+    result, output = stages.host_output(rt, (rows * scale, cols * scale, channels), out_dtype)
+    roundup_on_device(rt, stages.to_device(rt, colour), rows, cols, channels, scale,
+                      cross=bool(cross), prefilter=bool(prefilter), out_dtype=out_dtype,
+                      output=output, **settings)
+    stages.finish_host_output(rt, output, result)
+    if grey:
+        result = result[:, :, 0]
+    return result if result.dtype == dtype else result.astype(dtype)

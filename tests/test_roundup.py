@@ -1,0 +1,154 @@
+"""kernels/roundup.cl and pixmig_cl.filtering against the float64 reference.
+
+Tolerance: a pixel matches when every channel is within 1e-5 of the float64
+reference (float32 sums of <= 49 values in 0-1; measured ~2e-7).  The kernel
+ranks float32 weights, so a near-tie in W can pick a different sample than
+float64 does; random inputs are allowed 1% of such pixels per image (none seen
+in practice), structured inputs (exact ties, computed identically in both) 2%.
+"""
+
+import numpy as np
+import pytest
+
+from pixmig_cl import filtering, stages
+
+from .patterns import random_image, structured, upload
+from .reference import roundup as ref
+
+ATOL = 1e-5
+
+
+def mismatch(got, want):
+    got = np.asarray(got, np.float64)
+    if got.ndim == 2:
+        got = got[:, :, None]
+    return np.mean(np.abs(got - want).max(axis=2) > ATOL)
+
+
+def run_pass(rt, samples, centres, scale, mask, region, alpha, gamma=0.0):
+    s_rows, s_cols, channels = samples.shape
+    s_buf = upload(rt, samples)
+    c_buf = s_buf if centres is samples else upload(rt, centres)
+    out = filtering.roundup_pass(rt, s_buf, s_rows, s_cols, channels, c_buf, scale, mask,
+                                 region, alpha, gamma)
+    return stages.from_device(rt, out, centres.shape, np.float32)
+
+
+@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("scale,mask,region", [(1, 5, 3), (2, 7, 5), (3, 9, 7), (2, 5, 7),
+                                               (3, 9, 3)])
+@pytest.mark.parametrize("cross", [True, False])
+def test_single_pass_random(rng, channels, scale, mask, region, cross):
+    image = random_image(rng, 9, 11, channels)
+    got = filtering.roundup(image, scale, mask=mask, region=region, passes=1, cross=cross)
+    want = ref.roundup(image, scale, mask=mask, region=region, passes=1, cross=cross)
+    assert got.shape == want.shape and got.dtype == np.float32
+    assert mismatch(got, want) <= 0.01
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_structured_pass(rt, channels):
+    for name, image in structured(9, 11, channels).items():
+        for alpha in (0.0, 0.15):
+            got = run_pass(rt, image, image, 1, 7, 5, alpha)
+            want = ref.roundup_pass(image, image, 1, 7, 5, alpha)
+            assert mismatch(got, want) <= 0.02, (name, alpha)
+
+
+def test_pipeline_options(rng):
+    image = random_image(rng, 8, 7, 3)
+    for kwargs in (dict(), dict(cross=False), dict(prefilter=True, passes=3),
+                   dict(edge_penalty=0.05, alpha=0.2)):
+        settings = dict(mask=7, region=5, **kwargs)
+        got = filtering.roundup(image, 2, **settings)
+        want = ref.roundup(image, 2, **settings)
+        assert mismatch(got, want) <= 0.01, kwargs
+
+
+def test_default_region_and_uint8(rng):
+    assert [filtering.default_region(n) for n in (1, 5, 6, 9, 25, 100, 256)] == \
+        [3, 7, 7, 9, 15, 31, 31]
+    image = (rng.random((7, 6, 3)) * 255).astype(np.uint8)
+    got = filtering.roundup(image, 2, mask=9, passes=1)          # region 9
+    want = ref.roundup(image.astype(np.float64) / 255, 2, mask=9, region=9, passes=1)
+    assert got.dtype == np.uint8 and got.shape == (14, 12, 3)
+    # uint8 rounds half to even: within one code, mostly exact.
+    err = np.abs(got - want * 255)
+    assert np.mean(err.max(axis=2) > 0.5 + 1e-3) <= 0.01
+
+
+def test_dtype_and_shape_kept(rng):
+    grey = (rng.random((5, 6)) * 65535).astype(np.uint16)
+    out = filtering.roundup(grey, 3, mask=5, region=3)
+    assert out.dtype == np.uint16 and out.shape == (15, 18)
+    rgba = rng.random((4, 5, 4)).astype(np.float64)
+    out = filtering.roundup(rgba, 2, mask=5, region=3)
+    assert out.dtype == np.float64 and out.shape == (8, 10, 4)
+
+
+def test_constant_stays_constant():
+    for value, dtype in ((0.375, np.float32), (200, np.uint8)):
+        image = np.full((6, 7, 3), value, dtype)
+        out = filtering.roundup(image, 3, mask=9, region=5, prefilter=True, edge_penalty=0.1)
+        np.testing.assert_array_equal(out, np.full((18, 21, 3), value, dtype))
+
+
+def test_alpha_zero_is_disk_mean(rt, rng):
+    # n = 13 nearest samples of an interior pixel: distance 0, 1 (x4), sqrt 2 (x4),
+    # 2 (x4); the 14th is at sqrt 5, so there are no ties at the cut.
+    image = random_image(rng, 12, 13, 2)
+    got = run_pass(rt, image, image, 1, 13, 9, 0.0)
+    offsets = [(dr, dc) for dr in range(-2, 3) for dc in range(-2, 3) if dr * dr + dc * dc <= 4]
+    assert len(offsets) == 13
+    disk = sum(np.roll(image.astype(np.float64), (-dr, -dc), axis=(0, 1))
+               for dr, dc in offsets) / 13
+    np.testing.assert_allclose(got[2:-2, 2:-2], disk[2:-2, 2:-2], rtol=0, atol=ATOL)
+
+
+def test_ties_break_in_row_major_order(rt):
+    # alpha 0, mask 3, region 3: the centre, then the first two of the four
+    # neighbours at distance 1 in row-major order: the one above, the one left.
+    image = (np.arange(30, dtype=np.float32).reshape(5, 6, 1) % 7) / 8
+    got = run_pass(rt, image, image, 1, 3, 3, 0.0)[1:-1, 1:-1, 0]
+    want = (image[1:-1, 1:-1, 0] + image[:-2, 1:-1, 0] + image[1:-1, :-2, 0]) / 3
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-6)
+
+
+def test_step_plateaus_untouched():
+    # Step 0.25 | 0.75 at input column 6; U = 3 so the edge is at output column 18.
+    # Bicubic is exact >= 2 input pixels (6 output) from the edge, so pass 1 keeps
+    # those pixels and pass 2 (region 7, radius 3) keeps pixels >= 9 from the edge:
+    # the other side is 0.5 * 255 * 0.15 * sqrt 3 = 33 "pixels" away in W.
+    image = np.full((8, 12, 3), 0.25, np.float32)
+    image[:, 6:] = 0.75
+    out = filtering.roundup(image, 3, mask=9, region=7, alpha=0.15, passes=2)
+    np.testing.assert_array_equal(out[:, :9], 0.25)
+    np.testing.assert_array_equal(out[:, 27:], 0.75)
+    # And the edge is no blurrier than bicubic's: every output is one plateau or the other
+    # except within the 2-pixel band around the edge.
+    assert np.all((out[:, :16] == 0.25) | (out[:, :16] == 0.75))
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(mask=0), "mask must be"), (dict(mask=257), "mask must be"),
+    (dict(mask=2.5), "mask must be"), (dict(region=4), "odd"), (dict(region=33), "odd"),
+    (dict(mask=10, region=3), "mask larger than region"), (dict(alpha=-0.1), "alpha"),
+    (dict(alpha=float("nan")), "alpha"), (dict(passes=0), "passes"),
+    (dict(edge_penalty=-1.0), "edge_penalty"),
+])
+def test_bad_arguments(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        filtering.roundup(np.zeros((4, 4, 3), np.float32), 2, **kwargs)
+
+
+def test_bad_scale():
+    with pytest.raises(ValueError, match="scale"):
+        filtering.roundup(np.zeros((4, 4), np.float32), 0)
+
+
+def test_deterministic(rng):
+    image = random_image(rng, 10, 9, 3)
+    first = filtering.roundup(image, 3, mask=9, region=5, edge_penalty=0.02)
+    for _ in range(2):
+        np.testing.assert_array_equal(filtering.roundup(image, 3, mask=9, region=5,
+                                                        edge_penalty=0.02), first)
