@@ -57,6 +57,17 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("output", metavar="OUT")
     up.add_argument("--method", "-m", choices=METHODS, default="migrate")
     _add_migrate_options(up)
+    roundup = up.add_argument_group("roundup (thesis ch. 3; defaults: cross-filtered, 2 passes)")
+    roundup.add_argument("--mask", type=_positive_int, help="samples averaged per pixel (25)")
+    roundup.add_argument("--region", type=_positive_int,
+                         help="side of the square sampling region (odd; ~sqrt(9 mask))")
+    roundup.add_argument("--alpha", type=float, help="weight of colour distance (0.15)")
+    roundup.add_argument("--passes", type=_positive_int, help="roundup passes in all (2)")
+    roundup.add_argument("--cross", action=argparse.BooleanOptionalAction, default=None,
+                         help="sample the original image in pass 1 (default: on)")
+    roundup.add_argument("--prefilter", action="store_true",
+                         help="roundup the original (n = 6) before upsampling")
+    roundup.add_argument("--edge-penalty", type=float, help="gamma of Eq. 3.6 (0)")
 
     lattice = commands.add_parser(
         "lattice", help="draw the migrated lattice nodes over the result",
@@ -162,7 +173,17 @@ def _cmd_upsample(args) -> int:
 
     _check_paths(args.input, args.output)
     image = read_image(args.input)
-    params = _migrate_params(args) if args.method == "migrate" else {}
+    roundup_options = {"mask": args.mask, "region": args.region, "alpha": args.alpha,
+                       "passes": args.passes, "cross": args.cross,
+                       "edge_penalty": args.edge_penalty}
+    roundup_options = {k: v for k, v in roundup_options.items() if v is not None}
+    if args.prefilter:
+        roundup_options["prefilter"] = True
+    if args.method != "roundup" and roundup_options:
+        raise UsageError(f"--{next(iter(roundup_options)).replace('_', '-')} applies to "
+                         f"--method roundup only")
+    params = (_migrate_params(args) if args.method == "migrate"
+              else roundup_options if args.method == "roundup" else {})
     if args.method != "migrate" and (args.iterations is not None or args.preset):
         raise UsageError("--iterations and --preset apply to --method migrate only")
     start = time.perf_counter()

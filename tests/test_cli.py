@@ -247,3 +247,17 @@ def test_warp_bad_values_exit_2(tmp_path, blocks, capsys, argv, needle):
     code, _, err = run(argv, capsys)
     _assert_usage_error(code, err, needle)
     assert not (tmp_path / "o.png").exists()
+
+
+def test_roundup_method_from_the_command_line(tmp_path, photo, capsys):
+    path, image = photo
+    out = tmp_path / "r.png"
+    code, _, err = run(["upsample", path, out, "-s", "2", "--method", "roundup", "--mask", "9",
+                        "--passes", "1", "-q"], capsys)
+    assert code == 0, err
+    assert read_image(out).shape == (24, 20, 3)
+    code, _, err = run(["upsample", path, out, "-s", "2", "--mask", "9"], capsys)
+    _assert_usage_error(code, err, "--method roundup")
+    code, _, err = run(["upsample", path, out, "-s", "2", "--method", "roundup",
+                        "--mask", "99", "--region", "3"], capsys)
+    _assert_usage_error(code, err, "mask")
