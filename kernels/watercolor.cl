@@ -12,42 +12,146 @@
 #endif
 #include "store.h"
 
-// One axis of a square grey-level erosion (take_max 0) or dilation (1):
-// output(i) = min or max of input(clamp(i + k)), k in [-radius_lo, radius_hi].
-// A square window separates exactly into a row pass and a column pass, and
-// clamping each axis is scipy's mode='nearest'.  Even sizes are asymmetric:
-// the caller picks radius_lo/radius_hi to match scipy's origin convention.
-__kernel void min_max_pass(__global const float *input, __global float *output,
-                           const int rows, const int cols,
-                           const int radius_lo, const int radius_hi,
-                           const int axis, const int take_max)
-{
-    const int col = get_global_id(0);
-    const int row = get_global_id(1);
-    if (row >= rows || col >= cols) return;
+// ---- Grey-level erosion and dilation over a disc ---------------------------
+// The structuring element is flat and convex, given as horizontal runs: row
+// k of `spans` holds the offsets dx = spans[k].x .. spans[k].y at dy =
+// first_dy + k (the erosion's offsets in scipy's origin convention; the host
+// builds them from the footprint array).  Erosion:
+//     output(r, c) = min over (dy, dx) of input(clamp(r + dy), clamp(c + dx));
+// dilation is the max over the reflected offsets (-dy, -dx), as in scipy.
+// Clamping each coordinate is scipy's mode='nearest'; for a run it clamps
+// the column range to [clamp(c + lo), clamp(c + hi)].  The footprint holds
+// (0, 0), where each pixel's min starts, and reach_lo .. reach_hi bound
+// every run.  Min and max only pick samples, so every result is exact,
+// whatever order they are taken in.
+//
+// Wide runs read block minima instead of pixels: blocks(x) = min of input(x
+// .. min(x + block - 1, cols - 1)), from min_blocks (max_blocks) first; a run
+// of w >= block pixels [a, b] is then the min of blocks at a, a + block, ...
+// and one at b - block + 1 (overlaps are harmless): ceil(w / block) reads
+// instead of w, which keeps large discs near the cost of a square's
+// separable passes.  Runs narrower than a block read the input.  block = 1
+// means no blocks (pass the input as `blocks`).  The host picks the width.
+//
+// A row of interleaved pixels is one line of cols * CHANNELS floats, and a
+// horizontal offset dx moves every element by dx * CHANNELS: away from the
+// left and right edges the kernels are channel-blind, so each work-item takes
+// MORPH_WIDTH consecutive floats of a row as one vector.  Work-items that
+// reach past an edge take the scalar, clamped path.
+#define MORPH_WIDTH 16
+#define VLOAD vload16
+#define VSTORE vstore16
+typedef float16 floatv;
 
-    // Pixel step along the axis and the range of in-image offsets: clamping
-    // the window to the image equals replicating the edge for min and max.
-    const int along = axis == 0 ? row : col;
-    const int extent = axis == 0 ? rows : cols;
-    const int step = axis == 0 ? cols * CHANNELS : CHANNELS;
-    const int first = max(along - radius_lo, 0) - along;
-    const int last = min(along + radius_hi, extent - 1) - along;
-    const int base = (row * cols + col) * CHANNELS;
+// Vector min and max with fmin/fmax's semantics.  PoCL's library fmin on
+// vectors is a call per element; Clang's elementwise builtins are one
+// instruction (the passes ran 2x faster with them).
+#if defined(__clang__) && defined(__has_builtin)
+#if __has_builtin(__builtin_elementwise_min) && __has_builtin(__builtin_elementwise_max)
+#define VMIN __builtin_elementwise_min
+#define VMAX __builtin_elementwise_max
+#endif
+#endif
+#ifndef VMIN
+#define VMIN fmin
+#define VMAX fmax
+#endif
+#define VMIN_SCALAR FMIN
+#define VMAX_SCALAR FMAX
 
-    float acc[CHANNELS];
-    for (int c = 0; c < CHANNELS; ++c) acc[c] = input[base + first * step + c];
-    if (take_max) {
-        for (int k = first + 1; k <= last; ++k)
-            for (int c = 0; c < CHANNELS; ++c)
-                acc[c] = FMAX(acc[c], input[base + k * step + c]);
-    } else {
-        for (int k = first + 1; k <= last; ++k)
-            for (int c = 0; c < CHANNELS; ++c)
-                acc[c] = FMIN(acc[c], input[base + k * step + c]);
-    }
-    for (int c = 0; c < CHANNELS; ++c) output[base + c] = acc[c];
+// Block minima (or maxima) of `block` pixels starting at each pixel.
+#define BLOCK_PASS(NAME, OP)                                                     \
+__kernel void NAME(__global const float *input, __global float *blocks,         \
+                   const int rows, const int cols, const int block)             \
+{                                                                               \
+    const int first = get_global_id(0) * MORPH_WIDTH;                           \
+    const int row = get_global_id(1);                                           \
+    const int line = cols * CHANNELS;                                           \
+    if (row >= rows || first >= line) return;                                   \
+    __global const float *in = input + row * line;                              \
+    __global float *out = blocks + row * line;                                  \
+    if (first + MORPH_WIDTH - 1 + (block - 1) * CHANNELS < line) {              \
+        floatv acc = VLOAD(0, in + first);                                      \
+        for (int dx = 1; dx < block; ++dx)                                      \
+            acc = OP(acc, VLOAD(0, in + first + dx * CHANNELS));                \
+        VSTORE(acc, 0, out + first);                                            \
+        return;                                                                 \
+    }                                                                           \
+    for (int f = first; f < first + MORPH_WIDTH && f < line; ++f) {             \
+        const int last = min(f / CHANNELS + block - 1, cols - 1) * CHANNELS     \
+                         + f % CHANNELS;                                        \
+        float acc = in[f];                                                      \
+        for (int g = f + CHANNELS; g <= last; g += CHANNELS)                    \
+            acc = OP##_SCALAR(acc, in[g]);                                      \
+        out[f] = acc;                                                           \
+    }                                                                           \
 }
+
+#define MORPH_PASS(NAME, OP, REFLECT)                                            \
+__kernel void NAME(__global const float *input, __global const float *blocks,   \
+                   __global float *output, const int rows, const int cols,      \
+                   __global const int2 *spans, const int n_spans,               \
+                   const int first_dy, const int reach_lo, const int reach_hi,  \
+                   const int block)                                             \
+{                                                                               \
+    const int first = get_global_id(0) * MORPH_WIDTH;                           \
+    const int row = get_global_id(1);                                           \
+    const int line = cols * CHANNELS;                                           \
+    if (row >= rows || first >= line) return;                                   \
+    const int left = REFLECT ? -reach_hi : reach_lo;                            \
+    const int right = REFLECT ? -reach_lo : reach_hi;                           \
+    __global float *out = output + row * line + first;                          \
+    if (first + left * CHANNELS >= 0                                            \
+            && first + MORPH_WIDTH - 1 + right * CHANNELS < line) {             \
+        floatv acc = VLOAD(0, input + row * line + first);                      \
+        for (int k = 0; k < n_spans; ++k) {                                     \
+            const int2 s = spans[k];                                            \
+            const int dy = REFLECT ? -(first_dy + k) : first_dy + k;            \
+            const int lo = REFLECT ? -s.y : s.x;                                \
+            const int hi = REFLECT ? -s.x : s.y;                                \
+            const int at = clamp(row + dy, 0, rows - 1) * line + first;         \
+            if (block > 1 && hi - lo + 1 >= block) {                            \
+                __global const float *p = blocks + at;                          \
+                const int end = (hi - block + 1) * CHANNELS;                    \
+                for (int x = lo * CHANNELS; x < end; x += block * CHANNELS)     \
+                    acc = OP(acc, VLOAD(0, p + x));                             \
+                acc = OP(acc, VLOAD(0, p + end));                               \
+            } else {                                                            \
+                __global const float *p = input + at;                           \
+                for (int dx = lo; dx <= hi; ++dx)                               \
+                    acc = OP(acc, VLOAD(0, p + dx * CHANNELS));                 \
+            }                                                                   \
+        }                                                                       \
+        VSTORE(acc, 0, out);                                                    \
+        return;                                                                 \
+    }                                                                           \
+    for (int e = 0; e < MORPH_WIDTH && first + e < line; ++e) {                 \
+        const int col = (first + e) / CHANNELS, ch = (first + e) % CHANNELS;    \
+        float acc = input[row * line + first + e];                              \
+        for (int k = 0; k < n_spans; ++k) {                                     \
+            const int2 s = spans[k];                                            \
+            const int dy = REFLECT ? -(first_dy + k) : first_dy + k;            \
+            const int lo = REFLECT ? -s.y : s.x;                                \
+            const int hi = REFLECT ? -s.x : s.y;                                \
+            const int c0 = clamp(col + lo, 0, cols - 1);                        \
+            const int c1 = clamp(col + hi, 0, cols - 1);                        \
+            const int wide = c1 - c0 + 1 >= block;                              \
+            const int step = wide ? block : 1;                                  \
+            __global const float *p = (wide ? blocks : input) + ch              \
+                                      + clamp(row + dy, 0, rows - 1) * line;    \
+            const int end = c1 - step + 1;                                      \
+            for (int c = c0; c < end; c += step)                                \
+                acc = OP##_SCALAR(acc, p[c * CHANNELS]);                        \
+            acc = OP##_SCALAR(acc, p[end * CHANNELS]);                          \
+        }                                                                       \
+        out[e] = acc;                                                           \
+    }                                                                           \
+}
+
+BLOCK_PASS(min_blocks, VMIN)
+BLOCK_PASS(max_blocks, VMAX)
+MORPH_PASS(erode_pass, VMIN, 0)
+MORPH_PASS(dilate_pass, VMAX, 1)
 
 // ---- Value noise -----------------------------------------------------------
 // Lattice values come from an integer hash of (x, y, octave, seed), so the
@@ -110,6 +214,17 @@ inline float value_noise(const uint key, const int u, const int v, const int pu,
 #define TURBULENCE_OCTAVE0 8u
 #define TURBULENCE_OCTAVES 4
 #define TURBULENCE_PERIOD 64 // coarsest period; each octave halves it
+
+// Expected values of the two fields, which the density term subtracts so that
+// the noise darkens as much as it lightens (the mean brightness is kept).
+// Paper: exactly (1 - 2^-24) / 2 by linearity (every lattice value has that
+// mean); 0.5 is within 3e-8.  Turbulence: |2n - 1| of interpolated noise is
+// not uniform, so the mean is below 1/2; measured as the mean of the
+// noise_fields kernel's field over 4096 x 4096 px for 32 seeds (seed
+// 7919 k + 1, k = 0..31): 0.3567 +- 0.0003 (standard error), and a Monte
+// Carlo of the definition (2e7 samples per octave) gives 0.3572.
+#define PAPER_MEAN 0.5f
+#define TURBULENCE_MEAN 0.357f
 
 // Paper grain: fBm dominated by its finest octave (weights 1, 1/2, 1/4, 1/8
 // for periods 4, 8, 16, 32 px), blended with diagonal fibres.  In [0, 1).
@@ -191,8 +306,9 @@ inline float edge_at(__global const float *colour, const int row, const int col,
 }
 
 // Bousseau's density modification C' = C - (C - C^2)(d - 1), clamped to
-// [0, 1], with d - 1 = paper_strength (paper - 1/2) + turbulence_strength
-// (turbulence - 1/2) + edge_strength * edge.  Alpha (the last of 2 or 4
+// [0, 1], with d - 1 = paper_strength (paper - PAPER_MEAN) +
+// turbulence_strength (turbulence - TURBULENCE_MEAN) + edge_strength * edge:
+// each noise field centred at its own mean.  Alpha (the last of 2 or 4
 // channels) is copied: pigment density does not change coverage.  A zero
 // strength skips its field, which leaves d - 1 unchanged (0 * x is +-0).
 __kernel void pigment_density(__global const float *colour, __global float *output,
@@ -206,9 +322,9 @@ __kernel void pigment_density(__global const float *colour, __global float *outp
 
     float excess = 0.0f;  // d - 1
     if (paper_strength != 0.0f)
-        excess += paper_strength * (paper_at(seed, col, row) - 0.5f);
+        excess += paper_strength * (paper_at(seed, col, row) - PAPER_MEAN);
     if (turbulence_strength != 0.0f)
-        excess += turbulence_strength * (turbulence_at(seed, col, row) - 0.5f);
+        excess += turbulence_strength * (turbulence_at(seed, col, row) - TURBULENCE_MEAN);
     if (edge_strength != 0.0f)
         excess += edge_strength * edge_at(colour, row, col, rows, cols);
 

@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     water.add_argument("input", metavar="IN")
     water.add_argument("output", metavar="OUT")
     water.add_argument("--size", type=_positive_int, default=5,
-                       help="side of the square structuring element in px (default 5)")
+                       help="diameter of the disc structuring element in px (default 5)")
     water.add_argument("--full", action="store_true",
                        help="add paper texture, pigment turbulence and edge darkening")
     water.add_argument("--seed", type=int, default=0, help="seed of the paper and pigment noise")

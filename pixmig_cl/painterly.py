@@ -39,56 +39,158 @@ def _check_seed(seed) -> int:
     return int(seed)
 
 
-def window(size: int, take_max: bool) -> tuple[int, int]:
-    """Offsets (lo, hi) of a `size`-wide window: it covers -lo .. hi.
+def footprint(size: int) -> np.ndarray:
+    """The disc structuring element of diameter `size`: bool array (size, size).
 
-    scipy.ndimage's convention, so that closing and opening match
-    ``grey_closing``/``grey_opening(size=(n, n))``: erosion covers
-    -(n // 2) .. (n - 1) // 2 and dilation the reflected window; the two
-    differ only for even n.
+    Pixel (i, j) belongs when its centre lies within r = (size - 1) / 2 of the
+    array's centre: (i - r)^2 + (j - r)^2 <= r^2, exact in floating point.
+    Odd sizes give scikit-image's ``disk((size - 1) // 2)`` (3 is a plus, 5
+    rows of 1, 3, 5, 3, 1 pixels).  Even sizes are centred between four
+    pixels, and scipy.ndimage's origin convention places them (see `spans`);
+    their first and last rows and columns stay empty, so 4 gives the central
+    2x2 block, 6 a 4x4 block and 8 a 6x6 block less its corners.  For size 2
+    no pixel centre is close enough (r = 0.5), which scipy rejects, so the
+    pixels nearest the centre (for even sizes, the central 2x2 block) always
+    belong; 2 is the only size that changes.
+
+    The filter and the tests' scipy reference both use this array.
     """
-    if take_max:
-        return (size - 1) // 2, size // 2
-    return size // 2, (size - 1) // 2
+    size = _check_size(size)
+    r = (size - 1) / 2
+    d = np.arange(size) - r
+    disc = d[:, None] ** 2 + d[None, :] ** 2 <= r * r
+    middle = slice((size - 1) // 2, size // 2 + 1)
+    disc[middle, middle] = True
+    return disc
 
 
-def _pass(rt: Runtime, source, target, rows, cols, channels, lo, hi, axis, take_max):
-    kernel = rt.kernel(_SOURCE, "min_max_pass", stages._channel_options(channels))
-    kernel(rt.queue, stages._grid(cols, rows), None, source, target, np.int32(rows),
-           np.int32(cols), np.int32(lo), np.int32(hi), np.int32(axis), np.int32(take_max))
+def spans(size: int) -> tuple[int, np.ndarray]:
+    """The erosion offsets of `footprint(size)` as horizontal runs.
+
+    Returns (first_dy, runs): row k of `runs` (int32, shape (n, 2)) holds the
+    run dx_lo .. dx_hi of offsets at dy = first_dy + k.  scipy.ndimage's
+    convention, so that the passes match ``grey_erosion(footprint=F)``:
+    footprint element (i, j) is the offset (i - size // 2, j - size // 2);
+    dilation uses the reflected offsets (-dy, -dx), which differ only for even
+    sizes.  The empty rows of even sizes are left out, so no run is empty, and
+    every run holds dx = 0.
+    """
+    disc = footprint(size)
+    rows_in = np.flatnonzero(disc.any(axis=1))
+    runs = []
+    for i in rows_in:
+        cols_in = np.flatnonzero(disc[i])
+        assert cols_in[-1] - cols_in[0] + 1 == len(cols_in), "a disc row is one run"
+        runs.append((cols_in[0] - size // 2, cols_in[-1] - size // 2))
+    assert disc[size // 2, size // 2], "the pass starts from offset (0, 0)"
+    return int(rows_in[0] - size // 2), np.array(runs, np.int32).reshape(-1, 2)
+
+
+_MORPH_WIDTH = 16  # floats per work-item of the passes (MORPH_WIDTH in the kernel)
+# What writing the block minima costs, in reads of the pass; measured with
+# PoCL on a 2-core Xeon (a block pass over a 600 x 880 RGB image took as long
+# as ~10 reads per pixel in the main pass, which hit the cache).
+_BLOCK_COST = 10
+
+
+def block_width(size: int) -> int:
+    """The block width the passes use for `footprint(size)`; 1 means none.
+
+    The cheapest by a simple count of reads per pixel: the block pass's
+    `block` reads and its write, then ceil(w / block) reads for each run of
+    w >= block pixels and w for the others.
+    """
+    _, runs = spans(size)
+    widths = runs[:, 1] - runs[:, 0] + 1
+
+    def cost(block):
+        per_run = np.where(widths >= block, -(-widths // block), widths)
+        return (block > 1) * (_BLOCK_COST + block) + int(per_run.sum())
+
+    return min(range(1, int(widths.max()) + 1), key=cost)
+
+
+# Work-group shape of the passes.  Fixed, so that PoCL compiles each pass once
+# instead of once for every work-group size it picks for an image shape (that
+# tripled the test suite's cold time); 8 x 8 ran as fast as any.
+_MORPH_GROUP = (8, 8)
+
+
+def _launch_shape(rt: Runtime, width: int, height: int):
+    """Global and local size for `width` x `height` work-items (padded)."""
+    gx, gy = _MORPH_GROUP
+    if rt.device.max_work_group_size < gx * gy:
+        return stages._grid(width, height), None
+    return (-(-max(width, 1) // gx) * gx, -(-max(height, 1) // gy) * gy), _MORPH_GROUP
+
+
+class _Runs:
+    """`spans(size)` on the device, with the passes' other run arguments."""
+
+    def __init__(self, rt: Runtime, size: int, block=None):
+        first_dy, runs = spans(size)
+        self.buffer = stages.to_device(rt, runs)
+        self.args = (np.int32(len(runs)), np.int32(first_dy), np.int32(runs[:, 0].min()),
+                     np.int32(runs[:, 1].max()))
+        self.block = block_width(size) if block is None else int(block)
+
+
+def _pass(rt: Runtime, source, target, rows, cols, channels, runs: _Runs, blocks,
+          take_max):
+    """One erosion or dilation; `blocks` is a scratch buffer the size of the
+    image, or None when `runs.block` is 1."""
+    options = stages._channel_options(channels)
+    grid, group = _launch_shape(rt, -(-cols * channels // _MORPH_WIDTH), rows)
+    block = np.int32(runs.block)
+    if runs.block > 1:
+        rt.kernel(_SOURCE, "max_blocks" if take_max else "min_blocks", options)(
+            rt.queue, grid, group, source, blocks, np.int32(rows), np.int32(cols),
+            block)
+    else:
+        blocks = source
+    kernel = rt.kernel(_SOURCE, "dilate_pass" if take_max else "erode_pass", options)
+    kernel(rt.queue, grid, group, source, blocks, target, np.int32(rows),
+           np.int32(cols), runs.buffer, *runs.args, block)
+
+
+def _blocks_buffer(rt: Runtime, runs: _Runs, nbytes: int):
+    return stages.empty(rt, nbytes) if runs.block > 1 else None
 
 
 def grey_filter(rt: Runtime, colour, rows: int, cols: int, channels: int, size: int,
-                take_max: bool):
-    """Grey-level erosion (min) or dilation (max) over a size x size square."""
-    lo, hi = window(size, take_max)
+                take_max: bool, block=None):
+    """Grey-level erosion (min) or dilation (max) over `footprint(size)`; a new buffer.
+
+    `block` forces the block width of the pass (any width >= 1 gives the same
+    result); None picks `block_width(size)`.
+    """
     nbytes = rows * cols * channels * 4
-    scratch, output = stages.empty(rt, nbytes), stages.empty(rt, nbytes)
-    _pass(rt, colour, scratch, rows, cols, channels, lo, hi, 1, take_max)
-    _pass(rt, scratch, output, rows, cols, channels, lo, hi, 0, take_max)
+    runs = _Runs(rt, _check_size(size), block)
+    output = stages.empty(rt, nbytes)
+    _pass(rt, colour, output, rows, cols, channels, runs, _blocks_buffer(rt, runs, nbytes),
+          take_max)
     return output
 
 
 def close_open(rt: Runtime, colour, rows: int, cols: int, channels: int, size: int):
-    """Closing (dilation, erosion) then opening (erosion, dilation); a new buffer.
+    """Closing (dilation, erosion) then opening (erosion, dilation) over
+    `footprint(size)`; a new buffer.
 
-    The two erosions in the middle compose into one with twice the offsets:
-    the windows add, and clamping to the image commutes with that (the result
-    is the same, one pass per axis cheaper).
+    Four passes.  The two middle erosions could merge into one over the
+    disc's sum with itself, as the square's did, but that footprint has
+    twice the rows (and three times the pixels), so it saves nothing.
     """
     nbytes = rows * cols * channels * 4
     first, second = stages.empty(rt, nbytes), stages.empty(rt, nbytes)
-    if size == 1:  # a 1x1 window is the identity
+    if size == 1:  # a 1x1 footprint is the identity
         _copy(rt, colour, first, nbytes)
         return first
-    d_lo, d_hi = window(size, True)
-    e_lo, e_hi = window(size, False)
-    steps = [(d_lo, d_hi, True), (2 * e_lo, 2 * e_hi, False), (d_lo, d_hi, True)]
+    runs = _Runs(rt, size)
+    blocks = _blocks_buffer(rt, runs, nbytes)
     source, target = colour, first
-    for lo, hi, take_max in steps:
-        for axis in (1, 0):
-            _pass(rt, source, target, rows, cols, channels, lo, hi, axis, take_max)
-            source, target = target, (second if target is first else first)
+    for take_max in (True, False, False, True):
+        _pass(rt, source, target, rows, cols, channels, runs, blocks, take_max)
+        source, target = target, (second if target is first else first)
     return source
 
 
@@ -142,8 +244,9 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
                device=None):
     """Watercolor rendering of an image (thesis ch. 5, after Bousseau et al. 2006).
 
-    The thesis's filter is a morphological closing then opening over a
-    square, which merges small features into flat pigment-like patches.
+    The thesis's filter is a morphological closing then opening, which
+    merges small features into flat pigment-like patches; here over a disc
+    (`footprint`), as a square leaves visibly square blocks.
     ``full=True`` adds Bousseau's pigment-density effects: paper grain,
     pigment turbulence and darkened edges.
 
@@ -154,8 +257,10 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
         channel, alpha included, goes through the morphology; alpha is not
         darkened.
     size : int, optional
-        Side of the square structuring element in pixels, 1-63; 1 leaves the
-        image unchanged.  Even sides follow scipy.ndimage's window origin.
+        Diameter of the disc structuring element in pixels, 1-63; 1 leaves
+        the image unchanged.  The result equals scipy.ndimage's
+        ``grey_closing`` then ``grey_opening`` with ``footprint=footprint(size)``
+        and ``mode='nearest'``, per channel, even sizes included.
     full : bool, optional
         Also modulate the pigment density.  False is the thesis's filter;
         True with all three strengths 0 gives exactly the same result.
@@ -182,11 +287,13 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     Notes
     -----
     The density modification is Bousseau et al.'s ``C' = C - (C - C^2)(d -
-    1)`` with ``d = 1 + paper (P - 1/2) + turbulence (T - 1/2) + edges E``:
-    P and T are value-noise fields hashed from `seed` on the device, E is
-    the Sobel gradient magnitude of the filtered luminance over 4, clipped
-    to [0, 1].  ``d > 1`` darkens a colour and ``d < 1`` lightens it; black
-    and white are left as they are.
+    1)`` with ``d = 1 + paper (P - 0.5) + turbulence (T - 0.357) + edges E``:
+    P and T are value-noise fields hashed from `seed` on the device, each
+    centred at its mean (T, a sum of absolute values, averages 0.357), so
+    that paper and turbulence darken as much as they lighten and keep the
+    mean brightness; E is the Sobel gradient magnitude of the filtered
+    luminance over 4, clipped to [0, 1], and only darkens.  ``d > 1`` darkens
+    a colour and ``d < 1`` lightens it; black and white are left as they are.
 
     Examples
     --------

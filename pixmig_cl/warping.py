@@ -174,7 +174,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     smooth : bool
         Cross-bilateral smoothing of the spring parameters against the image.
     watercolor_size : int
-        Side of the watercolor filter's square structuring element, in px.
+        Diameter of the watercolor filter's disc structuring element, in px.
     labels : ndarray of int, optional
         Precomputed regions (from `segment`), to skip the segmentation.
     device : str, optional

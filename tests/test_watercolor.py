@@ -16,8 +16,11 @@ TOL_NOISE = 1e-5
 # Density: one float32 Sobel, sqrt and a few products of values <= ~2.
 TOL_DENSITY = 1e-5
 
-MORPH_SHAPES = [(1, 1), (2, 7), (7, 2), (1, 6), (5, 1), (3, 5), (13, 17), (24, 19)]
-SIZES = [1, 2, 3, 4, 5, 6, 9]
+# Wide shapes run the kernels' vector path (16 floats a work-item) between
+# the scalar edge paths; narrow ones are scalar only.
+MORPH_SHAPES = [(1, 1), (2, 7), (7, 2), (1, 6), (5, 1), (3, 5), (13, 17), (24, 19), (6, 45),
+                (3, 100)]
+SIZES = [1, 2, 3, 4, 5, 6, 7, 8, 9, 12, 15]
 
 
 def download(rt, buf, shape):
@@ -36,29 +39,77 @@ def device_density(rt, colour, **options):
     return download(rt, buf, colour.shape).astype(np.float64)
 
 
-@pytest.mark.parametrize("size", range(1, 9))
-def test_window_is_scipys(size):
-    # Output i sees input 10 exactly when 10 - i is one of the window's offsets.
-    impulse = np.zeros(21)
-    impulse[10] = 1
-    dilated = ndi.grey_dilation(impulse, size=size, mode="nearest") == 1
-    eroded = ndi.grey_erosion(1 - impulse, size=size, mode="nearest") == 0
-    for take_max, seen in ((True, dilated), (False, eroded)):
-        lo, hi = wc.window(size, take_max)
-        assert sorted(10 - np.nonzero(seen)[0]) == list(range(-lo, hi + 1)), take_max
+@pytest.mark.parametrize("size", range(1, wc.MAX_SIZE + 1))
+def test_footprint_is_the_disc(size):
+    disc = wc.footprint(size)
+    assert disc.shape == (size, size) and disc.dtype == bool
+    r = (size - 1) / 2
+    i, j = np.mgrid[0:size, 0:size]
+    want = (i - r) ** 2 + (j - r) ** 2 <= r * r
+    if size == 2:          # no pixel centre within 0.5 of the middle: the 2x2 block
+        want[:] = True
+    np.testing.assert_array_equal(disc, want)
+    # A disc: symmetric, and each row one run (what the kernels' spans need).
+    for view in (disc[::-1], disc[:, ::-1], disc.T):
+        np.testing.assert_array_equal(view, disc)
+    for line in disc[disc.any(axis=1)]:
+        assert np.all(np.diff(np.flatnonzero(line)) == 1)
+
+
+def test_footprint_small_sizes():
+    def rows(size):
+        return list(wc.footprint(size).sum(axis=1))
+
+    assert rows(1) == [1]
+    assert rows(3) == [1, 3, 1]
+    assert rows(5) == [1, 3, 5, 3, 1]
+    assert rows(7) == [1, 5, 5, 7, 5, 5, 1]
+    assert rows(2) == [2, 2]
+    assert rows(4) == [0, 2, 2, 0] and wc.footprint(4)[1:3, 1:3].all()
+    assert rows(6) == [0, 4, 4, 4, 4, 0]
+    assert rows(8) == [0, 4, 6, 6, 6, 6, 4, 0]
+
+
+@pytest.mark.parametrize("size", list(range(1, 10)) + [16, 31, wc.MAX_SIZE])
+def test_spans_are_scipys_offsets(size):
+    # Output p sees input c exactly when c - p is an offset of the erosion,
+    # and when p - c is one for the dilation (the reflected footprint).
+    n = 2 * size + 1
+    c = (size, size)
+    impulse = np.zeros((n, n))
+    impulse[c] = 1
+    disc = wc.footprint(size)
+    eroded = np.argwhere(ndi.grey_erosion(1 - impulse, footprint=disc, mode="nearest") == 0)
+    dilated = np.argwhere(ndi.grey_dilation(impulse, footprint=disc, mode="nearest") == 1)
+    first_dy, runs = wc.spans(size)
+    offsets = {(first_dy + k, dx) for k, (lo, hi) in enumerate(runs) for dx in range(lo, hi + 1)}
+    assert (0, 0) in offsets and len(offsets) == disc.sum()
+    assert {(c[0] - p, c[1] - q) for p, q in eroded} == offsets
+    assert {(p - c[0], q - c[1]) for p, q in dilated} == offsets
+
+
+def test_block_width():
+    # No block pass for small discs; blocks for large ones, never wider than a run.
+    assert [wc.block_width(size) for size in range(1, 7)] == [1] * 6
+    for size in range(7, wc.MAX_SIZE + 1):
+        _, runs = wc.spans(size)
+        assert 2 <= wc.block_width(size) <= (runs[:, 1] - runs[:, 0]).max() + 1, size
 
 
 @pytest.mark.parametrize("channels", [1, 3])
 def test_erosion_dilation_exact(rt, rng, channels):
-    for rows, cols in [(1, 1), (2, 7), (13, 17)]:
+    # Every block width gives the same result; each is checked against scipy.
+    for rows, cols in [(1, 1), (2, 7), (13, 17), (9, 60)]:
         colour = random_image(rng, rows, cols, channels)
-        for size in (2, 3, 4, 7):
+        for size in (2, 3, 4, 7, 8, 15):
             for take_max in (False, True):
-                buf = wc.grey_filter(rt, upload(rt, colour), rows, cols, channels, size,
-                                     take_max)
-                np.testing.assert_array_equal(download(rt, buf, colour.shape),
-                                              ref.grey_filter(colour, size, take_max),
-                                              err_msg=f"{(rows, cols)} size {size} max {take_max}")
+                want = ref.grey_filter(colour, size, take_max)
+                for block in sorted({1, 2, 3, size}) + [None]:
+                    buf = wc.grey_filter(rt, upload(rt, colour), rows, cols, channels, size,
+                                         take_max, block=block)
+                    np.testing.assert_array_equal(
+                        download(rt, buf, colour.shape), want,
+                        err_msg=f"{(rows, cols)} size {size} max {take_max} block {block}")
 
 
 @pytest.mark.parametrize("channels", [1, 2, 3, 4])
@@ -73,12 +124,20 @@ def test_close_open_random_exact(rt, rng, channels):
 
 @pytest.mark.parametrize("channels", [1, 3])
 def test_close_open_structured_exact(rt, channels):
-    for shape in SHAPES + [(16, 16)]:
+    for shape in SHAPES + [(16, 16), (20, 41)]:
         for name, colour in structured(*shape, channels).items():
-            for size in (2, 3, 4, 5):
+            for size in (2, 3, 4, 5, 8):
                 np.testing.assert_array_equal(device_close_open(rt, colour, size),
                                               ref.close_open(colour, size),
                                               err_msg=f"{name} {shape} size {size}")
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_close_open_large_discs_exact(rt, rng, channels):
+    colour = random_image(rng, 40, 150, channels)
+    for size in (21, 32, wc.MAX_SIZE):
+        np.testing.assert_array_equal(device_close_open(rt, colour, size),
+                                      ref.close_open(colour, size), err_msg=f"size {size}")
 
 
 def test_close_open_window_larger_than_image(rt, rng):
@@ -86,6 +145,16 @@ def test_close_open_window_larger_than_image(rt, rng):
     for size in (wc.MAX_SIZE, wc.MAX_SIZE - 1):
         np.testing.assert_array_equal(device_close_open(rt, colour, size),
                                       ref.close_open(colour, size))
+
+
+def test_disc_is_not_a_square(rt):
+    # Opening a bright 5x5 block with the size-5 disc leaves the disc: the
+    # corners go, where the old 5x5 square kept the block whole.
+    colour = np.zeros((15, 15, 1), np.float32)
+    colour[5:10, 5:10] = 1.0
+    got = device_close_open(rt, colour, 5)[..., 0]
+    np.testing.assert_array_equal(got, ref.close_open(colour, 5)[..., 0])
+    assert got[7, 7] == 1 and got[5, 5] == 0 and got[5, 7] == 1
 
 
 def test_close_open_reads_only_its_input(rt, rng):
@@ -107,6 +176,14 @@ def test_noise_matches_reference(rt, seed):
     np.testing.assert_allclose(paper, ref.paper(rows, cols, seed), rtol=0, atol=TOL_NOISE)
     np.testing.assert_allclose(turbulence, ref.turbulence(rows, cols, seed), rtol=0,
                                atol=TOL_NOISE)
+
+
+def test_noise_centres_are_the_fields_means(rt):
+    # The density term subtracts these; 4 Mpx of each field lands within 0.01
+    # (the 64-px turbulence cells make the mean of one field vary by ~0.005).
+    fields = [device_noise(rt, 1024, 1024, seed) for seed in range(4)]
+    assert abs(np.mean([p.mean() for p, _ in fields]) - ref.PAPER_MEAN) < 0.005
+    assert abs(np.mean([t.mean() for _, t in fields]) - ref.TURBULENCE_MEAN) < 0.01
 
 
 def test_noise_deterministic_and_seeded(rt):
@@ -179,6 +256,19 @@ def test_full_pipeline_matches_reference(rt, rng, channels):
         np.testing.assert_allclose(download(rt, buf, colour.shape),
                                    ref.watercolor(colour, size, True, seed=11),
                                    rtol=0, atol=TOL_DENSITY)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_full_keeps_the_mean_of_mid_grey(seed):
+    # Paper and turbulence, centred at their means, darken as much as they
+    # lighten: a flat mid grey (no edges) keeps its mean within 1% (seeds
+    # 0-3 move it by 0.1-0.2%; centring turbulence at 1/2 lightened 2.3-2.7%).
+    image = np.full((512, 512, 3), 128, np.uint8)
+    out = wc.watercolor(image, full=True, edges=0, seed=seed)
+    assert out.std() > 0.5                                # the noise is there
+    assert abs(out.mean() / image.mean() - 1) < 0.01
+    grey = np.full((512, 512), 0.5, np.float32)
+    assert abs(wc.watercolor(grey, full=True, edges=0, seed=seed).mean() / 0.5 - 1) < 0.01
 
 
 def test_zero_strengths_equal_the_plain_filter(rng):

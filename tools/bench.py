@@ -126,7 +126,7 @@ def warp_times(pixmig_cl, device, repeats):
     """Warm medians for the painterly warp of a ~0.5 MP photo, and its parts.
 
     Returns rows (part, seconds) and the peer: scipy.ndimage's closing then
-    opening (size 5) of the same photo, the thesis's filter on the host."""
+    opening (size 5) of the same photo, the thesis's filter on the host, same disc.
     import importlib
 
     import numpy as np
@@ -150,8 +150,9 @@ def warp_times(pixmig_cl, device, repeats):
     for name, function in parts:
         function()
         rows.append((name, median_time(function, repeats)[0]))
+    disc = painterly.footprint(5)[..., None]
     peer = median_time(lambda: ndimage.grey_opening(
-        ndimage.grey_closing(photo, size=(5, 5, 1)), size=(5, 5, 1)), repeats)[0]
+        ndimage.grey_closing(photo, footprint=disc), footprint=disc), repeats)[0]
     return photo.shape, rows, peer
 
 
@@ -252,7 +253,7 @@ def main(argv=None):
                        f"({shape[0] * shape[1] / 1e6:.2f} MP), warm median of {args.repeats}", md)
         print(sc.format_table(["part", "s"], [[name, sc.fmt(t, 3)] for name, t in rows_], md))
         filter_time = dict(rows_)["watercolor filter"]
-        print(("\n" if md else "") + f"peer: scipy.ndimage closing + opening (5x5) of the same "
+        print(("\n" if md else "") + f"peer: scipy.ndimage closing + opening (disc 5) of the same "
               f"photo {peer:.3f} s; ours / peer {filter_time / peer:.2f}x")
 
 

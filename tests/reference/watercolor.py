@@ -3,7 +3,8 @@
 Spec (kernel header and thesis ch. 5, after Bousseau et al. 2006):
 
 * Filter: per channel, ``scipy.ndimage.grey_closing`` then ``grey_opening``
-  with ``size=(n, n)`` and ``mode='nearest'``.
+  with ``footprint=pixmig_cl.painterly.footprint(n)`` (the disc of diameter
+  n; the one helper both sides use) and ``mode='nearest'``.
 * Hash: ``mix`` is lowbias32 on uint32; the key of an octave is
   ``mix(mix(seed) + 0x9e3779b9 * (octave + 1))`` and the lattice value at
   integer (i, j) is ``(mix(mix(key ^ i) + j) >> 8) / 2**24``.
@@ -18,8 +19,10 @@ Spec (kernel header and thesis ch. 5, after Bousseau et al. 2006):
   for 1-2 channels, 0.2125 R + 0.7154 G + 0.0721 B for 3-4; borders
   replicate the edge pixel.
 * density: every colour channel C' = clip(C - (C - C^2)(d - 1), 0, 1) with
-  d - 1 = paper_s (paper - 1/2) + turbulence_s (turbulence - 1/2) + edge_s
-  edge; alpha (the last of 2 or 4 channels) is copied.
+  d - 1 = paper_s (paper - PAPER_MEAN) + turbulence_s (turbulence -
+  TURBULENCE_MEAN) + edge_s edge, each noise field centred at its mean (the
+  kernel's constants, measured there); alpha (the last of 2 or 4 channels)
+  is copied.
 """
 
 from __future__ import annotations
@@ -27,21 +30,27 @@ from __future__ import annotations
 import numpy as np
 from scipy import ndimage as ndi
 
+from pixmig_cl.painterly import footprint
+
 _M32 = 0xFFFFFFFF
+PAPER_MEAN = 0.5         # kernels/watercolor.cl
+TURBULENCE_MEAN = 0.357  # kernels/watercolor.cl (measured; see there)
 
 
 def close_open(image: np.ndarray, size: int) -> np.ndarray:
     image = np.asarray(image)
+    disc = footprint(size)
     out = np.empty_like(image)
     for c in range(image.shape[2]):
-        closed = ndi.grey_closing(image[..., c], size=(size, size), mode="nearest")
-        out[..., c] = ndi.grey_opening(closed, size=(size, size), mode="nearest")
+        closed = ndi.grey_closing(image[..., c], footprint=disc, mode="nearest")
+        out[..., c] = ndi.grey_opening(closed, footprint=disc, mode="nearest")
     return out
 
 
 def grey_filter(image: np.ndarray, size: int, take_max: bool) -> np.ndarray:
     op = ndi.grey_dilation if take_max else ndi.grey_erosion
-    return np.stack([op(image[..., c], size=(size, size), mode="nearest")
+    disc = footprint(size)
+    return np.stack([op(image[..., c], footprint=disc, mode="nearest")
                      for c in range(image.shape[2])], axis=2)
 
 
@@ -129,8 +138,8 @@ def density(image: np.ndarray, paper_s: float, turbulence_s: float, edge_s: floa
             seed: int) -> np.ndarray:
     image = np.asarray(image, np.float64)
     rows, cols, channels = image.shape
-    excess = (paper_s * (paper(rows, cols, seed) - 0.5)
-              + turbulence_s * (turbulence(rows, cols, seed) - 0.5)
+    excess = (paper_s * (paper(rows, cols, seed) - PAPER_MEAN)
+              + turbulence_s * (turbulence(rows, cols, seed) - TURBULENCE_MEAN)
               + edge_s * edge(image))
     colours = channels - 1 if channels in (2, 4) else channels
     out = image.copy()
