@@ -161,6 +161,8 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
                                          plugin=plugin, **kwargs))
             handle.flush()
             os.fsync(handle.fileno())
+        # mkstemp creates the file 0600; give it the mode a plain open() would.
+        os.chmod(temp_name, 0o666 & ~_umask())
         os.replace(temp_name, path)
     except BaseException:
         try:
@@ -169,6 +171,12 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
             pass
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def same_file(a, b) -> bool:

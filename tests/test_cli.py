@@ -261,3 +261,10 @@ def test_roundup_method_from_the_command_line(tmp_path, photo, capsys):
     code, _, err = run(["upsample", path, out, "-s", "2", "--method", "roundup",
                         "--mask", "99", "--region", "3"], capsys)
     _assert_usage_error(code, err, "mask")
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    out = write_image(tmp_path / "p.png", np.zeros((3, 3), np.uint8))
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (out.stat().st_mode & 0o777) == (0o666 & ~mask)

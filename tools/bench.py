@@ -126,7 +126,8 @@ def warp_times(pixmig_cl, device, repeats):
     """Warm medians for the painterly warp of a ~0.5 MP photo, and its parts.
 
     Returns rows (part, seconds) and the peer: scipy.ndimage's closing then
-    opening (size 5) of the same photo, the thesis's filter on the host, same disc.
+    opening with the same 5 px disc on the same photo, the thesis's filter on
+    the host."""
     import importlib
 
     import numpy as np
