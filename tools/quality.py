@@ -68,6 +68,8 @@ def method_rows(preset: str, params: dict) -> list[tuple[str, dict]]:
                                                           **params)))
     if preset != "thesis":
         rows.append(("migrate (thesis)", dict(method="migrate", preset="thesis")))
+    rows += [("roundup (cross, 1 pass)", dict(method="roundup", passes=1)),
+             ("roundup (cross, 2 passes)", dict(method="roundup", passes=2))]
     return rows
 
 
