@@ -140,3 +140,21 @@ def test_bad_arguments_say_how_to_fix():
         pixmig_cl.warp(image, alpha=2.0)
     with pytest.raises(ValueError, match="segment_size"):
         pixmig_cl.warp(image, segment_size=1)
+
+
+def test_warp_writes_every_pixel_of_a_poisoned_buffer(rt, rng):
+    import pyopencl as cl
+
+    image = _photo(rng, 40, 56).astype(np.float32)
+    rows, cols, channels = image.shape
+    labels = W.segment(image, segment_size=12)
+    params = W.WarpParams(segment_size=12, strength=4.0)
+    buf = stages.to_device(rt, image)
+    position = W.warp_on_device(rt, buf, image, labels, 9, params)
+    output = stages.empty(rt, image.size * 4)
+    cl.enqueue_fill_buffer(rt.queue, output, np.float32(np.nan), 0, image.size * 4)
+    diagonal = stages.choose_diagonals(rt, buf, rows, cols, channels)
+    stages.interpolate_lattice(rt, position, buf, diagonal, rows, cols, channels, 1, np.float32,
+                               int(np.ceil(W._max_offset(params))) + 1, output=output)
+    result = stages.from_device(rt, output, image.shape, np.float32)
+    assert not np.isnan(result).any()
