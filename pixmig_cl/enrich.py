@@ -1,0 +1,316 @@
+"""Post-filtering texture enrichment (thesis section 3.2.3, Eq. 3.3-3.5).
+
+image -> device buffers -> kernels (kernels/enrich.cl) -> image.  Like
+`painterly`, the device-level function takes and returns float32
+interleaved buffers, so it can follow any upsampler or filter on the device.
+"""
+
+from __future__ import annotations
+
+import functools
+import numbers
+from pathlib import Path
+
+import numpy as np
+
+from . import stages
+from .imagefile import read_image
+from .runtime import Runtime, _cl, get_runtime
+from .upsample import _as_float_image, _device_dtype
+
+_SOURCE = "enrich.cl"
+RANGE_SEGMENTS = 2        # k of Eq. 3.5: each texture reaches k segments either side
+GENERATED_SIZE = 1024     # side of the periodic tiles the device generates
+GENERATED = {"noise": 0, "canvas": 1, "paper": 2}   # kind codes in the kernel
+BUNDLED = ("brick", "grass", "gravel")              # scikit-image's skimage.data
+KNOWN = tuple(GENERATED) + BUNDLED
+DEFAULT_TEXTURES = ("noise", "canvas", "paper")
+_LUMA = (0.2125, 0.7154, 0.0721)                    # skimage.color.rgb2gray
+
+
+def _check_strength(strength) -> float:
+    if isinstance(strength, (bool, np.bool_)) or not isinstance(strength, numbers.Real) \
+            or not np.isfinite(strength) or strength < 0:
+        raise ValueError(f"strength must be a finite number >= 0, got {strength!r}")
+    return float(strength)
+
+
+def _check_seed(seed) -> int:
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) \
+            or not 0 <= seed < 2**32:
+        raise ValueError(f"seed must be an integer between 0 and 2**32 - 1, got {seed!r}")
+    return int(seed)
+
+
+def _check_names(textures) -> tuple:
+    if isinstance(textures, (str, Path)):
+        textures = (textures,)
+    try:
+        names = tuple(textures)
+    except TypeError:
+        raise ValueError(f"textures must be a list of names or paths, got {textures!r}") from None
+    if len(names) < 2:
+        raise ValueError(f"enrichment needs at least 2 textures, got {len(names)}: "
+                         f"{list(map(str, names))}")
+    for name in names:
+        if not isinstance(name, (str, Path)):
+            raise ValueError(f"a texture is a name or a path, got {name!r}")
+        if isinstance(name, str) and name in KNOWN:
+            continue
+        if not Path(name).exists():
+            raise ValueError(f"unknown texture {str(name)!r}: use one of "
+                             f"{', '.join(KNOWN)} or the path of an existing image file")
+    return names
+
+
+def lookup_intensities(m: int) -> np.ndarray:
+    """L_i = 255 i / (m - 1), i = 0 .. m-1 (0, 63.75, 127.5, 191.25, 255 for m = 5)."""
+    return 255.0 * np.arange(m) / (m - 1)
+
+
+def effective_range(m: int, k: int = RANGE_SEGMENTS) -> float:
+    """R(m) = 256 / (m - 1) * k, Eq. 3.5 (128 for m = 5, k = 2)."""
+    return 256.0 / (m - 1) * k
+
+
+def texture_order(m: int, seed: int) -> np.ndarray:
+    """Which texture gets which lookup intensity: L_i goes to texture order[i].
+
+    A random permutation of range(m) from NumPy's PCG64 seeded with `seed`
+    (the thesis orders its textures randomly); the same on every platform.
+    """
+    return np.random.default_rng(_check_seed(seed)).permutation(m)
+
+
+def _grey_0_255(image: np.ndarray) -> np.ndarray:
+    """A grey float64 texture on the 0-255 scale from a read_image result.
+
+    Integers are scaled by 255 / their maximum, floats by 255 (0-1 images);
+    colour uses rgb2gray's weights and any alpha channel is ignored.
+    """
+    image = np.asarray(image)
+    if image.dtype == np.uint8:
+        data = image.astype(np.float64)
+    elif image.dtype == np.uint16:
+        data = image.astype(np.float64) * (255.0 / 65535.0)
+    else:
+        data = image.astype(np.float64) * 255.0
+    if data.ndim == 3:
+        data = data[..., :3] @ np.array(_LUMA) if data.shape[2] >= 3 else data[..., 0]
+    return np.ascontiguousarray(data)
+
+
+@functools.lru_cache(maxsize=None)
+def _bundled(name: str) -> np.ndarray:
+    from skimage import data
+
+    tile = _grey_0_255(getattr(data, name)())
+    tile.setflags(write=False)
+    return tile
+
+
+def _file_texture(path) -> np.ndarray:
+    return _grey_0_255(read_image(path))   # ImageFileError (a ValueError) if unreadable
+
+
+def texture_key(seed: int, slot: int) -> int:
+    """The hash key of a generated texture: from the seed and its place in the list,
+    so that two "noise" entries give two different noises."""
+    def mix(h):
+        h &= 0xFFFFFFFF
+        h ^= h >> 16
+        h = (h * 0x7FEB352D) & 0xFFFFFFFF
+        h ^= h >> 15
+        h = (h * 0x846CA68B) & 0xFFFFFFFF
+        return h ^ (h >> 16)
+
+    return mix(mix(_check_seed(seed)) + 0x632BE5AB * (slot + 1))
+
+
+class Textures:
+    """The tiles of a texture list on the device, in lookup order.
+
+    `tiles` is one float32 buffer holding every tile (0-255 scale), `layout`
+    an int4 (offset, rows, cols, 0) a tile and `means` their float64 means
+    (as float32 on the device); `order` is `texture_order`, `names` the list.
+    """
+
+    def __init__(self, rt: Runtime, names, seed: int):
+        cl = _cl()
+        names = _check_names(names)
+        seed = _check_seed(seed)
+        m = len(names)
+        hosts = [None if (isinstance(n, str) and n in GENERATED)
+                 else (_bundled(n) if isinstance(n, str) and n in BUNDLED else _file_texture(n))
+                 for n in names]
+        shapes = [(GENERATED_SIZE, GENERATED_SIZE) if h is None else h.shape for h in hosts]
+        offsets = np.concatenate([[0], np.cumsum([r * c for r, c in shapes])]).astype(np.int64)
+        if offsets[-1] >= 2**31:
+            raise ValueError("the textures hold more than 2**31 pixels; use smaller files")
+        self.tiles = stages.empty(rt, int(offsets[-1]) * 4)
+        means = np.empty(m)
+        kernel = rt.kernel(_SOURCE, "generate_texture", stages._channel_options(1))
+        for slot, (name, host, (r, c)) in enumerate(zip(names, hosts, shapes)):
+            if host is None:
+                kernel(rt.queue, (c, r), None, self.tiles, np.int32(offsets[slot]),
+                       np.int32(c), np.int32(GENERATED[name]), np.uint32(texture_key(seed, slot)))
+                tile = np.empty((r, c), np.float32)
+                cl.enqueue_copy(rt.queue, tile, self.tiles,
+                                src_offset=int(offsets[slot]) * 4)
+            else:
+                tile = np.ascontiguousarray(host, np.float32)
+                cl.enqueue_copy(rt.queue, self.tiles, tile,
+                                dst_offset=int(offsets[slot]) * 4)
+            means[slot] = tile.astype(np.float64).mean()
+        self.names, self.order, self.shapes = names, texture_order(m, seed), shapes
+        self.offsets, self.host_means = offsets[:-1], means
+        layout = np.zeros((m, 4), np.int32)
+        for i, slot in enumerate(self.order):
+            layout[i, :3] = (offsets[slot], *shapes[slot])
+        self.layout = stages.to_device(rt, layout)
+        self.means = stages.to_device(rt, means[self.order].astype(np.float32))
+        self._rt = rt
+
+    def tile(self, slot: int) -> np.ndarray:
+        """Texture `slot` (in the list's order) as a float32 host array, 0-255."""
+        tile = np.empty(self.shapes[slot], np.float32)
+        _cl().enqueue_copy(self._rt.queue, tile, self.tiles,
+                           src_offset=int(self.offsets[slot]) * 4)
+        return tile
+
+
+def load_textures(names, rows: int, cols: int, *, seed: int = 0, device=None) -> np.ndarray:
+    """The textures T_i as the enrichment sees them over a rows x cols image.
+
+    Returns float32 (m, rows, cols) on the 0-255 scale, in the order of
+    `names` (not the lookup order; see `texture_order`): each tile repeated
+    from the top-left corner.  See `enrich` for the names.
+    """
+    rt = get_runtime(device)
+    textures = Textures(rt, names, seed)
+    y, x = np.mgrid[0:rows, 0:cols]
+    return np.stack([textures.tile(slot)[y % r, x % c]
+                     for slot, (r, c) in enumerate(textures.shapes)])
+
+
+def texture_weights(rt: Runtime, colour_buffer, rows: int, cols: int, channels: int, m: int):
+    """The normalised phi_i (Eq. 3.4) of every pixel: float32 buffer (rows, cols, m)."""
+    if isinstance(m, (bool, np.bool_)) or not isinstance(m, numbers.Integral) or m < 2:
+        raise ValueError(f"enrichment needs at least 2 textures, got {m!r}")
+    weights = stages.empty(rt, rows * cols * m * 4)
+    rt.kernel(_SOURCE, "texture_weights", stages._channel_options(channels))(
+        rt.queue, stages._grid(cols, rows), None, colour_buffer, weights, np.int32(rows),
+        np.int32(cols), np.int32(m), np.float32(effective_range(m)))
+    return weights
+
+
+def enrich_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels: int, *,
+                     textures=DEFAULT_TEXTURES, strength: float = 0.5, seed: int = 0,
+                     output=None):
+    """`enrich` on a float32 interleaved device buffer (0-1 scale); returns a new one.
+
+    `colour_buffer` is only read.  `textures` may also be a `Textures` built
+    for this runtime (to reuse its tiles).  No clipping: the store to an
+    integer type saturates.
+    """
+    strength = _check_strength(strength)
+    if not isinstance(textures, Textures):
+        textures = Textures(rt, textures, seed)
+    m = len(textures.names)
+    if output is None:
+        output = stages.empty(rt, rows * cols * channels * 4)
+    rt.kernel(_SOURCE, "enrich", stages._channel_options(channels))(
+        rt.queue, stages._grid(cols, rows), None, colour_buffer, output, textures.tiles,
+        textures.layout, textures.means, np.int32(rows), np.int32(cols), np.int32(m),
+        np.float32(effective_range(m)), np.float32(strength / 255.0))
+    return output
+
+
+def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=None):
+    """Add arbitrary fine texture to an image (thesis section 3.2.3).
+
+    A post-filter for the output of any upsampler: each pixel borrows
+    detail from the textures whose lookup intensity is near its own, so
+    regions of different brightness get different textures and regions of
+    one brightness a consistent one.
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols) or (rows, cols, channels)
+        Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float (0-1).
+    textures : sequence of str or path, optional
+        At least 2 texture sources, in any mix: ``"noise"`` (fractal value
+        noise), ``"canvas"`` (a woven canvas) and ``"paper"`` (paper grain
+        and fibres), generated on the device from `seed`; ``"brick"``,
+        ``"grass"`` and ``"gravel"``, scikit-image's bundled photographs;
+        or the path of any image file `pixmig_cl.imagefile.read_image`
+        reads.  Photographs and files are converted to grey and repeated
+        over the image from its top-left corner; generated textures are
+        1024 x 1024 periodic tiles.  A name that is none of these must be
+        an existing file.
+    strength : float, optional
+        Scale (>= 0) of the intensity change: 1 adds Delta I as is (0-255
+        scale); 0 returns the image unchanged.
+    seed : int, optional
+        Seed (0 to 2**32 - 1) of the texture order (which texture gets which
+        lookup intensity, `texture_order`) and of the generated textures.
+    device : str, optional
+        Device index or name substring; see `pixmig devices`.
+
+    Returns
+    -------
+    ndarray
+        Same shape and dtype as `image`; alpha is untouched.  Integer
+        outputs round half to even and saturate; floats are not clipped.
+
+    Notes
+    -----
+    With m textures, lookup intensities L_i = 255 i / (m - 1) and range
+    R = 256 k / (m - 1), k = 2 (Eq. 3.5), the pixel's intensity I (0-255,
+    rgb2gray weights, clamped) gives weights phi_i = 1 - |L_i - I| / R
+    inside the range and 0 outside (Eq. 3.4), and
+
+        Delta I = sum_i phi_i (T_i(x, y) - mean T_i) / sum_i phi_i   (Eq. 3.3)
+
+    is added, times ``strength / 255``, to every colour channel.  The
+    thesis adds T_i itself; each texture is centred at its mean here so the
+    enrichment adds detail without brightening the image by ~half the range.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pixmig_cl.enrich import enrich
+    >>> image = np.full((32, 32, 3), 128, np.uint8)
+    >>> enrich(image, strength=0.5).shape
+    (32, 32, 3)
+    """
+    strength = _check_strength(strength)
+    seed = _check_seed(seed)
+    names = _check_names(textures)
+    colour, dtype, grey = _as_float_image(image)
+    rows, cols, channels = colour.shape
+    rt = get_runtime(device)
+    if colour.nbytes > rt.max_alloc():
+        raise ValueError(
+            f"the {cols}x{rows} image needs {colour.nbytes / 2**20:.0f} MiB as float32, more "
+            f"than the largest buffer {rt.entry.name} allows "
+            f"({rt.max_alloc() / 2**20:.0f} MiB); use a smaller image")
+    result_buf = enrich_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
+                                  textures=Textures(rt, names, seed), strength=strength)
+    out_dtype = _device_dtype(dtype)
+    shape = (rows, cols, channels)
+    if out_dtype == np.float32:
+        result = stages.from_device(rt, result_buf, shape, np.float32)
+    else:
+        result, output = stages.host_output(rt, shape, out_dtype)
+        store = rt.kernel(_SOURCE, "store_image", stages._channel_options(1, out_dtype))
+        count = rows * cols * channels
+        store(rt.queue, (count,), None, result_buf, output, np.int32(count))
+        stages.finish_host_output(rt, output, result)
+    if grey:
+        result = result[:, :, 0]
+    return result if result.dtype == dtype else result.astype(dtype)
+
+
+__all__ = ["enrich", "enrich_on_device", "load_textures", "texture_order", "texture_weights",
+           "lookup_intensities", "effective_range", "Textures", "KNOWN"]

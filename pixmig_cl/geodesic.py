@@ -1,0 +1,139 @@
+"""Cumulative range geodesic filtering (thesis §3.2.1, Eq. 3.1; Mould 2013).
+
+For every output pixel 0 (colour I(0)) a mask grows from a seed pixel by
+Dijkstra's algorithm over 4-neighbours: the seed costs 0, reaching h from a
+mask pixel g costs
+
+    cost(g) + |I(h) - I(0)| + gamma |I(h) - I(g)|
+
+(Euclidean colour distance over all channels), a candidate's cost drops if it
+is reached more cheaply before it is popped, and the cheapest candidate
+(ties: lower row-major index) joins the mask.  After ``mask`` pixels the
+output is their mean colour.  Scaling the colours (0-1 or 0-255) scales every
+cost alike, so the masks do not depend on it.
+
+Bound: none beyond the algorithm's own; a mask of n pixels is connected, so it
+lies within radius n - 1 of the seed (Chebyshev and Manhattan), and the kernel
+keeps exact per-pixel state for it (a heap of 4n + 4 entries and a hash table
+of 8n slots, n rounded up to a power of two).  See kernels/geodesic.cl.
+
+`geodesic` upsamples by U with Keys bicubic interpolation, then filters either
+cross-filtered against the original (``cross=True``, the default: I(0) is the
+bicubic colour of the output pixel, the seed the original pixel nearest to its
+position ((x + 0.5) / U - 0.5, (y + 0.5) / U - 0.5), the mask grows over the
+original's pixels) or on the bicubic image itself (centres, seed and mask all
+on the bicubic plane).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import stages
+from .filtering import _is_int
+from .runtime import Runtime, get_runtime
+from .upsample import _as_float_image, _check_fits, _check_scale, _device_dtype
+
+MAX_MASK = 256
+_MIN_CAP = 8
+
+
+def mask_capacity(mask: int) -> int:
+    """The power of two >= `mask` (at least 8) the kernel is built for."""
+    return max(_MIN_CAP, 1 << (int(mask) - 1).bit_length())
+
+
+def check_settings(mask, gamma) -> tuple[int, float]:
+    """Validated (mask, gamma)."""
+    if not _is_int(mask) or not 1 <= mask <= MAX_MASK:
+        raise ValueError(f"mask must be an integer from 1 to {MAX_MASK}, got {mask!r}")
+    if not (isinstance(gamma, (int, float, np.integer, np.floating))
+            and not isinstance(gamma, (bool, np.bool_))
+            and math.isfinite(gamma) and gamma >= 0):
+        raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
+    return int(mask), float(gamma)
+
+
+def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, centres,
+                  scale: int, mask: int, gamma: float, out_dtype=np.float32, output=None):
+    """One geodesic filter pass on device buffers.
+
+    `samples` is the (s_rows, s_cols) plane the masks grow over, `centres` the
+    centre plane of (s_rows*scale, s_cols*scale) pixels (scale 1 and the same
+    buffer for a plain pass).  Returns the output buffer (centre-plane shape,
+    `out_dtype`).  Arguments are not validated here; see `check_settings`.
+    """
+    c_rows, c_cols = s_rows * scale, s_cols * scale
+    if output is None:
+        output = stages.empty(rt, c_rows * c_cols * channels * np.dtype(out_dtype).itemsize)
+    cap = mask_capacity(mask)
+    options = stages._channel_options(channels, out_dtype) + (
+        f"-DMASK_CAP={cap}", f"-DTABLE_BITS={(8 * cap).bit_length() - 1}")
+    kernel = rt.kernel("geodesic.cl", "geodesic", options)
+    kernel(rt.queue, stages._grid(c_cols, c_rows), None, samples, centres, output,
+           np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),
+           np.int32(scale), np.int32(mask), np.float32(gamma))
+    return output
+
+
+def geodesic_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: int, *,
+                       mask: int = 25, gamma: float = 1.0, cross: bool = True,
+                       out_dtype=np.float32, output=None):
+    """Bicubic upsampling then the geodesic filter, on a float32 device buffer.
+
+    Returns the output buffer ((rows*scale, cols*scale, channels), `out_dtype`).
+    """
+    mask, gamma = check_settings(mask, gamma)
+    big = stages.resample(rt, colour, rows, cols, channels, scale, "bicubic", np.float32)
+    if cross:
+        return geodesic_pass(rt, colour, rows, cols, channels, big, scale, mask, gamma,
+                             out_dtype, output)
+    return geodesic_pass(rt, big, rows * scale, cols * scale, channels, big, 1, mask, gamma,
+                         out_dtype, output)
+
+
+def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None):
+    """Upsample by `scale` with bicubic interpolation and cumulative range geodesic filtering.
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols) or (rows, cols, channels)
+        uint8, uint16 or float.
+    scale : int
+        Upsampling factor U, 1-32 (1 filters without upsampling).
+    mask : int
+        n, the number of pixels grown and averaged per output pixel (1-256).
+        A mask of n lies within radius n - 1 of its seed; nothing else bounds it.
+    gamma : float
+        Weight of the step distance |I(h) - I(g)| against the distance to the
+        centre colour |I(h) - I(0)| (Eq. 3.1); finite, >= 0.
+    cross : bool
+        Grow the masks over the original's pixels, seeded at the original
+        pixel nearest each output pixel, with the bicubic colour as I(0)
+        (default); else filter the bicubic image itself.
+    device : str, optional
+        Device index or name substring; see `pixmig devices`.
+
+    Returns
+    -------
+    ndarray
+        Shape (rows*U, cols*U[, channels]) in the input's dtype; integer
+        outputs saturate, floats are not clipped.
+    """
+    scale = _check_scale(scale)
+    mask, gamma = check_settings(mask, gamma)
+    colour, dtype, grey = _as_float_image(image)
+    rows, cols, channels = colour.shape
+    out_dtype = _device_dtype(dtype)
+    rt = get_runtime(device)
+    _check_fits(rt, rows, cols, channels, scale, np.float32)
+    result, output = stages.host_output(rt, (rows * scale, cols * scale, channels), out_dtype)
+    geodesic_on_device(rt, stages.to_device(rt, colour), rows, cols, channels, scale,
+                       mask=mask, gamma=gamma, cross=bool(cross), out_dtype=out_dtype,
+                       output=output)
+    stages.finish_host_output(rt, output, result)
+    if grey:
+        result = result[:, :, 0]
+    return result if result.dtype == dtype else result.astype(dtype)
