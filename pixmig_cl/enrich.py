@@ -127,6 +127,20 @@ def texture_key(seed: int, slot: int) -> int:
     return mix(mix(_check_seed(seed)) + 0x632BE5AB * (slot + 1))
 
 
+@functools.lru_cache(maxsize=12)
+def _generated_tile(rt: Runtime, kind: int, key: int) -> np.ndarray:
+    """A generated GENERATED_SIZE-square tile (float32, 0-255), made on `rt`'s
+    device once per (kind, key) and kept on the host (4 MiB each, 12 at most)."""
+    size = GENERATED_SIZE
+    buffer = stages.empty(rt, size * size * 4)
+    rt.kernel(_SOURCE, "generate_texture", stages._channel_options(1))(
+        rt.queue, (size, size), None, buffer, np.int32(0), np.int32(size), np.int32(kind),
+        np.uint32(key))
+    tile = stages.from_device(rt, buffer, (size, size), np.float32)
+    tile.setflags(write=False)
+    return tile
+
+
 class Textures:
     """The tiles of a texture list on the device, in lookup order.
 
@@ -149,19 +163,12 @@ class Textures:
             raise ValueError("the textures hold more than 2**31 pixels; use smaller files")
         self.tiles = stages.empty(rt, int(offsets[-1]) * 4)
         means = np.empty(m)
-        kernel = rt.kernel(_SOURCE, "generate_texture", stages._channel_options(1))
-        for slot, (name, host, (r, c)) in enumerate(zip(names, hosts, shapes)):
+        for slot, (name, host) in enumerate(zip(names, hosts)):
             if host is None:
-                kernel(rt.queue, (c, r), None, self.tiles, np.int32(offsets[slot]),
-                       np.int32(c), np.int32(GENERATED[name]), np.uint32(texture_key(seed, slot)))
-                tile = np.empty((r, c), np.float32)
-                cl.enqueue_copy(rt.queue, tile, self.tiles,
-                                src_offset=int(offsets[slot]) * 4)
-            else:
-                tile = np.ascontiguousarray(host, np.float32)
-                cl.enqueue_copy(rt.queue, self.tiles, tile,
-                                dst_offset=int(offsets[slot]) * 4)
-            means[slot] = tile.astype(np.float64).mean()
+                host = _generated_tile(rt, GENERATED[name], texture_key(seed, slot))
+            tile = np.ascontiguousarray(host, np.float32)
+            cl.enqueue_copy(rt.queue, self.tiles, tile, dst_offset=int(offsets[slot]) * 4)
+            means[slot] = tile.mean(dtype=np.float64)
         self.names, self.order, self.shapes = names, texture_order(m, seed), shapes
         self.offsets, self.host_means = offsets[:-1], means
         layout = np.zeros((m, 4), np.int32)
@@ -250,7 +257,8 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
         an existing file.
     strength : float, optional
         Scale (>= 0) of the intensity change: 1 adds Delta I as is (0-255
-        scale); 0 returns the image unchanged.
+        scale); 0 returns a copy of the image, unchanged (texture files
+        are then only checked to exist, not read).
     seed : int, optional
         Seed (0 to 2**32 - 1) of the texture order (which texture gets which
         lookup intensity, `texture_order`) and of the generated textures.
@@ -261,7 +269,8 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     -------
     ndarray
         Same shape and dtype as `image`; alpha is untouched.  Integer
-        outputs round half to even and saturate; floats are not clipped.
+        outputs round half to even and saturate; floats are not clipped
+        (float64 is computed in float32 on the device).
 
     Notes
     -----
@@ -288,6 +297,8 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     seed = _check_seed(seed)
     names = _check_names(textures)
     colour, dtype, grey = _as_float_image(image)
+    if strength == 0:  # exactly the input, float64 included (the device is float32)
+        return np.array(image, copy=True)
     rows, cols, channels = colour.shape
     rt = get_runtime(device)
     if colour.nbytes > rt.max_alloc():
@@ -309,7 +320,12 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
         stages.finish_host_output(rt, output, result)
     if grey:
         result = result[:, :, 0]
-    return result if result.dtype == dtype else result.astype(dtype)
+    if result.dtype == dtype:
+        return result
+    result = result.astype(dtype)
+    if channels in (2, 4):  # alpha bit-exact for float64 too, not rounded to float32
+        result[..., -1] = np.asarray(image)[..., -1]
+    return result
 
 
 __all__ = ["enrich", "enrich_on_device", "load_textures", "texture_order", "texture_weights",

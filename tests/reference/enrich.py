@@ -90,8 +90,9 @@ def canvas(key: int, x, y, n: int) -> np.ndarray:
     thread = np.where(vertical, cx, cy)
     bump = 4 * across * (1 - across)
     shade = 0.6 + 0.4 * (4 * along * (1 - along))
-    tone = 0.85 + 0.15 * lattice_value(sub_key(key, 0), thread, vertical)
-    grain = lattice_value(sub_key(key, 1), x, y)
+    # The kernel evaluates x, y < n only; the wraps make this periodic too.
+    tone = 0.85 + 0.15 * lattice_value(sub_key(key, 0), thread % (n // p), vertical)
+    grain = lattice_value(sub_key(key, 1), x % n, y % n)
     return 0.85 * (bump * shade * tone) + 0.15 * grain
 
 

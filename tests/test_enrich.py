@@ -1,0 +1,290 @@
+"""kernels/enrich.cl and pixmig_cl.enrich against the float64 reference."""
+
+import numpy as np
+import pytest
+
+from pixmig_cl import enrich as en
+from pixmig_cl import stages
+from pixmig_cl.imagefile import write_image
+
+from .patterns import random_image, upload
+from .reference import enrich as ref
+
+# Generated tiles, 0-255 scale: float32 lerps of 24-bit lattice values
+# times 255 (errors ~1e-4 measured); 1e-3 is margin.
+TOL_TILE = 1e-3
+# Weights: one float32 division each, values <= 1.
+TOL_WEIGHT = 1e-6
+# Enriched colour, 0-1 scale: a float32 weighted sum of (T - mean) <= 255
+# times strength / 255 (<= 2 here); errors ~1e-6.
+TOL_ENRICH = 2e-5
+
+N = en.GENERATED_SIZE
+ALL = ("noise", "canvas", "paper", "brick", "grass", "gravel")
+
+
+def device_tiles(rt, names, seed):
+    textures = en.Textures(rt, names, seed)
+    return textures, [textures.tile(slot) for slot in range(len(names))]
+
+
+def device_enrich(rt, colour, textures, strength):
+    rows, cols, channels = colour.shape
+    buf = en.enrich_on_device(rt, upload(rt, colour), rows, cols, channels,
+                              textures=textures, strength=strength)
+    return stages.from_device(rt, buf, colour.shape, np.float32).astype(np.float64)
+
+
+@pytest.mark.parametrize("seed", [0, 2**32 - 1])
+def test_generated_tiles_match_reference(rt, seed):
+    # Crops at the corners, across the seam, of every generated texture.
+    _, tiles = device_tiles(rt, ("noise", "canvas", "paper"), seed)
+    ys = np.r_[0:24, N - 16:N][:, None]
+    xs = np.r_[0:40, N - 24:N][None, :]
+    for slot, (name, tile) in enumerate(zip(("noise", "canvas", "paper"), tiles)):
+        assert tile.shape == (N, N)
+        want = ref.generated(name, seed, slot, xs, ys)
+        np.testing.assert_allclose(tile[ys, xs], want, rtol=0, atol=TOL_TILE, err_msg=name)
+        assert 0 <= tile.min() and tile.max() < 255 and tile.std() > 10, name
+
+
+def test_generated_tiles_are_periodic():
+    # The definitions repeat after N in x and y, so the tiles are seamless.
+    y, x = np.mgrid[0:24, 0:40]
+    for name in ref.GENERATORS:
+        here = ref.generated(name, 5, 0, x, y)
+        for dx, dy in ((N, 0), (0, N), (N, N)):
+            np.testing.assert_array_equal(ref.generated(name, 5, 0, x + dx, y + dy), here)
+
+
+def test_generated_textures_depend_on_seed_and_slot(rt):
+    _, first = device_tiles(rt, ("noise", "noise"), 1)
+    _, again = device_tiles(rt, ("noise", "noise"), 1)
+    _, other = device_tiles(rt, ("noise", "noise"), 2)
+    assert all(np.array_equal(a, b) for a, b in zip(first, again))   # bit-identical
+    assert np.mean(np.abs(first[0] - first[1])) > 5                  # two noises
+    assert np.mean(np.abs(first[0] - other[0])) > 5
+
+
+def test_lookups_and_range_follow_the_thesis():
+    # Eq. 3.5 with m = 5, k = 2: R = 128 ("each texture covers +-128").
+    np.testing.assert_allclose(en.lookup_intensities(5), [0, 63.75, 127.5, 191.25, 255])
+    assert en.effective_range(5) == 128.0
+    assert en.effective_range(3) == 256.0
+
+
+@pytest.mark.parametrize("m", [2, 3, 5, 8])
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_weights_match_reference_and_sum_to_one(rt, rng, m, channels):
+    colour = random_image(rng, 13, 17, channels)
+    colour[0, :, :] = np.linspace(-0.2, 1.2, 17, dtype=np.float32)[:, None]  # clamped ends
+    colour[1, :m, :] = (en.lookup_intensities(m) / 255)[:, None]             # at each L_i
+    rows, cols, _ = colour.shape
+    buf = en.texture_weights(rt, upload(rt, colour), rows, cols, channels, m)
+    got = stages.from_device(rt, buf, (rows, cols, m), np.float32)
+    want = ref.weights(colour, m)
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL_WEIGHT)
+    np.testing.assert_allclose(got.sum(axis=2), 1, rtol=0, atol=TOL_WEIGHT)
+    np.testing.assert_allclose(want.sum(axis=2), 1, rtol=0, atol=1e-12)
+    assert (got >= 0).all()
+    if channels < 3:   # at I = L_i, texture i weighs most
+        assert (np.argmax(got[1, :m], axis=1) == np.arange(m)).all()
+
+
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_enrich_matches_reference(rt, rng, tmp_path, channels):
+    # The tiles are the device's (checked against the reference above); this
+    # checks the weighting, the lookups (odd tile sizes) and the addition.
+    path = tmp_path / "stripes.png"
+    write_image(path, (rng.random((37, 23, 3)) * 255).astype(np.uint8))
+    names = ("noise", "brick", str(path), "canvas", "paper")
+    colour = random_image(rng, 45, 70, channels)
+    colour[:5] = np.linspace(0, 1, 70, dtype=np.float32)[None, :, None]
+    for seed, strength in ((0, 0.5), (7, 2.0)):
+        textures, tiles = device_tiles(rt, names, seed)
+        want = ref.enrich(colour, tiles, strength, seed)
+        np.testing.assert_allclose(device_enrich(rt, colour, textures, strength), want,
+                                   rtol=0, atol=TOL_ENRICH, err_msg=f"seed {seed}")
+
+
+def test_public_api_matches_reference_on_a_large_image(rt, rng):
+    # Crosses the 512 px photographs' and 1024 px generated tiles' seams.
+    image = (rng.random((1100, 1030, 3)) * 255).astype(np.uint8)
+    names = ("gravel", "noise", "grass")
+    out = en.enrich(image, textures=names, strength=1.0, seed=3)
+    _, tiles = device_tiles(rt, names, 3)
+    want = ref.enrich(image / 255.0, tiles, 1.0, 3)
+    assert np.abs(out.astype(np.int64) - np.rint(np.clip(want, 0, 1) * 255)).max() <= 1
+    assert np.mean(out != image) > 0.5
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
+@pytest.mark.parametrize("channels", [None, 2, 3, 4])
+def test_strength_zero_changes_nothing(rng, dtype, channels):
+    shape = (19, 26) if channels is None else (19, 26, channels)
+    if np.issubdtype(dtype, np.integer):
+        image = rng.integers(0, np.iinfo(dtype).max, shape, endpoint=True).astype(dtype)
+    else:
+        image = rng.random(shape).astype(dtype)
+    out = en.enrich(image, strength=0)
+    assert out.dtype == image.dtype
+    np.testing.assert_array_equal(out, image)
+
+
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16, np.float32, np.float64])
+@pytest.mark.parametrize("channels", [None, 2, 3, 4])
+def test_dtype_channels_kept_and_alpha_untouched(rt, rng, dtype, channels):
+    shape = (21, 33) if channels is None else (21, 33, channels)
+    if np.issubdtype(dtype, np.integer):
+        top = np.iinfo(dtype).max
+        image = rng.integers(0, top, shape, endpoint=True).astype(dtype)
+    else:
+        top = 1
+        image = rng.random(shape).astype(dtype)
+    names = ("grass", "noise", "paper")
+    out = en.enrich(image, textures=names, strength=1.5, seed=4)
+    assert out.shape == image.shape and out.dtype == image.dtype
+    planes = (image if channels else image[:, :, None]).astype(np.float64) / top
+    _, tiles = device_tiles(rt, names, 4)
+    want = ref.enrich(planes, tiles, 1.5, 4)
+    got = (out if channels else out[:, :, None]).astype(np.float64)
+    if np.issubdtype(dtype, np.integer):
+        # Float32 on the device vs float64 here may round a half the other way.
+        assert np.abs(got - np.rint(np.clip(want, 0, 1) * top)).max() <= 1
+    else:
+        np.testing.assert_allclose(got, want, rtol=0, atol=TOL_ENRICH)
+    if channels in (2, 4):
+        np.testing.assert_array_equal(out[..., -1], image[..., -1])
+        assert not np.array_equal(out[..., 0], image[..., 0])
+
+
+def test_integers_saturate_floats_are_not_clipped():
+    image = np.zeros((40, 40, 3), np.uint8)
+    image[:, 20:] = 255
+    out = en.enrich(image, strength=4)
+    assert out[:, :20].min() == 0 and out[:, 20:].max() == 255
+    assert out[:, :20].max() > 0 and out[:, 20:].min() < 255
+    floats = en.enrich(image / 255.0, strength=4)
+    assert floats.min() < 0 and floats.max() > 1
+
+
+def test_same_seed_same_output_other_seed_other_order(tmp_path, rng):
+    # File textures do not depend on the seed: only their order does.
+    paths = []
+    for k in range(3):
+        paths.append(tmp_path / f"t{k}.png")
+        write_image(paths[-1], (rng.random((9 + k, 11)) * 255).astype(np.uint8))
+    image = (rng.random((30, 50, 3)) * 255).astype(np.uint8)
+    assert list(en.texture_order(3, 0)) != list(en.texture_order(3, 1))
+    np.testing.assert_array_equal(en.texture_order(3, 0), ref.order(3, 0))
+    a = en.enrich(image, textures=paths, strength=1, seed=0)
+    assert np.array_equal(a, en.enrich(image, textures=paths, strength=1, seed=0))
+    b = en.enrich(image, textures=paths, strength=1, seed=1)
+    assert not np.array_equal(a, b)
+    tiles = [ref.tiled(np.asarray(en._file_texture(p)), 9 + k, 11) for k, p in enumerate(paths)]
+    for seed, out in ((0, a), (1, b)):
+        want = ref.enrich(image / 255.0, tiles, 1, seed)
+        assert np.abs(out - np.rint(np.clip(want, 0, 1) * 255)).max() <= 1
+    # Generated textures: the same seed gives the same output too.
+    c = en.enrich(image, seed=9)
+    assert np.array_equal(c, en.enrich(image, seed=9))
+    assert not np.array_equal(c, en.enrich(image, seed=10))
+
+
+def test_user_files_are_grey_and_tiled(tmp_path, rng):
+    rgb = (rng.random((5, 7, 3)) * 255).astype(np.uint8)
+    grey16 = rng.integers(0, 65535, (4, 6), endpoint=True).astype(np.uint16)
+    rgba = np.dstack([rgb, np.zeros((5, 7), np.uint8)])   # alpha is ignored
+    write_image(tmp_path / "rgb.png", rgb)
+    write_image(tmp_path / "grey16.png", grey16)
+    write_image(tmp_path / "rgba.png", rgba)
+    names = [tmp_path / "rgb.png", str(tmp_path / "grey16.png"), tmp_path / "rgba.png"]
+    got = en.load_textures(names, 13, 20)
+    assert got.shape == (3, 13, 20) and got.dtype == np.float32
+    lum = rgb.astype(np.float64) @ np.array(ref.LUMA)
+    np.testing.assert_allclose(got[0], ref.tiled(lum, 13, 20), atol=1e-4)
+    np.testing.assert_allclose(got[1], ref.tiled(grey16 * (255 / 65535), 13, 20), atol=1e-4)
+    np.testing.assert_array_equal(got[2], got[0])
+    np.testing.assert_array_equal(got[0][5:10, 7:14], got[0][:5, :7])   # repeats
+
+
+def test_skimage_textures_load():
+    from skimage import data
+
+    got = en.load_textures(("brick", "grass", "gravel"), 600, 530)
+    assert got.shape == (3, 600, 530)
+    for texture, name in zip(got, ("brick", "grass", "gravel")):
+        source = getattr(data, name)()
+        np.testing.assert_array_equal(texture, ref.tiled(source, 600, 530))
+
+
+def test_works_after_an_upsampler(rng):
+    from pixmig_cl import upsample
+
+    image = (rng.random((12, 16, 3)) * 255).astype(np.uint8)
+    big = upsample(image, 3, method="bicubic")
+    out = en.enrich(big, textures=("canvas", "gravel"))
+    assert out.shape == big.shape and out.dtype == big.dtype and not np.array_equal(out, big)
+
+
+def test_reads_only_its_input(rt, rng):
+    colour = random_image(rng, 9, 6, 3)
+    buf = upload(rt, colour)
+    en.enrich_on_device(rt, buf, 9, 6, 3, strength=1)
+    np.testing.assert_array_equal(stages.from_device(rt, buf, colour.shape, np.float32), colour)
+
+
+def _error(**kwargs) -> str:
+    with pytest.raises(ValueError) as info:
+        en.enrich(np.zeros((4, 4, 3), np.uint8), **kwargs)
+    message = str(info.value)
+    assert "\n" not in message
+    return message
+
+
+def test_bad_texture_names_and_files(tmp_path):
+    message = _error(textures=("noise", "marble"))
+    assert "unknown texture 'marble'" in message and "existing image file" in message
+    for name in en.KNOWN:
+        assert name in message
+    missing = tmp_path / "nope.png"
+    assert "unknown texture" in _error(textures=("noise", missing))
+    garbage = tmp_path / "broken.png"
+    garbage.write_bytes(b"not a png at all")
+    assert f"{garbage}: cannot read image" in _error(textures=("noise", garbage))
+    text = tmp_path / "notes.txt"
+    text.write_text("hello")
+    assert "unsupported file type '.txt'" in _error(textures=(text, "paper"))
+    assert "is a folder" in _error(textures=(tmp_path, "paper"))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(strength=-0.1), "strength must be a finite number >= 0"),
+    (dict(strength=float("nan")), "strength must be a finite number >= 0"),
+    (dict(strength=float("inf")), "strength must be a finite number >= 0"),
+    (dict(strength=True), "strength must be a finite number"),
+    (dict(textures=("noise",)), "at least 2 textures, got 1"),
+    (dict(textures=()), "at least 2 textures, got 0"),
+    (dict(textures="noise"), "at least 2 textures, got 1"),
+    (dict(textures=("noise", 3)), "a texture is a name or a path"),
+    (dict(seed=-1), "seed must be an integer between 0 and 2\\*\\*32 - 1"),
+    (dict(seed=1.5), "seed must be an integer"),
+])
+def test_bad_arguments(kwargs, match):
+    assert "\n" not in _error(**kwargs)
+    with pytest.raises(ValueError, match=match):
+        en.enrich(np.zeros((4, 4), np.uint8), **kwargs)
+
+
+def test_bad_image():
+    with pytest.raises(ValueError, match="image must have shape"):
+        en.enrich(np.zeros((4, 4, 5), np.uint8))
+
+
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+def test_device_strength_zero_is_exact(rt, rng, channels):
+    # The public function returns a copy at strength 0; the kernel's
+    # colour + 0 * change is exact as well.
+    colour = random_image(rng, 11, 19, channels)
+    textures = en.Textures(rt, ("noise", "gravel"), 0)
+    np.testing.assert_array_equal(device_enrich(rt, colour, textures, 0.0), colour)
