@@ -42,6 +42,22 @@ def _add_migrate_options(parser):
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
 
 
+def _add_enrich_options(parser, flag, help_text):
+    group = parser.add_argument_group("texture enrichment (thesis 3.2.3)")
+    group.add_argument(flag, dest="textures", metavar="TEXTURES", help=help_text)
+    group.add_argument("--strength", dest="enrich_strength", type=float, default=0.5,
+                       help="enrichment strength (default 0.5; 0 = off)")
+    group.add_argument("--enrich-seed", dest="enrich_seed", type=int, default=0,
+                       help="seed of the texture order (default 0)")
+
+
+def _texture_list(spec: str) -> list[str]:
+    names = [name.strip() for name in spec.split(",") if name.strip()]
+    if len(names) < 2:
+        raise UsageError("give at least two textures, comma-separated, e.g. noise,canvas,paper")
+    return names
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .upsample import METHODS
@@ -68,6 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     roundup.add_argument("--prefilter", action="store_true",
                          help="roundup the original (n = 6) before upsampling")
     roundup.add_argument("--edge-penalty", type=float, help="gamma of Eq. 3.6 (0)")
+    _add_enrich_options(up, "--enrich", "add fine texture after upsampling: comma-separated "
+                        "names (noise, canvas, paper, brick, grass, gravel) or image paths")
 
     lattice = commands.add_parser(
         "lattice", help="draw the migrated lattice nodes over the result",
@@ -112,6 +130,18 @@ def build_parser() -> argparse.ArgumentParser:
     water.add_argument("--seed", type=int, default=0, help="seed of the paper and pigment noise")
     _add_device(water)
     water.add_argument("--quiet", "-q", action="store_true")
+
+    enrich = commands.add_parser("enrich", help="add fine texture to an image",
+                                 description="Texture enrichment on its own (thesis 3.2.3).")
+    enrich.add_argument("input", metavar="IN")
+    enrich.add_argument("output", metavar="OUT")
+    enrich.add_argument("--textures", default="noise,canvas,paper",
+                        help="comma-separated names (noise, canvas, paper, brick, grass, "
+                             "gravel) or image paths (default noise,canvas,paper)")
+    enrich.add_argument("--strength", type=float, default=0.5)
+    enrich.add_argument("--seed", type=int, default=0, help="seed of the texture order")
+    _add_device(enrich)
+    enrich.add_argument("--quiet", "-q", action="store_true")
 
     segments = commands.add_parser(
         "segments", help="draw the SLIC regions before and after the warp",
@@ -189,6 +219,11 @@ def _cmd_upsample(args) -> int:
     start = time.perf_counter()
     result = upsample(image, args.scale, method=args.method, preset=args.preset,
                       device=args.device, progress=_Progress(args.input, args.quiet), **params)
+    if args.textures:
+        from .enrich import enrich
+
+        result = enrich(result, textures=_texture_list(args.textures),
+                        strength=args.enrich_strength, seed=args.enrich_seed, device=args.device)
     elapsed = time.perf_counter() - start
     write_image(args.output, result)
     if not args.quiet:
@@ -356,6 +391,19 @@ def _cmd_watercolor(args) -> int:
     return EXIT_OK
 
 
+def _cmd_enrich(args) -> int:
+    from .enrich import enrich
+    from .imagefile import read_image, write_image
+
+    _check_paths(args.input, args.output)
+    result = enrich(read_image(args.input), textures=_texture_list(args.textures),
+                    strength=args.strength, seed=args.seed, device=args.device)
+    write_image(args.output, result)
+    if not args.quiet:
+        print(f"wrote {args.output}", file=sys.stderr)
+    return EXIT_OK
+
+
 def _cmd_segments(args) -> int:
     from skimage.segmentation import find_boundaries
 
@@ -379,7 +427,7 @@ def _cmd_segments(args) -> int:
 
 COMMANDS = {"upsample": _cmd_upsample, "lattice": _cmd_lattice, "devices": _cmd_devices,
             "demo": _cmd_demo, "warp": _cmd_warp, "watercolor": _cmd_watercolor,
-            "segments": _cmd_segments}
+            "segments": _cmd_segments, "enrich": _cmd_enrich}
 
 
 def main(argv=None) -> int:

@@ -268,3 +268,19 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert (out.stat().st_mode & 0o777) == (0o666 & ~mask)
+
+
+def test_enrich_command_and_option(tmp_path, photo, capsys):
+    path, image = photo
+    assert run(["enrich", path, tmp_path / "e.png", "--textures", "noise,canvas,paper",
+                "--strength", "0.8", "-q"], capsys)[0] == 0
+    enriched = read_image(tmp_path / "e.png")
+    assert enriched.shape == image.shape and not np.array_equal(enriched, image)
+    assert run(["upsample", path, tmp_path / "u.png", "-s", "2", "--method", "bicubic",
+                "--enrich", "noise,paper", "-q"], capsys)[0] == 0
+    assert read_image(tmp_path / "u.png").shape == (24, 20, 3)
+    code, _, err = run(["enrich", path, tmp_path / "x.png", "--textures", "noise,velvet"],
+                       capsys)
+    _assert_usage_error(code, err, "unknown texture")
+    code, _, err = run(["enrich", path, tmp_path / "x.png", "--textures", "noise"], capsys)
+    _assert_usage_error(code, err, "at least two")
