@@ -159,7 +159,14 @@ __kernel void geodesic(__global const float *samples,   // s_rows x s_cols x CHA
         }
     }
 
+    // The mean, correctly rounded in practice: OpenCL's float division may be
+    // 2.5 ulp off, so one fma step corrects the quotient (a constant mask then
+    // averages to exactly its colour).
     const int out_index = (y * c_cols + x) * CHANNELS;
-    for (int ch = 0; ch < CHANNELS; ++ch)
-        output[out_index + ch] = store_value(acc[ch] / (float)taken);
+    const float count = (float)taken;
+    const float inv = 1.0f / count;
+    for (int ch = 0; ch < CHANNELS; ++ch) {
+        const float q = acc[ch] * inv;
+        output[out_index + ch] = store_value(fma(fma(-q, count, acc[ch]), inv, q));
+    }
 }

@@ -38,6 +38,11 @@ from .upsample import _as_float_image, _check_fits, _check_scale, _device_dtype
 
 MAX_MASK = 256
 _MIN_CAP = 8
+_TABLE_FACTOR = 8  # hash slots per mask pixel; the kernel needs >= 4
+# Work-group shape: explicit and small, because every work-item holds up to
+# 24 KiB of private state (mask 256), and PoCL, left to choose, makes groups of
+# thousands whose private arrays overflow its thread stacks (a segfault).
+_LOCAL = (8, 8)
 
 
 def mask_capacity(mask: int) -> int:
@@ -70,9 +75,10 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
         output = stages.empty(rt, c_rows * c_cols * channels * np.dtype(out_dtype).itemsize)
     cap = mask_capacity(mask)
     options = stages._channel_options(channels, out_dtype) + (
-        f"-DMASK_CAP={cap}", f"-DTABLE_BITS={(8 * cap).bit_length() - 1}")
+        f"-DMASK_CAP={cap}", f"-DTABLE_BITS={(_TABLE_FACTOR * cap).bit_length() - 1}")
     kernel = rt.kernel("geodesic.cl", "geodesic", options)
-    kernel(rt.queue, stages._grid(c_cols, c_rows), None, samples, centres, output,
+    grid = tuple(-(-n // l) * l for n, l in zip(stages._grid(c_cols, c_rows), _LOCAL))
+    kernel(rt.queue, grid, _LOCAL, samples, centres, output,
            np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),
            np.int32(scale), np.int32(mask), np.float32(gamma))
     return output
