@@ -73,8 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("output", metavar="OUT")
     up.add_argument("--method", "-m", choices=METHODS, default="migrate")
     _add_migrate_options(up)
-    roundup = up.add_argument_group("roundup (thesis ch. 3; defaults: cross-filtered, 2 passes)")
+    roundup = up.add_argument_group(
+        "roundup and geodesic (thesis ch. 3; defaults: cross-filtered, roundup 2 passes)")
     roundup.add_argument("--mask", type=_positive_int, help="samples averaged per pixel (25)")
+    roundup.add_argument("--gamma", type=float, help="geodesic: weight of the step term (1)")
     roundup.add_argument("--region", type=_positive_int,
                          help="side of the square sampling region (odd; ~sqrt(9 mask))")
     roundup.add_argument("--alpha", type=float, help="weight of colour distance (0.15)")
@@ -197,23 +199,28 @@ def _migrate_params(args) -> dict:
     return {} if args.iterations is None else {"iterations": args.iterations}
 
 
+FILTER_OPTIONS = {
+    "roundup": {"mask", "region", "alpha", "passes", "cross", "edge_penalty", "prefilter"},
+    "geodesic": {"mask", "gamma", "cross"},
+}
+
+
 def _cmd_upsample(args) -> int:
     from .imagefile import read_image, write_image
     from .upsample import upsample
 
     _check_paths(args.input, args.output)
     image = read_image(args.input)
-    roundup_options = {"mask": args.mask, "region": args.region, "alpha": args.alpha,
-                       "passes": args.passes, "cross": args.cross,
-                       "edge_penalty": args.edge_penalty}
-    roundup_options = {k: v for k, v in roundup_options.items() if v is not None}
-    if args.prefilter:
-        roundup_options["prefilter"] = True
-    if args.method != "roundup" and roundup_options:
-        raise UsageError(f"--{next(iter(roundup_options)).replace('_', '-')} applies to "
-                         f"--method roundup only")
-    params = (_migrate_params(args) if args.method == "migrate"
-              else roundup_options if args.method == "roundup" else {})
+    filter_options = {"mask": args.mask, "region": args.region, "alpha": args.alpha,
+                      "passes": args.passes, "cross": args.cross, "gamma": args.gamma,
+                      "edge_penalty": args.edge_penalty, "prefilter": args.prefilter or None}
+    filter_options = {k: v for k, v in filter_options.items() if v is not None}
+    accepted = FILTER_OPTIONS.get(args.method, set())
+    for name in filter_options:
+        if name not in accepted:
+            owners = " or ".join(m for m, names in FILTER_OPTIONS.items() if name in names)
+            raise UsageError(f"--{name.replace('_', '-')} applies to --method {owners} only")
+    params = _migrate_params(args) if args.method == "migrate" else filter_options
     if args.method != "migrate" and (args.iterations is not None or args.preset):
         raise UsageError("--iterations and --preset apply to --method migrate only")
     start = time.perf_counter()

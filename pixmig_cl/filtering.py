@@ -30,6 +30,8 @@ MAX_REGION = 31
 MAX_MASK = 256
 PREFILTER_MASK = 6
 PREFILTER_REGION = 7
+MAX_TABLE = 1 << 22  # floats in the position-distance table of one pass
+LOCAL_SIZE = (16, 1)  # work-group of the roundup kernel
 
 
 def default_region(mask: int) -> int:
@@ -70,6 +72,18 @@ def check_settings(mask, region, alpha, passes, edge_penalty) -> tuple[int, int,
     return mask, region, float(alpha), int(passes), float(edge_penalty)
 
 
+def _row_lanes(region: int) -> int:
+    """ROW_BITS of kernels/roundup.cl: the vector lanes (NV * VW) of a region row."""
+    lanes = 4 if region <= 4 else 8 if region <= 8 else 16
+    return -(-region // lanes) * lanes
+
+
+def _plane_pitch(s_cols: int, region: int) -> int:
+    """Row pitch of roundup_planes: s_cols plus the kernel's vector padding (ROW_BITS),
+    rounded up to 16 floats."""
+    return -(-(s_cols + _row_lanes(region)) // 16) * 16
+
+
 def roundup_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, centres,
                  scale: int, mask: int, region: int, alpha: float, edge_penalty: float = 0.0,
                  out_dtype=np.float32, output=None):
@@ -83,16 +97,37 @@ def roundup_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, 
     c_rows, c_cols = s_rows * scale, s_cols * scale
     if output is None:
         output = stages.empty(rt, c_rows * c_cols * channels * np.dtype(out_dtype).itemsize)
-    options = stages._channel_options(channels, out_dtype) + (f"-DREGION={int(region)}",)
-    args = [samples, centres]
+    region = int(region)
+    options = stages._channel_options(channels, out_dtype) + (f"-DREGION={region}",)
+    plane_args = [samples]
     if edge_penalty > 0:
         options += ("-DEDGE_PENALTY",)
-        args.append(stages.sobel_gradient(rt, samples, s_rows, s_cols, channels))
+        plane_args.append(stages.sobel_gradient(rt, samples, s_rows, s_cols, channels))
+    # One padded plane per channel (+ the edge term); see kernels/roundup.cl.
+    pitch = _plane_pitch(s_cols, region)
+    n_planes = channels + (1 if edge_penalty > 0 else 0)
+    planes = stages.empty(rt, n_planes * s_rows * pitch * 4)
+    rt.kernel("roundup.cl", "roundup_planes", options)(
+        rt.queue, stages._grid(pitch, s_rows), None, *plane_args, planes,
+        np.int32(s_rows), np.int32(s_cols), np.int32(pitch), np.float32(edge_penalty * 255.0))
+    # Position distances as a table where they are exact (power-of-two scales).
+    phases, distances = 0, planes
+    row_bits = _row_lanes(region)
+    if scale & (scale - 1) == 0 and scale * scale * region * row_bits <= MAX_TABLE:
+        phases = scale
+        distances = stages.empty(rt, phases * phases * region * row_bits * 4)
+        rt.kernel("roundup.cl", "roundup_distances", options)(
+            rt.queue, (row_bits, region, phases * phases), None, distances,
+            np.int32(scale), np.int32(phases))
     kernel = rt.kernel("roundup.cl", "roundup", options)
-    kernel(rt.queue, stages._grid(c_cols, c_rows), None, *args, output,
+    # A small, fixed work-group: PoCL keeps each work-item's private arrays
+    # (4 KiB with region 31) for the whole group on a thread's stack, which
+    # larger groups of its own choosing overflowed.
+    grid = tuple(-(-g // l) * l for g, l in zip(stages._grid(c_cols, c_rows), LOCAL_SIZE))
+    kernel(rt.queue, grid, LOCAL_SIZE, samples, planes, centres, output,
            np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),
-           np.int32(scale), np.int32(mask), np.float32(alpha * 255.0),
-           np.float32(edge_penalty * 255.0))
+           np.int32(pitch), np.int32(scale), np.int32(mask), np.float32(alpha * 255.0),
+           distances, np.int32(phases))
     return output
 
 

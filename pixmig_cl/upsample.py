@@ -9,7 +9,7 @@ import numpy as np
 from . import stages
 from .runtime import get_runtime
 
-METHODS = ("migrate", "roundup", "bicubic", "bilinear", "nearest")
+METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
 MAX_SCALE = 32
 
 
@@ -191,11 +191,12 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         alpha included, goes through the same lattice.
     scale : int
         Upsampling factor U, 1-32.
-    method : {"migrate", "roundup", "bicubic", "bilinear", "nearest"}
-        ``migrate`` is pixel migration (thesis ch. 4); ``roundup`` is bicubic
-        plus bilateral roundup filtering (thesis ch. 3, see
-        `pixmig_cl.filtering.roundup` for its parameters); the others are
-        the classic filters, run on the same device.
+    method : {"migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest"}
+        ``migrate`` is pixel migration (thesis ch. 4); ``roundup`` and
+        ``geodesic`` are bicubic plus bilateral roundup or cumulative range
+        geodesic filtering (thesis ch. 3; parameters in
+        `pixmig_cl.filtering.roundup` and `pixmig_cl.geodesic.geodesic`); the
+        others are the classic filters, run on the same device.
     preset : {"default", "thesis"}, optional
         Parameter set for ``migrate``; ``thesis`` is thesis §4.2.3 unchanged.
     device : str, optional
@@ -211,12 +212,14 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         Shape (rows*U, cols*U[, channels]), the input's dtype.  Floats are not
         clipped; integer outputs saturate.
     """
-    if method == "roundup":
-        from .filtering import roundup
-
+    if method in ("roundup", "geodesic"):
         if preset is not None:
             raise TypeError("preset applies to method 'migrate' only")
-        return roundup(image, scale, device=device, **params)
+        if method == "roundup":
+            from .filtering import roundup as stylized
+        else:
+            from .geodesic import geodesic as stylized
+        return stylized(image, scale, device=device, **params)
     return _upsample(image, scale, method, preset, device, progress, params)[0]
 
 

@@ -257,7 +257,14 @@ def test_roundup_method_from_the_command_line(tmp_path, photo, capsys):
     assert code == 0, err
     assert read_image(out).shape == (24, 20, 3)
     code, _, err = run(["upsample", path, out, "-s", "2", "--mask", "9"], capsys)
-    _assert_usage_error(code, err, "--method roundup")
+    _assert_usage_error(code, err, "--method roundup or geodesic")
+    code, _, err = run(["upsample", path, out, "-s", "2", "--method", "geodesic",
+                        "--passes", "2"], capsys)
+    _assert_usage_error(code, err, "--method roundup only")
+    code, _, err = run(["upsample", path, out, "-s", "2", "--method", "geodesic", "--mask", "9",
+                        "--gamma", "0.5", "-q"], capsys)
+    assert code == 0, err
+    assert read_image(out).shape == (24, 20, 3)
     code, _, err = run(["upsample", path, out, "-s", "2", "--method", "roundup",
                         "--mask", "99", "--region", "3"], capsys)
     _assert_usage_error(code, err, "mask")

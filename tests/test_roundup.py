@@ -152,3 +152,20 @@ def test_deterministic(rng):
     for _ in range(2):
         np.testing.assert_array_equal(filtering.roundup(image, 3, mask=9, region=5,
                                                         edge_penalty=0.02), first)
+
+
+@pytest.mark.parametrize("scale,region", [(1, 7), (2, 5), (4, 9), (8, 15)])
+def test_distance_table_is_exact(rt, rng, monkeypatch, scale, region):
+    # Power-of-two scales read |X(p) - X(c)| from a table: bit for bit what the
+    # kernel computes without it (MAX_TABLE = 0 turns the table off).
+    image = random_image(rng, 20, 23, 3)
+    centres = np.ascontiguousarray(
+        np.repeat(np.repeat(image, scale, axis=0), scale, axis=1)[::-1, ::-1])
+    centres = image if scale == 1 else centres
+    with_table = run_pass(rt, image, centres, scale, 9, region, 0.15)
+    monkeypatch.setattr(filtering, "MAX_TABLE", 0)
+    without = run_pass(rt, image, centres, scale, 9, region, 0.15)
+    np.testing.assert_array_equal(with_table, without)
+    if scale <= 2:
+        want = ref.roundup_pass(image, centres, scale, 9, region, 0.15)
+        assert mismatch(with_table, want) <= 0.01
