@@ -39,7 +39,7 @@ def parse_args(argv=None):
     parser.add_argument("--scales", type=int, nargs="+", default=[4, 8], metavar="U",
                         help="upsampling factors (default: 4 8)")
     parser.add_argument("--methods", nargs="+", default=list(DEFAULT_METHODS),
-                        choices=["migrate", "roundup", "bicubic", "bilinear", "nearest"],
+                        choices=["migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest"],
                         help="device methods (default: migrate bicubic nearest); migrate "
                              "uses the default preset")
     parser.add_argument("--device", default=None, help="OpenCL device index or name part")

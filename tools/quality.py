@@ -69,7 +69,8 @@ def method_rows(preset: str, params: dict) -> list[tuple[str, dict]]:
     if preset != "thesis":
         rows.append(("migrate (thesis)", dict(method="migrate", preset="thesis")))
     rows += [("roundup (cross, 1 pass)", dict(method="roundup", passes=1)),
-             ("roundup (cross, 2 passes)", dict(method="roundup", passes=2))]
+             ("roundup (cross, 2 passes)", dict(method="roundup", passes=2)),
+             ("geodesic (cross)", dict(method="geodesic"))]
     return rows
 
 
