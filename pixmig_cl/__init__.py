@@ -2,14 +2,12 @@
 
 from .runtime import choose_device, list_devices
 from .upsample import METHODS, PRESETS, MigrateParams, migrate_lattice, upsample
-from .enrich import enrich
 from .filtering import roundup
-from .geodesic import geodesic
 from .painterly import watercolor
 from .warping import WarpParams, segment, warp
 
 __version__ = "0.1.0"
 __all__ = ["upsample", "migrate_lattice", "MigrateParams", "PRESETS", "METHODS",
-           "warp", "segment", "WarpParams", "watercolor", "roundup", "geodesic", "enrich",
+           "warp", "segment", "WarpParams", "watercolor", "roundup",
            "list_devices", "choose_device", "__version__"]
 
