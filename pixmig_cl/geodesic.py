@@ -12,10 +12,15 @@ is reached more cheaply before it is popped, and the cheapest candidate
 output is their mean colour.  Scaling the colours (0-1 or 0-255) scales every
 cost alike, so the masks do not depend on it.
 
-Bound: none beyond the algorithm's own; a mask of n pixels is connected, so it
-lies within radius n - 1 of the seed (Chebyshev and Manhattan), and the kernel
-keeps exact per-pixel state for it (a heap of 4n + 4 entries and a hash table
-of 8n slots, n rounded up to a power of two).  See kernels/geodesic.cl.
+Bound: a mask grows only inside the window of Chebyshev radius
+`radius(mask)` = min(n - 1, max(4, ceil(1.5 sqrt(n))) + 2) around its seed (10
+for n = 25, 17 for 100, 26 for 256); pixels beyond it are never candidates.
+Masks of up to 7 pixels are never clipped (a mask of n lies within n - 1);
+larger ones only where they would run that far out along a thin path.  The
+window clipped to the image holds at least min(rows, r + 1) * min(cols, r + 1)
+pixels (r = radius), >= n on images at least r + 1 pixels high and wide; on
+thinner ones a mask may end early, with the pixels its window holds.  See
+kernels/geodesic.cl.
 
 `geodesic` upsamples by U with Keys bicubic interpolation, then filters either
 cross-filtered against the original (``cross=True``, the default: I(0) is the
@@ -37,17 +42,22 @@ from .runtime import Runtime, get_runtime
 from .upsample import _as_float_image, _check_fits, _check_scale, _device_dtype
 
 MAX_MASK = 256
-_MIN_CAP = 8
-_TABLE_FACTOR = 8  # hash slots per mask pixel; the kernel needs >= 4
-# Work-group shape: explicit and small, because every work-item holds up to
-# 24 KiB of private state (mask 256), and PoCL, left to choose, makes groups of
-# thousands whose private arrays overflow its thread stacks (a segfault).
+# Work-group shape: explicit, fixed (the kernel is built for it) and small,
+# because every work-item holds up to ~30 KiB of private state (mask 256), and
+# PoCL, left to choose, makes groups of thousands whose private arrays
+# overflow its thread stacks (a segfault).
 _LOCAL = (8, 8)
 
 
-def mask_capacity(mask: int) -> int:
-    """The power of two >= `mask` (at least 8) the kernel is built for."""
-    return max(_MIN_CAP, 1 << (int(mask) - 1).bit_length())
+def radius(mask: int) -> int:
+    """Chebyshev radius of the window around the seed that a mask may grow in.
+
+    min(mask - 1, max(4, ceil(1.5 sqrt(mask))) + 2): 6 for mask 5, 10 for 25,
+    17 for 100, 26 for 256.  A mask of n always lies within n - 1 of its seed,
+    so up to 7 pixels nothing is clipped; see kernels/geodesic.cl.
+    """
+    mask = int(mask)
+    return max(0, min(mask - 1, max(4, math.ceil(1.5 * math.sqrt(mask))) + 2))
 
 
 def check_settings(mask, gamma) -> tuple[int, float]:
@@ -73,14 +83,19 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
     c_rows, c_cols = s_rows * scale, s_cols * scale
     if output is None:
         output = stages.empty(rt, c_rows * c_cols * channels * np.dtype(out_dtype).itemsize)
-    cap = mask_capacity(mask)
     options = stages._channel_options(channels, out_dtype) + (
-        f"-DMASK_CAP={cap}", f"-DTABLE_BITS={(_TABLE_FACTOR * cap).bit_length() - 1}")
+        f"-DMASK={int(mask)}", f"-DRADIUS={radius(mask)}",
+        f"-DLOCAL_X={_LOCAL[0]}", f"-DLOCAL_Y={_LOCAL[1]}")
+    # gamma |I(h) - I(g)| for every right and down neighbour pair.
+    edges = stages.empty(rt, 2 * s_rows * s_cols * 4)
+    rt.kernel("geodesic.cl", "geodesic_edges", options)(
+        rt.queue, stages._grid(s_cols, s_rows), None, samples, edges,
+        np.int32(s_rows), np.int32(s_cols), np.float32(gamma))
     kernel = rt.kernel("geodesic.cl", "geodesic", options)
     grid = tuple(-(-n // l) * l for n, l in zip(stages._grid(c_cols, c_rows), _LOCAL))
-    kernel(rt.queue, grid, _LOCAL, samples, centres, output,
+    kernel(rt.queue, grid, _LOCAL, samples, edges, centres, output,
            np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),
-           np.int32(scale), np.int32(mask), np.float32(gamma))
+           np.int32(scale))
     return output
 
 
@@ -111,7 +126,8 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None):
         Upsampling factor U, 1-32 (1 filters without upsampling).
     mask : int
         n, the number of pixels grown and averaged per output pixel (1-256).
-        A mask of n lies within radius n - 1 of its seed; nothing else bounds it.
+        Growth is bounded to a window of Chebyshev radius `radius(mask)`
+        around the seed (10 for 25, 17 for 100, 26 for 256).
     gamma : float
         Weight of the step distance |I(h) - I(g)| against the distance to the
         centre colour |I(h) - I(0)| (Eq. 3.1); finite, >= 0.

@@ -202,3 +202,18 @@ def test_deterministic(rng):
     first = geo.geodesic(image, 3, mask=20)
     for _ in range(2):
         np.testing.assert_array_equal(geo.geodesic(image, 3, mask=20), first)
+
+
+def test_window_bound(rt):
+    # A 1-pixel bright line from the seed: mask 25 would run 24 pixels along
+    # it, but growth stops at the window's radius (10 for mask 25), then
+    # spreads into the dark background.
+    assert geo.radius(25) == 10 and geo.radius(7) == 6 and geo.radius(256) == 26
+    image = np.zeros((5, 40, 1), np.float32)
+    image[2, 5:] = 1.0
+    _, masks = ref.geodesic_pass(image, image, 1, 25, return_masks=True)
+    cols = {g % 40 for g in masks[2, 5]}
+    assert max(cols) == 5 + geo.radius(25)
+    got = run_pass(rt, image, image, 1, 25)
+    want = ref.geodesic_pass(image, image, 1, 25)
+    assert mismatch(got, want) <= 0.01

@@ -13,6 +13,10 @@ cheaply (strictly) before it is popped, and heapq pops the smallest
 (cost, row-major index) into the mask.  After `mask` pops, or when no
 candidate is left, the output is the mask's mean colour.
 
+Bound (as the kernel): only pixels within Chebyshev radius
+radius(mask) = min(mask - 1, max(4, ceil(1.5 sqrt(mask))) + 2) of the seed
+are ever candidates.
+
 Pipeline: Keys bicubic upsampling, then the pass cross (samples are the
 original) or plain on the bicubic image.
 """
@@ -20,10 +24,15 @@ original) or plain on the bicubic image.
 from __future__ import annotations
 
 import heapq
+import math
 
 import numpy as np
 
 from . import resample as resample_ref
+
+
+def radius(mask):
+    return max(0, min(mask - 1, max(4, math.ceil(1.5 * math.sqrt(mask))) + 2))
 
 
 def geodesic_pass(samples, centres, scale, mask, gamma=1.0, return_masks=False):
@@ -35,6 +44,7 @@ def geodesic_pass(samples, centres, scale, mask, gamma=1.0, return_masks=False):
     flat = samples.reshape(-1, channels)
     out = np.empty((c_rows, c_cols, channels))
     masks = {}
+    rad = radius(mask)
     for y in range(c_rows):
         nr = min(int(np.floor((y + 0.5) / scale)), s_rows - 1)
         for x in range(c_cols):
@@ -54,6 +64,8 @@ def geodesic_pass(samples, centres, scale, mask, gamma=1.0, return_masks=False):
                 gr, gc = divmod(g, s_cols)
                 for hr, hc in ((gr - 1, gc), (gr, gc - 1), (gr, gc + 1), (gr + 1, gc)):
                     if not (0 <= hr < s_rows and 0 <= hc < s_cols):
+                        continue
+                    if abs(hr - nr) > rad or abs(hc - nc) > rad:
                         continue
                     h = hr * s_cols + hc
                     if h in done_set:
