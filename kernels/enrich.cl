@@ -14,6 +14,7 @@
 // images, CHANNELS per pixel.  Generated textures are periodic tiles hashed
 // from an integer key on the device, so nothing has to be downloaded.
 #pragma OPENCL FP_CONTRACT OFF
+#include "hash.h"
 #include "builtins.h"
 
 #ifndef CHANNELS
@@ -103,15 +104,6 @@ __kernel void enrich(__global const float *colour, __global float *output,
 // key comes from the seed and its place in the list; sub_key gives each
 // octave or layer its own key.
 
-inline uint mix(uint h)
-{
-    h ^= h >> 16;
-    h *= 0x7feb352du;
-    h ^= h >> 15;
-    h *= 0x846ca68bu;
-    h ^= h >> 16;
-    return h;
-}
 
 inline uint sub_key(const uint key, const uint layer)
 {
@@ -241,9 +233,3 @@ __kernel void generate_texture(__global float *tiles, const int offset, const in
     tiles[offset + y * size + x] = 255.0f * value;
 }
 
-// The float result in the output type, through the shared quantising store.
-__kernel void store_image(__global const float *input, __global OUT_T *output, const int count)
-{
-    const int i = get_global_id(0);
-    if (i < count) output[i] = store_value(input[i]);
-}

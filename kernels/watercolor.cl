@@ -5,6 +5,7 @@
 // borders replicate the edge pixel.  Everything is a pure function of its
 // inputs and the integer seed, so results are deterministic.
 #pragma OPENCL FP_CONTRACT OFF
+#include "hash.h"
 #include "builtins.h"
 
 #ifndef CHANNELS
@@ -158,15 +159,6 @@ MORPH_PASS(dilate_pass, VMAX, 1)
 // fields need no host data and no shared state.  mix is Wellons' "lowbias32",
 // a bijection of uint: distinct seeds give distinct octave keys.
 
-inline uint mix(uint h)
-{
-    h ^= h >> 16;
-    h *= 0x7feb352du;
-    h ^= h >> 15;
-    h *= 0x846ca68bu;
-    h ^= h >> 16;
-    return h;
-}
 
 inline uint octave_key(const uint seed, const uint octave)
 {
@@ -341,9 +333,3 @@ __kernel void pigment_density(__global const float *colour, __global float *outp
     }
 }
 
-// The float result in the output type, through the shared quantising store.
-__kernel void store_image(__global const float *input, __global OUT_T *output, const int count)
-{
-    const int i = get_global_id(0);
-    if (i < count) output[i] = store_value(input[i]);
-}

@@ -308,16 +308,7 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
             f"({rt.max_alloc() / 2**20:.0f} MiB); use a smaller image")
     result_buf = enrich_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
                                   textures=Textures(rt, names, seed), strength=strength)
-    out_dtype = _device_dtype(dtype)
-    shape = (rows, cols, channels)
-    if out_dtype == np.float32:
-        result = stages.from_device(rt, result_buf, shape, np.float32)
-    else:
-        result, output = stages.host_output(rt, shape, out_dtype)
-        store = rt.kernel(_SOURCE, "store_image", stages._channel_options(1, out_dtype))
-        count = rows * cols * channels
-        store(rt.queue, (count,), None, result_buf, output, np.int32(count))
-        stages.finish_host_output(rt, output, result)
+    result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         result = result[:, :, 0]
     if result.dtype == dtype:

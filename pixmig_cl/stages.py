@@ -82,6 +82,22 @@ def finish_host_output(rt: Runtime, buffer, host: np.ndarray) -> np.ndarray:
     return host
 
 
+def read_result(rt: Runtime, buffer, shape, dtype) -> np.ndarray:
+    """A float32 device image as a host array of `dtype` (uint8, uint16 or float32).
+
+    Integers go through the quantising store of kernels/store.h on the device
+    (round half to even, saturate) straight into host memory.
+    """
+    if np.dtype(dtype) == np.float32:
+        return from_device(rt, buffer, shape, np.float32)
+    result, output = host_output(rt, shape, dtype)
+    count = int(np.prod(shape))
+    if count:
+        rt.kernel("store.cl", "store_image", _channel_options(1, dtype))(
+            rt.queue, (count,), None, buffer, output, np.int32(count))
+    return finish_host_output(rt, output, result)
+
+
 def _grid(cols: int, rows: int):
     return (max(int(cols), 1), max(int(rows), 1))
 
