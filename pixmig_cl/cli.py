@@ -67,10 +67,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"pixmig-cl {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    up = commands.add_parser("upsample", help="upsample an image",
-                             description="Upsample IN by --scale and write OUT.")
-    up.add_argument("input", metavar="IN")
-    up.add_argument("output", metavar="OUT")
+    up = commands.add_parser(
+        "upsample", help="upsample an image, or a batch with -o DIR",
+        description="Upsample IN by --scale and write OUT; or, with -o DIR, every file "
+                    "and every image in every folder given, into DIR.")
+    up.add_argument("paths", metavar="PATH", nargs="+", help="IN OUT, or inputs with -o")
+    up.add_argument("--output-dir", "-o", metavar="DIR",
+                    help="batch mode: write each result to DIR/<input name>")
+    up.add_argument("--overwrite", action="store_true",
+                    help="batch mode: redo outputs that already exist (default: skip them)")
     up.add_argument("--method", "-m", choices=METHODS, default="migrate")
     _add_migrate_options(up)
     roundup = up.add_argument_group(
@@ -205,12 +210,7 @@ FILTER_OPTIONS = {
 }
 
 
-def _cmd_upsample(args) -> int:
-    from .imagefile import read_image, write_image
-    from .upsample import upsample
-
-    _check_paths(args.input, args.output)
-    image = read_image(args.input)
+def _upsample_params(args) -> dict:
     filter_options = {"mask": args.mask, "region": args.region, "alpha": args.alpha,
                       "passes": args.passes, "cross": args.cross, "gamma": args.gamma,
                       "edge_penalty": args.edge_penalty, "prefilter": args.prefilter or None}
@@ -220,23 +220,79 @@ def _cmd_upsample(args) -> int:
         if name not in accepted:
             owners = " or ".join(m for m, names in FILTER_OPTIONS.items() if name in names)
             raise UsageError(f"--{name.replace('_', '-')} applies to --method {owners} only")
-    params = _migrate_params(args) if args.method == "migrate" else filter_options
     if args.method != "migrate" and (args.iterations is not None or args.preset):
         raise UsageError("--iterations and --preset apply to --method migrate only")
+    return _migrate_params(args) if args.method == "migrate" else filter_options
+
+
+def _upsample_file(args, params, input_path, output_path):
+    from .imagefile import read_image, write_image
+    from .upsample import upsample
+
+    _check_paths(input_path, output_path)
+    image = read_image(input_path)
     start = time.perf_counter()
     result = upsample(image, args.scale, method=args.method, preset=args.preset,
-                      device=args.device, progress=_Progress(args.input, args.quiet), **params)
+                      device=args.device, progress=_Progress(str(input_path), args.quiet),
+                      **params)
     if args.textures:
         from .enrich import enrich
 
         result = enrich(result, textures=_texture_list(args.textures),
                         strength=args.enrich_strength, seed=args.enrich_seed, device=args.device)
     elapsed = time.perf_counter() - start
-    write_image(args.output, result)
+    write_image(output_path, result)
     if not args.quiet:
-        print(f"wrote {args.output} ({result.shape[1]}x{result.shape[0]}, {args.method}, "
+        print(f"wrote {output_path} ({result.shape[1]}x{result.shape[0]}, {args.method}, "
               f"{args.scale}x, {elapsed:.2f} s)", file=sys.stderr)
-    return EXIT_OK
+
+
+def batch_inputs(paths) -> list[Path]:
+    """The files named, and the image files directly inside the folders named, in order."""
+    from .imagefile import FORMATS
+
+    found = []
+    for path in map(Path, paths):
+        if path.is_dir():
+            found += sorted(p for p in path.iterdir()
+                            if p.is_file() and p.suffix.lower() in FORMATS)
+        else:
+            found.append(path)
+    return found
+
+
+def _cmd_upsample(args) -> int:
+    from .imagefile import ImageFileError
+
+    params = _upsample_params(args)
+    if args.output_dir is None:
+        if len(args.paths) != 2:
+            raise UsageError("give IN and OUT, or several inputs with -o DIR")
+        _upsample_file(args, params, *args.paths)
+        return EXIT_OK
+    out_dir = Path(args.output_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    inputs = batch_inputs(args.paths)
+    if not inputs:
+        raise UsageError(f"no image files in {' '.join(args.paths)}")
+    written = skipped = 0
+    failed = []
+    for input_path in inputs:
+        output_path = out_dir / input_path.name
+        if output_path.exists() and not args.overwrite:
+            skipped += 1
+            continue
+        try:
+            _upsample_file(args, params, input_path, output_path)
+            written += 1
+        except (UsageError, ImageFileError, ValueError) as error:
+            # One bad file must not stop the batch: report it and go on.
+            print(f"pixmig: error: {error}", file=sys.stderr)
+            failed.append(input_path)
+    print(f"{written} written, {skipped} skipped (already there; --overwrite redoes them), "
+          f"{len(failed)} failed" + (f": {', '.join(map(str, failed))}" if failed else ""),
+          file=sys.stderr)
+    return EXIT_USAGE if failed else EXIT_OK
 
 
 def draw_nodes(picture: np.ndarray, positions: np.ndarray) -> np.ndarray:

@@ -291,3 +291,36 @@ def test_enrich_command_and_option(tmp_path, photo, capsys):
     _assert_usage_error(code, err, "unknown texture")
     code, _, err = run(["enrich", path, tmp_path / "x.png", "--textures", "noise"], capsys)
     _assert_usage_error(code, err, "at least two")
+
+
+def test_batch_mode_files_and_folders(tmp_path, rng, capsys):
+    src = tmp_path / "src"
+    src.mkdir()
+    for name in ("a.png", "b.tif"):
+        write_image(src / name, rng.integers(0, 256, (6, 5, 3), dtype=np.uint8))
+    (src / "notes.txt").write_text("not an image")
+    single = tmp_path / "c.png"
+    write_image(single, rng.integers(0, 256, (4, 4), dtype=np.uint8))
+    bad = tmp_path / "broken.png"
+    bad.write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    out = tmp_path / "out"
+    code, _, err = run(["upsample", src, single, bad, "-o", out, "-s", "2", "-q"], capsys)
+    assert code == 2  # one input was bad
+    assert sorted(p.name for p in out.iterdir()) == ["a.png", "b.tif", "c.png"]
+    assert read_image(out / "b.tif").shape == (12, 10, 3)
+    assert "broken.png: cannot read image" in err
+    assert "3 written, 0 skipped" in err and "1 failed" in err
+    # Existing outputs are skipped unless --overwrite.
+    before = (out / "a.png").stat().st_mtime_ns
+    code, _, err = run(["upsample", src, "-o", out, "-s", "2", "-q"], capsys)
+    assert code == 0 and "0 written, 2 skipped" in err
+    assert (out / "a.png").stat().st_mtime_ns == before
+    code, _, err = run(["upsample", src, "-o", out, "-s", "2", "-q", "--overwrite"], capsys)
+    assert code == 0 and "2 written" in err
+
+
+def test_without_output_dir_exactly_in_and_out(tmp_path, photo, capsys):
+    path, _ = photo
+    code, _, err = run(["upsample", path, tmp_path / "a.png", tmp_path / "b.png", "-s", "2"],
+                       capsys)
+    _assert_usage_error(code, err, "-o DIR")
