@@ -16,7 +16,7 @@ import numpy as np
 from . import stages
 from .imagefile import read_image
 from .runtime import Runtime, _cl, get_runtime
-from .upsample import _as_float_image, _device_dtype
+from .upsample import _check_fits, _as_float_image, _device_dtype
 
 _SOURCE = "enrich.cl"
 RANGE_SEGMENTS = 2        # k of Eq. 3.5: each texture reaches k segments either side
@@ -301,11 +301,7 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
         return np.array(image, copy=True)
     rows, cols, channels = colour.shape
     rt = get_runtime(device)
-    if colour.nbytes > rt.max_alloc():
-        raise ValueError(
-            f"the {cols}x{rows} image needs {colour.nbytes / 2**20:.0f} MiB as float32, more "
-            f"than the largest buffer {rt.entry.name} allows "
-            f"({rt.max_alloc() / 2**20:.0f} MiB); use a smaller image")
+    _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = enrich_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
                                   textures=Textures(rt, names, seed), strength=strength)
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import stages
 from .runtime import Runtime, _cl, get_runtime
-from .upsample import _as_float_image, _device_dtype
+from .upsample import _check_fits, _as_float_image, _device_dtype
 
 MAX_SIZE = 63
 _SOURCE = "watercolor.cl"
@@ -311,11 +311,7 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     colour, dtype, grey = _as_float_image(image)
     rows, cols, channels = colour.shape
     rt = get_runtime(device)
-    if colour.nbytes > rt.max_alloc():
-        raise ValueError(
-            f"the {cols}x{rows} image needs {colour.nbytes / 2**20:.0f} MiB as float32, more "
-            f"than the largest buffer {rt.entry.name} allows "
-            f"({rt.max_alloc() / 2**20:.0f} MiB); use a smaller image")
+    _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = watercolor_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
                                       size=size, full=bool(full), seed=seed, **strengths)
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
