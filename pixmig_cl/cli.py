@@ -13,6 +13,9 @@ import numpy as np
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
 
 
+DEPTHS = {"8": np.uint8, "16": np.uint16, "float": np.float32}
+
+
 class UsageError(ValueError):
     """Bad arguments or input: reported in one line, exit code 2."""
 
@@ -76,6 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="batch mode: write each result to DIR/<input name>")
     up.add_argument("--overwrite", action="store_true",
                     help="batch mode: redo outputs that already exist (default: skip them)")
+    up.add_argument("--depth", choices=sorted(DEPTHS),
+                    help="sample type of the output (default: the input's)")
     up.add_argument("--method", "-m", choices=METHODS, default="migrate")
     _add_migrate_options(up)
     roundup = up.add_argument_group(
@@ -240,6 +245,10 @@ def _upsample_file(args, params, input_path, output_path):
 
         result = enrich(result, textures=_texture_list(args.textures),
                         strength=args.enrich_strength, seed=args.enrich_seed, device=args.device)
+    if args.depth:
+        from .imagefile import convert_depth
+
+        result = convert_depth(result, DEPTHS[args.depth])
     elapsed = time.perf_counter() - start
     write_image(output_path, result)
     if not args.quiet:

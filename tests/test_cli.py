@@ -324,3 +324,13 @@ def test_without_output_dir_exactly_in_and_out(tmp_path, photo, capsys):
     code, _, err = run(["upsample", path, tmp_path / "a.png", tmp_path / "b.png", "-s", "2"],
                        capsys)
     _assert_usage_error(code, err, "-o DIR")
+
+
+@pytest.mark.parametrize("depth, dtype, ext", [("16", np.uint16, "png"), ("8", np.uint8, "png"),
+                                               ("float", np.float32, "tif")])
+def test_depth_option(tmp_path, photo, capsys, depth, dtype, ext):
+    path, image = photo
+    out = tmp_path / f"d.{ext}"
+    assert run(["upsample", path, out, "-s", "2", "--depth", depth, "-q"], capsys)[0] == 0
+    result = read_image(out)
+    assert result.dtype == dtype and result.shape == (24, 20, 3)
