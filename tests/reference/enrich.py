@@ -26,23 +26,10 @@ from __future__ import annotations
 
 import numpy as np
 
-_M32 = 0xFFFFFFFF
+from .hash import _u32, mix  # the hash of kernels/hash.h
+
 LUMA = (0.2125, 0.7154, 0.0721)
 K = 2
-
-
-def _u32(a) -> np.ndarray:
-    return (np.asarray(a, np.int64) & _M32).astype(np.uint32)
-
-
-def mix(h) -> np.ndarray:
-    h = np.array(_u32(h), ndmin=1)
-    h ^= h >> np.uint32(16)
-    h *= np.uint32(0x7FEB352D)
-    h ^= h >> np.uint32(15)
-    h *= np.uint32(0x846CA68B)
-    h ^= h >> np.uint32(16)
-    return h
 
 
 def texture_key(seed: int, slot: int) -> int:

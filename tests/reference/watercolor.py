@@ -28,11 +28,12 @@ Spec (kernel header and thesis ch. 5, after Bousseau et al. 2006):
 from __future__ import annotations
 
 import numpy as np
+
+from .hash import _u32, mix  # the hash of kernels/hash.h
 from scipy import ndimage as ndi
 
 from pixmig_cl.painterly import footprint
 
-_M32 = 0xFFFFFFFF
 PAPER_MEAN = 0.5         # kernels/watercolor.cl
 TURBULENCE_MEAN = 0.357  # kernels/watercolor.cl (measured; see there)
 
@@ -52,20 +53,6 @@ def grey_filter(image: np.ndarray, size: int, take_max: bool) -> np.ndarray:
     disc = footprint(size)
     return np.stack([op(image[..., c], footprint=disc, mode="nearest")
                      for c in range(image.shape[2])], axis=2)
-
-
-def _u32(a) -> np.ndarray:
-    return (np.asarray(a, np.int64) & _M32).astype(np.uint32)
-
-
-def mix(h) -> np.ndarray:
-    h = np.array(_u32(h), ndmin=1)
-    h ^= h >> np.uint32(16)
-    h *= np.uint32(0x7FEB352D)
-    h ^= h >> np.uint32(15)
-    h *= np.uint32(0x846CA68B)
-    h ^= h >> np.uint32(16)
-    return h
 
 
 def octave_key(seed: int, octave: int) -> np.ndarray:
