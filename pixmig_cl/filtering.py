@@ -23,8 +23,8 @@ import math
 import numpy as np
 
 from . import stages
-from .runtime import Runtime, get_runtime
-from .upsample import _as_float_image, _check_fits, _check_scale, _device_dtype
+from .runtime import Runtime
+from .upsample import _check_scale, run_upsampler
 
 MAX_REGION = 31
 MAX_MASK = 256
@@ -198,16 +198,10 @@ def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=T
     settings = dict(mask=mask, region=region, alpha=alpha, passes=passes,
                     edge_penalty=edge_penalty)
     check_settings(**settings)
-    colour, dtype, grey = _as_float_image(image)
-    rows, cols, channels = colour.shape
-    out_dtype = _device_dtype(dtype)
-    rt = get_runtime(device)
-    _check_fits(rt, rows, cols, channels, scale, np.float32)
-    result, output = stages.host_output(rt, (rows * scale, cols * scale, channels), out_dtype)
-    roundup_on_device(rt, stages.to_device(rt, colour), rows, cols, channels, scale,
-                      cross=bool(cross), prefilter=bool(prefilter), out_dtype=out_dtype,
-                      output=output, **settings)
-    stages.finish_host_output(rt, output, result)
-    if grey:
-        result = result[:, :, 0]
-    return result if result.dtype == dtype else result.astype(dtype)
+
+    def write_output(rt, colour, rows, cols, channels, out_dtype, output):
+        roundup_on_device(rt, colour, rows, cols, channels, scale, cross=bool(cross),
+                          prefilter=bool(prefilter), out_dtype=out_dtype, output=output,
+                          **settings)
+
+    return run_upsampler(image, scale, device, write_output)

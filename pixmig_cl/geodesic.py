@@ -38,8 +38,8 @@ import numpy as np
 
 from . import stages
 from .filtering import _is_int
-from .runtime import Runtime, get_runtime
-from .upsample import _as_float_image, _check_fits, _check_scale, _device_dtype
+from .runtime import Runtime
+from .upsample import _check_scale, run_upsampler
 
 MAX_MASK = 256
 # Work-group shape: explicit, fixed (the kernel is built for it) and small,
@@ -146,16 +146,9 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None):
     """
     scale = _check_scale(scale)
     mask, gamma = check_settings(mask, gamma)
-    colour, dtype, grey = _as_float_image(image)
-    rows, cols, channels = colour.shape
-    out_dtype = _device_dtype(dtype)
-    rt = get_runtime(device)
-    _check_fits(rt, rows, cols, channels, scale, np.float32)
-    result, output = stages.host_output(rt, (rows * scale, cols * scale, channels), out_dtype)
-    geodesic_on_device(rt, stages.to_device(rt, colour), rows, cols, channels, scale,
-                       mask=mask, gamma=gamma, cross=bool(cross), out_dtype=out_dtype,
-                       output=output)
-    stages.finish_host_output(rt, output, result)
-    if grey:
-        result = result[:, :, 0]
-    return result if result.dtype == dtype else result.astype(dtype)
+
+    def write_output(rt, colour, rows, cols, channels, out_dtype, output):
+        geodesic_on_device(rt, colour, rows, cols, channels, scale, mask=mask, gamma=gamma,
+                           cross=bool(cross), out_dtype=out_dtype, output=output)
+
+    return run_upsampler(image, scale, device, write_output)

@@ -122,6 +122,27 @@ def _check_fits(rt, rows, cols, channels, scale, dtype):
             f"use a smaller scale or image")
 
 
+def run_upsampler(image, scale, device, write_output) -> np.ndarray:
+    """image -> device buffers -> `write_output` -> image, for the stylized filters.
+
+    ``write_output(rt, colour_buffer, rows, cols, channels, out_dtype, output)``
+    fills `output`, a (rows*scale, cols*scale, channels) buffer of `out_dtype`
+    that shares the returned array's memory where the device can.
+    """
+    scale = _check_scale(scale)
+    colour, dtype, grey = _as_float_image(image)
+    rows, cols, channels = colour.shape
+    out_dtype = _device_dtype(dtype)
+    rt = get_runtime(device)
+    _check_fits(rt, rows, cols, channels, scale, np.float32)
+    result, output = stages.host_output(rt, (rows * scale, cols * scale, channels), out_dtype)
+    write_output(rt, stages.to_device(rt, colour), rows, cols, channels, out_dtype, output)
+    stages.finish_host_output(rt, output, result)
+    if grey:
+        result = result[:, :, 0]
+    return result if result.dtype == dtype else result.astype(dtype)
+
+
 def _spring_table(params: MigrateParams, scale: int) -> dict:
     return dict(rank_top=params.rank_top, rank_mid=params.rank_mid,
                 rest_min=params.rest_min, spacing=scale, stiffness=params.stiffness,
