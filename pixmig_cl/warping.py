@@ -8,9 +8,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import stages
-from .imagefile import convert_depth
 from .runtime import get_runtime
-from .upsample import _as_float_image
+from .upsample import _as_float_image, _device_dtype
 
 STYLES = ("none", "watercolor", "watercolor-full")
 
@@ -220,7 +219,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         result = watercolor_on_device(rt, result, rows, cols, channels,
                                       size=int(watercolor_size), full=style == "watercolor-full",
                                       seed=0 if seed is None else int(seed))
-    out = stages.from_device(rt, result, (rows, cols, channels), np.float32)
+    out = stages.read_result(rt, result, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         out = out[:, :, 0]
-    return out.astype(dtype) if dtype.kind == "f" else convert_depth(out, dtype)
+    return out if out.dtype == dtype else out.astype(dtype)
