@@ -195,7 +195,11 @@ def rest_positions(rows: int, cols: int, spacing: float) -> np.ndarray:
 
 def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: dict,
           iterations: int, position=None, progress=None):
-    """Run `iterations` relaxation steps from rest (or from `position`); returns positions."""
+    """Run `iterations` relaxation steps from rest (or from `position`); returns positions.
+
+    A given `position` buffer is used as one of the ping-pong buffers, so its
+    contents are overwritten.
+    """
     cl = _cl()
     nbytes = rows * cols * 8
     if position is None:
