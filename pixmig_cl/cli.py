@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .compare import as_rgb8 as _as_rgb8, contact_sheet  # one sheet maker
+
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
 
 
@@ -168,6 +170,26 @@ def build_parser() -> argparse.ArgumentParser:
 
     devices = commands.add_parser("devices", help="list OpenCL devices")
     _add_device(devices)
+
+    compare = commands.add_parser(
+        "compare", help="a labelled sheet of one crop upsampled by every method",
+        description="Upsample one crop of IN by --scale with each method (default: "
+                    "nearest, bilinear, bicubic, migrate, roundup, geodesic) and write "
+                    "the panels side by side, labelled, to OUT.")
+    compare.add_argument("input", metavar="IN")
+    compare.add_argument("--output", "-o", metavar="OUT", required=True,
+                         help="the sheet (PNG, JPEG, ...)")
+    compare.add_argument("--scale", "-s", type=_positive_int, required=True,
+                         help="integer upsampling factor U (1-32)")
+    compare.add_argument("--crop", metavar="ROW,COL,HEIGHT,WIDTH",
+                         help="the crop in input pixels (default: about 320/U pixels a "
+                              "side at the strongest edges)")
+    compare.add_argument("--methods", metavar="LIST",
+                         help=f"comma-separated subset of {','.join(METHODS)}")
+    compare.add_argument("--columns", type=_positive_int,
+                         help="panels per row (default: one row up to 4, else two rows)")
+    _add_device(compare)
+    compare.add_argument("--quiet", "-q", action="store_true")
 
     demo = commands.add_parser(
         "demo", help="upsample a bundled photo 8x and write a side-by-side sheet",
@@ -390,36 +412,23 @@ def _cmd_demo(args) -> int:
     return EXIT_OK
 
 
-def _as_rgb8(image: np.ndarray) -> np.ndarray:
-    """RGB uint8 copy of any supported image, for sheets."""
-    from .imagefile import convert_depth
+def _cmd_compare(args) -> int:
+    from .compare import compare_sheet, parse_crop, parse_methods
+    from .imagefile import read_image, write_image
 
-    rgb = convert_depth(image, np.uint8)
-    if rgb.ndim == 2:
-        rgb = rgb[:, :, None]
-    if rgb.shape[2] in (1, 2):
-        rgb = np.repeat(rgb[:, :, :1], 3, axis=2)
-    return np.ascontiguousarray(rgb[:, :, :3])
-
-
-def contact_sheet(pictures, labels, columns=None) -> np.ndarray:
-    """Pictures side by side in a grid, each under a text label (RGB uint8)."""
-    from PIL import Image, ImageDraw
-
-    tiles = [_as_rgb8(p) for p in pictures]
-    rows_px, cols_px = tiles[0].shape[:2]
-    columns = columns or int(np.ceil(np.sqrt(len(tiles))))
-    grid_rows = int(np.ceil(len(tiles) / columns))
-    label_px, gap = 16, 6
-    sheet = Image.new("RGB", (columns * (cols_px + gap) + gap,
-                              grid_rows * (rows_px + label_px + gap) + gap), "white")
-    draw = ImageDraw.Draw(sheet)
-    for index, (tile, label) in enumerate(zip(tiles, labels)):
-        x = gap + (index % columns) * (cols_px + gap)
-        y = gap + (index // columns) * (rows_px + label_px + gap)
-        draw.text((x + 2, y + 2), label, fill="black")
-        sheet.paste(Image.fromarray(tile), (x, y + label_px))
-    return np.asarray(sheet)
+    _check_paths(args.input, args.output)
+    methods = parse_methods(args.methods) if args.methods else None
+    crop = parse_crop(args.crop) if args.crop else None
+    image = read_image(args.input)
+    start = time.perf_counter()
+    sheet, used = compare_sheet(image, args.scale, methods=methods, crop=crop,
+                                columns=args.columns, device=args.device, return_crop=True)
+    write_image(args.output, sheet)
+    if not args.quiet:
+        print(f"wrote {args.output} ({sheet.shape[1]}x{sheet.shape[0]}; crop "
+              f"{','.join(map(str, used))} of the {image.shape[1]}x{image.shape[0]} input; "
+              f"{time.perf_counter() - start:.2f} s)", file=sys.stderr)
+    return EXIT_OK
 
 
 def _cmd_warp(args) -> int:
@@ -499,7 +508,7 @@ def _cmd_segments(args) -> int:
 
 COMMANDS = {"upsample": _cmd_upsample, "lattice": _cmd_lattice, "devices": _cmd_devices,
             "demo": _cmd_demo, "warp": _cmd_warp, "watercolor": _cmd_watercolor,
-            "segments": _cmd_segments, "enrich": _cmd_enrich}
+            "segments": _cmd_segments, "enrich": _cmd_enrich, "compare": _cmd_compare}
 
 
 def main(argv=None) -> int:

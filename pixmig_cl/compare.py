@@ -1,0 +1,291 @@
+"""Comparison sheets: the same crop upsampled by every method, side by side.
+
+`compare_sheet` is what ``pixmig compare`` writes; `contact_sheet` is the one
+sheet maker of the package (``pixmig demo``, ``pixmig warp --variations`` and
+``pixmig segments`` use it too).  See "Comparison sheets" in docs/DESIGN.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: The classic filters, shown first so the eye has a reference.
+CLASSIC = ("nearest", "bilinear", "bicubic")
+#: Panel side aimed at, in output pixels: the crop is about PANEL_PX / scale input pixels.
+PANEL_PX = 320
+#: Input pixels of context upsampled around the crop and then cut away, so that
+#: the image borders each method treats specially never reach the panel.
+MARGIN = 16
+LABEL_FONT_SIZE = 16
+#: White pixels between and around the cells of a sheet.
+GAP = 6
+
+
+def default_methods() -> tuple[str, ...]:
+    """Every method of `pixmig_cl.METHODS`, the classic filters first."""
+    from .upsample import METHODS
+
+    return tuple(m for m in CLASSIC if m in METHODS) + tuple(
+        m for m in METHODS if m not in CLASSIC)
+
+
+def parse_methods(spec: str) -> tuple[str, ...]:
+    """``"nearest,migrate"`` -> ``("nearest", "migrate")``, checked against METHODS."""
+    from .upsample import METHODS
+
+    names = [name.strip() for name in spec.split(",") if name.strip()]
+    return _check_methods(names, METHODS)
+
+
+def _check_methods(methods, known) -> tuple[str, ...]:
+    if isinstance(methods, str):
+        methods = [methods]
+    methods = list(dict.fromkeys(methods))  # keep order, drop repeats
+    if not methods:
+        raise ValueError(f"no methods given; choose from {', '.join(known)}")
+    unknown = [m for m in methods if m not in known]
+    if unknown:
+        raise ValueError(f"unknown method(s) {', '.join(map(str, unknown))}; "
+                         f"choose from {', '.join(known)}")
+    return tuple(methods)
+
+
+def parse_crop(text: str) -> tuple[int, int, int, int]:
+    """``"ROW,COL,HEIGHT,WIDTH"`` -> four integers (not yet checked against an image)."""
+    parts = [part.strip() for part in str(text).split(",")]
+    try:
+        values = tuple(int(part) for part in parts)
+    except ValueError:
+        values = ()
+    if len(values) != 4:
+        raise ValueError(f"--crop wants ROW,COL,HEIGHT,WIDTH in input pixels "
+                         f"(four integers), got {text!r}")
+    return values
+
+
+def check_crop(crop, shape) -> tuple[int, int, int, int]:
+    """`crop` (row, col, height, width) as ints, or ValueError if it leaves the image."""
+    rows, cols = shape[:2]
+    try:
+        row, col, height, width = (int(v) for v in crop)
+    except (TypeError, ValueError):
+        raise ValueError(f"crop must be (row, col, height, width), got {crop!r}") from None
+    if height < 1 or width < 1:
+        raise ValueError(f"crop {row},{col},{height},{width}: height and width must be "
+                         f"at least 1")
+    if row < 0 or col < 0 or row + height > rows or col + width > cols:
+        raise ValueError(f"crop {row},{col},{height},{width} reaches outside the "
+                         f"{cols}x{rows} image: rows 0-{rows - 1} and columns 0-{cols - 1} "
+                         f"exist (ROW + HEIGHT <= {rows}, COL + WIDTH <= {cols})")
+    return row, col, height, width
+
+
+def crop_size(scale: int, shape, panel_px: int = PANEL_PX) -> tuple[int, int]:
+    """(height, width) of the automatic crop: about `panel_px` / `scale` input
+    pixels a side (at least 8), no larger than the image."""
+    side = max(8, int(round(panel_px / max(int(scale), 1))))
+    return min(side, shape[0]), min(side, shape[1])
+
+
+def gradient_magnitude(image) -> np.ndarray:
+    """|grad I| per pixel (float64, 0-1 scale), over all channels (alpha included)."""
+    from .imagefile import convert_depth
+
+    data = np.asarray(image)
+    if data.dtype == np.bool_:
+        data = data.astype(np.float64)
+    data = convert_depth(data, np.float64) if data.dtype != np.float64 else data
+    if data.ndim == 2:
+        data = data[:, :, None]
+    total = np.zeros(data.shape[:2])
+    for channel in np.moveaxis(data, 2, 0):
+        for axis in (0, 1):
+            if channel.shape[axis] > 1:
+                total += np.gradient(channel, axis=axis) ** 2
+    return np.sqrt(total)
+
+
+def _tent_sums(values: np.ndarray, length: int, axis: int) -> np.ndarray:
+    """Sums of `values` over every window of `length` along `axis`, weighted by a
+    tent (two box sums in a row), so edges near the window's middle count most."""
+    first = (length + 1) // 2
+    second = length - first + 1
+    for box in (first, second):
+        csum = np.cumsum(values, axis=axis)
+        pad = [(0, 0)] * values.ndim
+        pad[axis] = (1, 0)
+        csum = np.pad(csum, pad)
+        head = np.take(csum, np.arange(box, csum.shape[axis]), axis=axis)
+        tail = np.take(csum, np.arange(0, csum.shape[axis] - box), axis=axis)
+        values = head - tail
+    return values
+
+
+def auto_crop(image, size) -> tuple[int, int, int, int]:
+    """The (row, col, height, width) window of `size` = (height, width) holding the
+    strongest edges.
+
+    The score of a window is the gradient magnitude summed over it with tent
+    weights (largest in the middle), so the strongest edge lands near the
+    crop's centre.  Among windows within 1e-9 of the best score (a straight
+    edge scores the same all along its length) the one nearest the image's
+    centre wins; a flat image gives the centred window.
+    """
+    image = np.asarray(image)
+    rows, cols = image.shape[:2]
+    height, width = min(int(size[0]), rows), min(int(size[1]), cols)
+    score = _tent_sums(_tent_sums(gradient_magnitude(image), height, 0), width, 1)
+    best = score.max()
+    candidates = np.argwhere(score >= best - 1e-6 * best)
+    centre = np.array([(rows - height) / 2.0, (cols - width) / 2.0])
+    row, col = candidates[np.argmin(((candidates - centre) ** 2).sum(axis=1))]
+    return int(row), int(col), height, width
+
+
+def upsample_crop(image, scale, crop, method, *, margin=MARGIN, device=None) -> np.ndarray:
+    """`method`'s upsampling of the `crop` of `image`, computed on the crop plus
+    `margin` input pixels of context on each side (less at the image border),
+    then cut to the crop: shape (height*scale, width*scale[, channels])."""
+    from .upsample import upsample
+
+    rows, cols = image.shape[:2]
+    row, col, height, width = crop
+    top, left = max(row - margin, 0), max(col - margin, 0)
+    bottom, right = min(row + height + margin, rows), min(col + width + margin, cols)
+    big = upsample(image[top:bottom, left:right], scale, method=method, device=device)
+    r0, c0 = (row - top) * scale, (col - left) * scale
+    return big[r0:r0 + height * scale, c0:c0 + width * scale]
+
+
+def _on_white(image: np.ndarray) -> np.ndarray:
+    """RGB uint8 of any supported image; alpha is composited over white."""
+    from .imagefile import convert_depth
+
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    if channels not in (2, 4):
+        return as_rgb8(image)
+    value = convert_depth(image, np.float32)
+    colour, alpha = value[..., :-1], np.clip(value[..., -1:], 0.0, 1.0)
+    return as_rgb8(colour * alpha + (1.0 - alpha))
+
+
+def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device=None,
+                  margin=MARGIN, panel_px=PANEL_PX, return_crop=False):
+    """A labelled sheet of one crop of `image` upsampled by each method.
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols) or (rows, cols, channels)
+        Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float.
+    scale : int
+        Upsampling factor U, 1-32.
+    methods : sequence of str, optional
+        Methods of `pixmig_cl.METHODS`, one panel each, in this order; default
+        `default_methods()`: nearest, bilinear, bicubic, then migrate, roundup
+        and geodesic, each with its default parameters.
+    crop : (row, col, height, width), optional
+        The crop in input pixels.  Default: `auto_crop` with `crop_size` (about
+        `panel_px` / U input pixels a side) at the strongest edges.
+    columns : int, optional
+        Panels per row; default all in one row up to 4 panels, else two rows.
+    device : str, optional
+        Device index or name substring; see `pixmig devices`.
+    margin : int
+        Input pixels of context upsampled around the crop and then cut away.
+    panel_px : int
+        Panel side aimed at by the automatic crop, in output pixels.
+    return_crop : bool
+        Also return the crop used.
+
+    Returns
+    -------
+    sheet : ndarray of uint8, shape (sheet rows, sheet cols, 3)
+        Panels of (height*U, width*U) pixels, each under a label strip with the
+        method's name and the scale; alpha is shown composited over white.
+    crop : (row, col, height, width)
+        Only with `return_crop`: the crop shown, in input pixels.
+
+    Raises
+    ------
+    ValueError
+        An unknown method, or a crop that reaches outside the image.
+    """
+    from .upsample import METHODS, _as_float_image, _check_scale
+
+    scale = _check_scale(scale)
+    _as_float_image(image)  # the same shape, dtype and NaN checks as upsample
+    image = np.asarray(image)
+    methods = default_methods() if methods is None else _check_methods(methods, METHODS)
+    if crop is None:
+        crop = auto_crop(image, crop_size(scale, image.shape, panel_px))
+    else:
+        crop = check_crop(crop, image.shape)
+    panels = [_on_white(upsample_crop(image, scale, crop, method, margin=margin,
+                                      device=device)) for method in methods]
+    if columns is not None and (isinstance(columns, bool) or int(columns) != columns
+                                or columns < 1):
+        raise ValueError(f"columns must be a positive integer, got {columns!r}")
+    if columns is None:
+        columns = len(panels) if len(panels) <= 4 else -(-len(panels) // 2)
+    labels = [f"{method} {scale}x" for method in methods]
+    sheet = contact_sheet(panels, labels, columns, font_size=LABEL_FONT_SIZE)
+    return (sheet, crop) if return_crop else sheet
+
+
+def as_rgb8(image: np.ndarray) -> np.ndarray:
+    """RGB uint8 copy (always a new, writable array) of any supported image, for
+    sheets (alpha dropped)."""
+    from .imagefile import convert_depth
+
+    rgb = convert_depth(np.asarray(image), np.uint8)
+    if rgb.ndim == 2:
+        rgb = rgb[:, :, None]
+    if rgb.shape[2] in (1, 2):
+        rgb = np.repeat(rgb[:, :, :1], 3, axis=2)
+    return np.array(rgb[:, :, :3], order="C")  # always a writable copy
+
+
+def label_height(font_size=None) -> int:
+    """Height in pixels of the label strip above each picture of `contact_sheet`."""
+    return 16 if font_size is None else int(font_size) + 8
+
+
+def _font(size: int):
+    from PIL import ImageFont
+
+    try:
+        return ImageFont.load_default(size=size)  # Pillow >= 10.1, with FreeType
+    except (TypeError, ImportError, OSError):
+        return ImageFont.load_default()  # older Pillow: the small bitmap font
+
+
+def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarray:
+    """Pictures side by side in a grid, each under a text label (RGB uint8).
+
+    Every cell is the size of the first picture, plus a label strip of
+    `label_height(font_size)` pixels above it, with `GAP` px of white around
+    cells; pictures sit at their cell's top-left corner, below the label.
+    `font_size` None is Pillow's default font at its default size; a number is
+    the same font (Aileron, bundled with Pillow >= 10.1) at that size in pixels,
+    and then cells are widened where needed so that no label is cut.
+    """
+    from PIL import Image, ImageDraw
+
+    tiles = [as_rgb8(p) for p in pictures]
+    rows_px, cols_px = tiles[0].shape[:2]
+    columns = columns or int(np.ceil(np.sqrt(len(tiles))))
+    grid_rows = int(np.ceil(len(tiles) / columns))
+    label_px, gap = label_height(font_size), GAP
+    font = None if font_size is None else _font(font_size)
+    cell_px = cols_px
+    if font is not None:
+        cell_px = max([cols_px] + [int(np.ceil(font.getlength(label))) + 4 for label in labels])
+    sheet = Image.new("RGB", (columns * (cell_px + gap) + gap,
+                              grid_rows * (rows_px + label_px + gap) + gap), "white")
+    draw = ImageDraw.Draw(sheet)
+    for index, (tile, label) in enumerate(zip(tiles, labels)):
+        x = gap + (index % columns) * (cell_px + gap)
+        y = gap + (index // columns) * (rows_px + label_px + gap)
+        draw.text((x + 2, y + 2), label, fill="black", font=font)
+        sheet.paste(Image.fromarray(tile), (x, y + label_px))
+    return np.asarray(sheet)

@@ -1,0 +1,214 @@
+"""Comparison sheets (`pixmig compare`): layout, panel contents, crop choice, CLI."""
+
+import numpy as np
+import pytest
+
+import pixmig_cl
+from pixmig_cl import cli, compare
+from pixmig_cl.compare import (GAP, LABEL_FONT_SIZE, auto_crop, compare_sheet, contact_sheet,
+                               crop_size, label_height)
+from pixmig_cl.imagefile import read_image, write_image
+
+LABEL = label_height(LABEL_FONT_SIZE)
+
+
+def run(argv, capsys):
+    code = cli.main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def panel(sheet, index, columns, shape):
+    """Panel `index` of a sheet whose cells are exactly `shape` (rows, cols) wide."""
+    rows, cols = shape
+    x = GAP + (index % columns) * (cols + GAP)
+    y = GAP + (index // columns) * (rows + LABEL + GAP) + LABEL
+    return sheet[y:y + rows, x:x + cols]
+
+
+@pytest.fixture
+def photo(rng):
+    # Smooth blobs plus noise: texture for every method, cheap at scale 2.
+    rows, cols = np.mgrid[0:70, 0:100]
+    base = 120 + 80 * np.sin(rows / 6.0)[..., None] * np.cos(cols / 9.0)[..., None]
+    noise = rng.normal(0, 12, (70, 100, 3))
+    return np.clip(base + noise, 0, 255).astype(np.uint8)
+
+
+def test_default_methods_are_every_method_classic_first():
+    methods = compare.default_methods()
+    assert sorted(methods) == sorted(pixmig_cl.METHODS)
+    assert methods[:3] == ("nearest", "bilinear", "bicubic")
+
+
+def test_sheet_layout_and_panels_equal_the_method_outputs(photo):
+    scale, crop = 2, (30, 20, 8, 60)  # 120 px panels: wider than every label
+    row, col, height, width = crop
+    methods = compare.default_methods()
+    sheet, used = compare_sheet(photo, scale, crop=crop, return_crop=True)
+    assert used == crop
+    shape = (height * scale, width * scale)
+    assert sheet.dtype == np.uint8
+    assert sheet.shape == (2 * (shape[0] + LABEL + GAP) + GAP, 3 * (shape[1] + GAP) + GAP, 3)
+    cut = np.s_[row * scale:(row + height) * scale, col * scale:(col + width) * scale]
+    crop_pixels = photo[row:row + height, col:col + width]
+    # The margin: 16 input pixels each side, clipped by the image border.
+    top, left, bottom, right = row - 16, col - 16, row + height + 16, col + width + 16
+    context = photo[max(top, 0):bottom, max(left, 0):right]
+    inner = np.s_[(row - max(top, 0)) * scale:(row - max(top, 0) + height) * scale,
+                  (col - max(left, 0)) * scale:(col - max(left, 0) + width) * scale]
+    for index, method in enumerate(methods):
+        shown = panel(sheet, index, 3, shape)
+        if method == "nearest":
+            expected = np.repeat(np.repeat(crop_pixels, scale, 0), scale, 1)
+        elif method in ("bilinear", "bicubic"):
+            # Local filters: the crop with its margin gives the full image's result.
+            expected = pixmig_cl.upsample(photo, scale, method=method)[cut]
+        else:
+            expected = pixmig_cl.upsample(context, scale, method=method)[inner]
+        assert np.array_equal(shown, expected), method
+        strip = sheet[GAP + (index // 3) * (shape[0] + LABEL + GAP):][:LABEL]
+        strip = strip[:, GAP + (index % 3) * (shape[1] + GAP):][:, :shape[1]]
+        assert (strip < 100).any(), f"no label text above {method}"
+
+
+def test_methods_subset_in_the_given_order_and_one_row(photo):
+    crop = (0, 0, 10, 50)
+    sheet = compare_sheet(photo, 3, methods=["migrate", "nearest"], crop=crop)
+    assert sheet.shape == (30 + LABEL + 2 * GAP, 2 * (150 + GAP) + GAP, 3)
+    assert np.array_equal(panel(sheet, 1, 2, (30, 150)),
+                          np.repeat(np.repeat(photo[:10, :50], 3, 0), 3, 1))
+
+
+def test_narrow_panels_get_cells_wide_enough_for_their_labels(photo):
+    sheet = compare_sheet(photo, 2, methods=["nearest", "geodesic"], crop=(0, 0, 3, 3))
+    assert sheet.shape[1] > 2 * (6 + GAP)  # not cut to the 6 px panels
+    assert sheet.shape[0] == 6 + LABEL + 2 * GAP
+
+
+def test_grey_sixteen_bit_and_alpha_inputs_give_rgb8_sheets(rng):
+    grey = rng.integers(0, 65536, (12, 12), dtype=np.uint16)
+    sheet = compare_sheet(grey, 2, methods=["nearest"], crop=(0, 0, 12, 12))
+    assert sheet.dtype == np.uint8 and sheet.shape[2] == 3
+    expected = np.rint(np.repeat(np.repeat(grey, 2, 0), 2, 1) / 257.0).astype(np.uint8)
+    assert np.array_equal(panel(sheet, 0, 1, (24, 24))[..., 1], expected)
+    clear = np.zeros((12, 12, 4), np.uint8)  # fully transparent black: shown as white
+    sheet = compare_sheet(clear, 2, methods=["nearest"], crop=(0, 0, 12, 12))
+    assert (panel(sheet, 0, 1, (24, 24)) == 255).all()
+
+
+def test_crop_size_rule():
+    assert crop_size(8, (500, 500)) == (40, 40)
+    assert crop_size(2, (500, 500)) == (160, 160)
+    assert crop_size(32, (500, 500)) == (10, 10)
+    assert crop_size(2, (50, 500)) == (50, 160)  # never larger than the image
+
+
+def test_auto_crop_centres_an_off_centre_step_edge():
+    image = np.zeros((60, 100), np.uint8)
+    image[:, 75:] = 200  # vertical step edge far right of centre
+    row, col, height, width = auto_crop(image, crop_size(8, image.shape))
+    assert (height, width) == (40, 40)
+    assert col < 75 <= col + width and abs(col + width / 2 - 75) <= 1
+    assert row == 10  # the edge is the same all along: the window nearest the centre
+
+
+def test_auto_crop_finds_a_small_corner_blob_and_a_horizontal_edge():
+    image = np.full((80, 90, 3), 90, np.uint8)
+    image[60:66, 8:14] = (250, 10, 10)
+    row, col, height, width = auto_crop(image, (20, 20))
+    assert abs(row + 10 - 63) <= 1 and abs(col + 10 - 11) <= 1
+    edge = np.zeros((90, 50), np.float32)
+    edge[20:] = 1.0
+    row, col, _, _ = auto_crop(edge, (30, 30))
+    assert abs(row + 15 - 20) <= 1 and col == 10
+
+
+def test_auto_crop_of_a_flat_image_is_centred():
+    assert auto_crop(np.full((50, 70), 7, np.uint8), (20, 30)) == (15, 20, 20, 30)
+
+
+def test_compare_sheet_chooses_the_crop_at_the_edge():
+    image = np.zeros((60, 100, 3), np.uint8)
+    image[:, 20:] = 255
+    _, (row, col, height, width) = compare_sheet(image, 8, methods=["nearest"],
+                                                 return_crop=True)
+    assert (height, width) == (40, 40) and col <= 20 < col + width
+
+
+@pytest.mark.parametrize("crop", [(0, 0, 0, 5), (-1, 0, 3, 3), (60, 0, 11, 5), (0, 95, 5, 6)])
+def test_crop_outside_the_image_is_a_value_error(photo, crop):
+    with pytest.raises(ValueError, match="crop"):
+        compare_sheet(photo, 2, crop=crop, methods=["nearest"])
+
+
+def test_unknown_method_is_a_value_error(photo):
+    with pytest.raises(ValueError, match="unknown method"):
+        compare_sheet(photo, 2, methods=["nearest", "lanczos"])
+
+
+def test_contact_sheet_keeps_its_layout_for_the_other_commands(rng):
+    tiles = [rng.integers(0, 256, (20, 30, 3), dtype=np.uint8) for _ in range(5)]
+    sheet = contact_sheet(tiles, [f"seed {k}" for k in range(5)])
+    assert sheet.shape == (2 * (20 + 16 + 6) + 6, 3 * (30 + 6) + 6, 3)
+    assert np.array_equal(sheet[6 + 16:6 + 16 + 20, 6:36], tiles[0])
+    assert cli.contact_sheet is contact_sheet
+
+
+# ------------------------------------------------------------------------ CLI
+
+@pytest.fixture
+def photo_file(tmp_path, photo):
+    path = tmp_path / "in.png"
+    write_image(path, photo)
+    return path
+
+
+def test_cli_writes_a_sheet_of_every_method(tmp_path, photo_file, photo, capsys):
+    out = tmp_path / "sheet.png"
+    code, _, err = run(["compare", photo_file, "--scale", "4", "-o", out], capsys)
+    assert code == 0, err
+    sheet = read_image(out)
+    # Automatic crop: 80 input px wanted, the image has 70 rows and 100 columns.
+    assert sheet.shape == (2 * (280 + LABEL + GAP) + GAP, 3 * (320 + GAP) + GAP, 3)
+    assert f"wrote {out}" in err and "crop" in err
+
+
+def test_cli_crop_and_methods(tmp_path, photo_file, photo, capsys):
+    out = tmp_path / "sheet.jpg"
+    code, _, err = run(["compare", photo_file, "-s", "2", "-o", out, "--crop", "5,6,20,60",
+                        "--methods", "nearest,bicubic", "-q"], capsys)
+    assert code == 0 and err == ""
+    assert read_image(out).shape == (40 + LABEL + 2 * GAP, 2 * (120 + GAP) + GAP, 3)
+
+
+@pytest.mark.parametrize("crop, needle", [
+    ("60,0,20,20", "reaches outside the 100x70 image"),
+    ("0,90,5,20", "reaches outside"),
+    ("1,2,3", "ROW,COL,HEIGHT,WIDTH"),
+    ("a,b,c,d", "four integers"),
+    ("0,0,0,4", "at least 1"),
+])
+def test_cli_bad_crop_is_exit_2_with_one_line(tmp_path, photo_file, capsys, crop, needle):
+    out = tmp_path / "sheet.png"
+    code, _, err = run(["compare", photo_file, "-s", "2", "-o", out, "--crop", crop], capsys)
+    assert code == 2
+    lines = [line for line in err.strip().splitlines() if line]
+    assert len(lines) == 1 and lines[0].startswith("pixmig: error:") and needle in lines[0], err
+    assert not out.exists()
+
+
+def test_cli_unknown_method_and_same_file(tmp_path, photo_file, capsys):
+    code, _, err = run(["compare", photo_file, "-s", "2", "-o", tmp_path / "s.png",
+                        "--methods", "nearest,sinc"], capsys)
+    assert code == 2 and "unknown method(s) sinc" in err
+    code, _, err = run(["compare", photo_file, "-s", "2", "-o", photo_file], capsys)
+    assert code == 2 and "overwrite the input" in err
+
+
+def test_as_rgb8_is_always_a_writable_copy(rng):
+    image = rng.integers(0, 256, (5, 6, 3), dtype=np.uint8)
+    image.flags.writeable = False  # as an image read from a file may be
+    rgb = compare.as_rgb8(image)
+    rgb[0, 0] = (1, 2, 3)  # `pixmig segments` draws on it
+    assert rgb.flags.writeable and not np.shares_memory(rgb, image)

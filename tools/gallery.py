@@ -1,0 +1,137 @@
+#!/usr/bin/env python
+"""Regenerate the README's figures in docs/images/ with pixmig's own commands.
+
+Every figure starts from a photograph bundled with scikit-image, area-
+downsampled (block mean) to make a small input, and is made by running the
+`pixmig` command line in this process (``pixmig_cl.cli.main``), so each
+figure is exactly what the command shown in the README writes:
+
+* ``compare``: ``compare-astronaut.jpg``, ``compare-chelsea.jpg``,
+  ``compare-coffee.jpg`` -- the photo downsampled 4x, then
+  ``pixmig compare small.png --scale 8 -o compare-NAME.jpg`` (every method,
+  crop chosen automatically at the strongest edges);
+* ``enrich``: ``enrich-sheet.jpg`` -- ``astronaut()[20:276, 130:386]``
+  downsampled 4x to 64x64, then ``pixmig upsample --scale 8`` with
+  ``--method bicubic``, ``--method roundup`` and ``--method roundup --enrich
+  gravel,grass,brick --strength 0.25``, on one contact sheet;
+* ``warp``: ``warp-before-after.png`` -- the one ``pixmig demo`` writes
+  (``chelsea``, ``warp(seed=7)``, default watercolor).
+
+    python tools/gallery.py                       # every figure into docs/images/
+    python tools/gallery.py --only compare        # just the comparison sheets
+    python tools/gallery.py --out /tmp/figures --device cpu
+
+Figures over 300 KB are reported (keep the repository small).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _scenes as sc  # noqa: E402
+
+pixmig_cl = sc.import_pixmig()
+from pixmig_cl import cli  # noqa: E402
+from pixmig_cl.compare import contact_sheet  # noqa: E402
+from pixmig_cl.imagefile import read_image, write_image  # noqa: E402
+
+DOWNSAMPLE = 4          # photo -> small input
+SCALE = 8               # small input -> figure
+COMPARE_PHOTOS = ("astronaut", "chelsea", "coffee")
+ENRICH_CROP = np.s_[20:276, 130:386]  # astronaut's face; 256x256 -> 64x64
+MAX_BYTES = 300_000
+
+
+def small_photo(photo: np.ndarray, factor: int = DOWNSAMPLE) -> np.ndarray:
+    """uint8 block mean of `photo` over factor x factor (cut to multiples of it)."""
+    rows, cols = (n - n % factor for n in photo.shape[:2])
+    return np.rint(sc.area_downsample(photo[:rows, :cols], factor)).astype(np.uint8)
+
+
+def pixmig(*argv) -> None:
+    """Run one `pixmig` command; stop the script if it fails."""
+    argv = [str(a) for a in argv]
+    code = cli.main(argv)
+    if code != 0:
+        raise SystemExit(f"pixmig {' '.join(argv)} failed with exit code {code}")
+
+
+def make_compare(out_dir: Path, work: Path, device) -> list[Path]:
+    from skimage import data
+
+    written = []
+    for name in COMPARE_PHOTOS:
+        source = work / f"{name}-small.png"
+        write_image(source, small_photo(getattr(data, name)()))
+        target = out_dir / f"compare-{name}.jpg"
+        pixmig("compare", source, "--scale", SCALE, "-o", target, *device)
+        written.append(target)
+    return written
+
+
+def make_enrich(out_dir: Path, work: Path, device) -> list[Path]:
+    from skimage import data
+
+    source = work / "astronaut-face.png"
+    write_image(source, small_photo(data.astronaut()[ENRICH_CROP]))
+    variants = [("bicubic", ["--method", "bicubic"], f"bicubic {SCALE}x"),
+                ("roundup", ["--method", "roundup"], f"roundup {SCALE}x"),
+                ("enriched", ["--method", "roundup", "--enrich", "gravel,grass,brick",
+                              "--strength", "0.25"],
+                 f"roundup {SCALE}x + enrich gravel,grass,brick (0.25)")]
+    pictures, labels = [], []
+    for stem, options, label in variants:
+        result = work / f"face-{stem}.png"
+        pixmig("upsample", source, result, "--scale", SCALE, "-q", *options, *device)
+        pictures.append(read_image(result))
+        labels.append(label)
+    target = out_dir / "enrich-sheet.jpg"
+    write_image(target, contact_sheet(pictures, labels, len(pictures)))
+    return [target]
+
+
+def make_warp(out_dir: Path, work: Path, device) -> list[Path]:
+    demo = work / "demo"
+    pixmig("demo", demo, "-q", *device)
+    target = out_dir / "warp-before-after.png"
+    shutil.copyfile(demo / "warp-before-after.png", target)
+    return [target]
+
+
+FIGURES = {"compare": make_compare, "enrich": make_enrich, "warp": make_warp}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=sc.REPO_ROOT / "docs" / "images",
+                        help="folder of the figures (default: docs/images of this checkout)")
+    parser.add_argument("--only", nargs="+", choices=sorted(FIGURES), default=list(FIGURES),
+                        help="figures to make (default: all)")
+    parser.add_argument("--device", help="OpenCL device, as for pixmig --device")
+    args = parser.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    device = ["--device", args.device] if args.device else []
+    print(f"pixmig-cl {pixmig_cl.__version__} {sc.checkout_state(pixmig_cl)}".rstrip())
+    too_big = []
+    with tempfile.TemporaryDirectory(prefix="pixmig-gallery-") as work:
+        for name in args.only:
+            for path in FIGURES[name](args.out, Path(work), device):
+                size = path.stat().st_size
+                shape = read_image(path).shape
+                print(f"{path}  {shape[1]}x{shape[0]}  {size / 1000:.0f} KB")
+                if size > MAX_BYTES:
+                    too_big.append(path)
+    for path in too_big:
+        print(f"warning: {path} is over {MAX_BYTES // 1000} KB", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
