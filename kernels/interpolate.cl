@@ -156,8 +156,16 @@ inline bool within(const float e, const int side)
     return side > 0 ? e >= 0.0f : e < 0.0f;
 }
 
-// Rasterise both triangles of a quad over the pixel centres they cover.
-// verify == 0: write the triangle id into owner (racy only where triangles
+// Output windows: the claim and interpolation kernels write one window of
+// the output, rows win_row0 .. win_row0 + win_rows - 1 and columns
+// win_col0 .. win_col0 + win_cols - 1 (inside the out_rows x out_cols plane),
+// into `owner` and `output` buffers of the window's size.  Every coordinate
+// is computed on the whole plane, so a window holds exactly the pixels the
+// whole output holds there.
+
+// Rasterise both triangles of a quad over the window's pixel centres they
+// cover; the launch covers quads q_row0.. and q_col0.. only (the host
+// passes those that can reach the window).  verify == 0: write the triangle id into owner (racy only where triangles
 // overlap).  verify == 1: every triangle re-reads the pixels it claims and
 // marks those it does not own CONTESTED; all such writes store the same
 // value, so the result does not depend on timing.
@@ -165,11 +173,12 @@ __kernel void claim_pixels(__global const float2 *position,
                            __global const uchar *diagonal,
                            __global int *owner,
                            const int rows, const int cols,
-                           const int out_rows, const int out_cols,
-                           const int verify)
+                           const int win_row0, const int win_col0,
+                           const int win_rows, const int win_cols,
+                           const int q_row0, const int q_col0, const int verify)
 {
-    const int col = get_global_id(0);
-    const int row = get_global_id(1);
+    const int col = q_col0 + get_global_id(0);
+    const int row = q_row0 + get_global_id(1);
     if (row >= rows - 1 || col >= cols - 1) return;
     const int quad = row * (cols - 1) + col;
     for (int t = 0; t < 2; ++t) {
@@ -183,10 +192,10 @@ __kernel void claim_pixels(__global const float2 *position,
         const int s1 = side_of(edge_at(e1, e1.dx * (b.y - e1.ay), b.x));
         const int s2 = side_of(edge_at(e2, e2.dx * (c.y - e2.ay), c.x));
         if (s0 == 0 || s1 == 0 || s2 == 0) continue;  // degenerate
-        const int x0 = max((int)CEIL(FMIN(a.x, FMIN(b.x, c.x))), 0);
-        const int x1 = min((int)FLOOR(FMAX(a.x, FMAX(b.x, c.x))), out_cols - 1);
-        const int y0 = max((int)CEIL(FMIN(a.y, FMIN(b.y, c.y))), 0);
-        const int y1 = min((int)FLOOR(FMAX(a.y, FMAX(b.y, c.y))), out_rows - 1);
+        const int x0 = max((int)CEIL(FMIN(a.x, FMIN(b.x, c.x))), win_col0);
+        const int x1 = min((int)FLOOR(FMAX(a.x, FMAX(b.x, c.x))), win_col0 + win_cols - 1);
+        const int y0 = max((int)CEIL(FMIN(a.y, FMIN(b.y, c.y))), win_row0);
+        const int y1 = min((int)FLOOR(FMAX(a.y, FMAX(b.y, c.y))), win_row0 + win_rows - 1);
         const int id = 2 * quad + t;
         for (int y = y0; y <= y1; ++y) {
             const float fy = (float)y;
@@ -196,7 +205,7 @@ __kernel void claim_pixels(__global const float2 *position,
                 const float fx = (float)x;
                 if (!(within(edge_at(e0, r0, fx), s0) && within(edge_at(e1, r1, fx), s1)
                       && within(edge_at(e2, r2, fx), s2))) continue;
-                const int pixel = y * out_cols + x;
+                const int pixel = (y - win_row0) * win_cols + (x - win_col0);
                 if (!verify) owner[pixel] = id;
                 else if (owner[pixel] != id) owner[pixel] = CONTESTED;
             }
@@ -255,18 +264,21 @@ __kernel void interpolate_owned(__global const float8 *maps,
                                 __global const uchar *diagonal,
                                 __global const int *owner,
                                 __global const float *colour,
-                                __global OUT_T *output,
-                                const int cols, const int out_rows, const int out_cols)
+                                __global OUT_T *output, const int cols,
+                                const int win_row0, const int win_col0,
+                                const int win_rows, const int win_cols)
 {
-    const int y = get_global_id(1);
-    const int x_first = get_global_id(0) * RUN;
-    if (y >= out_rows) return;
-    const int x_stop = min(x_first + RUN, out_cols);
+    const int wy = get_global_id(1);
+    const int wx_first = get_global_id(0) * RUN;
+    if (wy >= win_rows) return;
+    const int y = win_row0 + wy;
+    const int x_first = win_col0 + wx_first;
+    const int x_stop = win_col0 + min(wx_first + RUN, win_cols);
     int cached = -1;
     float8 m = (float8)(0.0f);
     float4 ca = (float4)(0.0f), cb = ca, cc = ca;
     for (int x = x_first; x < x_stop; ++x) {
-        const int pixel = y * out_cols + x;
+        const int pixel = wy * win_cols + (x - win_col0);
         const int id = owner[pixel];
         if (id < 0) continue;
         if (id != cached) {
@@ -288,13 +300,15 @@ __kernel void interpolate_rest(__global const float8 *maps,
                                __global const float *colour,
                                __global OUT_T *output,
                                const int rows, const int cols,
-                               const int out_rows, const int out_cols,
+                               const int win_row0, const int win_col0,
+                               const int win_rows, const int win_cols,
                                const float spacing, const int search_rings)
 {
-    const int x = get_global_id(0);
-    const int y = get_global_id(1);
-    if (y >= out_rows || x >= out_cols) return;
-    const int pixel = y * out_cols + x;
+    const int wx = get_global_id(0);
+    const int wy = get_global_id(1);
+    if (wy >= win_rows || wx >= win_cols) return;
+    const int pixel = wy * win_cols + wx;
+    const int x = win_col0 + wx, y = win_row0 + wy;
     if (owner[pixel] >= 0) return;
     // The lattice frame is fixed (border nodes slide along it); pixels in the
     // half-cell band outside it take the colour at the nearest frame point.

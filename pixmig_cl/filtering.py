@@ -24,7 +24,6 @@ import numpy as np
 
 from . import stages
 from .runtime import Runtime
-from .upsample import _check_scale, run_upsampler
 
 MAX_REGION = 31
 MAX_MASK = 256
@@ -158,7 +157,7 @@ def roundup_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int, 
 
 
 def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=True,
-            prefilter=False, edge_penalty=0.0, device=None):
+            prefilter=False, edge_penalty=0.0, device=None, tile=None):
     """Upsample by `scale` with bicubic interpolation and bilateral roundup filtering.
 
     Parameters
@@ -187,6 +186,9 @@ def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=T
         gamma, the weight of the sample's Sobel gradient magnitude (0-255).
     device : str, optional
         Device index or name substring; see `pixmig devices`.
+    tile : int, optional
+        Tile side in input pixels (default: from the device's memory); see
+        `pixmig_cl.tiling`.
 
     Returns
     -------
@@ -194,14 +196,9 @@ def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=T
         Shape (rows*U, cols*U[, channels]) in the input's dtype; integer
         outputs saturate, floats are not clipped.
     """
-    scale = _check_scale(scale)
+    from .tiling import TiledUpsample
+
     settings = dict(mask=mask, region=region, alpha=alpha, passes=passes,
-                    edge_penalty=edge_penalty)
-    check_settings(**settings)
-
-    def write_output(rt, colour, rows, cols, channels, out_dtype, output):
-        roundup_on_device(rt, colour, rows, cols, channels, scale, cross=bool(cross),
-                          prefilter=bool(prefilter), out_dtype=out_dtype, output=output,
-                          **settings)
-
-    return run_upsampler(image, scale, device, write_output)
+                    edge_penalty=edge_penalty, cross=bool(cross), prefilter=bool(prefilter))
+    return TiledUpsample(image, scale, method="roundup", device=device, tile=tile,
+                         **settings).run()

@@ -39,7 +39,6 @@ import numpy as np
 from . import stages
 from .filtering import _is_int
 from .runtime import Runtime
-from .upsample import _check_scale, run_upsampler
 
 MAX_MASK = 256
 # Work-group shape: explicit, fixed (the kernel is built for it) and small,
@@ -115,7 +114,7 @@ def geodesic_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int,
                          out_dtype, output)
 
 
-def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None):
+def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=None):
     """Upsample by `scale` with bicubic interpolation and cumulative range geodesic filtering.
 
     Parameters
@@ -137,6 +136,9 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None):
         (default); else filter the bicubic image itself.
     device : str, optional
         Device index or name substring; see `pixmig devices`.
+    tile : int, optional
+        Tile side in input pixels (default: from the device's memory); see
+        `pixmig_cl.tiling`.
 
     Returns
     -------
@@ -144,11 +146,7 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None):
         Shape (rows*U, cols*U[, channels]) in the input's dtype; integer
         outputs saturate, floats are not clipped.
     """
-    scale = _check_scale(scale)
-    mask, gamma = check_settings(mask, gamma)
+    from .tiling import TiledUpsample
 
-    def write_output(rt, colour, rows, cols, channels, out_dtype, output):
-        geodesic_on_device(rt, colour, rows, cols, channels, scale, mask=mask, gamma=gamma,
-                           cross=bool(cross), out_dtype=out_dtype, output=output)
-
-    return run_upsampler(image, scale, device, write_output)
+    return TiledUpsample(image, scale, method="geodesic", device=device, tile=tile, mask=mask,
+                         gamma=gamma, cross=bool(cross)).run()

@@ -58,14 +58,18 @@ def from_device(rt: Runtime, buffer, shape, dtype) -> np.ndarray:
     return host
 
 
-def host_output(rt: Runtime, shape, dtype):
+def host_output(rt: Runtime, shape, dtype, host=None):
     """A host array and a device buffer that shares its memory where the device can.
 
     On CPU devices the kernels then write straight into the array, which saves
     a copy of the (large) output; call `finish_host_output` before reading.
+    `host`, if given, is the array to use (C-contiguous, of `shape` and `dtype`).
     """
     cl = _cl()
-    host = np.empty(shape, dtype)
+    if host is None:
+        host = np.empty(shape, dtype)
+    elif host.shape != tuple(shape) or host.dtype != dtype or not host.flags.c_contiguous:
+        raise ValueError("host must be a C-contiguous array of the given shape and dtype")
     if host.size == 0:
         return host, empty(rt, 1)
     return host, cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY | cl.mem_flags.USE_HOST_PTR,
@@ -250,35 +254,63 @@ def choose_diagonals(rt: Runtime, colour, rows: int, cols: int, channels: int):
     return diagonal
 
 
+def triangle_maps(rt: Runtime, position, diagonal, rows: int, cols: int, channels: int):
+    """Per-triangle barycentric maps of the deformed lattice (float8 per triangle)."""
+    maps = empty(rt, (rows - 1) * (cols - 1) * 2 * 32)
+    rt.kernel("interpolate.cl", "triangle_maps", _channel_options(channels))(
+        rt.queue, _grid(cols - 1, rows - 1), None, position, diagonal, maps, np.int32(rows),
+        np.int32(cols))
+    return maps
+
+
+def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int, cols: int,
+                       channels: int, spacing: int, out_dtype, search_rings: int, window,
+                       output=None):
+    """Barycentric interpolation of the deformed lattice onto one output window.
+
+    `window` is (row0, col0, win_rows, win_cols) in output pixels, inside the
+    (rows*U, cols*U) plane; the result buffer holds that window only, and its
+    pixels equal the whole output's there (kernels/interpolate.cl).
+    """
+    cl = _cl()
+    row0, col0, win_rows, win_cols = (int(v) for v in window)
+    pixels = win_rows * win_cols
+    if output is None:
+        output = empty(rt, pixels * channels * np.dtype(out_dtype).itemsize)
+    owner = empty(rt, pixels * 4)
+    cl.enqueue_fill_buffer(rt.queue, owner, np.int32(-1), 0, pixels * 4)
+    # Only quads whose nodes can reach the window: a node stays within
+    # search_rings - 1 cells of home.
+    margin = int(search_rings) + 1
+    q_row0 = max(row0 // spacing - margin, 0)
+    q_col0 = max(col0 // spacing - margin, 0)
+    q_row1 = min((row0 + win_rows - 1) // spacing + margin, rows - 2)
+    q_col1 = min((col0 + win_cols - 1) // spacing + margin, cols - 2)
+    window_args = (np.int32(row0), np.int32(col0), np.int32(win_rows), np.int32(win_cols))
+    claim = rt.kernel("interpolate.cl", "claim_pixels", _channel_options(channels))
+    quads = _grid(q_col1 - q_col0 + 1, q_row1 - q_row0 + 1)
+    for verify in (0, 1):
+        claim(rt.queue, quads, None, position, diagonal, owner, np.int32(rows), np.int32(cols),
+              *window_args, np.int32(q_row0), np.int32(q_col0), np.int32(verify))
+    options = _channel_options(channels, out_dtype)
+    rt.kernel("interpolate.cl", "interpolate_owned", options + (f"-DRUN={_RUN}",))(
+        rt.queue, _grid(-(-win_cols // _RUN), win_rows), None, maps, diagonal, owner, colour,
+        output, np.int32(cols), *window_args)
+    rt.kernel("interpolate.cl", "interpolate_rest", options)(
+        rt.queue, _grid(win_cols, win_rows), None, maps, diagonal, owner, colour, output,
+        np.int32(rows), np.int32(cols), *window_args, np.float32(spacing),
+        np.int32(search_rings))
+    return output
+
+
 def interpolate_lattice(rt: Runtime, position, colour, diagonal, rows: int, cols: int,
                         channels: int, spacing: int, out_dtype, search_rings: int,
                         output=None):
     """Barycentric interpolation of the deformed lattice onto (rows*U, cols*U)."""
-    cl = _cl()
-    out_rows, out_cols = rows * spacing, cols * spacing
-    pixels = out_rows * out_cols
-    if output is None:
-        output = empty(rt, pixels * channels * np.dtype(out_dtype).itemsize)
-    maps = empty(rt, (rows - 1) * (cols - 1) * 2 * 32)
-    owner = empty(rt, pixels * 4)
-    cl.enqueue_fill_buffer(rt.queue, owner, np.int32(-1), 0, pixels * 4)
-    quads = _grid(cols - 1, rows - 1)
-    rt.kernel("interpolate.cl", "triangle_maps", _channel_options(channels))(
-        rt.queue, quads, None, position, diagonal, maps, np.int32(rows), np.int32(cols))
-    claim = rt.kernel("interpolate.cl", "claim_pixels", _channel_options(channels))
-    for verify in (0, 1):
-        claim(rt.queue, quads, None, position, diagonal, owner, np.int32(rows),
-              np.int32(cols), np.int32(out_rows), np.int32(out_cols), np.int32(verify))
-    options = _channel_options(channels, out_dtype)
-    pixel_grid = _grid(out_cols, out_rows)
-    rt.kernel("interpolate.cl", "interpolate_owned", options + (f"-DRUN={_RUN}",))(
-        rt.queue, _grid(-(-out_cols // _RUN), out_rows), None, maps, diagonal, owner, colour, output, np.int32(cols),
-        np.int32(out_rows), np.int32(out_cols))
-    rt.kernel("interpolate.cl", "interpolate_rest", options)(
-        rt.queue, pixel_grid, None, maps, diagonal, owner, colour, output, np.int32(rows),
-        np.int32(cols), np.int32(out_rows), np.int32(out_cols), np.float32(spacing),
-        np.int32(search_rings))
-    return output
+    maps = triangle_maps(rt, position, diagonal, rows, cols, channels)
+    return interpolate_window(rt, position, colour, diagonal, maps, rows, cols, channels,
+                              spacing, out_dtype, search_rings,
+                              (0, 0, rows * spacing, cols * spacing), output)
 
 
 def resample(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: int,

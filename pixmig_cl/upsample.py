@@ -122,27 +122,6 @@ def _check_fits(rt, rows, cols, channels, scale, dtype):
             f"use a smaller scale or image")
 
 
-def run_upsampler(image, scale, device, write_output) -> np.ndarray:
-    """image -> device buffers -> `write_output` -> image, for the stylized filters.
-
-    ``write_output(rt, colour_buffer, rows, cols, channels, out_dtype, output)``
-    fills `output`, a (rows*scale, cols*scale, channels) buffer of `out_dtype`
-    that shares the returned array's memory where the device can.
-    """
-    scale = _check_scale(scale)
-    colour, dtype, grey = _as_float_image(image)
-    rows, cols, channels = colour.shape
-    out_dtype = _device_dtype(dtype)
-    rt = get_runtime(device)
-    _check_fits(rt, rows, cols, channels, scale, np.float32)
-    result, output = stages.host_output(rt, (rows * scale, cols * scale, channels), out_dtype)
-    write_output(rt, stages.to_device(rt, colour), rows, cols, channels, out_dtype, output)
-    stages.finish_host_output(rt, output, result)
-    if grey:
-        result = result[:, :, 0]
-    return result if result.dtype == dtype else result.astype(dtype)
-
-
 def _spring_table(params: MigrateParams, scale: int) -> dict:
     return dict(rank_top=params.rank_top, rank_mid=params.rank_mid,
                 rest_min=params.rest_min, spacing=scale, stiffness=params.stiffness,
@@ -202,14 +181,14 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
 
 
 def upsample(image, scale, *, method="migrate", preset=None, device=None, progress=None,
-             **params):
+             tile=None, **params):
     """Upsample an image by an integer factor.
 
     Parameters
     ----------
     image : ndarray, shape (rows, cols) or (rows, cols, channels)
         Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float.  Every channel,
-        alpha included, goes through the same lattice.
+        alpha included, goes through the same lattice or filter.
     scale : int
         Upsampling factor U, 1-32.
     method : {"migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest"}
@@ -224,8 +203,13 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         Device index or name substring; see `pixmig devices`.
     progress : callable, optional
         ``progress(done, total)`` after each relaxation step.
+    tile : int, optional
+        Tile side in input pixels; by default it follows the device's memory
+        (`pixmig_cl.tiling.tile_side`).  Tiles give the untiled result
+        (see `pixmig_cl.tiling`).
     **params
-        Overrides of `MigrateParams` fields, e.g. ``iterations=30``.
+        Overrides of `MigrateParams` fields, e.g. ``iterations=30``, or the
+        filter options of ``roundup`` and ``geodesic``.
 
     Returns
     -------
@@ -233,47 +217,17 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         Shape (rows*U, cols*U[, channels]), the input's dtype.  Floats are not
         clipped; integer outputs saturate.
     """
-    if method in ("roundup", "geodesic"):
-        if preset is not None:
-            raise TypeError("preset applies to method 'migrate' only")
-        if method == "roundup":
-            from .filtering import roundup as stylized
-        else:
-            from .geodesic import geodesic as stylized
-        return stylized(image, scale, device=device, **params)
-    return _upsample(image, scale, method, preset, device, progress, params)[0]
+    from .tiling import TiledUpsample
+
+    job = TiledUpsample(image, scale, method=method, preset=preset, device=device, tile=tile,
+                        **params)
+    return job.run(progress=progress)
 
 
 def _upsample(image, scale, method, preset, device, progress, params, with_positions=False):
     """`upsample`, optionally also returning the lattice's (x, y) node positions."""
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
-    scale = _check_scale(scale)
-    settings = _params(preset, params) if method == "migrate" else None
-    if method != "migrate" and params:
-        raise TypeError(f"method {method!r} takes no parameters; got {', '.join(params)}")
-    colour, dtype, grey = _as_float_image(image)
-    rows, cols, channels = colour.shape
-    out_dtype = _device_dtype(dtype)
-    rt = get_runtime(device)
-    _check_fits(rt, rows, cols, channels, scale, out_dtype)
-    colour_buf = stages.to_device(rt, colour)
-    result, output = stages.host_output(rt, (rows * scale, cols * scale, channels), out_dtype)
-    positions = stages.rest_positions(rows, cols, scale)
-    if method == "migrate" and rows >= 2 and cols >= 2:
-        position = _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, settings,
-                                      progress)
-        diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
-        stages.interpolate_lattice(rt, position, colour_buf, diagonal, rows, cols, channels,
-                                   scale, out_dtype, settings.search_rings(), output=output)
-        if with_positions:
-            positions = stages.from_device(rt, position, (rows, cols, 2), np.float32)
-    else:
-        # A lattice needs 2x2 nodes; a single row or column is piecewise linear.
-        stages.resample(rt, colour_buf, rows, cols, channels, scale,
-                        "bilinear" if method == "migrate" else method, out_dtype, output=output)
-    stages.finish_host_output(rt, output, result)
-    if grey:
-        result = result[:, :, 0]
-    result = result if result.dtype == dtype else result.astype(dtype)
-    return result, (positions if with_positions else None)
+    from .tiling import TiledUpsample
+
+    job = TiledUpsample(image, scale, method=method, preset=preset, device=device, **params)
+    result = job.run(progress=progress)
+    return result, (job.positions() if with_positions else None)

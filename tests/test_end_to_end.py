@@ -96,7 +96,12 @@ def test_api_errors_say_how_to_fix():
         pixmig_cl.upsample(np.zeros((3, 3), np.int64), 2)
 
 
-def test_output_beyond_the_largest_buffer_is_a_clear_error(rt, monkeypatch):
-    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 1000)
-    with pytest.raises(ValueError, match="largest buffer"):
-        pixmig_cl.upsample(np.zeros((10, 10, 3), np.uint8), 4)
+def test_output_beyond_the_largest_buffer_is_tiled(rt, rng, monkeypatch):
+    image = rng.integers(0, 256, (40, 44, 3), dtype=np.uint8)
+    whole = pixmig_cl.upsample(image, 4)
+    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 64 * 64 * 16)
+    from pixmig_cl.tiling import TiledUpsample
+
+    job = TiledUpsample(image, 4)
+    assert job.tiles > 1
+    np.testing.assert_array_equal(job.run(), whole)

@@ -1,0 +1,328 @@
+"""Tiled upsampling: any output size with bounded device and host memory.
+
+The output is made in row bands, each band in tiles, so that no device
+buffer is larger than one tile and the host holds one band at a time when the
+caller streams the bands to a file (`imagefile.write_image_bands`).
+
+How each method stays exact across tiles:
+
+* ``migrate`` relaxes the whole lattice once (its buffers scale with the
+  input, not the output), then interpolates one output window per tile.  The
+  window kernels compute every coordinate on the whole plane, so tiles are
+  bit-identical to the untiled result at every scale.
+* The filters (``roundup``, ``geodesic``) and the classic resamplers run on
+  the tile's input crop plus a halo wide enough that no output pixel of the
+  tile can see past the crop (`halo`).  Crops start on input pixels, so
+  output pixels map to the same sample positions: the result is
+  bit-identical for power-of-two scales; for other scales the sample
+  positions are rounded from different float32 expressions and may differ in
+  the last bit, which can move a value by one step at 8 or 16 bits.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable, Iterator
+
+import numpy as np
+
+from . import stages
+from .runtime import get_runtime
+
+# Device memory one tile may use: generous on GPUs, modest on CPU devices,
+# where device buffers are host memory too.
+TILE_BUDGET_GPU = 1 << 30
+TILE_BUDGET_CPU = 256 << 20
+# Host memory of one output band (full width) when streaming.
+BAND_BUDGET = 512 << 20
+MIN_TILE = 16
+
+
+def halo(method: str, scale: int, params: dict) -> int:
+    """Input pixels around a tile that its output pixels can depend on (filters, resamplers)."""
+    bicubic = 2
+    if method == "nearest":
+        return 0
+    if method == "bilinear":
+        return 1
+    if method == "bicubic":
+        return bicubic
+    if method == "geodesic":
+        from .geodesic import check_settings, radius
+
+        mask, _ = check_settings(params.get("mask", 25), params.get("gamma", 1.0))
+        reach = radius(mask)
+        if not params.get("cross", True):
+            reach = -(-reach // scale)
+        return reach + bicubic + 1
+    if method == "roundup":
+        from .filtering import PREFILTER_REGION, check_settings
+
+        mask, region, _, passes, edge_penalty = check_settings(
+            params.get("mask", 25), params.get("region"), params.get("alpha", 0.15),
+            params.get("passes", 2), params.get("edge_penalty", 0.0))
+        half = (region - 1) // 2
+        cross = params.get("cross", True)
+        plain_passes = passes - 1 if cross else passes
+        reach = (half if cross else 0) + -(-half * plain_passes // scale)
+        if params.get("prefilter"):
+            reach += (PREFILTER_REGION - 1) // 2
+        if edge_penalty > 0:
+            reach += passes  # the Sobel gradient of each pass's samples
+        return reach + bicubic + 1
+    raise ValueError(f"no halo rule for method {method!r}")
+
+
+def _bytes_per_output_pixel(method: str, channels: int, itemsize: int) -> int:
+    if method in ("roundup", "geodesic"):
+        # Bicubic plane, one or two pass planes and the padded sample planes.
+        return 16 * channels + 40
+    if method == "migrate":
+        return 4 + channels * itemsize  # owner map + output
+    return channels * itemsize
+
+
+def tile_side(rt, method: str, scale: int, channels: int, itemsize: int) -> int:
+    """Automatic tile side in input pixels, from the device's memory limits."""
+    gpu = rt.entry.kind == "GPU"
+    budget = min(TILE_BUDGET_GPU if gpu else TILE_BUDGET_CPU,
+                 int(rt.device.global_mem_size) // 4)
+    per_pixel = _bytes_per_output_pixel(method, channels, itemsize)
+    pixels = budget // per_pixel
+    # No single buffer (a float32 plane of the tile) may pass max_mem_alloc_size.
+    pixels = min(pixels, rt.max_alloc() // (4 * channels + 4))
+    side = int(math.isqrt(max(pixels, 1)) // scale)
+    return max(MIN_TILE, side - side % 8)
+
+
+@dataclass(frozen=True)
+class Tile:
+    """Input rows row0:row1 and columns col0:col1; output is U times each."""
+    row0: int
+    row1: int
+    col0: int
+    col1: int
+
+
+def plan_bands(rows: int, cols: int, scale: int, side: int, band_rows: int) -> list[list[Tile]]:
+    """Row bands of tiles covering the image; `side` and `band_rows` in input pixels."""
+    height = max(1, min(side, band_rows))
+    bands = []
+    for row0 in range(0, rows, height):
+        row1 = min(row0 + height, rows)
+        bands.append([Tile(row0, row1, col0, min(col0 + side, cols))
+                      for col0 in range(0, cols, side)])
+    return bands
+
+
+class _MigrateRenderer:
+    """The whole lattice relaxed once; output windows interpolated per tile."""
+
+    def __init__(self, rt, colour, scale, out_dtype, settings, progress):
+        rows, cols, channels = colour.shape
+        self.rt, self.scale, self.out_dtype = rt, scale, out_dtype
+        self.shape, self.rings = colour.shape, settings.search_rings()
+        self.colour_buf = stages.to_device(rt, colour)
+        if rows >= 2 and cols >= 2:
+            from .upsample import _migrate_on_device
+
+            self.position = _migrate_on_device(rt, self.colour_buf, rows, cols, channels,
+                                               scale, settings, progress)
+            self.diagonal = stages.choose_diagonals(rt, self.colour_buf, rows, cols, channels)
+            self.maps = stages.triangle_maps(rt, self.position, self.diagonal, rows, cols,
+                                             channels)
+        else:
+            self.position = None  # a lattice needs 2x2 nodes: piecewise linear instead
+            self.fallback = _CropRenderer(rt, colour, scale, out_dtype, "bilinear", {})
+
+    def render(self, tile: Tile, dest: np.ndarray):
+        """Write the tile's output into `dest`, a C-contiguous array of its shape."""
+        if self.position is None:
+            return self.fallback.render(tile, dest)
+        rows, cols, channels = self.shape
+        u = self.scale
+        window = (tile.row0 * u, tile.col0 * u, (tile.row1 - tile.row0) * u,
+                  (tile.col1 - tile.col0) * u)
+        _, buffer = stages.host_output(self.rt, dest.shape, dest.dtype, host=dest)
+        stages.interpolate_window(self.rt, self.position, self.colour_buf, self.diagonal,
+                                  self.maps, rows, cols, channels, u, self.out_dtype,
+                                  self.rings, window, output=buffer)
+        stages.finish_host_output(self.rt, buffer, dest)
+
+
+class _CropRenderer:
+    """The method run on the tile's input crop plus its halo; the halo's output is cut."""
+
+    def __init__(self, rt, colour, scale, out_dtype, method, params):
+        self.rt, self.colour, self.scale, self.out_dtype = rt, colour, scale, out_dtype
+        self.method, self.params = method, params
+        self.halo = halo(method, scale, params)
+
+    def _run(self, crop_buf, rows, cols, channels, out_dtype, output):
+        rt, u = self.rt, self.scale
+        if self.method == "roundup":
+            from .filtering import roundup_on_device
+
+            roundup_on_device(rt, crop_buf, rows, cols, channels, u, out_dtype=out_dtype,
+                              output=output, **self.params)
+        elif self.method == "geodesic":
+            from .geodesic import geodesic_on_device
+
+            geodesic_on_device(rt, crop_buf, rows, cols, channels, u, out_dtype=out_dtype,
+                               output=output, **self.params)
+        else:
+            stages.resample(rt, crop_buf, rows, cols, channels, u, self.method, out_dtype,
+                            output=output)
+
+    def render(self, tile: Tile, dest: np.ndarray):
+        """Write the tile's output into `dest`, a C-contiguous array of its shape."""
+        rows, cols, channels = self.colour.shape
+        h, u = self.halo, self.scale
+        r0, r1 = max(tile.row0 - h, 0), min(tile.row1 + h, rows)
+        c0, c1 = max(tile.col0 - h, 0), min(tile.col1 + h, cols)
+        crop_buf = stages.to_device(self.rt, self.colour[r0:r1, c0:c1])
+        whole = (r0, r1, c0, c1) == (tile.row0, tile.row1, tile.col0, tile.col1)
+        crop_shape = ((r1 - r0) * u, (c1 - c0) * u, channels)
+        host, buffer = stages.host_output(self.rt, crop_shape, self.out_dtype,
+                                          host=dest if whole else None)
+        self._run(crop_buf, r1 - r0, c1 - c0, channels, self.out_dtype, buffer)
+        stages.finish_host_output(self.rt, buffer, host)
+        if not whole:  # cut the halo's output away
+            y0, x0 = (tile.row0 - r0) * u, (tile.col0 - c0) * u
+            dest[...] = host[y0:y0 + dest.shape[0], x0:x0 + dest.shape[1]]
+
+
+class TiledUpsample:
+    """An upsampling job split into tiles; iterate `bands` for the output.
+
+    Parameters are those of `pixmig_cl.upsample`; `tile` is the tile side in
+    input pixels (None: from the device's memory, see `tile_side`).
+    """
+
+    def __init__(self, image, scale, *, method="migrate", preset=None, device=None,
+                 tile=None, band_budget=BAND_BUDGET, **params):
+        from .upsample import (METHODS, _as_float_image, _check_scale, _device_dtype,
+                               _params)
+
+        if method not in METHODS:
+            raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+        self.scale = _check_scale(scale)
+        self.method = method
+        if method == "migrate":
+            self.settings = _params(preset, params)
+        else:
+            if preset is not None:
+                raise TypeError("preset applies to method 'migrate' only")
+            self.settings = None
+            if method in ("roundup", "geodesic"):
+                self._check_filter(method, params)
+            elif params:
+                raise TypeError(f"method {method!r} takes no parameters; got {', '.join(params)}")
+        self.params = params
+        self.colour, self.dtype, self.grey = _as_float_image(image)
+        rows, cols, channels = self.colour.shape
+        self.out_dtype = _device_dtype(self.dtype)
+        self.rt = get_runtime(device)
+        itemsize = np.dtype(self.out_dtype).itemsize
+        if tile is None:
+            side = tile_side(self.rt, method, self.scale, channels, itemsize)
+        else:
+            if isinstance(tile, bool) or int(tile) != tile or int(tile) < 1:
+                raise ValueError(f"tile must be a positive integer (input pixels), got {tile!r}")
+            side = int(tile)
+        row_bytes = cols * self.scale * channels * itemsize * self.scale
+        band_rows = max(1, int(band_budget) // max(row_bytes, 1))
+        self.tile_side = side
+        self.bands_plan = plan_bands(rows, cols, self.scale, side, band_rows)
+        u = self.scale
+        self.out_shape = (rows * u, cols * u) + (() if self.grey else (channels,))
+
+    @staticmethod
+    def _check_filter(method, params):
+        if method == "roundup":
+            from .filtering import check_settings
+
+            allowed = {"mask", "region", "alpha", "passes", "cross", "prefilter", "edge_penalty"}
+            check_settings(params.get("mask", 25), params.get("region"),
+                           params.get("alpha", 0.15), params.get("passes", 2),
+                           params.get("edge_penalty", 0.0))
+        else:
+            from .geodesic import check_settings
+
+            allowed = {"mask", "gamma", "cross"}
+            check_settings(params.get("mask", 25), params.get("gamma", 1.0))
+        unknown = sorted(set(params) - allowed)
+        if unknown:
+            raise TypeError(f"unknown {method} parameter(s) {', '.join(unknown)}; "
+                            f"known: {', '.join(sorted(allowed))}")
+
+    @property
+    def tiles(self) -> int:
+        return sum(len(band) for band in self.bands_plan)
+
+    def _renderer(self, progress):
+        if self.method == "migrate":
+            self._lattice = _MigrateRenderer(self.rt, self.colour, self.scale, self.out_dtype,
+                                             self.settings, progress)
+            return self._lattice
+        return _CropRenderer(self.rt, self.colour, self.scale, self.out_dtype, self.method,
+                             self.params)
+
+    def positions(self) -> np.ndarray:
+        """(x, y) of every lattice node after a migrate run, (rows, cols, 2) float32."""
+        rows, cols, _ = self.colour.shape
+        lattice = getattr(self, "_lattice", None)
+        if lattice is None or lattice.position is None:
+            return stages.rest_positions(rows, cols, self.scale)
+        return stages.from_device(self.rt, lattice.position, (rows, cols, 2), np.float32)
+
+    def bands(self, *, progress: Callable | None = None, tile_progress: Callable | None = None,
+              out: np.ndarray | None = None) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield (output row, band) pairs from top to bottom.
+
+        A band is (band rows, cols*U[, channels]) in the input's dtype.  With
+        `out` (an array of `out_shape`) the bands are views into it.
+        `progress(done, total)` reports the relaxation, `tile_progress(done,
+        total)` the tiles.
+        """
+        renderer = self._renderer(progress)
+        u, channels = self.scale, self.colour.shape[2]
+        done = 0
+        for band in self.bands_plan:
+            first = band[0]
+            band_rows = (first.row1 - first.row0) * u
+            shape = (band_rows, self.out_shape[1], channels)
+            if out is not None:
+                target = out[first.row0 * u:first.row0 * u + band_rows]
+                target = target.reshape(shape) if self.grey else target
+            else:
+                target = None
+            host = target if target is not None and self.out_dtype == self.dtype else None
+            if host is None:
+                host = np.empty(shape, self.out_dtype)
+            for tile in band:
+                width = (tile.col1 - tile.col0) * u
+                if len(band) == 1:
+                    renderer.render(tile, host)
+                else:
+                    part = np.empty((band_rows, width, channels), self.out_dtype)
+                    renderer.render(tile, part)
+                    host[:, tile.col0 * u:tile.col0 * u + width] = part
+                done += 1
+                if tile_progress is not None:
+                    tile_progress(done, self.tiles)
+            band_out = host if host.dtype == self.dtype else host.astype(self.dtype)
+            if target is not None and band_out is not target:
+                target[...] = band_out
+                band_out = target
+            if self.grey:
+                band_out = band_out.reshape(shape[:2])
+            yield first.row0 * u, band_out
+
+    def run(self, *, progress=None, tile_progress=None) -> np.ndarray:
+        """The whole output as one array."""
+        out = np.empty(self.out_shape, self.dtype)
+        for _ in self.bands(progress=progress, tile_progress=tile_progress, out=out):
+            pass
+        return out

@@ -1,0 +1,119 @@
+"""Tiled upsampling against untiled: pixmig_cl.tiling.
+
+Stated tolerance: migrate and the resamplers are bit-identical at every
+scale; roundup and geodesic are bit-identical at power-of-two scales and, at
+other scales, differ in at most 0.1 % of the samples, by at most 16/255.
+"""
+
+import numpy as np
+import pytest
+
+import pixmig_cl
+from pixmig_cl import tiling
+from pixmig_cl.tiling import TiledUpsample, plan_bands
+
+
+
+def _image(rng, shape, dtype=np.uint8):
+    """Edges, smooth gradients and some noise: every kind of neighbourhood."""
+    rows, cols = shape[:2]
+    channels = shape[2] if len(shape) == 3 else 1
+    r, c = np.mgrid[0:rows, 0:cols] / max(rows, cols)
+    disk = ((r - 0.45) ** 2 + (c - 0.55) ** 2 < 0.09).astype(float)
+    planes = [np.clip(0.6 * disk + 0.3 * np.sin(7 * r + 3 * k) * c + 0.2
+                      + 0.05 * rng.random((rows, cols)), 0, 1) for k in range(channels)]
+    picture = np.stack(planes, axis=2)
+    if dtype == np.uint8:
+        picture = np.rint(picture * 255).astype(np.uint8)
+    elif dtype == np.uint16:
+        picture = np.rint(picture * 65535).astype(np.uint16)
+    else:
+        picture = picture.astype(dtype)
+    return picture if len(shape) == 3 else picture[..., 0]
+
+
+CASES = [
+    ("migrate", {}), ("migrate", {"preset": "thesis"}), ("nearest", {}), ("bilinear", {}),
+    ("bicubic", {}), ("roundup", {}), ("roundup", {"cross": False, "passes": 1}),
+    ("roundup", {"prefilter": True, "edge_penalty": 0.5, "passes": 3}),
+    ("geodesic", {}), ("geodesic", {"cross": False, "mask": 12}),
+]
+
+
+@pytest.mark.parametrize("method,params", CASES)
+@pytest.mark.parametrize("scale", [2, 3, 4])
+def test_tiled_equals_untiled(rng, method, params, scale):
+    image = _image(rng, (37, 42, 3))
+    whole = pixmig_cl.upsample(image, scale, method=method, tile=10**6, **params)
+    job = TiledUpsample(image, scale, method=method, tile=16, **params)
+    assert job.tiles == 9
+    tiled = job.run()
+    assert tiled.shape == whole.shape and tiled.dtype == whole.dtype
+    diff = np.abs(tiled.astype(int) - whole.astype(int))
+    if method in ("roundup", "geodesic") and scale & (scale - 1):
+        assert np.mean(diff > 0) <= 1e-3 and diff.max() <= 16
+    else:
+        np.testing.assert_array_equal(tiled, whole)
+
+
+@pytest.mark.parametrize("shape,dtype", [((30, 33), np.uint16), ((30, 33, 4), np.uint8),
+                                         ((30, 33, 2), np.float32)])
+def test_tiled_keeps_channels_and_depth(rng, shape, dtype):
+    image = _image(rng, shape, dtype)
+    for method in ("migrate", "roundup"):
+        whole = pixmig_cl.upsample(image, 4, method=method, tile=10**6)
+        tiled = pixmig_cl.upsample(image, 4, method=method, tile=8)
+        assert tiled.dtype == image.dtype and tiled.shape == whole.shape
+        np.testing.assert_array_equal(tiled, whole)
+
+
+def test_bands_stream_the_untiled_result(rng):
+    image = _image(rng, (41, 23, 3))
+    whole = pixmig_cl.upsample(image, 2)
+    job = TiledUpsample(image, 2, tile=8, band_budget=23 * 2 * 2 * 3 * 5)  # 5-row bands
+    rows = []
+    for row0, band in job.bands():
+        assert row0 == sum(len(b) for b in rows)
+        rows.append(band)
+    assert len(rows) == 9  # ceil(41 / 5)
+    np.testing.assert_array_equal(np.concatenate(rows), whole)
+
+
+def test_tile_progress_counts_every_tile(rng):
+    image = _image(rng, (20, 20, 3))
+    seen = []
+    TiledUpsample(image, 2, method="bicubic", tile=8).run(
+        tile_progress=lambda done, total: seen.append((done, total)))
+    assert seen == [(i, 9) for i in range(1, 10)]
+
+
+def test_plan_covers_the_image_once():
+    bands = plan_bands(37, 42, 3, 16, 10)
+    covered = np.zeros((37, 42), int)
+    for band in bands:
+        assert len({(t.row0, t.row1) for t in band}) == 1
+        for t in band:
+            covered[t.row0:t.row1, t.col0:t.col1] += 1
+    np.testing.assert_array_equal(covered, 1)
+
+
+def test_automatic_tile_follows_the_device_memory(rt, monkeypatch):
+    big = tiling.tile_side(rt, "migrate", 8, 3, 1)
+    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 2**20)
+    small = tiling.tile_side(rt, "migrate", 8, 3, 1)
+    assert small < big
+    # One float32 plane of the tile fits the largest buffer.
+    assert (small * 8) ** 2 * 16 <= 2**20 or small == tiling.MIN_TILE
+
+
+def test_halo_grows_with_the_filter_reach():
+    assert tiling.halo("nearest", 4, {}) == 0
+    assert tiling.halo("roundup", 4, {"mask": 25}) < tiling.halo("roundup", 4, {"mask": 100})
+    assert tiling.halo("roundup", 2, {"passes": 3}) > tiling.halo("roundup", 2, {"passes": 2})
+    assert tiling.halo("geodesic", 4, {"mask": 100}) > tiling.halo("geodesic", 4, {"mask": 25})
+
+
+@pytest.mark.parametrize("tile", [0, -3, 2.5, True, "8"])
+def test_bad_tile(rng, tile):
+    with pytest.raises(ValueError, match="tile"):
+        pixmig_cl.upsample(_image(rng, (8, 8)), 2, tile=tile)
