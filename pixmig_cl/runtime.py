@@ -12,6 +12,7 @@ import ctypes.util
 import hashlib
 import os
 import re
+import sys
 import tempfile
 import threading
 from dataclasses import dataclass
@@ -273,3 +274,38 @@ def get_runtime(device: str | None = None) -> Runtime:
         if _runtime is None or (device is not None and choose_device(device) != _runtime.entry):
             _runtime = Runtime(choose_device(device))
         return _runtime
+
+
+def _device_failure(error: BaseException) -> bool:
+    """Whether `error` is a device build or allocation failure, worth retrying elsewhere."""
+    cl = _cl()
+    if isinstance(error, (KernelBuildError, cl.MemoryError)):
+        return True
+    if isinstance(error, cl.Error):
+        text = str(error).upper()
+        return any(code in text for code in ("OUT_OF_RESOURCES", "OUT_OF_HOST_MEMORY",
+                                              "MEM_OBJECT_ALLOCATION_FAILURE",
+                                              "BUILD_PROGRAM_FAILURE", "INVALID_BUFFER_SIZE"))
+    return False
+
+
+def with_cpu_fallback(work, device: str | None = None, warn=None):
+    """``work(device)``; if that runs on a GPU and fails to build or allocate, ``work(cpu)``.
+
+    The retry uses the best CPU device, after a one-line warning through
+    `warn` (default: printed to stderr).  Errors on CPU devices, and errors
+    that are not device failures, propagate unchanged.
+    """
+    try:
+        return work(device)
+    except Exception as error:  # noqa: BLE001 - filtered just below
+        entry = choose_device(device)
+        cpus = [e for e in list_devices() if e.kind == "CPU"]
+        if entry.kind != "GPU" or not cpus or not _device_failure(error):
+            raise
+        cpu = max(cpus, key=_score)
+        first = str(error).splitlines()[0] if str(error) else type(error).__name__
+        message = (f"pixmig: warning: {entry.label} failed ({type(error).__name__}: {first}); "
+                   f"running on {cpu.label} instead")
+        (warn or (lambda text: print(text, file=sys.stderr)))(message)
+        return work(str(cpu.index))

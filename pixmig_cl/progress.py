@@ -1,0 +1,49 @@
+"""Progress reports for the command line: tqdm bars on a terminal, plain lines elsewhere."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+# Work shorter than this shows no progress at all.
+DELAY_S = 1.0
+
+
+class Progress:
+    """Progress of one kind of work (``"iterations"``, ``"tiles"``, ``"files"``).
+
+    Call it as ``progress(done, total)``.  On a terminal it draws a tqdm bar
+    that appears once the work has run for `DELAY_S`; when stderr is not a
+    terminal it prints one plain line when the work ends, and only if it took
+    that long; with ``quiet`` it prints nothing.
+    """
+
+    def __init__(self, label: str, unit: str, *, quiet: bool = False, stream=None,
+                 leave: bool = False):
+        self.label, self.unit, self.quiet, self.leave = label, unit, quiet, leave
+        self.stream = sys.stderr if stream is None else stream
+        self.start = time.monotonic()
+        self.bar = None
+        self.interactive = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def __call__(self, done: int, total: int):
+        if self.quiet:
+            return
+        if self.interactive:
+            if self.bar is None:
+                from tqdm import tqdm
+
+                self.bar = tqdm(total=total, desc=self.label, unit=self.unit, file=self.stream,
+                                delay=max(DELAY_S - (time.monotonic() - self.start), 0.0),
+                                leave=self.leave, dynamic_ncols=True)
+            self.bar.total = total
+            self.bar.update(done - self.bar.n)
+            if done >= total:
+                self.close()
+        elif done >= total and time.monotonic() - self.start >= DELAY_S:
+            print(f"{self.label}: {done}/{total} {self.unit}", file=self.stream)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

@@ -1,0 +1,94 @@
+"""GPU -> CPU fallback (runtime.with_cpu_fallback) and the progress reports."""
+
+import io
+
+import pytest
+
+from pixmig_cl import runtime
+from pixmig_cl.progress import Progress
+
+
+def _entries():
+    gpu = runtime.DeviceEntry(0, "Vendor", "Big GPU", "GPU", 100, 8 << 30, 2 << 30)
+    cpu = runtime.DeviceEntry(1, "PoCL", "cpu-x86", "CPU", 2, 4 << 30, 1 << 30)
+    return [gpu, cpu]
+
+
+@pytest.fixture
+def fake_devices(monkeypatch):
+    monkeypatch.setattr(runtime, "list_devices", _entries)
+    monkeypatch.delenv("PIXMIG_DEVICE", raising=False)
+    monkeypatch.delenv("PYOPENCL_CTX", raising=False)
+
+
+def test_gpu_build_failure_falls_back_to_the_cpu(fake_devices):
+    calls, warnings = [], []
+
+    def work(device):
+        calls.append(device)
+        if device is None:  # the default: the GPU
+            raise runtime.KernelBuildError("building kernels/x.cl failed on Big GPU:\nlog")
+        return "done on " + device
+
+    assert runtime.with_cpu_fallback(work, None, warn=warnings.append) == "done on 1"
+    assert calls == [None, "1"]
+    assert len(warnings) == 1 and "\n" not in warnings[0]
+    assert "Big GPU failed" in warnings[0] and "PoCL / cpu-x86" in warnings[0]
+
+
+def test_allocation_failure_falls_back(fake_devices):
+    cl = runtime._cl()
+
+    def work(device):
+        if device != "1":
+            raise cl.MemoryError("clEnqueueNDRangeKernel", cl.status_code.MEM_OBJECT_ALLOCATION_FAILURE,
+                                 "MEM_OBJECT_ALLOCATION_FAILURE")
+        return 7
+
+    assert runtime.with_cpu_fallback(work, "gpu", warn=lambda _: None) == 7
+
+
+def test_other_errors_and_cpu_errors_propagate(fake_devices):
+    def bad_input(device):
+        raise ValueError("image is empty")
+
+    with pytest.raises(ValueError):
+        runtime.with_cpu_fallback(bad_input, None, warn=pytest.fail)
+
+    def cpu_failure(device):
+        raise runtime.KernelBuildError("failed")
+
+    with pytest.raises(runtime.KernelBuildError):
+        runtime.with_cpu_fallback(cpu_failure, "cpu", warn=pytest.fail)
+
+
+def test_progress_is_plain_off_a_terminal(monkeypatch):
+    stream = io.StringIO()
+    clock = iter([0.0, 5.0, 5.0, 5.0])
+    monkeypatch.setattr("pixmig_cl.progress.time.monotonic", lambda: next(clock))
+    progress = Progress("photo.png", "tiles", stream=stream)
+    progress(1, 2)
+    progress(2, 2)
+    assert stream.getvalue() == "photo.png: 2/2 tiles\n"
+
+
+def test_progress_quiet_and_short_work_print_nothing():
+    stream = io.StringIO()
+    quiet = Progress("a", "tiles", quiet=True, stream=stream)
+    quiet(1, 1)
+    short = Progress("b", "tiles", stream=stream)
+    short(1, 1)  # well under a second
+    assert stream.getvalue() == ""
+
+
+def test_progress_bar_on_a_terminal():
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Terminal()
+    progress = Progress("c", "tiles", stream=stream, leave=True)
+    progress.start -= 10  # as if it had run for a while
+    for done in range(1, 4):
+        progress(done, 3)
+    assert "3/3" in stream.getvalue() and "c" in stream.getvalue()
