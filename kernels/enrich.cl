@@ -66,10 +66,11 @@ __kernel void texture_weights(__global const float *colour, __global float *weig
 // ---- Enrichment (Eq. 3.3) ----------------------------------------------------
 // layout[i] = (offset into tiles, tile rows, tile cols, unused) of the texture
 // with lookup intensity L_i; means[i] its mean.  scale = strength / 255.
+// row0: the image's first row in the whole picture (bands of one picture).
 __kernel void enrich(__global const float *colour, __global float *output,
                      __global const float *tiles, __global const int4 *layout,
                      __global const float *means, const int rows, const int cols,
-                     const int m, const float range, const float scale)
+                     const int m, const float range, const float scale, const int row0)
 {
     const int col = get_global_id(0);
     const int row = get_global_id(1);
@@ -82,7 +83,7 @@ __kernel void enrich(__global const float *colour, __global float *output,
         const float phi = texture_weight(intensity, i, m, range);
         if (phi > 0.0f) {
             const int4 tile = layout[i];
-            const float t = tiles[tile.x + (row % tile.y) * tile.z + col % tile.z];
+            const float t = tiles[tile.x + ((row0 + row) % tile.y) * tile.z + col % tile.z];
             sum += phi * (t - means[i]);
             total += phi;
         }

@@ -213,7 +213,7 @@ def texture_weights(rt: Runtime, colour_buffer, rows: int, cols: int, channels: 
 
 def enrich_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels: int, *,
                      textures=DEFAULT_TEXTURES, strength: float = 0.5, seed: int = 0,
-                     output=None):
+                     output=None, row_offset: int = 0):
     """`enrich` on a float32 interleaved device buffer (0-1 scale); returns a new one.
 
     `colour_buffer` is only read.  `textures` may also be a `Textures` built
@@ -229,11 +229,12 @@ def enrich_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels:
     rt.kernel(_SOURCE, "enrich", stages._channel_options(channels))(
         rt.queue, stages._grid(cols, rows), None, colour_buffer, output, textures.tiles,
         textures.layout, textures.means, np.int32(rows), np.int32(cols), np.int32(m),
-        np.float32(effective_range(m)), np.float32(strength / 255.0))
+        np.float32(effective_range(m)), np.float32(strength / 255.0), np.int32(row_offset))
     return output
 
 
-def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=None):
+def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=None,
+           row_offset=0):
     """Add arbitrary fine texture to an image (thesis section 3.2.3).
 
     A post-filter for the output of any upsampler: each pixel borrows
@@ -264,6 +265,9 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
         lookup intensity, `texture_order`) and of the generated textures.
     device : str, optional
         Device index or name substring; see `pixmig devices`.
+    row_offset : int, optional
+        Row of `image` in a larger picture enriched band by band: the
+        textures continue across bands without a seam (default 0).
 
     Returns
     -------
@@ -302,8 +306,12 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     rows, cols, channels = colour.shape
     rt = get_runtime(device)
     _check_fits(rt, rows, cols, channels, 1, np.float32)
+    if isinstance(row_offset, (bool, np.bool_)) or int(row_offset) != row_offset \
+            or not 0 <= int(row_offset) < 2**31:
+        raise ValueError(f"row_offset must be an integer >= 0, got {row_offset!r}")
     result_buf = enrich_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
-                                  textures=Textures(rt, names, seed), strength=strength)
+                                  textures=Textures(rt, names, seed), strength=strength,
+                                  row_offset=int(row_offset))
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         result = result[:, :, 0]

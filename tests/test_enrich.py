@@ -288,3 +288,11 @@ def test_device_strength_zero_is_exact(rt, rng, channels):
     colour = random_image(rng, 11, 19, channels)
     textures = en.Textures(rt, ("noise", "gravel"), 0)
     np.testing.assert_array_equal(device_enrich(rt, colour, textures, 0.0), colour)
+
+
+def test_bands_with_row_offsets_join_without_a_seam(rng):
+    image = rng.integers(0, 256, (70, 40, 3), dtype=np.uint8)
+    whole = en.enrich(image, textures=("noise", "canvas", "brick"), strength=1.0, seed=3)
+    bands = [en.enrich(image[r:r + 25], textures=("noise", "canvas", "brick"), strength=1.0,
+                    seed=3, row_offset=r) for r in range(0, 70, 25)]
+    np.testing.assert_array_equal(np.concatenate(bands), whole)
