@@ -30,10 +30,10 @@ import numpy as np
 from . import stages
 from .runtime import get_runtime
 
-# Device memory one tile may use: generous on GPUs, modest on CPU devices,
-# where device buffers are host memory too.
-TILE_BUDGET_GPU = 1 << 30
-TILE_BUDGET_CPU = 256 << 20
+# Device memory one tile may use (also capped at a quarter of the device's
+# memory): CPU devices' buffers are host memory, so they get less.
+TILE_BUDGET_GPU = 2 << 30
+TILE_BUDGET_CPU = 1 << 30
 # Host memory of one output band (full width) when streaming.
 BAND_BUDGET = 512 << 20
 MIN_TILE = 16
@@ -74,21 +74,27 @@ def halo(method: str, scale: int, params: dict) -> int:
     raise ValueError(f"no halo rule for method {method!r}")
 
 
-def _bytes_per_output_pixel(method: str, channels: int, itemsize: int) -> int:
-    if method in ("roundup", "geodesic"):
-        # Bicubic plane, one or two pass planes and the padded sample planes.
-        return 16 * channels + 40
+def _bytes_per_output_pixel(method: str, channels: int, itemsize: int, params: dict) -> int:
+    """Device bytes one output pixel of a tile needs, by method (float32 planes)."""
+    out = channels * itemsize
+    if method == "roundup":
+        # Bicubic plane, the previous pass and the padded sample planes of the next.
+        return 12 * channels + 8 + out
+    if method == "geodesic":
+        plain = 0 if params.get("cross", True) else 8  # step costs on the bicubic plane
+        return 4 * channels + plain + out
     if method == "migrate":
-        return 4 + channels * itemsize  # owner map + output
-    return channels * itemsize
+        return 4 + out  # owner map + output
+    return out
 
 
-def tile_side(rt, method: str, scale: int, channels: int, itemsize: int) -> int:
+def tile_side(rt, method: str, scale: int, channels: int, itemsize: int,
+              params: dict | None = None) -> int:
     """Automatic tile side in input pixels, from the device's memory limits."""
     gpu = rt.entry.kind == "GPU"
     budget = min(TILE_BUDGET_GPU if gpu else TILE_BUDGET_CPU,
                  int(rt.device.global_mem_size) // 4)
-    per_pixel = _bytes_per_output_pixel(method, channels, itemsize)
+    per_pixel = _bytes_per_output_pixel(method, channels, itemsize, params or {})
     pixels = budget // per_pixel
     # No single buffer (a float32 plane of the tile) may pass max_mem_alloc_size.
     pixels = min(pixels, rt.max_alloc() // (4 * channels + 4))
@@ -226,7 +232,7 @@ class TiledUpsample:
         self.rt = get_runtime(device)
         itemsize = np.dtype(self.out_dtype).itemsize
         if tile is None:
-            side = tile_side(self.rt, method, self.scale, channels, itemsize)
+            side = tile_side(self.rt, method, self.scale, channels, itemsize, params)
         else:
             if isinstance(tile, bool) or int(tile) != tile or int(tile) < 1:
                 raise ValueError(f"tile must be a positive integer (input pixels), got {tile!r}")
