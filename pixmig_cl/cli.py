@@ -30,6 +30,40 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _pixel_count(text: str) -> int:
+    """A pixel count: 200000000, 200_000_000, 200M or 2G (decimal); 0 = no limit."""
+    units = {"k": 10**3, "m": 10**6, "g": 10**9}
+    number, unit = text.strip(), 1
+    if number[-1:].lower() in units:
+        number, unit = number[:-1], units[number[-1].lower()]
+    try:
+        value = float(number) * unit
+    except ValueError:
+        value = -1.0
+    if not (value >= 0 and value == int(value)):
+        raise argparse.ArgumentTypeError(
+            f"expected a pixel count such as 50000000, 50M or 2G (0 = no limit), got {text!r}")
+    return int(value)
+
+
+#: Commands whose output is larger than their input (they take --scale).
+_SCALING_COMMANDS = ("upsample", "lattice", "warp")
+
+
+def _add_limits(parser, command: str):
+    """--max-pixels (and, for scaling commands, --max-output-pixels); main() applies them."""
+    from .imagefile import DEFAULT_MAX_OUTPUT_PIXELS, DEFAULT_MAX_PIXELS
+
+    group = parser.add_argument_group("limits")
+    group.add_argument("--max-pixels", type=_pixel_count, metavar="N",
+                       help=f"refuse inputs of more pixels, a guard against decompression "
+                            f"bombs (default {DEFAULT_MAX_PIXELS // 10**6}M; 0 = no limit)")
+    if command in _SCALING_COMMANDS:
+        group.add_argument("--max-output-pixels", type=_pixel_count, metavar="N",
+                           help=f"refuse outputs of more pixels before any work (default "
+                                f"{DEFAULT_MAX_OUTPUT_PIXELS // 10**9}G; 0 = no limit)")
+
+
 def _add_device(parser):
     parser.add_argument("--device", help="OpenCL device: index or part of its name "
                         "(see `pixmig devices`); default: PIXMIG_DEVICE, PYOPENCL_CTX, "
@@ -200,6 +234,9 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--scale", "-s", type=_positive_int, default=8)
     _add_device(demo)
     demo.add_argument("--quiet", "-q", action="store_true")
+    for name, command in commands.choices.items():
+        if name not in ("devices", "demo"):  # every command that reads images
+            _add_limits(command, name)
     return parser
 
 
@@ -220,11 +257,22 @@ class _Progress:
 
 
 def _check_paths(input_path, output_path):
-    from .imagefile import image_format, same_file
+    from .imagefile import check_output_path, same_file
 
-    image_format(output_path)
     if same_file(input_path, output_path):
         raise UsageError(f"{output_path}: output would overwrite the input; choose another name")
+    check_output_path(output_path)  # a known type, not a folder, in a writable folder
+
+
+def _check_output_size(input_path, output_path, scale: int, copies: int = 1):
+    """Refuse, from the input's header and before any work, an output over the limit."""
+    from .imagefile import check_output_size, image_size
+
+    rows, cols = image_size(input_path)
+    if copies > 1:  # a contact sheet: about `copies` pictures in a square-ish grid
+        columns = int(np.ceil(np.sqrt(copies)))
+        rows, cols = rows * int(np.ceil(copies / columns)), cols * columns
+    check_output_size(rows, cols, scale, path=output_path)
 
 
 def _migrate_params(args) -> dict:
@@ -257,6 +305,7 @@ def _upsample_file(args, params, input_path, output_path):
     from .upsample import upsample
 
     _check_paths(input_path, output_path)
+    _check_output_size(input_path, output_path, args.scale)
     image = read_image(input_path)
     start = time.perf_counter()
     result = upsample(image, args.scale, method=args.method, preset=args.preset,
@@ -316,9 +365,9 @@ def _cmd_upsample(args) -> int:
         try:
             _upsample_file(args, params, input_path, output_path)
             written += 1
-        except (UsageError, ImageFileError, ValueError) as error:
+        except (UsageError, ImageFileError, ValueError, OSError) as error:
             # One bad file must not stop the batch: report it and go on.
-            print(f"pixmig: error: {error}", file=sys.stderr)
+            print(f"pixmig: error: {_one_line(error)}", file=sys.stderr)
             failed.append(input_path)
     print(f"{written} written, {skipped} skipped (already there; --overwrite redoes them), "
           f"{len(failed)} failed" + (f": {', '.join(map(str, failed))}" if failed else ""),
@@ -347,6 +396,7 @@ def _cmd_lattice(args) -> int:
     from .upsample import _upsample
 
     _check_paths(args.input, args.output)
+    _check_output_size(args.input, args.output, args.scale)
     image = read_image(args.input)
     result, xy = _upsample(image, args.scale, "migrate", args.preset, args.device,
                            _Progress(args.input, args.quiet), _migrate_params(args),
@@ -437,6 +487,7 @@ def _cmd_warp(args) -> int:
     from .warping import new_seed, segment, warp
 
     _check_paths(args.input, args.output)
+    _check_output_size(args.input, args.output, args.scale, copies=args.variations)
     image = read_image(args.input)
     if args.scale > 1:
         image = upsample(image, args.scale, device=args.device,
@@ -511,15 +562,30 @@ COMMANDS = {"upsample": _cmd_upsample, "lattice": _cmd_lattice, "devices": _cmd_
             "segments": _cmd_segments, "enrich": _cmd_enrich, "compare": _cmd_compare}
 
 
+def _one_line(error: BaseException) -> str:
+    """The error's message as one line (its first), for `pixmig: error: ...`."""
+    if isinstance(error, OSError) and error.strerror and not str(error).strip().count("\n"):
+        if error.filename is not None:  # not "[Errno 13] Permission denied: 'x'"
+            return f"{error.filename}: {error.strerror}"
+        return error.strerror
+    lines = [line.strip() for line in str(error).splitlines() if line.strip()]
+    return lines[0] if lines else type(error).__name__
+
+
 def main(argv=None) -> int:
-    from .imagefile import ImageFileError
+    from .imagefile import ImageFileError, limits
     from .runtime import KernelBuildError, OpenCLUnavailable
 
     args = build_parser().parse_args(argv)
     try:
-        return COMMANDS[args.command](args)
+        with limits(max_pixels=getattr(args, "max_pixels", None),
+                    max_output_pixels=getattr(args, "max_output_pixels", None)):
+            return COMMANDS[args.command](args)
     except (UsageError, ImageFileError, ValueError, TypeError) as error:
-        print(f"pixmig: error: {error}", file=sys.stderr)
+        print(f"pixmig: error: {_one_line(error)}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as error:  # permission, disk full, a folder where a file should be...
+        print(f"pixmig: error: {_one_line(error)}", file=sys.stderr)
         return EXIT_USAGE
     except OpenCLUnavailable as error:
         print(f"pixmig: error: {error}", file=sys.stderr)

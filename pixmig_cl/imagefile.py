@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import logging
 import os
+import re
+import struct
 import sys
 import tempfile
+import threading
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +28,117 @@ class ImageFileError(ValueError):
     """A file that cannot be read or written as an image; the message is one line."""
 
 
+class ImageWriteError(ImageFileError, OSError):
+    """Writing failed (disk full, permission, ...); nothing was left behind.
+
+    Both an `ImageFileError` (one-line message, exit code 2) and an `OSError`
+    (``errno`` is the system's code, e.g. ``errno.ENOSPC``).
+    """
+
+
+# --- limits -------------------------------------------------------------------------------
+
+#: Pixels (rows x cols, all channels together) an input may have: 200 megapixels.
+DEFAULT_MAX_PIXELS = 200_000_000
+#: Pixels an output may have: 2 gigapixels.
+DEFAULT_MAX_OUTPUT_PIXELS = 2_000_000_000
+_LIMITS = {"max_pixels": DEFAULT_MAX_PIXELS, "max_output_pixels": DEFAULT_MAX_OUTPUT_PIXELS}
+_PILLOW_LOCK = threading.Lock()
+
+
+def _limit_value(name, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(f"{name} must be a whole number >= 0 (0 = no limit), got {value!r}")
+    return int(value)
+
+
+def get_limits() -> dict:
+    """The limits in effect: ``{"max_pixels": ..., "max_output_pixels": ...}`` (0 = none)."""
+    return dict(_LIMITS)
+
+
+def set_limits(*, max_pixels=None, max_output_pixels=None) -> dict:
+    """Set the limits on input and output pixel counts; return the previous ones.
+
+    None leaves a limit as it is, 0 turns it off.  Pillow's own
+    ``Image.MAX_IMAGE_PIXELS`` follows ``max_pixels``, so its decompression-bomb
+    check agrees with pixmig's.
+    """
+    previous = get_limits()
+    if max_pixels is not None:
+        _LIMITS["max_pixels"] = _limit_value("max_pixels", max_pixels)
+    if max_output_pixels is not None:
+        _LIMITS["max_output_pixels"] = _limit_value("max_output_pixels", max_output_pixels)
+    from PIL import Image
+
+    Image.MAX_IMAGE_PIXELS = _LIMITS["max_pixels"] or None
+    return previous
+
+
+@contextlib.contextmanager
+def limits(*, max_pixels=None, max_output_pixels=None):
+    """`set_limits` for the duration of a ``with`` block, then the previous limits again."""
+    previous = set_limits(max_pixels=max_pixels, max_output_pixels=max_output_pixels)
+    try:
+        yield get_limits()
+    finally:
+        set_limits(**previous)
+
+
+def _megapixels(pixels: int) -> str:
+    return f"{pixels / 1e6:.4g} megapixels" if pixels < 1e9 else f"{pixels / 1e9:.4g} gigapixels"
+
+
+def _check_input_pixels(path, rows: int, cols: int, limit: int, pages: int = 1):
+    pixels = rows * cols * pages
+    if limit and pixels > limit:
+        size = f"{cols}x{rows}" + (f"x{pages} pages" if pages > 1 else "")
+        raise ImageFileError(
+            f"{path}: image is {size} = {_megapixels(pixels)}, over the limit of "
+            f"{_megapixels(limit)} (a guard against decompression bombs); raise it with "
+            f"--max-pixels N (max_pixels= in Python; 0 = no limit)")
+
+
+#: Largest width and height each output format can store.
+_MAX_SIDE = {"JPEG": 65500, "WebP": 16383, "PNG": 2**31 - 1, "BMP": 2**31 - 1,
+             "TIFF": 2**32 - 1}
+
+
+def check_output_size(rows: int, cols: int, scale: int, limit: int | None = None, *,
+                      path=None) -> tuple[int, int]:
+    """Check that upsampling a rows x cols image by `scale` gives an output within limits.
+
+    `limit` is the most output pixels allowed (None: the module's limit, see
+    `set_limits`; 0: none).  With `path`, the output format's own largest
+    width and height are checked too (JPEG 65500, WebP 16383, BMP 4 GiB).
+    Returns the output's (rows, cols); raises `ImageFileError` (one line)
+    before any work is done.
+    """
+    if isinstance(scale, bool) or not isinstance(scale, (int, np.integer)) or scale < 1:
+        raise ValueError(f"scale must be a positive integer, got {scale!r}")
+    limit = _LIMITS["max_output_pixels"] if limit is None else _limit_value("limit", limit)
+    out_rows, out_cols = int(rows) * int(scale), int(cols) * int(scale)
+    pixels = out_rows * out_cols
+    where = f"{path}: " if path is not None else ""
+    if limit and pixels > limit:
+        raise ImageFileError(
+            f"{where}output would be {out_cols}x{out_rows} = {_megapixels(pixels)} "
+            f"({cols}x{rows} at {scale}x), over the limit of {_megapixels(limit)}; use a "
+            f"smaller scale or raise the limit with --max-output-pixels N "
+            f"(max_output_pixels= in Python; 0 = no limit)")
+    if path is not None:
+        fmt = image_format(path)
+        side = _MAX_SIDE[fmt]
+        if max(out_rows, out_cols) > side:
+            raise ImageFileError(
+                f"{where}output would be {out_cols}x{out_rows}, but {fmt} stores at most "
+                f"{side} pixels a side; write TIFF or PNG, or use a smaller scale")
+        if fmt == "BMP" and out_rows * ((out_cols * 3 + 3) // 4 * 4) >= 2**32 - 1024:
+            raise ImageFileError(f"{where}output would be {out_cols}x{out_rows}, over BMP's "
+                                 f"4 GiB file size; write TIFF or PNG")
+    return out_rows, out_cols
+
+
 def image_format(path) -> str:
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
@@ -29,13 +147,87 @@ def image_format(path) -> str:
     return FORMATS[suffix]
 
 
-def _png_header(path) -> tuple[int, int] | None:
-    """(bit depth, colour type) of a PNG, or None if it is not one."""
+# --- reading ------------------------------------------------------------------------------
+
+#: What a file's first bytes say it is (the extension is not trusted).
+_SIGNATURES = ((b"\x89PNG\r\n\x1a\n", "PNG"), (b"\xff\xd8\xff", "JPEG"), (b"II*\x00", "TIFF"),
+               (b"MM\x00*", "TIFF"), (b"II+\x00", "TIFF"), (b"MM\x00+", "TIFF"),
+               (b"BM", "BMP"))
+#: The Pillow decoders pixmig lets run (no EPS, no Ghostscript, no fonts...).
+_PILLOW_FORMATS = ("PNG", "JPEG", "BMP", "DIB", "WEBP", "TIFF")  # JPEG covers MPO
+_HOW_TO_FIX_FLOATS = ("replace them with finite values first, e.g. numpy.nan_to_num(image, "
+                      "nan=0.0, posinf=1.0, neginf=0.0)")
+
+
+def _one_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__
+
+
+def _reason(error: Exception, fmt: str) -> str:
+    """Why a decoder failed, in words a user can act on."""
+    from PIL import UnidentifiedImageError
+
+    if isinstance(error, UnidentifiedImageError):  # its message repeats the path
+        return f"not a valid {fmt} file, or damaged beyond reading"
+    if isinstance(error, (TypeError, ZeroDivisionError, IndexError, KeyError, AttributeError,
+                          OverflowError, struct.error)):  # a decoder tripped over nonsense
+        return f"damaged {fmt} file: {type(error).__name__}: {_one_line(error)}"
+    return _one_line(error)
+
+
+def _sniff(path: Path) -> str:
+    """The file's real format from its first bytes, after checking it can be read at all."""
+    if not path.exists():
+        raise ImageFileError(f"{path}: no such file" if not path.is_symlink()
+                             else f"{path}: broken symbolic link")
+    if path.is_dir():
+        raise ImageFileError(f"{path}: is a folder, not an image file")
+    if not path.is_file():
+        raise ImageFileError(f"{path}: not a regular file (a device, pipe or socket)")
+    image_format(path)  # a known extension, as for writing
+    if not os.access(path, os.R_OK):
+        raise ImageFileError(f"{path}: cannot read the file (permission denied)")
+    try:
+        with open(path, "rb") as handle:
+            head = handle.read(16)
+    except OSError as error:
+        raise ImageFileError(f"{path}: cannot read the file ({error.strerror or error})") from None
+    if not head:
+        raise ImageFileError(f"{path}: empty file (0 bytes), not an image")
+    for signature, fmt in _SIGNATURES:
+        if head.startswith(signature):
+            return fmt
+    if head[:4] == b"RIFF" and head[8:12] == b"WEBP":
+        return "WebP"
+    shown = head[:8].decode("latin-1")
+    shown = shown if shown.isprintable() else head[:8].hex(" ")
+    raise ImageFileError(f"{path}: cannot read image (not an image file: its content is not "
+                         f"PNG, JPEG, TIFF, BMP or WebP; it starts with {shown!r})")
+
+
+@contextlib.contextmanager
+def _quiet_decoders():
+    """Decoders' warnings and tifffile's log lines would break the one-line messages."""
+    logger = logging.getLogger("tifffile")
+    disabled = logger.disabled
+    logger.disabled = True
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        logger.disabled = disabled
+
+
+def _png_ihdr(path) -> tuple[int, int, int, int]:
+    """(width, height, bit depth, colour type) from a PNG's header."""
     with open(path, "rb") as handle:
         head = handle.read(33)
-    if len(head) < 33 or head[:8] != b"\x89PNG\r\n\x1a\n" or head[12:16] != b"IHDR":
-        return None
-    return head[24], head[25]
+    if len(head) < 33 or head[12:16] != b"IHDR":
+        raise ImageFileError(f"{path}: cannot read image (PNG header cut short or damaged)")
+    return (int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big"),
+            head[24], head[25])
 
 
 def _read_png16(path) -> np.ndarray:
@@ -47,49 +239,308 @@ def _read_png16(path) -> np.ndarray:
     return image.reshape(height, width, planes) if planes > 1 else image.reshape(height, width)
 
 
-def read_image(path) -> np.ndarray:
-    """Read an image file as uint8, uint16 or float32, (rows, cols[, channels]).
+def _open_pillow(path, limit: int, formats=_PILLOW_FORMATS):
+    """Image.open (lazy: the header only), with Pillow's bomb check at `limit`."""
+    from PIL import Image
 
-    EXIF orientation is applied.  Raises `ImageFileError` with a one-line
-    message for a missing, unreadable, truncated or empty file.
+    Image.init()  # register every plugin, or `formats` names some Pillow has not loaded
+    with _PILLOW_LOCK:
+        Image.MAX_IMAGE_PIXELS = limit or None
+        try:
+            return Image.open(path, formats=formats)
+        except Image.DecompressionBombError as error:
+            found = re.search(r"\((\d+) pixels\)", str(error))
+            pixels = f"{_megapixels(int(found.group(1)))}, " if found else ""
+            raise ImageFileError(
+                f"{path}: image is {pixels}over the limit of {_megapixels(limit)} (a guard "
+                f"against decompression bombs); raise it with --max-pixels N (max_pixels= "
+                f"in Python; 0 = no limit)") from None
+        finally:
+            Image.MAX_IMAGE_PIXELS = _LIMITS["max_pixels"] or None
+
+
+def _cmyk_to_rgb(cmyk: np.ndarray) -> np.ndarray:
+    """Naive CMYK -> RGB, R = (1 - C)(1 - K): no ICC profile, so only approximate."""
+    top = 255.0 if cmyk.dtype == np.uint8 else 65535.0 if cmyk.dtype == np.uint16 else 1.0
+    ink = cmyk[..., :4].astype(np.float64) / top
+    rgb = (1.0 - ink[..., :3]) * (1.0 - ink[..., 3:4]) * top
+    rgb = np.rint(rgb).astype(cmyk.dtype) if top > 1 else rgb.astype(cmyk.dtype)
+    return np.concatenate([rgb, cmyk[..., 4:5]], axis=-1) if cmyk.shape[-1] > 4 else rgb
+
+
+_CMYK_NOTE = ("CMYK converted to RGB by the simple formula R = (1 - C)(1 - K), without "
+              "colour management (approximate; convert it yourself for exact colours)")
+
+
+def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS) -> np.ndarray:
+    from PIL import ImageOps
+
+    image = _open_pillow(path, limit, formats)
+    with image:
+        cols, rows = image.size
+        _check_input_pixels(path, rows, cols, limit)
+        if rows == 0 or cols == 0:
+            raise ImageFileError(f"{path}: image has zero size ({cols}x{rows})")
+        if getattr(image, "n_frames", 1) > 1 and image.format != "MPO":  # MPO: previews
+            notes.append(f"{image.n_frames} frames; only the first is read")
+        mode = image.mode
+        image.load()
+        try:
+            ImageOps.exif_transpose(image, in_place=True)
+        except Exception:  # noqa: BLE001 - damaged EXIF must not lose the picture
+            notes.append("EXIF orientation unreadable; not applied")
+        if mode == "P" or mode == "PA":
+            alpha = mode == "PA" or image.has_transparency_data
+            image = image.convert("RGBA" if alpha else "RGB")
+            notes.append(f"palette image read as {image.mode}")
+        elif mode == "1":
+            image = image.convert("L")
+            notes.append("1-bit image read as 8-bit grey (0 and 255)")
+        elif mode in ("RGBX", "YCbCr"):
+            image = image.convert("RGB")
+        elif mode == "RGBa":
+            image = image.convert("RGBA")
+        elif mode == "La":
+            image = image.convert("LA")
+        elif mode not in ("L", "LA", "RGB", "RGBA", "CMYK", "I", "F") and not mode.startswith("I;16"):
+            raise ImageFileError(f"{path}: unsupported colour mode {mode}; convert the file to "
+                                 f"RGB, RGBA, grey or grey+alpha first")
+        array = np.asarray(image)
+    if mode == "CMYK":
+        array = _cmyk_to_rgb(array)
+        notes.append(_CMYK_NOTE)
+    return array
+
+
+#: TIFF colour spaces read as they are; PALETTE, MINISWHITE and SEPARATED (CMYK) are converted.
+_TIFF_PLAIN = ("MINISBLACK", "RGB")
+
+
+def _read_tiff(path, limit, notes) -> np.ndarray:
+    import tifffile
+
+    with tifffile.TiffFile(path) as tif:
+        page, rows, cols, stacked = _tiff_layout(path, tif)
+        _check_input_pixels(path, rows, cols, limit)
+        if rows == 0 or cols == 0:
+            raise ImageFileError(f"{path}: image has zero size ({cols}x{rows})")
+        if stacked:
+            return tif.series[0].asarray()
+        if len(tif.pages) > 1:
+            notes.append(f"{len(tif.pages)} pages; only the first is read")
+        photometric = getattr(page.photometric, "name", str(page.photometric))
+        if photometric == "YCBCR":  # subsampled and packed: libtiff (through Pillow) reads it
+            raise _UsePillow(photometric)
+        if photometric not in _TIFF_PLAIN + ("PALETTE", "MINISWHITE", "SEPARATED"):
+            raise ImageFileError(f"{path}: TIFF colour space {photometric} is not supported; "
+                                 f"convert the file to RGB or grey first")
+        if photometric == "SEPARATED" and (page.tags.valueof(332, 1) != 1
+                                           or page.samplesperpixel < 4):
+            raise ImageFileError(f"{path}: TIFF separated (ink) colour with other inks than "
+                                 f"CMYK is not supported; convert it to RGB first")
+        data = page.asarray()
+        axes = page.axes
+        if axes == "SYX":
+            data, axes = np.moveaxis(data, 0, -1), "YXS"
+        if axes not in ("YX", "YXS"):
+            raise ImageFileError(f"{path}: TIFF page has axes {axes}; expected a 2-D image")
+        if photometric == "PALETTE":
+            data = _apply_palette(path, data, page.colormap)
+            notes.append(f"palette TIFF read as {'RGBA' if data.shape[-1] == 4 else 'RGB'}")
+        elif photometric == "MINISWHITE":
+            data = _invert(data)
+            notes.append("min-is-white TIFF inverted to ordinary grey (black = 0)")
+        elif photometric == "SEPARATED":
+            data = _cmyk_to_rgb(data)
+            notes.append(_CMYK_NOTE)
+        elif data.dtype == np.bool_:
+            notes.append("1-bit image read as 8-bit grey (0 and 255)")
+    return data
+
+
+class _UsePillow(Exception):
+    """A TIFF that Pillow's libtiff reads better than tifffile."""
+
+
+def _tiff_layout(path, tif):
+    """(first page, rows, cols, stacked): stacked is an older pixmig grey+alpha file.
+
+    Those were written by tifffile as rows pages of cols x 2 pixels, with the
+    shape in the description; they are read whole.
+    """
+    if not tif.pages:
+        raise ImageFileError(f"{path}: TIFF file holds no image")
+    page = tif.pages[0]
+    if not hasattr(page, "imagelength"):  # a TiffFrame: read it as a page
+        page = page.aspage()
+    rows, cols = int(page.imagelength), int(page.imagewidth)
+    if tif.is_shaped and tif.series and len(tif.pages) > 1 and page.axes == "YX":
+        shape = tuple(tif.series[0].shape)
+        if len(shape) == 3 and shape[2] == 2 and shape[1:] == (rows, cols) \
+                and shape[0] == len(tif.pages) and page.photometric == 1:
+            return page, shape[0], shape[1], True
+    return page, rows, cols, False
+
+
+def _invert(data: np.ndarray) -> np.ndarray:
+    if data.dtype == np.bool_:
+        return ~data
+    if data.dtype.kind == "u":
+        return np.iinfo(data.dtype).max - data
+    return (1.0 - data).astype(data.dtype)
+
+
+def _apply_palette(path, data: np.ndarray, colormap) -> np.ndarray:
+    if colormap is None:
+        raise ImageFileError(f"{path}: palette TIFF without a colour map")
+    colormap = np.asarray(colormap)
+    index = data[..., 0] if data.ndim == 3 else data
+    if index.dtype.kind not in "bu" or int(index.max()) >= colormap.shape[-1]:
+        raise ImageFileError(f"{path}: palette index beyond the colour map (damaged file)")
+    if int(colormap.max()) < 256:  # some writers store 8-bit values
+        colormap = colormap.astype(np.uint8)
+    elif not np.any(colormap % 257):  # v * 257: 8-bit colours scaled exactly
+        colormap = (colormap // 257).astype(np.uint8)
+    elif not np.any(colormap % 256):  # v << 8 (Pillow and others)
+        colormap = (colormap // 256).astype(np.uint8)
+    rgb = np.moveaxis(colormap[:, index.astype(np.intp)], 0, -1)
+    if data.ndim == 3 and data.shape[2] > 1:  # an extra sample: alpha
+        alpha = convert_depth(data[..., 1], rgb.dtype)
+        rgb = np.dstack([rgb, alpha])
+    return rgb
+
+
+def _header(path: Path, fmt: str, limit: int) -> tuple[int, int]:
+    """(rows, cols) from the header alone, without decoding the pixels."""
+    if fmt == "TIFF":
+        import tifffile
+
+        try:
+            with tifffile.TiffFile(path) as tif:
+                rows, cols = _tiff_layout(path, tif)[1:3]
+        except ImageFileError:
+            raise
+        except Exception as error:  # noqa: BLE001 - a damaged header of any kind
+            if "imagecodecs" not in str(error):
+                raise
+        else:
+            _check_input_pixels(path, rows, cols, limit)
+            return rows, cols
+    if fmt == "PNG":
+        width, height = _png_ihdr(path)[:2]
+        _check_input_pixels(path, height, width, limit)
+    image = _open_pillow(path, limit)
+    with image:
+        cols, rows = image.size
+        _check_input_pixels(path, rows, cols, limit)
+        try:
+            if image.getexif().get(0x0112, 1) in (5, 6, 7, 8):  # EXIF turns it a quarter
+                rows, cols = cols, rows
+        except Exception:  # noqa: BLE001 - damaged EXIF is ignored, as on reading
+            pass
+    return rows, cols
+
+
+def image_size(path, *, max_pixels=None) -> tuple[int, int]:
+    """(rows, cols) of an image file as `read_image` would return it, from the header only.
+
+    Checks what `read_image` checks before decoding (the file exists, can be
+    read, is an image, within `max_pixels`); a damaged file may still fail in
+    `read_image`.  Use it with `check_output_size` before any work.
     """
     path = Path(path)
-    if not path.exists():
-        raise ImageFileError(f"{path}: no such file")
-    if path.is_dir():
-        raise ImageFileError(f"{path}: is a folder, not an image file")
-    fmt = image_format(path)
-    try:
-        header = _png_header(path) if fmt == "PNG" else None
-        if header is not None and header[0] == 16 and header[1] != 0:
-            image = _read_png16(path)  # Pillow drops 16-bit colour PNGs to 8 bits
-        else:
-            import imageio.v3 as iio
+    limit = _LIMITS["max_pixels"] if max_pixels is None else _limit_value("max_pixels", max_pixels)
+    fmt = _sniff(path)
+    with _quiet_decoders():
+        try:
+            return _header(path, fmt, limit)
+        except ImageFileError:
+            raise
+        except Exception as error:  # noqa: BLE001 - every decoder has its own exceptions
+            raise ImageFileError(f"{path}: cannot read image ({_reason(error, fmt)})") from None
 
-            if fmt == "TIFF":
-                image = iio.imread(path)
-            else:
-                image = iio.imread(path, plugin="pillow", rotate=True)
-    except ImageFileError:
-        raise
-    except Exception as error:  # every decoder has its own exception types
-        reason = str(error).splitlines()[0] if str(error) else type(error).__name__
-        raise ImageFileError(f"{path}: cannot read image ({reason})") from None
-    image = np.asarray(image)
-    if image.ndim == 3 and image.shape[0] == 1 and fmt == "TIFF" and image.shape[2] > 4:
-        image = image[0]
-    if image.ndim not in (2, 3) or image.size == 0 or (image.ndim == 3 and image.shape[2] > 4):
+
+def read_image(path, *, max_pixels=None) -> np.ndarray:
+    """Read an image file as uint8, uint16 or float32, (rows, cols[, channels]).
+
+    The extension must be one of `FORMATS`, but the file's content decides
+    how it is decoded (PNG, JPEG, TIFF, BMP or WebP).  EXIF orientation is
+    applied.  The size is
+    checked from the header against `max_pixels` (default: the module's
+    limit, 200 megapixels, see `set_limits`; 0 = none) before decoding.
+    Palette, 1-bit, CMYK and min-is-white images are converted to RGB(A) or
+    grey, with a note on stderr.  Raises `ImageFileError` with a one-line
+    message for a missing, unreadable, truncated, empty, oversized or
+    non-image file, an unsupported colour mode, or NaN/Inf samples.
+    """
+    path = Path(path)
+    limit = _LIMITS["max_pixels"] if max_pixels is None else _limit_value("max_pixels", max_pixels)
+    fmt = _sniff(path)
+    notes: list[str] = []
+    with _quiet_decoders():
+        try:
+            image = _decode(path, fmt, limit, notes)
+        except ImageFileError:
+            raise
+        except MemoryError:
+            raise ImageFileError(f"{path}: not enough memory to decode the image") from None
+        except Exception as error:  # noqa: BLE001 - every decoder has its own exception types
+            raise ImageFileError(f"{path}: cannot read image ({_reason(error, fmt)})") from None
+    image = _normalise(path, np.asarray(image))
+    for note in notes:
+        print(f"pixmig: note: {path}: {note}", file=sys.stderr)
+    return image
+
+
+def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
+    if fmt == "PNG":
+        width, height, depth, colour = _png_ihdr(path)
+        _check_input_pixels(path, height, width, limit)
+        if depth == 16 and colour != 0:  # Pillow drops 16-bit colour PNGs to 8 bits
+            if width == 0 or height == 0:
+                raise ImageFileError(f"{path}: image has zero size ({width}x{height})")
+            return _read_png16(path)
+    if fmt == "TIFF":
+        try:
+            return _read_tiff(path, limit, notes)
+        except ImageFileError:
+            raise
+        except Exception as error:  # noqa: BLE001
+            if not isinstance(error, _UsePillow) and "imagecodecs" not in str(error):
+                raise
+            notes.clear()  # a compression tifffile cannot decode alone: Pillow's libtiff can
+            return _read_pillow(path, limit, notes, formats=("TIFF",))
+    return _read_pillow(path, limit, notes)
+
+
+def _normalise(path, image: np.ndarray) -> np.ndarray:
+    if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
         raise ImageFileError(f"{path}: not a single 2-D image (shape {image.shape})")
+    if image.size == 0:
+        raise ImageFileError(f"{path}: image has zero size ({image.shape[1]}x{image.shape[0]})")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[..., 0]
     if image.dtype == np.bool_:
         image = image.astype(np.uint8) * 255
     elif image.dtype.kind == "f":
-        image = image.astype(np.float32)
+        with np.errstate(over="ignore"):  # float64 beyond float32 -> inf, reported below
+            image = image.astype(np.float32)
+        finite = np.isfinite(image)
+        if not finite.all():
+            nan = int(np.isnan(image).sum())
+            inf = int(image.size - finite.sum()) - nan
+            what = " and ".join(part for part in (f"{nan} NaN" if nan else "",
+                                                  f"{inf} infinite" if inf else "") if part)
+            raise ImageFileError(f"{path}: float image has {what} samples (or values beyond "
+                                 f"float32); {_HOW_TO_FIX_FLOATS}")
     elif image.dtype not in (np.uint8, np.uint16):
         if image.dtype.kind in "iu" and image.min() >= 0 and image.max() <= 65535:
             image = image.astype(np.uint16)
         else:
-            raise ImageFileError(f"{path}: unsupported sample type {image.dtype}")
-    return image
+            raise ImageFileError(f"{path}: unsupported sample type {image.dtype} (values "
+                                 f"{image.min()} to {image.max()}); pixmig reads 8- and "
+                                 f"16-bit integers and floats")
+    return np.ascontiguousarray(image)
 
 
 def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
@@ -139,11 +590,13 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     """
     path = Path(path)
     fmt = image_format(path)
-    if not path.parent.is_dir():
-        raise ImageFileError(f"{path}: folder {path.parent} does not exist")
+    check_output_path(path)
     image = _fit_to_format(np.asarray(image), fmt, path)
-    fd, temp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
-                                     dir=path.parent)
+    try:
+        fd, temp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
+                                         dir=path.parent)
+    except OSError as error:
+        raise _write_error(path, error) from None
     try:
         with os.fdopen(fd, "wb") as handle:
             if fmt == "PNG" and image.dtype == np.uint16 and image.ndim == 3:
@@ -156,6 +609,9 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
                     kwargs = {"compress_level": compression}
                 elif fmt in ("JPEG", "WebP"):
                     kwargs = {"quality": quality}
+                elif image.ndim == 3 and image.shape[2] == 2:  # grey + alpha, not 2-px pages
+                    kwargs = {"photometric": "minisblack", "planarconfig": "contig",
+                              "extrasamples": ["unassalpha"]}
                 plugin = "tifffile" if fmt == "TIFF" else "pillow"
                 handle.write(iio.imwrite("<bytes>", image, extension=path.suffix.lower(),
                                          plugin=plugin, **kwargs))
@@ -164,12 +620,43 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
         # mkstemp creates the file 0600; give it the mode a plain open() would.
         os.chmod(temp_name, 0o666 & ~_umask())
         os.replace(temp_name, path)
-    except BaseException:
+    except BaseException as error:
         try:
             os.unlink(temp_name)
         except OSError:
             pass
+        if isinstance(error, OSError) and not isinstance(error, ImageFileError):
+            raise _write_error(path, error) from None
         raise
+    return path
+
+
+def _write_error(path, error: OSError) -> ImageWriteError:
+    """One line for a failed write (disk full, permission, ...); keeps the errno."""
+    reason = error.strerror or _one_line(error)
+    if error.errno in (errno.ENOSPC, errno.EDQUOT):
+        reason += "; free some space and try again"
+    failure = ImageWriteError(f"{path}: cannot write ({reason}); nothing was written")
+    failure.errno = error.errno
+    return failure
+
+
+def check_output_path(path) -> Path:
+    """Check, before any work, that an image can be written at `path`.
+
+    Raises `ImageFileError` (one line) for an unknown extension, a path that
+    is a folder, a missing folder, or a folder without write permission.
+    """
+    path = Path(path)
+    image_format(path)
+    if path.is_dir():
+        raise ImageFileError(f"{path}: is a folder; give the output a file name")
+    parent = path.parent
+    if not parent.is_dir():
+        what = "is not a folder" if parent.exists() else "does not exist"
+        raise ImageFileError(f"{path}: folder {parent} {what}")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ImageFileError(f"{path}: cannot write in folder {parent} (permission denied)")
     return path
 
 
@@ -188,4 +675,6 @@ def same_file(a, b) -> bool:
 
 
 __all__ = ["read_image", "write_image", "convert_depth", "ImageFileError", "FORMATS",
-           "same_file"]
+           "same_file", "ImageWriteError", "image_size", "check_output_size",
+           "check_output_path", "set_limits", "get_limits", "limits", "DEFAULT_MAX_PIXELS",
+           "DEFAULT_MAX_OUTPUT_PIXELS"]
