@@ -27,7 +27,26 @@ def _positive_int(text: str) -> int:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    return value  # the range is checked where the value is used, with a one-line error
+
+
+def _ranged_int(text: str, low: int, high: int, what: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = low - 1
+    if not low <= value <= high:
+        raise argparse.ArgumentTypeError(f"{what} must be an integer from {low} to {high}, "
+                                         f"got {text!r}")
     return value
+
+
+def _compression(text: str) -> int:
+    return _ranged_int(text, 0, 9, "PNG compression")
+
+
+def _quality(text: str) -> int:
+    return _ranged_int(text, 1, 100, "JPEG quality")
 
 
 def _pixel_count(text: str) -> int:
@@ -118,6 +137,15 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--depth", choices=sorted(DEPTHS),
                     help="sample type of the output (default: the input's)")
     up.add_argument("--method", "-m", choices=METHODS, default="migrate")
+    up.add_argument("--tile", type=_positive_int, metavar="N",
+                    help="tile side in input pixels (default: from the device's memory)")
+    up.add_argument("--jobs", "-j", type=_positive_int, default=1, metavar="N",
+                    help="batch mode: files processed in parallel, each in its own process "
+                         "(default 1)")
+    up.add_argument("--png-compression", type=_compression, default=3, metavar="0-9",
+                    help="zlib level of PNG outputs (default 3: fast, near level 6's size)")
+    up.add_argument("--jpeg-quality", type=_quality, default=95, metavar="1-100",
+                    help="quality of JPEG and WebP outputs (default 95)")
     _add_migrate_options(up)
     roundup = up.add_argument_group(
         "roundup and geodesic (thesis ch. 3; defaults: cross-filtered, roundup 2 passes)")
@@ -240,20 +268,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class _Progress:
-    """Iteration progress on stderr, only for runs that last more than a second."""
+def _Progress(label: str, quiet: bool, unit: str = "iterations"):
+    """Progress on stderr (`pixmig_cl.progress.Progress`) for work over a second."""
+    from .progress import Progress
 
-    def __init__(self, label: str, quiet: bool):
-        self.label, self.quiet, self.start = label, quiet, time.monotonic()
-        self.shown = False
-
-    def __call__(self, done: int, total: int):
-        if self.quiet or (not self.shown and time.monotonic() - self.start < 1.0):
-            return
-        self.shown = True
-        end = "\n" if done == total or not sys.stderr.isatty() else "\r"
-        if sys.stderr.isatty() or done == total:
-            print(f"{self.label}: {done}/{total} iterations", end=end, file=sys.stderr)
+    return Progress(label, unit, quiet=quiet)
 
 
 def _check_paths(input_path, output_path):
@@ -300,31 +319,64 @@ def _upsample_params(args) -> dict:
     return _migrate_params(args) if args.method == "migrate" else filter_options
 
 
-def _upsample_file(args, params, input_path, output_path):
-    from .imagefile import read_image, write_image
-    from .upsample import upsample
+def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> str:
+    """Upsample one file, streamed band by band to `output_path`; returns the report line.
+
+    On a GPU that fails to build or allocate, the file is redone on the CPU
+    (`runtime.with_cpu_fallback`).  `bars` False keeps the progress quiet
+    (parallel jobs).
+    """
+    from .imagefile import convert_depth, read_image, write_image_bands
+    from .runtime import with_cpu_fallback
+    from .tiling import TiledUpsample
 
     _check_paths(input_path, output_path)
     _check_output_size(input_path, output_path, args.scale)
     image = read_image(input_path)
     start = time.perf_counter()
-    result = upsample(image, args.scale, method=args.method, preset=args.preset,
-                      device=args.device, progress=_Progress(str(input_path), args.quiet),
-                      **params)
-    if args.textures:
-        from .enrich import enrich
+    quiet = args.quiet or not bars
 
-        result = enrich(result, textures=_texture_list(args.textures),
-                        strength=args.enrich_strength, seed=args.enrich_seed, device=args.device)
-    if args.depth:
-        from .imagefile import convert_depth
+    def run(device):
+        job = TiledUpsample(image, args.scale, method=args.method, preset=args.preset,
+                            device=device, tile=args.tile, **params)
+        bands = job.bands(progress=_Progress(str(input_path), quiet),
+                          tile_progress=_Progress(str(input_path), quiet, "tiles"))
+        if args.textures:
+            from .enrich import enrich
 
-        result = convert_depth(result, DEPTHS[args.depth])
+            names = _texture_list(args.textures)
+            bands = ((row, enrich(band, textures=names, strength=args.enrich_strength,
+                                  seed=args.enrich_seed, device=device, row_offset=row))
+                     for row, band in bands)
+        dtype = job.dtype
+        if args.depth:
+            dtype = np.dtype(DEPTHS[args.depth])
+            bands = ((row, convert_depth(band, dtype)) for row, band in bands)
+        write_image_bands(output_path, job.out_shape, dtype, (band for _, band in bands),
+                          quality=args.jpeg_quality, compression=args.png_compression)
+        return job
+
+    job = with_cpu_fallback(run, args.device)
     elapsed = time.perf_counter() - start
-    write_image(output_path, result)
-    if not args.quiet:
-        print(f"wrote {output_path} ({result.shape[1]}x{result.shape[0]}, {args.method}, "
-              f"{args.scale}x, {elapsed:.2f} s)", file=sys.stderr)
+    tiles = f", {job.tiles} tiles" if job.tiles > 1 else ""
+    line = (f"wrote {output_path} ({job.out_shape[1]}x{job.out_shape[0]}, {args.method}, "
+            f"{args.scale}x{tiles}, {elapsed:.2f} s)")
+    if not args.quiet and bars:
+        print(line, file=sys.stderr)
+    return line
+
+
+def _upsample_job(args, params, input_path, output_path):
+    """One file of a parallel batch, in a worker process: (report line, error or None)."""
+    from .imagefile import ImageFileError, limits
+
+    try:
+        with limits(max_pixels=args.max_pixels, max_output_pixels=args.max_output_pixels):
+            return _upsample_file(args, params, input_path, output_path, bars=False), None
+    except (UsageError, ImageFileError, ValueError, OSError) as error:
+        return None, _one_line(error)
+    except Exception as error:  # noqa: BLE001 - reported per file, the batch goes on
+        return None, f"internal error: {type(error).__name__}: {_one_line(error)}"
 
 
 def batch_inputs(paths) -> list[Path]:
@@ -345,6 +397,8 @@ def _cmd_upsample(args) -> int:
     from .imagefile import ImageFileError
 
     params = _upsample_params(args)
+    if args.jobs < 1:
+        raise UsageError(f"--jobs must be at least 1, got {args.jobs}")
     if args.output_dir is None:
         if len(args.paths) != 2:
             raise UsageError("give IN and OUT, or several inputs with -o DIR")
@@ -357,18 +411,44 @@ def _cmd_upsample(args) -> int:
         raise UsageError(f"no image files in {' '.join(args.paths)}")
     written = skipped = 0
     failed = []
+    todo = []
     for input_path in inputs:
         output_path = out_dir / input_path.name
         if output_path.exists() and not args.overwrite:
             skipped += 1
-            continue
-        try:
-            _upsample_file(args, params, input_path, output_path)
-            written += 1
-        except (UsageError, ImageFileError, ValueError, OSError) as error:
-            # One bad file must not stop the batch: report it and go on.
-            print(f"pixmig: error: {_one_line(error)}", file=sys.stderr)
-            failed.append(input_path)
+        else:
+            todo.append((input_path, output_path))
+    files = _Progress("files", args.quiet or len(todo) < 2, "files")
+    if args.jobs > 1 and len(todo) > 1:
+        import concurrent.futures
+        import multiprocessing
+
+        # Spawned workers: each gets a fresh OpenCL runtime of its own.
+        with concurrent.futures.ProcessPoolExecutor(
+                max_workers=min(args.jobs, len(todo)),
+                mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {pool.submit(_upsample_job, args, params, *pair): pair[0] for pair in todo}
+            for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+                line, error = future.result()
+                if error is None:
+                    written += 1
+                    if not args.quiet:
+                        print(line, file=sys.stderr)
+                else:
+                    print(f"pixmig: error: {error}", file=sys.stderr)
+                    failed.append(futures[future])
+                files(done, len(todo))
+        failed.sort(key=inputs.index)
+    else:
+        for done, (input_path, output_path) in enumerate(todo, 1):
+            try:
+                _upsample_file(args, params, input_path, output_path)
+                written += 1
+            except (UsageError, ImageFileError, ValueError, OSError) as error:
+                # One bad file must not stop the batch: report it and go on.
+                print(f"pixmig: error: {_one_line(error)}", file=sys.stderr)
+                failed.append(input_path)
+            files(done, len(todo))
     print(f"{written} written, {skipped} skipped (already there; --overwrite redoes them), "
           f"{len(failed)} failed" + (f": {', '.join(map(str, failed))}" if failed else ""),
           file=sys.stderr)

@@ -12,6 +12,7 @@ import sys
 import tempfile
 import threading
 import warnings
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -570,51 +571,21 @@ def convert_depth(image: np.ndarray, dtype) -> np.ndarray:
     return value.astype(dtype)
 
 
-def _write_png16(handle, image: np.ndarray, compression: int):
-    import png
+def _atomic_write(path: Path, write) -> Path:
+    """``write(handle)`` into a temporary file in `path`'s folder, then rename it onto `path`.
 
-    planes = 1 if image.ndim == 2 else image.shape[2]
-    rows, cols = image.shape[:2]
-    writer = png.Writer(cols, rows, greyscale=planes in (1, 2), alpha=planes in (2, 4),
-                        bitdepth=16, compression=compression)
-    writer.write(handle, image.reshape(rows, cols * planes))
-
-
-def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int = 3) -> Path:
-    """Write `image` to `path` atomically: a temporary file, then a rename.
-
-    A failure leaves no partial file behind.  Formats that cannot hold the
-    image's depth get a converted copy (with a warning); alpha is never
-    dropped silently.  `compression` (0-9) applies to PNG, `quality` to JPEG
-    and WebP.
+    A failure (disk full included) removes the temporary file and leaves any
+    existing `path` as it was.
     """
-    path = Path(path)
-    fmt = image_format(path)
-    check_output_path(path)
-    image = _fit_to_format(np.asarray(image), fmt, path)
     try:
         fd, temp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
                                          dir=path.parent)
     except OSError as error:
         raise _write_error(path, error) from None
     try:
-        with os.fdopen(fd, "wb") as handle:
-            if fmt == "PNG" and image.dtype == np.uint16 and image.ndim == 3:
-                _write_png16(handle, image, compression)
-            else:
-                import imageio.v3 as iio
-
-                kwargs = {}
-                if fmt == "PNG":
-                    kwargs = {"compress_level": compression}
-                elif fmt in ("JPEG", "WebP"):
-                    kwargs = {"quality": quality}
-                elif image.ndim == 3 and image.shape[2] == 2:  # grey + alpha, not 2-px pages
-                    kwargs = {"photometric": "minisblack", "planarconfig": "contig",
-                              "extrasamples": ["unassalpha"]}
-                plugin = "tifffile" if fmt == "TIFF" else "pillow"
-                handle.write(iio.imwrite("<bytes>", image, extension=path.suffix.lower(),
-                                         plugin=plugin, **kwargs))
+        os.close(fd)
+        with open(temp_name, "wb") as handle:  # named: tifffile asks for the name
+            write(handle)
             handle.flush()
             os.fsync(handle.fileno())
         # mkstemp creates the file 0600; give it the mode a plain open() would.
@@ -629,6 +600,135 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
             raise _write_error(path, error) from None
         raise
     return path
+
+
+def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int = 3) -> Path:
+    """Write `image` to `path` atomically: a temporary file, then a rename.
+
+    A failure leaves no partial file behind.  Formats that cannot hold the
+    image's depth get a converted copy (with a warning); alpha is never
+    dropped silently.  `compression` (0-9) applies to PNG, `quality` to JPEG
+    and WebP.
+    """
+    path = Path(path)
+    fmt = image_format(path)
+    check_output_path(path)
+    image = _fit_to_format(np.asarray(image), fmt, path)
+
+    def write(handle):
+        if fmt == "PNG":
+            _write_png_rows(handle, image.shape, image.dtype, [image], compression)
+            return
+        import imageio.v3 as iio
+
+        kwargs = {}
+        if fmt in ("JPEG", "WebP"):
+            kwargs = {"quality": quality}
+        elif image.ndim == 3 and image.shape[2] == 2:  # grey + alpha, not 2-px pages
+            kwargs = {"photometric": "minisblack", "planarconfig": "contig",
+                      "extrasamples": ["unassalpha"]}
+        plugin = "tifffile" if fmt == "TIFF" else "pillow"
+        handle.write(iio.imwrite("<bytes>", image, extension=path.suffix.lower(),
+                                 plugin=plugin, **kwargs))
+
+    return _atomic_write(path, write)
+
+
+def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
+                      compression: int = 3) -> Path:
+    """Write an image that arrives as row bands, top to bottom, atomically.
+
+    `shape` and `dtype` are the whole image's; `bands` yields arrays of
+    ``(band rows,) + shape[1:]``.  PNG and TIFF are written band by band, so
+    the whole image is never in memory; the other formats are assembled
+    first.  Depth conversion and the alpha rule are `write_image`'s.
+    """
+    path = Path(path)
+    fmt = image_format(path)
+    check_output_path(path)
+    shape = tuple(int(n) for n in shape)
+    if fmt not in ("PNG", "TIFF"):
+        whole = np.empty(shape, dtype)
+        row = 0
+        for band in bands:
+            whole[row:row + len(band)] = band
+            row += len(band)
+        return write_image(path, whole, quality=quality, compression=compression)
+    # The target depth (and the alpha check) as write_image decides them, warned once.
+    target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
+    converted = (convert_depth(np.asarray(band), target) for band in bands)
+
+    def write(handle):
+        if fmt == "PNG":
+            _write_png_rows(handle, shape, target, converted, compression)
+        else:
+            _write_tiff_rows(handle, shape, target, converted)
+
+    return _atomic_write(path, write)
+
+
+_PNG_COLOUR_TYPES = {1: 0, 2: 4, 3: 2, 4: 6}  # channels -> PNG colour type
+_IDAT_BYTES = 1 << 20
+
+
+def _png_chunk(handle, tag: bytes, data: bytes):
+    handle.write(struct.pack(">I", len(data)))
+    handle.write(tag)
+    handle.write(data)
+    handle.write(struct.pack(">I", zlib.crc32(data, zlib.crc32(tag)) & 0xFFFFFFFF))
+
+
+def _write_png_rows(handle, shape, dtype, bands, compression: int):
+    """PNG written band by band: 8 or 16 bits, grey, grey+alpha, RGB or RGBA.
+
+    Every row uses the Up filter (the byte difference to the row above),
+    computed with NumPy a band at a time: upsampled images change slowly
+    from row to row, so it compresses well at low zlib levels.
+    """
+    rows, cols = shape[:2]
+    channels = 1 if len(shape) == 2 else shape[2]
+    depth = 16 if np.dtype(dtype) == np.uint16 else 8
+    handle.write(b"\x89PNG\r\n\x1a\n")
+    _png_chunk(handle, b"IHDR", struct.pack(">IIBBBBB", cols, rows, depth,
+                                            _PNG_COLOUR_TYPES[channels], 0, 0, 0))
+    packer = zlib.compressobj(int(compression))
+    previous = np.zeros(cols * channels * depth // 8, np.uint8)
+    pending = []
+    size = 0
+    for band in bands:
+        raw = np.ascontiguousarray(band, ">u2" if depth == 16 else np.uint8)
+        raw = raw.reshape(len(band), -1).view(np.uint8)
+        filtered = np.empty((len(raw), raw.shape[1] + 1), np.uint8)
+        filtered[:, 0] = 2  # Up
+        np.subtract(raw[:1], previous[None], out=filtered[:1, 1:])
+        np.subtract(raw[1:], raw[:-1], out=filtered[1:, 1:])
+        previous = raw[-1].copy()
+        data = packer.compress(filtered.tobytes())
+        if data:
+            pending.append(data)
+            size += len(data)
+        if size >= _IDAT_BYTES:
+            _png_chunk(handle, b"IDAT", b"".join(pending))
+            pending, size = [], 0
+    pending.append(packer.flush())
+    _png_chunk(handle, b"IDAT", b"".join(pending))
+    _png_chunk(handle, b"IEND", b"")
+
+
+def _write_tiff_rows(handle, shape, dtype, bands):
+    """Uncompressed TIFF (BigTIFF past 4 GB) written band by band with tifffile."""
+    import tifffile
+
+    channels = 1 if len(shape) == 2 else shape[2]
+    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    extra = {}
+    if channels in (2, 4):
+        extra["extrasamples"] = ("unassalpha",)
+    rows_iter = (row for band in bands for row in band)
+    with tifffile.TiffWriter(handle, bigtiff=nbytes > 2**32 - 2**25) as tif:
+        tif.write(rows_iter, shape=tuple(shape), dtype=np.dtype(dtype),
+                  photometric="rgb" if channels >= 3 else "minisblack",
+                  planarconfig="contig" if channels > 1 else None, **extra)
 
 
 def _write_error(path, error: OSError) -> ImageWriteError:

@@ -299,9 +299,11 @@ def with_cpu_fallback(work, device: str | None = None, warn=None):
     try:
         return work(device)
     except Exception as error:  # noqa: BLE001 - filtered just below
+        if not _device_failure(error):
+            raise
         entry = choose_device(device)
         cpus = [e for e in list_devices() if e.kind == "CPU"]
-        if entry.kind != "GPU" or not cpus or not _device_failure(error):
+        if entry.kind != "GPU" or not cpus:
             raise
         cpu = max(cpus, key=_score)
         first = str(error).splitlines()[0] if str(error) else type(error).__name__

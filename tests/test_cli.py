@@ -124,15 +124,17 @@ def test_alpha_is_not_dropped_silently(tmp_path, rng, capsys):
     _assert_usage_error(code, err, "alpha")
 
 
-def test_failed_write_leaves_nothing_behind(tmp_path, monkeypatch):
-    import imageio.v3 as iio
+@pytest.mark.parametrize("name", ["x.png", "x.tif", "x.jpg"])
+def test_failed_write_leaves_nothing_behind(tmp_path, monkeypatch, name):
+    import errno
+    import os
 
-    def broken(*args, **kwargs):
-        raise OSError("disk full")
+    def broken(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
 
-    monkeypatch.setattr(iio, "imwrite", broken)
-    with pytest.raises(OSError):
-        write_image(tmp_path / "x.png", np.zeros((4, 4, 3), np.uint8))
+    monkeypatch.setattr(os, "fsync", broken)
+    with pytest.raises(OSError, match="No space left"):
+        write_image(tmp_path / name, np.zeros((4, 4, 3), np.uint8))
     assert list(tmp_path.iterdir()) == []
 
 

@@ -421,7 +421,7 @@ class _FillsUp:
 
 @pytest.mark.parametrize("ext, image", [
     ("png", np.zeros((40, 40, 3), np.uint8)),
-    ("png", np.zeros((40, 40, 3), np.uint16)),  # pypng writes in pieces
+    ("png", np.zeros((40, 40, 3), np.uint16)),
     ("tif", np.zeros((40, 40), np.float32)),
 ])
 def test_disk_full_leaves_nothing_and_loses_nothing(work, capsys, monkeypatch, ext, image):
@@ -430,9 +430,10 @@ def test_disk_full_leaves_nothing_and_loses_nothing(work, capsys, monkeypatch, e
     write_image(src, image)
     out = folder / f"o.{ext}"
     out.write_bytes(b"the previous result, which must survive")
-    real_fdopen = os.fdopen
-    monkeypatch.setattr(imagefile.os, "fdopen",
-                        lambda fd, *a, **k: _FillsUp(real_fdopen(fd, *a, **k), 100))
+    real_open = open
+    monkeypatch.setattr(imagefile, "open",
+                        lambda name, *a, **k: _FillsUp(real_open(name, *a, **k), 100),
+                        raising=False)
     check_refused(folder, ["upsample", src, out, "-s", "2", "-m", "nearest"], capsys,
                   f"o.{ext}: cannot write (No space left on device; free some space")
     assert not [p for p in folder.iterdir() if p.name.startswith(".")]  # no temp file
