@@ -669,6 +669,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
 
 _PNG_COLOUR_TYPES = {1: 0, 2: 4, 3: 2, 4: 6}  # channels -> PNG colour type
 _IDAT_BYTES = 1 << 20
+_PNG_CHUNK_ROWS = 64
 
 
 def _png_chunk(handle, tag: bytes, data: bytes):
@@ -678,39 +679,94 @@ def _png_chunk(handle, tag: bytes, data: bytes):
     handle.write(struct.pack(">I", zlib.crc32(data, zlib.crc32(tag)) & 0xFFFFFFFF))
 
 
+def _deflate_piece(data, level: int) -> bytes:
+    """Raw deflate of one piece, ended on a byte boundary so that pieces concatenate."""
+    packer = zlib.compressobj(level, zlib.DEFLATED, -15)
+    return packer.compress(data) + packer.flush(zlib.Z_SYNC_FLUSH)
+
+
+def _row_pieces(bands, rows: int):
+    """The rows of `bands` regrouped into pieces of `rows` rows (the last may be shorter)."""
+    held, count = [], 0
+    for band in bands:
+        start = 0
+        while start < len(band):
+            take = min(rows - count, len(band) - start)
+            held.append(band[start:start + take])
+            count += take
+            start += take
+            if count == rows:
+                yield held[0] if len(held) == 1 else np.concatenate(held)
+                held, count = [], 0
+    if held:
+        yield np.concatenate(held)
+
+
+def _png_pieces(shape, dtype, bands):
+    """The filtered PNG scanlines, `_PNG_CHUNK_ROWS` rows at a time, however banded.
+
+    Every row uses the Up filter (the byte difference to the row above):
+    upsampled images change slowly from row to row, so it compresses well at
+    low zlib levels, and NumPy computes it fast.
+    """
+    cols = shape[1]
+    channels = 1 if len(shape) == 2 else shape[2]
+    wide = np.dtype(dtype) == np.uint16
+    previous = np.zeros(cols * channels * (2 if wide else 1), np.uint8)
+    for rows in _row_pieces(bands, _PNG_CHUNK_ROWS):
+        raw = np.ascontiguousarray(rows, ">u2" if wide else np.uint8)
+        raw = raw.reshape(len(raw), -1).view(np.uint8)
+        filtered = np.empty((len(raw), raw.shape[1] + 1), np.uint8)
+        filtered[:, 0] = 2  # Up
+        np.subtract(raw[:1], previous[None], out=filtered[:1, 1:])
+        np.subtract(raw[1:], raw[:-1], out=filtered[1:, 1:])
+        previous = raw[-1].copy()
+        yield filtered
+
+
 def _write_png_rows(handle, shape, dtype, bands, compression: int):
     """PNG written band by band: 8 or 16 bits, grey, grey+alpha, RGB or RGBA.
 
-    Every row uses the Up filter (the byte difference to the row above),
-    computed with NumPy a band at a time: upsampled images change slowly
-    from row to row, so it compresses well at low zlib levels.
+    The zlib stream is made like pigz makes it: pieces of rows are deflated
+    independently, in parallel threads (zlib releases the GIL, and the
+    device keeps computing the next band meanwhile), each ended with a sync
+    flush so that they join into one valid stream; the checksum is computed
+    in order.  A piece starts without the previous piece's history, which
+    costs well under 1 % of the size.
     """
+    import concurrent.futures
+    from collections import deque
+
     rows, cols = shape[:2]
     channels = 1 if len(shape) == 2 else shape[2]
     depth = 16 if np.dtype(dtype) == np.uint16 else 8
     handle.write(b"\x89PNG\r\n\x1a\n")
     _png_chunk(handle, b"IHDR", struct.pack(">IIBBBBB", cols, rows, depth,
                                             _PNG_COLOUR_TYPES[channels], 0, 0, 0))
-    packer = zlib.compressobj(int(compression))
-    previous = np.zeros(cols * channels * depth // 8, np.uint8)
-    pending = []
-    size = 0
-    for band in bands:
-        raw = np.ascontiguousarray(band, ">u2" if depth == 16 else np.uint8)
-        raw = raw.reshape(len(band), -1).view(np.uint8)
-        filtered = np.empty((len(raw), raw.shape[1] + 1), np.uint8)
-        filtered[:, 0] = 2  # Up
-        np.subtract(raw[:1], previous[None], out=filtered[:1, 1:])
-        np.subtract(raw[1:], raw[:-1], out=filtered[1:, 1:])
-        previous = raw[-1].copy()
-        data = packer.compress(filtered.tobytes())
-        if data:
-            pending.append(data)
-            size += len(data)
+    level = int(compression)
+    workers = max(1, min(os.cpu_count() or 1, 8))
+    checksum = 1
+    pending, size = [b"\x78\x01" if level < 2 else b"\x78\x9c"], 2
+
+    def emit(data: bytes):
+        nonlocal pending, size
+        pending.append(data)
+        size += len(data)
         if size >= _IDAT_BYTES:
             _png_chunk(handle, b"IDAT", b"".join(pending))
             pending, size = [], 0
-    pending.append(packer.flush())
+
+    with concurrent.futures.ThreadPoolExecutor(workers) as pool:
+        queue = deque()
+        for piece in _png_pieces(shape, dtype, bands):
+            checksum = zlib.adler32(piece, checksum)
+            queue.append(pool.submit(_deflate_piece, piece, level))
+            while len(queue) > 2 * workers:  # bounded memory, output in order
+                emit(queue.popleft().result())
+        while queue:
+            emit(queue.popleft().result())
+    ending = zlib.compressobj(level, zlib.DEFLATED, -15).flush(zlib.Z_FINISH)
+    emit(ending + struct.pack(">I", checksum & 0xFFFFFFFF))
     _png_chunk(handle, b"IDAT", b"".join(pending))
     _png_chunk(handle, b"IEND", b"")
 

@@ -32,9 +32,9 @@ def test_round_trip(tmp_path, rng, suffix, dtype, channels):
 
 
 def test_png_matches_the_whole_image_writer(tmp_path, rng):
-    image = _image(rng, (20, 30, 3), np.uint8)
+    image = _image(rng, (150, 30, 3), np.uint8)  # several pieces of 64 rows
     write_image(tmp_path / "whole.png", image)
-    write_image_bands(tmp_path / "bands.png", image.shape, image.dtype, _bands(image, 3))
+    write_image_bands(tmp_path / "bands.png", image.shape, image.dtype, _bands(image, 7))
     assert (tmp_path / "whole.png").read_bytes() == (tmp_path / "bands.png").read_bytes()
 
 
