@@ -326,13 +326,14 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     (`runtime.with_cpu_fallback`).  `bars` False keeps the progress quiet
     (parallel jobs).
     """
-    from .imagefile import convert_depth, read_image, write_image_bands
+    from .imagefile import convert_depth, read_icc_profile, read_image, write_image_bands
     from .runtime import with_cpu_fallback
     from .tiling import TiledUpsample
 
     _check_paths(input_path, output_path)
     _check_output_size(input_path, output_path, args.scale)
     image = read_image(input_path)
+    profile = read_icc_profile(input_path)
     start = time.perf_counter()
     quiet = args.quiet or not bars
 
@@ -353,7 +354,8 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
             dtype = np.dtype(DEPTHS[args.depth])
             bands = ((row, convert_depth(band, dtype)) for row, band in bands)
         write_image_bands(output_path, job.out_shape, dtype, (band for _, band in bands),
-                          quality=args.jpeg_quality, compression=args.png_compression)
+                          quality=args.jpeg_quality, compression=args.png_compression,
+                          icc_profile=profile)
         return job
 
     job = with_cpu_fallback(run, args.device)

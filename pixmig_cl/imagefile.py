@@ -493,6 +493,40 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
     return image
 
 
+def read_icc_profile(path) -> bytes | None:
+    """The file's embedded ICC colour profile, or None (also for unreadable files).
+
+    Only the header is read.  CMYK files give None: they are read as RGB,
+    which their profile does not describe.
+    """
+    path = Path(path)
+    try:
+        fmt = _sniff(path)
+        with _quiet_decoders():
+            if fmt == "TIFF":
+                import tifffile
+
+                with tifffile.TiffFile(path) as tif:
+                    page = tif.pages[0]
+                    profile = page.tags.valueof(34675)  # InterColorProfile
+                    if getattr(page.photometric, "name", "") == "SEPARATED":
+                        profile = None
+            else:
+                with _open_pillow(path, 0) as image:
+                    profile = None if image.mode == "CMYK" else image.info.get("icc_profile")
+    except Exception:  # noqa: BLE001 - no profile is the safe answer; read_image reports errors
+        return None
+    return bytes(profile) if profile else None
+
+
+def _profile_fits(profile: bytes | None, channels: int) -> bool:
+    """Whether an ICC profile describes images of `channels` (its colour space, bytes 16-20)."""
+    if not profile or len(profile) < 128:
+        return False
+    space = profile[16:20]
+    return space == (b"GRAY" if channels <= 2 else b"RGB ")
+
+
 def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
     if fmt == "PNG":
         width, height, depth, colour = _png_ihdr(path)
@@ -602,22 +636,26 @@ def _atomic_write(path: Path, write) -> Path:
     return path
 
 
-def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int = 3) -> Path:
+def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int = 3,
+                icc_profile: bytes | None = None) -> Path:
     """Write `image` to `path` atomically: a temporary file, then a rename.
 
     A failure leaves no partial file behind.  Formats that cannot hold the
     image's depth get a converted copy (with a warning); alpha is never
     dropped silently.  `compression` (0-9) applies to PNG, `quality` to JPEG
-    and WebP.
+    and WebP.  `icc_profile` is embedded in PNG, JPEG, WebP and TIFF files
+    when it describes the image's colour space (RGB or grey); else dropped.
     """
     path = Path(path)
     fmt = image_format(path)
     check_output_path(path)
     image = _fit_to_format(np.asarray(image), fmt, path)
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    profile = icc_profile if _profile_fits(icc_profile, channels) else None
 
     def write(handle):
         if fmt == "PNG":
-            _write_png_rows(handle, image.shape, image.dtype, [image], compression)
+            _write_png_rows(handle, image.shape, image.dtype, [image], compression, profile)
             return
         import imageio.v3 as iio
 
@@ -627,6 +665,10 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
         elif image.ndim == 3 and image.shape[2] == 2:  # grey + alpha, not 2-px pages
             kwargs = {"photometric": "minisblack", "planarconfig": "contig",
                       "extrasamples": ["unassalpha"]}
+        if profile is not None and fmt in ("JPEG", "WebP"):
+            kwargs["icc_profile"] = profile
+        elif profile is not None and fmt == "TIFF":
+            kwargs["iccprofile"] = profile
         plugin = "tifffile" if fmt == "TIFF" else "pillow"
         handle.write(iio.imwrite("<bytes>", image, extension=path.suffix.lower(),
                                  plugin=plugin, **kwargs))
@@ -635,7 +677,7 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
 
 
 def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
-                      compression: int = 3) -> Path:
+                      compression: int = 3, icc_profile: bytes | None = None) -> Path:
     """Write an image that arrives as row bands, top to bottom, atomically.
 
     `shape` and `dtype` are the whole image's; `bands` yields arrays of
@@ -653,16 +695,19 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
         for band in bands:
             whole[row:row + len(band)] = band
             row += len(band)
-        return write_image(path, whole, quality=quality, compression=compression)
+        return write_image(path, whole, quality=quality, compression=compression,
+                           icc_profile=icc_profile)
     # The target depth (and the alpha check) as write_image decides them, warned once.
     target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
     converted = (convert_depth(np.asarray(band), target) for band in bands)
+    channels = 1 if len(shape) == 2 else shape[2]
+    profile = icc_profile if _profile_fits(icc_profile, channels) else None
 
     def write(handle):
         if fmt == "PNG":
-            _write_png_rows(handle, shape, target, converted, compression)
+            _write_png_rows(handle, shape, target, converted, compression, profile)
         else:
-            _write_tiff_rows(handle, shape, target, converted)
+            _write_tiff_rows(handle, shape, target, converted, profile)
 
     return _atomic_write(path, write)
 
@@ -724,7 +769,7 @@ def _png_pieces(shape, dtype, bands):
         yield filtered
 
 
-def _write_png_rows(handle, shape, dtype, bands, compression: int):
+def _write_png_rows(handle, shape, dtype, bands, compression: int, icc_profile=None):
     """PNG written band by band: 8 or 16 bits, grey, grey+alpha, RGB or RGBA.
 
     The zlib stream is made like pigz makes it: pieces of rows are deflated
@@ -743,6 +788,8 @@ def _write_png_rows(handle, shape, dtype, bands, compression: int):
     handle.write(b"\x89PNG\r\n\x1a\n")
     _png_chunk(handle, b"IHDR", struct.pack(">IIBBBBB", cols, rows, depth,
                                             _PNG_COLOUR_TYPES[channels], 0, 0, 0))
+    if icc_profile:
+        _png_chunk(handle, b"iCCP", b"ICC profile\0\0" + zlib.compress(icc_profile))
     level = int(compression)
     workers = max(1, min(os.cpu_count() or 1, 8))
     checksum = 1
@@ -771,7 +818,7 @@ def _write_png_rows(handle, shape, dtype, bands, compression: int):
     _png_chunk(handle, b"IEND", b"")
 
 
-def _write_tiff_rows(handle, shape, dtype, bands):
+def _write_tiff_rows(handle, shape, dtype, bands, icc_profile=None):
     """Uncompressed TIFF (BigTIFF past 4 GB) written band by band with tifffile."""
     import tifffile
 
@@ -780,6 +827,8 @@ def _write_tiff_rows(handle, shape, dtype, bands):
     extra = {}
     if channels in (2, 4):
         extra["extrasamples"] = ("unassalpha",)
+    if icc_profile:
+        extra["iccprofile"] = icc_profile
     rows_iter = (row for band in bands for row in band)
     with tifffile.TiffWriter(handle, bigtiff=nbytes > 2**32 - 2**25) as tif:
         tif.write(rows_iter, shape=tuple(shape), dtype=np.dtype(dtype),
@@ -830,7 +879,7 @@ def same_file(a, b) -> bool:
     return a.resolve() == b.resolve()
 
 
-__all__ = ["read_image", "write_image", "convert_depth", "ImageFileError", "FORMATS",
-           "same_file", "ImageWriteError", "image_size", "check_output_size",
+__all__ = ["read_icc_profile", "read_image", "write_image", "write_image_bands",
+           "convert_depth", "ImageFileError", "FORMATS", "same_file", "ImageWriteError", "image_size", "check_output_size",
            "check_output_path", "set_limits", "get_limits", "limits", "DEFAULT_MAX_PIXELS",
            "DEFAULT_MAX_OUTPUT_PIXELS"]

@@ -64,3 +64,39 @@ def test_a_failing_band_leaves_nothing(tmp_path, rng):
             write_image_bands(tmp_path / name, image.shape, image.dtype, bands())
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.png"]
     assert (tmp_path / "out.png").read_bytes() == b"old"
+
+
+def _profile(space: bytes) -> bytes:
+    """A minimal ICC-like blob: a 128-byte header with the colour space at bytes 16-20."""
+    header = bytearray(128)
+    header[0:4] = (132).to_bytes(4, "big")
+    header[12:16] = b"mntr"
+    header[16:20] = space
+    header[36:40] = b"acsp"
+    return bytes(header) + b"\0" * 4
+
+
+@pytest.mark.parametrize("suffix", [".png", ".tif", ".jpg", ".webp"])
+def test_icc_profile_is_carried_through_the_cli(tmp_path, rng, capsys, suffix):
+    from PIL import Image
+
+    from pixmig_cl import cli
+    from pixmig_cl.imagefile import read_icc_profile
+
+    image = rng.integers(0, 256, (10, 12, 3), dtype=np.uint8)
+    source = tmp_path / "in.png"
+    Image.fromarray(image).save(source, icc_profile=_profile(b"RGB "))
+    assert read_icc_profile(source) == _profile(b"RGB ")
+    out = tmp_path / f"out{suffix}"
+    assert cli.main(["upsample", str(source), str(out), "-s", "2", "-q"]) == 0
+    assert read_icc_profile(out) == _profile(b"RGB ")
+
+
+def test_a_profile_of_another_colour_space_is_dropped(tmp_path, rng):
+    from pixmig_cl.imagefile import read_icc_profile
+
+    image = rng.integers(0, 256, (10, 12), dtype=np.uint8)  # grey
+    for name, profile in (("grey.png", _profile(b"GRAY")), ("rgb.png", _profile(b"RGB "))):
+        write_image(tmp_path / name, image, icc_profile=profile)
+    assert read_icc_profile(tmp_path / "grey.png") == _profile(b"GRAY")
+    assert read_icc_profile(tmp_path / "rgb.png") is None
