@@ -41,7 +41,7 @@ def test_migrate_edge_far_sharper_than_bicubic():
     assert migrated.dtype == np.uint8 and migrated.shape == (320, 320)
 
 
-@pytest.mark.parametrize("scale", [2, 3, 5, 8, 16])
+@pytest.mark.parametrize("scale", range(2, 33))
 def test_every_scale_is_finite_and_in_range(scale, rng):
     image = rng.random((9, 11, 3)).astype(np.float32)
     result = pixmig_cl.upsample(image, scale)
@@ -105,3 +105,13 @@ def test_output_beyond_the_largest_buffer_is_tiled(rt, rng, monkeypatch):
     job = TiledUpsample(image, 4)
     assert job.tiles > 1
     np.testing.assert_array_equal(job.run(), whole)
+
+
+@pytest.mark.parametrize("method", pixmig_cl.METHODS)
+def test_alpha_goes_through_the_same_lattice_or_filter(method, rng):
+    """An alpha channel equal to a colour channel comes out equal to it: same weights."""
+    yy, xx = np.mgrid[:14, :12]
+    red = np.where((yy - 7) ** 2 + (xx - 6) ** 2 < 20, 230, 20).astype(np.uint8)
+    image = np.dstack([red, rng.integers(0, 256, red.shape), 255 - red, red]).astype(np.uint8)
+    result = pixmig_cl.upsample(image, 4, method=method)
+    np.testing.assert_array_equal(result[..., 3], result[..., 0])
