@@ -50,16 +50,20 @@ typedef struct {
 // strong (0 = strongest); ties therefore share the weaker rank, so a flat
 // area is all weak.  The window holds the springs whose midpoints are within
 // 2 nodes (Chebyshev) of this spring's midpoint: 25 of its own orientation and
-// 16 of the other in the interior.
+// 16 of the other in the interior.  A negative strength marks a spring the
+// edge election (election.cl) did not keep: it is weak (rank 1) and counts
+// with its magnitude in its neighbours' windows, so the rank of the others is
+// what it would be without the election.
 inline float spring_rank(__global const float *strength_h,
                          __global const float *strength_v,
                          const int rows, const int cols,
                          const int row, const int col, const int vertical,
                          const float min_strength)
 {
-    const float own = vertical ? strength_v[row * cols + col]
+    const float raw = vertical ? strength_v[row * cols + col]
                                : strength_h[row * (cols - 1) + col];
-    if (own < min_strength) return 1.0f;
+    const float own = FABS(raw);
+    if (raw < 0.0f || own < min_strength) return 1.0f;
     int others = 0, at_least = 0;
     // Same orientation: rows/cols within +-2.
     // Other orientation: for a horizontal spring, vertical springs in rows
@@ -72,11 +76,11 @@ inline float spring_rank(__global const float *strength_h,
             if (vertical) {
                 if (r < 0 || r >= rows - 1 || c < 0 || c >= cols) continue;
                 ++others;
-                at_least += strength_v[r * cols + c] >= own;
+                at_least += FABS(strength_v[r * cols + c]) >= own;
             } else {
                 if (r < 0 || r >= rows || c < 0 || c >= cols - 1) continue;
                 ++others;
-                at_least += strength_h[r * (cols - 1) + c] >= own;
+                at_least += FABS(strength_h[r * (cols - 1) + c]) >= own;
             }
         }
     }
@@ -86,12 +90,12 @@ inline float spring_rank(__global const float *strength_h,
                 const int r = row + dr + 1, c = col + dc - 1;
                 if (r < 0 || r >= rows || c < 0 || c >= cols - 1) continue;
                 ++others;
-                at_least += strength_h[r * (cols - 1) + c] >= own;
+                at_least += FABS(strength_h[r * (cols - 1) + c]) >= own;
             } else {
                 const int r = row + dr, c = col + dc;
                 if (r < 0 || r >= rows - 1 || c < 0 || c >= cols) continue;
                 ++others;
-                at_least += strength_v[r * cols + c] >= own;
+                at_least += FABS(strength_v[r * cols + c]) >= own;
             }
         }
     }

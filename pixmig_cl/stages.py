@@ -324,3 +324,68 @@ def resample(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: in
            np.int32(rows), np.int32(cols), np.int32(out_rows), np.int32(out_cols),
            np.int32(scale), np.int32(RESAMPLE_METHODS[method]))
     return output
+
+
+def elect_springs(rt: Runtime, colour, springs: SpringBuffers, rows: int, cols: int,
+                  channels: int, floor: float, peak: float, reach: int = 1) -> SpringBuffers:
+    """Honest edge election (kernels/election.cl): springs with no elected edge
+    spring within `reach` get strength 0, so the rank makes them weak; returns
+    `springs` with the new strength buffers."""
+    n_h, n_v = rows * (cols - 1), (rows - 1) * cols
+    flags_h, flags_v = empty(rt, n_h), empty(rt, n_v)
+    grid = _grid(cols, rows)
+    rt.kernel("election.cl", "elect_springs", _channel_options(channels))(
+        rt.queue, grid, None, colour, flags_h, flags_v, np.int32(rows), np.int32(cols),
+        np.float32(floor), np.float32(peak))
+    gated_h, gated_v = empty(rt, n_h * 4), empty(rt, n_v * 4)
+    rt.kernel("election.cl", "gate_springs", _channel_options(channels))(
+        rt.queue, grid, None, flags_h, flags_v, springs.strength_h, springs.strength_v,
+        gated_h, gated_v, np.int32(rows), np.int32(cols), np.int32(reach))
+    springs.strength_h, springs.strength_v = gated_h, gated_v
+    return springs
+
+
+def fidelity_update(rt: Runtime, source, current, render, rows: int, cols: int,
+                    channels: int, sub: int, gain: float, next_colour=None):
+    """One back-projection step on node colours (kernels/fidelity.cl); returns `next_colour`."""
+    if next_colour is None:
+        next_colour = empty(rt, rows * cols * channels * 4)
+    rt.kernel("fidelity.cl", "fidelity_update", _channel_options(channels))(
+        rt.queue, _grid(cols, rows), None, source, current, render, next_colour,
+        np.int32(rows), np.int32(cols), np.int32(sub), np.float32(gain))
+    return next_colour
+
+
+def fidelity_colours(rt: Runtime, colour, position, rows: int, cols: int, channels: int,
+                     spacing: int, iterations: int, sub: int, gain: float,
+                     search_rings: int):
+    """Node colours such that the migrated output area-downsamples back to the input.
+
+    Lattice-level feedback: the relaxed lattice is interpolated at the reduced
+    scale `sub` (positions scaled by sub/spacing, so the same triangles), each
+    node's block mean is compared with its input pixel and the node colour is
+    corrected (`fidelity_update`), `iterations` times.  The result is written
+    into `colour` (the buffer the output is then interpolated from), so tiles
+    of the output still see one set of colours.
+    """
+    cl = _cl()
+    sub = int(min(max(sub, 1), spacing))
+    xy = from_device(rt, position, (rows, cols, 2), np.float32)
+    ratio = np.float32(sub) / np.float32(spacing)
+    scaled = to_device(rt, ((xy + np.float32(0.5)) * ratio - np.float32(0.5)).astype(np.float32))
+    nbytes = rows * cols * channels * 4
+    source = empty(rt, nbytes)
+    cl.enqueue_copy(rt.queue, source, colour)
+    current, spare = empty(rt, nbytes), empty(rt, nbytes)
+    cl.enqueue_copy(rt.queue, current, colour)
+    render = empty(rt, rows * sub * cols * sub * channels * 4)
+    window = (0, 0, rows * sub, cols * sub)
+    for _ in range(int(iterations)):
+        diagonal = choose_diagonals(rt, current, rows, cols, channels)
+        maps = triangle_maps(rt, scaled, diagonal, rows, cols, channels)
+        interpolate_window(rt, scaled, current, diagonal, maps, rows, cols, channels, sub,
+                           np.float32, search_rings, window, output=render)
+        fidelity_update(rt, source, current, render, rows, cols, channels, sub, gain, spare)
+        current, spare = spare, current
+    cl.enqueue_copy(rt.queue, colour, current)
+    return colour

@@ -39,6 +39,20 @@ class MigrateParams:
     max_offset: float = 3.0
     pinned: int = 2
     mass_from_springs: bool = False
+    # Honest edge election (issue 6, kernels/election.cl): a spring is elected
+    # where the colour step across it is at least `edge_floor` (0-1 units) and
+    # at least `edge_peak` times the steps two nodes before and after it; a
+    # spring with no elected spring within `edge_reach` nodes is weak whatever
+    # its rank.  edge_floor = edge_peak = 0 turns the election off (the rank alone).
+    edge_floor: float = 0.02
+    edge_peak: float = 3.0
+    edge_reach: int = 1
+    # Fidelity feedback (issue 6, kernels/fidelity.cl): node colours corrected
+    # `fidelity` times so the output area-downsamples back to the input,
+    # estimated on the lattice interpolated at scale min(U, fidelity_scale).
+    fidelity: int = 3
+    fidelity_scale: int = 2
+    fidelity_gain: float = 1.0
 
     def search_rings(self) -> int:
         # A node strays at most max_offset*U from home, so the quad holding a
@@ -48,9 +62,10 @@ class MigrateParams:
 
 PRESETS = {
     "default": MigrateParams(),
-    # Thesis §4.2.3 exactly: no step limit, tether or pinned rings.
+    # Thesis §4.2.3 exactly: no step limit, tether or pinned rings, and none of
+    # issue 6's additions (edge election, fidelity feedback).
     "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=1e30, tether=0.0,
-                            pinned=0),
+                            pinned=0, edge_floor=0.0, edge_peak=0.0, fidelity=0),
 }
 
 
@@ -139,9 +154,18 @@ def _relax_settings(params: MigrateParams, scale: int) -> dict:
 def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, progress):
     gradient = stages.sobel_gradient(rt, colour_buf, rows, cols, channels)
     springs = stages.spring_strength(rt, gradient, rows, cols)
+    if params.edge_floor > 0 or params.edge_peak > 0:
+        stages.elect_springs(rt, colour_buf, springs, rows, cols, channels,
+                             params.edge_floor, params.edge_peak, params.edge_reach)
     stages.assign_springs(rt, springs, rows, cols, _spring_table(params, scale))
-    return stages.relax(rt, springs, rows, cols, _relax_settings(params, scale),
-                        params.iterations, progress=progress)
+    position = stages.relax(rt, springs, rows, cols, _relax_settings(params, scale),
+                            params.iterations, progress=progress)
+    if params.fidelity > 0:
+        # The renderer interpolates from colour_buf: the corrected colours go there.
+        stages.fidelity_colours(rt, colour_buf, position, rows, cols, channels, scale,
+                                params.fidelity, params.fidelity_scale, params.fidelity_gain,
+                                params.search_rings())
+    return position
 
 
 def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **params):

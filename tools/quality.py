@@ -30,6 +30,146 @@ pixmig_cl = sc.import_pixmig()
 
 FULL_INPUT, QUICK_INPUT = 64, 32          # synthetic input side, input pixels
 QUICK_PHOTO_SIDE = 256                    # --quick crops photos to this side
+SMOOTH_SIGMA = 1.5                        # blur before the smooth field's gradient (issue 6)
+LINE_LOW, LINE_HIGH = 0.2, 0.8            # bright line on a dark ground (issue 6)
+
+
+# ------------------------------------------------ scenes and metrics of issue 6
+
+def bright_line_scene(input_size: int, scale: int, angle: float = 15.0,
+                      supersample: int = 8) -> sc.Scene:
+    """A bright line one input pixel wide (U output px) at `angle` on a dark ground."""
+    size = input_size * scale
+    geometry = dict(centre=(size / 2 + 0.31 * scale, size / 2), width=float(scale), angle=angle)
+
+    def field(y, x):
+        across, _ = sc.line_frame(y, x, geometry)
+        return np.where(np.abs(across) < geometry["width"] / 2, LINE_HIGH, LINE_LOW)
+
+    return sc.Scene(f"bright line 1 input px wide, rotated {angle:g} deg", "bright_line",
+                    scale, size, sc.render(field, size, supersample), geometry)
+
+
+def bright_line_metrics(image, scene, length_keep: float = 0.35, slice_px: float = 2.0) -> dict:
+    """Peak contrast, FWHM and offset of the cross-line profile (as `line_metrics`, with the
+    line bright), and the centreline's crookedness: the across-line centroid of the line's
+    excess brightness in slices `slice_px` output px long, RMS about a fitted straight line."""
+    image = np.asarray(image, np.float64)
+    scale = scene.scale
+    y, x = sc.pixel_centres(scene.size)
+    across, along = sc.line_frame(y, x, scene.geometry)
+    usable = np.abs(along) <= length_keep * scene.size
+    centres, means = sc.binned_profile(across[usable], image[usable], -4 * scale, 4 * scale)
+    p = (means - LINE_LOW) / (LINE_HIGH - LINE_LOW)          # 1 on the line, 0 off
+    nan = float("nan")
+    out = dict(contrast=nan, fwhm=nan, offset=nan, crooked=nan)
+    if len(p) < 3:
+        return out
+    core = np.abs(centres) <= scale
+    outer = np.abs(centres) >= 2 * scale
+    base = float(p[outer].mean())
+    peak_index = int(np.nonzero(core)[0][np.argmax(p[core])])
+    contrast = float(p[peak_index]) - base
+    half = base + contrast / 2
+    left = right = nan
+    for i in range(peak_index, 0, -1):
+        if p[i - 1] < half <= p[i]:
+            left = float(sc._crossing(centres, p, i - 1, half))
+            break
+    for i in range(peak_index, len(p) - 1):
+        if p[i] >= half > p[i + 1]:
+            right = float(sc._crossing(centres, p, i, half))
+            break
+    # Centreline: excess over the ground level, within 2U of the true centre.
+    level = (image - LINE_LOW) / (LINE_HIGH - LINE_LOW) - base
+    near = usable & (np.abs(across) <= 2 * scale)
+    weight = np.clip(level[near], 0, None)
+    a, t = across[near], along[near]
+    index = np.floor(t / slice_px).astype(np.int64)
+    index -= index.min()
+    wsum = np.bincount(index, weight)
+    asum = np.bincount(index, weight * a)
+    tsum = np.bincount(index, weight * t)
+    filled = wsum > 1e-9
+    if filled.sum() >= 3:
+        ca, ct = asum[filled] / wsum[filled], tsum[filled] / wsum[filled]
+        fit = np.polyval(np.polyfit(ct, ca, 1), ct)
+        out["crooked"] = float(np.sqrt(np.mean((ca - fit) ** 2)))
+    out.update(contrast=contrast, fwhm=right - left, offset=(left + right) / 2)
+    return out
+
+
+def square_extra(image, scene, corner_keep: float = 0.75) -> dict:
+    """Per-side crookedness (RMS of the 50 % contour about its fitted line) and the
+    displacement RMS over all four sides (distance of the 50 % contour from the true side)."""
+    geometry, scale = scene.geometry, scene.scale
+    half = geometry["half_side"]
+    points = sc.contour_points(np.asarray(image, np.float64), (sc.FOREGROUND + sc.BACKGROUND) / 2)
+    nan = float("nan")
+    if not len(points):
+        return dict(crooked=[nan] * 4, disp_rms=nan)
+    signed_p, along_p = sc.square_distances(points[:, 0], points[:, 1], geometry)
+    side_p = signed_p.argmax(axis=0)
+    d_p = signed_p[side_p, np.arange(len(points))]
+    t_p = along_p[side_p, np.arange(len(points))]
+    keep = (np.abs(t_p) <= corner_keep * half) & (np.abs(d_p) < 4 * scale)
+    crooked = []
+    for k in range(4):
+        sel = keep & (side_p == k)
+        if sel.sum() < 3:
+            crooked.append(nan)
+            continue
+        d, t = d_p[sel], t_p[sel]
+        fit = np.polyval(np.polyfit(t, d, 1), t)
+        crooked.append(float(np.sqrt(np.mean((d - fit) ** 2))))
+    disp = float(np.sqrt(np.mean(d_p[keep] ** 2))) if keep.any() else nan
+    return dict(crooked=crooked, disp_rms=disp)
+
+
+def blurred_gradient_ratio(result, truth, percentile: float = 99.9,
+                           sigma: float = SMOOTH_SIGMA) -> float:
+    """p-th percentile of |gradient| after a Gaussian of `sigma` px, over the truth's."""
+    from scipy.ndimage import gaussian_filter
+
+    blur = lambda im: gaussian_filter(sc.luminance(im), sigma, mode="nearest")  # noqa: E731
+    return sc.gradient_percentile_ratio(blur(result), blur(truth), percentile)
+
+
+def make_scenes(input_size: int, scale: int) -> list:
+    return [sc.disk_scene(input_size, scale), sc.square_scene(input_size, scale),
+            bright_line_scene(input_size, scale), sc.line_scene(input_size, scale),
+            sc.smooth_scene(input_size, scale)]
+
+
+# (key, description, target text, test(value, figures) -> bool or None)
+def _goal_rows(scale):
+    rows = [
+        (f"disk width {scale}x", f"disk edge width 10-90 % at {scale}x, px",
+         "<= 1.6" if scale == 8 else "<= 1.8" if scale == 16 else "-",
+         (lambda v, f: v <= 1.6) if scale == 8 else (lambda v, f: v <= 1.8) if scale == 16
+         else None),
+    ]
+    if scale != 8:
+        return rows
+    return rows + [
+        ("disk disp", "disk displacement RMS (50 % contour to circle), px", "<= 0.3",
+         lambda v, f: v <= 0.3),
+        ("square disp", "square 20 deg displacement RMS (50 % contour to sides), px", "<= 0.3",
+         lambda v, f: v <= 0.3),
+        ("square crooked", "square 20 deg crookedness, worst side, px", "<= 0.2",
+         lambda v, f: v <= 0.2),
+        ("line contrast", "bright line 15 deg: peak contrast / truth's", ">= 0.95",
+         lambda v, f: v >= 0.95),
+        ("line crooked", "bright line 15 deg: centreline crookedness, px", "<= 0.3",
+         lambda v, f: v <= 0.3),
+        ("smooth ratio", f"smooth field grad p99.9 after sigma {SMOOTH_SIGMA:g} / truth's",
+         "<= 1.35", lambda v, f: v <= 1.35),
+    ] + [item for name in sc.PHOTOS for item in (
+        (f"{name} psnr", f"{name}: PSNR dB", ">= bicubic",
+         lambda v, f, n=name: v >= f.get(("bicubic", f"{n} psnr"), np.inf) - 1e-9),
+        (f"{name} bp", f"{name}: back-projection PSNR dB", ">= 34", lambda v, f: v >= 34),
+        (f"{name} grad", f"{name}: grad p99 / original's", ">= 0.8", lambda v, f: v >= 0.8),
+    )]
 
 
 def parse_param(text: str, base) -> tuple[str, object]:
@@ -92,9 +232,12 @@ def run_method(image, scale, config, device):
 
 SCENE_COLUMNS = {
     "disk": ["width 10-90 px", "r50-R px", "contour RMS px"],
-    "square": ["width 10-90 px", "d50 px", "side RMS px (4 sides)", "wobble px"],
+    "square": ["width 10-90 px", "d50 px", "disp RMS px", "side RMS px (4 sides)",
+               "crooked px (4 sides)"],
     "line": ["contrast", "FWHM px", "offset px"],
-    "smooth": ["grad p99.9 ratio"],
+    "bright_line": ["contrast", "contrast / truth", "FWHM px", "offset px",
+                    "centreline crooked px"],
+    "smooth": ["grad p99.9 ratio", f"blurred (sigma {SMOOTH_SIGMA:g}) p99.9 ratio"],
 }
 
 SCENE_LEGEND = {
@@ -103,13 +246,19 @@ SCENE_LEGEND = {
             "iso-contour; overshoot: pixels outside the input's [min, max] (+-1e-3)",
     "square": "profile over signed distance to the nearest side (>0 outside), corners "
               "excluded; d50: 50 % crossing (>0: square grew); side RMS: RMS distance of the "
-              "50 % iso-contour from each true side line; wobble: mean over sides of the RMS "
-              "about the best-fit line (offset and tilt removed)",
+              "50 % iso-contour from each true side line; disp RMS: the same over all four "
+              "sides; crooked: per side, the RMS "
+              "about its best-fit line (offset and tilt removed)",
     "line": "cross-line profile (0.25 px bins), 1 = line level, 0 = background; contrast: "
             "peak minus local background (truth ~1); FWHM at half contrast (true width = U); "
             "offset: FWHM centre minus true centre",
+    "bright_line": "cross-line profile (0.25 px bins), 1 = line level, 0 = ground; contrast: "
+                   "peak minus local ground; contrast / truth: over the truth's own contrast; "
+                   "centreline crooked: RMS about a fitted line of the across-line centroid of "
+                   "the line's excess brightness in 2 px slices along it",
     "smooth": "grad p99.9 ratio: 99.9th percentile of |gradient| over the truth's "
-              "(>1: spurious edges or steps)",
+              "(>1: spurious edges or steps); blurred: the same after a Gaussian of "
+              f"sigma {SMOOTH_SIGMA:g} px on both",
 }
 
 
@@ -119,25 +268,51 @@ def scene_cells(kind, metrics):
                 sc.fmt(metrics["contour_rms"], 2)]
     if kind == "square":
         return [sc.fmt(metrics["width"], 2), sc.fmt(metrics["displacement"], 2),
+                sc.fmt(metrics["disp_rms"], 2),
                 "/".join(sc.fmt(v, 2) for v in metrics["straight_sides"]),
-                sc.fmt(metrics["wobble"], 2)]
+                "/".join(sc.fmt(v, 2) for v in metrics["crooked"])]
     if kind == "line":
         return [sc.fmt(metrics["contrast"], 3), sc.fmt(metrics["fwhm"], 2),
                 sc.fmt(metrics["offset"], 2)]
-    return [sc.fmt(metrics["grad_ratio"], 2)]
+    if kind == "bright_line":
+        return [sc.fmt(metrics["contrast"], 3), sc.fmt(metrics["contrast_ratio"], 3),
+                sc.fmt(metrics["fwhm"], 2), sc.fmt(metrics["offset"], 2),
+                sc.fmt(metrics["crooked"], 2)]
+    return [sc.fmt(metrics["grad_ratio"], 2), sc.fmt(metrics["blurred_ratio"], 2)]
 
 
 def measure_scene(image, scene):
     if scene.kind == "disk":
         return sc.disk_metrics(image, scene)
     if scene.kind == "square":
-        return sc.square_metrics(image, scene)
+        return {**sc.square_metrics(image, scene), **square_extra(image, scene)}
     if scene.kind == "line":
         return sc.line_metrics(image, scene)
-    return dict(grad_ratio=sc.gradient_percentile_ratio(image, scene.truth, 99.9))
+    if scene.kind == "bright_line":
+        metrics = bright_line_metrics(image, scene)
+        truth = bright_line_metrics(scene.truth, scene)["contrast"]
+        metrics["contrast_ratio"] = metrics["contrast"] / truth
+        return metrics
+    return dict(grad_ratio=sc.gradient_percentile_ratio(image, scene.truth, 99.9),
+                blurred_ratio=blurred_gradient_ratio(image, scene.truth))
 
 
-def scene_table(scene, rows, device, markdown):
+def goal_figures(scene, metrics) -> dict:
+    """The issue-6 figures one scene gives, keyed as in `_goal_rows`."""
+    u = scene.scale
+    if scene.kind == "disk":
+        return {f"disk width {u}x": metrics["width"], "disk disp": metrics["contour_rms"]}
+    if scene.kind == "square":
+        return {"square disp": metrics["disp_rms"],
+                "square crooked": float(np.nanmax(metrics["crooked"]))}
+    if scene.kind == "bright_line":
+        return {"line contrast": metrics["contrast_ratio"], "line crooked": metrics["crooked"]}
+    if scene.kind == "smooth":
+        return {"smooth ratio": metrics["blurred_ratio"]}
+    return {}
+
+
+def scene_table(scene, rows, device, markdown, figures=None):
     source = scene.input
     low, high = float(source.min()), float(source.max())
     headers = ["method", "time s", "PSNR dB", "non-finite", "overshoot %"] \
@@ -157,10 +332,14 @@ def scene_table(scene, rows, device, markdown):
             errors.append(f"{label}: output shape {result.shape}, expected {scene.truth.shape}")
             table.append([label, sc.fmt(seconds, 3)] + ["shape!"] * (len(headers) - 2))
             continue
+        metrics = measure_scene(result, scene)
+        if figures is not None:
+            for key, value in goal_figures(scene, metrics).items():
+                figures[(label, key)] = value
         table.append([label, sc.fmt(seconds, 3), sc.fmt(sc.psnr(result, scene.truth), 2),
                       str(int(np.sum(~np.isfinite(result)))),
                       sc.fmt(100 * sc.overshoot_fraction(result, low, high), 2)]
-                     + scene_cells(scene.kind, measure_scene(result, scene)))
+                     + scene_cells(scene.kind, metrics))
     n = source.shape[0]
     sc.print_title(f"{scene.name}: U={scene.scale}, input {n}x{n} -> {scene.size}x{scene.size}",
                    markdown)
@@ -170,7 +349,7 @@ def scene_table(scene, rows, device, markdown):
         print(f"  ERROR {line}")
 
 
-def photo_table(name, scale, rows, device, markdown, max_side):
+def photo_table(name, scale, rows, device, markdown, max_side, figures=None):
     original = sc.photo(name, scale, max_side)
     source = sc.to_uint8(sc.area_downsample(original, scale))
     source_float = sc.as_unit_float(source)
@@ -183,15 +362,42 @@ def photo_table(name, scale, rows, device, markdown, max_side):
             table.append([label, "error"] + ["-"] * (len(headers) - 2))
             continue
         result = sc.as_unit_float(result)
-        table.append([label, sc.fmt(seconds, 3), sc.fmt(sc.psnr(result, original), 2),
-                      sc.fmt(sc.psnr(sc.area_downsample(result, scale), source_float), 2),
-                      sc.fmt(sc.gradient_percentile_ratio(result, original, 99), 2)])
+        values = (sc.psnr(result, original),
+                  sc.psnr(sc.area_downsample(result, scale), source_float),
+                  sc.gradient_percentile_ratio(result, original, 99))
+        if figures is not None:
+            for suffix, value in zip(("psnr", "bp", "grad"), values):
+                figures[(label, f"{name} {suffix}")] = value
+        table.append([label, sc.fmt(seconds, 3)] + [sc.fmt(v, 2) for v in values])
     rows_in, cols_in = source.shape[:2]
     sc.print_title(f"photo {name}: U={scale}, input {cols_in}x{rows_in} (uint8 RGB) -> "
                    f"{original.shape[1]}x{original.shape[0]}", markdown)
     print(sc.format_table(headers, table, markdown))
     for line in errors:
         print(f"  ERROR {line}")
+
+
+def goal_table(scale, labels, figures, markdown):
+    """Issue 6's goal figures at `scale`, one column per method row, '*' where met."""
+    headers = ["goal", "target"] + list(labels)
+    table = []
+    for key, text, target, test in _goal_rows(scale):
+        if not any((label, key) in figures for label in labels):
+            continue
+        cells = [text, target]
+        for label in labels:
+            value = figures.get((label, key))
+            if value is None:
+                cells.append("-")
+                continue
+            met = test(value, figures) if test is not None and np.isfinite(value) else None
+            cells.append(sc.fmt(value, 3 if "contrast" in key or "/" in text else 2)
+                         + (" *" if met else ""))
+        table.append(cells)
+    if not table:
+        return
+    sc.print_title(f"issue 6 goals at U={scale} (* = met)", markdown)
+    print(sc.format_table(headers, table, markdown))
 
 
 def main(argv=None):
@@ -211,6 +417,13 @@ def main(argv=None):
                              f"(else {FULL_INPUT}x{FULL_INPUT}), photos cropped to "
                              f"{QUICK_PHOTO_SIDE} px")
     parser.add_argument("--no-photos", action="store_true", help="synthetic scenes only")
+    parser.add_argument("--photo-scales", type=int, nargs="+", default=[8], metavar="U",
+                        help="scales at which the photographs run (default: 8)")
+    parser.add_argument("--methods", nargs="+", default=None, metavar="NAME",
+                        help="only the method rows whose label starts with one of these "
+                             "(e.g. bicubic migrate)")
+    parser.add_argument("--scenes", nargs="+", default=None, metavar="KIND",
+                        help="only these synthetic scenes: disk square bright_line line smooth")
     parser.add_argument("--markdown", action="store_true", help="markdown tables")
     args = parser.parse_args(argv)
 
@@ -224,6 +437,8 @@ def main(argv=None):
 
     start = time.perf_counter()
     rows = method_rows(args.preset, params)
+    if args.methods:
+        rows = [r for r in rows if any(r[0].startswith(m) for m in args.methods)]
     print("pixmig_cl quality report" if not args.markdown else "## pixmig_cl quality report\n")
     sc.print_system_info(sc.system_info(pixmig_cl, args.device), args.markdown)
     print(("- " if args.markdown else "") +
@@ -235,12 +450,17 @@ def main(argv=None):
 
     input_size = QUICK_INPUT if args.quick else FULL_INPUT
     for scale in args.scales:
-        for scene in sc.make_scenes(input_size, scale):
-            scene_table(scene, rows, args.device, args.markdown)
-        if not args.no_photos:
+        figures = {}
+        for scene in make_scenes(input_size, scale):
+            if args.scenes and scene.kind not in args.scenes:
+                continue
+            scene_table(scene, rows, args.device, args.markdown, figures)
+        if not args.no_photos and scale in args.photo_scales:
             for name in sc.PHOTOS:
                 photo_table(name, scale, rows, args.device, args.markdown,
-                            QUICK_PHOTO_SIDE if args.quick else None)
+                            QUICK_PHOTO_SIDE if args.quick else None, figures)
+        goal_table(scale, [label for label, _ in rows if not label.startswith("nearest")],
+                   figures, args.markdown)
     print(("\n" if args.markdown else "\n") +
           f"total {time.perf_counter() - start:.1f} s")
 

@@ -10,7 +10,10 @@ shape (rows, cols-1); vertical spring (i, j) joins (i, j) and (i+1, j), shape
 * rank: (number of *other* springs in the window with strength >= own) /
   (number of other springs in the window), 1.0 without others; a spring
   weaker than the table's contrast floor `min_strength` (default 0) has rank
-  1.0 whatever its neighbours (it still counts in their windows).  The window is
+  1.0 whatever its neighbours (it still counts in their windows).  A
+  negative strength (a spring the edge election did not keep) has rank 1.0
+  and counts with its magnitude in its neighbours' windows: every comparison
+  is on |strength|.  The window is
   every spring, of either orientation, whose midpoint lies within Chebyshev
   distance 2 of this spring's midpoint; midpoints are (i, j + 0.5) for
   horizontal and (i + 0.5, j) for vertical springs, in (row, col) node units.
@@ -68,7 +71,8 @@ def spring_ranks(strength_h: np.ndarray, strength_v: np.ndarray, min_strength: f
     for (i, j), s in np.ndenumerate(strength_v):
         mids.append((i + 0.5, j)); values.append(s); kinds.append((1, i, j))
     mids = np.array(mids, np.float64).reshape(-1, 2)
-    values = np.array(values, np.float64)
+    raw = np.array(values, np.float64)
+    values = np.abs(raw)
     rank_h = np.zeros(strength_h.shape)
     rank_v = np.zeros(strength_v.shape)
     for k, (kind, i, j) in enumerate(kinds):
@@ -77,7 +81,7 @@ def spring_ranks(strength_h: np.ndarray, strength_v: np.ndarray, min_strength: f
         window[k] = False
         others = int(window.sum())
         rank = (np.count_nonzero(values[window] >= values[k]) / others) if others else 1.0
-        if values[k] < min_strength:
+        if raw[k] < 0 or values[k] < min_strength:
             rank = 1.0
         (rank_v if kind else rank_h)[i, j] = rank
     return rank_h, rank_v

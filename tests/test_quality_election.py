@@ -1,0 +1,185 @@
+"""Issue 6: honest edge election (kernels/election.cl), the rank's handling of
+non-elected springs, and fidelity feedback (kernels/fidelity.cl), against the
+float64 references in tests/reference/election.py; plus focused quality guards.
+
+Stated tolerances: election flags are exact except for springs whose test is
+within 1e-5 of its threshold in float64 (float32 rounding may go either way);
+gated strengths are exact (a copy or a negation); fidelity_update agrees to
+2e-6 absolute (a float32 sum of at most 64 values in 0-1 and one multiply-add).
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pixmig_cl
+from pixmig_cl import stages
+from pixmig_cl.upsample import PRESETS, MigrateParams, _spring_table
+
+from .patterns import SHAPES, structured, upload
+from .reference import election as ref
+from .reference import springs as ref_springs
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+
+
+def device_election(rt, colour, floor, peak, reach, strength_h, strength_v):
+    rows, cols, channels = colour.shape
+    springs = stages.SpringBuffers(upload(rt, strength_h.astype(np.float32)),
+                                   upload(rt, strength_v.astype(np.float32)), None, None)
+    stages.elect_springs(rt, upload(rt, colour.astype(np.float32)), springs, rows, cols,
+                         channels, floor, peak, reach)
+    return (stages.from_device(rt, springs.strength_h, (rows, cols - 1), np.float32),
+            stages.from_device(rt, springs.strength_v, (rows - 1, cols), np.float32))
+
+
+def check_election(rt, colour, floor, peak, reach, rng, what):
+    colour = colour.astype(np.float32)
+    rows, cols = colour.shape[:2]
+    # Distinct positive strengths, so a negation is visible.
+    sh = 1.0 + rng.random((rows, cols - 1)).astype(np.float32)
+    sv = 1.0 + rng.random((rows - 1, cols)).astype(np.float32)
+    got_h, got_v = device_election(rt, colour, floor, peak, reach, sh, sv)
+    fh, fv, mh, mv = ref.elect(colour, floor, peak)
+    if min(mh.min(initial=np.inf), mv.min(initial=np.inf)) < 1e-5:
+        pytest.skip(f"{what}: a spring within 1e-5 of an election threshold")
+    want_h, want_v = ref.gate(fh, fv, sh, sv, reach)
+    np.testing.assert_array_equal(got_h, want_h.astype(np.float32), err_msg=f"{what} h")
+    np.testing.assert_array_equal(got_v, want_v.astype(np.float32), err_msg=f"{what} v")
+
+
+@pytest.mark.parametrize("reach", [0, 1, 2])
+@pytest.mark.parametrize("shape", SHAPES + [(1, 6), (6, 1), (16, 15)])
+def test_election_random(rt, rng, shape, reach):
+    for channels in (1, 3):
+        colour = rng.random(shape + (channels,), dtype=np.float32)
+        check_election(rt, colour, 0.05, 1.5, reach, rng, f"random {shape}x{channels}")
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+@pytest.mark.parametrize("shape", [(9, 6), (13, 17), (16, 16)])
+def test_election_structured(rt, rng, shape, channels):
+    for name, colour in structured(*shape, channels).items():
+        for floor, peak in ((0.02, 3.0), (0.3, 1.0)):
+            # Structured images have exact ties at thresholds only for floor/peak 0.
+            fh, fv, mh, mv = ref.elect(colour, floor, peak)
+            if min(mh.min(initial=np.inf), mv.min(initial=np.inf)) < 1e-5:
+                continue
+            check_election(rt, colour, floor, peak, 1, rng, f"{name} {shape}")
+
+
+def test_rank_negative_strengths(rt, rng):
+    """A negated (not elected) spring is weak but counts by magnitude for the others."""
+    from .test_springs import run_assign
+
+    rows, cols = 11, 9
+    sh = rng.random((rows, cols - 1)) * 4
+    sv = rng.random((rows - 1, cols)) * 4
+    sh[rng.random(sh.shape) < 0.4] *= -1
+    sv[rng.random(sv.shape) < 0.4] *= -1
+    table = _spring_table(MigrateParams(), 4)
+    got_h, got_v = run_assign(rt, sh, sv, table)
+    want_h, want_v = ref_springs.assign_springs(sh.astype(np.float32), sv.astype(np.float32), table)
+    np.testing.assert_allclose(got_h, want_h, atol=1e-5)
+    np.testing.assert_allclose(got_v, want_v, atol=1e-5)
+    assert np.all(got_h[sh < 0][:, 3] == 1.0) and np.all(got_v[sv < 0][:, 3] == 1.0)
+
+
+@pytest.mark.parametrize("sub", [1, 2, 4])
+@pytest.mark.parametrize("channels", [1, 3, 4])
+def test_fidelity_update_reference(rt, rng, sub, channels):
+    rows, cols = 7, 10
+    source = rng.random((rows, cols, channels), dtype=np.float32)
+    current = rng.random((rows, cols, channels), dtype=np.float32)
+    render = rng.random((rows * sub, cols * sub, channels), dtype=np.float32)
+    for src in (source, structured(rows, cols, channels)["disk"]):
+        out = stages.fidelity_update(rt, upload(rt, src), upload(rt, current),
+                                     upload(rt, render), rows, cols, channels, sub, 0.75)
+        got = stages.from_device(rt, out, (rows, cols, channels), np.float32)
+        want = ref.fidelity_update(src, current, render, sub, 0.75)
+        np.testing.assert_allclose(got, want, rtol=0, atol=2e-6)
+
+
+# ------------------------------------------------------------ focused guards
+
+def _device_params(rt, colour, params, scale):
+    rows, cols, channels = colour.shape
+    buf = upload(rt, colour.astype(np.float32))
+    gradient = stages.sobel_gradient(rt, buf, rows, cols, channels)
+    springs = stages.spring_strength(rt, gradient, rows, cols)
+    stages.elect_springs(rt, buf, springs, rows, cols, channels, params.edge_floor,
+                         params.edge_peak, params.edge_reach)
+    stages.assign_springs(rt, springs, rows, cols, _spring_table(params, scale))
+    return (stages.from_device(rt, springs.params_h, (rows, cols - 1, 4), np.float32),
+            stages.from_device(rt, springs.params_v, (rows - 1, cols, 4), np.float32))
+
+
+def test_gently_shaded_field_elects_no_top_springs(rt):
+    """A smooth shaded field (steps far below the floor, no peaks) has every spring weak."""
+    r, c = np.mgrid[0:24, 0:24] / 24.0
+    field = 0.3 + 0.4 * np.exp(-((r - 0.4) ** 2 + (c - 0.6) ** 2) / 0.08)
+    params = PRESETS["default"]
+    ph, pv = _device_params(rt, field[:, :, None], params, 8)
+    assert np.all(ph[..., 0] == 8) and np.all(pv[..., 0] == 8)
+    # Without the election the rank elects its top springs there (the false texture).
+    off = MigrateParams(edge_floor=0.0, edge_peak=0.0)
+    from .patterns import device_springs
+    _, host = device_springs(rt, field[:, :, None].astype(np.float32), _spring_table(off, 8))
+    assert np.any(host["params_h"][..., 0] < 1)
+
+
+def test_step_edge_still_elected(rt):
+    c = np.arange(16)[None, :].repeat(12, 0)
+    step = np.where(c >= 8, 0.8, 0.2)[:, :, None]
+    ph, _ = _device_params(rt, step, PRESETS["default"], 8)
+    assert np.all(ph[2:-2, 7, 0] == pytest.approx(0.1))      # the crossing springs collapse
+    assert np.all(ph[:, :5, 0] == 8) and np.all(ph[:, 10:, 0] == 8)
+
+
+def test_thesis_preset_has_no_issue6_additions():
+    thesis = PRESETS["thesis"]
+    assert (thesis.edge_floor, thesis.edge_peak, thesis.fidelity) == (0.0, 0.0, 0)
+    assert (thesis.rank_top, thesis.rank_mid, thesis.tether, thesis.pinned) == (0.2, 0.5, 0.0, 0)
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    import quality
+
+    return {s.kind: s for s in quality.make_scenes(32, 8)}
+
+
+def test_smooth_field_gradient_ratio(scenes):
+    """No false Voronoi texture: blurred p99.9 gradient within 1.35x of the truth's at 8x."""
+    import quality
+
+    s = scenes["smooth"]
+    out = pixmig_cl.upsample(s.input, 8)
+    assert quality.blurred_gradient_ratio(out, s.truth) <= 1.35
+    thesis = pixmig_cl.upsample(s.input, 8, preset="thesis")
+    assert quality.blurred_gradient_ratio(thesis, s.truth) > 1.5
+
+
+def test_fidelity_improves_back_projection(scenes):
+    """Node-colour feedback: the output area-downsamples closer to the input, in range."""
+    import _scenes as sc
+
+    s = scenes["disk"]
+    on = pixmig_cl.upsample(s.input, 8).astype(np.float64)
+    off = pixmig_cl.upsample(s.input, 8, fidelity=0).astype(np.float64)
+    bp = lambda out: sc.psnr(sc.area_downsample(out, 8), s.input)  # noqa: E731
+    assert bp(on) >= bp(off) + 1.0
+    assert on.min() >= s.input.min() - 1e-6 and on.max() <= s.input.max() + 1e-6
+
+
+def test_bright_line_keeps_contrast(scenes):
+    """A bright line one input pixel wide at 15 deg keeps >= 85 % of its contrast at 8x
+    (0.70 without the fidelity feedback)."""
+    import quality
+
+    s = scenes["bright_line"]
+    m = quality.bright_line_metrics(pixmig_cl.upsample(s.input, 8), s)
+    truth = quality.bright_line_metrics(s.truth, s)
+    assert m["contrast"] / truth["contrast"] >= 0.85
