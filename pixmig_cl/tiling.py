@@ -143,18 +143,22 @@ class _MigrateRenderer:
             self.fallback = _CropRenderer(rt, colour, scale, out_dtype, "bilinear", {})
 
     def render(self, tile: Tile, dest: np.ndarray):
-        """Write the tile's output into `dest`, a C-contiguous array of its shape."""
+        """Write the tile's output into `dest`, an array (or view) of its shape."""
         if self.position is None:
             return self.fallback.render(tile, dest)
         rows, cols, channels = self.shape
         u = self.scale
         window = (tile.row0 * u, tile.col0 * u, (tile.row1 - tile.row0) * u,
                   (tile.col1 - tile.col0) * u)
-        _, buffer = stages.host_output(self.rt, dest.shape, dest.dtype, host=dest)
+        direct = dest.flags.c_contiguous
+        host, buffer = stages.host_output(self.rt, dest.shape, dest.dtype,
+                                          host=dest if direct else None)
         stages.interpolate_window(self.rt, self.position, self.colour_buf, self.diagonal,
                                   self.maps, rows, cols, channels, u, self.out_dtype,
                                   self.rings, window, output=buffer)
-        stages.finish_host_output(self.rt, buffer, dest)
+        stages.finish_host_output(self.rt, buffer, host)
+        if not direct:
+            dest[...] = host
 
 
 class _CropRenderer:
@@ -182,13 +186,14 @@ class _CropRenderer:
                             output=output)
 
     def render(self, tile: Tile, dest: np.ndarray):
-        """Write the tile's output into `dest`, a C-contiguous array of its shape."""
+        """Write the tile's output into `dest`, an array (or view) of its shape."""
         rows, cols, channels = self.colour.shape
         h, u = self.halo, self.scale
         r0, r1 = max(tile.row0 - h, 0), min(tile.row1 + h, rows)
         c0, c1 = max(tile.col0 - h, 0), min(tile.col1 + h, cols)
         crop_buf = stages.to_device(self.rt, self.colour[r0:r1, c0:c1])
-        whole = (r0, r1, c0, c1) == (tile.row0, tile.row1, tile.col0, tile.col1)
+        whole = ((r0, r1, c0, c1) == (tile.row0, tile.row1, tile.col0, tile.col1)
+                 and dest.flags.c_contiguous)
         crop_shape = ((r1 - r0) * u, (c1 - c0) * u, channels)
         host, buffer = stages.host_output(self.rt, crop_shape, self.out_dtype,
                                           host=dest if whole else None)
@@ -309,12 +314,7 @@ class TiledUpsample:
                 host = np.empty(shape, self.out_dtype)
             for tile in band:
                 width = (tile.col1 - tile.col0) * u
-                if len(band) == 1:
-                    renderer.render(tile, host)
-                else:
-                    part = np.empty((band_rows, width, channels), self.out_dtype)
-                    renderer.render(tile, part)
-                    host[:, tile.col0 * u:tile.col0 * u + width] = part
+                renderer.render(tile, host[:, tile.col0 * u:tile.col0 * u + width])
                 done += 1
                 if tile_progress is not None:
                     tile_progress(done, self.tiles)
