@@ -326,13 +326,15 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     (`runtime.with_cpu_fallback`).  `bars` False keeps the progress quiet
     (parallel jobs).
     """
-    from .imagefile import convert_depth, read_icc_profile, read_image, write_image_bands
+    from .imagefile import (check_format_holds, convert_depth, read_icc_profile, read_image,
+                            write_image_bands)
     from .runtime import with_cpu_fallback
     from .tiling import TiledUpsample
 
     _check_paths(input_path, output_path)
     _check_output_size(input_path, output_path, args.scale)
     image = read_image(input_path)
+    check_format_holds(output_path, 1 if image.ndim == 2 else image.shape[2])
     profile = read_icc_profile(input_path)
     start = time.perf_counter()
     quiet = args.quiet or not bars

@@ -578,10 +578,16 @@ def _normalise(path, image: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(image)
 
 
-def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
-    channels = 1 if image.ndim == 2 else image.shape[2]
+def check_format_holds(path, channels: int):
+    """Refuse, before any work, an output format that would drop the alpha channel."""
+    fmt = image_format(path)
     if channels in (2, 4) and not _ALPHA[fmt]:
         raise ImageFileError(f"{path}: {fmt} cannot store alpha; write PNG, TIFF or WebP")
+
+
+def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    check_format_holds(path, channels)
     if image.dtype.type not in _DEPTHS[fmt]:
         target = _DEPTHS[fmt][-1] if fmt != "TIFF" else np.float32
         print(f"pixmig: warning: {fmt} stores {np.dtype(target).name}; "
@@ -879,7 +885,7 @@ def same_file(a, b) -> bool:
     return a.resolve() == b.resolve()
 
 
-__all__ = ["read_icc_profile", "read_image", "write_image", "write_image_bands",
+__all__ = ["check_format_holds", "read_icc_profile", "read_image", "write_image", "write_image_bands",
            "convert_depth", "ImageFileError", "FORMATS", "same_file", "ImageWriteError", "image_size", "check_output_size",
            "check_output_path", "set_limits", "get_limits", "limits", "DEFAULT_MAX_PIXELS",
            "DEFAULT_MAX_OUTPUT_PIXELS"]

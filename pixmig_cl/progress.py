@@ -15,7 +15,7 @@ class Progress:
     Call it as ``progress(done, total)``.  On a terminal it draws a tqdm bar
     that appears once the work has run for `DELAY_S`; when stderr is not a
     terminal it prints one plain line when the work ends, and only if it took
-    that long; with ``quiet`` it prints nothing.
+    that long and had more than one step; with ``quiet`` it prints nothing.
     """
 
     def __init__(self, label: str, unit: str, *, quiet: bool = False, stream=None,
@@ -40,7 +40,7 @@ class Progress:
             self.bar.update(done - self.bar.n)
             if done >= total:
                 self.close()
-        elif done >= total and time.monotonic() - self.start >= DELAY_S:
+        elif done >= total > 1 and time.monotonic() - self.start >= DELAY_S:
             print(f"{self.label}: {done}/{total} {self.unit}", file=self.stream)
 
     def close(self):

@@ -92,3 +92,11 @@ def test_progress_bar_on_a_terminal():
     for done in range(1, 4):
         progress(done, 3)
     assert "3/3" in stream.getvalue() and "c" in stream.getvalue()
+
+
+def test_one_step_work_prints_no_plain_line(monkeypatch):
+    stream = io.StringIO()
+    clock = iter([0.0, 5.0])
+    monkeypatch.setattr("pixmig_cl.progress.time.monotonic", lambda: next(clock))
+    Progress("photo.png", "tiles", stream=stream)(1, 1)
+    assert stream.getvalue() == ""
