@@ -111,7 +111,7 @@ class Tile:
     col1: int
 
 
-def plan_bands(rows: int, cols: int, scale: int, side: int, band_rows: int) -> list[list[Tile]]:
+def plan_bands(rows: int, cols: int, side: int, band_rows: int) -> list[list[Tile]]:
     """Row bands of tiles covering the image; `side` and `band_rows` in input pixels."""
     height = max(1, min(side, band_rows))
     bands = []
@@ -242,10 +242,11 @@ class TiledUpsample:
             if isinstance(tile, bool) or int(tile) != tile or int(tile) < 1:
                 raise ValueError(f"tile must be a positive integer (input pixels), got {tile!r}")
             side = int(tile)
-        row_bytes = cols * self.scale * channels * itemsize * self.scale
-        band_rows = max(1, int(band_budget) // max(row_bytes, 1))
+        # Output bytes of one input row; a band holds at most band_budget of them.
+        input_row_bytes = cols * self.scale ** 2 * channels * itemsize
+        band_rows = max(1, int(band_budget) // input_row_bytes)
         self.tile_side = side
-        self.bands_plan = plan_bands(rows, cols, self.scale, side, band_rows)
+        self.bands_plan = plan_bands(rows, cols, side, band_rows)
         u = self.scale
         self.out_shape = (rows * u, cols * u) + (() if self.grey else (channels,))
 

@@ -88,7 +88,7 @@ def test_tile_progress_counts_every_tile(rng):
 
 
 def test_plan_covers_the_image_once():
-    bands = plan_bands(37, 42, 3, 16, 10)
+    bands = plan_bands(37, 42, 16, 10)
     covered = np.zeros((37, 42), int)
     for band in bands:
         assert len({(t.row0, t.row1) for t in band}) == 1
