@@ -9,7 +9,10 @@ How each method stays exact across tiles:
 * ``migrate`` relaxes the whole lattice once (its buffers scale with the
   input, not the output), then interpolates one output window per tile.  The
   window kernels compute every coordinate on the whole plane, so tiles are
-  bit-identical to the untiled result at every scale.
+  bit-identical to the untiled result at every scale.  Only an input whose
+  lattice does not fit the device (`LATTICE_BYTES_PER_NODE` per pixel) is
+  relaxed in strips of rows, each with `LATTICE_HALO` rows above and below;
+  those results differ from one whole lattice by at most 2/255.
 * The filters (``roundup``, ``geodesic``) and the classic resamplers run on
   the tile's input crop plus a halo wide enough that no output pixel of the
   tile can see past the crop (`halo`).  Crops start on input pixels, so
@@ -37,6 +40,12 @@ TILE_BUDGET_CPU = 1 << 30
 # Host memory of one output band (full width) when streaming.
 BAND_BUDGET = 512 << 20
 MIN_TILE = 16
+# Device bytes per lattice node of migrate (positions, velocities, forces, the
+# packed springs and their parameters, maps; measured buffers rounded up).
+LATTICE_BYTES_PER_NODE = 320
+# Input rows above and below a lattice strip: measured on a photo at 8x, 24
+# rows already give the whole lattice's result within 1/255 (0.03 px).
+LATTICE_HALO = 32
 
 
 def halo(method: str, scale: int, params: dict) -> int:
@@ -72,6 +81,22 @@ def halo(method: str, scale: int, params: dict) -> int:
             reach += passes  # the Sobel gradient of each pass's samples
         return reach + bicubic + 1
     raise ValueError(f"no halo rule for method {method!r}")
+
+
+def lattice_budget(rt) -> int:
+    """Device bytes one lattice may take: half the device memory, maps under max_alloc."""
+    return min(int(rt.device.global_mem_size) // 2,
+               rt.max_alloc() // 64 * LATTICE_BYTES_PER_NODE)  # maps: 64 B a quad
+
+
+def check_lattice_fits(rt, rows: int, cols: int, what: str):
+    """Refuse, before any work, a whole-image lattice larger than `lattice_budget`."""
+    need = rows * cols * LATTICE_BYTES_PER_NODE
+    if need > lattice_budget(rt):
+        raise ValueError(
+            f"{what} of a {cols}x{rows} image needs about {need / 2**30:.1f} GiB on "
+            f"{rt.entry.name}, more than the {lattice_budget(rt) / 2**30:.1f} GiB it can "
+            f"give one lattice; downsample the image or use a device with more memory")
 
 
 def _bytes_per_output_pixel(method: str, channels: int, itemsize: int, params: dict) -> int:
@@ -123,11 +148,14 @@ def plan_bands(rows: int, cols: int, side: int, band_rows: int) -> list[list[Til
 
 
 class _MigrateRenderer:
-    """The whole lattice relaxed once; output windows interpolated per tile."""
+    """One lattice (the image, or a strip of it) relaxed once; output windows per tile.
 
-    def __init__(self, rt, colour, scale, out_dtype, settings, progress):
+    `colour` is the lattice's input, whose first row is row `origin` of the image.
+    """
+
+    def __init__(self, rt, colour, scale, out_dtype, settings, progress, origin=0):
         rows, cols, channels = colour.shape
-        self.rt, self.scale, self.out_dtype = rt, scale, out_dtype
+        self.rt, self.scale, self.out_dtype, self.origin = rt, scale, out_dtype, origin
         self.shape, self.rings = colour.shape, settings.search_rings()
         self.colour_buf = stages.to_device(rt, colour)
         if rows >= 2 and cols >= 2:
@@ -144,6 +172,7 @@ class _MigrateRenderer:
 
     def render(self, tile: Tile, dest: np.ndarray):
         """Write the tile's output into `dest`, an array (or view) of its shape."""
+        tile = Tile(tile.row0 - self.origin, tile.row1 - self.origin, tile.col0, tile.col1)
         if self.position is None:
             return self.fallback.render(tile, dest)
         rows, cols, channels = self.shape
@@ -212,7 +241,7 @@ class TiledUpsample:
     """
 
     def __init__(self, image, scale, *, method="migrate", preset=None, device=None,
-                 tile=None, band_budget=BAND_BUDGET, **params):
+                 tile=None, band_budget=BAND_BUDGET, lattice_rows=None, **params):
         from .upsample import (METHODS, _as_float_image, _check_scale, _device_dtype,
                                _params)
 
@@ -246,9 +275,31 @@ class TiledUpsample:
         input_row_bytes = cols * self.scale ** 2 * channels * itemsize
         band_rows = max(1, int(band_budget) // input_row_bytes)
         self.tile_side = side
-        self.bands_plan = plan_bands(rows, cols, side, band_rows)
+        self.strip_rows = self._strip_rows(lattice_rows)
+        self.strips = []  # (first row, end row, bands) per lattice strip
+        for row0 in range(0, rows, self.strip_rows):
+            row1 = min(row0 + self.strip_rows, rows)
+            bands = plan_bands(row1 - row0, cols, side, band_rows)
+            self.strips.append((row0, row1, [[Tile(t.row0 + row0, t.row1 + row0, t.col0, t.col1)
+                                              for t in band] for band in bands]))
+        self.bands_plan = [band for _, _, bands in self.strips for band in bands]
         u = self.scale
         self.out_shape = (rows * u, cols * u) + (() if self.grey else (channels,))
+
+    def _strip_rows(self, lattice_rows) -> int:
+        """Input rows per migrate lattice: all of them if the lattice fits the device."""
+        rows, cols, _ = self.colour.shape
+        if lattice_rows is not None:
+            if isinstance(lattice_rows, bool) or int(lattice_rows) != lattice_rows \
+                    or int(lattice_rows) < 1:
+                raise ValueError(f"lattice_rows must be a positive integer, got {lattice_rows!r}")
+            return int(lattice_rows)
+        if self.method != "migrate":
+            return rows  # the filters' tiles carry their own halos
+        budget = lattice_budget(self.rt)
+        if rows * cols * LATTICE_BYTES_PER_NODE <= budget:
+            return rows
+        return max(budget // (cols * LATTICE_BYTES_PER_NODE) - 2 * LATTICE_HALO, 64)
 
     @staticmethod
     def _check_filter(method, params):
@@ -273,21 +324,34 @@ class TiledUpsample:
     def tiles(self) -> int:
         return sum(len(band) for band in self.bands_plan)
 
-    def _renderer(self, progress):
-        if self.method == "migrate":
-            self._lattice = _MigrateRenderer(self.rt, self.colour, self.scale, self.out_dtype,
-                                             self.settings, progress)
-            return self._lattice
-        return _CropRenderer(self.rt, self.colour, self.scale, self.out_dtype, self.method,
-                             self.params)
+    def _renderer(self, progress, row0, row1):
+        """The renderer of the strip of input rows row0:row1."""
+        if self.method != "migrate":
+            return _CropRenderer(self.rt, self.colour, self.scale, self.out_dtype, self.method,
+                                 self.params)
+        rows = self.colour.shape[0]
+        first, end = max(row0 - LATTICE_HALO, 0), min(row1 + LATTICE_HALO, rows)
+        renderer = _MigrateRenderer(self.rt, self.colour[first:end], self.scale, self.out_dtype,
+                                    self.settings, progress, origin=first)
+        # Keep the strip's own nodes: `positions` returns them.
+        if renderer.position is not None:
+            cols = self.colour.shape[1]
+            nodes = stages.from_device(self.rt, renderer.position, (end - first, cols, 2),
+                                       np.float32)[row0 - first:row1 - first]
+            nodes[..., 1] += first * self.scale
+            if self._positions is None:
+                self._positions = stages.rest_positions(rows, cols, self.scale)
+            self._positions[row0:row1] = nodes
+        return renderer
+
+    _positions = None
 
     def positions(self) -> np.ndarray:
         """(x, y) of every lattice node after a migrate run, (rows, cols, 2) float32."""
         rows, cols, _ = self.colour.shape
-        lattice = getattr(self, "_lattice", None)
-        if lattice is None or lattice.position is None:
+        if self._positions is None:
             return stages.rest_positions(rows, cols, self.scale)
-        return stages.from_device(self.rt, lattice.position, (rows, cols, 2), np.float32)
+        return self._positions
 
     def bands(self, *, progress: Callable | None = None, tile_progress: Callable | None = None,
               out: np.ndarray | None = None) -> Iterator[tuple[int, np.ndarray]]:
@@ -298,34 +362,41 @@ class TiledUpsample:
         `progress(done, total)` reports the relaxation, `tile_progress(done,
         total)` the tiles.
         """
-        renderer = self._renderer(progress)
-        u, channels = self.scale, self.colour.shape[2]
         done = 0
-        for band in self.bands_plan:
-            first = band[0]
-            band_rows = (first.row1 - first.row0) * u
-            shape = (band_rows, self.out_shape[1], channels)
-            if out is not None:
-                target = out[first.row0 * u:first.row0 * u + band_rows]
-                target = target.reshape(shape) if self.grey else target
-            else:
-                target = None
-            host = target if target is not None and self.out_dtype == self.dtype else None
-            if host is None:
-                host = np.empty(shape, self.out_dtype)
-            for tile in band:
-                width = (tile.col1 - tile.col0) * u
-                renderer.render(tile, host[:, tile.col0 * u:tile.col0 * u + width])
-                done += 1
-                if tile_progress is not None:
-                    tile_progress(done, self.tiles)
-            band_out = host if host.dtype == self.dtype else host.astype(self.dtype)
-            if target is not None and band_out is not target:
-                target[...] = band_out
-                band_out = target
-            if self.grey:
-                band_out = band_out.reshape(shape[:2])
-            yield first.row0 * u, band_out
+        for strip_row0, strip_row1, strip_bands in self.strips:
+            renderer = self._renderer(progress, strip_row0, strip_row1)
+            for band in strip_bands:
+                yield from self._band(renderer, band, out, tile_progress, done)
+                done += len(band)
+            renderer = None  # free this strip's lattice before the next one is built
+
+    def _band(self, renderer, band, out, tile_progress, done):
+        """Render one band of tiles and yield (output row, band)."""
+        u, channels = self.scale, self.colour.shape[2]
+        first = band[0]
+        band_rows = (first.row1 - first.row0) * u
+        shape = (band_rows, self.out_shape[1], channels)
+        if out is not None:
+            target = out[first.row0 * u:first.row0 * u + band_rows]
+            target = target.reshape(shape) if self.grey else target
+        else:
+            target = None
+        host = target if target is not None and self.out_dtype == self.dtype else None
+        if host is None:
+            host = np.empty(shape, self.out_dtype)
+        for tile in band:
+            width = (tile.col1 - tile.col0) * u
+            renderer.render(tile, host[:, tile.col0 * u:tile.col0 * u + width])
+            done += 1
+            if tile_progress is not None:
+                tile_progress(done, self.tiles)
+        band_out = host if host.dtype == self.dtype else host.astype(self.dtype)
+        if target is not None and band_out is not target:
+            target[...] = band_out
+            band_out = target
+        if self.grey:
+            band_out = band_out.reshape(shape[:2])
+        yield first.row0 * u, band_out
 
     def run(self, *, progress=None, tile_progress=None) -> np.ndarray:
         """The whole output as one array."""

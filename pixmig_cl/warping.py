@@ -9,6 +9,7 @@ import numpy as np
 
 from . import stages
 from .runtime import get_runtime
+from .tiling import check_lattice_fits
 from .upsample import _as_float_image, _device_dtype
 
 STYLES = ("none", "watercolor", "watercolor-full")
@@ -196,12 +197,14 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     settings.check()
     colour, dtype, grey = _as_float_image(image)
     rows, cols, channels = colour.shape
+    rt = get_runtime(device)
+    # The warp relaxes one lattice of the whole image (its output is the input's size).
+    check_lattice_fits(rt, rows, cols, "the warp")
     if labels is None:
         labels = segment(image, segment_size=settings.segment_size,
                          compactness=settings.compactness)
     elif np.shape(labels) != (rows, cols):
         raise ValueError(f"labels must have shape {(rows, cols)}, got {np.shape(labels)}")
-    rt = get_runtime(device)
     colour_buf = stages.to_device(rt, colour)
     result = stages.empty(rt, rows * cols * channels * 4)
     if rows >= 2 and cols >= 2:

@@ -117,3 +117,27 @@ def test_halo_grows_with_the_filter_reach():
 def test_bad_tile(rng, tile):
     with pytest.raises(ValueError, match="tile"):
         pixmig_cl.upsample(_image(rng, (8, 8)), 2, tile=tile)
+
+
+def test_lattice_strips_match_the_whole_lattice(rng):
+    """Strips of the lattice with their halo: within 2/255, nodes within 0.1 px."""
+    from skimage import data, transform
+
+    photo = transform.resize(data.astronaut(), (150, 90), anti_aliasing=True)
+    image = np.rint(photo * 255).astype(np.uint8)
+    whole = TiledUpsample(image, 4)
+    striped = TiledUpsample(image, 4, lattice_rows=40, tile=32)
+    assert len(striped.strips) == 4 and len(whole.strips) == 1
+    want, got = whole.run(), striped.run()
+    diff = np.abs(got.astype(int) - want.astype(int))
+    assert diff.max() <= 2 and np.mean(diff > 0) < 0.01
+    assert np.abs(striped.positions() - whole.positions()).max() < 0.1
+
+
+def test_lattice_strips_when_the_device_is_small(rt, rng, monkeypatch):
+    image = rng.integers(0, 256, (300, 200, 3), dtype=np.uint8)
+    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 200 * 100 * 64)
+    job = TiledUpsample(image, 2)
+    assert len(job.strips) > 1
+    assert all(r1 - r0 <= job.strip_rows for r0, r1, _ in job.strips)
+    assert job.run().shape == (600, 400, 3)

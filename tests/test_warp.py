@@ -158,3 +158,12 @@ def test_warp_writes_every_pixel_of_a_poisoned_buffer(rt, rng):
                                int(np.ceil(W._max_offset(params))) + 1, output=output)
     result = stages.from_device(rt, output, image.shape, np.float32)
     assert not np.isnan(result).any()
+
+
+def test_a_warp_larger_than_the_device_is_refused_before_work(rt, rng, monkeypatch):
+    import pixmig_cl
+
+    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 64 * 100)
+    image = rng.integers(0, 256, (40, 40, 3), dtype=np.uint8)
+    with pytest.raises(ValueError, match="downsample the image or use a device"):
+        pixmig_cl.warp(image, seed=1)
