@@ -19,48 +19,74 @@ inline float keys_weight(float t)
     return 0.0f;
 }
 
-// method: 0 nearest, 1 bilinear, 2 bicubic.
-__kernel void resample(__global const float *colour, __global OUT_T *output,
-                       const int rows, const int cols,
-                       const int out_rows, const int out_cols,
-                       const int scale, const int method)
+// Nearest: output pixel (y, x) copies input pixel (y / U, x / U).
+__kernel void resample_nearest(__global const float *colour, __global OUT_T *output,
+                               const int rows, const int cols,
+                               const int out_rows, const int out_cols, const int scale)
 {
     const int x = get_global_id(0);
     const int y = get_global_id(1);
     if (y >= out_rows || x >= out_cols) return;
     const int out_index = (y * out_cols + x) * CHANNELS;
-    if (method == 0) {
-        const int r = min(y / scale, rows - 1), c = min(x / scale, cols - 1);
-        for (int ch = 0; ch < CHANNELS; ++ch)
-            output[out_index + ch] = store_value(colour[(r * cols + c) * CHANNELS + ch]);
-        return;
-    }
-    const float sy = (y + 0.5f) / scale - 0.5f;
-    const float sx = (x + 0.5f) / scale - 0.5f;
-    const int r0 = (int)FLOOR(sy), c0 = (int)FLOOR(sx);
-    const float fy = sy - r0, fx = sx - c0;
-    float wy[4], wx[4];
-    int lo, hi;
+    const int r = min(y / scale, rows - 1), c = min(x / scale, cols - 1);
+    for (int ch = 0; ch < CHANNELS; ++ch)
+        output[out_index + ch] = store_value(colour[(r * cols + c) * CHANNELS + ch]);
+}
+
+// ---- Bilinear and bicubic, separable ------------------------------------------
+// Pass 1 (resample_rows): every input row is resampled along x into a float
+// plane of rows x out_cols; pass 2 (resample_columns) resamples that plane
+// along y into the output: 2 x 4 taps per output pixel instead of 4 x 4.
+// method: 1 bilinear, 2 bicubic.
+inline int taps(const float s, const int method, float *w)
+{
+    const int i0 = (int)FLOOR(s);
+    const float f = s - i0;
     if (method == 1) {
-        wy[0] = 1.0f - fy; wy[1] = fy; wx[0] = 1.0f - fx; wx[1] = fx;
-        lo = 0; hi = 1;
-    } else {
-        for (int k = 0; k < 4; ++k) {
-            wy[k] = keys_weight(fy - (k - 1));
-            wx[k] = keys_weight(fx - (k - 1));
-        }
-        lo = -1; hi = 2;
+        w[0] = 1.0f - f; w[1] = f; w[2] = 0.0f; w[3] = 0.0f;
+        return i0;
     }
+    for (int k = 0; k < 4; ++k) w[k] = keys_weight(f - (k - 1));
+    return i0 - 1;
+}
+
+__kernel void resample_rows(__global const float *colour, __global float *plane,
+                            const int rows, const int cols, const int out_cols,
+                            const int scale, const int method)
+{
+    const int x = get_global_id(0);
+    const int r = get_global_id(1);
+    if (r >= rows || x >= out_cols) return;
+    float w[4];
+    const int first = taps((x + 0.5f) / scale - 0.5f, method, w);
+    const int n = method == 1 ? 2 : 4;
     float acc[CHANNELS];
     for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] = 0.0f;
-    for (int i = lo; i <= hi; ++i) {
-        const int r = clamp(r0 + i, 0, rows - 1);
-        for (int j = lo; j <= hi; ++j) {
-            const int c = clamp(c0 + j, 0, cols - 1);
-            const float w = wy[i - lo] * wx[j - lo];
-            for (int ch = 0; ch < CHANNELS; ++ch)
-                acc[ch] += w * colour[(r * cols + c) * CHANNELS + ch];
-        }
+    for (int k = 0; k < n; ++k) {
+        const int c = clamp(first + k, 0, cols - 1);
+        for (int ch = 0; ch < CHANNELS; ++ch)
+            acc[ch] += w[k] * colour[(r * cols + c) * CHANNELS + ch];
     }
+    for (int ch = 0; ch < CHANNELS; ++ch) plane[(r * out_cols + x) * CHANNELS + ch] = acc[ch];
+}
+
+__kernel void resample_columns(__global const float *plane, __global OUT_T *output,
+                               const int rows, const int out_rows, const int out_cols,
+                               const int scale, const int method)
+{
+    const int x = get_global_id(0);
+    const int y = get_global_id(1);
+    if (y >= out_rows || x >= out_cols) return;
+    float w[4];
+    const int first = taps((y + 0.5f) / scale - 0.5f, method, w);
+    const int n = method == 1 ? 2 : 4;
+    float acc[CHANNELS];
+    for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] = 0.0f;
+    for (int k = 0; k < n; ++k) {
+        const int r = clamp(first + k, 0, rows - 1);
+        for (int ch = 0; ch < CHANNELS; ++ch)
+            acc[ch] += w[k] * plane[(r * out_cols + x) * CHANNELS + ch];
+    }
+    const int out_index = (y * out_cols + x) * CHANNELS;
     for (int ch = 0; ch < CHANNELS; ++ch) output[out_index + ch] = store_value(acc[ch]);
 }

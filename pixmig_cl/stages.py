@@ -21,7 +21,7 @@ RELAX_SETTINGS = np.dtype(
     [(name, np.float32) for name in (
         "spacing", "angular", "time_step", "max_step",
         "tether_radius", "tether", "max_offset")]
-    + [(name, np.int32) for name in ("pinned", "mass_from_springs", "pad0", "pad1", "pad2")])
+    + [(name, np.int32) for name in ("pinned", "mass_from_springs", "anchored", "pad1", "pad2")])
 
 OUTPUT_TYPES = {
     np.dtype(np.uint8): ("uchar", "-DOUT_UCHAR"),
@@ -131,6 +131,8 @@ class SpringBuffers:
     tangent_v: object
     params_h: object = None
     params_v: object = None
+    elected_h: object = None     # uchar flags of the edge election, when it ran
+    elected_v: object = None
 
 
 def spring_strength(rt: Runtime, gradient, rows: int, cols: int) -> SpringBuffers:
@@ -198,11 +200,12 @@ def rest_positions(rows: int, cols: int, spacing: float) -> np.ndarray:
 
 
 def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: dict,
-          iterations: int, position=None, progress=None):
+          iterations: int, position=None, progress=None, anchor=None):
     """Run `iterations` relaxation steps from rest (or from `position`); returns positions.
 
     A given `position` buffer is used as one of the ping-pong buffers, so its
-    contents are overwritten.
+    contents are overwritten.  `anchor` (float8 per node, `edge_anchors`) adds
+    the sub-pixel edge anchors to every step.
     """
     cl = _cl()
     nbytes = rows * cols * 8
@@ -215,6 +218,9 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
     constants_struct = np.zeros((), RELAX_SETTINGS)
     for name in RELAX_SETTINGS.names:
         constants_struct[name] = settings.get(name, 0)
+    constants_struct["anchored"] = int(anchor is not None)
+    if anchor is None:
+        anchor = empty(rt, 32)
     grid = _grid(cols, rows)
     packed_h, packed_v = empty(rt, rows * (cols - 1) * 16), empty(rt, (rows - 1) * cols * 16)
     rt.kernel("forces.cl", "pack_springs")(
@@ -229,7 +235,8 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
         np.int32(cols), np.int32(bool(settings.get("mass_from_springs"))))
     step_kernel = rt.kernel("forces.cl", "relax_step")
     step_kernel.set_args(position, velocity, position_next, velocity_next, constants,
-                         force_h, force_v, np.int32(rows), np.int32(cols), constants_struct)
+                         force_h, force_v, anchor, np.int32(rows), np.int32(cols),
+                         constants_struct)
     for step in range(iterations):
         cl.enqueue_nd_range_kernel(rt.queue, forces, grid, None)
         cl.enqueue_nd_range_kernel(rt.queue, step_kernel, grid, None)
@@ -319,10 +326,21 @@ def resample(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: in
     out_rows, out_cols = rows * scale, cols * scale
     if output is None:
         output = empty(rt, out_rows * out_cols * channels * np.dtype(out_dtype).itemsize)
-    kernel = rt.kernel("resample.cl", "resample", _channel_options(channels, out_dtype))
-    kernel(rt.queue, _grid(out_cols, out_rows), None, colour, output,
-           np.int32(rows), np.int32(cols), np.int32(out_rows), np.int32(out_cols),
-           np.int32(scale), np.int32(RESAMPLE_METHODS[method]))
+    code = np.int32(RESAMPLE_METHODS[method])
+    options = _channel_options(channels, out_dtype)
+    if method == "nearest":
+        rt.kernel("resample.cl", "resample_nearest", options)(
+            rt.queue, _grid(out_cols, out_rows), None, colour, output, np.int32(rows),
+            np.int32(cols), np.int32(out_rows), np.int32(out_cols), np.int32(scale))
+        return output
+    # Separable: along rows into a float plane, then along columns.
+    plane = empty(rt, rows * out_cols * channels * 4)
+    rt.kernel("resample.cl", "resample_rows", options)(
+        rt.queue, _grid(out_cols, rows), None, colour, plane, np.int32(rows), np.int32(cols),
+        np.int32(out_cols), np.int32(scale), code)
+    rt.kernel("resample.cl", "resample_columns", options)(
+        rt.queue, _grid(out_cols, out_rows), None, plane, output, np.int32(rows),
+        np.int32(out_rows), np.int32(out_cols), np.int32(scale), code)
     return output
 
 
@@ -342,7 +360,21 @@ def elect_springs(rt: Runtime, colour, springs: SpringBuffers, rows: int, cols: 
         rt.queue, grid, None, flags_h, flags_v, springs.strength_h, springs.strength_v,
         gated_h, gated_v, np.int32(rows), np.int32(cols), np.int32(reach))
     springs.strength_h, springs.strength_v = gated_h, gated_v
+    springs.elected_h, springs.elected_v = flags_h, flags_v
     return springs
+
+
+def edge_anchors(rt: Runtime, colour, springs: SpringBuffers, rows: int, cols: int,
+                 channels: int, spacing: float, gap: float, stiffness: float,
+                 min_contrast: float):
+    """Sub-pixel edge anchors (kernels/subpixel.cl) of the elected springs: a float8
+    per node, (A.xx, A.xy, A.yy, b.x, b.y, 0, 0, 0), force = b - A p."""
+    anchor = empty(rt, rows * cols * 32)
+    rt.kernel("subpixel.cl", "edge_anchors", _channel_options(channels))(
+        rt.queue, _grid(cols, rows), None, colour, springs.elected_h, springs.elected_v,
+        springs.tangent_h, springs.tangent_v, anchor, np.int32(rows), np.int32(cols),
+        np.float32(spacing), np.float32(gap), np.float32(stiffness), np.float32(min_contrast))
+    return anchor
 
 
 def fidelity_update(rt: Runtime, source, current, render, rows: int, cols: int,

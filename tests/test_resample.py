@@ -1,4 +1,4 @@
-"""kernels/resample.cl (resample) against the float64 reference."""
+"""kernels/resample.cl (nearest; separable bilinear and bicubic) against the float64 reference."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Float64 reference of kernels/resample.cl (resample).
+"""Float64 reference of kernels/resample.cl (resample_nearest, resample_rows + resample_columns).
 
 Output pixel (x, y) of an integer upscale U samples the input at
 src = ((x + 0.5) / U - 0.5, (y + 0.5) / U - 0.5); samples outside the image
