@@ -20,7 +20,8 @@ typedef struct {
     float max_offset;     // hard limit of the distance from home (px)
     int pinned;           // rings of border nodes held at home
     int mass_from_springs; // node mass = sum of incident stiffness (else 1)
-    int pad0, pad1, pad2;
+    int anchored;         // add the sub-pixel edge anchors (subpixel.cl)
+    int pad1, pad2;
 } relax_settings;
 
 // atan(x) for |x| <= 1 within 0.0016 rad (a polynomial: cheaper than atan2
@@ -140,7 +141,7 @@ __kernel void node_constants(__global const float4 *params_h,
         damping, mass_from_springs ? FMAX(stiffness_sum, 1e-3f) : 1.0f);
 }
 
-// Gather the (at most 4) spring forces of each node, add the tether, damp
+// Gather the (at most 4) spring forces of each node, add the anchor and the tether, damp
 // (Eq. 4.8) and take the Euler step under the constraints.
 __kernel void relax_step(__global const float2 *position_in,
                          __global const float2 *velocity_in,
@@ -149,6 +150,7 @@ __kernel void relax_step(__global const float2 *position_in,
                          __global const float2 *constants,
                          __global const float2 *force_h,
                          __global const float2 *force_v,
+                         __global const float8 *anchor,
                          const int rows, const int cols,
                          const relax_settings cfg)
 {
@@ -174,6 +176,12 @@ __kernel void relax_step(__global const float2 *position_in,
     if (col + 1 < cols) force += force_h[row * (cols - 1) + col];
     if (row > 0) force -= force_v[(row - 1) * cols + col];
     if (row + 1 < rows) force += force_v[row * cols + col];
+    // Sub-pixel edge anchor (subpixel.cl): pulls the node onto its edge line.
+    if (cfg.anchored) {
+        const float8 an = anchor[node];
+        force += (float2)(an.s3 - (an.s0 * p.x + an.s1 * p.y),
+                          an.s4 - (an.s1 * p.x + an.s2 * p.y));
+    }
     const float2 node_constant = constants[node];
     const float damping = node_constant.x, mass = node_constant.y;
 

@@ -347,8 +347,9 @@ def resample(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: in
 def elect_springs(rt: Runtime, colour, springs: SpringBuffers, rows: int, cols: int,
                   channels: int, floor: float, peak: float, reach: int = 1) -> SpringBuffers:
     """Honest edge election (kernels/election.cl): springs with no elected edge
-    spring within `reach` get strength 0, so the rank makes them weak; returns
-    `springs` with the new strength buffers."""
+    spring within `reach` get their strength negated, so the rank makes them
+    weak; returns `springs` with the new strength buffers and the election's
+    flags (`elected_h`, `elected_v`, for `edge_anchors`)."""
     n_h, n_v = rows * (cols - 1), (rows - 1) * cols
     flags_h, flags_v = empty(rt, n_h), empty(rt, n_v)
     grid = _grid(cols, rows)

@@ -53,6 +53,12 @@ class MigrateParams:
     fidelity: int = 3
     fidelity_scale: int = 2
     fidelity_gain: float = 1.0
+    # Sub-pixel edge placement (issue 6, kernels/subpixel.cl): the ends of every
+    # elected spring are pulled, with stiffness `anchor`, onto the edge line
+    # through the crossing its input pixels' fractions imply, `anchor_gap` output
+    # px either side.  0 = off.  Needs the election (edge_floor or edge_peak > 0).
+    anchor: float = 1.0
+    anchor_gap: float = 0.05
 
     def search_rings(self) -> int:
         # A node strays at most max_offset*U from home, so the quad holding a
@@ -65,7 +71,8 @@ PRESETS = {
     # Thesis §4.2.3 exactly: no step limit, tether or pinned rings, and none of
     # issue 6's additions (edge election, fidelity feedback).
     "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=1e30, tether=0.0,
-                            pinned=0, edge_floor=0.0, edge_peak=0.0, fidelity=0),
+                            pinned=0, edge_floor=0.0, edge_peak=0.0, fidelity=0,
+                            anchor=0.0),
 }
 
 
@@ -158,8 +165,14 @@ def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, prog
         stages.elect_springs(rt, colour_buf, springs, rows, cols, channels,
                              params.edge_floor, params.edge_peak, params.edge_reach)
     stages.assign_springs(rt, springs, rows, cols, _spring_table(params, scale))
+    anchor = None
+    if params.anchor > 0 and springs.elected_h is not None:
+        anchor = stages.edge_anchors(rt, colour_buf, springs, rows, cols, channels, scale,
+                                     params.anchor_gap, params.anchor,
+                                     max(params.edge_floor, 1e-6))
     position = stages.relax(rt, springs, rows, cols, _relax_settings(params, scale),
-                            params.iterations, progress=progress)
+                            params.iterations, progress=progress, anchor=anchor)
+    del anchor  # 32 bytes a node, not needed by the fidelity feedback
     if params.fidelity > 0:
         # The renderer interpolates from colour_buf: the corrected colours go there.
         stages.fidelity_colours(rt, colour_buf, position, rows, cols, channels, scale,

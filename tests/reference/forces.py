@@ -14,6 +14,7 @@ at home = ((j + 0.5) U - 0.5, (i + 0.5) U - 0.5)):
    delta in (-pi/4, pi/4) the signed angle of the (directionless) spring from
    t, i.e. atan2(t x e, t.e) with both flipped when t.e < 0.  The force on b
    is the exact negative.
+   With an `anchor` (tests/reference/subpixel.py), F += b - A p.
 3. damping mu = max of the incident springs' damping (0 without springs).
 4. Tether: if |p - home| = D > tether_radius, F -= tether (D - R) / D (p - home).
 5. mass m = max(sum of incident stiffness, 1e-3) if mass_from_springs else 1.
@@ -63,8 +64,11 @@ def spring_force_on_a(a, b, params, tangent, angular) -> tuple[float, float]:
 
 
 def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
-               settings: dict):
-    """One step; returns (position_out, velocity_out), float64 (rows, cols, 2)."""
+               settings: dict, anchor=None):
+    """One step; returns (position_out, velocity_out), float64 (rows, cols, 2).
+
+    `anchor`: optional (rows, cols, 8) sub-pixel edge anchors (A.xx, A.xy, A.yy,
+    b.x, b.y, ...), whose force b - A p joins the spring forces."""
     position = np.asarray(position, np.float64)
     velocity = np.asarray(velocity, np.float64)
     rows, cols, _ = position.shape
@@ -86,6 +90,7 @@ def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
     hi_x, hi_y = (cols - 0.5) * spacing - 0.5, (rows - 0.5) * spacing - 0.5
     pos_out = np.empty_like(position)
     vel_out = np.empty_like(position)
+    an = None if anchor is None else np.asarray(anchor, np.float64).tolist()
     for i in range(rows):
         for j in range(cols):
             hx, hy = (j + 0.5) * spacing - 0.5, (i + 0.5) * spacing - 0.5
@@ -116,6 +121,10 @@ def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
                     fx, fy = fx - gx, fy - gy
                 damping = max(damping, sp[2])
                 stiffness_sum += sp[1]
+            if an is not None:
+                axx, axy, ayy, bx, by = an[i][j][:5]
+                fx += bx - (axx * px + axy * py)
+                fy += by - (axy * px + ayy * py)
             ox, oy = px - hx, py - hy
             dist = math.hypot(ox, oy)
             if dist > tether_radius:
@@ -144,7 +153,7 @@ def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
 
 
 def relax(params_h, params_v, tangent_h, tangent_v, settings: dict, iterations: int,
-          position=None, velocity=None):
+          position=None, velocity=None, anchor=None):
     """`iterations` steps from rest (or `position`) and zero (or `velocity`) velocity."""
     rows, cols = np.asarray(params_v).shape[0] + 1, np.asarray(params_h).shape[1] + 1
     if position is None:
@@ -153,7 +162,7 @@ def relax(params_h, params_v, tangent_h, tangent_v, settings: dict, iterations: 
     velocity = np.zeros_like(position) if velocity is None else np.asarray(velocity, np.float64)
     for _ in range(iterations):
         position, velocity = relax_step(position, velocity, params_h, params_v,
-                                        tangent_h, tangent_v, settings)
+                                        tangent_h, tangent_v, settings, anchor)
     return position, velocity
 
 
