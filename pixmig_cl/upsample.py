@@ -50,7 +50,7 @@ class MigrateParams:
     # Fidelity feedback (issue 6, kernels/fidelity.cl): node colours corrected
     # `fidelity` times so the output area-downsamples back to the input,
     # estimated on the lattice interpolated at scale min(U, fidelity_scale).
-    fidelity: int = 3
+    fidelity: int = 2
     fidelity_scale: int = 2
     fidelity_gain: float = 1.0
     # Sub-pixel edge placement (issue 6, kernels/subpixel.cl): the ends of every

@@ -106,10 +106,23 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
         colour_buf = step("upload", stages.to_device, rt, colour)
         gradient = step("sobel", stages.sobel_gradient, rt, colour_buf, rows, cols, channels)
         springs = step("spring strength", stages.spring_strength, rt, gradient, rows, cols)
+        if params.edge_floor > 0 or params.edge_peak > 0:
+            step("edge election", stages.elect_springs, rt, colour_buf, springs, rows, cols,
+                 channels, params.edge_floor, params.edge_peak, params.edge_reach)
         step("rank + assign springs", stages.assign_springs, rt, springs, rows, cols,
              api._spring_table(params, scale))
+        anchor = None
+        if params.anchor > 0 and springs.elected_h is not None:
+            anchor = step("sub-pixel anchors", stages.edge_anchors, rt, colour_buf, springs,
+                          rows, cols, channels, scale, params.anchor_gap, params.anchor,
+                          max(params.edge_floor, 1e-6))
         position = step(f"relax ({params.iterations} steps)", stages.relax, rt, springs, rows,
-                        cols, api._relax_settings(params, scale), params.iterations)
+                        cols, api._relax_settings(params, scale), params.iterations, None,
+                        None, anchor)
+        if params.fidelity > 0:
+            step(f"fidelity feedback ({params.fidelity} rounds)", stages.fidelity_colours, rt,
+                 colour_buf, position, rows, cols, channels, scale, params.fidelity,
+                 params.fidelity_scale, params.fidelity_gain, params.search_rings())
         diagonal = step("choose diagonals", stages.choose_diagonals, rt, colour_buf, rows,
                         cols, channels)
         output = step("interpolate lattice", stages.interpolate_lattice, rt, position,
