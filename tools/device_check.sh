@@ -5,12 +5,19 @@
 #
 #   bash tools/device_check.sh            # DEVICE=nvidia by default
 #   DEVICE=amd bash tools/device_check.sh
+#   PY=python3 bash tools/device_check.sh # use this environment, install nothing
 set -u
 OUT=${OUT:-device-check}
 DEVICE=${DEVICE:-nvidia}
 mkdir -p "$OUT"
-python3 -m venv "$OUT/venv" && "$OUT/venv/bin/pip" install -q ".[test]" > "$OUT/install.log" 2>&1
-PY="$OUT/venv/bin/python"
+# PY=/path/to/python uses an environment that already has the package's
+# dependencies (a machine without network); else a fresh venv is installed.
+if [ -z "${PY:-}" ]; then
+    python3 -m venv "$OUT/venv" && "$OUT/venv/bin/pip" install -q ".[test]" > "$OUT/install.log" 2>&1
+    PY="$OUT/venv/bin/python"
+else
+    export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
+fi
 "$PY" -m pixmig_cl.cli devices | tee "$OUT/devices.txt"
 # The suite on the GPU (kernel references, tiling, end to end); the fuzz test
 # only exercises file handling, so it is left to the CPU runs.
