@@ -229,10 +229,53 @@ inline float4 node_colour(__global const float *colour, const int node)
     return c;
 }
 
-inline void store_pixel(__global OUT_T *output, const int pixel, const float3 w,
-                        const float4 ca, const float4 cb, const float4 cc)
+// Output-level back-projection (issue 6, built with -DBACKPROJECT; the
+// residual and ranges come from backproject.cl): the pixel at (x, y) of the
+// whole plane adds the bilinear sample of the input-sized residual R at
+// ((y + 0.5)/U - 0.5, (x + 0.5)/U - 0.5) (clamped to the input: edge
+// replication; blended down the rows first, then across) and is clamped to
+// [lo, hi] of its own input pixel.
+#ifdef BACKPROJECT
+#define BP_PARAMS , __global const float *residual, __global const float *bp_lo, \
+    __global const float *bp_hi, const int bp_rows, const int bp_cols, const int bp_spacing
+
+// The row part of a pixel's sample: rows i0, i1 and weight wy of output row y.
+inline void bp_row(const int y, const int bp_rows, const int bp_spacing,
+                   int *i0, int *i1, float *wy)
 {
-    const float4 value = w.x * ca + w.y * cb + w.z * cc;
+    const float fy = CLAMPF(((float)y + 0.5f) / (float)bp_spacing - 0.5f, 0.0f,
+                            (float)(bp_rows - 1));
+    *i0 = (int)fy; *i1 = min(*i0 + 1, bp_rows - 1); *wy = fy - (float)*i0;
+}
+
+inline void bp_col(const int x, const int bp_cols, const int bp_spacing,
+                   int *j0, int *j1, float *wx)
+{
+    const float fx = CLAMPF(((float)x + 0.5f) / (float)bp_spacing - 0.5f, 0.0f,
+                            (float)(bp_cols - 1));
+    *j0 = (int)fx; *j1 = min(*j0 + 1, bp_cols - 1); *wx = fx - (float)*j0;
+}
+
+// Residual at column j blended down rows i0, i1.
+inline float4 bp_column(__global const float *residual, const int bp_cols, const int i0,
+                        const int i1, const float wy, const int j)
+{
+    const float4 top = node_colour(residual, i0 * bp_cols + j);
+    const float4 bottom = node_colour(residual, i1 * bp_cols + j);
+    return top + wy * (bottom - top);
+}
+
+inline float4 bp_apply(const float4 value, const float4 left, const float4 right,
+                       const float wx, const float4 lo, const float4 hi)
+{
+    return fmin(fmax(value + (left + wx * (right - left)), lo), hi);
+}
+#else
+#define BP_PARAMS
+#endif
+
+inline void store_pixel(__global OUT_T *output, const int pixel, const float4 value)
+{
     const int out_index = pixel * CHANNELS;
     output[out_index] = store_value(value.x);
 #if CHANNELS > 1
@@ -244,6 +287,11 @@ inline void store_pixel(__global OUT_T *output, const int pixel, const float3 w,
 #if CHANNELS > 3
     output[out_index + 3] = store_value(value.w);
 #endif
+}
+
+inline float4 blend(const float3 w, const float4 ca, const float4 cb, const float4 cc)
+{
+    return w.x * ca + w.y * cb + w.z * cc;
 }
 
 inline void colour_triangle(__global const float *colour, __global const uchar *diagonal,
@@ -266,7 +314,7 @@ __kernel void interpolate_owned(__global const float8 *maps,
                                 __global const float *colour,
                                 __global OUT_T *output, const int cols,
                                 const int win_row0, const int win_col0,
-                                const int win_rows, const int win_cols)
+                                const int win_rows, const int win_cols BP_PARAMS)
 {
     const int wy = get_global_id(1);
     const int wx_first = get_global_id(0) * RUN;
@@ -277,6 +325,14 @@ __kernel void interpolate_owned(__global const float8 *maps,
     int cached = -1;
     float8 m = (float8)(0.0f);
     float4 ca = (float4)(0.0f), cb = ca, cc = ca;
+#ifdef BACKPROJECT
+    // The row part is the run's; columns and ranges are reloaded when they change.
+    int i0, i1, j0, j1, cached_j = -1, cached_home = -1;
+    float row_w, col_w;
+    bp_row(y, bp_rows, bp_spacing, &i0, &i1, &row_w);
+    const int home_row = y / bp_spacing;
+    float4 left = (float4)(0.0f), right = left, lo = left, hi = left;
+#endif
     for (int x = x_first; x < x_stop; ++x) {
         const int pixel = wy * win_cols + (x - win_col0);
         const int id = owner[pixel];
@@ -288,7 +344,22 @@ __kernel void interpolate_owned(__global const float8 *maps,
         }
         const float dx = (float)x - m.s0, dy = (float)y - m.s1;
         const float wb = m.s2 * dx + m.s3 * dy, wc = m.s4 * dx + m.s5 * dy;
-        store_pixel(output, pixel, (float3)(1.0f - wb - wc, wb, wc), ca, cb, cc);
+        float4 value = blend((float3)(1.0f - wb - wc, wb, wc), ca, cb, cc);
+#ifdef BACKPROJECT
+        bp_col(x, bp_cols, bp_spacing, &j0, &j1, &col_w);
+        if (j0 != cached_j) {
+            left = bp_column(residual, bp_cols, i0, i1, row_w, j0);
+            right = bp_column(residual, bp_cols, i0, i1, row_w, j1);
+            cached_j = j0;
+        }
+        const int home = home_row * bp_cols + x / bp_spacing;
+        if (home != cached_home) {
+            lo = node_colour(bp_lo, home); hi = node_colour(bp_hi, home);
+            cached_home = home;
+        }
+        value = bp_apply(value, left, right, col_w, lo, hi);
+#endif
+        store_pixel(output, pixel, value);
     }
 }
 
@@ -302,7 +373,7 @@ __kernel void interpolate_rest(__global const float8 *maps,
                                const int rows, const int cols,
                                const int win_row0, const int win_col0,
                                const int win_rows, const int win_cols,
-                               const float spacing, const int search_rings)
+                               const float spacing, const int search_rings BP_PARAMS)
 {
     const int wx = get_global_id(0);
     const int wy = get_global_id(1);
@@ -322,5 +393,18 @@ __kernel void interpolate_rest(__global const float8 *maps,
     search(maps, rows, cols, rest_row, rest_col, search_rings, px, py, &quad, &t, &w);
     float4 ca, cb, cc;
     colour_triangle(colour, diagonal, cols, 2 * quad + t, &ca, &cb, &cc);
-    store_pixel(output, pixel, w, ca, cb, cc);
+    float4 value = blend(w, ca, cb, cc);
+#ifdef BACKPROJECT
+    {
+        int i0, i1, j0, j1;
+        float row_w, col_w;
+        bp_row(y, bp_rows, bp_spacing, &i0, &i1, &row_w);
+        bp_col(x, bp_cols, bp_spacing, &j0, &j1, &col_w);
+        const int home = (y / bp_spacing) * bp_cols + x / bp_spacing;
+        value = bp_apply(value, bp_column(residual, bp_cols, i0, i1, row_w, j0),
+                         bp_column(residual, bp_cols, i0, i1, row_w, j1), col_w,
+                         node_colour(bp_lo, home), node_colour(bp_hi, home));
+    }
+#endif
+    store_pixel(output, pixel, value);
 }

@@ -272,12 +272,15 @@ def triangle_maps(rt: Runtime, position, diagonal, rows: int, cols: int, channel
 
 def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int, cols: int,
                        channels: int, spacing: int, out_dtype, search_rings: int, window,
-                       output=None):
+                       output=None, backproject=None):
     """Barycentric interpolation of the deformed lattice onto one output window.
 
     `window` is (row0, col0, win_rows, win_cols) in output pixels, inside the
     (rows*U, cols*U) plane; the result buffer holds that window only, and its
     pixels equal the whole output's there (kernels/interpolate.cl).
+    `backproject` = (residual, lo, hi) input-sized buffers
+    (`backprojection_residual`, `backprojection_range`) adds the bilinear
+    residual to every pixel, clamped to [lo, hi] of its input pixel.
     """
     cl = _cl()
     row0, col0, win_rows, win_cols = (int(v) for v in window)
@@ -300,24 +303,28 @@ def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int,
         claim(rt.queue, quads, None, position, diagonal, owner, np.int32(rows), np.int32(cols),
               *window_args, np.int32(q_row0), np.int32(q_col0), np.int32(verify))
     options = _channel_options(channels, out_dtype)
+    extra = ()
+    if backproject is not None:
+        options += ("-DBACKPROJECT",)
+        extra = tuple(backproject) + (np.int32(rows), np.int32(cols), np.int32(spacing))
     rt.kernel("interpolate.cl", "interpolate_owned", options + (f"-DRUN={_RUN}",))(
         rt.queue, _grid(-(-win_cols // _RUN), win_rows), None, maps, diagonal, owner, colour,
-        output, np.int32(cols), *window_args)
+        output, np.int32(cols), *window_args, *extra)
     rt.kernel("interpolate.cl", "interpolate_rest", options)(
         rt.queue, _grid(win_cols, win_rows), None, maps, diagonal, owner, colour, output,
         np.int32(rows), np.int32(cols), *window_args, np.float32(spacing),
-        np.int32(search_rings))
+        np.int32(search_rings), *extra)
     return output
 
 
 def interpolate_lattice(rt: Runtime, position, colour, diagonal, rows: int, cols: int,
                         channels: int, spacing: int, out_dtype, search_rings: int,
-                        output=None):
+                        output=None, backproject=None):
     """Barycentric interpolation of the deformed lattice onto (rows*U, cols*U)."""
     maps = triangle_maps(rt, position, diagonal, rows, cols, channels)
     return interpolate_window(rt, position, colour, diagonal, maps, rows, cols, channels,
                               spacing, out_dtype, search_rings,
-                              (0, 0, rows * spacing, cols * spacing), output)
+                              (0, 0, rows * spacing, cols * spacing), output, backproject)
 
 
 def resample(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: int,
@@ -422,3 +429,75 @@ def fidelity_colours(rt: Runtime, colour, position, rows: int, cols: int, channe
         current, spare = spare, current
     cl.enqueue_copy(rt.queue, colour, current)
     return colour
+
+
+
+def side_weight(spacing: int) -> float:
+    """w of the back-projection's 3-tap filter (w, 1 - 2w, w): a neighbour's share
+    of a block mean of the bilinear upsample by U (1/8 at U = 8)."""
+    u = int(spacing)
+    t = (np.arange(u) + 0.5) / u - 0.5
+    return float(np.mean(np.maximum(0.0, -t)))
+
+
+def backprojection_residual(rt: Runtime, position, colour, source, rows: int, cols: int,
+                            channels: int, spacing: int, sub: int, rounds: int,
+                            search_rings: int):
+    """Input-sized residual R (float per node and channel) of the output-level
+    back-projection (kernels/backproject.cl): the output's block means E are
+    estimated on the lattice (`position`, node colours `colour`) interpolated at
+    scale min(sub, U), and `rounds` Jacobi steps solve K R = source - E, K the
+    block means of the bilinear upsample (eigenvalues in [(1 - 4w)^2, 1], >= 1/4:
+    the steps converge)."""
+    sub = int(min(max(sub, 1), spacing))
+    xy = from_device(rt, position, (rows, cols, 2), np.float32)
+    ratio = np.float32(sub) / np.float32(spacing)
+    scaled = to_device(rt, ((xy + np.float32(0.5)) * ratio - np.float32(0.5)).astype(np.float32))
+    diagonal = choose_diagonals(rt, colour, rows, cols, channels)
+    maps = triangle_maps(rt, scaled, diagonal, rows, cols, channels)
+    render = empty(rt, rows * sub * cols * sub * channels * 4)
+    interpolate_window(rt, scaled, colour, diagonal, maps, rows, cols, channels, sub,
+                       np.float32, search_rings, (0, 0, rows * sub, cols * sub), output=render)
+    del maps, scaled
+    target = residual_target(rt, source, render, rows, cols, channels, sub)
+    del render
+    return residual_steps(rt, target, rows, cols, channels, spacing, rounds)
+
+
+def residual_target(rt: Runtime, source, render, rows: int, cols: int, channels: int,
+                    sub: int):
+    """source - (mean of each node's sub x sub block of `render`); kernels/backproject.cl."""
+    target = empty(rt, rows * cols * channels * 4)
+    rt.kernel("backproject.cl", "residual_target", _channel_options(channels))(
+        rt.queue, _grid(cols, rows), None, source, render, target, np.int32(rows),
+        np.int32(cols), np.int32(sub))
+    return target
+
+
+def residual_steps(rt: Runtime, target, rows: int, cols: int, channels: int, spacing: int,
+                   rounds: int):
+    """R after `rounds` Jacobi steps R <- R + target - K R from R = 0 (kernels/backproject.cl)."""
+    nbytes = rows * cols * channels * 4
+    current, spare = empty(rt, nbytes), empty(rt, nbytes)
+    _cl().enqueue_fill_buffer(rt.queue, current, np.float32(0), 0, nbytes)
+    step = rt.kernel("backproject.cl", "residual_step", _channel_options(channels))
+    w = np.float32(side_weight(spacing))
+    for _ in range(int(rounds)):
+        step(rt.queue, _grid(cols, rows), None, target, current, spare, np.int32(rows),
+             np.int32(cols), w)
+        current, spare = spare, current
+    return current
+
+
+def backprojection_range(rt: Runtime, source, rows: int, cols: int, channels: int,
+                         slack: float, bounds: np.ndarray):
+    """(lo, hi): each input pixel's 3x3 range (edge replication) widened by
+    `slack` times its width on both sides, within `bounds` (per channel the
+    whole input's minimum and maximum, shape (2, channels)); kernels/backproject.cl."""
+    nbytes = rows * cols * channels * 4
+    lo, hi = empty(rt, nbytes), empty(rt, nbytes)
+    bounds_buf = to_device(rt, np.asarray(bounds, np.float32).reshape(2, channels))
+    rt.kernel("backproject.cl", "local_range", _channel_options(channels))(
+        rt.queue, _grid(cols, rows), None, source, bounds_buf, lo, hi, np.int32(rows),
+        np.int32(cols), np.float32(slack))
+    return lo, hi

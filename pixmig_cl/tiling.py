@@ -147,13 +147,21 @@ def plan_bands(rows: int, cols: int, side: int, band_rows: int) -> list[list[Til
     return bands
 
 
+def _channel_bounds(colour: np.ndarray) -> np.ndarray:
+    """Per channel the range the back-projection may not leave, shape (2, channels):
+    the nominal [0, 1] joined with the image's own minimum and maximum."""
+    flat = np.asarray(colour, np.float32).reshape(-1, colour.shape[-1])
+    return np.stack([np.minimum(flat.min(axis=0), 0), np.maximum(flat.max(axis=0), 1)])
+
+
 class _MigrateRenderer:
     """One lattice (the image, or a strip of it) relaxed once; output windows per tile.
 
     `colour` is the lattice's input, whose first row is row `origin` of the image.
     """
 
-    def __init__(self, rt, colour, scale, out_dtype, settings, progress, origin=0):
+    def __init__(self, rt, colour, scale, out_dtype, settings, progress, origin=0,
+                 bounds=None):
         rows, cols, channels = colour.shape
         self.rt, self.scale, self.out_dtype, self.origin = rt, scale, out_dtype, origin
         self.shape, self.rings = colour.shape, settings.search_rings()
@@ -166,6 +174,19 @@ class _MigrateRenderer:
             self.diagonal = stages.choose_diagonals(rt, self.colour_buf, rows, cols, channels)
             self.maps = stages.triangle_maps(rt, self.position, self.diagonal, rows, cols,
                                              channels)
+            self.residual = None
+            if settings.backproject > 0:
+                # Output-level back-projection (kernels/backproject.cl): an input-sized
+                # residual computed once from the whole lattice, added per tile.
+                self.source_buf = stages.to_device(rt, colour)
+                residual = stages.backprojection_residual(
+                    rt, self.position, self.colour_buf, self.source_buf, rows, cols, channels,
+                    scale, settings.backproject_scale, settings.backproject, self.rings)
+                if bounds is None:  # the whole image's range (a strip gets it passed)
+                    bounds = _channel_bounds(colour)
+                lo, hi = stages.backprojection_range(rt, self.source_buf, rows, cols, channels,
+                                                     settings.backproject_slack, bounds)
+                self.residual = (residual, lo, hi)
         else:
             self.position = None  # a lattice needs 2x2 nodes: piecewise linear instead
             self.fallback = _CropRenderer(rt, colour, scale, out_dtype, "bilinear", {})
@@ -184,7 +205,8 @@ class _MigrateRenderer:
                                           host=dest if direct else None)
         stages.interpolate_window(self.rt, self.position, self.colour_buf, self.diagonal,
                                   self.maps, rows, cols, channels, u, self.out_dtype,
-                                  self.rings, window, output=buffer)
+                                  self.rings, window, output=buffer,
+                                  backproject=self.residual)
         stages.finish_host_output(self.rt, buffer, host)
         if not direct:
             dest[...] = host
@@ -261,6 +283,7 @@ class TiledUpsample:
                 raise TypeError(f"method {method!r} takes no parameters; got {', '.join(params)}")
         self.params = params
         self.colour, self.dtype, self.grey = _as_float_image(image)
+        self._bounds = None
         rows, cols, channels = self.colour.shape
         self.out_dtype = _device_dtype(self.dtype)
         self.rt = get_runtime(device)
@@ -331,8 +354,10 @@ class TiledUpsample:
                                  self.params)
         rows = self.colour.shape[0]
         first, end = max(row0 - LATTICE_HALO, 0), min(row1 + LATTICE_HALO, rows)
+        if self._bounds is None:
+            self._bounds = _channel_bounds(self.colour)
         renderer = _MigrateRenderer(self.rt, self.colour[first:end], self.scale, self.out_dtype,
-                                    self.settings, progress, origin=first)
+                                    self.settings, progress, origin=first, bounds=self._bounds)
         # Keep the strip's own nodes: `positions` returns them.
         if renderer.position is not None:
             cols = self.colour.shape[1]

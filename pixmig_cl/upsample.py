@@ -50,7 +50,9 @@ class MigrateParams:
     # Fidelity feedback (issue 6, kernels/fidelity.cl): node colours corrected
     # `fidelity` times so the output area-downsamples back to the input,
     # estimated on the lattice interpolated at scale min(U, fidelity_scale).
-    fidelity: int = 2
+    # Off by default since the output-level back-projection below does it
+    # better (2 rounds before).
+    fidelity: int = 0
     fidelity_scale: int = 2
     fidelity_gain: float = 1.0
     # Sub-pixel edge placement (issue 6, kernels/subpixel.cl): the ends of every
@@ -59,6 +61,14 @@ class MigrateParams:
     # px either side.  0 = off.  Needs the election (edge_floor or edge_peak > 0).
     anchor: float = 1.0
     anchor_gap: float = 0.05
+    # Output-level back-projection (issue 6, kernels/backproject.cl): a residual
+    # solved in `backproject` Jacobi steps from the output's block means
+    # (estimated on the lattice at scale min(U, backproject_scale)) is
+    # upsampled bilinearly onto the output, clamped to each pixel's 3x3 input
+    # range widened by `backproject_slack` of its width.  0 = off.
+    backproject: int = 6
+    backproject_scale: int = 2
+    backproject_slack: float = 0.1
 
     def search_rings(self) -> int:
         # A node strays at most max_offset*U from home, so the quad holding a
@@ -69,10 +79,11 @@ class MigrateParams:
 PRESETS = {
     "default": MigrateParams(),
     # Thesis §4.2.3 exactly: no step limit, tether or pinned rings, and none of
-    # issue 6's additions (edge election, fidelity feedback).
+    # issue 6's additions (edge election, fidelity feedback, sub-pixel anchors,
+    # output-level back-projection).
     "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=1e30, tether=0.0,
                             pinned=0, edge_floor=0.0, edge_peak=0.0, fidelity=0,
-                            anchor=0.0),
+                            anchor=0.0, backproject=0),
 }
 
 

@@ -47,8 +47,15 @@ def test_every_scale_is_finite_and_in_range(scale, rng):
     result = pixmig_cl.upsample(image, scale)
     assert result.shape == (9 * scale, 11 * scale, 3) and result.dtype == np.float32
     assert np.all(np.isfinite(result))
-    # Barycentric weights are convex, so the result stays inside the input's range.
-    assert result.min() >= image.min() - 1e-5 and result.max() <= image.max() + 1e-5
+    # Barycentric weights are convex, so the result stays inside the input's range;
+    # the output-level back-projection may pass each pixel's 3x3 input range by
+    # backproject_slack = 0.1 of its width, never 0-1.
+    assert result.min() >= 0.0 and result.max() <= 1.0
+    span = image.max() - image.min()
+    assert result.min() >= image.min() - 0.1 * span - 1e-5
+    assert result.max() <= image.max() + 0.1 * span + 1e-5
+    plain = pixmig_cl.upsample(image, scale, backproject=0)
+    assert plain.min() >= image.min() - 1e-5 and plain.max() <= image.max() + 1e-5
 
 
 @pytest.mark.parametrize("shape", [(1, 1), (1, 6), (5, 1), (2, 2), (7, 5, 2), (6, 4, 4)])

@@ -169,8 +169,11 @@ def test_fidelity_improves_back_projection(scenes):
     s = scenes["disk"]
     # Without the sub-pixel anchors (test_subpixel.py), whose placement alone
     # already brings this disk's back-projection to 48 dB.
-    on = pixmig_cl.upsample(s.input, 8, anchor=0.0).astype(np.float64)
-    off = pixmig_cl.upsample(s.input, 8, fidelity=0, anchor=0.0).astype(np.float64)
+    # The output-level back-projection (off here) is tested in test_backproject.py.
+    on = pixmig_cl.upsample(s.input, 8, anchor=0.0, fidelity=2,
+                            backproject=0).astype(np.float64)
+    off = pixmig_cl.upsample(s.input, 8, fidelity=0, anchor=0.0,
+                             backproject=0).astype(np.float64)
     bp = lambda out: sc.psnr(sc.area_downsample(out, 8), s.input)  # noqa: E731
     assert bp(on) >= bp(off) + 1.0
     assert on.min() >= s.input.min() - 1e-6 and on.max() <= s.input.max() + 1e-6

@@ -1,0 +1,89 @@
+// Output-level back-projection for migrate (issue 6; docs/DESIGN.md).
+// Float colours 0-1, CHANNELS per pixel, all on the input grid:
+//
+// residual_target: t = x - E, with E the mean of the node's sub x sub block
+//   of `render` (the lattice interpolated at the reduced scale sub).
+// residual_step: one Jacobi step on K R = t, next = R + t - K R, where K is
+//   the separable 3-tap filter (w, 1 - 2w, w) with edge replication (the
+//   block means of the bilinear upsample of R), first along rows, then along
+//   columns.
+// local_range: lo, hi = min, max of the 3x3 neighbourhood (edge
+//   replication), widened by slack (hi - lo) on both sides but not past the
+//   whole input's range per channel (bounds: CHANNELS minima, then maxima).
+//
+// The output pixels then take clamp(out + bilinear(R), lo, hi) of their
+// own input pixel as they are interpolated (interpolate.cl, -DBACKPROJECT).
+#pragma OPENCL FP_CONTRACT OFF
+#include "builtins.h"
+
+#ifndef CHANNELS
+#error "build with -DCHANNELS=n"
+#endif
+
+__kernel void residual_target(__global const float *source,
+                              __global const float *render,
+                              __global float *target,
+                              const int rows, const int cols, const int sub)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    const int out_cols = cols * sub;
+    const float norm = 1.0f / (float)(sub * sub);
+    for (int c = 0; c < CHANNELS; ++c) {
+        float sum = 0.0f;
+        for (int y = 0; y < sub; ++y)
+            for (int x = 0; x < sub; ++x)
+                sum += render[((row * sub + y) * out_cols + col * sub + x) * CHANNELS + c];
+        const int i = (row * cols + col) * CHANNELS + c;
+        target[i] = source[i] - sum * norm;
+    }
+}
+
+__kernel void residual_step(__global const float *target,
+                            __global const float *current,
+                            __global float *next,
+                            const int rows, const int cols, const float w)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    const float centre = 1.0f - 2.0f * w;
+    const int r[3] = {max(row - 1, 0), row, min(row + 1, rows - 1)};
+    const int k[3] = {max(col - 1, 0), col, min(col + 1, cols - 1)};
+    for (int c = 0; c < CHANNELS; ++c) {
+        float across[3];
+        for (int a = 0; a < 3; ++a) {
+            const float left = current[(r[a] * cols + k[0]) * CHANNELS + c];
+            const float mid = current[(r[a] * cols + k[1]) * CHANNELS + c];
+            const float right = current[(r[a] * cols + k[2]) * CHANNELS + c];
+            across[a] = centre * mid + w * (left + right);
+        }
+        const float filtered = centre * across[1] + w * (across[0] + across[2]);
+        const int i = (row * cols + col) * CHANNELS + c;
+        next[i] = current[i] + (target[i] - filtered);
+    }
+}
+
+__kernel void local_range(__global const float *source,
+                          __global const float *bounds,
+                          __global float *lo, __global float *hi,
+                          const int rows, const int cols, const float slack)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    for (int c = 0; c < CHANNELS; ++c) {
+        float l = INFINITY, h = -INFINITY;
+        for (int dr = -1; dr <= 1; ++dr)
+            for (int dc = -1; dc <= 1; ++dc) {
+                const int r = clamp(row + dr, 0, rows - 1), k = clamp(col + dc, 0, cols - 1);
+                const float v = source[(r * cols + k) * CHANNELS + c];
+                l = FMIN(l, v); h = FMAX(h, v);
+            }
+        const float widen = slack * (h - l);
+        const int i = (row * cols + col) * CHANNELS + c;
+        lo[i] = FMAX(l - widen, bounds[c]);
+        hi[i] = FMIN(h + widen, bounds[CHANNELS + c]);
+    }
+}

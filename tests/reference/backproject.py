@@ -1,0 +1,81 @@
+"""Float64 references of kernels/backproject.cl and of interpolate.cl's
+-DBACKPROJECT store (the output-level back-projection, issue 6).
+
+* residual_target: t = source - mean of the node's sub x sub block of `render`.
+* residual_steps: R = 0, then `rounds` times R <- R + t - K R, K the separable
+  3-tap filter (w, 1 - 2w, w) with edge replication, along rows then columns,
+  w = mean over k = 0..U-1 of max(0, 1/2 - (k + 1/2)/U).
+* local_range: per channel min and max of the 3x3 neighbourhood (edge
+  replication), widened by slack (hi - lo) each side, kept within bounds
+  (per channel the image's minimum and maximum).
+* back_project: out(Y, X) = clip(plain(Y, X) + bilinear(R)(y, x), lo, hi of
+  input pixel (Y // U, X // U)), (y, x) = ((Y + 0.5)/U - 0.5, (X + 0.5)/U -
+  0.5) clamped to [0, rows - 1] x [0, cols - 1].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def side_weight(spacing: int) -> float:
+    t = (np.arange(spacing) + 0.5) / spacing - 0.5
+    return float(np.mean(np.maximum(0.0, -t)))
+
+
+def residual_target(source, render, sub):
+    source = np.asarray(source, np.float64)
+    rows, cols, channels = source.shape
+    blocks = np.asarray(render, np.float64).reshape(rows, sub, cols, sub, channels)
+    return source - blocks.mean(axis=(1, 3))
+
+
+def block_operator(values, spacing):
+    w = side_weight(spacing)
+    values = np.asarray(values, np.float64)
+    out = values
+    for axis in (1, 0):
+        padded = np.concatenate([np.take(out, [0], axis), out, np.take(out, [-1], axis)], axis)
+        n = out.shape[axis]
+        before = np.take(padded, np.arange(n), axis)
+        after = np.take(padded, np.arange(2, n + 2), axis)
+        out = (1.0 - 2.0 * w) * out + w * (before + after)
+    return out
+
+
+def residual_steps(target, spacing, rounds):
+    target = np.asarray(target, np.float64)
+    r = np.zeros_like(target)
+    for _ in range(rounds):
+        r = r + (target - block_operator(r, spacing))
+    return r
+
+
+def local_range(source, slack, bounds):
+    source = np.asarray(source, np.float64)
+    rows, cols = source.shape[:2]
+    padded = np.pad(source, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    windows = [padded[a:a + rows, b:b + cols] for a in range(3) for b in range(3)]
+    lo, hi = np.min(windows, axis=0), np.max(windows, axis=0)
+    widen = slack * (hi - lo)
+    bounds = np.asarray(bounds, np.float64)
+    return np.maximum(lo - widen, bounds[0]), np.minimum(hi + widen, bounds[1])
+
+
+def back_project(plain, residual, lo, hi, spacing):
+    plain = np.asarray(plain, np.float64)
+    residual = np.asarray(residual, np.float64)
+    rows, cols = residual.shape[:2]
+    out_rows, out_cols = plain.shape[:2]
+    fy = np.clip((np.arange(out_rows) + 0.5) / spacing - 0.5, 0, rows - 1)
+    fx = np.clip((np.arange(out_cols) + 0.5) / spacing - 0.5, 0, cols - 1)
+    i0, j0 = fy.astype(int), fx.astype(int)
+    i1, j1 = np.minimum(i0 + 1, rows - 1), np.minimum(j0 + 1, cols - 1)
+    wy, wx = (fy - i0)[:, None, None], (fx - j0)[None, :, None]
+    top = residual[i0][:, j0] * (1 - wx) + residual[i0][:, j1] * wx
+    bottom = residual[i1][:, j0] * (1 - wx) + residual[i1][:, j1] * wx
+    r = top * (1 - wy) + bottom * wy
+    home_r, home_c = np.arange(out_rows) // spacing, np.arange(out_cols) // spacing
+    low = np.asarray(lo, np.float64)[home_r][:, home_c]
+    high = np.asarray(hi, np.float64)[home_r][:, home_c]
+    return np.clip(plain + r, low, high)

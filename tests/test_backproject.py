@@ -1,0 +1,162 @@
+"""Output-level back-projection of migrate (issue 6): kernels/backproject.cl and
+interpolate.cl's -DBACKPROJECT store against the float64 references in
+tests/reference/backproject.py, and focused guards of what it improves.
+
+Stated tolerances: residual_target 2e-6 absolute (a float32 sum of at most 64
+values in 0-1); residual_steps 1e-5 absolute (float32 rounding over 8 steps of
+a 9-tap filter on values below 2); local_range exact up to one float32
+rounding of the widening (1e-6); the fused store 1e-5 absolute on float
+output (the reference applied to the device's own plain float32 render, so
+only the bilinear sample and one add are compared).
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import pixmig_cl
+from pixmig_cl import stages
+from pixmig_cl.tiling import TiledUpsample
+from pixmig_cl.upsample import MigrateParams, _migrate_on_device
+
+from .patterns import structured, upload
+from .reference import backproject as ref
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
+
+
+@pytest.mark.parametrize("spacing", [2, 3, 8, 16])
+def test_side_weight(spacing):
+    assert stages.side_weight(spacing) == pytest.approx(ref.side_weight(spacing), abs=1e-15)
+    if spacing == 8:
+        assert stages.side_weight(8) == 0.125
+
+
+@pytest.mark.parametrize("sub", [1, 2, 4])
+@pytest.mark.parametrize("channels", [1, 3, 4])
+def test_residual_target_reference(rt, rng, sub, channels):
+    rows, cols = 7, 10
+    source = rng.random((rows, cols, channels), dtype=np.float32)
+    render = rng.random((rows * sub, cols * sub, channels), dtype=np.float32)
+    out = stages.residual_target(rt, upload(rt, source), upload(rt, render), rows, cols,
+                                 channels, sub)
+    got = stages.from_device(rt, out, (rows, cols, channels), np.float32)
+    np.testing.assert_allclose(got, ref.residual_target(source, render, sub), rtol=0, atol=2e-6)
+
+
+@pytest.mark.parametrize("spacing,rounds", [(8, 1), (8, 6), (3, 8), (2, 4)])
+@pytest.mark.parametrize("shape", [(7, 10, 3), (1, 5, 1), (6, 1, 2), (9, 9, 4)])
+def test_residual_steps_reference(rt, rng, spacing, rounds, shape):
+    target = (rng.random(shape, dtype=np.float32) - 0.5).astype(np.float32)
+    rows, cols, channels = shape
+    out = stages.residual_steps(rt, upload(rt, target), rows, cols, channels, spacing, rounds)
+    got = stages.from_device(rt, out, shape, np.float32)
+    np.testing.assert_allclose(got, ref.residual_steps(target, spacing, rounds), rtol=0,
+                               atol=1e-5)
+
+
+def test_residual_steps_converge(rt, rng):
+    """K's eigenvalues lie in [1/4, 1]: the Jacobi steps solve K R = t."""
+    target = (rng.random((12, 9, 1)) - 0.5).astype(np.float32)
+    r = ref.residual_steps(target, 8, 60)
+    np.testing.assert_allclose(ref.block_operator(r, 8), target, atol=1e-6)
+
+
+@pytest.mark.parametrize("slack", [0.0, 0.1, 1.0])
+@pytest.mark.parametrize("channels", [1, 3])
+def test_local_range_reference(rt, rng, slack, channels):
+    rows, cols = 8, 11
+    source = rng.random((rows, cols, channels), dtype=np.float32)
+    flat = source.reshape(-1, channels)
+    bounds = np.stack([flat.min(0), flat.max(0)])
+    lo, hi = stages.backprojection_range(rt, upload(rt, source), rows, cols, channels, slack,
+                                         bounds)
+    want_lo, want_hi = ref.local_range(source, slack, bounds)
+    got_lo = stages.from_device(rt, lo, source.shape, np.float32)
+    got_hi = stages.from_device(rt, hi, source.shape, np.float32)
+    np.testing.assert_allclose(got_lo, want_lo, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got_hi, want_hi, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize("scale", [3, 8])
+@pytest.mark.parametrize("channels", [1, 3])
+def test_fused_store_reference(rt, rng, scale, channels):
+    """interpolate_window(backproject=...) equals the reference applied to the plain render,
+    on a whole plane and on a window of it."""
+    rows, cols = 9, 12
+    colour = structured(rows, cols, channels)["disk"].astype(np.float32)
+    colour = np.clip(colour + 0.05 * rng.random(colour.shape), 0, 1).astype(np.float32)
+    params = MigrateParams(backproject=0)
+    colour_buf = upload(rt, colour)
+    position = _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, None)
+    diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
+    maps = stages.triangle_maps(rt, position, diagonal, rows, cols, channels)
+    residual = (0.2 * (rng.random((rows, cols, channels)) - 0.5)).astype(np.float32)
+    flat = colour.reshape(-1, channels)
+    bounds = np.stack([flat.min(0), flat.max(0)])
+    lo, hi = stages.backprojection_range(rt, colour_buf, rows, cols, channels, 0.1, bounds)
+    rings = params.search_rings()
+    whole = (0, 0, rows * scale, cols * scale)
+    out_shape = (rows * scale, cols * scale, channels)
+    plain = stages.from_device(rt, stages.interpolate_window(
+        rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
+        rings, whole), out_shape, np.float32)
+    fused = stages.from_device(rt, stages.interpolate_window(
+        rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
+        rings, whole, backproject=(upload(rt, residual), lo, hi)), out_shape, np.float32)
+    want_lo, want_hi = ref.local_range(colour, 0.1, bounds)
+    want = ref.back_project(plain, residual, want_lo, want_hi, scale)
+    np.testing.assert_allclose(fused, want, rtol=0, atol=1e-5)
+    window = (2 * scale, 3 * scale, 4 * scale, 5 * scale)
+    part = stages.from_device(rt, stages.interpolate_window(
+        rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
+        rings, window, backproject=(upload(rt, residual), lo, hi)),
+        (4 * scale, 5 * scale, channels), np.float32)
+    np.testing.assert_array_equal(part, fused[2 * scale:6 * scale, 3 * scale:8 * scale])
+
+
+# ------------------------------------------------------------ focused guards
+
+@pytest.fixture(scope="module")
+def photo():
+    import _scenes as sc
+
+    original = sc.photo("astronaut", 8)
+    return original, sc.as_unit_float(sc.to_uint8(sc.area_downsample(original, 8)))
+
+
+def test_back_projection_restores_block_means(photo):
+    """astronaut (64x64 input) at 8x: back-projection PSNR >= 34 dB (about 24
+    without), PSNR against the original at least bicubic's, within 0-1."""
+    import _scenes as sc
+
+    original, source = photo
+    on = pixmig_cl.upsample(source.astype(np.float32), 8).astype(np.float64)
+    off = pixmig_cl.upsample(source.astype(np.float32), 8, backproject=0).astype(np.float64)
+    bicubic = pixmig_cl.upsample(source.astype(np.float32), 8, method="bicubic")
+    bp = lambda out: sc.psnr(sc.area_downsample(out, 8), source)  # noqa: E731
+    assert bp(on) >= 34.0 and bp(on) >= bp(off) + 6.0
+    assert sc.psnr(on, original) >= sc.psnr(np.clip(bicubic, 0, 1), original)
+    assert on.min() >= 0.0 and on.max() <= 1.0
+
+
+def test_back_projection_keeps_the_bright_line():
+    """The bright line one input pixel wide at 15 deg: >= 95 % of the truth's contrast
+    (0.89 without), centreline still straight (<= 0.3 px)."""
+    import quality
+
+    s = quality.bright_line_scene(32, 8)
+    m = quality.bright_line_metrics(pixmig_cl.upsample(s.input, 8), s)
+    truth = quality.bright_line_metrics(s.truth, s)
+    assert m["contrast"] / truth["contrast"] >= 0.95
+    assert m["crooked"] <= 0.3
+
+
+def test_back_projection_tiles_bit_for_bit(rng):
+    """The residual is computed once for the whole lattice: tiles of any size agree."""
+    image = (rng.random((29, 34, 3)) * 255).astype(np.uint8)
+    whole = pixmig_cl.upsample(image, 8, tile=10**6)
+    tiled = TiledUpsample(image, 8, tile=7).run()
+    np.testing.assert_array_equal(tiled, whole)
