@@ -19,6 +19,7 @@
 #ifndef CHANNELS
 #error "build with -DCHANNELS=n"
 #endif
+#include "blocks.h"
 
 __kernel void residual_target(__global const float *source,
                               __global const float *render,
@@ -28,15 +29,9 @@ __kernel void residual_target(__global const float *source,
     const int col = get_global_id(0);
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
-    const int out_cols = cols * sub;
-    const float norm = 1.0f / (float)(sub * sub);
     for (int c = 0; c < CHANNELS; ++c) {
-        float sum = 0.0f;
-        for (int y = 0; y < sub; ++y)
-            for (int x = 0; x < sub; ++x)
-                sum += render[((row * sub + y) * out_cols + col * sub + x) * CHANNELS + c];
         const int i = (row * cols + col) * CHANNELS + c;
-        target[i] = source[i] - sum * norm;
+        target[i] = source[i] - block_mean(render, row, col, cols, sub, c);
     }
 }
 
@@ -74,13 +69,8 @@ __kernel void local_range(__global const float *source,
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
     for (int c = 0; c < CHANNELS; ++c) {
-        float l = INFINITY, h = -INFINITY;
-        for (int dr = -1; dr <= 1; ++dr)
-            for (int dc = -1; dc <= 1; ++dc) {
-                const int r = clamp(row + dr, 0, rows - 1), k = clamp(col + dc, 0, cols - 1);
-                const float v = source[(r * cols + k) * CHANNELS + c];
-                l = FMIN(l, v); h = FMAX(h, v);
-            }
+        float l, h;
+        range_3x3(source, row, col, rows, cols, c, &l, &h);
         const float widen = slack * (h - l);
         const int i = (row * cols + col) * CHANNELS + c;
         lo[i] = FMAX(l - widen, bounds[c]);

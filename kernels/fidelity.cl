@@ -14,6 +14,7 @@
 #ifndef CHANNELS
 #error "build with -DCHANNELS=n"
 #endif
+#include "blocks.h"
 
 __kernel void fidelity_update(__global const float *source,
                               __global const float *current,
@@ -25,22 +26,12 @@ __kernel void fidelity_update(__global const float *source,
     const int col = get_global_id(0);
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
-    const int out_cols = cols * sub;
-    const float norm = 1.0f / (float)(sub * sub);
     for (int c = 0; c < CHANNELS; ++c) {
-        float sum = 0.0f;
-        for (int y = 0; y < sub; ++y)
-            for (int x = 0; x < sub; ++x)
-                sum += render[((row * sub + y) * out_cols + col * sub + x) * CHANNELS + c];
-        float lo = INFINITY, hi = -INFINITY;
-        for (int dr = -1; dr <= 1; ++dr)
-            for (int dc = -1; dc <= 1; ++dc) {
-                const int r = clamp(row + dr, 0, rows - 1), k = clamp(col + dc, 0, cols - 1);
-                const float v = source[(r * cols + k) * CHANNELS + c];
-                lo = FMIN(lo, v); hi = FMAX(hi, v);
-            }
+        const float mean = block_mean(render, row, col, cols, sub, c);
+        float lo, hi;
+        range_3x3(source, row, col, rows, cols, c, &lo, &hi);
         const int i = (row * cols + col) * CHANNELS + c;
-        const float corrected = current[i] + gain * (source[i] - sum * norm);
+        const float corrected = current[i] + gain * (source[i] - mean);
         next[i] = CLAMPF(corrected, lo, hi);
     }
 }

@@ -396,6 +396,25 @@ def fidelity_update(rt: Runtime, source, current, render, rows: int, cols: int,
     return next_colour
 
 
+def _scaled_lattice(rt: Runtime, position, rows: int, cols: int, spacing: int, sub: int):
+    """(sub clamped to 1..U, the lattice's positions on a plane of sub px per input pixel)."""
+    sub = int(min(max(sub, 1), spacing))
+    xy = from_device(rt, position, (rows, cols, 2), np.float32)
+    ratio = np.float32(sub) / np.float32(spacing)
+    return sub, to_device(rt, ((xy + np.float32(0.5)) * ratio - np.float32(0.5))
+                          .astype(np.float32))
+
+
+def _render_lattice(rt: Runtime, scaled, colour, rows: int, cols: int, channels: int,
+                    sub: int, search_rings: int, output):
+    """The lattice `scaled` with node colours `colour`, interpolated onto (rows*sub, cols*sub)."""
+    diagonal = choose_diagonals(rt, colour, rows, cols, channels)
+    maps = triangle_maps(rt, scaled, diagonal, rows, cols, channels)
+    return interpolate_window(rt, scaled, colour, diagonal, maps, rows, cols, channels, sub,
+                              np.float32, search_rings, (0, 0, rows * sub, cols * sub),
+                              output=output)
+
+
 def fidelity_colours(rt: Runtime, colour, position, rows: int, cols: int, channels: int,
                      spacing: int, iterations: int, sub: int, gain: float,
                      search_rings: int):
@@ -409,27 +428,19 @@ def fidelity_colours(rt: Runtime, colour, position, rows: int, cols: int, channe
     of the output still see one set of colours.
     """
     cl = _cl()
-    sub = int(min(max(sub, 1), spacing))
-    xy = from_device(rt, position, (rows, cols, 2), np.float32)
-    ratio = np.float32(sub) / np.float32(spacing)
-    scaled = to_device(rt, ((xy + np.float32(0.5)) * ratio - np.float32(0.5)).astype(np.float32))
+    sub, scaled = _scaled_lattice(rt, position, rows, cols, spacing, sub)
     nbytes = rows * cols * channels * 4
     source = empty(rt, nbytes)
     cl.enqueue_copy(rt.queue, source, colour)
     current, spare = empty(rt, nbytes), empty(rt, nbytes)
     cl.enqueue_copy(rt.queue, current, colour)
     render = empty(rt, rows * sub * cols * sub * channels * 4)
-    window = (0, 0, rows * sub, cols * sub)
     for _ in range(int(iterations)):
-        diagonal = choose_diagonals(rt, current, rows, cols, channels)
-        maps = triangle_maps(rt, scaled, diagonal, rows, cols, channels)
-        interpolate_window(rt, scaled, current, diagonal, maps, rows, cols, channels, sub,
-                           np.float32, search_rings, window, output=render)
+        _render_lattice(rt, scaled, current, rows, cols, channels, sub, search_rings, render)
         fidelity_update(rt, source, current, render, rows, cols, channels, sub, gain, spare)
         current, spare = spare, current
     cl.enqueue_copy(rt.queue, colour, current)
     return colour
-
 
 
 def side_weight(spacing: int) -> float:
@@ -449,16 +460,10 @@ def backprojection_residual(rt: Runtime, position, colour, source, rows: int, co
     scale min(sub, U), and `rounds` Jacobi steps solve K R = source - E, K the
     block means of the bilinear upsample (eigenvalues in [(1 - 4w)^2, 1], >= 1/4:
     the steps converge)."""
-    sub = int(min(max(sub, 1), spacing))
-    xy = from_device(rt, position, (rows, cols, 2), np.float32)
-    ratio = np.float32(sub) / np.float32(spacing)
-    scaled = to_device(rt, ((xy + np.float32(0.5)) * ratio - np.float32(0.5)).astype(np.float32))
-    diagonal = choose_diagonals(rt, colour, rows, cols, channels)
-    maps = triangle_maps(rt, scaled, diagonal, rows, cols, channels)
-    render = empty(rt, rows * sub * cols * sub * channels * 4)
-    interpolate_window(rt, scaled, colour, diagonal, maps, rows, cols, channels, sub,
-                       np.float32, search_rings, (0, 0, rows * sub, cols * sub), output=render)
-    del maps, scaled
+    sub, scaled = _scaled_lattice(rt, position, rows, cols, spacing, sub)
+    render = _render_lattice(rt, scaled, colour, rows, cols, channels, sub, search_rings,
+                             empty(rt, rows * sub * cols * sub * channels * 4))
+    del scaled
     target = residual_target(rt, source, render, rows, cols, channels, sub)
     del render
     return residual_steps(rt, target, rows, cols, channels, spacing, rounds)
