@@ -1,5 +1,14 @@
-// Cumulative range geodesic filter (thesis §3.2.1, Eq. 3.1; Mould 2013), one
-// work-item per output pixel.
+// Cumulative range geodesic filter (thesis §3.2.1, Eq. 3.1; Mould 2013).
+// Two kernels grow the same masks (geodesic_grow.h) bit for bit:
+//   * geodesic: one work-item per output pixel, reading the sample plane
+//     from global memory;
+//   * geodesic_block: one work-item per seed, for the scale x scale output
+//     pixels that share it (cross-filtering at scale >= 2).  It loads the
+//     seed's window once into private arrays, and per output pixel computes
+//     every window pixel's |I(h) - I(0)| in one vectorisable loop instead of
+//     once per push (up to four times a pixel); only the cells a mask touched
+//     are reset between pixels.  About 1.2x faster on PoCL CPUs; the host
+//     picks it where its private state fits (pixmig_cl.geodesic).
 //
 // Centre 0 is a pixel of the centre plane (`scale` times the sample plane)
 // with colour I(0).  The seed is the sample nearest to its position
@@ -25,7 +34,7 @@
 // min(cols, RADIUS + 1) >= n pixels on images at least RADIUS + 1 pixels each
 // way; on thinner ones a mask may stop early with all its window's pixels.
 //
-// State per work-item, in private arrays:
+// State per mask, in private arrays:
 //   * cost[], direct-indexed by the position in the window plus a border of
 //     one pixel (W = 2 RADIUS + 3 per side): UNSEEN (+inf), the best cost so
 //     far, or DONE (-1) once popped.  The border and the pixels off the
@@ -95,6 +104,47 @@ __kernel void geodesic_edges(__global const float *samples, __global float *edge
     edges[n + p] = down;
 }
 
+// The per-pixel kernel's cost of reaching window cell hi (pixel g + dpix) from
+// the popped cell gi (pixel g) in direction k (up, left, right, down):
+// |I(h) - I(0)| + gamma |I(h) - I(g)|.  Off the image h is a DONE cell
+// (`old`), so the loads are clamped to g and the value is never used.
+inline float pixel_reach(__global const float *samples, __global const float *right,
+                         __global const float *down, const float *centre,
+                         const int g, const int k, const int s_cols, const float old)
+{
+    const int dpix = k == 0 ? -s_cols : (k == 1 ? -1 : (k == 2 ? 1 : s_cols));
+    const int h = old == DONE ? g : g + dpix;
+    const float step = k == 0 ? down[h] : (k == 1 ? right[h] : (k == 2 ? right[g] : down[g]));
+    float s = 0.0f;
+    for (int ch = 0; ch < CHANNELS; ++ch) {
+        const float a = samples[h * CHANNELS + ch] - centre[ch];
+        s += a * a;
+    }
+    return SQRT(s) + step;
+}
+
+// The window's extent on the image: cell (i, j) is pixel (top + i, left + j),
+// cells outside [i_lo, i_hi] x [j_lo, j_hi] (and the one-cell border) are off it.
+#define WINDOW_BOUNDS(sr, sc)                                                   \
+    const int top = (sr) - RADIUS - 1, left = (sc) - RADIUS - 1;                \
+    const int j_lo = IMAX(1, -left), j_hi = IMIN(W - 2, s_cols - 1 - left);     \
+    const int i_lo = IMAX(1, -top), i_hi = IMIN(W - 2, s_rows - 1 - top)
+#define SEED_CELL ((RADIUS + 1) * W + (RADIUS + 1))
+
+// The mean, correctly rounded in practice: OpenCL's float division may be
+// 2.5 ulp off, so one fma step corrects the quotient (a constant mask then
+// averages to exactly its colour).
+inline void store_mean(__global OUT_T *output, const int out_index, const float *acc,
+                       const int taken)
+{
+    const float count = (float)taken;
+    const float inv = 1.0f / count;
+    for (int ch = 0; ch < CHANNELS; ++ch) {
+        const float q = acc[ch] * inv;
+        output[out_index + ch] = store_value(fma(fma(-q, count, acc[ch]), inv, q));
+    }
+}
+
 __kernel __attribute__((reqd_work_group_size(LOCAL_X, LOCAL_Y, 1)))
 void geodesic(__global const float *samples,   // s_rows x s_cols x CHANNELS
               __global const float *edges,     // 2 x s_rows x s_cols (right, down)
@@ -114,11 +164,7 @@ void geodesic(__global const float *samples,   // s_rows x s_cols x CHANNELS
     const int sc = IMIN((2 * x + 1) / (2 * scale), s_cols - 1);
     __global const float *right = edges;
     __global const float *down = edges + s_rows * s_cols;
-
-    // Window cell (i, j) is pixel (sr - RADIUS - 1 + i, sc - RADIUS - 1 + j).
-    const int top = sr - RADIUS - 1, left = sc - RADIUS - 1;
-    const int j_lo = IMAX(1, -left), j_hi = IMIN(W - 2, s_cols - 1 - left);
-    const int i_lo = IMAX(1, -top), i_hi = IMIN(W - 2, s_rows - 1 - top);
+    WINDOW_BOUNDS(sr, sc);
     float cost[CELLS];
     for (int i = 0; i < W; ++i) {
         const bool row_in = i >= i_lo && i <= i_hi;
@@ -126,72 +172,85 @@ void geodesic(__global const float *samples,   // s_rows x s_cols x CHANNELS
             cost[i * W + j] = (row_in && j >= j_lo && j <= j_hi) ? UNSEEN : DONE;
     }
     const int origin = top * s_cols + left;  // pixel of cell 0 (may be off the image)
-
-    // The frontier: one entry per candidate, in no order; where[] is the
-    // position of a candidate's entry (read only for candidates).
     ulong pool[POOL_CAP + 1];  // + a dummy slot for branch-free writes
     int where[CELLS];
-    const int seed_cell = (RADIUS + 1) * W + (RADIUS + 1);
-    cost[seed_cell] = 0.0f;
-    pool[0] = (ulong)(uint)seed_cell;  // cost 0
-    where[seed_cell] = 0;
-    int size = 1;
-
     float acc[CHANNELS];
-    for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] = 0.0f;
-    int taken = 0;
 
-    while (size > 0) {
-        ulong top_item = pool[0];
-        for (int i = 1; i < size; ++i) top_item = pool[i] < top_item ? pool[i] : top_item;
-        const int gi = (int)(uint)top_item;
-        const float gcost = as_float((uint)(top_item >> 32));
-        // Remove it: the last entry fills its place.
-        const ulong last = pool[--size];
-        const int hole = where[gi];
-        pool[hole] = last;
-        where[(int)(uint)last] = hole;
-        cost[gi] = DONE;
+#define PIXEL_OF(cell) (origin + ((cell) / W) * s_cols + (cell) % W)
+#define ADD_COLOUR(gi)                                                          \
+    for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] += samples[PIXEL_OF(gi) * CHANNELS + ch]
+#define REACH(k, gi, hi, old) pixel_reach(samples, right, down, centre, PIXEL_OF(gi), k, s_cols, old)
+#define TOUCH(hi, fresh)
+#include "geodesic_grow.h"
+#undef ADD_COLOUR
+#undef REACH
+#undef TOUCH
+    store_mean(output, (y * c_cols + x) * CHANNELS, acc, taken);
+}
 
-        const int row = gi / W;
-        const int g = origin + row * s_cols + (gi - row * W);
-        for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] += samples[g * CHANNELS + ch];
-        if (++taken == MASK) break;
-
-        for (int k = 0; k < 4; ++k) {
-            // Up, left, right, down.
-            const int dcell = k == 0 ? -W : (k == 1 ? -1 : (k == 2 ? 1 : W));
-            const int hi = gi + dcell;
-            const float old = cost[hi];
-            const int dpix = k == 0 ? -s_cols : (k == 1 ? -1 : (k == 2 ? 1 : s_cols));
-            // Off the image h is a DONE cell: clamp the loads to a valid pixel.
-            const int h = old == DONE ? g : g + dpix;
-            const float step = k == 0 ? down[h] : (k == 1 ? right[h] : (k == 2 ? right[g] : down[g]));
-            float s = 0.0f;
-            for (int ch = 0; ch < CHANNELS; ++ch) {
-                const float a = samples[h * CHANNELS + ch] - centre[ch];
-                s += a * a;
-            }
-            const float reach = gcost + (SQRT(s) + step);
-            // DONE (-1) is below every reach, UNSEEN (+inf) above.
-            const bool push = reach < old;
-            const bool fresh = old == UNSEEN;
-            const int at = push ? (fresh ? size : where[hi]) : POOL_CAP;
-            pool[at] = ((ulong)as_uint(reach) << 32) | (ulong)(uint)hi;
-            where[hi] = push ? at : where[hi];
-            cost[hi] = push ? reach : old;
-            size += (push && fresh) ? 1 : 0;
+__kernel __attribute__((reqd_work_group_size(LOCAL_X, LOCAL_Y, 1)))
+void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNELS
+                    __global const float *edges,     // 2 x s_rows x s_cols (right, down)
+                    __global const float *centres,   // c_rows x c_cols x CHANNELS
+                    __global OUT_T *output,          // c_rows x c_cols x CHANNELS
+                    const int s_rows, const int s_cols,
+                    const int c_rows, const int c_cols, const int scale)
+{
+    // The output pixels seeded at (sr, sc): rows sr U .. sr U + U - 1 (the
+    // nearest sample to (y + 0.5) / U - 0.5 is floor((2 y + 1) / (2 U))).
+    const int sc = get_global_id(0);
+    const int sr = get_global_id(1);
+    if (sr >= s_rows || sc >= s_cols) return;
+    __global const float *right = edges;
+    __global const float *down = edges + s_rows * s_cols;
+    WINDOW_BOUNDS(sr, sc);
+    float cost[CELLS];
+    float colour[CHANNELS][CELLS];  // planar, so the node-cost loop vectorises
+    float step_right[CELLS], step_down[CELLS];
+    for (int i = 0; i < W; ++i) {
+        const bool row_in = i >= i_lo && i <= i_hi;
+        for (int j = 0; j < W; ++j) {
+            const int cell = i * W + j;
+            const bool in = row_in && j >= j_lo && j <= j_hi;
+            const int p = in ? (top + i) * s_cols + left + j : 0;
+            cost[cell] = in ? UNSEEN : DONE;
+            for (int ch = 0; ch < CHANNELS; ++ch)
+                colour[ch][cell] = in ? samples[p * CHANNELS + ch] : 0.0f;
+            step_right[cell] = in ? right[p] : 0.0f;
+            step_down[cell] = in ? down[p] : 0.0f;
         }
     }
+    float node[CELLS];  // |I(h) - I(0)| of every window cell for the current pixel
+    ulong pool[POOL_CAP + 1];
+    int where[CELLS];
+    int touched[MASK + POOL_CAP + 1];  // the cells to reset to UNSEEN (+ a dummy)
+    float acc[CHANNELS];
 
-    // The mean, correctly rounded in practice: OpenCL's float division may be
-    // 2.5 ulp off, so one fma step corrects the quotient (a constant mask then
-    // averages to exactly its colour).
-    const int out_index = (y * c_cols + x) * CHANNELS;
-    const float count = (float)taken;
-    const float inv = 1.0f / count;
-    for (int ch = 0; ch < CHANNELS; ++ch) {
-        const float q = acc[ch] * inv;
-        output[out_index + ch] = store_value(fma(fma(-q, count, acc[ch]), inv, q));
-    }
+#define ADD_COLOUR(gi) for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] += colour[ch][gi]
+#define REACH(k, gi, hi, old) (node[hi] + ((k) == 0 ? step_down[hi] : ((k) == 1 ? step_right[hi] \
+                               : ((k) == 2 ? step_right[gi] : step_down[gi]))))
+#define TOUCH(hi, fresh) touched[n_touched] = (hi); n_touched += (fresh) ? 1 : 0
+    for (int y = sr * scale; y < IMIN((sr + 1) * scale, c_rows); ++y)
+        for (int x = sc * scale; x < IMIN((sc + 1) * scale, c_cols); ++x) {
+            float centre[CHANNELS];
+            for (int ch = 0; ch < CHANNELS; ++ch)
+                centre[ch] = centres[(y * c_cols + x) * CHANNELS + ch];
+            for (int cell = 0; cell < CELLS; ++cell) {
+                float s = 0.0f;
+#pragma unroll
+                for (int ch = 0; ch < CHANNELS; ++ch) {
+                    const float a = colour[ch][cell] - centre[ch];
+                    s += a * a;
+                }
+                node[cell] = SQRT(s);
+            }
+            touched[0] = SEED_CELL;
+            int n_touched = 1;
+#include "geodesic_grow.h"
+            for (int t = 0; t < n_touched; ++t) cost[touched[t]] = UNSEEN;
+            store_mean(output, (y * c_cols + x) * CHANNELS, acc, taken);
+        }
+#undef ADD_COLOUR
+#undef REACH
+#undef TOUCH
 }

@@ -46,6 +46,8 @@ MAX_MASK = 256
 # PoCL, left to choose, makes groups of thousands whose private arrays
 # overflow its thread stacks (a segfault).
 _LOCAL = (8, 8)
+# Private bytes the per-pixel kernel holds at mask 256 (cost and where arrays).
+_BLOCK_STATE_LIMIT = 32 * 1024
 
 
 def radius(mask: int) -> int:
@@ -57,6 +59,27 @@ def radius(mask: int) -> int:
     """
     mask = int(mask)
     return max(0, min(mask - 1, max(4, math.ceil(1.5 * math.sqrt(mask))) + 2))
+
+
+def _block_state_bytes(mask: int, channels: int) -> int:
+    """Private bytes per work-item of kernels/geodesic.cl's geodesic_block."""
+    side = 2 * radius(mask) + 3
+    pool = 3 * mask + 2
+    return side * side * 4 * (channels + 5) + (pool + 1) * 8 + (mask + pool + 1) * 4
+
+
+def _use_block_kernel(rt: Runtime, scale: int, mask: int, channels: int) -> bool:
+    """Whether to grow the masks one seed (scale x scale output pixels) per work-item.
+
+    Both kernels give the same output bit for bit.  The block kernel shares
+    one window load among the pixels of a seed, which pays on CPUs from
+    scale 2 on; its private state (cost, colours, steps and node costs of the
+    window) must stay within _BLOCK_STATE_LIMIT, the per-pixel kernel's worst
+    case, which PoCL's thread stacks are known to hold.  GPUs keep one pixel
+    per work-item: 64x more of them and a quarter of the private memory.
+    """
+    return (scale >= 2 and rt.entry.kind != "GPU"
+            and _block_state_bytes(mask, channels) <= _BLOCK_STATE_LIMIT)
 
 
 def check_settings(mask, gamma) -> tuple[int, float]:
@@ -90,8 +113,13 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
     rt.kernel("geodesic.cl", "geodesic_edges", options)(
         rt.queue, stages._grid(s_cols, s_rows), None, samples, edges,
         np.int32(s_rows), np.int32(s_cols), np.float32(gamma))
-    kernel = rt.kernel("geodesic.cl", "geodesic", options)
-    grid = tuple(-(-n // l) * l for n, l in zip(stages._grid(c_cols, c_rows), _LOCAL))
+    if _use_block_kernel(rt, scale, mask, channels):
+        kernel = rt.kernel("geodesic.cl", "geodesic_block", options)
+        work = (s_cols, s_rows)
+    else:
+        kernel = rt.kernel("geodesic.cl", "geodesic", options)
+        work = (c_cols, c_rows)
+    grid = tuple(-(-n // l) * l for n, l in zip(work, _LOCAL))
     kernel(rt.queue, grid, _LOCAL, samples, edges, centres, output,
            np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),
            np.int32(scale))

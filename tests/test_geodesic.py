@@ -217,3 +217,31 @@ def test_window_bound(rt):
     got = run_pass(rt, image, image, 1, 25)
     want = ref.geodesic_pass(image, image, 1, 25)
     assert mismatch(got, want) <= 0.01
+
+
+@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("scale,mask", [(2, 9), (3, 25), (5, 40)])
+def test_block_kernel_equals_pixel_kernel(rt, rng, monkeypatch, channels, scale, mask):
+    """geodesic_block (one seed per work-item) grows the same masks bit for bit.
+
+    Odd sizes put seeds on every border; the random image gives unequal costs,
+    the structured one exact ties.
+    """
+    assert geo._block_state_bytes(mask, channels) <= geo._BLOCK_STATE_LIMIT
+    images = [random_image(rng, 11, 13, channels)] + list(structured(11, 13, channels).values())
+    for samples in images:
+        centres = device_bicubic(rt, samples, scale)
+        outputs = {}
+        for block in (False, True):
+            monkeypatch.setattr(geo, "_use_block_kernel", lambda *args, block=block: block)
+            outputs[block] = run_pass(rt, samples, centres, scale, mask)
+        np.testing.assert_array_equal(outputs[True], outputs[False])
+        if samples is images[0]:  # and the reference's, by test_pipeline_random's rule
+            assert mismatch(outputs[True], ref.geodesic_pass(samples, centres, scale, mask)) <= 0.01
+
+
+def test_block_kernel_is_chosen_where_it_fits(rt):
+    cpu = rt.entry.kind != "GPU"
+    assert geo._use_block_kernel(rt, 8, 25, 3) == cpu
+    assert not geo._use_block_kernel(rt, 1, 25, 3)     # one pixel per seed
+    assert not geo._use_block_kernel(rt, 8, 256, 3)    # window state too large
