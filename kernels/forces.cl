@@ -21,7 +21,8 @@ typedef struct {
     int pinned;           // rings of border nodes held at home
     int mass_from_springs; // node mass = sum of incident stiffness (else 1)
     int anchored;         // add the sub-pixel edge anchors (subpixel.cl)
-    int pad1, pad2;
+    int pulled;           // add the per-node pull towards home (freedom.cl)
+    int pad2;
 } relax_settings;
 
 // atan(x) for |x| <= 1 within 0.0016 rad (a polynomial: cheaper than atan2
@@ -141,7 +142,8 @@ __kernel void node_constants(__global const float4 *params_h,
         damping, mass_from_springs ? FMAX(stiffness_sum, 1e-3f) : 1.0f);
 }
 
-// Gather the (at most 4) spring forces of each node, add the anchor and the tether, damp
+// Gather the (at most 4) spring forces of each node, add the anchor, the home pull and
+// the tether, damp
 // (Eq. 4.8) and take the Euler step under the constraints.
 __kernel void relax_step(__global const float2 *position_in,
                          __global const float2 *velocity_in,
@@ -151,6 +153,7 @@ __kernel void relax_step(__global const float2 *position_in,
                          __global const float2 *force_h,
                          __global const float2 *force_v,
                          __global const float8 *anchor,
+                         __global const float *home_pull,
                          const int rows, const int cols,
                          const relax_settings cfg)
 {
@@ -182,6 +185,8 @@ __kernel void relax_step(__global const float2 *position_in,
         force += (float2)(an.s3 - (an.s0 * p.x + an.s1 * p.y),
                           an.s4 - (an.s1 * p.x + an.s2 * p.y));
     }
+    // Pull towards home, weaker near strong coherent edges (freedom.cl).
+    if (cfg.pulled) force -= home_pull[node] * (p - home);
     const float2 node_constant = constants[node];
     const float damping = node_constant.x, mass = node_constant.y;
 

@@ -21,7 +21,7 @@ RELAX_SETTINGS = np.dtype(
     [(name, np.float32) for name in (
         "spacing", "angular", "time_step", "max_step",
         "tether_radius", "tether", "max_offset")]
-    + [(name, np.int32) for name in ("pinned", "mass_from_springs", "anchored", "pad1", "pad2")])
+    + [(name, np.int32) for name in ("pinned", "mass_from_springs", "anchored", "pulled", "pad2")])
 
 OUTPUT_TYPES = {
     np.dtype(np.uint8): ("uchar", "-DOUT_UCHAR"),
@@ -200,12 +200,13 @@ def rest_positions(rows: int, cols: int, spacing: float) -> np.ndarray:
 
 
 def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: dict,
-          iterations: int, position=None, progress=None, anchor=None):
+          iterations: int, position=None, progress=None, anchor=None, home_pull=None):
     """Run `iterations` relaxation steps from rest (or from `position`); returns positions.
 
     A given `position` buffer is used as one of the ping-pong buffers, so its
     contents are overwritten.  `anchor` (float8 per node, `edge_anchors`) adds
-    the sub-pixel edge anchors to every step.
+    the sub-pixel edge anchors to every step, `home_pull` (float per node,
+    `home_pull`) a pull of that stiffness towards each node's home.
     """
     cl = _cl()
     nbytes = rows * cols * 8
@@ -219,8 +220,11 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
     for name in RELAX_SETTINGS.names:
         constants_struct[name] = settings.get(name, 0)
     constants_struct["anchored"] = int(anchor is not None)
+    constants_struct["pulled"] = int(home_pull is not None)
     if anchor is None:
         anchor = empty(rt, 32)
+    if home_pull is None:
+        home_pull = empty(rt, 4)
     grid = _grid(cols, rows)
     packed_h, packed_v = empty(rt, rows * (cols - 1) * 16), empty(rt, (rows - 1) * cols * 16)
     rt.kernel("forces.cl", "pack_springs")(
@@ -235,7 +239,7 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
         np.int32(cols), np.int32(bool(settings.get("mass_from_springs"))))
     step_kernel = rt.kernel("forces.cl", "relax_step")
     step_kernel.set_args(position, velocity, position_next, velocity_next, constants,
-                         force_h, force_v, anchor, np.int32(rows), np.int32(cols),
+                         force_h, force_v, anchor, home_pull, np.int32(rows), np.int32(cols),
                          constants_struct)
     for step in range(iterations):
         cl.enqueue_nd_range_kernel(rt.queue, forces, grid, None)
@@ -383,6 +387,26 @@ def edge_anchors(rt: Runtime, colour, springs: SpringBuffers, rows: int, cols: i
         springs.tangent_h, springs.tangent_v, anchor, np.int32(rows), np.int32(cols),
         np.float32(spacing), np.float32(gap), np.float32(stiffness), np.float32(min_contrast))
     return anchor
+
+
+def home_pull(rt: Runtime, colour, rows: int, cols: int, channels: int, strength: float,
+              radius: int, full_contrast: float, coherence_low: float, coherence_high: float):
+    """Per-node stiffness of the pull towards home (kernels/freedom.cl): float per node."""
+    options = _channel_options(channels) + (f"-DRADIUS={int(radius)}",)
+    grid = _grid(cols, rows)
+    tensor = empty(rt, rows * cols * 3 * 4)
+    rt.kernel("freedom.cl", "pixel_tensor", options)(
+        rt.queue, grid, None, colour, tensor, np.int32(rows), np.int32(cols))
+    features = empty(rt, rows * cols * (2 * channels + 3) * 4)
+    rt.kernel("freedom.cl", "window_rows", options)(
+        rt.queue, grid, None, colour, tensor, features, np.int32(rows), np.int32(cols))
+    del tensor
+    pull = empty(rt, rows * cols * 4)
+    rt.kernel("freedom.cl", "home_pull", options)(
+        rt.queue, grid, None, features, pull, np.int32(rows), np.int32(cols),
+        np.float32(strength), np.float32(full_contrast), np.float32(coherence_low),
+        np.float32(coherence_high))
+    return pull
 
 
 def fidelity_update(rt: Runtime, source, current, render, rows: int, cols: int,

@@ -69,6 +69,16 @@ class MigrateParams:
     backproject: int = 6
     backproject_scale: int = 2
     backproject_slack: float = 0.1
+    # Home pull (issue 6, kernels/freedom.cl): every node is pulled towards home
+    # with stiffness home_pull * (1 - freedom), freedom = min(1, range /
+    # free_contrast) * ramp(coherence; free_coherence_low, free_coherence_high)
+    # over its (2 free_radius + 1)^2 input window.  Nodes move freely only near
+    # strong coherent edges; texture and shading stay in place.  0 = off.
+    home_pull: float = 1.0
+    free_radius: int = 3
+    free_contrast: float = 0.5
+    free_coherence_low: float = 0.3
+    free_coherence_high: float = 0.7
 
     def search_rings(self) -> int:
         # A node strays at most max_offset*U from home, so the quad holding a
@@ -80,10 +90,10 @@ PRESETS = {
     "default": MigrateParams(),
     # Thesis §4.2.3 exactly: no step limit, tether or pinned rings, and none of
     # issue 6's additions (edge election, fidelity feedback, sub-pixel anchors,
-    # output-level back-projection).
+    # output-level back-projection, home pull).
     "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=1e30, tether=0.0,
                             pinned=0, edge_floor=0.0, edge_peak=0.0, fidelity=0,
-                            anchor=0.0, backproject=0),
+                            anchor=0.0, backproject=0, home_pull=0.0),
 }
 
 
@@ -101,6 +111,17 @@ def _params(preset: str | None, overrides: dict) -> MigrateParams:
     params = replace(base, **{k: v for k, v in overrides.items() if v is not None})
     if params.iterations < 0:
         raise ValueError(f"iterations must be >= 0, got {params.iterations}")
+    if not params.home_pull >= 0:
+        raise ValueError(f"home_pull must be >= 0 (0 turns it off), got {params.home_pull}")
+    if params.home_pull > 0:
+        if int(params.free_radius) != params.free_radius or not 0 <= params.free_radius <= 8:
+            raise ValueError(f"free_radius must be an integer from 0 to 8, got {params.free_radius}")
+        if not params.free_contrast > 0:
+            raise ValueError(f"free_contrast must be > 0, got {params.free_contrast}")
+        if not 0 <= params.free_coherence_low < params.free_coherence_high <= 1:
+            raise ValueError("free_coherence_low and free_coherence_high must satisfy "
+                             f"0 <= low < high <= 1, got {params.free_coherence_low} and "
+                             f"{params.free_coherence_high}")
     return params
 
 
@@ -181,9 +202,14 @@ def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, prog
         anchor = stages.edge_anchors(rt, colour_buf, springs, rows, cols, channels, scale,
                                      params.anchor_gap, params.anchor,
                                      max(params.edge_floor, 1e-6))
+    pull = None
+    if params.home_pull > 0:
+        pull = stages.home_pull(rt, colour_buf, rows, cols, channels, params.home_pull,
+                                params.free_radius, params.free_contrast,
+                                params.free_coherence_low, params.free_coherence_high)
     position = stages.relax(rt, springs, rows, cols, _relax_settings(params, scale),
-                            params.iterations, progress=progress, anchor=anchor)
-    del anchor  # 32 bytes a node, not needed by the fidelity feedback
+                            params.iterations, progress=progress, anchor=anchor, home_pull=pull)
+    del anchor, pull  # 36 bytes a node, not needed by the fidelity feedback
     if params.fidelity > 0:
         # The renderer interpolates from colour_buf: the corrected colours go there.
         stages.fidelity_colours(rt, colour_buf, position, rows, cols, channels, scale,

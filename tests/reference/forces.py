@@ -15,6 +15,7 @@ at home = ((j + 0.5) U - 0.5, (i + 0.5) U - 0.5)):
    t, i.e. atan2(t x e, t.e) with both flipped when t.e < 0.  The force on b
    is the exact negative.
    With an `anchor` (tests/reference/subpixel.py), F += b - A p.
+   With a `home_pull` k (tests/reference/freedom.py), F -= k (p - home).
 3. damping mu = max of the incident springs' damping (0 without springs).
 4. Tether: if |p - home| = D > tether_radius, F -= tether (D - R) / D (p - home).
 5. mass m = max(sum of incident stiffness, 1e-3) if mass_from_springs else 1.
@@ -64,11 +65,12 @@ def spring_force_on_a(a, b, params, tangent, angular) -> tuple[float, float]:
 
 
 def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
-               settings: dict, anchor=None):
+               settings: dict, anchor=None, home_pull=None):
     """One step; returns (position_out, velocity_out), float64 (rows, cols, 2).
 
     `anchor`: optional (rows, cols, 8) sub-pixel edge anchors (A.xx, A.xy, A.yy,
-    b.x, b.y, ...), whose force b - A p joins the spring forces."""
+    b.x, b.y, ...), whose force b - A p joins the spring forces; `home_pull`:
+    optional (rows, cols) stiffness of a pull towards home."""
     position = np.asarray(position, np.float64)
     velocity = np.asarray(velocity, np.float64)
     rows, cols, _ = position.shape
@@ -91,6 +93,7 @@ def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
     pos_out = np.empty_like(position)
     vel_out = np.empty_like(position)
     an = None if anchor is None else np.asarray(anchor, np.float64).tolist()
+    home_k = None if home_pull is None else np.asarray(home_pull, np.float64).tolist()
     for i in range(rows):
         for j in range(cols):
             hx, hy = (j + 0.5) * spacing - 0.5, (i + 0.5) * spacing - 0.5
@@ -125,6 +128,9 @@ def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
                 axx, axy, ayy, bx, by = an[i][j][:5]
                 fx += bx - (axx * px + axy * py)
                 fy += by - (axy * px + ayy * py)
+            if home_k is not None:
+                fx -= home_k[i][j] * (px - hx)
+                fy -= home_k[i][j] * (py - hy)
             ox, oy = px - hx, py - hy
             dist = math.hypot(ox, oy)
             if dist > tether_radius:
@@ -153,7 +159,7 @@ def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
 
 
 def relax(params_h, params_v, tangent_h, tangent_v, settings: dict, iterations: int,
-          position=None, velocity=None, anchor=None):
+          position=None, velocity=None, anchor=None, home_pull=None):
     """`iterations` steps from rest (or `position`) and zero (or `velocity`) velocity."""
     rows, cols = np.asarray(params_v).shape[0] + 1, np.asarray(params_h).shape[1] + 1
     if position is None:
@@ -162,7 +168,7 @@ def relax(params_h, params_v, tangent_h, tangent_v, settings: dict, iterations: 
     velocity = np.zeros_like(position) if velocity is None else np.asarray(velocity, np.float64)
     for _ in range(iterations):
         position, velocity = relax_step(position, velocity, params_h, params_v,
-                                        tangent_h, tangent_v, settings, anchor)
+                                        tangent_h, tangent_v, settings, anchor, home_pull)
     return position, velocity
 
 
