@@ -96,6 +96,9 @@ def _add_migrate_options(parser):
                         help="mass-spring iterations (default 50)")
     parser.add_argument("--preset", choices=["default", "thesis"],
                         help="parameter set: thesis = thesis §4.2.3 unchanged")
+    parser.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                        help="override one migrate parameter of the preset, repeatable, "
+                             "e.g. --param home_pull=0 (names: pixmig_cl.MigrateParams)")
     _add_device(parser)
     parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
 
@@ -295,7 +298,19 @@ def _check_output_size(input_path, output_path, scale: int, copies: int = 1):
 
 
 def _migrate_params(args) -> dict:
-    return {} if args.iterations is None else {"iterations": args.iterations}
+    from .upsample import PRESETS, parse_migrate_param
+
+    base = PRESETS[args.preset or "default"]
+    params = {}
+    for text in args.param:
+        try:
+            key, value = parse_migrate_param(text, base)
+        except ValueError as error:
+            raise UsageError(f"--param: {error}") from None
+        params[key] = value
+    if args.iterations is not None:
+        params["iterations"] = args.iterations
+    return params
 
 
 FILTER_OPTIONS = {
@@ -314,8 +329,8 @@ def _upsample_params(args) -> dict:
         if name not in accepted:
             owners = " or ".join(m for m, names in FILTER_OPTIONS.items() if name in names)
             raise UsageError(f"--{name.replace('_', '-')} applies to --method {owners} only")
-    if args.method != "migrate" and (args.iterations is not None or args.preset):
-        raise UsageError("--iterations and --preset apply to --method migrate only")
+    if args.method != "migrate" and (args.iterations is not None or args.preset or args.param):
+        raise UsageError("--iterations, --preset and --param apply to --method migrate only")
     return _migrate_params(args) if args.method == "migrate" else filter_options
 
 

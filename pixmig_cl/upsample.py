@@ -97,6 +97,34 @@ PRESETS = {
 }
 
 
+def parse_migrate_param(text: str, base: MigrateParams | None = None) -> tuple[str, object]:
+    """'key=value' -> (key, value typed like `base`'s field); ValueError says how to fix it."""
+    base = PRESETS["default"] if base is None else base
+    key, sep, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not sep or not key:
+        raise ValueError(f"a migrate parameter is key=value, e.g. home_pull=0; got {text!r}")
+    if not hasattr(base, key):
+        raise ValueError(f"unknown migrate parameter {key!r}; known: {', '.join(sorted(vars(base)))}")
+    default = getattr(base, key)
+    try:
+        if isinstance(default, bool):
+            if raw.lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
+                raise ValueError(raw)
+            value = raw.lower() in ("1", "true", "yes", "on")
+        elif isinstance(default, int):
+            value = int(raw)
+        elif isinstance(default, float):
+            value = float(raw)
+        else:
+            value = raw
+    except ValueError:
+        kind = {"int": "an integer", "float": "a number", "bool": "true or false"}.get(
+            type(default).__name__, type(default).__name__)
+        raise ValueError(f"migrate parameter {key}: {raw!r} is not {kind}") from None
+    return key, value
+
+
 def _params(preset: str | None, overrides: dict) -> MigrateParams:
     if preset is None:
         preset = "default"

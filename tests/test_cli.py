@@ -336,3 +336,32 @@ def test_depth_option(tmp_path, photo, capsys, depth, dtype, ext):
     assert run(["upsample", path, out, "-s", "2", "--depth", depth, "-q"], capsys)[0] == 0
     result = read_image(out)
     assert result.dtype == dtype and result.shape == (24, 20, 3)
+
+
+def test_param_overrides_one_migrate_parameter(tmp_path, photo, capsys):
+    """--param home_pull=0 gives exactly the API's result with that override."""
+    import pixmig_cl
+
+    path, image = photo
+    out = tmp_path / "out.png"
+    code, _, err = run(["upsample", path, out, "-s", "4", "--param", "home_pull=0",
+                        "--param", "iterations=20"], capsys)
+    assert code == 0, err
+    np.testing.assert_array_equal(read_image(out),
+                                  pixmig_cl.upsample(image, 4, home_pull=0, iterations=20))
+    assert not np.array_equal(read_image(out), pixmig_cl.upsample(image, 4, iterations=20))
+
+
+@pytest.mark.parametrize("args,needles", [
+    (["--param", "nope=1"], ["unknown migrate parameter 'nope'", "home_pull"]),
+    (["--param", "home_pull"], ["key=value"]),
+    (["--param", "free_radius=two"], ["free_radius", "not an integer"]),
+    (["--param", "home_pull=-1"], ["home_pull must be >= 0"]),
+    (["--method", "bicubic", "--param", "home_pull=0"], ["apply to --method migrate only"]),
+])
+def test_bad_param_is_one_clear_line(tmp_path, photo, capsys, args, needles):
+    path, _ = photo
+    out = tmp_path / "out.png"
+    code, _, err = run(["upsample", path, out, "-s", "2"] + args, capsys)
+    _assert_usage_error(code, err, *needles)
+    assert not out.exists()

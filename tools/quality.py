@@ -27,6 +27,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _scenes as sc  # noqa: E402
 
 pixmig_cl = sc.import_pixmig()
+from pixmig_cl.upsample import parse_migrate_param  # noqa: E402
 
 FULL_INPUT, QUICK_INPUT = 64, 32          # synthetic input side, input pixels
 QUICK_PHOTO_SIDE = 256                    # --quick crops photos to this side
@@ -170,33 +171,6 @@ def _goal_rows(scale):
         (f"{name} bp", f"{name}: back-projection PSNR dB", ">= 34", lambda v, f: v >= 34),
         (f"{name} grad", f"{name}: grad p99 / original's", ">= 0.8", lambda v, f: v >= 0.8),
     )]
-
-
-def parse_param(text: str, base) -> tuple[str, object]:
-    """'key=value' -> (key, value typed like the preset's field)."""
-    key, sep, raw = text.partition("=")
-    key, raw = key.strip(), raw.strip()
-    if not sep or not key:
-        raise argparse.ArgumentTypeError(f"--param wants key=value, got {text!r}")
-    if not hasattr(base, key):
-        raise argparse.ArgumentTypeError(
-            f"unknown migrate parameter {key!r}; known: {', '.join(sorted(vars(base)))}")
-    default = getattr(base, key)
-    try:
-        if isinstance(default, bool):
-            if raw.lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
-                raise ValueError(raw)
-            value = raw.lower() in ("1", "true", "yes", "on")
-        elif isinstance(default, int):
-            value = int(raw)
-        elif isinstance(default, float):
-            value = float(raw)
-        else:
-            value = raw
-    except ValueError:
-        raise argparse.ArgumentTypeError(
-            f"--param {key}: {raw!r} is not a {type(default).__name__}") from None
-    return key, value
 
 
 def method_rows(preset: str, params: dict) -> list[tuple[str, dict]]:
@@ -429,8 +403,8 @@ def main(argv=None):
 
     base = pixmig_cl.PRESETS[args.preset]
     try:
-        params = dict(parse_param(p, base) for p in args.param)
-    except argparse.ArgumentTypeError as error:
+        params = dict(parse_migrate_param(p, base) for p in args.param)
+    except ValueError as error:
         parser.error(str(error))
     if any(not 1 <= u <= 32 for u in args.scales):
         parser.error("scales must be between 1 and 32")
