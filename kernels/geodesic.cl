@@ -63,6 +63,9 @@
 #ifndef RADIUS
 #error "build with -DRADIUS=window radius"
 #endif
+#ifndef NODE_BAND
+#define NODE_BAND RADIUS  // geodesic_block: rows of node costs made up front
+#endif
 #include "store.h"
 
 #define W (2 * RADIUS + 3)            // window side, border included
@@ -181,10 +184,12 @@ void geodesic(__global const float *samples,   // s_rows x s_cols x CHANNELS
     for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] += samples[PIXEL_OF(gi) * CHANNELS + ch]
 #define REACH(k, gi, hi, old) pixel_reach(samples, right, down, centre, PIXEL_OF(gi), k, s_cols, old)
 #define TOUCH(hi, fresh)
+#define BEFORE_PUSHES(gi)
 #include "geodesic_grow.h"
 #undef ADD_COLOUR
 #undef REACH
 #undef TOUCH
+#undef BEFORE_PUSHES
     store_mean(output, (y * c_cols + x) * CHANNELS, acc, taken);
 }
 
@@ -226,7 +231,25 @@ void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNE
     int touched[MASK + POOL_CAP + 1];  // the cells to reset to UNSEEN (+ a dummy)
     float acc[CHANNELS];
 
+// |I(h) - I(0)| for the window rows r0..r1 (whole rows: one contiguous loop).
+#define NODE_ROWS(r0, r1)                                                       \
+    for (int cell = (r0) * W; cell < ((r1) + 1) * W; ++cell) {                  \
+        float s = 0.0f;                                                         \
+        _Pragma("unroll")                                                       \
+        for (int ch = 0; ch < CHANNELS; ++ch) {                                 \
+            const float a = colour[ch][cell] - centre[ch];                      \
+            s += a * a;                                                         \
+        }                                                                       \
+        node[cell] = SQRT(s);                                                   \
+    }
 #define ADD_COLOUR(gi) for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] += colour[ch][gi]
+// Before gi's neighbours are pushed, the rows next to it must have node costs.
+#define BEFORE_PUSHES(gi)                                                       \
+    {                                                                           \
+        const int row = (gi) / W;                                               \
+        if (row - 1 < band_lo) { NODE_ROWS(row - 1, band_lo - 1); band_lo = row - 1; } \
+        if (row + 1 > band_hi) { NODE_ROWS(band_hi + 1, row + 1); band_hi = row + 1; } \
+    }
 #define REACH(k, gi, hi, old) (node[hi] + ((k) == 0 ? step_down[hi] : ((k) == 1 ? step_right[hi] \
                                : ((k) == 2 ? step_right[gi] : step_down[gi]))))
 #define TOUCH(hi, fresh) touched[n_touched] = (hi); n_touched += (fresh) ? 1 : 0
@@ -235,15 +258,10 @@ void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNE
             float centre[CHANNELS];
             for (int ch = 0; ch < CHANNELS; ++ch)
                 centre[ch] = centres[(y * c_cols + x) * CHANNELS + ch];
-            for (int cell = 0; cell < CELLS; ++cell) {
-                float s = 0.0f;
-#pragma unroll
-                for (int ch = 0; ch < CHANNELS; ++ch) {
-                    const float a = colour[ch][cell] - centre[ch];
-                    s += a * a;
-                }
-                node[cell] = SQRT(s);
-            }
+            // Node costs for the rows within NODE_BAND of the seed now, the
+            // others when a mask first reaches next to them (rarely).
+            int band_lo = RADIUS + 1 - NODE_BAND, band_hi = RADIUS + 1 + NODE_BAND;
+            NODE_ROWS(band_lo, band_hi);
             touched[0] = SEED_CELL;
             int n_touched = 1;
 #include "geodesic_grow.h"
@@ -253,4 +271,6 @@ void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNE
 #undef ADD_COLOUR
 #undef REACH
 #undef TOUCH
+#undef BEFORE_PUSHES
+#undef NODE_ROWS
 }

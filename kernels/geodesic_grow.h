@@ -2,8 +2,9 @@
 // of its kernels.  In scope: float cost[CELLS] (initialised), int where[CELLS],
 // ulong pool[POOL_CAP + 1], float acc[CHANNELS]; macros ADD_COLOUR(gi) (acc +=
 // colour of cell gi), REACH(k, gi, hi, old) (|I(h) - I(0)| + gamma |I(h) -
-// I(g)| for the neighbour hi of gi in direction k: up, left, right, down) and
-// TOUCH(hi, fresh) (note a cell seen for the first time).  Declares `taken`,
+// I(g)| for the neighbour hi of gi in direction k: up, left, right, down),
+// TOUCH(hi, fresh) (note a cell seen for the first time) and BEFORE_PUSHES(gi)
+// (run before gi's neighbours are pushed).  Declares `taken`,
 // the mask's size, and leaves every cell it popped DONE.
     cost[SEED_CELL] = 0.0f;
     pool[0] = (ulong)(uint)SEED_CELL;  // cost 0
@@ -24,6 +25,7 @@
         cost[gi] = DONE;
         ADD_COLOUR(gi);
         if (++taken == MASK) break;
+        BEFORE_PUSHES(gi);
         for (int k = 0; k < 4; ++k) {
             const int dcell = k == 0 ? -W : (k == 1 ? -1 : (k == 2 ? 1 : W));
             const int hi = gi + dcell;

@@ -46,6 +46,10 @@ MAX_MASK = 256
 # PoCL, left to choose, makes groups of thousands whose private arrays
 # overflow its thread stacks (a segfault).
 _LOCAL = (8, 8)
+# One seed per work-group: PoCL then keeps the private arrays at fixed stack
+# offsets instead of one copy per work-item of the group (7.1 s against 8.0 s
+# with 8 x 8 at 512^2, 8x; the per-pixel kernel gains nothing from it).
+_BLOCK_LOCAL = (1, 1)
 # Private bytes the per-pixel kernel holds at mask 256 (cost and where arrays).
 _BLOCK_STATE_LIMIT = 32 * 1024
 
@@ -66,6 +70,20 @@ def _block_state_bytes(mask: int, channels: int) -> int:
     side = 2 * radius(mask) + 3
     pool = 3 * mask + 2
     return side * side * 4 * (channels + 5) + (pool + 1) * 8 + (mask + pool + 1) * 4
+
+
+def _block_options(options: tuple[str, ...], mask: int) -> tuple[str, ...]:
+    """Build options of geodesic_block: its work-group and its node-cost band.
+
+    Node costs are made up front for the window rows within isqrt(mask) // 2 + 2
+    of the seed (4 for mask 25), where nearly every mask stays, and for the
+    other rows when a mask first reaches next to them: 6.5-6.8 s instead of
+    7.2 s for 512^2 at 8x (bands of 2, 3 and 5 rows: 6.8-7.1 s).
+    """
+    band = min(radius(mask), math.isqrt(mask) // 2 + 2)
+    local = tuple(o for o in options if not o.startswith(("-DLOCAL_X=", "-DLOCAL_Y=")))
+    return local + (f"-DLOCAL_X={_BLOCK_LOCAL[0]}", f"-DLOCAL_Y={_BLOCK_LOCAL[1]}",
+                    f"-DNODE_BAND={band}")
 
 
 def _use_block_kernel(rt: Runtime, scale: int, mask: int, channels: int) -> bool:
@@ -114,13 +132,15 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
         rt.queue, stages._grid(s_cols, s_rows), None, samples, edges,
         np.int32(s_rows), np.int32(s_cols), np.float32(gamma))
     if _use_block_kernel(rt, scale, mask, channels):
-        kernel = rt.kernel("geodesic.cl", "geodesic_block", options)
+        local = _BLOCK_LOCAL
+        kernel = rt.kernel("geodesic.cl", "geodesic_block", _block_options(options, mask))
         work = (s_cols, s_rows)
     else:
+        local = _LOCAL
         kernel = rt.kernel("geodesic.cl", "geodesic", options)
         work = (c_cols, c_rows)
-    grid = tuple(-(-n // l) * l for n, l in zip(work, _LOCAL))
-    kernel(rt.queue, grid, _LOCAL, samples, edges, centres, output,
+    grid = tuple(-(-n // l) * l for n, l in zip(work, local))
+    kernel(rt.queue, grid, local, samples, edges, centres, output,
            np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),
            np.int32(scale))
     return output

@@ -225,10 +225,15 @@ def test_block_kernel_equals_pixel_kernel(rt, rng, monkeypatch, channels, scale,
     """geodesic_block (one seed per work-item) grows the same masks bit for bit.
 
     Odd sizes put seeds on every border; the random image gives unequal costs,
-    the structured one exact ties.
+    the structured ones exact ties, the column masks that run far along it.
     """
     assert geo._block_state_bytes(mask, channels) <= geo._BLOCK_STATE_LIMIT
-    images = [random_image(rng, 11, 13, channels)] + list(structured(11, 13, channels).values())
+    # A one-pixel column brighter than all else: masks grow along it, past the
+    # rows whose node costs the block kernel makes up front.
+    column = np.full((21, 13, channels), 0.2, np.float32)
+    column[:, 6] = 0.9
+    images = ([random_image(rng, 11, 13, channels)] + list(structured(11, 13, channels).values())
+              + [column])
     for samples in images:
         centres = device_bicubic(rt, samples, scale)
         outputs = {}
