@@ -76,6 +76,26 @@ def step_tolerance(settings):
     return STEP_ATOL + 4 * settings["angular"] * ANGLE_ERR * dt * dt / min_mass
 
 
+
+def check_two_steps(rt, springs, host, p0, settings, **extra):
+    """Steps 1 and 2 of stages.relax from p0 with `extra` node terms (`anchor`,
+    `home_pull`: host arrays) against the reference; returns step 1's positions."""
+    rows, cols, _ = p0.shape
+    p1, p2 = (stages.from_device(rt, stages.relax(
+        rt, springs, rows, cols, settings, count, position=upload(rt, p0),
+        **{k: upload(rt, v.astype(np.float32)) for k, v in extra.items()}),
+        (rows, cols, 2), np.float32) for count in (1, 2))
+    tol = step_tolerance(settings)
+    for before, velocity, after in ((p0, np.zeros_like(p0), p1),
+                                    (p1, velocity_of(p0, p1, settings), p2)):
+        want, _ = ref.relax_step(before, velocity, host["params_h"], host["params_v"],
+                                 host["tangent_h"], host["tangent_v"], settings,
+                                 **{k: v.astype(np.float64) for k, v in extra.items()})
+        keep = ref.angular_gate_margin(before, host["tangent_h"], host["tangent_v"]) > 1e-4
+        np.testing.assert_allclose(after[keep], want[keep], rtol=0, atol=tol)
+    return p1
+
+
 @pytest.mark.parametrize("variant", list(VARIANTS))
 @pytest.mark.parametrize("shape,channels,scale", [
     ((2, 2), 1, 4), ((2, 7), 3, 3), ((7, 2), 1, 2), ((6, 9), 4, 4), ((16, 13), 3, 5),

@@ -21,7 +21,7 @@ from pixmig_cl.upsample import PRESETS, MigrateParams, _relax_settings
 from .patterns import SHAPES, structured, upload
 from .reference import forces as ref_forces
 from .reference import freedom as ref
-from .test_forces import lattice_case, step_tolerance, velocity_of
+from .test_forces import check_two_steps, lattice_case, run_steps
 
 PULL_ATOL = 1e-4
 SETTINGS = dict(strength=1.0, radius=3, full_contrast=0.5, coherence_low=0.3,
@@ -115,24 +115,9 @@ def test_relax_step_with_home_pull(rt, rng, channels, shape, scale):
     home = ref_forces.homes(rows, cols, scale)
     p0 = (home + rng.normal(scale=0.3 * scale, size=home.shape)).astype(np.float32)
 
-    def steps(count, with_pull=True):
-        out = [p0]
-        for c in range(1, count + 1):
-            buf = stages.relax(rt, springs, rows, cols, settings, c, position=upload(rt, p0),
-                               home_pull=upload(rt, pull) if with_pull else None)
-            out.append(stages.from_device(rt, buf, (rows, cols, 2), np.float32))
-        return out
-
-    p0, p1, p2 = steps(2)
-    tol = step_tolerance(settings)
-    for before, velocity, after in ((p0, np.zeros_like(p0), p1),
-                                    (p1, velocity_of(p0, p1, settings), p2)):
-        want, _ = ref_forces.relax_step(before, velocity, host["params_h"], host["params_v"],
-                                        host["tangent_h"], host["tangent_v"], settings,
-                                        home_pull=pull.astype(np.float64))
-        keep = ref_forces.angular_gate_margin(before, host["tangent_h"], host["tangent_v"]) > 1e-4
-        np.testing.assert_allclose(after[keep], want[keep], rtol=0, atol=tol)
-    assert np.abs(steps(1, with_pull=False)[1] - p1).max() > 1e-3   # the pull matters
+    p1 = check_two_steps(rt, springs, host, p0, settings, home_pull=pull)
+    plain = run_steps(rt, springs, p0, settings, 1)[1]
+    assert np.abs(plain - p1).max() > 1e-3   # the pull matters
 
 
 def test_lattice_at_rest_stays_at_rest_with_pull(rt):

@@ -24,12 +24,12 @@ import pytest
 
 import pixmig_cl
 from pixmig_cl import stages
-from pixmig_cl.upsample import PRESETS, MigrateParams, _relax_settings, _spring_table
+from pixmig_cl.upsample import PRESETS, MigrateParams, _relax_settings
 
 from .patterns import structured, upload
 from .reference import forces as ref_forces
 from .reference import subpixel as ref
-from .test_forces import lattice_case, run_steps, step_tolerance, velocity_of
+from .test_forces import check_two_steps, lattice_case, run_steps
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 
@@ -143,23 +143,7 @@ def test_relax_step_with_anchors(rt, rng, channels, shape, scale):
     home = ref_forces.homes(rows, cols, scale)
     p0 = (home + rng.normal(scale=0.3 * scale, size=home.shape)).astype(np.float32)
 
-    def steps(count):
-        out = [p0]
-        for c in range(1, count + 1):
-            buf = stages.relax(rt, springs, rows, cols, settings, c,
-                               position=upload(rt, p0), anchor=upload(rt, anchor))
-            out.append(stages.from_device(rt, buf, (rows, cols, 2), np.float32))
-        return out
-
-    p0, p1, p2 = steps(2)
-    tol = step_tolerance(settings)
-    for before, velocity, after in ((p0, np.zeros_like(p0), p1),
-                                    (p1, velocity_of(p0, p1, settings), p2)):
-        want, _ = ref_forces.relax_step(before, velocity, host["params_h"], host["params_v"],
-                                        host["tangent_h"], host["tangent_v"], settings,
-                                        anchor.astype(np.float64))
-        keep = ref_forces.angular_gate_margin(before, host["tangent_h"], host["tangent_v"]) > 1e-4
-        np.testing.assert_allclose(after[keep], want[keep], rtol=0, atol=tol)
+    p1 = check_two_steps(rt, springs, host, p0, settings, anchor=anchor)
     # The anchors matter: without them the step differs.
     plain = run_steps(rt, springs, p0, settings, 1)[1]
     assert np.abs(plain - p1).max() > 1e-3
