@@ -116,9 +116,14 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
             anchor = step("sub-pixel anchors", stages.edge_anchors, rt, colour_buf, springs,
                           rows, cols, channels, scale, params.anchor_gap, params.anchor,
                           max(params.edge_floor, 1e-6))
+        pull = None
+        if params.home_pull > 0:
+            pull = step("home pull", stages.home_pull, rt, colour_buf, rows, cols, channels,
+                        params.home_pull, params.free_radius, params.free_contrast,
+                        params.free_coherence_low, params.free_coherence_high)
         position = step(f"relax ({params.iterations} steps)", stages.relax, rt, springs, rows,
                         cols, api._relax_settings(params, scale), params.iterations, None,
-                        None, anchor)
+                        None, anchor, pull)
         if params.fidelity > 0:
             step(f"fidelity feedback ({params.fidelity} rounds)", stages.fidelity_colours, rt,
                  colour_buf, position, rows, cols, channels, scale, params.fidelity,
