@@ -5,10 +5,12 @@
 //   * geodesic_block: one work-item per seed, for the scale x scale output
 //     pixels that share it (cross-filtering at scale >= 2).  It loads the
 //     seed's window once into private arrays, and per output pixel computes
-//     every window pixel's |I(h) - I(0)| in one vectorisable loop instead of
-//     once per push (up to four times a pixel); only the cells a mask touched
-//     are reset between pixels.  About 1.2x faster on PoCL CPUs; the host
-//     picks it where its private state fits (pixmig_cl.geodesic).
+//     the window pixels' |I(h) - I(0)| in vectorisable row loops (the rows
+//     within NODE_BAND of the seed up front, the others once a mask reaches
+//     next to them) instead of once per push (up to four times a pixel);
+//     only the cells a mask touched are reset between pixels.  About 1.5x
+//     faster on PoCL CPUs; the host picks it where its private state fits
+//     (pixmig_cl.geodesic).
 //
 // Centre 0 is a pixel of the centre plane (`scale` times the sample plane)
 // with colour I(0).  The seed is the sample nearest to its position
