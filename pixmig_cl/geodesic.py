@@ -72,18 +72,14 @@ def _block_state_bytes(mask: int, channels: int) -> int:
     return side * side * 4 * (channels + 5) + (pool + 1) * 8 + (mask + pool + 1) * 4
 
 
-def _block_options(options: tuple[str, ...], mask: int) -> tuple[str, ...]:
-    """Build options of geodesic_block: its work-group and its node-cost band.
+def _node_band(mask: int) -> int:
+    """Window rows either side of the seed whose node costs geodesic_block makes up front.
 
-    Node costs are made up front for the window rows within isqrt(mask) // 2 + 2
-    of the seed (4 for mask 25), where nearly every mask stays, and for the
-    other rows when a mask first reaches next to them: 6.5-6.8 s instead of
-    7.2 s for 512^2 at 8x (bands of 2, 3 and 5 rows: 6.8-7.1 s).
+    isqrt(mask) // 2 + 2 (4 for mask 25), where nearly every mask stays; the
+    other rows get theirs when a mask first reaches next to them: 6.5-6.8 s
+    instead of 7.2 s for 512^2 at 8x (bands of 2, 3 and 5 rows: 6.8-7.1 s).
     """
-    band = min(radius(mask), math.isqrt(mask) // 2 + 2)
-    local = tuple(o for o in options if not o.startswith(("-DLOCAL_X=", "-DLOCAL_Y=")))
-    return local + (f"-DLOCAL_X={_BLOCK_LOCAL[0]}", f"-DLOCAL_Y={_BLOCK_LOCAL[1]}",
-                    f"-DNODE_BAND={band}")
+    return min(radius(mask), math.isqrt(mask) // 2 + 2)
 
 
 def _use_block_kernel(rt: Runtime, scale: int, mask: int, channels: int) -> bool:
@@ -124,21 +120,19 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
     if output is None:
         output = stages.empty(rt, c_rows * c_cols * channels * np.dtype(out_dtype).itemsize)
     options = stages._channel_options(channels, out_dtype) + (
-        f"-DMASK={int(mask)}", f"-DRADIUS={radius(mask)}",
-        f"-DLOCAL_X={_LOCAL[0]}", f"-DLOCAL_Y={_LOCAL[1]}")
+        f"-DMASK={int(mask)}", f"-DRADIUS={radius(mask)}")
+    if _use_block_kernel(rt, scale, mask, channels):
+        name, local, work = "geodesic_block", _BLOCK_LOCAL, (s_cols, s_rows)
+        options += (f"-DNODE_BAND={_node_band(mask)}",)
+    else:
+        name, local, work = "geodesic", _LOCAL, (c_cols, c_rows)
+    options += (f"-DLOCAL_X={local[0]}", f"-DLOCAL_Y={local[1]}")
     # gamma |I(h) - I(g)| for every right and down neighbour pair.
     edges = stages.empty(rt, 2 * s_rows * s_cols * 4)
     rt.kernel("geodesic.cl", "geodesic_edges", options)(
         rt.queue, stages._grid(s_cols, s_rows), None, samples, edges,
         np.int32(s_rows), np.int32(s_cols), np.float32(gamma))
-    if _use_block_kernel(rt, scale, mask, channels):
-        local = _BLOCK_LOCAL
-        kernel = rt.kernel("geodesic.cl", "geodesic_block", _block_options(options, mask))
-        work = (s_cols, s_rows)
-    else:
-        local = _LOCAL
-        kernel = rt.kernel("geodesic.cl", "geodesic", options)
-        work = (c_cols, c_rows)
+    kernel = rt.kernel("geodesic.cl", name, options)
     grid = tuple(-(-n // l) * l for n, l in zip(work, local))
     kernel(rt.queue, grid, local, samples, edges, centres, output,
            np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),

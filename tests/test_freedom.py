@@ -42,17 +42,7 @@ def device_pull(rt, colour, strength=1.0, radius=3, full_contrast=0.5, coherence
 def check_against_reference(rt, colour, what, **settings):
     settings = {**SETTINGS, **settings}
     got = device_pull(rt, colour, **settings)
-    want, _, _ = ref.home_pull(colour, return_parts=True, **settings)
-    # The trace gate: recompute the float64 trace per node.
-    c = np.asarray(colour, np.float64)
-    c = c[:, :, None] if c.ndim == 2 else c
-    total = np.pad(c.sum(axis=2), 1, mode="edge")
-    gx, gy = total[1:-1, 2:] - total[1:-1, :-2], total[2:, 1:-1] - total[:-2, 1:-1]
-    r = settings["radius"]
-    energy = np.pad(gx * gx + gy * gy, r, mode="edge")
-    rows, cols = c.shape[:2]
-    trace = sum(energy[r + di:r + di + rows, r + dj:r + dj + cols]
-                for di in range(-r, r + 1) for dj in range(-r, r + 1))
+    want, _, _, trace = ref.home_pull(colour, return_parts=True, **settings)
     keep = (trace == 0) | (trace > 1e-6)
     np.testing.assert_allclose(got[keep], want[keep], rtol=0, atol=PULL_ATOL, err_msg=what)
     assert keep.mean() > 0.9, what

@@ -19,6 +19,8 @@ import numpy as np
 
 def home_pull(colour, strength: float, radius: int, full_contrast: float,
               coherence_low: float, coherence_high: float, return_parts: bool = False):
+    """Pull per node, float64 (rows, cols); with `return_parts`, also the
+    window's range, coherence and tensor trace Jxx + Jyy per node."""
     colour = np.asarray(colour, np.float64)
     if colour.ndim == 2:
         colour = colour[:, :, None]
@@ -31,6 +33,7 @@ def home_pull(colour, strength: float, radius: int, full_contrast: float,
     pull = np.empty((rows, cols))
     contrast_map = np.empty((rows, cols))
     coherence_map = np.empty((rows, cols))
+    trace_map = np.empty((rows, cols))
     for i in range(rows):
         for j in range(cols):
             lo = np.full(channels, np.inf)
@@ -53,7 +56,7 @@ def home_pull(colour, strength: float, radius: int, full_contrast: float,
             ramp = min(max((coherence - coherence_low) / (coherence_high - coherence_low), 0.0), 1.0)
             freedom = min(1.0, contrast / full_contrast) * ramp
             pull[i, j] = strength * (1.0 - freedom)
-            contrast_map[i, j], coherence_map[i, j] = contrast, coherence
+            contrast_map[i, j], coherence_map[i, j], trace_map[i, j] = contrast, coherence, trace
     if return_parts:
-        return pull, contrast_map, coherence_map
+        return pull, contrast_map, coherence_map, trace_map
     return pull
