@@ -11,6 +11,7 @@
 #define FMIN __builtin_fminf
 #define FLOOR __builtin_floorf
 #define CEIL __builtin_ceilf
+#define FMA __builtin_fmaf
 #else
 #define SQRT sqrt
 #define FABS fabs
@@ -18,6 +19,7 @@
 #define FMIN fmin
 #define FLOOR floor
 #define CEIL ceil
+#define FMA fma
 #endif
 #define CLAMPF(x, lo, hi) FMIN(FMAX((x), (lo)), (hi))
 #endif

@@ -8,9 +8,10 @@
 //     the window pixels' |I(h) - I(0)| in vectorisable row loops (the rows
 //     within NODE_BAND of the seed up front, the others once a mask reaches
 //     next to them) instead of once per push (up to four times a pixel);
-//     only the cells a mask touched are reset between pixels.  About 1.5x
-//     faster on PoCL CPUs; the host picks it where its private state fits
-//     (pixmig_cl.geodesic).
+//     only the cells a mask touched are reset between pixels, and a pixel
+//     with the same I(0) as the one before copies its output (same costs,
+//     same mask).  About 2x faster on PoCL CPUs; the host picks it where its
+//     private state fits (pixmig_cl.geodesic).
 //
 // Centre 0 is a pixel of the centre plane (`scale` times the sample plane)
 // with colour I(0).  The seed is the sample nearest to its position
@@ -44,9 +45,11 @@
 //     reach < cost[h] decides a push.
 //   * the frontier pool[]: one (cost bits << 32 | window index) entry per
 //     candidate, unordered, with where[] giving each candidate's slot (a
-//     lowered cost overwrites it in place).  A pop is a linear min scan, then
-//     the last entry fills the hole; pushes are branch-free (a rejected one
-//     writes a dummy slot).  Candidates number <= 3 mask + 2.  Costs are
+//     lowered cost overwrites it in place).  A linear scan finds the two
+//     smallest entries: the first is popped, and the next pop takes the
+//     second or a push below it with no scan (every lowered cost is a push).
+//     The last entry fills a popped one's hole; pushes are branch-free (a
+//     rejected one writes a dummy slot).  Candidates number <= 3 mask + 2.  Costs are
 //     >= 0, so their bits order like the values, and the window index orders
 //     like the row-major pixel index, so one 64-bit compare applies the
 //     (cost, index) tie rule.
@@ -75,6 +78,9 @@
 #define DONE (-1.0f)
 #define UNSEEN INFINITY
 #define POOL_CAP (3 * MASK + 2)  // candidates: <= 4 + 3 (mask - 1)
+// POOL_CAP + 1 entries (the last a dummy slot for branch-free writes), 32-byte
+// aligned so that the scan reads them as ulong4.
+#define POOL_DECLARE ulong4 pool4[(POOL_CAP + 4) / 4]; ulong *pool = (ulong *)pool4
 #define IMIN(a, b) ((a) < (b) ? (a) : (b))
 #define IMAX(a, b) ((a) > (b) ? (a) : (b))
 
@@ -146,7 +152,7 @@ inline void store_mean(__global OUT_T *output, const int out_index, const float 
     const float inv = 1.0f / count;
     for (int ch = 0; ch < CHANNELS; ++ch) {
         const float q = acc[ch] * inv;
-        output[out_index + ch] = store_value(fma(fma(-q, count, acc[ch]), inv, q));
+        output[out_index + ch] = store_value(FMA(FMA(-q, count, acc[ch]), inv, q));
     }
 }
 
@@ -177,7 +183,7 @@ void geodesic(__global const float *samples,   // s_rows x s_cols x CHANNELS
             cost[i * W + j] = (row_in && j >= j_lo && j <= j_hi) ? UNSEEN : DONE;
     }
     const int origin = top * s_cols + left;  // pixel of cell 0 (may be off the image)
-    ulong pool[POOL_CAP + 1];  // + a dummy slot for branch-free writes
+    POOL_DECLARE;
     int where[CELLS];
     float acc[CHANNELS];
 
@@ -228,7 +234,7 @@ void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNE
         }
     }
     float node[CELLS];  // |I(h) - I(0)| of every window cell for the current pixel
-    ulong pool[POOL_CAP + 1];
+    POOL_DECLARE;
     int where[CELLS];
     int touched[MASK + POOL_CAP + 1];  // the cells to reset to UNSEEN (+ a dummy)
     float acc[CHANNELS];
@@ -255,11 +261,23 @@ void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNE
 #define REACH(k, gi, hi, old) (node[hi] + ((k) == 0 ? step_down[hi] : ((k) == 1 ? step_right[hi] \
                                : ((k) == 2 ? step_right[gi] : step_down[gi]))))
 #define TOUCH(hi, fresh) touched[n_touched] = (hi); n_touched += (fresh) ? 1 : 0
+    float previous[CHANNELS];  // the last grown pixel's I(0)
+    bool have_previous = false;
+    int taken_previous = 0;
     for (int y = sr * scale; y < IMIN((sr + 1) * scale, c_rows); ++y)
         for (int x = sc * scale; x < IMIN((sc + 1) * scale, c_cols); ++x) {
             float centre[CHANNELS];
-            for (int ch = 0; ch < CHANNELS; ++ch)
+            bool repeat = have_previous;
+            for (int ch = 0; ch < CHANNELS; ++ch) {
                 centre[ch] = centres[(y * c_cols + x) * CHANNELS + ch];
+                repeat = repeat && centre[ch] == previous[ch];
+            }
+            if (repeat) {  // the same I(0) grows the same mask: same output
+                store_mean(output, (y * c_cols + x) * CHANNELS, acc, taken_previous);
+                continue;
+            }
+            for (int ch = 0; ch < CHANNELS; ++ch) previous[ch] = centre[ch];
+            have_previous = true;
             // Node costs for the rows within NODE_BAND of the seed now, the
             // others when a mask first reaches next to them (rarely).
             int band_lo = RADIUS + 1 - NODE_BAND, band_hi = RADIUS + 1 + NODE_BAND;
@@ -269,6 +287,7 @@ void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNE
 #include "geodesic_grow.h"
             for (int t = 0; t < n_touched; ++t) cost[touched[t]] = UNSEEN;
             store_mean(output, (y * c_cols + x) * CHANNELS, acc, taken);
+            taken_previous = taken;
         }
 #undef ADD_COLOUR
 #undef REACH

@@ -1,20 +1,56 @@
 // One mask's growth over the window (kernels/geodesic.cl), included by both
 // of its kernels.  In scope: float cost[CELLS] (initialised), int where[CELLS],
-// ulong pool[POOL_CAP + 1], float acc[CHANNELS]; macros ADD_COLOUR(gi) (acc +=
-// colour of cell gi), REACH(k, gi, hi, old) (|I(h) - I(0)| + gamma |I(h) -
-// I(g)| for the neighbour hi of gi in direction k: up, left, right, down),
-// TOUCH(hi, fresh) (note a cell seen for the first time) and BEFORE_PUSHES(gi)
-// (run before gi's neighbours are pushed).  Declares `taken`,
-// the mask's size, and leaves every cell it popped DONE.
+// ulong *pool (POOL_CAP + 1 entries, 32-byte aligned), float acc[CHANNELS];
+// macros ADD_COLOUR(gi) (acc += colour of cell gi), REACH(k, gi, hi, old)
+// (|I(h) - I(0)| + gamma |I(h) - I(g)| for the neighbour hi of gi in
+// direction k: up, left, right, down), TOUCH(hi, fresh) (note a cell seen for
+// the first time) and BEFORE_PUSHES(gi) (run before gi's neighbours are
+// pushed).  Declares `taken`, the mask's size, and leaves every cell it
+// popped DONE.
+//
+// Plain operators instead of OpenCL's min, max and vload4: PoCL compiles
+// those as calls, which cost more than the scan itself.
+#define UMIN(a, b) ((a) < (b) ? (a) : (b))
+#define UMAX(a, b) ((a) > (b) ? (a) : (b))
     cost[SEED_CELL] = 0.0f;
     pool[0] = (ulong)(uint)SEED_CELL;  // cost 0
     where[SEED_CELL] = 0;
     int size = 1;
     for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] = 0.0f;
     int taken = 0;
+    ulong next_item = 0;    // the pool's minimum, when have_next
+    bool have_next = false;
     while (size > 0) {
-        ulong top_item = pool[0];
-        for (int i = 1; i < size; ++i) top_item = pool[i] < top_item ? pool[i] : top_item;
+        ulong top_item;
+        if (have_next) {
+            top_item = next_item;
+            have_next = false;
+        } else {
+            // One scan finds the two smallest entries.  The next pop takes the
+            // second one, or a push below it, without a scan of its own.
+            ulong4 low = (ulong4)(ULONG_MAX), second = (ulong4)(ULONG_MAX);
+            int i = 0;
+            for (; i + 4 <= size; i += 4) {
+                const ulong4 v = ((const ulong4 *)pool)[i >> 2];
+                const ulong4 high = low > v ? low : v;
+                second = second < high ? second : high;
+                low = low < v ? low : v;
+            }
+            ulong low1 = ULONG_MAX, second1 = ULONG_MAX;
+            for (; i < size; ++i) {
+                const ulong v = pool[i];
+                second1 = UMIN(second1, UMAX(low1, v));
+                low1 = UMIN(low1, v);
+            }
+            const ulong lo_xy = UMIN(low.x, low.y), hi_xy = UMAX(low.x, low.y);
+            const ulong lo_zw = UMIN(low.z, low.w), hi_zw = UMAX(low.z, low.w);
+            const ulong low4 = UMIN(lo_xy, lo_zw);
+            const ulong second4 = UMIN(UMIN(UMAX(lo_xy, lo_zw), UMIN(hi_xy, hi_zw)),
+                                       UMIN(UMIN(second.x, second.y), UMIN(second.z, second.w)));
+            top_item = UMIN(low4, low1);
+            next_item = UMIN(UMAX(low4, low1), UMIN(second4, second1));
+            have_next = true;
+        }
         const int gi = (int)(uint)top_item;
         const float gcost = as_float((uint)(top_item >> 32));
         // Remove it: the last entry fills its place.
@@ -31,14 +67,22 @@
             const int hi = gi + dcell;
             const float old = cost[hi];
             const float reach = gcost + REACH(k, gi, hi, old);
-            // DONE (-1) is below every reach, UNSEEN (+inf) above.
-            const bool push = reach < old;
-            const bool fresh = old == UNSEEN;
-            const int at = push ? (fresh ? size : where[hi]) : POOL_CAP;
-            pool[at] = ((ulong)as_uint(reach) << 32) | (ulong)(uint)hi;
-            where[hi] = push ? at : where[hi];
-            cost[hi] = push ? reach : old;
-            size += (push && fresh) ? 1 : 0;
-            TOUCH(hi, push && fresh);
+            const int slot = where[hi];
+            // DONE (-1) is below every reach, UNSEEN (+inf) above.  Integer
+            // masks keep this branch-free (as bools the compiler branches).
+            const int push = -(int)(reach < old);   // 0 or -1
+            const int fresh = -(int)(old == UNSEEN);
+            const int cand = slot ^ ((slot ^ size) & fresh);
+            const int at = POOL_CAP ^ ((POOL_CAP ^ cand) & push);
+            const ulong item = ((ulong)as_uint(reach) << 32) | (ulong)(uint)hi;
+            pool[at] = item;  // a rejected push writes the dummy slot
+            // A lowered cost comes as a push too, so next_item stays the minimum.
+            next_item = (push && item < next_item) ? item : next_item;
+            where[hi] = slot ^ ((slot ^ at) & push);
+            cost[hi] = reach < old ? reach : old;
+            size -= push & fresh;
+            TOUCH(hi, (push & fresh) != 0);
         }
     }
+#undef UMIN
+#undef UMAX

@@ -69,7 +69,8 @@ def _block_state_bytes(mask: int, channels: int) -> int:
     """Private bytes per work-item of kernels/geodesic.cl's geodesic_block."""
     side = 2 * radius(mask) + 3
     pool = 3 * mask + 2
-    return side * side * 4 * (channels + 5) + (pool + 1) * 8 + (mask + pool + 1) * 4
+    pool_bytes = (pool + 4) // 4 * 32  # POOL_CAP + 1 entries in whole ulong4s
+    return side * side * 4 * (channels + 5) + pool_bytes + (mask + pool + 1) * 4
 
 
 def _node_band(mask: int) -> int:
