@@ -44,8 +44,8 @@ __kernel void residual_step(__global const float *target,
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
     const float centre = 1.0f - 2.0f * w;
-    const int r[3] = {max(row - 1, 0), row, min(row + 1, rows - 1)};
-    const int k[3] = {max(col - 1, 0), col, min(col + 1, cols - 1)};
+    const int r[3] = {IMAX(row - 1, 0), row, IMIN(row + 1, rows - 1)};
+    const int k[3] = {IMAX(col - 1, 0), col, IMIN(col + 1, cols - 1)};
     for (int c = 0; c < CHANNELS; ++c) {
         float across[3];
         for (int a = 0; a < 3; ++a) {

@@ -22,7 +22,7 @@ inline void range_3x3(__global const float *source, const int row, const int col
     float l = INFINITY, h = -INFINITY;
     for (int dr = -1; dr <= 1; ++dr)
         for (int dc = -1; dc <= 1; ++dc) {
-            const int r = clamp(row + dr, 0, rows - 1), k = clamp(col + dc, 0, cols - 1);
+            const int r = ICLAMP(row + dr, 0, rows - 1), k = ICLAMP(col + dc, 0, cols - 1);
             const float v = source[(r * cols + k) * CHANNELS + c];
             l = FMIN(l, v); h = FMAX(h, v);
         }

@@ -22,4 +22,22 @@
 #define FMA fma
 #endif
 #define CLAMPF(x, lo, hi) FMIN(FMAX((x), (lo)), (hi))
+// Integer min, max and clamp are library calls on PoCL too.  The ternary
+// also works lane-wise on integer vectors.
+#define IMIN(a, b) ((a) < (b) ? (a) : (b))
+#define IMAX(a, b) ((a) > (b) ? (a) : (b))
+#define ICLAMP(x, lo, hi) IMIN(IMAX((x), (lo)), (hi))
+// fmax / fmin lane by lane (no NaN differences: the same maxNum per lane).
+inline float3 fmax3(const float3 a, const float3 b)
+{
+    return (float3)(FMAX(a.x, b.x), FMAX(a.y, b.y), FMAX(a.z, b.z));
+}
+inline float4 fmax4(const float4 a, const float4 b)
+{
+    return (float4)(FMAX(a.x, b.x), FMAX(a.y, b.y), FMAX(a.z, b.z), FMAX(a.w, b.w));
+}
+inline float4 fmin4(const float4 a, const float4 b)
+{
+    return (float4)(FMIN(a.x, b.x), FMIN(a.y, b.y), FMIN(a.z, b.z), FMIN(a.w, b.w));
+}
 #endif

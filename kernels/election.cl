@@ -33,8 +33,8 @@
 inline float px(__global const float *colour, int row, int col, const int rows,
                 const int cols, const int c)
 {
-    row = clamp(row, 0, rows - 1);
-    col = clamp(col, 0, cols - 1);
+    row = ICLAMP(row, 0, rows - 1);
+    col = ICLAMP(col, 0, cols - 1);
     return colour[(row * cols + col) * CHANNELS + c];
 }
 

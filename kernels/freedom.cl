@@ -25,7 +25,7 @@
 inline float channel_sum(__global const float *colour, const int rows, const int cols,
                          const int row, const int col)
 {
-    const int r = clamp(row, 0, rows - 1), k = clamp(col, 0, cols - 1);
+    const int r = ICLAMP(row, 0, rows - 1), k = ICLAMP(col, 0, cols - 1);
     float sum = 0.0f;
     for (int c = 0; c < CHANNELS; ++c) sum += colour[(r * cols + k) * CHANNELS + c];
     return sum;
@@ -59,7 +59,7 @@ __kernel void window_rows(__global const float *colour, __global const float *te
     float lo[CHANNELS], hi[CHANNELS], j[3] = {0.0f, 0.0f, 0.0f};
     for (int c = 0; c < CHANNELS; ++c) { lo[c] = INFINITY; hi[c] = -INFINITY; }
     for (int dc = -RADIUS; dc <= RADIUS; ++dc) {
-        const int p = row * cols + clamp(col + dc, 0, cols - 1);
+        const int p = row * cols + ICLAMP(col + dc, 0, cols - 1);
         for (int c = 0; c < CHANNELS; ++c) {
             const float v = colour[p * CHANNELS + c];
             lo[c] = FMIN(lo[c], v);
@@ -85,7 +85,7 @@ __kernel void home_pull(__global const float *features, __global float *pull,
     for (int c = 0; c < CHANNELS; ++c) { lo[c] = INFINITY; hi[c] = -INFINITY; }
     for (int dr = -RADIUS; dr <= RADIUS; ++dr) {
         __global const float *in = features
-            + (clamp(row + dr, 0, rows - 1) * cols + col) * FEATURES;
+            + (ICLAMP(row + dr, 0, rows - 1) * cols + col) * FEATURES;
         for (int c = 0; c < CHANNELS; ++c) {
             lo[c] = FMIN(lo[c], in[c]);
             hi[c] = FMAX(hi[c], in[CHANNELS + c]);

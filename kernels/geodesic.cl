@@ -81,8 +81,6 @@
 // POOL_CAP + 1 entries (the last a dummy slot for branch-free writes), 32-byte
 // aligned so that the scan reads them as ulong4.
 #define POOL_DECLARE ulong4 pool4[(POOL_CAP + 4) / 4]; ulong *pool = (ulong *)pool4
-#define IMIN(a, b) ((a) < (b) ? (a) : (b))
-#define IMAX(a, b) ((a) > (b) ? (a) : (b))
 
 // gamma |I(p) - I(p + 1)| (right) and gamma |I(p) - I(p + s_cols)| (down);
 // 0 where the neighbour is off the image.

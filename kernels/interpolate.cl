@@ -121,7 +121,7 @@ inline void search(__global const float8 *maps, const int rows, const int cols,
         }
     }
     // Nothing contains the pixel: the best triangle's weights, clamped.
-    *best_w = fmax(*best_w, (float3)(0.0f));
+    *best_w = fmax3(*best_w, (float3)(0.0f));
     *best_w /= best_w->x + best_w->y + best_w->z;
 }
 
@@ -192,10 +192,10 @@ __kernel void claim_pixels(__global const float2 *position,
         const int s1 = side_of(edge_at(e1, e1.dx * (b.y - e1.ay), b.x));
         const int s2 = side_of(edge_at(e2, e2.dx * (c.y - e2.ay), c.x));
         if (s0 == 0 || s1 == 0 || s2 == 0) continue;  // degenerate
-        const int x0 = max((int)CEIL(FMIN(a.x, FMIN(b.x, c.x))), win_col0);
-        const int x1 = min((int)FLOOR(FMAX(a.x, FMAX(b.x, c.x))), win_col0 + win_cols - 1);
-        const int y0 = max((int)CEIL(FMIN(a.y, FMIN(b.y, c.y))), win_row0);
-        const int y1 = min((int)FLOOR(FMAX(a.y, FMAX(b.y, c.y))), win_row0 + win_rows - 1);
+        const int x0 = IMAX((int)CEIL(FMIN(a.x, FMIN(b.x, c.x))), win_col0);
+        const int x1 = IMIN((int)FLOOR(FMAX(a.x, FMAX(b.x, c.x))), win_col0 + win_cols - 1);
+        const int y0 = IMAX((int)CEIL(FMIN(a.y, FMIN(b.y, c.y))), win_row0);
+        const int y1 = IMIN((int)FLOOR(FMAX(a.y, FMAX(b.y, c.y))), win_row0 + win_rows - 1);
         const int id = 2 * quad + t;
         for (int y = y0; y <= y1; ++y) {
             const float fy = (float)y;
@@ -245,7 +245,7 @@ inline void bp_row(const int y, const int bp_rows, const int bp_spacing,
 {
     const float fy = CLAMPF(((float)y + 0.5f) / (float)bp_spacing - 0.5f, 0.0f,
                             (float)(bp_rows - 1));
-    *i0 = (int)fy; *i1 = min(*i0 + 1, bp_rows - 1); *wy = fy - (float)*i0;
+    *i0 = (int)fy; *i1 = IMIN(*i0 + 1, bp_rows - 1); *wy = fy - (float)*i0;
 }
 
 inline void bp_col(const int x, const int bp_cols, const int bp_spacing,
@@ -253,7 +253,7 @@ inline void bp_col(const int x, const int bp_cols, const int bp_spacing,
 {
     const float fx = CLAMPF(((float)x + 0.5f) / (float)bp_spacing - 0.5f, 0.0f,
                             (float)(bp_cols - 1));
-    *j0 = (int)fx; *j1 = min(*j0 + 1, bp_cols - 1); *wx = fx - (float)*j0;
+    *j0 = (int)fx; *j1 = IMIN(*j0 + 1, bp_cols - 1); *wx = fx - (float)*j0;
 }
 
 // Residual at column j blended down rows i0, i1.
@@ -268,7 +268,7 @@ inline float4 bp_column(__global const float *residual, const int bp_cols, const
 inline float4 bp_apply(const float4 value, const float4 left, const float4 right,
                        const float wx, const float4 lo, const float4 hi)
 {
-    return fmin(fmax(value + (left + wx * (right - left)), lo), hi);
+    return fmin4(fmax4(value + (left + wx * (right - left)), lo), hi);
 }
 #else
 #define BP_PARAMS
@@ -321,7 +321,7 @@ __kernel void interpolate_owned(__global const float8 *maps,
     if (wy >= win_rows) return;
     const int y = win_row0 + wy;
     const int x_first = win_col0 + wx_first;
-    const int x_stop = win_col0 + min(wx_first + RUN, win_cols);
+    const int x_stop = win_col0 + IMIN(wx_first + RUN, win_cols);
     int cached = -1;
     float8 m = (float8)(0.0f);
     float4 ca = (float4)(0.0f), cb = ca, cc = ca;
@@ -384,10 +384,10 @@ __kernel void interpolate_rest(__global const float8 *maps,
     // The lattice frame is fixed (border nodes slide along it); pixels in the
     // half-cell band outside it take the colour at the nearest frame point.
     const float origin = 0.5f * spacing - 0.5f;
-    const float px = clamp((float)x, origin, (cols - 0.5f) * spacing - 0.5f);
-    const float py = clamp((float)y, origin, (rows - 0.5f) * spacing - 0.5f);
-    const int rest_col = clamp((int)FLOOR((px - origin) / spacing), 0, cols - 2);
-    const int rest_row = clamp((int)FLOOR((py - origin) / spacing), 0, rows - 2);
+    const float px = CLAMPF((float)x, origin, (cols - 0.5f) * spacing - 0.5f);
+    const float py = CLAMPF((float)y, origin, (rows - 0.5f) * spacing - 0.5f);
+    const int rest_col = ICLAMP((int)FLOOR((px - origin) / spacing), 0, cols - 2);
+    const int rest_row = ICLAMP((int)FLOOR((py - origin) / spacing), 0, rows - 2);
     int quad, t;
     float3 w;
     search(maps, rows, cols, rest_row, rest_col, search_rings, px, py, &quad, &t, &w);

@@ -28,7 +28,7 @@ __kernel void resample_nearest(__global const float *colour, __global OUT_T *out
     const int y = get_global_id(1);
     if (y >= out_rows || x >= out_cols) return;
     const int out_index = (y * out_cols + x) * CHANNELS;
-    const int r = min(y / scale, rows - 1), c = min(x / scale, cols - 1);
+    const int r = IMIN(y / scale, rows - 1), c = IMIN(x / scale, cols - 1);
     for (int ch = 0; ch < CHANNELS; ++ch)
         output[out_index + ch] = store_value(colour[(r * cols + c) * CHANNELS + ch]);
 }
@@ -63,7 +63,7 @@ __kernel void resample_rows(__global const float *colour, __global float *plane,
     float acc[CHANNELS];
     for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] = 0.0f;
     for (int k = 0; k < n; ++k) {
-        const int c = clamp(first + k, 0, cols - 1);
+        const int c = ICLAMP(first + k, 0, cols - 1);
         for (int ch = 0; ch < CHANNELS; ++ch)
             acc[ch] += w[k] * colour[(r * cols + c) * CHANNELS + ch];
     }
@@ -83,7 +83,7 @@ __kernel void resample_columns(__global const float *plane, __global OUT_T *outp
     float acc[CHANNELS];
     for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] = 0.0f;
     for (int k = 0; k < n; ++k) {
-        const int r = clamp(first + k, 0, rows - 1);
+        const int r = ICLAMP(first + k, 0, rows - 1);
         for (int ch = 0; ch < CHANNELS; ++ch)
             acc[ch] += w[k] * plane[(r * out_cols + x) * CHANNELS + ch];
     }

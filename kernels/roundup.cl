@@ -62,8 +62,6 @@
 // PoCL's min, max, select and vloadn are library calls that its compiler
 // does not inline; these spell them out (clang: an unaligned vector type).
 // (The ternary works lane-wise on vectors.)
-#define IMIN(a, b) ((a) < (b) ? (a) : (b))
-#define IMAX(a, b) ((a) > (b) ? (a) : (b))
 #ifdef __clang__
 #define CTZ64(u) __builtin_ctzl(u)
 typedef float floatV_unaligned __attribute__((ext_vector_type(VW), aligned(4)));

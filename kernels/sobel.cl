@@ -13,8 +13,8 @@
 inline float pixel_at(__global const float *colour, int row, int col,
                       int rows, int cols, int channel)
 {
-    row = clamp(row, 0, rows - 1);
-    col = clamp(col, 0, cols - 1);
+    row = ICLAMP(row, 0, rows - 1);
+    col = ICLAMP(col, 0, cols - 1);
     return colour[(row * cols + col) * CHANNELS + channel];
 }
 

@@ -79,7 +79,7 @@ __kernel void NAME(__global const float *input, __global float *blocks,         
         return;                                                                 \
     }                                                                           \
     for (int f = first; f < first + MORPH_WIDTH && f < line; ++f) {             \
-        const int last = min(f / CHANNELS + block - 1, cols - 1) * CHANNELS     \
+        const int last = IMIN(f / CHANNELS + block - 1, cols - 1) * CHANNELS     \
                          + f % CHANNELS;                                        \
         float acc = in[f];                                                      \
         for (int g = f + CHANNELS; g <= last; g += CHANNELS)                    \
@@ -110,7 +110,7 @@ __kernel void NAME(__global const float *input, __global const float *blocks,   
             const int dy = REFLECT ? -(first_dy + k) : first_dy + k;            \
             const int lo = REFLECT ? -s.y : s.x;                                \
             const int hi = REFLECT ? -s.x : s.y;                                \
-            const int at = clamp(row + dy, 0, rows - 1) * line + first;         \
+            const int at = ICLAMP(row + dy, 0, rows - 1) * line + first;         \
             if (block > 1 && hi - lo + 1 >= block) {                            \
                 __global const float *p = blocks + at;                          \
                 const int end = (hi - block + 1) * CHANNELS;                    \
@@ -134,12 +134,12 @@ __kernel void NAME(__global const float *input, __global const float *blocks,   
             const int dy = REFLECT ? -(first_dy + k) : first_dy + k;            \
             const int lo = REFLECT ? -s.y : s.x;                                \
             const int hi = REFLECT ? -s.x : s.y;                                \
-            const int c0 = clamp(col + lo, 0, cols - 1);                        \
-            const int c1 = clamp(col + hi, 0, cols - 1);                        \
+            const int c0 = ICLAMP(col + lo, 0, cols - 1);                        \
+            const int c1 = ICLAMP(col + hi, 0, cols - 1);                        \
             const int wide = c1 - c0 + 1 >= block;                              \
             const int step = wide ? block : 1;                                  \
             __global const float *p = (wide ? blocks : input) + ch              \
-                                      + clamp(row + dy, 0, rows - 1) * line;    \
+                                      + ICLAMP(row + dy, 0, rows - 1) * line;    \
             const int end = c1 - step + 1;                                      \
             for (int c = c0; c < end; c += step)                                \
                 acc = OP##_SCALAR(acc, p[c * CHANNELS]);                        \
@@ -269,8 +269,8 @@ __kernel void noise_fields(__global float *paper, __global float *turbulence,
 inline float luminance_at(__global const float *colour, int row, int col,
                           const int rows, const int cols)
 {
-    row = clamp(row, 0, rows - 1);
-    col = clamp(col, 0, cols - 1);
+    row = ICLAMP(row, 0, rows - 1);
+    col = ICLAMP(col, 0, cols - 1);
     const int i = (row * cols + col) * CHANNELS;
 #if CHANNELS >= 3
     return 0.2125f * colour[i] + 0.7154f * colour[i + 1] + 0.0721f * colour[i + 2];
