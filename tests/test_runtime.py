@@ -121,3 +121,26 @@ def test_includes_are_expanded():
     expanded = runtime.kernel_source("interpolate.cl")
     assert runtime.kernel_source("store.h") in expanded
     assert (ROOT / "kernels" / "builtins.h").read_text() in expanded
+
+
+# OpenCL built-ins that PoCL compiles as calls into its library (not inlined):
+# kernels use the operators and clang builtins of kernels/builtins.h instead.
+_LIBRARY_CALLS = re.compile(r"(?<![A-Za-z_0-9.])(min|max|clamp|fmin|fmax|fma|sqrt|fabs|floor|ceil"
+                            r"|vload[0-9]+|vstore[0-9]+|select)\s*\(")
+
+
+def test_kernels_avoid_pocl_library_calls():
+    offenders = []
+    for path in sorted((ROOT / "kernels").glob("*.[ch]*")):
+        lines = path.read_text().split("\n")
+        in_fallback = False
+        for number, line in enumerate(lines, 1):
+            # builtins.h's #else branch is the standard spelling for non-clang compilers.
+            if path.name == "builtins.h" and line.startswith("#else"):
+                in_fallback = True
+            if path.name == "builtins.h" and line.startswith("#endif"):
+                in_fallback = False
+            code = line.split("//", 1)[0]
+            if not in_fallback and _LIBRARY_CALLS.search(code):
+                offenders.append(f"{path.name}:{number}: {line.strip()}")
+    assert not offenders, "\n".join(offenders)
