@@ -10,8 +10,8 @@
 //     next to them) instead of once per push (up to four times a pixel);
 //     only the cells a mask touched are reset between pixels, and a pixel
 //     with the same I(0) as the one before copies its output (same costs,
-//     same mask).  About 2x faster on PoCL CPUs; the host picks it where its
-//     private state fits (pixmig_cl.geodesic).
+//     same mask).  About 1.8x faster on PoCL CPUs; the host picks it where
+//     its private state fits (pixmig_cl.geodesic).
 //
 // Centre 0 is a pixel of the centre plane (`scale` times the sample plane)
 // with colour I(0).  The seed is the sample nearest to its position
