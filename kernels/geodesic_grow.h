@@ -8,10 +8,8 @@
 // pushed).  Declares `taken`, the mask's size, and leaves every cell it
 // popped DONE.
 //
-// Plain operators instead of OpenCL's min, max and vload4: PoCL compiles
-// those as calls, which cost more than the scan itself.
-#define UMIN(a, b) ((a) < (b) ? (a) : (b))
-#define UMAX(a, b) ((a) > (b) ? (a) : (b))
+// Operators and builtins.h's IMIN / IMAX instead of OpenCL's min, max and
+// vload4: PoCL compiles those as calls, which cost more than the scan itself.
     cost[SEED_CELL] = 0.0f;
     pool[0] = (ulong)(uint)SEED_CELL;  // cost 0
     where[SEED_CELL] = 0;
@@ -39,16 +37,16 @@
             ulong low1 = ULONG_MAX, second1 = ULONG_MAX;
             for (; i < size; ++i) {
                 const ulong v = pool[i];
-                second1 = UMIN(second1, UMAX(low1, v));
-                low1 = UMIN(low1, v);
+                second1 = IMIN(second1, IMAX(low1, v));
+                low1 = IMIN(low1, v);
             }
-            const ulong lo_xy = UMIN(low.x, low.y), hi_xy = UMAX(low.x, low.y);
-            const ulong lo_zw = UMIN(low.z, low.w), hi_zw = UMAX(low.z, low.w);
-            const ulong low4 = UMIN(lo_xy, lo_zw);
-            const ulong second4 = UMIN(UMIN(UMAX(lo_xy, lo_zw), UMIN(hi_xy, hi_zw)),
-                                       UMIN(UMIN(second.x, second.y), UMIN(second.z, second.w)));
-            top_item = UMIN(low4, low1);
-            next_item = UMIN(UMAX(low4, low1), UMIN(second4, second1));
+            const ulong lo_xy = IMIN(low.x, low.y), hi_xy = IMAX(low.x, low.y);
+            const ulong lo_zw = IMIN(low.z, low.w), hi_zw = IMAX(low.z, low.w);
+            const ulong low4 = IMIN(lo_xy, lo_zw);
+            const ulong second4 = IMIN(IMIN(IMAX(lo_xy, lo_zw), IMIN(hi_xy, hi_zw)),
+                                       IMIN(IMIN(second.x, second.y), IMIN(second.z, second.w)));
+            top_item = IMIN(low4, low1);
+            next_item = IMIN(IMAX(low4, low1), IMIN(second4, second1));
             have_next = true;
         }
         const int gi = (int)(uint)top_item;
@@ -84,5 +82,3 @@
             TOUCH(hi, (push & fresh) != 0);
         }
     }
-#undef UMIN
-#undef UMAX
