@@ -1,0 +1,64 @@
+"""Does sharpening migrate's output buy the issue-6 gradient goal without losing PSNR?
+
+    python tools/sharpen_tradeoff.py [--scale 8]
+
+For scikit-image's astronaut, chelsea and coffee (area-downsampled by U, as in
+tools/quality.py), sharpens the default migrate result with an unsharp mask
+(amount a, Gaussian sigma s in output pixels), restores its consistency with
+the input by six rounds of back-projection (bilinear spread of the
+area-downsampled residual), clips to 0-1 and prints the PSNR against the
+original and the 99th-percentile gradient ratio (the issue's goal: >= 0.8 with
+PSNR >= bicubic's). A measurement for docs/BENCHMARKS.md, not a method.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _scenes as sc  # noqa: E402
+
+AMOUNTS = (0.5, 1.0, 2.0, 4.0)
+SIGMAS = (0.7, 1.5, 3.0)
+
+
+def back_project(result, source, scale, rounds=6):
+    for _ in range(rounds):
+        residual = source - sc.area_downsample(result, scale)
+        result = result + ndimage.zoom(residual, (scale, scale, 1), order=1, mode="nearest",
+                                       grid_mode=True)
+    return result
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scale", type=int, default=8)
+    args = parser.parse_args(argv)
+    pixmig_cl = sc.import_pixmig()
+
+    scale = args.scale
+    for name in sc.PHOTOS:
+        original = sc.photo(name, scale)
+        source8 = sc.to_uint8(sc.area_downsample(original, scale))
+        source = sc.as_unit_float(source8)
+        migrate = sc.as_unit_float(pixmig_cl.upsample(source8, scale, method="migrate"))
+        bicubic = sc.as_unit_float(pixmig_cl.upsample(source8, scale, method="bicubic"))
+        print(f"{name}: bicubic PSNR {sc.psnr(bicubic, original):.2f}; migrate PSNR "
+              f"{sc.psnr(migrate, original):.2f}, grad "
+              f"{sc.gradient_percentile_ratio(migrate, original, 99):.3f}")
+        for amount in AMOUNTS:
+            for sigma in SIGMAS:
+                blurred = ndimage.gaussian_filter(migrate, (sigma, sigma, 0))
+                sharpened = migrate + amount * (migrate - blurred)
+                result = np.clip(back_project(sharpened, source, scale), 0, 1)
+                print(f"  a={amount:g} s={sigma:g}: PSNR {sc.psnr(result, original):.2f} "
+                      f"grad {sc.gradient_percentile_ratio(result, original, 99):.3f}")
+
+
+if __name__ == "__main__":
+    main()
