@@ -4,11 +4,19 @@
 
 For scikit-image's astronaut, chelsea and coffee (area-downsampled by U, as in
 tools/quality.py), sharpens the default migrate result with an unsharp mask
-(amount a, Gaussian sigma s in output pixels), restores its consistency with
-the input by six rounds of back-projection (bilinear spread of the
-area-downsampled residual), clips to 0-1 and prints the PSNR against the
-original and the 99th-percentile gradient ratio (the issue's goal: >= 0.8 with
-PSNR >= bicubic's). A measurement for docs/BENCHMARKS.md, not a method.
+(amount a, Gaussian sigma s in output pixels) or by min/max snapping
+(Kramer-Bruckner: each pixel moves by a fraction a towards whichever of its
+(2r+1)^2 window's minimum or maximum is nearer, k rounds), restores its
+consistency with the input by six rounds of back-projection (bilinear spread
+of the area-downsampled residual), clips to 0-1 and prints the PSNR against
+the original and the 99th-percentile gradient ratio (the issue's goal: >= 0.8
+with PSNR >= bicubic's).
+
+The "oracle" rows snap only within 2 px of the pixels where the *original*'s
+gradient is at least 0.8 times its 99th percentile: sharpening exactly where
+the truth is sharp, which no method can know.  If even that loses PSNR, the
+edges the input implies are not where, or not as simple as, the truth's.
+A measurement for docs/BENCHMARKS.md, not a method.
 """
 
 from __future__ import annotations
@@ -25,6 +33,8 @@ import _scenes as sc  # noqa: E402
 
 AMOUNTS = (0.5, 1.0, 2.0, 4.0)
 SIGMAS = (0.7, 1.5, 3.0)
+# (radius r, rounds k, amount a) of min/max snapping.
+SNAPS = ((1, 1, 0.5), (1, 1, 1.0), (1, 2, 1.0), (2, 1, 1.0))
 
 
 def back_project(result, source, scale, rounds=6):
@@ -33,6 +43,24 @@ def back_project(result, source, scale, rounds=6):
         result = result + ndimage.zoom(residual, (scale, scale, 1), order=1, mode="nearest",
                                        grid_mode=True)
     return result
+
+
+def snap(image, radius, rounds, amount):
+    """Kramer-Bruckner snapping per channel: towards the nearer of the window's min and max."""
+    size = (2 * radius + 1, 2 * radius + 1) + (1,) * (image.ndim - 2)
+    for _ in range(rounds):
+        low = ndimage.minimum_filter(image, size)
+        high = ndimage.maximum_filter(image, size)
+        nearer = np.where(image - low < high - image, low, high)
+        image = image + amount * (nearer - image)
+    return image
+
+
+def oracle_mask(original, dilation=2):
+    """Pixels within `dilation` px of the original's strongest gradients (>= 0.8 x p99)."""
+    magnitude = sc.gradient_magnitude(original)
+    strong = magnitude >= 0.8 * np.percentile(magnitude, 99)
+    return ndimage.binary_dilation(strong, iterations=dilation)[..., None]
 
 
 def main(argv=None):
@@ -56,8 +84,20 @@ def main(argv=None):
                 blurred = ndimage.gaussian_filter(migrate, (sigma, sigma, 0))
                 sharpened = migrate + amount * (migrate - blurred)
                 result = np.clip(back_project(sharpened, source, scale), 0, 1)
-                print(f"  a={amount:g} s={sigma:g}: PSNR {sc.psnr(result, original):.2f} "
-                      f"grad {sc.gradient_percentile_ratio(result, original, 99):.3f}")
+                report(f"unsharp a={amount:g} s={sigma:g}", result, original)
+        oracle = oracle_mask(original)
+        for radius, rounds, amount in SNAPS:
+            snapped = snap(migrate, radius, rounds, amount)
+            for where, sharpened in (("everywhere", snapped),
+                                     ("oracle", np.where(oracle, snapped, migrate))):
+                result = np.clip(back_project(sharpened, source, scale), 0, 1)
+                report(f"snap r={radius} k={rounds} a={amount:g} {where}", result, original)
+        print(f"  (oracle mask: {100 * oracle.mean():.1f} % of the pixels)")
+
+
+def report(label, result, original):
+    print(f"  {label}: PSNR {sc.psnr(result, original):.2f} "
+          f"grad {sc.gradient_percentile_ratio(result, original, 99):.3f}", flush=True)
 
 
 if __name__ == "__main__":
