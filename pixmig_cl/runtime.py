@@ -28,6 +28,10 @@ class OpenCLUnavailable(RuntimeError):
     """No OpenCL platform or no device that matches the request."""
 
 
+class DeviceNotFound(OpenCLUnavailable):
+    """A device spec (``--device``, ``PIXMIG_DEVICE``, ``PYOPENCL_CTX``) that matches nothing."""
+
+
 class KernelBuildError(RuntimeError):
     """An OpenCL program failed to build; carries the log and the options."""
 
@@ -123,7 +127,13 @@ def _all_devices():
 
 
 def list_devices() -> list[DeviceEntry]:
-    """Every OpenCL device of every platform, in the order `select` indexes them."""
+    """Every OpenCL device of every platform, in the order of their flat indices.
+
+    Returns
+    -------
+    list of DeviceEntry
+        ``index`` is what ``--device N`` and `choose_device` accept.
+    """
     entries = []
     for index, (platform, device) in enumerate(_all_devices()):
         entries.append(DeviceEntry(
@@ -139,13 +149,13 @@ def _match(spec: str, entries: list[DeviceEntry]) -> DeviceEntry:
         index = int(spec)
         if index < len(entries):
             return entries[index]
-        raise OpenCLUnavailable(
+        raise DeviceNotFound(
             f"device index {index} does not exist; `pixmig devices` lists {len(entries)}")
     lowered = spec.lower()
     hits = [e for e in entries if lowered in e.label.lower() or lowered == e.kind.lower()]
     if not hits:
         names = ", ".join(e.label for e in entries)
-        raise OpenCLUnavailable(f"no OpenCL device matches {spec!r}; available: {names}")
+        raise DeviceNotFound(f"no OpenCL device matches {spec!r}; available: {names}")
     return max(hits, key=_score)
 
 
@@ -156,16 +166,36 @@ def _score(entry: DeviceEntry):
 def choose_device(spec: str | None = None) -> DeviceEntry:
     """The device that would be used.
 
+    Parameters
+    ----------
+    spec : str, optional
+        A flat index from `list_devices` (``"1"``), pyopencl's
+        platform:device form (``"0:1"``), a kind (``"gpu"``, ``"cpu"``) or
+        part of the platform or device name, case-insensitive; among several
+        matches the GPU with the most compute units wins.
+
+    Returns
+    -------
+    DeviceEntry
+
+    Raises
+    ------
+    OpenCLUnavailable
+        No OpenCL platform is installed (the message says what to install),
+        or nothing matches the spec (the message lists the devices).
+
+    Notes
+    -----
     Order of precedence: `spec` (the ``--device`` option), ``PIXMIG_DEVICE``,
     ``PYOPENCL_CTX``, then the best device by kind (GPU first) and size.
-    A spec is a flat index from `list_devices`, pyopencl's ``P:D`` form, or
-    part of the platform or device name (case-insensitive).
     """
     entries = list_devices()
     if not entries:
         raise OpenCLUnavailable(INSTALL_HINT)
     for candidate in (spec, os.environ.get("PIXMIG_DEVICE")):
         if candidate:
+            if _PLATFORM_DEVICE.match(candidate.strip()):
+                return _match_pyopencl_ctx(candidate.strip(), entries, origin="device ")
             return _match(candidate, entries)
     ctx_spec = os.environ.get("PYOPENCL_CTX")
     if ctx_spec:
@@ -173,7 +203,11 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
     return max(entries, key=_score)
 
 
-def _match_pyopencl_ctx(spec: str, entries: list[DeviceEntry]) -> DeviceEntry:
+_PLATFORM_DEVICE = re.compile(r"^\d+:\d*$")
+
+
+def _match_pyopencl_ctx(spec: str, entries: list[DeviceEntry],
+                        origin: str = "PYOPENCL_CTX=") -> DeviceEntry:
     platform_spec, _, device_spec = spec.partition(":")
     platforms = list(dict.fromkeys(e.platform for e in entries))
     if platform_spec.isdigit() and int(platform_spec) < len(platforms):
@@ -181,7 +215,7 @@ def _match_pyopencl_ctx(spec: str, entries: list[DeviceEntry]) -> DeviceEntry:
     else:
         matching = [p for p in platforms if platform_spec.lower() in p.lower()]
         if not matching:
-            raise OpenCLUnavailable(f"PYOPENCL_CTX={spec!r} names no platform; "
+            raise DeviceNotFound(f"{origin}{spec!r} names no platform; "
                                     f"available: {', '.join(platforms)}")
         platform = matching[0]
     on_platform = [e for e in entries if e.platform == platform]
@@ -260,20 +294,24 @@ def _read_kernel_file(filename: str) -> str:
         f"kernel source {filename} is missing from the package and the checkout; reinstall pixmig-cl")
 
 
-_runtime: Runtime | None = None
+_runtimes: dict[DeviceEntry, Runtime] = {}
 _runtime_lock = threading.Lock()
 
 
 def get_runtime(device: str | None = None) -> Runtime:
-    """The process-wide runtime, created on first use.
+    """The runtime of ``choose_device(device)``, created on first use and kept.
 
-    Asking for a different `device` than the current one replaces it.
+    The choice is made afresh on every call, so ``PIXMIG_DEVICE`` and
+    ``PYOPENCL_CTX`` are honoured after an explicit `device`, and a CPU
+    fallback for one file does not move the next ones off the GPU; each
+    device keeps its own context and built programs.
     """
-    global _runtime
+    entry = choose_device(device)
     with _runtime_lock:
-        if _runtime is None or (device is not None and choose_device(device) != _runtime.entry):
-            _runtime = Runtime(choose_device(device))
-        return _runtime
+        runtime = _runtimes.get(entry)
+        if runtime is None:
+            runtime = _runtimes[entry] = Runtime(entry)
+        return runtime
 
 
 def _device_failure(error: BaseException) -> bool:

@@ -144,3 +144,29 @@ def test_kernels_avoid_pocl_library_calls():
             if not in_fallback and _LIBRARY_CALLS.search(code):
                 offenders.append(f"{path.name}:{number}: {line.strip()}")
     assert not offenders, "\n".join(offenders)
+
+
+def test_platform_device_spec_and_mismatch_kind(monkeypatch):
+    monkeypatch.setattr(runtime, "list_devices", lambda: ENTRIES)
+    assert runtime.choose_device("1:0").name == "NVIDIA H100"  # platform 1, its device 0
+    with pytest.raises(runtime.DeviceNotFound, match="device '5:0' names no platform"):
+        runtime.choose_device("5:0")
+    monkeypatch.setenv("PYOPENCL_CTX", "9")
+    monkeypatch.delenv("PIXMIG_DEVICE", raising=False)
+    with pytest.raises(runtime.DeviceNotFound, match="PYOPENCL_CTX='9'"):
+        runtime.choose_device()
+
+
+def test_device_is_chosen_afresh_on_every_call(monkeypatch):
+    """An explicit device (or a CPU fallback) does not stick to later calls."""
+    monkeypatch.setattr(runtime, "list_devices", lambda: ENTRIES)
+    monkeypatch.setattr(runtime, "_runtimes", {})
+    monkeypatch.setattr(runtime, "Runtime", lambda entry: ("runtime of", entry.name))
+    for var in ("PIXMIG_DEVICE", "PYOPENCL_CTX"):
+        monkeypatch.delenv(var, raising=False)
+    assert runtime.get_runtime("cpu") == ("runtime of", "pthread-Intel Xeon")
+    assert runtime.get_runtime() == ("runtime of", "NVIDIA H100")
+    monkeypatch.setenv("PIXMIG_DEVICE", "uhd")
+    assert runtime.get_runtime() == ("runtime of", "Intel UHD")
+    assert runtime.get_runtime("cpu") is runtime.get_runtime("0")  # one runtime per device
+    assert len(runtime._runtimes) == 3
