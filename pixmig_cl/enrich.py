@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stages
+from .checks import check_float, check_seed
 from .imagefile import read_image
 from .runtime import Runtime, _cl, get_runtime
 from .upsample import _check_fits, _as_float_image, _device_dtype
@@ -26,20 +27,6 @@ BUNDLED = ("brick", "grass", "gravel")              # scikit-image's skimage.dat
 KNOWN = tuple(GENERATED) + BUNDLED
 DEFAULT_TEXTURES = ("noise", "canvas", "paper")
 _LUMA = (0.2125, 0.7154, 0.0721)                    # skimage.color.rgb2gray
-
-
-def _check_strength(strength) -> float:
-    if isinstance(strength, (bool, np.bool_)) or not isinstance(strength, numbers.Real) \
-            or not np.isfinite(strength) or strength < 0:
-        raise ValueError(f"strength must be a finite number >= 0, got {strength!r}")
-    return float(strength)
-
-
-def _check_seed(seed) -> int:
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) \
-            or not 0 <= seed < 2**32:
-        raise ValueError(f"seed must be an integer between 0 and 2**32 - 1, got {seed!r}")
-    return int(seed)
 
 
 def _check_names(textures) -> tuple:
@@ -79,7 +66,7 @@ def texture_order(m: int, seed: int) -> np.ndarray:
     A random permutation of range(m) from NumPy's PCG64 seeded with `seed`
     (the thesis orders its textures randomly); the same on every platform.
     """
-    return np.random.default_rng(_check_seed(seed)).permutation(m)
+    return np.random.default_rng(check_seed(seed)).permutation(m)
 
 
 def _grey_0_255(image: np.ndarray) -> np.ndarray:
@@ -124,7 +111,7 @@ def texture_key(seed: int, slot: int) -> int:
         h = (h * 0x846CA68B) & 0xFFFFFFFF
         return h ^ (h >> 16)
 
-    return mix(mix(_check_seed(seed)) + 0x632BE5AB * (slot + 1))
+    return mix(mix(check_seed(seed)) + 0x632BE5AB * (slot + 1))
 
 
 @functools.lru_cache(maxsize=12)
@@ -152,7 +139,7 @@ class Textures:
     def __init__(self, rt: Runtime, names, seed: int):
         cl = _cl()
         names = _check_names(names)
-        seed = _check_seed(seed)
+        seed = check_seed(seed)
         m = len(names)
         hosts = [None if (isinstance(n, str) and n in GENERATED)
                  else (_bundled(n) if isinstance(n, str) and n in BUNDLED else _file_texture(n))
@@ -220,7 +207,7 @@ def enrich_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels:
     for this runtime (to reuse its tiles).  No clipping: the store to an
     integer type saturates.
     """
-    strength = _check_strength(strength)
+    strength = check_float("strength", strength, low=0)
     if not isinstance(textures, Textures):
         textures = Textures(rt, textures, seed)
     m = len(textures.names)
@@ -297,8 +284,8 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     >>> enrich(image, strength=0.5).shape
     (32, 32, 3)
     """
-    strength = _check_strength(strength)
-    seed = _check_seed(seed)
+    strength = check_float("strength", strength, low=0)
+    seed = check_seed(seed)
     names = _check_names(textures)
     colour, dtype, grey = _as_float_image(image)
     if strength == 0:  # exactly the input, float64 included (the device is float32)

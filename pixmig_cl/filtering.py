@@ -53,7 +53,7 @@ def check_settings(mask, region, alpha, passes, edge_penalty) -> tuple[int, int,
         region = default_region(mask)
     if not _is_int(region) or region < 1 or region % 2 == 0 or region > MAX_REGION:
         raise ValueError(f"region must be an odd integer from 1 to {MAX_REGION}, got {region!r}; "
-                         f"pass region=None for the default")
+                         f"leave it out for the default")
     region = int(region)
     if region * region < mask:
         raise ValueError(f"mask larger than region: a {region}x{region} region holds "

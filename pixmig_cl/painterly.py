@@ -12,6 +12,7 @@ import numbers
 import numpy as np
 
 from . import stages
+from .checks import ParameterError, check_float, check_seed
 from .runtime import Runtime, _cl, get_runtime
 from .upsample import _check_fits, _as_float_image, _device_dtype
 
@@ -19,24 +20,12 @@ MAX_SIZE = 63
 _SOURCE = "watercolor.cl"
 
 
-def _check_size(size) -> int:
+def check_size(size, name: str = "size") -> int:
+    """The structuring element's diameter: an int from 1 to MAX_SIZE."""
     if isinstance(size, (bool, np.bool_)) or not isinstance(size, numbers.Integral) \
             or not 1 <= size <= MAX_SIZE:
-        raise ValueError(f"size must be an integer between 1 and {MAX_SIZE}, got {size!r}")
+        raise ParameterError(f"{name} must be an integer between 1 and {MAX_SIZE}, got {size!r}")
     return int(size)
-
-
-def _check_strength(name: str, value) -> float:
-    if isinstance(value, numbers.Real) and np.isfinite(value) and value >= 0:
-        return float(value)
-    raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
-
-
-def _check_seed(seed) -> int:
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, numbers.Integral) \
-            or not 0 <= seed < 2**32:
-        raise ValueError(f"seed must be an integer between 0 and 2**32 - 1, got {seed!r}")
-    return int(seed)
 
 
 def footprint(size: int) -> np.ndarray:
@@ -55,7 +44,7 @@ def footprint(size: int) -> np.ndarray:
 
     The filter and the tests' scipy reference both use this array.
     """
-    size = _check_size(size)
+    size = check_size(size)
     r = (size - 1) / 2
     d = np.arange(size) - r
     disc = d[:, None] ** 2 + d[None, :] ** 2 <= r * r
@@ -165,7 +154,7 @@ def grey_filter(rt: Runtime, colour, rows: int, cols: int, channels: int, size: 
     result); None picks `block_width(size)`.
     """
     nbytes = rows * cols * channels * 4
-    runs = _Runs(rt, _check_size(size), block)
+    runs = _Runs(rt, check_size(size), block)
     output = stages.empty(rt, nbytes)
     _pass(rt, colour, output, rows, cols, channels, runs, _blocks_buffer(rt, runs, nbytes),
           take_max)
@@ -200,7 +189,7 @@ def _copy(rt: Runtime, source, target, nbytes: int):
 
 def noise_fields(rt: Runtime, rows: int, cols: int, seed: int):
     """Device buffers (paper, turbulence), float32 (rows, cols), values in [0, 1]."""
-    seed = _check_seed(seed)
+    seed = check_seed(seed)
     paper, turbulence = stages.empty(rt, rows * cols * 4), stages.empty(rt, rows * cols * 4)
     kernel = rt.kernel(_SOURCE, "noise_fields", stages._channel_options(1))
     kernel(rt.queue, stages._grid(cols, rows), None, paper, turbulence, np.int32(rows),
@@ -215,10 +204,10 @@ def pigment_density(rt: Runtime, colour, rows: int, cols: int, channels: int, *,
         output = stages.empty(rt, rows * cols * channels * 4)
     kernel = rt.kernel(_SOURCE, "pigment_density", stages._channel_options(channels))
     kernel(rt.queue, stages._grid(cols, rows), None, colour, output, np.int32(rows),
-           np.int32(cols), np.uint32(_check_seed(seed)),
-           np.float32(_check_strength("paper", paper)),
-           np.float32(_check_strength("turbulence", turbulence)),
-           np.float32(_check_strength("edges", edges)))
+           np.int32(cols), np.uint32(check_seed(seed)),
+           np.float32(check_float("paper", paper, low=0)),
+           np.float32(check_float("turbulence", turbulence, low=0)),
+           np.float32(check_float("edges", edges, low=0)))
     return output
 
 
@@ -229,11 +218,11 @@ def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, chann
 
     `colour_buffer` is only read.  See `watercolor` for the options.
     """
-    size = _check_size(size)
-    strengths = dict(paper=_check_strength("paper", paper),
-                     turbulence=_check_strength("turbulence", turbulence),
-                     edges=_check_strength("edges", edges))
-    seed = _check_seed(seed)
+    size = check_size(size)
+    strengths = dict(paper=check_float("paper", paper, low=0),
+                     turbulence=check_float("turbulence", turbulence, low=0),
+                     edges=check_float("edges", edges, low=0))
+    seed = check_seed(seed)
     filtered = close_open(rt, colour_buffer, rows, cols, channels, size)
     if not full or not any(strengths.values()):
         return filtered
@@ -303,11 +292,11 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     >>> watercolor(image, size=5).shape
     (32, 32, 3)
     """
-    size = _check_size(size)
-    strengths = dict(paper=_check_strength("paper", paper),
-                     turbulence=_check_strength("turbulence", turbulence),
-                     edges=_check_strength("edges", edges))
-    seed = _check_seed(seed)
+    size = check_size(size)
+    strengths = dict(paper=check_float("paper", paper, low=0),
+                     turbulence=check_float("turbulence", turbulence, low=0),
+                     edges=check_float("edges", edges, low=0))
+    seed = check_seed(seed)
     colour, dtype, grey = _as_float_image(image)
     rows, cols, channels = colour.shape
     rt = get_runtime(device)

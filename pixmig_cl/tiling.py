@@ -31,6 +31,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from . import stages
+from .checks import ParameterError
 from .runtime import get_runtime
 
 # Device memory one tile may use (also capped at a quarter of the device's
@@ -275,12 +276,12 @@ class TiledUpsample:
             self.settings = _params(preset, params)
         else:
             if preset is not None:
-                raise TypeError("preset applies to method 'migrate' only")
+                raise ParameterError("preset applies to method 'migrate' only")
             self.settings = None
             if method in ("roundup", "geodesic"):
                 self._check_filter(method, params)
             elif params:
-                raise TypeError(f"method {method!r} takes no parameters; got {', '.join(params)}")
+                raise ParameterError(f"method {method!r} takes no parameters; got {', '.join(params)}")
         self.params = params
         self.colour, self.dtype, self.grey = _as_float_image(image)
         self._bounds = None
@@ -340,7 +341,7 @@ class TiledUpsample:
             check_settings(params.get("mask", 25), params.get("gamma", 1.0))
         unknown = sorted(set(params) - allowed)
         if unknown:
-            raise TypeError(f"unknown {method} parameter(s) {', '.join(unknown)}; "
+            raise ParameterError(f"unknown {method} parameter(s) {', '.join(unknown)}; "
                             f"known: {', '.join(sorted(allowed))}")
 
     @property

@@ -7,6 +7,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from . import stages
+from .checks import ParameterError, check_float, check_int
 from .runtime import get_runtime
 
 METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
@@ -80,11 +81,56 @@ class MigrateParams:
     free_coherence_low: float = 0.3
     free_coherence_high: float = 0.7
 
+    def check(self) -> "MigrateParams":
+        """A copy with every field checked and typed; ParameterError names a bad one."""
+        values = {}
+        for name, (kind, low, high, above) in _FIELD_RANGES.items():
+            value = getattr(self, name)
+            if kind is bool:
+                if not isinstance(value, (bool, np.bool_)) and value not in (0, 1):
+                    raise ParameterError(f"{name} must be true or false, got {value!r}")
+                values[name] = bool(value)
+            elif kind is int:
+                values[name] = check_int(name, value, low=low, high=high)
+            else:
+                values[name] = check_float(name, value, low=low, high=high, above=above)
+        params = replace(self, **values)
+        if params.rank_top > params.rank_mid:
+            raise ParameterError(f"rank_top must not exceed rank_mid, got {params.rank_top:g} "
+                                 f"and {params.rank_mid:g}")
+        if params.free_coherence_low >= params.free_coherence_high:
+            raise ParameterError("free_coherence_low must be below free_coherence_high, got "
+                                 f"{params.free_coherence_low:g} and {params.free_coherence_high:g}")
+        return params
+
     def search_rings(self) -> int:
         # A node strays at most max_offset*U from home, so the quad holding a
         # pixel lies within ceil(max_offset) + 1 cells of its rest cell.
         return int(np.ceil(self.max_offset)) + 1
 
+
+# field: (type, low, high, strictly above); None = unbounded.
+_FIELD_RANGES = dict(
+    iterations=(int, 0, None, None), min_strength=(float, 0, None, None),
+    rank_top=(float, 0, 1, None), rank_mid=(float, 0, 1, None),
+    rest_min=(float, 0, None, None), stiffness=(float, 0, None, None),
+    stiffness_weak=(float, 0, None, None), damping=(float, 0, None, None),
+    damping_weak=(float, 0, None, None), angular=(float, 0, None, None),
+    time_step=(float, None, None, 0), max_step=(float, None, None, 0),
+    tether_radius=(float, 0, None, None), tether=(float, 0, None, None),
+    max_offset=(float, None, None, 0), pinned=(int, 0, None, None),
+    mass_from_springs=(bool, None, None, None),
+    edge_floor=(float, 0, None, None), edge_peak=(float, 0, None, None),
+    edge_reach=(int, 0, 4, None),
+    fidelity=(int, 0, None, None), fidelity_scale=(int, 1, MAX_SCALE, None),
+    fidelity_gain=(float, 0, None, None),
+    anchor=(float, 0, None, None), anchor_gap=(float, 0, None, None),
+    backproject=(int, 0, None, None), backproject_scale=(int, 1, MAX_SCALE, None),
+    backproject_slack=(float, 0, None, None),
+    home_pull=(float, 0, None, None), free_radius=(int, 0, 8, None),
+    free_contrast=(float, None, None, 0),
+    free_coherence_low=(float, 0, 1, None), free_coherence_high=(float, 0, 1, None),
+)
 
 PRESETS = {
     "default": MigrateParams(),
@@ -134,23 +180,9 @@ def _params(preset: str | None, overrides: dict) -> MigrateParams:
     known = set(asdict(base))
     unknown = sorted(set(overrides) - known)
     if unknown:
-        raise TypeError(f"unknown migrate parameter(s) {', '.join(unknown)}; "
+        raise ParameterError(f"unknown migrate parameter(s) {', '.join(unknown)}; "
                         f"known: {', '.join(sorted(known))}")
-    params = replace(base, **{k: v for k, v in overrides.items() if v is not None})
-    if params.iterations < 0:
-        raise ValueError(f"iterations must be >= 0, got {params.iterations}")
-    if not params.home_pull >= 0:
-        raise ValueError(f"home_pull must be >= 0 (0 turns it off), got {params.home_pull}")
-    if params.home_pull > 0:
-        if int(params.free_radius) != params.free_radius or not 0 <= params.free_radius <= 8:
-            raise ValueError(f"free_radius must be an integer from 0 to 8, got {params.free_radius}")
-        if not params.free_contrast > 0:
-            raise ValueError(f"free_contrast must be > 0, got {params.free_contrast}")
-        if not 0 <= params.free_coherence_low < params.free_coherence_high <= 1:
-            raise ValueError("free_coherence_low and free_coherence_high must satisfy "
-                             f"0 <= low < high <= 1, got {params.free_coherence_low} and "
-                             f"{params.free_coherence_high}")
-    return params
+    return replace(base, **{k: v for k, v in overrides.items() if v is not None}).check()
 
 
 def _as_float_image(image) -> tuple[np.ndarray, np.dtype, bool]:
@@ -187,12 +219,7 @@ def _device_dtype(dtype: np.dtype) -> np.dtype:
 
 
 def _check_scale(scale) -> int:
-    if isinstance(scale, (bool, np.bool_)) or int(scale) != scale:
-        raise ValueError(f"scale must be an integer, got {scale!r}")
-    scale = int(scale)
-    if not 1 <= scale <= MAX_SCALE:
-        raise ValueError(f"scale must be between 1 and {MAX_SCALE}, got {scale}")
-    return scale
+    return check_int("scale", scale, low=1, high=MAX_SCALE)
 
 
 def _check_fits(rt, rows, cols, channels, scale, dtype):

@@ -3,11 +3,12 @@ mass-spring relaxation on the original plane, then a painterly filter."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from . import stages
+from .checks import ParameterError, check_float, check_int, check_seed
 from .runtime import get_runtime
 from .tiling import check_lattice_fits
 from .upsample import _as_float_image, _device_dtype
@@ -39,17 +40,24 @@ class WarpParams:
     time_step: float = 0.5
     max_step: float = 0.5
 
-    def check(self):
-        if not 4 <= self.segment_size <= 400:
-            raise ValueError(f"segment_size must be 4-400 px, got {self.segment_size}")
-        if not 0 <= self.alpha <= 1:
-            raise ValueError(f"alpha must be in [0, 1], got {self.alpha}")
-        if not (np.isfinite(self.strength) and self.strength >= 0):
-            raise ValueError(f"strength must be >= 0, got {self.strength}")
-        if self.rest_min <= 0 or self.rest_spread < 0:
-            raise ValueError("rest_min must be > 0 and rest_spread >= 0")
-        if int(self.iterations) != self.iterations or self.iterations < 0:
-            raise ValueError(f"iterations must be a whole number >= 0, got {self.iterations}")
+    def check(self) -> "WarpParams":
+        """A copy with every field checked and typed; ParameterError names a bad one."""
+        params = replace(
+            self,
+            segment_size=check_float("segment_size", self.segment_size, low=4, high=400),
+            compactness=check_float("compactness", self.compactness, above=0),
+            rest_min=check_float("rest_min", self.rest_min, above=0),
+            rest_spread=check_float("rest_spread", self.rest_spread, low=0),
+            alpha=check_float("alpha", self.alpha, low=0, high=1),
+            strength=check_float("strength", self.strength, low=0),
+            iterations=check_int("iterations", self.iterations, low=0),
+            smooth_range=check_float("smooth_range", self.smooth_range, above=0),
+            damping=check_float("damping", self.damping, low=0),
+            time_step=check_float("time_step", self.time_step, above=0),
+            max_step=check_float("max_step", self.max_step, above=0))
+        if not isinstance(self.smooth, (bool, np.bool_)):
+            raise ParameterError(f"smooth must be true or false, got {self.smooth!r}")
+        return params
 
 
 def _colour_channels(colour: np.ndarray) -> np.ndarray:
@@ -85,6 +93,8 @@ def segment(image, *, segment_size=40.0, compactness=150.0) -> np.ndarray:
     """
     from skimage.segmentation import slic
 
+    segment_size = check_float("segment_size", segment_size, low=4, high=400)
+    compactness = check_float("compactness", compactness, above=0)
     colour, _, _ = _as_float_image(image)
     rows, cols, _ = colour.shape
     rgb = _colour_channels(colour).astype(np.float64) * 255.0
@@ -140,6 +150,17 @@ def warp_on_device(rt, colour_buf, colour: np.ndarray, labels: np.ndarray, seed,
                         int(params.iterations), progress=progress)
 
 
+def _check_labels(labels, rows: int, cols: int) -> np.ndarray:
+    labels = np.asarray(labels)
+    if labels.shape != (rows, cols):
+        raise ParameterError(f"labels must have shape {(rows, cols)} (the image's rows and "
+                             f"columns), got {labels.shape}")
+    if not np.issubdtype(labels.dtype, np.integer) or labels.size and labels.min() < 0:
+        raise ParameterError("labels must be non-negative integers, as `segment` returns, got "
+                             f"dtype {labels.dtype}")
+    return labels
+
+
 def _max_offset(params: WarpParams) -> float:
     # A region of diameter S that shrinks to rest_min moves its rim by S/2.
     return max(float(params.segment_size), 2.0)
@@ -190,11 +211,20 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         The warped, filtered image: same shape and dtype as the input.
     """
     if style not in STYLES:
-        raise ValueError(f"unknown style {style!r}; choose one of {', '.join(STYLES)}")
-    settings = WarpParams(segment_size=float(segment_size), strength=float(strength),
-                          alpha=float(alpha), iterations=iterations, smooth=bool(smooth),
-                          **params)
-    settings.check()
+        raise ParameterError(f"unknown style {style!r}; choose one of {', '.join(STYLES)}")
+    known = {f.name for f in fields(WarpParams)}
+    unknown = sorted(set(params) - known)
+    if unknown:
+        raise ParameterError(f"unknown warp parameter(s) {', '.join(unknown)}; "
+                             f"known: {', '.join(sorted(known))}")
+    settings = WarpParams(segment_size=segment_size, strength=strength, alpha=alpha,
+                          iterations=iterations, smooth=smooth, **params).check()
+    if seed is not None:
+        seed = check_seed(seed)
+    if style != "none":
+        from .painterly import check_size
+
+        watercolor_size = check_size(watercolor_size, "watercolor_size")
     colour, dtype, grey = _as_float_image(image)
     rows, cols, channels = colour.shape
     rt = get_runtime(device)
@@ -203,12 +233,12 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     if labels is None:
         labels = segment(image, segment_size=settings.segment_size,
                          compactness=settings.compactness)
-    elif np.shape(labels) != (rows, cols):
-        raise ValueError(f"labels must have shape {(rows, cols)}, got {np.shape(labels)}")
+    else:
+        labels = _check_labels(labels, rows, cols)
     colour_buf = stages.to_device(rt, colour)
     result = stages.empty(rt, rows * cols * channels * 4)
     if rows >= 2 and cols >= 2:
-        position = warp_on_device(rt, colour_buf, colour, np.asarray(labels), seed, settings,
+        position = warp_on_device(rt, colour_buf, colour, labels, seed, settings,
                                   progress)
         diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
         stages.interpolate_lattice(rt, position, colour_buf, diagonal, rows, cols, channels, 1,
@@ -220,7 +250,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         from .painterly import watercolor_on_device
 
         result = watercolor_on_device(rt, result, rows, cols, channels,
-                                      size=int(watercolor_size), full=style == "watercolor-full",
+                                      size=watercolor_size, full=style == "watercolor-full",
                                       seed=0 if seed is None else int(seed))
     out = stages.read_result(rt, result, (rows, cols, channels), _device_dtype(dtype))
     if grey:

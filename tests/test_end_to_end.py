@@ -89,9 +89,9 @@ def test_thesis_preset_runs_and_differs(rng):
 
 def test_api_errors_say_how_to_fix():
     image = np.zeros((4, 4), np.uint8)
-    with pytest.raises(ValueError, match="between 1 and 32"):
+    with pytest.raises(ValueError, match="from 1 to 32"):
         pixmig_cl.upsample(image, 0)
-    with pytest.raises(ValueError, match="integer"):
+    with pytest.raises(ValueError, match="whole number"):
         pixmig_cl.upsample(image, 2.5)
     with pytest.raises(ValueError, match="unknown method"):
         pixmig_cl.upsample(image, 2, method="lanczos")

@@ -1,0 +1,69 @@
+"""Argument checks shared by the public functions.
+
+Each check returns the value as a plain Python number and raises
+`ParameterError` with a message that names the parameter, the range it
+accepts and the value given, so a caller can fix the call from the message.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numpy as np
+
+
+class ParameterError(TypeError, ValueError):
+    """A bad keyword argument: unknown, of the wrong type or out of range.
+
+    It is both a TypeError (Python's convention for a bad keyword) and a
+    ValueError (what callers that validate input catch).
+    """
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def check_int(name: str, value, *, low: int | None = None, high: int | None = None) -> int:
+    """`value` as an int within [low, high]; integral floats such as 3.0 are accepted."""
+    if not _is_number(value) or not np.isfinite(value) or int(value) != value:
+        raise ParameterError(f"{name} must be a whole number{_range(low, high)}, got {value!r}")
+    value = int(value)
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ParameterError(f"{name} must be a whole number{_range(low, high)}, got {value}")
+    return value
+
+
+def check_float(name: str, value, *, low: float | None = None, high: float | None = None,
+                above: float | None = None) -> float:
+    """`value` as a finite float within [low, high], and > `above` when that is given."""
+    if not _is_number(value) or not np.isfinite(value):
+        raise ParameterError(f"{name} must be a finite number{_range(low, high, above)}, "
+                             f"got {value!r}")
+    value = float(value)
+    if (low is not None and value < low) or (high is not None and value > high) \
+            or (above is not None and not value > above):
+        raise ParameterError(f"{name} must be a finite number{_range(low, high, above)}, "
+                             f"got {value:g}")
+    return value
+
+
+def check_seed(seed, name: str = "seed") -> int:
+    """A seed for numpy's generators and the kernels' hashes: an int in [0, 2**32)."""
+    if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)) \
+            or not 0 <= seed < 2**32:
+        raise ParameterError(f"{name} must be an integer between 0 and 2**32 - 1, got {seed!r}")
+    return int(seed)
+
+
+def _range(low, high, above=None) -> str:
+    parts = []
+    if above is not None:
+        parts.append(f"> {above:g}")
+    if low is not None and high is not None:
+        return f" from {low:g} to {high:g}"
+    if low is not None:
+        parts.append(f">= {low:g}")
+    if high is not None:
+        parts.append(f"<= {high:g}")
+    return (" " + " and ".join(parts)) if parts else ""

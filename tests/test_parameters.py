@@ -1,0 +1,69 @@
+"""Public functions check their keyword arguments up front, naming the bad one."""
+
+import numpy as np
+import pytest
+
+import pixmig_cl
+from pixmig_cl.checks import ParameterError
+
+IMAGE = np.random.default_rng(3).integers(0, 256, (8, 9, 3), dtype=np.uint8)
+
+
+@pytest.mark.parametrize("params, needle", [
+    (dict(anchor=-1), "anchor must be a finite number >= 0, got -1"),
+    (dict(time_step=0), "time_step must be a finite number > 0"),
+    (dict(max_offset=-1.0), "max_offset must be a finite number > 0"),
+    (dict(pinned=-1), "pinned must be a whole number >= 0"),
+    (dict(edge_reach=-3), "edge_reach must be a whole number from 0 to 4"),
+    (dict(fidelity=-1), "fidelity must be a whole number >= 0"),
+    (dict(iterations=2.5), "iterations must be a whole number >= 0, got 2.5"),
+    (dict(iterations="10"), "iterations must be a whole number >= 0, got '10'"),
+    (dict(damping=float("nan")), "damping must be a finite number"),
+    (dict(rank_top=0.9), "rank_top must not exceed rank_mid"),
+    (dict(mass_from_springs="yes"), "mass_from_springs must be true or false"),
+    (dict(nope=1), "unknown migrate parameter(s) nope"),
+])
+def test_migrate_parameters_are_checked(params, needle):
+    with pytest.raises(ParameterError) as info:
+        pixmig_cl.upsample(IMAGE, 2, **params)
+    assert needle in str(info.value)
+    # Callers catching either convention see it.
+    assert isinstance(info.value, TypeError) and isinstance(info.value, ValueError)
+
+
+def test_integral_floats_are_accepted_and_typed():
+    lattice = pixmig_cl.migrate_lattice(IMAGE, 2, iterations=3.0, pinned=1.0)
+    assert lattice.shape == (8, 9, 2) and np.all(np.isfinite(lattice))
+
+
+@pytest.mark.parametrize("scale", [None, "x", 0, 33, 2.5, True])
+def test_scale_is_checked(scale):
+    with pytest.raises(ParameterError, match="scale must be a whole number from 1 to 32"):
+        pixmig_cl.upsample(IMAGE, scale)
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    (dict(seed=-1), "seed must be an integer between 0 and 2**32 - 1, got -1"),
+    (dict(seed=1.5), "seed must be an integer"),
+    (dict(watercolor_size=0), "watercolor_size must be an integer between 1 and 63"),
+    (dict(segment_size=0), "segment_size must be a finite number from 4 to 400"),
+    (dict(iterations=-1), "iterations must be a whole number >= 0"),
+    (dict(style="oil"), "unknown style 'oil'"),
+    (dict(labels=np.zeros((8, 9), np.float32)), "labels must be non-negative integers"),
+    (dict(labels=np.zeros((3, 3), np.int32)), "labels must have shape (8, 9)"),
+    (dict(damping_typo=1), "unknown warp parameter(s) damping_typo"),
+])
+def test_warp_arguments_are_checked_before_any_work(kwargs, needle):
+    def progress(done, total):
+        pytest.fail("the relaxation ran before the bad argument was caught")
+
+    with pytest.raises(ParameterError) as info:
+        pixmig_cl.warp(IMAGE, progress=progress, **kwargs)
+    assert needle in str(info.value)
+
+
+@pytest.mark.parametrize("kwargs", [dict(segment_size=0), dict(segment_size=-5),
+                                    dict(compactness=0)])
+def test_segment_sizes_are_checked(kwargs):
+    with pytest.raises(ParameterError, match=next(iter(kwargs))):
+        pixmig_cl.segment(IMAGE, **kwargs)
