@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -22,7 +24,14 @@ class UsageError(ValueError):
     """Bad arguments or input: reported in one line, exit code 2."""
 
 
-def _positive_int(text: str) -> int:
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors on one line (and subcommands parsed alike)."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _integer(text: str) -> int:
     try:
         value = int(text)
     except ValueError:
@@ -90,9 +99,9 @@ def _add_device(parser):
 
 
 def _add_migrate_options(parser):
-    parser.add_argument("--scale", "-s", type=_positive_int, required=True,
+    parser.add_argument("--scale", "-s", type=_integer, required=True,
                         help="integer upsampling factor U (1-32)")
-    parser.add_argument("--iterations", type=_positive_int,
+    parser.add_argument("--iterations", type=_integer,
                         help="mass-spring iterations (default 50)")
     parser.add_argument("--preset", choices=["default", "thesis"],
                         help="parameter set: thesis = thesis §4.2.3 unchanged")
@@ -123,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .upsample import METHODS
 
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="pixmig", description="Edge-preserving upsampling by pixel migration, on OpenCL.")
     parser.add_argument("--version", action="version", version=f"pixmig-cl {__version__}")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
@@ -140,9 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--depth", choices=sorted(DEPTHS),
                     help="sample type of the output (default: the input's)")
     up.add_argument("--method", "-m", choices=METHODS, default="migrate")
-    up.add_argument("--tile", type=_positive_int, metavar="N",
+    up.add_argument("--tile", type=_integer, metavar="N",
                     help="tile side in input pixels (default: from the device's memory)")
-    up.add_argument("--jobs", "-j", type=_positive_int, default=1, metavar="N",
+    up.add_argument("--jobs", "-j", type=_integer, default=1, metavar="N",
                     help="batch mode: files processed in parallel, each in its own process "
                          "(default 1)")
     up.add_argument("--png-compression", type=_compression, default=3, metavar="0-9",
@@ -152,12 +161,12 @@ def build_parser() -> argparse.ArgumentParser:
     _add_migrate_options(up)
     roundup = up.add_argument_group(
         "roundup and geodesic (thesis ch. 3; defaults: cross-filtered, roundup 2 passes)")
-    roundup.add_argument("--mask", type=_positive_int, help="samples averaged per pixel (25)")
+    roundup.add_argument("--mask", type=_integer, help="samples averaged per pixel (25)")
     roundup.add_argument("--gamma", type=float, help="geodesic: weight of the step term (1)")
-    roundup.add_argument("--region", type=_positive_int,
+    roundup.add_argument("--region", type=_integer,
                          help="side of the square sampling region (odd; ~sqrt(9 mask))")
     roundup.add_argument("--alpha", type=float, help="weight of colour distance (0.15)")
-    roundup.add_argument("--passes", type=_positive_int, help="roundup passes in all (2)")
+    roundup.add_argument("--passes", type=_integer, help="roundup passes in all (2)")
     roundup.add_argument("--cross", action=argparse.BooleanOptionalAction, default=None,
                          help="sample the original image in pass 1 (default: on)")
     roundup.add_argument("--prefilter", action="store_true",
@@ -186,14 +195,14 @@ def build_parser() -> argparse.ArgumentParser:
                       help="spring strength gamma (default 2; 0 = no warp)")
     warp.add_argument("--alpha", type=float, default=0.5,
                       help="rest-length exponent in [0, 1] (default 0.5)")
-    warp.add_argument("--iterations", type=_positive_int, default=50)
+    warp.add_argument("--iterations", type=_integer, default=50)
     warp.add_argument("--style", choices=("none", "watercolor", "watercolor-full"),
                       default="watercolor")
     warp.add_argument("--no-smooth", action="store_true",
                       help="skip the cross-bilateral smoothing of the spring parameters")
-    warp.add_argument("--variations", type=_positive_int, default=1,
+    warp.add_argument("--variations", type=_integer, default=1,
                       help="write a contact sheet of this many seeds instead of one picture")
-    warp.add_argument("--scale", type=_positive_int, default=1,
+    warp.add_argument("--scale", "-s", type=_integer, default=1,
                       help="upsample with migrate by this factor first (default 1)")
     _add_device(warp)
     warp.add_argument("--quiet", "-q", action="store_true")
@@ -202,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
                                 description="Apply the morphological watercolor filter.")
     water.add_argument("input", metavar="IN")
     water.add_argument("output", metavar="OUT")
-    water.add_argument("--size", type=_positive_int, default=5,
+    water.add_argument("--size", type=_integer, default=5,
                        help="diameter of the disc structuring element in px (default 5)")
     water.add_argument("--full", action="store_true",
                        help="add paper texture, pigment turbulence and edge darkening")
@@ -244,14 +253,14 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("input", metavar="IN")
     compare.add_argument("--output", "-o", metavar="OUT", required=True,
                          help="the sheet (PNG, JPEG, ...)")
-    compare.add_argument("--scale", "-s", type=_positive_int, required=True,
+    compare.add_argument("--scale", "-s", type=_integer, required=True,
                          help="integer upsampling factor U (1-32)")
     compare.add_argument("--crop", metavar="ROW,COL,HEIGHT,WIDTH",
                          help="the crop in input pixels (default: about 320/U pixels a "
                               "side at the strongest edges)")
     compare.add_argument("--methods", metavar="LIST",
                          help=f"comma-separated subset of {','.join(METHODS)}")
-    compare.add_argument("--columns", type=_positive_int,
+    compare.add_argument("--columns", type=_integer,
                          help="panels per row (default: one row up to 4, else two rows)")
     _add_device(compare)
     compare.add_argument("--quiet", "-q", action="store_true")
@@ -262,7 +271,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "back 8x with migrate and bicubic, paint its cat photo with the "
                     "warp, and write the results.")
     demo.add_argument("output_dir", metavar="DIR", nargs="?", default="pixmig-demo")
-    demo.add_argument("--scale", "-s", type=_positive_int, default=8)
+    demo.add_argument("--scale", "-s", type=_integer, default=8)
     _add_device(demo)
     demo.add_argument("--quiet", "-q", action="store_true")
     for name, command in commands.choices.items():
@@ -385,17 +394,44 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     return line
 
 
-def _upsample_job(args, params, input_path, output_path):
-    """One file of a parallel batch, in a worker process: (report line, error or None)."""
+def _upsample_job(args, params, input_path, output_path, bars=False):
+    """One file of a batch, here or in a worker process: (report line, error or None).
+
+    Internal errors are reported like bad input, so that the batch goes on.
+    """
     from .imagefile import ImageFileError, limits
 
+    _on_sigterm_raise()  # a worker killed by SIGTERM still removes its temporary file
     try:
         with limits(max_pixels=args.max_pixels, max_output_pixels=args.max_output_pixels):
-            return _upsample_file(args, params, input_path, output_path, bars=False), None
+            return _upsample_file(args, params, input_path, output_path, bars=bars), None
     except (UsageError, ImageFileError, ValueError, OSError) as error:
         return None, _one_line(error)
     except Exception as error:  # noqa: BLE001 - reported per file, the batch goes on
         return None, f"internal error: {type(error).__name__}: {_one_line(error)}"
+
+
+def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
+    """(input, out_dir / its name) for every distinct input; UsageError if two share an output.
+
+    The same file named twice is done once.  Two different files with one name
+    (a/x.png and b/x.png) are refused before any work: one result would
+    silently replace the other.
+    """
+    from .imagefile import same_file
+
+    pairs, owner = [], {}
+    for input_path in inputs:
+        output_path = out_dir / input_path.name
+        key = os.path.normcase(str(output_path.resolve()))
+        if key in owner:
+            if same_file(owner[key], input_path):
+                continue
+            raise UsageError(f"{owner[key]} and {input_path} would both be written to "
+                             f"{output_path}; rename one, or run them into different folders")
+        owner[key] = input_path
+        pairs.append((input_path, output_path))
+    return pairs
 
 
 def batch_inputs(paths) -> list[Path]:
@@ -413,7 +449,7 @@ def batch_inputs(paths) -> list[Path]:
 
 
 def _cmd_upsample(args) -> int:
-    from .imagefile import ImageFileError
+    from .runtime import choose_device
 
     params = _upsample_params(args)
     if args.jobs < 1:
@@ -423,16 +459,19 @@ def _cmd_upsample(args) -> int:
             raise UsageError("give IN and OUT, or several inputs with -o DIR")
         _upsample_file(args, params, *args.paths)
         return EXIT_OK
+    choose_device(args.device)  # a bad --device is one error, not one per file
     out_dir = Path(args.output_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UsageError(f"-o {out_dir}: is a file; -o takes the folder the results go to")
     inputs = batch_inputs(args.paths)
     if not inputs:
         raise UsageError(f"no image files in {' '.join(args.paths)}")
+    pairs = batch_outputs(inputs, out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
     written = skipped = 0
     failed = []
     todo = []
-    for input_path in inputs:
-        output_path = out_dir / input_path.name
+    for input_path, output_path in pairs:
         if output_path.exists() and not args.overwrite:
             skipped += 1
         else:
@@ -447,28 +486,34 @@ def _cmd_upsample(args) -> int:
                 max_workers=min(args.jobs, len(todo)),
                 mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = {pool.submit(_upsample_job, args, params, *pair): pair[0] for pair in todo}
-            for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
-                line, error = future.result()
-                if error is None:
-                    written += 1
-                    if not args.quiet:
-                        print(line, file=sys.stderr)
-                else:
-                    print(f"pixmig: error: {error}", file=sys.stderr)
-                    failed.append(futures[future])
-                files(done, len(todo))
+            try:
+                for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
+                    line, error = future.result()
+                    if error is None:
+                        written += 1
+                        if not args.quiet:
+                            print(line, file=sys.stderr)
+                    else:
+                        print(f"pixmig: error: {error}", file=sys.stderr)
+                        failed.append(futures[future])
+                    files(done, len(todo))
+            except BaseException:
+                # Interrupted: files not started are dropped, running ones end whole.
+                pool.shutdown(wait=True, cancel_futures=True)
+                raise
         failed.sort(key=inputs.index)
     else:
         for done, (input_path, output_path) in enumerate(todo, 1):
-            try:
-                _upsample_file(args, params, input_path, output_path)
+            # One bad file must not stop the batch: report it and go on.
+            line, error = _upsample_job(args, params, input_path, output_path, bars=True)
+            if error is None:
                 written += 1
-            except (UsageError, ImageFileError, ValueError, OSError) as error:
-                # One bad file must not stop the batch: report it and go on.
-                print(f"pixmig: error: {_one_line(error)}", file=sys.stderr)
+            else:
+                print(f"pixmig: error: {error}", file=sys.stderr)
                 failed.append(input_path)
             files(done, len(todo))
-    print(f"{written} written, {skipped} skipped (already there; --overwrite redoes them), "
+    hint = " (already there; --overwrite redoes them)" if skipped else ""
+    print(f"{written} written, {skipped} skipped{hint}, "
           f"{len(failed)} failed" + (f": {', '.join(map(str, failed))}" if failed else ""),
           file=sys.stderr)
     return EXIT_USAGE if failed else EXIT_OK
@@ -580,11 +625,21 @@ def _cmd_compare(args) -> int:
     return EXIT_OK
 
 
+#: Pictures on one `warp --variations` sheet.
+MAX_VARIATIONS = 64
+
+
 def _cmd_warp(args) -> int:
+    from .checks import check_seed
     from .imagefile import read_image, write_image
     from .upsample import upsample
     from .warping import new_seed, segment, warp
 
+    if not 1 <= args.variations <= MAX_VARIATIONS:
+        raise UsageError(f"--variations must be from 1 to {MAX_VARIATIONS}, got {args.variations}")
+    if args.seed is not None:
+        check_seed(args.seed, "--seed")
+        check_seed(args.seed + args.variations - 1, "--seed plus --variations - 1")
     _check_paths(args.input, args.output)
     _check_output_size(args.input, args.output, args.scale, copies=args.variations)
     image = read_image(args.input)
@@ -661,6 +716,27 @@ COMMANDS = {"upsample": _cmd_upsample, "lattice": _cmd_lattice, "devices": _cmd_
             "segments": _cmd_segments, "enrich": _cmd_enrich, "compare": _cmd_compare}
 
 
+class Terminated(BaseException):
+    """SIGTERM (``kill``, ``timeout``), raised so that temporary files are removed."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
+
+
+def _on_sigterm_raise():
+    """Make SIGTERM raise `Terminated` in the main thread; returns the previous handler."""
+    previous = signal.getsignal(signal.SIGTERM)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _raise_terminated)
+    return previous
+
+
+def _restore_sigterm(previous):
+    if threading.current_thread() is threading.main_thread() and previous is not None:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def _one_line(error: BaseException) -> str:
     """The error's message as one line (its first), for `pixmig: error: ...`."""
     if isinstance(error, OSError) and error.strerror and not str(error).strip().count("\n"):
@@ -673,14 +749,15 @@ def _one_line(error: BaseException) -> str:
 
 def main(argv=None) -> int:
     from .imagefile import ImageFileError, limits
-    from .runtime import KernelBuildError, OpenCLUnavailable
+    from .runtime import DeviceNotFound, KernelBuildError, OpenCLUnavailable
 
     args = build_parser().parse_args(argv)
+    previous_sigterm = _on_sigterm_raise()
     try:
         with limits(max_pixels=getattr(args, "max_pixels", None),
                     max_output_pixels=getattr(args, "max_output_pixels", None)):
             return COMMANDS[args.command](args)
-    except (UsageError, ImageFileError, ValueError, TypeError) as error:
+    except (UsageError, ImageFileError, ValueError) as error:
         print(f"pixmig: error: {_one_line(error)}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as error:  # permission, disk full, a folder where a file should be...
@@ -688,10 +765,13 @@ def main(argv=None) -> int:
         return EXIT_USAGE
     except OpenCLUnavailable as error:
         print(f"pixmig: error: {error}", file=sys.stderr)
-        return EXIT_USAGE if "matches" in str(error) or "index" in str(error) else EXIT_INTERNAL
+        return EXIT_USAGE if isinstance(error, DeviceNotFound) else EXIT_INTERNAL
     except KeyboardInterrupt:
         print("pixmig: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("pixmig: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except (KernelBuildError, Exception) as error:  # noqa: BLE001 - last-resort report
         if os.environ.get("PIXMIG_DEBUG"):
             raise
@@ -699,6 +779,8 @@ def main(argv=None) -> int:
         print(f"pixmig: internal error: {type(error).__name__}: {first} "
               f"(set PIXMIG_DEBUG=1 for the traceback)", file=sys.stderr)
         return EXIT_INTERNAL
+    finally:
+        _restore_sigterm(previous_sigterm)
 
 
 if __name__ == "__main__":

@@ -859,13 +859,14 @@ def check_output_path(path) -> Path:
     is a folder, a missing folder, or a folder without write permission.
     """
     path = Path(path)
-    image_format(path)
     if path.is_dir():
-        raise ImageFileError(f"{path}: is a folder; give the output a file name")
+        raise ImageFileError(f"{path}: is a folder; give the output a file name, such as "
+                             f"{path / 'result.png'}")
+    image_format(path)
     parent = path.parent
     if not parent.is_dir():
-        what = "is not a folder" if parent.exists() else "does not exist"
-        raise ImageFileError(f"{path}: folder {parent} {what}")
+        what = "is a file, not a folder" if parent.exists() else "does not exist"
+        raise ImageFileError(f"{path}: {parent} {what}")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ImageFileError(f"{path}: cannot write in folder {parent} (permission denied)")
     return path

@@ -2,11 +2,19 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
 # Work shorter than this shows no progress at all.
 DELAY_S = 1.0
+
+
+def _terminal_columns(stream) -> int:
+    try:
+        return os.get_terminal_size(stream.fileno()).columns
+    except (AttributeError, OSError, ValueError):
+        return 0
 
 
 class Progress:
@@ -33,9 +41,13 @@ class Progress:
             if self.bar is None:
                 from tqdm import tqdm
 
+                # tqdm draws nothing on a terminal that reports a 0 x 0 size
+                # (some ptys, serial consoles): give those 80 x 24.
+                sized = _terminal_columns(self.stream) > 0
                 self.bar = tqdm(total=total, desc=self.label, unit=self.unit, file=self.stream,
                                 delay=max(DELAY_S - (time.monotonic() - self.start), 0.0),
-                                leave=self.leave, dynamic_ncols=True)
+                                leave=self.leave, dynamic_ncols=sized,
+                                ncols=None if sized else 80, nrows=None if sized else 24)
             self.bar.total = total
             self.bar.update(done - self.bar.n)
             if done >= total:

@@ -227,7 +227,7 @@ def test_watercolor_and_segments_commands(tmp_path, blocks, capsys):
     assert run(["watercolor", path, tmp_path / "w.png", "--size", "3", "-q"], capsys)[0] == 0
     assert read_image(tmp_path / "w.png").shape == image.shape
     code, _, err = run(["segments", path, tmp_path / "s.png", "--segment-size", "20"], capsys)
-    assert code == 0, err and "regions" in err
+    assert code == 0 and "regions" in err, err
     assert read_image(tmp_path / "s.png").shape[1] > 2 * image.shape[1]
 
 
@@ -356,7 +356,7 @@ def test_param_overrides_one_migrate_parameter(tmp_path, photo, capsys):
     (["--param", "nope=1"], ["unknown migrate parameter 'nope'", "home_pull"]),
     (["--param", "home_pull"], ["key=value"]),
     (["--param", "free_radius=two"], ["free_radius", "not an integer"]),
-    (["--param", "home_pull=-1"], ["home_pull must be >= 0"]),
+    (["--param", "home_pull=-1"], ["home_pull must be a finite number >= 0"]),
     (["--method", "bicubic", "--param", "home_pull=0"], ["apply to --method migrate only"]),
 ])
 def test_bad_param_is_one_clear_line(tmp_path, photo, capsys, args, needles):
@@ -365,3 +365,101 @@ def test_bad_param_is_one_clear_line(tmp_path, photo, capsys, args, needles):
     code, _, err = run(["upsample", path, out, "-s", "2"] + args, capsys)
     _assert_usage_error(code, err, *needles)
     assert not out.exists()
+
+
+def test_batch_refuses_two_inputs_with_one_output_name(tmp_path, rng, capsys):
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        write_image(tmp_path / folder / "x.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    out = tmp_path / "out"
+    code, _, err = run(["upsample", tmp_path / "a", tmp_path / "b", "-o", out, "-s", "2"],
+                       capsys)
+    _assert_usage_error(code, err, "would both be written to", "x.png")
+    assert not out.exists() or not any(out.iterdir())
+    # The same file named twice is done once.
+    same = tmp_path / "a" / "x.png"
+    code, _, err = run(["upsample", same, same, "-o", out, "-s", "2", "-q"], capsys)
+    assert code == 0 and "1 written, 0 skipped, 0 failed" in err, err
+
+
+def test_batch_output_dir_that_is_a_file(tmp_path, photo, capsys):
+    path, _ = photo
+    code, _, err = run(["upsample", path, "-o", path, "-s", "2"], capsys)
+    _assert_usage_error(code, err, "is a file; -o takes the folder")
+
+
+def test_batch_goes_on_after_an_internal_error(tmp_path, rng, capsys, monkeypatch):
+    for name in ("a.png", "b.png", "c.png"):
+        write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    real = cli._upsample_file
+
+    def flaky(args, params, input_path, output_path, bars=True):
+        if Path(input_path).name == "b.png":
+            raise RuntimeError("device lost")
+        return real(args, params, input_path, output_path, bars)
+
+    monkeypatch.setattr(cli, "_upsample_file", flaky)
+    out = tmp_path / "out"
+    code, _, err = run(["upsample", *(tmp_path / n for n in ("a.png", "b.png", "c.png")),
+                        "-o", out, "-s", "2", "-q"], capsys)
+    assert code == 2
+    assert "internal error: RuntimeError: device lost" in err
+    assert "2 written, 0 skipped, 1 failed" in err and "(already there" not in err
+    assert sorted(p.name for p in out.iterdir()) == ["a.png", "c.png"]
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["warp", "{in}", "{out}", "--variations", "0"], "--variations must be from 1"),
+    (["warp", "{in}", "{out}", "--segment-size", "0"], "segment_size"),
+    (["warp", "{in}", "{out}", "--seed", "-1"], "--seed must be an integer between 0"),
+    (["warp", "{in}", "{out}", "--seed", str(2**32 - 1), "--variations", "2"], "--variations"),
+])
+def test_warp_out_of_range_options_are_usage_errors(tmp_path, blocks, capsys, argv, needle):
+    path, _ = blocks
+    argv = [a.format(**{"in": path, "out": tmp_path / "o.png"}) for a in argv]
+    code, _, err = run(argv, capsys)
+    _assert_usage_error(code, err, needle)
+    assert not (tmp_path / "o.png").exists()
+
+
+@pytest.mark.parametrize("extra", [["--scale", "2.5"], ["--png-compression", "10"], []])
+def test_argument_errors_are_one_line(tmp_path, photo, capsys, extra):
+    path, _ = photo
+    argv = ["upsample", str(path), str(tmp_path / "o.png")] + (extra or [])
+    if extra and extra[0] != "--scale":
+        argv += ["-s", "2"]
+    with pytest.raises(SystemExit) as info:
+        cli.main(argv)
+    err = capsys.readouterr().err.strip()
+    assert info.value.code == 2 and err.count("\n") == 0, err
+    assert err.startswith("pixmig upsample: error:") and "pixmig upsample --help" in err
+
+
+def test_bad_pyopencl_ctx_is_a_usage_error(tmp_path, photo, capsys, monkeypatch):
+    path, _ = photo
+    monkeypatch.delenv("PIXMIG_DEVICE", raising=False)
+    monkeypatch.setenv("PYOPENCL_CTX", "97")
+    code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "PYOPENCL_CTX='97'")
+
+
+def test_sigterm_mid_write_leaves_nothing_behind(tmp_path, rng):
+    """`kill` or `timeout` while the output streams: exit 143, no temporary file."""
+    import signal
+    import time
+
+    write_image(tmp_path / "in.png", rng.integers(0, 256, (96, 96, 3), dtype=np.uint8))
+    proc = subprocess.Popen([sys.executable, "-m", "pixmig_cl", "upsample", "in.png", "out.png",
+                             "-s", "8", "--tile", "1", "-q"], cwd=tmp_path,
+                            stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    deadline = time.monotonic() + 60
+    while not list(tmp_path.glob(".out.*")) and proc.poll() is None \
+            and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "finished before its output started: make the job longer"
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "pixmig: terminated" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["in.png"]

@@ -20,7 +20,6 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from pixmig_cl import cli
 from pixmig_cl.imagefile import read_image, write_image
