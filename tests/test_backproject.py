@@ -49,12 +49,16 @@ def test_residual_target_reference(rt, rng, sub, channels):
 @pytest.mark.parametrize("spacing,rounds", [(8, 1), (8, 6), (3, 8), (2, 4)])
 @pytest.mark.parametrize("shape", [(7, 10, 3), (1, 5, 1), (6, 1, 2), (9, 9, 4)])
 def test_residual_steps_reference(rt, rng, spacing, rounds, shape):
-    target = (rng.random(shape, dtype=np.float32) - 0.5).astype(np.float32)
     rows, cols, channels = shape
-    out = stages.residual_steps(rt, upload(rt, target), rows, cols, channels, spacing, rounds)
-    got = stages.from_device(rt, out, shape, np.float32)
-    np.testing.assert_allclose(got, ref.residual_steps(target, spacing, rounds), rtol=0,
-                               atol=1e-5)
+    targets = {"random": (rng.random(shape, dtype=np.float32) - 0.5).astype(np.float32)}
+    targets.update((name, (image - 0.5).astype(np.float32))  # residuals of both signs
+                   for name, image in structured(rows, cols, channels).items())
+    for name, target in targets.items():
+        out = stages.residual_steps(rt, upload(rt, target), rows, cols, channels, spacing,
+                                    rounds)
+        got = stages.from_device(rt, out, shape, np.float32)
+        np.testing.assert_allclose(got, ref.residual_steps(target, spacing, rounds), rtol=0,
+                                   atol=1e-5, err_msg=name)
 
 
 def test_residual_steps_converge(rt, rng):
@@ -68,16 +72,18 @@ def test_residual_steps_converge(rt, rng):
 @pytest.mark.parametrize("channels", [1, 3])
 def test_local_range_reference(rt, rng, slack, channels):
     rows, cols = 8, 11
-    source = rng.random((rows, cols, channels), dtype=np.float32)
-    flat = source.reshape(-1, channels)
-    bounds = np.stack([flat.min(0), flat.max(0)])
-    lo, hi = stages.backprojection_range(rt, upload(rt, source), rows, cols, channels, slack,
-                                         bounds)
-    want_lo, want_hi = ref.local_range(source, slack, bounds)
-    got_lo = stages.from_device(rt, lo, source.shape, np.float32)
-    got_hi = stages.from_device(rt, hi, source.shape, np.float32)
-    np.testing.assert_allclose(got_lo, want_lo, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(got_hi, want_hi, rtol=0, atol=1e-6)
+    sources = {"random": rng.random((rows, cols, channels), dtype=np.float32),
+               **structured(rows, cols, channels)}
+    for name, source in sources.items():
+        flat = source.reshape(-1, channels)
+        bounds = np.stack([flat.min(0), flat.max(0)])
+        lo, hi = stages.backprojection_range(rt, upload(rt, source), rows, cols, channels,
+                                             slack, bounds)
+        want_lo, want_hi = ref.local_range(source, slack, bounds)
+        got_lo = stages.from_device(rt, lo, source.shape, np.float32)
+        got_hi = stages.from_device(rt, hi, source.shape, np.float32)
+        np.testing.assert_allclose(got_lo, want_lo, rtol=0, atol=1e-6, err_msg=name)
+        np.testing.assert_allclose(got_hi, want_hi, rtol=0, atol=1e-6, err_msg=name)
 
 
 @pytest.mark.parametrize("scale", [3, 8])

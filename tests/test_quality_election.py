@@ -3,7 +3,8 @@ non-elected springs, and fidelity feedback (kernels/fidelity.cl), against the
 float64 references in tests/reference/election.py; plus focused quality guards.
 
 Stated tolerances: election flags are exact except for springs whose test is
-within 1e-5 of its threshold in float64 (float32 rounding may go either way);
+within 1e-5 of its threshold in float64 (float32 rounding may go either way:
+those are tried both ways and the gated strengths compared where both agree);
 gated strengths are exact (a copy or a negation); fidelity_update agrees to
 2e-6 absolute (a float32 sum of at most 64 values in 0-1 and one multiply-add).
 """
@@ -36,18 +37,28 @@ def device_election(rt, colour, floor, peak, reach, strength_h, strength_v):
 
 
 def check_election(rt, colour, floor, peak, reach, rng, what):
-    colour = colour.astype(np.float32)
+    """Compare with the reference wherever float32 rounding cannot change the result.
+
+    A spring whose election is unsure (ref.elect) is tried both ways; the
+    gated strengths are compared where both give the same answer, which must
+    be most of the springs.  Returns the fraction compared.
+    """
     rows, cols = colour.shape[:2]
     # Distinct positive strengths, so a negation is visible.
     sh = 1.0 + rng.random((rows, cols - 1)).astype(np.float32)
     sv = 1.0 + rng.random((rows - 1, cols)).astype(np.float32)
     got_h, got_v = device_election(rt, colour, floor, peak, reach, sh, sv)
-    fh, fv, mh, mv = ref.elect(colour, floor, peak)
-    if min(mh.min(initial=np.inf), mv.min(initial=np.inf)) < 1e-5:
-        pytest.skip(f"{what}: a spring within 1e-5 of an election threshold")
-    want_h, want_v = ref.gate(fh, fv, sh, sv, reach)
-    np.testing.assert_array_equal(got_h, want_h.astype(np.float32), err_msg=f"{what} h")
-    np.testing.assert_array_equal(got_v, want_v.astype(np.float32), err_msg=f"{what} v")
+    fh, fv, uh, uv = ref.elect(colour, floor, peak)
+    low_h, low_v = ref.gate(fh & ~uh, fv & ~uv, sh, sv, reach)
+    high_h, high_v = ref.gate(fh | uh, fv | uv, sh, sv, reach)
+    sure_h, sure_v = low_h == high_h, low_v == high_v
+    compared = (sure_h.sum() + sure_v.sum()) / max(sure_h.size + sure_v.size, 1)
+    assert compared >= 0.5, f"{what}: only {compared:.0%} of the springs are decided"
+    np.testing.assert_array_equal(got_h[sure_h], low_h[sure_h].astype(np.float32),
+                                  err_msg=f"{what} h")
+    np.testing.assert_array_equal(got_v[sure_v], low_v[sure_v].astype(np.float32),
+                                  err_msg=f"{what} v")
+    return compared
 
 
 @pytest.mark.parametrize("reach", [0, 1, 2])
@@ -61,13 +72,13 @@ def test_election_random(rt, rng, shape, reach):
 @pytest.mark.parametrize("channels", [1, 3])
 @pytest.mark.parametrize("shape", [(9, 6), (13, 17), (16, 16)])
 def test_election_structured(rt, rng, shape, channels):
-    for name, colour in structured(*shape, channels).items():
+    images = structured(*shape, channels)
+    fully = 0
+    for name, colour in images.items():
         for floor, peak in ((0.02, 3.0), (0.3, 1.0)):
-            # Structured images have exact ties at thresholds only for floor/peak 0.
-            fh, fv, mh, mv = ref.elect(colour, floor, peak)
-            if min(mh.min(initial=np.inf), mv.min(initial=np.inf)) < 1e-5:
-                continue
-            check_election(rt, colour, floor, peak, 1, rng, f"{name} {shape}")
+            fully += check_election(rt, colour, floor, peak, 1, rng, f"{name} {shape}") == 1.0
+    # Most structured cases have no float32-ambiguous spring at all.
+    assert fully >= len(images), f"only {fully} of {2 * len(images)} cases fully compared"
 
 
 def test_rank_negative_strengths(rt, rng):

@@ -112,3 +112,43 @@ def test_store_rounds_half_to_even_and_saturates(rt):
     np.testing.assert_array_equal(got16, [32768, 0, 65535, 16384])   # 32767.5 -> 32768 (even)
     np.testing.assert_array_equal(ref.store(colour[0, :, 0].astype(np.float64), np.uint8), got8)
     np.testing.assert_array_equal(ref.store(colour[0, :, 0].astype(np.float64), np.uint16), got16)
+
+
+@pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16, np.float32])
+@pytest.mark.parametrize("count", [1, 7, 1001])
+def test_store_image_kernel_reference(rt, rng, out_dtype, count):
+    """kernels/store.cl through stages.read_result against the float64 store.
+
+    Tolerance: exact, except where v * max lies within max * 2^-23 of a
+    half-integer in float64 (the kernel's float32 product, off by at most half
+    an ulp, may round to the other side: one code); NaN stores as 0 (float
+    outputs keep it)."""
+    from .reference.interpolate import store as ref_store
+
+    top = {np.uint8: 255.0, np.uint16: 65535.0}.get(out_dtype)
+    inputs = {
+        "random": (rng.random(count) * 1.4 - 0.2).astype(np.float32),
+        # every code's centre and half-way point, cycled to `count` values
+        "codes": (np.resize(np.arange(0, 2 * (top or 255) + 1) / 2.0, count)
+                  / (top or 255)).astype(np.float32),
+        "edges": np.resize(np.array([0, 1, -0.0, -1e-9, 1 + 1e-7, 2, -3, np.nan, np.inf,
+                                     -np.inf], np.float32), count),
+    }
+    for name, values in inputs.items():
+        buffer = upload(rt, values)
+        got = stages.read_result(rt, buffer, values.shape, out_dtype)
+        assert got.dtype == out_dtype
+        finite = np.isfinite(values)
+        if top is None:
+            np.testing.assert_array_equal(got, values, err_msg=name)
+            continue
+        safe = np.where(finite, values, 0).astype(np.float64)
+        want = ref_store(safe, out_dtype).astype(np.int64)
+        want[np.isposinf(values)] = top
+        want[np.isneginf(values) | np.isnan(values)] = 0
+        product = safe * top
+        ambiguous = finite & (np.abs(product - np.floor(product) - 0.5) < top * 2.0**-23)
+        ambiguous &= (product > 0) & (product < top)
+        diff = np.abs(got.astype(np.int64) - want)
+        assert diff[~ambiguous].max(initial=0) == 0, name
+        assert diff.max(initial=0) <= 1, name

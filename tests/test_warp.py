@@ -9,6 +9,7 @@ import pixmig_cl
 from pixmig_cl import stages
 from pixmig_cl import warping as W
 
+from .patterns import structured
 from .reference import warp as ref
 
 
@@ -32,34 +33,44 @@ def test_region_parameters_follow_eq_5_2_and_5_3():
     assert middle < 0.4
 
 
+def _region_maps(rng, rows, cols):
+    """Random (rest, stiffness) maps, and structured ones: SLIC-like blocks and steps."""
+    yield "random", rng.uniform(0.1, 2.0, (rows, cols, 2)).astype(np.float32)
+    for name, grey in structured(rows, cols, 2).items():
+        # rest in 0.1-1.9 and stiffness in 0-2.5 from the pattern's two channels
+        yield name, np.dstack([0.1 + 1.8 * grey[..., 0], 2.5 * grey[..., 1]]).astype(np.float32)
+
+
 @pytest.mark.parametrize("shape", [(2, 2), (1, 5), (6, 1), (9, 13)])
 def test_region_springs_kernel(rt, rng, shape):
     rows, cols = shape
-    region_map = rng.uniform(0.1, 2.0, (rows, cols, 2)).astype(np.float32)
-    springs = stages.region_springs(rt, stages.to_device(rt, region_map), rows, cols, 0.3)
-    want_h, want_v = ref.region_springs(region_map.astype(np.float64), 0.3)
-    got_h = stages.from_device(rt, springs.params_h, want_h.shape, np.float32)
-    got_v = stages.from_device(rt, springs.params_v, want_v.shape, np.float32)
-    # One float32 add and halving: within 1 ulp of values below 2.
-    np.testing.assert_allclose(got_h, want_h, atol=3e-7)
-    np.testing.assert_allclose(got_v, want_v, atol=3e-7)
+    for name, region_map in _region_maps(rng, rows, cols):
+        springs = stages.region_springs(rt, stages.to_device(rt, region_map), rows, cols, 0.3)
+        want_h, want_v = ref.region_springs(region_map.astype(np.float64), 0.3)
+        got_h = stages.from_device(rt, springs.params_h, want_h.shape, np.float32)
+        got_v = stages.from_device(rt, springs.params_v, want_v.shape, np.float32)
+        # One float32 add and halving: within 1 ulp of values below 2.5.
+        np.testing.assert_allclose(got_h, want_h, atol=3e-7, err_msg=name)
+        np.testing.assert_allclose(got_v, want_v, atol=3e-7, err_msg=name)
 
 
 @pytest.mark.parametrize("channels", [1, 3, 4])
 @pytest.mark.parametrize("stride", [1, 3])
 def test_cross_bilateral_kernel(rt, rng, channels, stride):
     rows, cols = 14, 17
-    guide = rng.random((rows, cols, channels)).astype(np.float32)
-    guide[:, 8:] += 0.5  # an edge the smoothing must respect
-    values = rng.uniform(0.1, 2.0, (rows, cols, 2)).astype(np.float32)
+    random_guide = rng.random((rows, cols, channels)).astype(np.float32)
+    random_guide[:, 8:] += 0.5  # an edge the smoothing must respect
+    guides = {"random": random_guide, **structured(rows, cols, channels)}
     sigma_s, sigma_r = 3.0, 0.2
-    got = stages.from_device(rt, stages.cross_bilateral(
-        rt, stages.to_device(rt, values), stages.to_device(rt, guide), rows, cols, channels,
-        sigma_spatial=sigma_s, sigma_range=sigma_r, stride=stride), (rows, cols, 2), np.float32)
     radius = stride * int(np.ceil(2 * sigma_s / stride))
-    want = ref.cross_bilateral(values, guide, radius, stride, sigma_s, sigma_r)
-    # The kernel's exp is a polynomial within 3e-4 relative; weights normalise.
-    np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-4)
+    for (name, guide), (_, values) in zip(guides.items(), _region_maps(rng, rows, cols)):
+        got = stages.from_device(rt, stages.cross_bilateral(
+            rt, stages.to_device(rt, values), stages.to_device(rt, guide), rows, cols,
+            channels, sigma_spatial=sigma_s, sigma_range=sigma_r, stride=stride),
+            (rows, cols, 2), np.float32)
+        want = ref.cross_bilateral(values, guide, radius, stride, sigma_s, sigma_r)
+        # The kernel's exp is a polynomial within 3e-4 relative; weights normalise.
+        np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-4, err_msg=name)
 
 
 def test_smoothing_keeps_dissimilar_regions_apart(rt):

@@ -38,24 +38,32 @@ def step_across(colour, i, j, vertical):
     return float(np.sqrt(np.sum(d ** 2)))
 
 
-def elect(colour, floor, peak):
-    """(flags_h, flags_v, margin_h, margin_v): bool flags and each test's smallest
-    distance from its threshold (to skip float32-ambiguous springs)."""
+def elect(colour, floor, peak, tolerance=1e-5):
+    """(flags_h, flags_v, unsure_h, unsure_v): the election's bool flags, and where
+    float32 rounding could flip them: a test within `tolerance` of its threshold
+    that the other test does not already settle as false (a peak test between
+    equal steps is exact in float32 as well, so it is settled)."""
     colour = np.asarray(colour, np.float64)
     rows, cols = colour.shape[:2]
     out = []
     for vertical, shape in ((0, (rows, cols - 1)), (1, (rows - 1, cols))):
         flags = np.zeros(shape, bool)
-        margin = np.full(shape, np.inf)
+        unsure = np.zeros(shape, bool)
         dr, dc = (2, 0) if vertical else (0, 2)
         for i in range(shape[0]):
             for j in range(shape[1]):
                 own = step_across(colour, i, j, vertical)
                 around = max(step_across(colour, i - dr, j - dc, vertical),
                              step_across(colour, i + dr, j + dc, vertical))
-                flags[i, j] = own >= floor and own >= peak * around
-                margin[i, j] = min(abs(own - floor), abs(own - peak * around))
-        out.append((flags, margin))
+                tests = [(own - floor, own >= floor), (own - peak * around, own >= peak * around)]
+                flags[i, j] = all(passed for _, passed in tests)
+                close = [abs(gap) < tolerance for gap, _ in tests]
+                # Equal steps (flat areas, checkers) compare equal in float32 too.
+                close[1] &= not (own == around and (peak == 1 or own == 0))
+                settled_false = any(not passed and not near for (_, passed), near
+                                    in zip(tests, close))
+                unsure[i, j] = any(close) and not settled_false
+        out.append((flags, unsure))
     return out[0][0], out[1][0], out[0][1], out[1][1]
 
 
