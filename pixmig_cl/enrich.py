@@ -45,6 +45,9 @@ def _check_names(textures) -> tuple:
         if isinstance(name, str) and name in KNOWN:
             continue
         if not Path(name).exists():
+            if isinstance(name, Path) or Path(name).suffix or "/" in name or "\\" in name:
+                raise ValueError(f"texture file {str(name)!r} does not exist; give an existing "
+                                 f"image file or one of {', '.join(KNOWN)}")
             raise ValueError(f"unknown texture {str(name)!r}: use one of "
                              f"{', '.join(KNOWN)} or the path of an existing image file")
     return names

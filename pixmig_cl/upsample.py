@@ -287,7 +287,7 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     device : str, optional
         Device index or name substring (see `pixmig devices`).
     progress : callable, optional
-        Called as ``progress(done, total)`` after each relaxation step.
+        Called as ``progress(done, total)`` every 10 relaxation steps and after the last.
 
     Returns
     -------
@@ -331,11 +331,11 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
     device : str, optional
         Device index or name substring; see `pixmig devices`.
     progress : callable, optional
-        ``progress(done, total)`` after each relaxation step.
+        ``progress(done, total)`` every 10 relaxation steps and after the last.
     tile : int, optional
         Tile side in input pixels; by default it follows the device's memory
-        (`pixmig_cl.tiling.tile_side`).  Tiles give the untiled result
-        (see `pixmig_cl.tiling`).
+        (`pixmig_cl.tiling.tile_side`).  Tiles give the untiled result bit
+        for bit, except in the rare cases `pixmig_cl.tiling` lists.
     **params
         Overrides of `MigrateParams` fields, e.g. ``iterations=30``, or the
         filter options of ``roundup`` and ``geodesic``.

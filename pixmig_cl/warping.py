@@ -182,7 +182,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     segment_size : float
         Approximate superpixel diameter S in pixels (20-80 in the thesis).
     strength : float
-        gamma of Eq. 5.3; larger warps more. 0 leaves the image unchanged.
+        gamma of Eq. 5.3; larger warps more. 0 does not move the image (with
+        ``style="none"`` it comes back unchanged).
     alpha : float
         Exponent of Eq. 5.2 in [0, 1]: lower values push rest lengths to the
         extremes.

@@ -248,7 +248,7 @@ def test_bad_texture_names_and_files(tmp_path):
     for name in en.KNOWN:
         assert name in message
     missing = tmp_path / "nope.png"
-    assert "unknown texture" in _error(textures=("noise", missing))
+    assert f"texture file {str(missing)!r} does not exist" in _error(textures=("noise", missing))
     garbage = tmp_path / "broken.png"
     garbage.write_bytes(b"not a png at all")
     assert f"{garbage}: cannot read image" in _error(textures=("noise", garbage))
@@ -296,3 +296,4 @@ def test_bands_with_row_offsets_join_without_a_seam(rng):
     bands = [en.enrich(image[r:r + 25], textures=("noise", "canvas", "brick"), strength=1.0,
                     seed=3, row_offset=r) for r in range(0, 70, 25)]
     np.testing.assert_array_equal(np.concatenate(bands), whole)
+
