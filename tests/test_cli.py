@@ -242,6 +242,10 @@ def test_warp_unknown_style_is_a_usage_error(tmp_path, blocks, capsys):
     (["warp", "{in}", "{out}", "--alpha", "3"], "alpha"),
     (["warp", "{in}", "{out}", "--segment-size", "1"], "segment_size"),
     (["watercolor", "{in}", "{out}", "--size", "99"], "size"),
+    (["warp", "{in}", "{out}", "--variations", "0"], "--variations must be from 1"),
+    (["warp", "{in}", "{out}", "--segment-size", "0"], "segment_size"),
+    (["warp", "{in}", "{out}", "--seed", "-1"], "--seed must be an integer between 0"),
+    (["warp", "{in}", "{out}", "--seed", str(2**32 - 1), "--variations", "2"], "--variations"),
 ])
 def test_warp_bad_values_exit_2(tmp_path, blocks, capsys, argv, needle):
     path, _ = blocks
@@ -406,20 +410,6 @@ def test_batch_goes_on_after_an_internal_error(tmp_path, rng, capsys, monkeypatc
     assert "internal error: RuntimeError: device lost" in err
     assert "2 written, 0 skipped, 1 failed" in err and "(already there" not in err
     assert sorted(p.name for p in out.iterdir()) == ["a.png", "c.png"]
-
-
-@pytest.mark.parametrize("argv, needle", [
-    (["warp", "{in}", "{out}", "--variations", "0"], "--variations must be from 1"),
-    (["warp", "{in}", "{out}", "--segment-size", "0"], "segment_size"),
-    (["warp", "{in}", "{out}", "--seed", "-1"], "--seed must be an integer between 0"),
-    (["warp", "{in}", "{out}", "--seed", str(2**32 - 1), "--variations", "2"], "--variations"),
-])
-def test_warp_out_of_range_options_are_usage_errors(tmp_path, blocks, capsys, argv, needle):
-    path, _ = blocks
-    argv = [a.format(**{"in": path, "out": tmp_path / "o.png"}) for a in argv]
-    code, _, err = run(argv, capsys)
-    _assert_usage_error(code, err, needle)
-    assert not (tmp_path / "o.png").exists()
 
 
 @pytest.mark.parametrize("extra", [["--scale", "2.5"], ["--png-compression", "10"], []])
