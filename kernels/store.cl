@@ -8,3 +8,22 @@ __kernel void store_image(__global const float *input, __global OUT_T *output, c
     const int i = get_global_id(0);
     if (i < count) output[i] = store_value(input[i]);
 }
+
+// Premultiplied colour (CHANNELS 2 or 4, alpha last) back to straight colour,
+// then stored: the colour channels are divided by the pixel's alpha, and are 0
+// where alpha is at most ALPHA_EPSILON (a fifth of a 16-bit step).
+#define ALPHA_EPSILON (0.2f / 65535.0f)
+
+__kernel void store_unpremultiplied(__global const float *input, __global OUT_T *output,
+                                    const int pixels)
+{
+    const int i = get_global_id(0);
+    if (i >= pixels) return;
+    const int base = i * CHANNELS;
+    const float alpha = input[base + CHANNELS - 1];
+    const int visible = alpha > ALPHA_EPSILON;
+    const float divisor = visible ? alpha : 1.0f;
+    for (int ch = 0; ch < CHANNELS - 1; ++ch)
+        output[base + ch] = store_value(visible ? input[base + ch] / divisor : 0.0f);
+    output[base + CHANNELS - 1] = store_value(alpha);
+}

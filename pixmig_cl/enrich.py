@@ -17,7 +17,7 @@ from . import stages
 from .checks import check_float, check_seed
 from .imagefile import read_image
 from .runtime import Runtime, _cl, get_runtime
-from .upsample import _check_fits, _as_float_image, _device_dtype
+from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype
 
 _SOURCE = "enrich.cl"
 RANGE_SEGMENTS = 2        # k of Eq. 3.5: each texture reaches k segments either side
@@ -307,7 +307,7 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
         result = result[:, :, 0]
     if result.dtype == dtype:
         return result
-    result = result.astype(dtype)
+    result = _as_input_dtype(result, dtype)
     if channels in (2, 4):  # alpha bit-exact for float64 too, not rounded to float32
         result[..., -1] = np.asarray(image)[..., -1]
     return result

@@ -14,7 +14,7 @@ import numpy as np
 from . import stages
 from .checks import ParameterError, check_float, check_seed
 from .runtime import Runtime, _cl, get_runtime
-from .upsample import _check_fits, _as_float_image, _device_dtype
+from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype
 
 MAX_SIZE = 63
 _SOURCE = "watercolor.cl"
@@ -306,4 +306,4 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         result = result[:, :, 0]
-    return result if result.dtype == dtype else result.astype(dtype)
+    return _as_input_dtype(result, dtype)

@@ -102,6 +102,17 @@ def read_result(rt: Runtime, buffer, shape, dtype) -> np.ndarray:
     return finish_host_output(rt, output, result)
 
 
+def store_unpremultiplied(rt: Runtime, floats, output, shape, dtype):
+    """Premultiplied float32 `floats` of `shape` (..., 2 or 4 channels, alpha last)
+    stored into `output` as straight colour of `dtype` (kernels/store.cl)."""
+    channels = int(shape[-1])
+    pixels = int(np.prod(shape[:-1]))
+    if pixels:
+        rt.kernel("store.cl", "store_unpremultiplied", _channel_options(channels, dtype))(
+            rt.queue, (pixels,), None, floats, output, np.int32(pixels))
+    return output
+
+
 def _grid(cols: int, rows: int):
     return (max(int(cols), 1), max(int(rows), 1))
 

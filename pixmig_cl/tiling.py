@@ -33,6 +33,7 @@ import numpy as np
 from . import stages
 from .checks import ParameterError
 from .runtime import get_runtime
+from .upsample import _as_input_dtype
 
 # Device memory one tile may use (also capped at a quarter of the device's
 # memory): CPU devices' buffers are host memory, so they get less.
@@ -162,9 +163,10 @@ class _MigrateRenderer:
     """
 
     def __init__(self, rt, colour, scale, out_dtype, settings, progress, origin=0,
-                 bounds=None):
+                 bounds=None, premultiplied=False):
         rows, cols, channels = colour.shape
         self.rt, self.scale, self.out_dtype, self.origin = rt, scale, out_dtype, origin
+        self.premultiplied = premultiplied
         self.shape, self.rings = colour.shape, settings.search_rings()
         self.colour_buf = stages.to_device(rt, colour)
         if rows >= 2 and cols >= 2:
@@ -190,7 +192,8 @@ class _MigrateRenderer:
                 self.residual = (residual, lo, hi)
         else:
             self.position = None  # a lattice needs 2x2 nodes: piecewise linear instead
-            self.fallback = _CropRenderer(rt, colour, scale, out_dtype, "bilinear", {})
+            self.fallback = _CropRenderer(rt, colour, scale, out_dtype, "bilinear", {},
+                                          premultiplied)
 
     def render(self, tile: Tile, dest: np.ndarray):
         """Write the tile's output into `dest`, an array (or view) of its shape."""
@@ -204,21 +207,38 @@ class _MigrateRenderer:
         direct = dest.flags.c_contiguous
         host, buffer = stages.host_output(self.rt, dest.shape, dest.dtype,
                                           host=dest if direct else None)
-        stages.interpolate_window(self.rt, self.position, self.colour_buf, self.diagonal,
-                                  self.maps, rows, cols, channels, u, self.out_dtype,
-                                  self.rings, window, output=buffer,
-                                  backproject=self.residual)
+
+        def interpolate(dtype, output):
+            stages.interpolate_window(self.rt, self.position, self.colour_buf, self.diagonal,
+                                      self.maps, rows, cols, channels, u, dtype, self.rings,
+                                      window, output=output, backproject=self.residual)
+
+        _render_into(self.rt, interpolate, buffer, self.out_dtype, host.shape,
+                     self.premultiplied)
         stages.finish_host_output(self.rt, buffer, host)
         if not direct:
             dest[...] = host
 
 
+def _render_into(rt, run, output, out_dtype, shape, premultiplied):
+    """``run(dtype, buffer)`` renders a tile of `shape` into `output`.
+
+    With premultiplied alpha it renders float32 into a device buffer first,
+    which kernels/store.cl divides by alpha and stores into `output`.
+    """
+    if not premultiplied:
+        return run(out_dtype, output)
+    floats = stages.empty(rt, int(np.prod(shape)) * 4)
+    run(np.dtype(np.float32), floats)
+    stages.store_unpremultiplied(rt, floats, output, shape, out_dtype)
+
+
 class _CropRenderer:
     """The method run on the tile's input crop plus its halo; the halo's output is cut."""
 
-    def __init__(self, rt, colour, scale, out_dtype, method, params):
+    def __init__(self, rt, colour, scale, out_dtype, method, params, premultiplied=False):
         self.rt, self.colour, self.scale, self.out_dtype = rt, colour, scale, out_dtype
-        self.method, self.params = method, params
+        self.method, self.params, self.premultiplied = method, params, premultiplied
         self.halo = halo(method, scale, params)
 
     def _run(self, crop_buf, rows, cols, channels, out_dtype, output):
@@ -249,7 +269,10 @@ class _CropRenderer:
         crop_shape = ((r1 - r0) * u, (c1 - c0) * u, channels)
         host, buffer = stages.host_output(self.rt, crop_shape, self.out_dtype,
                                           host=dest if whole else None)
-        self._run(crop_buf, r1 - r0, c1 - c0, channels, self.out_dtype, buffer)
+        _render_into(self.rt,
+                     lambda dtype, output: self._run(crop_buf, r1 - r0, c1 - c0, channels,
+                                                     dtype, output),
+                     buffer, self.out_dtype, crop_shape, self.premultiplied)
         stages.finish_host_output(self.rt, buffer, host)
         if not whole:  # cut the halo's output away
             y0, x0 = (tile.row0 - r0) * u, (tile.col0 - c0) * u
@@ -266,7 +289,7 @@ class TiledUpsample:
     def __init__(self, image, scale, *, method="migrate", preset=None, device=None,
                  tile=None, band_budget=BAND_BUDGET, lattice_rows=None, **params):
         from .upsample import (METHODS, _as_float_image, _check_scale, _device_dtype,
-                               _params)
+                               _params, has_alpha, premultiply)
 
         if method not in METHODS:
             raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
@@ -287,10 +310,16 @@ class TiledUpsample:
         self._bounds = None
         rows, cols, channels = self.colour.shape
         self.out_dtype = _device_dtype(self.dtype)
+        # With alpha the work is on premultiplied colour (docs/DESIGN.md).
+        self.premultiplied = has_alpha(channels)
+        if self.premultiplied:
+            premultiply(self.colour)
         self.rt = get_runtime(device)
         itemsize = np.dtype(self.out_dtype).itemsize
         if tile is None:
-            side = tile_side(self.rt, method, self.scale, channels, itemsize, params)
+            # A premultiplied tile is rendered as float32 before it is stored.
+            side = tile_side(self.rt, method, self.scale, channels,
+                             itemsize + 4 * self.premultiplied, params)
         else:
             if isinstance(tile, bool) or int(tile) != tile or int(tile) < 1:
                 raise ValueError(f"tile must be a positive integer (input pixels), got {tile!r}")
@@ -352,13 +381,14 @@ class TiledUpsample:
         """The renderer of the strip of input rows row0:row1."""
         if self.method != "migrate":
             return _CropRenderer(self.rt, self.colour, self.scale, self.out_dtype, self.method,
-                                 self.params)
+                                 self.params, self.premultiplied)
         rows = self.colour.shape[0]
         first, end = max(row0 - LATTICE_HALO, 0), min(row1 + LATTICE_HALO, rows)
         if self._bounds is None:
             self._bounds = _channel_bounds(self.colour)
         renderer = _MigrateRenderer(self.rt, self.colour[first:end], self.scale, self.out_dtype,
-                                    self.settings, progress, origin=first, bounds=self._bounds)
+                                    self.settings, progress, origin=first, bounds=self._bounds,
+                                    premultiplied=self.premultiplied)
         # Keep the strip's own nodes: `positions` returns them.
         if renderer.position is not None:
             cols = self.colour.shape[1]
@@ -416,7 +446,7 @@ class TiledUpsample:
             done += 1
             if tile_progress is not None:
                 tile_progress(done, self.tiles)
-        band_out = host if host.dtype == self.dtype else host.astype(self.dtype)
+        band_out = _as_input_dtype(host, self.dtype)
         if target is not None and band_out is not target:
             target[...] = band_out
             band_out = target

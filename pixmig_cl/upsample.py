@@ -187,20 +187,25 @@ def _params(preset: str | None, overrides: dict) -> MigrateParams:
 
 def _as_float_image(image) -> tuple[np.ndarray, np.dtype, bool]:
     """Normalise to float32 (rows, cols, channels) in 0-1 (integers) or as is (floats)."""
+    if isinstance(image, np.ma.MaskedArray):
+        raise ValueError("masked arrays are not supported: fill the masked pixels first "
+                         "(image.filled(value)) or pass the mask as an alpha channel")
     image = np.asarray(image)
     if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
         raise ValueError(f"image must have shape (rows, cols) or (rows, cols, 1-4 channels); "
                          f"got {image.shape}")
     if image.shape[0] < 1 or image.shape[1] < 1:
         raise ValueError(f"image is empty: shape {image.shape}")
-    dtype = image.dtype
-    if dtype == np.uint8:
+    dtype = image.dtype  # the result's; the work is on native byte order
+    if not dtype.isnative:
+        image = image.astype(dtype.newbyteorder("="))
+    if image.dtype == np.uint8:
         data = image.astype(np.float32) / np.float32(255)
-    elif dtype == np.uint16:
+    elif image.dtype == np.uint16:
         data = image.astype(np.float32) / np.float32(65535)
-    elif dtype == np.bool_:
+    elif image.dtype == np.bool_:
         data = image.astype(np.float32)
-    elif np.issubdtype(dtype, np.floating):
+    elif np.issubdtype(image.dtype, np.floating):
         data = image.astype(np.float32)
         if not np.all(np.isfinite(data)):
             raise ValueError("image holds NaN or infinite values; replace them first")
@@ -213,9 +218,39 @@ def _as_float_image(image) -> tuple[np.ndarray, np.dtype, bool]:
 
 
 def _device_dtype(dtype: np.dtype) -> np.dtype:
-    if dtype in (np.uint8, np.uint16):
-        return np.dtype(dtype)
+    """The type the kernels store: the input's integer type (native order), else float32."""
+    native = np.dtype(dtype).newbyteorder("=")
+    if native in (np.uint8, np.uint16):
+        return native
     return np.dtype(np.float32)
+
+
+def _as_input_dtype(result: np.ndarray, dtype: np.dtype) -> np.ndarray:
+    """A device result (`_device_dtype`) in the input's dtype: bool thresholds at
+    0.5, floats and byte orders are cast."""
+    dtype = np.dtype(dtype)
+    if result.dtype == dtype:
+        return result
+    if dtype == np.bool_:
+        return result >= 0.5
+    return result.astype(dtype)
+
+
+def has_alpha(channels: int) -> bool:
+    """Grey+alpha and RGBA: the last channel is alpha."""
+    return channels in (2, 4)
+
+
+def premultiply(colour: np.ndarray) -> np.ndarray:
+    """Colour channels times alpha (clipped to 0-1), in place on float32 (rows, cols, 2 or 4).
+
+    Interpolating premultiplied colour keeps the colour hidden under
+    transparent pixels out of the visible ones, as Pillow and GPUs do; the
+    device divides it out again as it stores the result
+    (`stages.store_unpremultiplied`).
+    """
+    colour[..., :-1] *= np.clip(colour[..., -1:], 0.0, 1.0)
+    return colour
 
 
 def _check_scale(scale) -> int:
@@ -299,6 +334,8 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     settings = _params(preset, params)
     colour, _, _ = _as_float_image(image)
     rows, cols, channels = colour.shape
+    if has_alpha(channels):
+        premultiply(colour)  # the lattice `upsample` builds
     rt = get_runtime(device)
     if rows < 2 or cols < 2:
         xy = stages.rest_positions(rows, cols, scale)

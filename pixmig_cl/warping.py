@@ -11,7 +11,7 @@ from . import stages
 from .checks import ParameterError, check_float, check_int, check_seed
 from .runtime import get_runtime
 from .tiling import check_lattice_fits
-from .upsample import _as_float_image, _device_dtype
+from .upsample import _as_float_image, _as_input_dtype, _device_dtype, has_alpha, premultiply
 
 STYLES = ("none", "watercolor", "watercolor-full")
 
@@ -236,6 +236,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                          compactness=settings.compactness)
     else:
         labels = _check_labels(labels, rows, cols)
+    premultiplied = has_alpha(channels)
+    if premultiplied:
+        premultiply(colour)  # see docs/DESIGN.md, "Premultiplied alpha"
     colour_buf = stages.to_device(rt, colour)
     result = stages.empty(rt, rows * cols * channels * 4)
     if rows >= 2 and cols >= 2:
@@ -247,6 +250,10 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                                    output=result)
     else:
         result = colour_buf
+    if premultiplied:
+        # Straight colour again for the painterly filter and the store.
+        result = stages.store_unpremultiplied(rt, result, stages.empty(rt, colour.nbytes),
+                                              colour.shape, np.float32)
     if style != "none":
         from .painterly import watercolor_on_device
 
@@ -256,4 +263,4 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     out = stages.read_result(rt, result, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         out = out[:, :, 0]
-    return out if out.dtype == dtype else out.astype(dtype)
+    return _as_input_dtype(out, dtype)

@@ -65,3 +65,19 @@ def device_springs(rt, colour: np.ndarray, table: dict):
         tangent_v=stages.from_device(rt, springs.tangent_v, (rows - 1, cols, 2), np.float32),
     )
     return springs, host
+
+
+def premultiplied_reference(reference, image, *args, **kwargs):
+    """`reference(image, ...)` the way the package treats alpha (last of 2 or 4
+    channels): on colour times alpha, the result divided by its alpha (0 where
+    alpha is about 0).  float64, written plainly."""
+    image = np.asarray(image, np.float64)
+    if image.ndim != 3 or image.shape[2] not in (2, 4):
+        return reference(image, *args, **kwargs)
+    alpha = np.clip(image[..., -1:], 0, 1)
+    result = np.array(reference(np.concatenate([image[..., :-1] * alpha, image[..., -1:]], -1),
+                                *args, **kwargs), np.float64)
+    out_alpha = result[..., -1:]
+    visible = out_alpha > 0.2 / 65535
+    result[..., :-1] = np.where(visible, result[..., :-1] / np.where(visible, out_alpha, 1), 0)
+    return result

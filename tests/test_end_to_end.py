@@ -114,11 +114,74 @@ def test_output_beyond_the_largest_buffer_is_tiled(rt, rng, monkeypatch):
     np.testing.assert_array_equal(job.run(), whole)
 
 
-@pytest.mark.parametrize("method", pixmig_cl.METHODS)
-def test_alpha_goes_through_the_same_lattice_or_filter(method, rng):
-    """An alpha channel equal to a colour channel comes out equal to it: same weights."""
+def _cutout(rng, hidden):
+    """RGBA: an opaque textured disk on a transparent background of colour `hidden`."""
     yy, xx = np.mgrid[:14, :12]
-    red = np.where((yy - 7) ** 2 + (xx - 6) ** 2 < 20, 230, 20).astype(np.uint8)
-    image = np.dstack([red, rng.integers(0, 256, red.shape), 255 - red, red]).astype(np.uint8)
-    result = pixmig_cl.upsample(image, 4, method=method)
-    np.testing.assert_array_equal(result[..., 3], result[..., 0])
+    inside = (yy - 7) ** 2 + (xx - 6) ** 2 < 20
+    image = np.zeros((14, 12, 4), np.uint8)
+    image[..., :3] = hidden
+    image[inside, :3] = rng.integers(0, 256, (int(inside.sum()), 3))
+    image[..., 3] = np.where(inside, 255, 0)
+    half = ~inside & (np.abs(yy - 7) <= 1)  # some half-transparent pixels, coloured
+    image[half] = (200, 100, 50, 128)
+    return image
+
+
+@pytest.mark.parametrize("method", pixmig_cl.METHODS)
+def test_colour_under_transparent_pixels_does_not_show(method):
+    """Premultiplied alpha: the colour hidden under alpha 0 changes nothing, and an
+    opaque black half next to a transparent magenta one stays black."""
+    magenta = _cutout(np.random.default_rng(5), (255, 0, 255))
+    green = _cutout(np.random.default_rng(5), (0, 255, 0))
+    np.testing.assert_array_equal(pixmig_cl.upsample(magenta, 4, method=method),
+                                  pixmig_cl.upsample(green, 4, method=method))
+    half = np.zeros((16, 16, 4), np.uint8)
+    half[..., :3] = (255, 0, 255)
+    half[:, 8:] = (0, 0, 0, 255)
+    result = pixmig_cl.upsample(half, 4, method=method)
+    assert result[result[..., 3] >= 128][:, :3].max() == 0
+
+
+@pytest.mark.parametrize("method", pixmig_cl.METHODS)
+def test_opaque_alpha_changes_no_colour(method, rng):
+    """RGB with alpha 255 everywhere gives the RGB result (within the one code that
+    rounding on the host instead of the device may move) and alpha 255."""
+    rgb = rng.integers(0, 256, (14, 12, 3), dtype=np.uint8)
+    rgba = np.dstack([rgb, np.full(rgb.shape[:2], 255, np.uint8)])
+    want = pixmig_cl.upsample(rgb, 4, method=method).astype(int)
+    got = pixmig_cl.upsample(rgba, 4, method=method).astype(int)
+    assert np.all(got[..., 3] == 255)
+    assert np.abs(got[..., :3] - want).max() <= 1
+    assert np.mean(got[..., :3] != want) < 1e-3
+
+
+@pytest.mark.parametrize("method", ["bicubic", "bilinear", "nearest"])
+def test_alpha_is_resampled_like_a_grey_image(method, rng):
+    image = _cutout(rng, (10, 20, 30))
+    alpha = pixmig_cl.upsample(image[..., 3], 4, method=method)
+    np.testing.assert_array_equal(pixmig_cl.upsample(image, 4, method=method)[..., 3], alpha)
+
+
+@pytest.mark.parametrize("method", ["migrate", "bicubic", "bilinear"])
+def test_bool_images_threshold_at_one_half(method):
+    square = np.zeros((16, 16), bool)
+    square[4:12, 4:12] = True
+    result = pixmig_cl.upsample(square, 4, method=method)
+    assert result.dtype == bool
+    assert abs(result.mean() - square.mean()) < 0.02  # not grown by every nonzero sample
+
+
+@pytest.mark.parametrize("dtype", [">u2", ">f4", "<u2"])
+def test_byte_order_is_kept_and_values_too(dtype, rng):
+    native = rng.integers(0, 65535, (9, 8, 3)).astype(np.dtype(dtype).newbyteorder("="))
+    if native.dtype.kind == "f":
+        native = native / np.float32(65535)
+    result = pixmig_cl.upsample(native.astype(dtype), 2)
+    assert result.dtype == np.dtype(dtype)
+    np.testing.assert_array_equal(result, pixmig_cl.upsample(native, 2))
+
+
+def test_masked_arrays_are_refused_with_a_way_out():
+    image = np.ma.masked_array(np.zeros((4, 4)), mask=np.eye(4, dtype=bool))
+    with pytest.raises(ValueError, match="masked arrays are not supported.*filled"):
+        pixmig_cl.upsample(image, 2)

@@ -14,7 +14,7 @@ import pytest
 from pixmig_cl import geodesic as geo
 from pixmig_cl import stages
 
-from .patterns import random_image, structured, upload
+from .patterns import premultiplied_reference, random_image, structured, upload
 from .reference import geodesic as ref
 
 ATOL = 1e-5
@@ -48,7 +48,7 @@ def device_bicubic(rt, image, scale):
 def test_pipeline_random(rng, channels, scale, mask, cross):
     image = random_image(rng, 8, 9, channels)
     got = geo.geodesic(image, scale, mask=mask, cross=cross)
-    want = ref.geodesic(image, scale, mask=mask, cross=cross)
+    want = premultiplied_reference(ref.geodesic, image, scale, mask=mask, cross=cross)
     assert got.shape == want.shape and got.dtype == np.float32
     assert mismatch(got, want) <= 0.01
 

@@ -12,7 +12,7 @@ import pytest
 
 from pixmig_cl import filtering, stages
 
-from .patterns import random_image, structured, upload
+from .patterns import premultiplied_reference, random_image, structured, upload
 from .reference import roundup as ref
 
 ATOL = 1e-5
@@ -41,7 +41,8 @@ def run_pass(rt, samples, centres, scale, mask, region, alpha, gamma=0.0):
 def test_single_pass_random(rng, channels, scale, mask, region, cross):
     image = random_image(rng, 9, 11, channels)
     got = filtering.roundup(image, scale, mask=mask, region=region, passes=1, cross=cross)
-    want = ref.roundup(image, scale, mask=mask, region=region, passes=1, cross=cross)
+    want = premultiplied_reference(ref.roundup, image, scale, mask=mask, region=region,
+                                   passes=1, cross=cross)
     assert got.shape == want.shape and got.dtype == np.float32
     assert mismatch(got, want) <= 0.01
 

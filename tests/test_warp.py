@@ -178,3 +178,15 @@ def test_a_warp_larger_than_the_device_is_refused_before_work(rt, rng, monkeypat
     image = rng.integers(0, 256, (40, 40, 3), dtype=np.uint8)
     with pytest.raises(ValueError, match="downsample the image or use a device"):
         pixmig_cl.warp(image, seed=1)
+
+
+@pytest.mark.parametrize("style", W.STYLES)
+def test_warp_keeps_hidden_colour_hidden(style):
+    """Premultiplied alpha in the warp: a transparent magenta half never tints the
+    opaque black half it moves against."""
+    image = np.zeros((48, 48, 4), np.uint8)
+    image[..., :3] = (255, 0, 255)
+    image[:, 24:] = (0, 0, 0, 255)
+    result = pixmig_cl.warp(image, seed=3, style=style, segment_size=12)
+    assert result[result[..., 3] >= 128][:, :3].max() == 0
+    assert (result[..., 3] == 0).any() and (result[..., 3] == 255).any()
