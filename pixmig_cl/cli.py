@@ -8,6 +8,7 @@ import signal
 import sys
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -402,6 +403,7 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
     from .imagefile import ImageFileError, limits
 
     _on_sigterm_raise()  # a worker killed by SIGTERM still removes its temporary file
+    warnings.showwarning = _show_warning  # one-line warnings in worker processes too
     try:
         with limits(max_pixels=args.max_pixels, max_output_pixels=args.max_output_pixels):
             return _upsample_file(args, params, input_path, output_path, bars=bars), None
@@ -732,6 +734,11 @@ def _on_sigterm_raise():
     return previous
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    """Library warnings on one line, like the command's own."""
+    print(f"pixmig: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def _restore_sigterm(previous):
     if threading.current_thread() is threading.main_thread() and previous is not None:
         signal.signal(signal.SIGTERM, previous)
@@ -753,6 +760,7 @@ def main(argv=None) -> int:
 
     args = build_parser().parse_args(argv)
     previous_sigterm = _on_sigterm_raise()
+    previous_showwarning, warnings.showwarning = warnings.showwarning, _show_warning
     try:
         with limits(max_pixels=getattr(args, "max_pixels", None),
                     max_output_pixels=getattr(args, "max_output_pixels", None)):
@@ -781,6 +789,7 @@ def main(argv=None) -> int:
         return EXIT_INTERNAL
     finally:
         _restore_sigterm(previous_sigterm)
+        warnings.showwarning = previous_showwarning
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ How each method stays exact across tiles:
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Callable, Iterator
 
@@ -220,6 +221,33 @@ class _MigrateRenderer:
             dest[...] = host
 
 
+def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int):
+    """Warn when the image is so small that a pixel's mask takes most of what it sees.
+
+    The cross-filtered first pass samples the input in a square window (the
+    roundup region, or the geodesic mask's reach); when the image clips it to
+    fewer than twice the mask's samples, the mean of most of them flattens
+    the picture (a 1 x N strip or a 5 x 5 icon becomes a ramp or one colour).
+    """
+    if not params.get("cross", True):
+        return
+    mask = int(params.get("mask", 25))
+    if method == "roundup":
+        from .filtering import default_region
+
+        side = params.get("region") or default_region(mask)
+    else:
+        from .geodesic import radius
+
+        side = 2 * radius(mask) + 1
+    seen = min(side, rows) * min(side, cols)
+    if seen < side * side and seen < 2 * mask:  # clipped by the image, not chosen so
+        warnings.warn(f"{method}: a {rows}x{cols} image clips the {side}x{side} sampling window "
+                      f"to {seen} samples, so the mask of {mask} averages {min(mask, seen)} of "
+                      f"them and flattens the picture; a smaller mask (mask={max(1, seen // 4)}) "
+                      f"keeps its detail", UserWarning, stacklevel=4)
+
+
 def _render_into(rt, run, output, out_dtype, shape, premultiplied):
     """``run(dtype, buffer)`` renders a tile of `shape` into `output`.
 
@@ -307,6 +335,8 @@ class TiledUpsample:
                 raise ParameterError(f"method {method!r} takes no parameters; got {', '.join(params)}")
         self.params = params
         self.colour, self.dtype, self.grey = _as_float_image(image)
+        if method in ("roundup", "geodesic"):
+            _warn_if_mask_flattens(method, params, *self.colour.shape[:2])
         self._bounds = None
         rows, cols, channels = self.colour.shape
         self.out_dtype = _device_dtype(self.dtype)

@@ -453,3 +453,12 @@ def test_sigterm_mid_write_leaves_nothing_behind(tmp_path, rng):
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert "pixmig: terminated" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.png"]
+
+
+def test_library_warnings_are_one_line(tmp_path, capsys):
+    tiny = tmp_path / "tiny.png"
+    write_image(tiny, np.zeros((5, 5, 3), np.uint8))
+    code, _, err = run(["upsample", tiny, tmp_path / "o.png", "-s", "2", "-m", "roundup", "-q"],
+                       capsys)
+    assert code == 0
+    assert err.strip().count("\n") == 0 and err.startswith("pixmig: warning: roundup: a 5x5")

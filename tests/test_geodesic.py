@@ -89,7 +89,8 @@ def test_mask_100_and_256(rt, rng):
 def test_mask_larger_than_image(rng):
     # 4 x 5 = 20 pixels < mask: every mask is the whole image.
     image = random_image(rng, 4, 5, 3)
-    out = geo.geodesic(image, 2, mask=256)
+    with pytest.warns(UserWarning, match="flattens the picture"):
+        out = geo.geodesic(image, 2, mask=256)
     np.testing.assert_allclose(out, np.broadcast_to(image.mean(axis=(0, 1)), out.shape),
                                rtol=0, atol=ATOL)
 
@@ -103,6 +104,7 @@ def test_mask_one_is_seed(rt, rng):
                                       device_bicubic(rt, image, scale))
 
 
+@pytest.mark.filterwarnings("ignore:geodesic. a 6x7 image")  # small on purpose
 def test_constant_stays_constant():
     # Cross masks average original pixels: exact at any U.  On the bicubic
     # plane the output is exact where bicubic is: U = 2 (dyadic Keys weights);

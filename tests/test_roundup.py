@@ -170,3 +170,28 @@ def test_distance_table_is_exact(rt, rng, monkeypatch, scale, region):
     if scale <= 2:
         want = ref.roundup_pass(image, centres, scale, 9, region, 0.15)
         assert mismatch(with_table, want) <= 0.01
+
+
+@pytest.mark.parametrize("method, shape, kwargs", [
+    ("roundup", (5, 5, 3), {}), ("roundup", (1, 40), {}), ("geodesic", (1, 40), {}),
+    ("geodesic", (6, 6), {}),
+])
+def test_images_smaller_than_the_window_get_a_warning(method, shape, kwargs):
+    import pixmig_cl
+
+    with pytest.warns(UserWarning, match=f"{method}: a .* image clips the .* a smaller mask"):
+        pixmig_cl.upsample(np.zeros(shape, np.uint8), 2, method=method, **kwargs)
+
+
+@pytest.mark.parametrize("method, shape, kwargs", [
+    ("roundup", (40, 40), {}), ("roundup", (5, 5, 3), dict(mask=6)),
+    ("geodesic", (1, 40), dict(cross=False)), ("geodesic", (12, 12), {}),
+])
+def test_no_warning_where_the_mask_fits(method, shape, kwargs):
+    import warnings
+
+    import pixmig_cl
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pixmig_cl.upsample(np.zeros(shape, np.uint8), 2, method=method, **kwargs)
