@@ -703,8 +703,8 @@ def _cmd_segments(args) -> int:
     labels = segment(image, segment_size=args.segment_size)
     marked = _as_rgb8(image)
     marked[find_boundaries(labels, mode="inner")] = (255, 0, 0)
-    # The marked picture warped like the photo shows where the regions went.
-    warped = warp(marked, seed=args.seed, segment_size=args.segment_size,
+    # The outlines moved exactly as the photo moves shows where the regions went.
+    warped = warp(image, picture=marked, seed=args.seed, segment_size=args.segment_size,
                   strength=args.strength, style="none", labels=labels, device=args.device)
     write_image(args.output, contact_sheet([marked, warped],
                                            ["SLIC regions", f"warped (seed {args.seed})"], 2))

@@ -167,8 +167,8 @@ def _max_offset(params: WarpParams) -> float:
 
 
 def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterations=50,
-         style="watercolor", smooth=True, watercolor_size=5, labels=None, device=None,
-         progress=None, **params):
+         style="watercolor", smooth=True, watercolor_size=5, labels=None, picture=None,
+         device=None, progress=None, **params):
     """Painterly warp of an image (thesis ch. 5).
 
     Parameters
@@ -199,6 +199,11 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         Diameter of the watercolor filter's disc structuring element, in px.
     labels : ndarray of int, optional
         Precomputed regions (from `segment`), to skip the segmentation.
+    picture : ndarray, optional
+        Another image with `image`'s rows and columns to move instead of it:
+        the regions, springs and smoothing still come from `image`, so the
+        picture moves exactly as `image` would (``pixmig segments`` moves
+        the region outlines this way).  The result has its shape and dtype.
     device : str, optional
         Device index or name substring; see `pixmig devices`.
     progress : callable, optional
@@ -236,24 +241,33 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                          compactness=settings.compactness)
     else:
         labels = _check_labels(labels, rows, cols)
-    premultiplied = has_alpha(channels)
-    if premultiplied:
+    if has_alpha(channels):
         premultiply(colour)  # see docs/DESIGN.md, "Premultiplied alpha"
     colour_buf = stages.to_device(rt, colour)
-    result = stages.empty(rt, rows * cols * channels * 4)
+    moved, moved_buf = colour, colour_buf
+    if picture is not None:
+        moved, dtype, grey = _as_float_image(picture)
+        if moved.shape[:2] != (rows, cols):
+            raise ParameterError(f"picture must have the image's {rows} rows and {cols} "
+                                 f"columns, got shape {np.shape(picture)}")
+        if has_alpha(moved.shape[2]):
+            premultiply(moved)
+        moved_buf = stages.to_device(rt, moved)
+    channels = moved.shape[2]
+    result = stages.empty(rt, moved.nbytes)
     if rows >= 2 and cols >= 2:
         position = warp_on_device(rt, colour_buf, colour, labels, seed, settings,
                                   progress)
-        diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
-        stages.interpolate_lattice(rt, position, colour_buf, diagonal, rows, cols, channels, 1,
+        diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, colour.shape[2])
+        stages.interpolate_lattice(rt, position, moved_buf, diagonal, rows, cols, channels, 1,
                                    np.float32, int(np.ceil(_max_offset(settings))) + 1,
                                    output=result)
     else:
-        result = colour_buf
-    if premultiplied:
+        result = moved_buf
+    if has_alpha(channels):
         # Straight colour again for the painterly filter and the store.
-        result = stages.store_unpremultiplied(rt, result, stages.empty(rt, colour.nbytes),
-                                              colour.shape, np.float32)
+        result = stages.store_unpremultiplied(rt, result, stages.empty(rt, moved.nbytes),
+                                              moved.shape, np.float32)
     if style != "none":
         from .painterly import watercolor_on_device
 

@@ -190,3 +190,20 @@ def test_warp_keeps_hidden_colour_hidden(style):
     result = pixmig_cl.warp(image, seed=3, style=style, segment_size=12)
     assert result[result[..., 3] >= 128][:, :3].max() == 0
     assert (result[..., 3] == 0).any() and (result[..., 3] == 255).any()
+
+
+def test_picture_moves_exactly_as_the_image(rng):
+    """`picture` is moved by the image's own lattice: the image as picture changes
+    nothing, its channels permuted come out permuted, and outlines drawn on it do
+    not change how it moves (they would, as the image: the smoothing follows it)."""
+    image = (_photo(rng) * 255).astype(np.uint8)
+    labels = W.segment(image, segment_size=16)
+    settings = dict(seed=4, segment_size=16, style="none", labels=labels)
+    plain = pixmig_cl.warp(image, **settings)
+    np.testing.assert_array_equal(pixmig_cl.warp(image, picture=image, **settings), plain)
+    permuted = pixmig_cl.warp(image, picture=image[..., ::-1], **settings)
+    np.testing.assert_array_equal(permuted, plain[..., ::-1])
+    grey = pixmig_cl.warp(image, picture=image[..., 1], **settings)
+    np.testing.assert_array_equal(grey, plain[..., 1])
+    with pytest.raises(ValueError, match="picture must have the image's 48 rows and 64"):
+        pixmig_cl.warp(image, picture=image[:10], **settings)
