@@ -234,14 +234,23 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
 
 def as_rgb8(image: np.ndarray) -> np.ndarray:
     """RGB uint8 copy (always a new, writable array) of any supported image, for
-    sheets (alpha dropped)."""
+    sheets; alpha is composited over a light grey checkerboard of 8 px squares,
+    so transparency shows as it does in image editors."""
     from .imagefile import convert_depth
 
-    rgb = convert_depth(np.asarray(image), np.uint8)
+    image = np.asarray(image)
+    if image.ndim == 3 and image.shape[2] in (2, 4):
+        colour = convert_depth(image, np.float32).astype(np.float64)
+        alpha = np.clip(colour[..., -1:], 0, 1)
+        rows, cols = np.indices(image.shape[:2])
+        board = np.where((rows // 8 + cols // 8) % 2 == 0, 1.0, 0.8)[..., None]
+        flat = colour[..., :-1] * alpha + board * (1 - alpha)
+        image = np.clip(np.rint(flat * 255), 0, 255).astype(np.uint8)
+    rgb = convert_depth(image, np.uint8)
     if rgb.ndim == 2:
         rgb = rgb[:, :, None]
-    if rgb.shape[2] in (1, 2):
-        rgb = np.repeat(rgb[:, :, :1], 3, axis=2)
+    if rgb.shape[2] == 1:
+        rgb = np.repeat(rgb, 3, axis=2)
     return np.array(rgb[:, :, :3], order="C")  # always a writable copy
 
 

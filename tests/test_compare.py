@@ -212,3 +212,18 @@ def test_as_rgb8_is_always_a_writable_copy(rng):
     rgb = compare.as_rgb8(image)
     rgb[0, 0] = (1, 2, 3)  # `pixmig segments` draws on it
     assert rgb.flags.writeable and not np.shares_memory(rgb, image)
+
+
+def test_as_rgb8_shows_alpha_over_a_checkerboard():
+    image = np.zeros((16, 16, 4), np.uint8)
+    image[..., :3] = (255, 0, 255)           # hidden under alpha 0 on the left
+    image[:, 8:] = (10, 20, 30, 255)         # opaque on the right
+    image[4, 12, 3] = 128                    # and one half-transparent pixel
+    rgb = compare.as_rgb8(image)
+    np.testing.assert_array_equal(rgb[0, 0], (255, 255, 255))   # light square
+    np.testing.assert_array_equal(rgb[8, 0], (204, 204, 204))   # dark square
+    np.testing.assert_array_equal(rgb[0, 9], (10, 20, 30))
+    np.testing.assert_array_equal(rgb[4, 12], np.rint(np.array([10, 20, 30]) * 128 / 255
+                                                       + 204 * (1 - 128 / 255)))
+    grey_alpha = np.dstack([np.full((4, 4), 50, np.uint16), np.full((4, 4), 65535, np.uint16)])
+    np.testing.assert_array_equal(compare.as_rgb8(grey_alpha), np.full((4, 4, 3), 50 / 257).round())
