@@ -123,10 +123,8 @@ def _add_enrich_options(parser, flag, help_text):
 
 
 def _texture_list(spec: str) -> list[str]:
-    names = [name.strip() for name in spec.split(",") if name.strip()]
-    if len(names) < 2:
-        raise UsageError("give at least two textures, comma-separated, e.g. noise,canvas,paper")
-    return names
+    """Comma-separated names or paths; `enrich` checks them (at least two)."""
+    return [name.strip() for name in spec.split(",") if name.strip()]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -173,8 +171,9 @@ def build_parser() -> argparse.ArgumentParser:
     roundup.add_argument("--prefilter", action="store_true",
                          help="roundup the original (n = 6) before upsampling")
     roundup.add_argument("--edge-penalty", type=float, help="gamma of Eq. 3.6 (0)")
-    _add_enrich_options(up, "--enrich", "add fine texture after upsampling: comma-separated "
-                        "names (noise, canvas, paper, brick, grass, gravel) or image paths")
+    _add_enrich_options(up, "--enrich", "add fine texture after upsampling: two or more "
+                        "comma-separated names (noise, canvas, paper, brick, grass, gravel) "
+                        "or image paths")
 
     lattice = commands.add_parser(
         "lattice", help="draw the migrated lattice nodes over the result",
@@ -225,8 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     enrich.add_argument("input", metavar="IN")
     enrich.add_argument("output", metavar="OUT")
     enrich.add_argument("--textures", default="noise,canvas,paper",
-                        help="comma-separated names (noise, canvas, paper, brick, grass, "
-                             "gravel) or image paths (default noise,canvas,paper)")
+                        help="two or more comma-separated names (noise, canvas, paper, brick, "
+                             "grass, gravel) or image paths (default noise,canvas,paper)")
     enrich.add_argument("--strength", type=float, default=0.5)
     enrich.add_argument("--seed", type=int, default=0, help="seed of the texture order")
     _add_device(enrich)
@@ -576,9 +575,11 @@ def _cmd_demo(args) -> int:
     from skimage import data
     from skimage.transform import downscale_local_mean
 
+    from .checks import check_int
     from .imagefile import write_image
-    from .upsample import upsample
+    from .upsample import MAX_SCALE, upsample
 
+    check_int("--scale", args.scale, low=1, high=MAX_SCALE)  # before anything is written
     out_dir = Path(args.output_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     photo = data.astronaut()[0:400, 100:400]  # the face and the helmet's rim

@@ -36,9 +36,6 @@ def _check_names(textures) -> tuple:
         names = tuple(textures)
     except TypeError:
         raise ValueError(f"textures must be a list of names or paths, got {textures!r}") from None
-    if len(names) < 2:
-        raise ValueError(f"enrichment needs at least 2 textures, got {len(names)}: "
-                         f"{list(map(str, names))}")
     for name in names:
         if not isinstance(name, (str, Path)):
             raise ValueError(f"a texture is a name or a path, got {name!r}")
@@ -50,6 +47,10 @@ def _check_names(textures) -> tuple:
                                  f"image file or one of {', '.join(KNOWN)}")
             raise ValueError(f"unknown texture {str(name)!r}: use one of "
                              f"{', '.join(KNOWN)} or the path of an existing image file")
+    if len(names) < 2:
+        raise ValueError(f"enrichment needs at least 2 textures, got {len(names)} "
+                         f"({', '.join(map(str, names)) or 'none'}): the thesis blends them by "
+                         f"brightness; to use one texture everywhere, give it twice")
     return names
 
 

@@ -23,6 +23,7 @@ import math
 import numpy as np
 
 from . import stages
+from .checks import ParameterError
 from .runtime import Runtime
 
 MAX_REGION = 31
@@ -47,26 +48,26 @@ def _is_int(value) -> bool:
 def check_settings(mask, region, alpha, passes, edge_penalty) -> tuple[int, int, float, int, float]:
     """Validated (mask, region, alpha, passes, edge_penalty); region None -> default."""
     if not _is_int(mask) or not 1 <= mask <= MAX_MASK:
-        raise ValueError(f"mask must be an integer from 1 to {MAX_MASK}, got {mask!r}")
+        raise ParameterError(f"mask must be an integer from 1 to {MAX_MASK}, got {mask!r}")
     mask = int(mask)
     if region is None:
         region = default_region(mask)
     if not _is_int(region) or region < 1 or region % 2 == 0 or region > MAX_REGION:
-        raise ValueError(f"region must be an odd integer from 1 to {MAX_REGION}, got {region!r}; "
+        raise ParameterError(f"region must be an odd integer from 1 to {MAX_REGION}, got {region!r}; "
                          f"leave it out for the default")
     region = int(region)
     if region * region < mask:
-        raise ValueError(f"mask larger than region: a {region}x{region} region holds "
+        raise ParameterError(f"mask larger than region: a {region}x{region} region holds "
                          f"{region * region} samples, fewer than mask={mask}; "
                          f"use a larger region or a smaller mask")
     if not (isinstance(alpha, (int, float, np.integer, np.floating))
             and math.isfinite(alpha) and alpha >= 0):
-        raise ValueError(f"alpha must be a finite number >= 0, got {alpha!r}")
+        raise ParameterError(f"alpha must be a finite number >= 0, got {alpha!r}")
     if not _is_int(passes) or passes < 1:
-        raise ValueError(f"passes must be an integer >= 1, got {passes!r}")
+        raise ParameterError(f"passes must be an integer >= 1, got {passes!r}")
     if not (isinstance(edge_penalty, (int, float, np.integer, np.floating))
             and math.isfinite(edge_penalty) and edge_penalty >= 0):
-        raise ValueError(f"edge_penalty must be a finite number >= 0 (0 turns it off), "
+        raise ParameterError(f"edge_penalty must be a finite number >= 0 (0 turns it off), "
                          f"got {edge_penalty!r}")
     return mask, region, float(alpha), int(passes), float(edge_penalty)
 

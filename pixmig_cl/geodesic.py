@@ -37,6 +37,7 @@ import math
 import numpy as np
 
 from . import stages
+from .checks import ParameterError
 from .filtering import _is_int
 from .runtime import Runtime
 
@@ -100,11 +101,11 @@ def _use_block_kernel(rt: Runtime, scale: int, mask: int, channels: int) -> bool
 def check_settings(mask, gamma) -> tuple[int, float]:
     """Validated (mask, gamma)."""
     if not _is_int(mask) or not 1 <= mask <= MAX_MASK:
-        raise ValueError(f"mask must be an integer from 1 to {MAX_MASK}, got {mask!r}")
+        raise ParameterError(f"mask must be an integer from 1 to {MAX_MASK}, got {mask!r}")
     if not (isinstance(gamma, (int, float, np.integer, np.floating))
             and not isinstance(gamma, (bool, np.bool_))
             and math.isfinite(gamma) and gamma >= 0):
-        raise ValueError(f"gamma must be a finite number >= 0, got {gamma!r}")
+        raise ParameterError(f"gamma must be a finite number >= 0, got {gamma!r}")
     return int(mask), float(gamma)
 
 

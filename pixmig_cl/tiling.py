@@ -32,7 +32,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from . import stages
-from .checks import ParameterError
+from .checks import ParameterError, check_int
 from .runtime import get_runtime
 from .upsample import _as_input_dtype
 
@@ -320,7 +320,7 @@ class TiledUpsample:
                                _params, has_alpha, premultiply)
 
         if method not in METHODS:
-            raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
+            raise ParameterError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         self.scale = _check_scale(scale)
         self.method = method
         if method == "migrate":
@@ -351,9 +351,7 @@ class TiledUpsample:
             side = tile_side(self.rt, method, self.scale, channels,
                              itemsize + 4 * self.premultiplied, params)
         else:
-            if isinstance(tile, bool) or int(tile) != tile or int(tile) < 1:
-                raise ValueError(f"tile must be a positive integer (input pixels), got {tile!r}")
-            side = int(tile)
+            side = check_int("tile (input pixels)", tile, low=1)
         # Output bytes of one input row; a band holds at most band_budget of them.
         input_row_bytes = cols * self.scale ** 2 * channels * itemsize
         band_rows = max(1, int(band_budget) // input_row_bytes)
@@ -375,7 +373,7 @@ class TiledUpsample:
         if lattice_rows is not None:
             if isinstance(lattice_rows, bool) or int(lattice_rows) != lattice_rows \
                     or int(lattice_rows) < 1:
-                raise ValueError(f"lattice_rows must be a positive integer, got {lattice_rows!r}")
+                raise ParameterError(f"lattice_rows must be a positive integer, got {lattice_rows!r}")
             return int(lattice_rows)
         if self.method != "migrate":
             return rows  # the filters' tiles carry their own halos

@@ -175,7 +175,7 @@ def _params(preset: str | None, overrides: dict) -> MigrateParams:
     if preset is None:
         preset = "default"
     if preset not in PRESETS:
-        raise ValueError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+        raise ParameterError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
     base = PRESETS[preset]
     known = set(asdict(base))
     unknown = sorted(set(overrides) - known)

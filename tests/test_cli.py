@@ -296,7 +296,7 @@ def test_enrich_command_and_option(tmp_path, photo, capsys):
                        capsys)
     _assert_usage_error(code, err, "unknown texture")
     code, _, err = run(["enrich", path, tmp_path / "x.png", "--textures", "noise"], capsys)
-    _assert_usage_error(code, err, "at least two")
+    _assert_usage_error(code, err, "at least 2 textures")
 
 
 def test_batch_mode_files_and_folders(tmp_path, rng, capsys):
@@ -462,3 +462,17 @@ def test_library_warnings_are_one_line(tmp_path, capsys):
                        capsys)
     assert code == 0
     assert err.strip().count("\n") == 0 and err.startswith("pixmig: warning: roundup: a 5x5")
+
+
+def test_demo_checks_its_scale_before_writing(tmp_path, capsys):
+    code, _, err = run(["demo", tmp_path / "d", "-s", "0"], capsys)
+    _assert_usage_error(code, err, "--scale must be a whole number from 1 to 32")
+    assert not (tmp_path / "d").exists()
+
+
+def test_one_texture_is_refused_with_the_way_out(tmp_path, photo, capsys):
+    path, _ = photo
+    code, _, err = run(["enrich", path, tmp_path / "e.png", "--textures", "nosuch"], capsys)
+    _assert_usage_error(code, err, "unknown texture 'nosuch'")
+    code, _, err = run(["enrich", path, tmp_path / "e.png", "--textures", "paper"], capsys)
+    _assert_usage_error(code, err, "at least 2 textures", "give it twice")

@@ -92,7 +92,7 @@ def test_bad_output_options(tmp_path, picture, option, value):
     assert not (tmp_path / "o.png").exists()
 
 
-@pytest.mark.parametrize("option,value,message", [("--tile", "0", "tile must be"),
+@pytest.mark.parametrize("option,value,message", [("--tile", "0", "tile (input pixels) must be"),
                                                   ("--jobs", "0", "--jobs must be")])
 def test_bad_tile_and_jobs(tmp_path, picture, capsys, option, value, message):
     path, _ = picture

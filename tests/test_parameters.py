@@ -67,3 +67,19 @@ def test_warp_arguments_are_checked_before_any_work(kwargs, needle):
 def test_segment_sizes_are_checked(kwargs):
     with pytest.raises(ParameterError, match=next(iter(kwargs))):
         pixmig_cl.segment(IMAGE, **kwargs)
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    (dict(method="roundup", mask=0), "mask must be an integer from 1 to"),
+    (dict(method="roundup", region=4), "region must be an odd integer"),
+    (dict(method="geodesic", gamma=-1), "gamma must be a finite number >= 0"),
+    (dict(method="lanczos"), "unknown method 'lanczos'"),
+    (dict(preset="fast"), "unknown preset 'fast'"),
+    (dict(tile="x"), "tile (input pixels) must be a whole number >= 1, got 'x'"),
+    (dict(tile=0), "tile (input pixels) must be a whole number >= 1, got 0"),
+    (dict(method="bicubic", preset="thesis"), "preset applies to method 'migrate' only"),
+])
+def test_upsample_keywords_raise_parameter_errors(kwargs, needle):
+    with pytest.raises(ParameterError) as info:
+        pixmig_cl.upsample(IMAGE, 2, **kwargs)
+    assert needle in str(info.value)
