@@ -105,7 +105,8 @@ def _add_migrate_options(parser):
     parser.add_argument("--iterations", type=_integer,
                         help="mass-spring iterations (default 50)")
     parser.add_argument("--preset", choices=["default", "thesis"],
-                        help="parameter set: thesis = thesis §4.2.3 unchanged")
+                        help="parameter set (default: default); thesis = thesis §4.2.3 "
+                             "unchanged")
     parser.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                         help="override one migrate parameter of the preset, repeatable, "
                              "e.g. --param home_pull=0 (names: pixmig_cl.MigrateParams)")
@@ -116,9 +117,10 @@ def _add_migrate_options(parser):
 def _add_enrich_options(parser, flag, help_text):
     group = parser.add_argument_group("texture enrichment (thesis 3.2.3)")
     group.add_argument(flag, dest="textures", metavar="TEXTURES", help=help_text)
-    group.add_argument("--strength", dest="enrich_strength", type=float, default=0.5,
+    # Defaults None, to tell "not given" (refused without --enrich) from 0.5 and 0.
+    group.add_argument("--strength", dest="enrich_strength", type=float,
                        help="enrichment strength (default 0.5; 0 = off)")
-    group.add_argument("--enrich-seed", dest="enrich_seed", type=int, default=0,
+    group.add_argument("--enrich-seed", dest="enrich_seed", type=int,
                        help="seed of the texture order (default 0)")
 
 
@@ -147,7 +149,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="batch mode: redo outputs that already exist (default: skip them)")
     up.add_argument("--depth", choices=sorted(DEPTHS),
                     help="sample type of the output (default: the input's)")
-    up.add_argument("--method", "-m", choices=METHODS, default="migrate")
+    up.add_argument("--method", "-m", choices=METHODS, default="migrate",
+                    help="migrate = pixel migration (default); roundup and geodesic = "
+                         "stylized filtering; bicubic, bilinear, nearest = classic")
     up.add_argument("--tile", type=_integer, metavar="N",
                     help="tile side in input pixels (default: from the device's memory)")
     up.add_argument("--jobs", "-j", type=_integer, default=1, metavar="N",
@@ -195,9 +199,12 @@ def build_parser() -> argparse.ArgumentParser:
                       help="spring strength gamma (default 2; 0 = no warp)")
     warp.add_argument("--alpha", type=float, default=0.5,
                       help="rest-length exponent in [0, 1] (default 0.5)")
-    warp.add_argument("--iterations", type=_integer, default=50)
+    warp.add_argument("--iterations", type=_integer, default=50,
+                      help="relaxation steps (default 50)")
     warp.add_argument("--style", choices=("none", "watercolor", "watercolor-full"),
-                      default="watercolor")
+                      default="watercolor",
+                      help="painterly filter after the warp (default watercolor; "
+                           "watercolor-full adds paper, pigment and edge darkening)")
     warp.add_argument("--no-smooth", action="store_true",
                       help="skip the cross-bilateral smoothing of the spring parameters")
     warp.add_argument("--variations", type=_integer, default=1,
@@ -215,7 +222,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="diameter of the disc structuring element in px (default 5)")
     water.add_argument("--full", action="store_true",
                        help="add paper texture, pigment turbulence and edge darkening")
-    water.add_argument("--seed", type=int, default=0, help="seed of the paper and pigment noise")
+    water.add_argument("--seed", type=int, default=0,
+                       help="seed of the paper and pigment noise (default 0)")
     _add_device(water)
     water.add_argument("--quiet", "-q", action="store_true")
 
@@ -226,8 +234,10 @@ def build_parser() -> argparse.ArgumentParser:
     enrich.add_argument("--textures", default="noise,canvas,paper",
                         help="two or more comma-separated names (noise, canvas, paper, brick, "
                              "grass, gravel) or image paths (default noise,canvas,paper)")
-    enrich.add_argument("--strength", type=float, default=0.5)
-    enrich.add_argument("--seed", type=int, default=0, help="seed of the texture order")
+    enrich.add_argument("--strength", type=float, default=0.5,
+                        help="enrichment strength (default 0.5; 0 = off)")
+    enrich.add_argument("--seed", type=int, default=0,
+                        help="seed of the texture order (default 0)")
     _add_device(enrich)
     enrich.add_argument("--quiet", "-q", action="store_true")
 
@@ -236,9 +246,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Write a sheet: the regions on the input, and the same picture warped.")
     segments.add_argument("input", metavar="IN")
     segments.add_argument("output", metavar="OUT")
-    segments.add_argument("--seed", type=int, default=1)
-    segments.add_argument("--segment-size", type=float, default=40.0)
-    segments.add_argument("--strength", type=float, default=2.0)
+    segments.add_argument("--seed", type=int, default=1, help="warp seed (default 1)")
+    segments.add_argument("--segment-size", type=float, default=40.0,
+                          help="superpixel diameter S in px (default 40)")
+    segments.add_argument("--strength", type=float, default=2.0,
+                          help="spring strength gamma (default 2)")
     _add_device(segments)
     segments.add_argument("--quiet", "-q", action="store_true")
 
@@ -270,8 +282,10 @@ def build_parser() -> argparse.ArgumentParser:
         description="Shrink a crop of scikit-image's astronaut photo 4x, upsample it "
                     "back 8x with migrate and bicubic, paint its cat photo with the "
                     "warp, and write the results.")
-    demo.add_argument("output_dir", metavar="DIR", nargs="?", default="pixmig-demo")
-    demo.add_argument("--scale", "-s", type=_integer, default=8)
+    demo.add_argument("output_dir", metavar="DIR", nargs="?", default="pixmig-demo",
+                      help="folder for the pictures (default pixmig-demo)")
+    demo.add_argument("--scale", "-s", type=_integer, default=8,
+                      help="upsampling factor (default 8)")
     _add_device(demo)
     demo.add_argument("--quiet", "-q", action="store_true")
     for name, command in commands.choices.items():
@@ -340,6 +354,8 @@ def _upsample_params(args) -> dict:
             raise UsageError(f"--{name.replace('_', '-')} applies to --method {owners} only")
     if args.method != "migrate" and (args.iterations is not None or args.preset or args.param):
         raise UsageError("--iterations, --preset and --param apply to --method migrate only")
+    if not args.textures and (args.enrich_strength is not None or args.enrich_seed is not None):
+        raise UsageError("--strength and --enrich-seed apply to --enrich only")
     return _migrate_params(args) if args.method == "migrate" else filter_options
 
 
@@ -372,8 +388,10 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
             from .enrich import enrich
 
             names = _texture_list(args.textures)
-            bands = ((row, enrich(band, textures=names, strength=args.enrich_strength,
-                                  seed=args.enrich_seed, device=device, row_offset=row))
+            strength = 0.5 if args.enrich_strength is None else args.enrich_strength
+            seed = 0 if args.enrich_seed is None else args.enrich_seed
+            bands = ((row, enrich(band, textures=names, strength=strength, seed=seed,
+                                  device=device, row_offset=row))
                      for row, band in bands)
         dtype = job.dtype
         if args.depth:

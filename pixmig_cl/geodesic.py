@@ -164,7 +164,7 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=
     Parameters
     ----------
     image : ndarray, shape (rows, cols) or (rows, cols, channels)
-        uint8, uint16 or float.
+        uint8, uint16 or float (taken as 0-1 for the colour steps).
     scale : int
         Upsampling factor U, 1-32 (1 filters without upsampling).
     mask : int

@@ -242,9 +242,10 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     Parameters
     ----------
     image : ndarray, shape (rows, cols) or (rows, cols, channels)
-        Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float.  Every
-        channel, alpha included, goes through the morphology; alpha is not
-        darkened.
+        Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float.  Floats are
+        taken as 0-1: with ``full`` the paper and pigment layers clip to
+        0-1.  Every channel, alpha included, goes through the morphology;
+        alpha is not darkened.
     size : int, optional
         Diameter of the disc structuring element in pixels, 1-63; 1 leaves
         the image unchanged.  The result equals scipy.ndimage's

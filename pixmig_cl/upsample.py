@@ -314,7 +314,7 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     Parameters
     ----------
     image : ndarray, shape (rows, cols) or (rows, cols, channels)
-        Input image, uint8, uint16 or float.
+        Input image, uint8, uint16, bool or float (taken as 0-1).
     scale : int
         Upsampling factor U (1-32).
     preset : {"default", "thesis"}, optional
@@ -353,8 +353,10 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
     Parameters
     ----------
     image : ndarray, shape (rows, cols) or (rows, cols, channels)
-        Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float.  Every channel,
-        alpha included, goes through the same lattice or filter.
+        Grey, grey+alpha, RGB or RGBA; uint8, uint16, bool or float (floats
+        are taken as 0-1: the edge and colour weights assume that scale).
+        Every channel, alpha included, goes through the same lattice or
+        filter, on colour premultiplied by alpha.
     scale : int
         Upsampling factor U, 1-32.
     method : {"migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest"}

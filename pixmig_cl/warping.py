@@ -174,8 +174,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     Parameters
     ----------
     image : ndarray, shape (rows, cols[, channels])
-        Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float. Alpha is warped
-        with the colour.
+        Grey, grey+alpha, RGB or RGBA; uint8, uint16, bool or float (taken as
+        0-1: the smoothing's colour range assumes that scale). Alpha is warped
+        with the colour, which is premultiplied by it.
     seed : int, optional
         Seed of the per-region random rest lengths; the same seed gives the
         same picture. None draws a fresh one.

@@ -476,3 +476,10 @@ def test_one_texture_is_refused_with_the_way_out(tmp_path, photo, capsys):
     _assert_usage_error(code, err, "unknown texture 'nosuch'")
     code, _, err = run(["enrich", path, tmp_path / "e.png", "--textures", "paper"], capsys)
     _assert_usage_error(code, err, "at least 2 textures", "give it twice")
+
+
+def test_enrich_options_without_enrich_are_refused(tmp_path, photo, capsys):
+    path, _ = photo
+    code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2", "--strength", "3"],
+                       capsys)
+    _assert_usage_error(code, err, "--strength and --enrich-seed apply to --enrich only")
