@@ -12,6 +12,10 @@ of the area-downsampled residual), clips to 0-1 and prints the PSNR against
 the original and the 99th-percentile gradient ratio (the issue's goal: >= 0.8
 with PSNR >= bicubic's).
 
+The "contrast q" rows snap only where the result's own (2r+1)^2 luminance
+range is in its top (100 - q) %: sharpening the strongest edges the input
+implies, which a method could do.
+
 The "oracle" rows snap only within 2 px of the pixels where the *original*'s
 gradient is at least 0.8 times its 99th percentile: sharpening exactly where
 the truth is sharp, which no method can know.  If even that loses PSNR, the
@@ -35,6 +39,8 @@ AMOUNTS = (0.5, 1.0, 2.0, 4.0)
 SIGMAS = (0.7, 1.5, 3.0)
 # (radius r, rounds k, amount a) of min/max snapping.
 SNAPS = ((1, 1, 0.5), (1, 1, 1.0), (1, 2, 1.0), (2, 1, 1.0))
+# (percentile q, radius, rounds, amount) of snapping gated by the result's local contrast.
+GATED_SNAPS = ((97, 2, 1, 0.7), (97, 2, 1, 1.0), (94, 2, 1, 0.7))
 
 
 def back_project(result, source, scale, rounds=6):
@@ -54,6 +60,14 @@ def snap(image, radius, rounds, amount):
         nearer = np.where(image - low < high - image, low, high)
         image = image + amount * (nearer - image)
     return image
+
+
+def contrast_mask(image, radius, percentile):
+    """Pixels whose (2r+1)^2 window spans a luminance range in the image's top (100 - q) %."""
+    size = (2 * radius + 1, 2 * radius + 1) + (1,) * (image.ndim - 2)
+    spread = (sc.luminance(ndimage.maximum_filter(image, size))
+              - sc.luminance(ndimage.minimum_filter(image, size)))
+    return (spread >= np.percentile(spread, percentile))[..., None]
 
 
 def oracle_mask(original, dilation=2):
@@ -92,6 +106,12 @@ def main(argv=None):
                                      ("oracle", np.where(oracle, snapped, migrate))):
                 result = np.clip(back_project(sharpened, source, scale), 0, 1)
                 report(f"snap r={radius} k={rounds} a={amount:g} {where}", result, original)
+        for percentile, radius, rounds, amount in GATED_SNAPS:
+            gate = contrast_mask(migrate, radius, percentile)
+            sharpened = np.where(gate, snap(migrate, radius, rounds, amount), migrate)
+            result = np.clip(back_project(sharpened, source, scale), 0, 1)
+            report(f"snap r={radius} k={rounds} a={amount:g} contrast q{percentile}", result,
+                   original)
         print(f"  (oracle mask: {100 * oracle.mean():.1f} % of the pixels)")
 
 
