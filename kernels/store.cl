@@ -10,12 +10,14 @@ __kernel void store_image(__global const float *input, __global OUT_T *output, c
 }
 
 // Premultiplied colour (CHANNELS 2 or 4, alpha last) back to straight colour,
-// then stored: the colour channels are divided by the pixel's alpha, and are 0
-// where alpha is at most ALPHA_EPSILON (a fifth of a 16-bit step).
+// then stored: the colour channels are divided by the pixel's alpha (0 where
+// alpha is at most ALPHA_EPSILON, a fifth of a 16-bit step) and clamped to
+// bounds[ch] .. bounds[CHANNELS + ch], the input's range joined with 0-1:
+// ringing can leave a premultiplied colour above a small alpha.
 #define ALPHA_EPSILON (0.2f / 65535.0f)
 
 __kernel void store_unpremultiplied(__global const float *input, __global OUT_T *output,
-                                    const int pixels)
+                                    const int pixels, __global const float *bounds)
 {
     const int i = get_global_id(0);
     if (i >= pixels) return;
@@ -23,7 +25,9 @@ __kernel void store_unpremultiplied(__global const float *input, __global OUT_T 
     const float alpha = input[base + CHANNELS - 1];
     const int visible = alpha > ALPHA_EPSILON;
     const float divisor = visible ? alpha : 1.0f;
-    for (int ch = 0; ch < CHANNELS - 1; ++ch)
-        output[base + ch] = store_value(visible ? input[base + ch] / divisor : 0.0f);
+    for (int ch = 0; ch < CHANNELS - 1; ++ch) {
+        const float straight = visible ? input[base + ch] / divisor : 0.0f;
+        output[base + ch] = store_value(FMIN(FMAX(straight, bounds[ch]), bounds[CHANNELS + ch]));
+    }
     output[base + CHANNELS - 1] = store_value(alpha);
 }

@@ -48,6 +48,15 @@ def check_float(name: str, value, *, low: float | None = None, high: float | Non
     return value
 
 
+def check_bool(name: str, value) -> bool:
+    """`value` as a bool: True, False, or the numbers 1 and 0."""
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if _is_number(value) and value in (0, 1):
+        return bool(value)
+    raise ParameterError(f"{name} must be true or false, got {value!r}")
+
+
 def check_seed(seed, name: str = "seed") -> int:
     """A seed for numpy's generators and the kernels' hashes: an int in [0, 2**32)."""
     if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)) \

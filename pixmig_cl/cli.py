@@ -419,11 +419,18 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
     """
     from .imagefile import ImageFileError, limits
 
-    _on_sigterm_raise()  # a worker killed by SIGTERM still removes its temporary file
-    warnings.showwarning = _show_warning  # one-line warnings in worker processes too
+    import multiprocessing
+
+    if multiprocessing.parent_process() is not None:  # a --jobs worker: set up like main()
+        _on_sigterm_raise()  # killed by SIGTERM, it still removes its temporary file
+        warnings.showwarning = _show_warning
     try:
         with limits(max_pixels=args.max_pixels, max_output_pixels=args.max_output_pixels):
             return _upsample_file(args, params, input_path, output_path, bars=bars), None
+    except Terminated:
+        if multiprocessing.parent_process() is None:
+            raise  # the whole command was stopped
+        return None, "terminated (SIGTERM) before it was written"
     except (UsageError, ImageFileError, ValueError, OSError) as error:
         return None, _one_line(error)
     except Exception as error:  # noqa: BLE001 - reported per file, the batch goes on
@@ -539,15 +546,9 @@ def _cmd_upsample(args) -> int:
 
 
 def draw_nodes(picture: np.ndarray, positions: np.ndarray) -> np.ndarray:
-    """RGB uint8 copy of `picture` with a red dot at every (row, col) in `positions`."""
-    from .imagefile import convert_depth
-
-    rgb = convert_depth(picture, np.uint8)
-    if rgb.ndim == 2:
-        rgb = np.dstack([rgb] * 3)
-    elif rgb.shape[2] == 2:
-        rgb = np.dstack([rgb[..., 0]] * 3)
-    rgb = np.ascontiguousarray(rgb[..., :3])
+    """RGB uint8 copy of `picture` (`compare.as_rgb8`: alpha over a checkerboard)
+    with a red dot at every (row, col) in `positions`."""
+    rgb = _as_rgb8(picture)
     rows = np.clip(np.rint(positions[..., 0]).astype(int), 0, rgb.shape[0] - 1).ravel()
     cols = np.clip(np.rint(positions[..., 1]).astype(int), 0, rgb.shape[1] - 1).ravel()
     rgb[rows, cols] = (255, 0, 0)
@@ -778,8 +779,11 @@ def main(argv=None) -> int:
     from .runtime import DeviceNotFound, KernelBuildError, OpenCLUnavailable
 
     args = build_parser().parse_args(argv)
+    main_thread = threading.current_thread() is threading.main_thread()
     previous_sigterm = _on_sigterm_raise()
-    previous_showwarning, warnings.showwarning = warnings.showwarning, _show_warning
+    previous_showwarning = warnings.showwarning
+    if main_thread:  # process-wide, like the signal handler: not from other threads
+        warnings.showwarning = _show_warning
     try:
         with limits(max_pixels=getattr(args, "max_pixels", None),
                     max_output_pixels=getattr(args, "max_output_pixels", None)):
@@ -808,7 +812,8 @@ def main(argv=None) -> int:
         return EXIT_INTERNAL
     finally:
         _restore_sigterm(previous_sigterm)
-        warnings.showwarning = previous_showwarning
+        if main_thread:
+            warnings.showwarning = previous_showwarning
 
 
 if __name__ == "__main__":

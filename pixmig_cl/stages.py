@@ -102,14 +102,16 @@ def read_result(rt: Runtime, buffer, shape, dtype) -> np.ndarray:
     return finish_host_output(rt, output, result)
 
 
-def store_unpremultiplied(rt: Runtime, floats, output, shape, dtype):
+def store_unpremultiplied(rt: Runtime, floats, output, shape, dtype, bounds):
     """Premultiplied float32 `floats` of `shape` (..., 2 or 4 channels, alpha last)
-    stored into `output` as straight colour of `dtype` (kernels/store.cl)."""
+    stored into `output` as straight colour of `dtype`, each channel clamped to
+    `bounds` (a device buffer of `upsample.premultiply`'s (2, channels) range;
+    kernels/store.cl)."""
     channels = int(shape[-1])
     pixels = int(np.prod(shape[:-1]))
     if pixels:
         rt.kernel("store.cl", "store_unpremultiplied", _channel_options(channels, dtype))(
-            rt.queue, (pixels,), None, floats, output, np.int32(pixels))
+            rt.queue, (pixels,), None, floats, output, np.int32(pixels), bounds)
     return output
 
 

@@ -164,10 +164,10 @@ class _MigrateRenderer:
     """
 
     def __init__(self, rt, colour, scale, out_dtype, settings, progress, origin=0,
-                 bounds=None, premultiplied=False):
+                 bounds=None, alpha_bounds=None):
         rows, cols, channels = colour.shape
         self.rt, self.scale, self.out_dtype, self.origin = rt, scale, out_dtype, origin
-        self.premultiplied = premultiplied
+        self.alpha_bounds = alpha_bounds
         self.shape, self.rings = colour.shape, settings.search_rings()
         self.colour_buf = stages.to_device(rt, colour)
         if rows >= 2 and cols >= 2:
@@ -194,7 +194,7 @@ class _MigrateRenderer:
         else:
             self.position = None  # a lattice needs 2x2 nodes: piecewise linear instead
             self.fallback = _CropRenderer(rt, colour, scale, out_dtype, "bilinear", {},
-                                          premultiplied)
+                                          alpha_bounds)
 
     def render(self, tile: Tile, dest: np.ndarray):
         """Write the tile's output into `dest`, an array (or view) of its shape."""
@@ -215,7 +215,7 @@ class _MigrateRenderer:
                                       window, output=output, backproject=self.residual)
 
         _render_into(self.rt, interpolate, buffer, self.out_dtype, host.shape,
-                     self.premultiplied)
+                     self.alpha_bounds)
         stages.finish_host_output(self.rt, buffer, host)
         if not direct:
             dest[...] = host
@@ -248,25 +248,26 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int):
                       f"keeps its detail", UserWarning, stacklevel=4)
 
 
-def _render_into(rt, run, output, out_dtype, shape, premultiplied):
+def _render_into(rt, run, output, out_dtype, shape, alpha_bounds):
     """``run(dtype, buffer)`` renders a tile of `shape` into `output`.
 
-    With premultiplied alpha it renders float32 into a device buffer first,
-    which kernels/store.cl divides by alpha and stores into `output`.
+    With premultiplied alpha (`alpha_bounds`, the device buffer of
+    `upsample.premultiply`'s range) it renders float32 into a device buffer
+    first, which kernels/store.cl divides by alpha and stores into `output`.
     """
-    if not premultiplied:
+    if alpha_bounds is None:
         return run(out_dtype, output)
     floats = stages.empty(rt, int(np.prod(shape)) * 4)
     run(np.dtype(np.float32), floats)
-    stages.store_unpremultiplied(rt, floats, output, shape, out_dtype)
+    stages.store_unpremultiplied(rt, floats, output, shape, out_dtype, alpha_bounds)
 
 
 class _CropRenderer:
     """The method run on the tile's input crop plus its halo; the halo's output is cut."""
 
-    def __init__(self, rt, colour, scale, out_dtype, method, params, premultiplied=False):
+    def __init__(self, rt, colour, scale, out_dtype, method, params, alpha_bounds=None):
         self.rt, self.colour, self.scale, self.out_dtype = rt, colour, scale, out_dtype
-        self.method, self.params, self.premultiplied = method, params, premultiplied
+        self.method, self.params, self.alpha_bounds = method, params, alpha_bounds
         self.halo = halo(method, scale, params)
 
     def _run(self, crop_buf, rows, cols, channels, out_dtype, output):
@@ -300,7 +301,7 @@ class _CropRenderer:
         _render_into(self.rt,
                      lambda dtype, output: self._run(crop_buf, r1 - r0, c1 - c0, channels,
                                                      dtype, output),
-                     buffer, self.out_dtype, crop_shape, self.premultiplied)
+                     buffer, self.out_dtype, crop_shape, self.alpha_bounds)
         stages.finish_host_output(self.rt, buffer, host)
         if not whole:  # cut the halo's output away
             y0, x0 = (tile.row0 - r0) * u, (tile.col0 - c0) * u
@@ -340,16 +341,17 @@ class TiledUpsample:
         self._bounds = None
         rows, cols, channels = self.colour.shape
         self.out_dtype = _device_dtype(self.dtype)
-        # With alpha the work is on premultiplied colour (docs/DESIGN.md).
-        self.premultiplied = has_alpha(channels)
-        if self.premultiplied:
-            premultiply(self.colour)
         self.rt = get_runtime(device)
+        # With alpha the work is on premultiplied colour (docs/DESIGN.md); the
+        # renderers get the device buffer of the straight colour's range.
+        self.alpha_bounds = None
+        if has_alpha(channels):
+            self.alpha_bounds = stages.to_device(self.rt, premultiply(self.colour))
         itemsize = np.dtype(self.out_dtype).itemsize
         if tile is None:
             # A premultiplied tile is rendered as float32 before it is stored.
             side = tile_side(self.rt, method, self.scale, channels,
-                             itemsize + 4 * self.premultiplied, params)
+                             itemsize + 4 * (self.alpha_bounds is not None), params)
         else:
             side = check_int("tile (input pixels)", tile, low=1)
         # Output bytes of one input row; a band holds at most band_budget of them.
@@ -409,14 +411,14 @@ class TiledUpsample:
         """The renderer of the strip of input rows row0:row1."""
         if self.method != "migrate":
             return _CropRenderer(self.rt, self.colour, self.scale, self.out_dtype, self.method,
-                                 self.params, self.premultiplied)
+                                 self.params, self.alpha_bounds)
         rows = self.colour.shape[0]
         first, end = max(row0 - LATTICE_HALO, 0), min(row1 + LATTICE_HALO, rows)
         if self._bounds is None:
             self._bounds = _channel_bounds(self.colour)
         renderer = _MigrateRenderer(self.rt, self.colour[first:end], self.scale, self.out_dtype,
                                     self.settings, progress, origin=first, bounds=self._bounds,
-                                    premultiplied=self.premultiplied)
+                                    alpha_bounds=self.alpha_bounds)
         # Keep the strip's own nodes: `positions` returns them.
         if renderer.position is not None:
             cols = self.colour.shape[1]

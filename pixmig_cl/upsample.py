@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_float, check_int
+from .checks import ParameterError, check_bool, check_float, check_int
 from .runtime import get_runtime
 
 METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
@@ -87,9 +87,7 @@ class MigrateParams:
         for name, (kind, low, high, above) in _FIELD_RANGES.items():
             value = getattr(self, name)
             if kind is bool:
-                if not isinstance(value, (bool, np.bool_)) and value not in (0, 1):
-                    raise ParameterError(f"{name} must be true or false, got {value!r}")
-                values[name] = bool(value)
+                values[name] = check_bool(name, value)
             elif kind is int:
                 values[name] = check_int(name, value, low=low, high=high)
             else:
@@ -242,15 +240,21 @@ def has_alpha(channels: int) -> bool:
 
 
 def premultiply(colour: np.ndarray) -> np.ndarray:
-    """Colour channels times alpha (clipped to 0-1), in place on float32 (rows, cols, 2 or 4).
+    """Colour channels times alpha, in place on float32 (rows, cols, 2 or 4).
 
     Interpolating premultiplied colour keeps the colour hidden under
     transparent pixels out of the visible ones, as Pillow and GPUs do; the
     device divides it out again as it stores the result
-    (`stages.store_unpremultiplied`).
+    (`stages.store_unpremultiplied`).  Returns the range, shape (2, channels),
+    that the straight colour is kept in then: per channel the nominal 0-1
+    joined with the image's own minimum and maximum.  Without it, ringing (or
+    migrate's back-projection) that leaves a premultiplied colour above its
+    small alpha would divide out to a glaring fringe.
     """
-    colour[..., :-1] *= np.clip(colour[..., -1:], 0.0, 1.0)
-    return colour
+    flat = colour.reshape(-1, colour.shape[-1])
+    bounds = np.stack([np.minimum(flat.min(axis=0), 0), np.maximum(flat.max(axis=0), 1)])
+    colour[..., :-1] *= colour[..., -1:]
+    return bounds.astype(np.float32)
 
 
 def _check_scale(scale) -> int:
@@ -335,7 +339,7 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     colour, _, _ = _as_float_image(image)
     rows, cols, channels = colour.shape
     if has_alpha(channels):
-        premultiply(colour)  # the lattice `upsample` builds
+        premultiply(colour)  # the lattice `upsample` builds (bounds: not stored here)
     rt = get_runtime(device)
     if rows < 2 or cols < 2:
         xy = stages.rest_positions(rows, cols, scale)

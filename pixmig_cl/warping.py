@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_float, check_int, check_seed
+from .checks import ParameterError, check_bool, check_float, check_int, check_seed
 from .runtime import get_runtime
 from .tiling import check_lattice_fits
 from .upsample import _as_float_image, _as_input_dtype, _device_dtype, has_alpha, premultiply
@@ -54,9 +54,8 @@ class WarpParams:
             smooth_range=check_float("smooth_range", self.smooth_range, above=0),
             damping=check_float("damping", self.damping, low=0),
             time_step=check_float("time_step", self.time_step, above=0),
-            max_step=check_float("max_step", self.max_step, above=0))
-        if not isinstance(self.smooth, (bool, np.bool_)):
-            raise ParameterError(f"smooth must be true or false, got {self.smooth!r}")
+            max_step=check_float("max_step", self.max_step, above=0),
+            smooth=check_bool("smooth", self.smooth))
         return params
 
 
@@ -124,8 +123,11 @@ def region_parameters(labels, *, seed, params: WarpParams = WarpParams()):
 
 
 def new_seed() -> int:
-    """A fresh random seed that can be printed and passed back to reproduce a warp."""
-    return int(np.random.SeedSequence().entropy % (2 ** 32))
+    """A fresh random seed that can be printed and passed back to reproduce a warp.
+
+    Below 2**31, so that `pixmig warp --variations` can count up from it.
+    """
+    return int(np.random.SeedSequence().entropy % (2 ** 31))
 
 
 def _relax_settings(params: WarpParams, max_offset: float) -> dict:
@@ -184,7 +186,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         Approximate superpixel diameter S in pixels (20-80 in the thesis).
     strength : float
         gamma of Eq. 5.3; larger warps more. 0 does not move the image (with
-        ``style="none"`` it comes back unchanged).
+        ``style="none"`` it comes back unchanged, except that fully
+        transparent pixels come back with colour 0).
     alpha : float
         Exponent of Eq. 5.2 in [0, 1]: lower values push rest lengths to the
         extremes.
@@ -233,7 +236,12 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
 
         watercolor_size = check_size(watercolor_size, "watercolor_size")
     colour, dtype, grey = _as_float_image(image)
-    rows, cols, channels = colour.shape
+    rows, cols, _ = colour.shape
+    if picture is not None:
+        moved, dtype, grey = _as_float_image(picture)
+        if moved.shape[:2] != (rows, cols):
+            raise ParameterError(f"picture must have the image's {rows} rows and {cols} "
+                                 f"columns, got shape {np.shape(picture)}")
     rt = get_runtime(device)
     # The warp relaxes one lattice of the whole image (its output is the input's size).
     check_lattice_fits(rt, rows, cols, "the warp")
@@ -242,17 +250,13 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                          compactness=settings.compactness)
     else:
         labels = _check_labels(labels, rows, cols)
-    if has_alpha(channels):
-        premultiply(colour)  # see docs/DESIGN.md, "Premultiplied alpha"
+    # Premultiplied alpha, see docs/DESIGN.md; `bounds` is the straight colour's range.
+    bounds = premultiply(colour) if has_alpha(colour.shape[2]) else None
     colour_buf = stages.to_device(rt, colour)
-    moved, moved_buf = colour, colour_buf
-    if picture is not None:
-        moved, dtype, grey = _as_float_image(picture)
-        if moved.shape[:2] != (rows, cols):
-            raise ParameterError(f"picture must have the image's {rows} rows and {cols} "
-                                 f"columns, got shape {np.shape(picture)}")
-        if has_alpha(moved.shape[2]):
-            premultiply(moved)
+    if picture is None:
+        moved, moved_buf = colour, colour_buf
+    else:
+        bounds = premultiply(moved) if has_alpha(moved.shape[2]) else None
         moved_buf = stages.to_device(rt, moved)
     channels = moved.shape[2]
     result = stages.empty(rt, moved.nbytes)
@@ -265,10 +269,11 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                                    output=result)
     else:
         result = moved_buf
-    if has_alpha(channels):
+    if bounds is not None:
         # Straight colour again for the painterly filter and the store.
         result = stages.store_unpremultiplied(rt, result, stages.empty(rt, moved.nbytes),
-                                              moved.shape, np.float32)
+                                              moved.shape, np.float32,
+                                              stages.to_device(rt, bounds))
     if style != "none":
         from .painterly import watercolor_on_device
 

@@ -67,17 +67,29 @@ def device_springs(rt, colour: np.ndarray, table: dict):
     return springs, host
 
 
+def straight_range(image):
+    """Per channel [min(0, lowest), max(1, highest)]: shape (2, channels)."""
+    flat = np.asarray(image, np.float64).reshape(-1, image.shape[-1])
+    return np.stack([np.minimum(flat.min(0), 0), np.maximum(flat.max(0), 1)])
+
+
+def unpremultiply_reference(result, bounds):
+    """Colour over alpha (0 where alpha <= 0.2 / 65535), clamped to `bounds`."""
+    result = np.array(result, np.float64)
+    alpha = result[..., -1:]
+    visible = alpha > 0.2 / 65535
+    straight = np.where(visible, result[..., :-1] / np.where(visible, alpha, 1), 0)
+    result[..., :-1] = np.clip(straight, bounds[0, :-1], bounds[1, :-1])
+    return result
+
+
 def premultiplied_reference(reference, image, *args, **kwargs):
     """`reference(image, ...)` the way the package treats alpha (last of 2 or 4
-    channels): on colour times alpha, the result divided by its alpha (0 where
-    alpha is about 0).  float64, written plainly."""
+    channels): on colour times alpha, the result divided by its alpha and
+    clamped to the input's range.  float64, written plainly."""
     image = np.asarray(image, np.float64)
     if image.ndim != 3 or image.shape[2] not in (2, 4):
         return reference(image, *args, **kwargs)
-    alpha = np.clip(image[..., -1:], 0, 1)
-    result = np.array(reference(np.concatenate([image[..., :-1] * alpha, image[..., -1:]], -1),
-                                *args, **kwargs), np.float64)
-    out_alpha = result[..., -1:]
-    visible = out_alpha > 0.2 / 65535
-    result[..., :-1] = np.where(visible, result[..., :-1] / np.where(visible, out_alpha, 1), 0)
-    return result
+    premultiplied = np.concatenate([image[..., :-1] * image[..., -1:], image[..., -1:]], -1)
+    return unpremultiply_reference(reference(premultiplied, *args, **kwargs),
+                                   straight_range(image))

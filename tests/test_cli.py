@@ -483,3 +483,19 @@ def test_enrich_options_without_enrich_are_refused(tmp_path, photo, capsys):
     code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2", "--strength", "3"],
                        capsys)
     _assert_usage_error(code, err, "--strength and --enrich-seed apply to --enrich only")
+
+
+def test_main_from_another_thread_leaves_process_state_alone(tmp_path, photo):
+    import signal
+    import threading
+    import warnings
+
+    path, _ = photo
+    before = (warnings.showwarning, signal.getsignal(signal.SIGTERM))
+    codes = []
+    worker = threading.Thread(target=lambda: codes.append(cli.main(
+        ["upsample", str(path), str(tmp_path / "t.png"), "-s", "2", "-q"])))
+    worker.start()
+    worker.join()
+    assert codes == [0]
+    assert (warnings.showwarning, signal.getsignal(signal.SIGTERM)) == before

@@ -185,3 +185,23 @@ def test_masked_arrays_are_refused_with_a_way_out():
     image = np.ma.masked_array(np.zeros((4, 4)), mask=np.eye(4, dtype=bool))
     with pytest.raises(ValueError, match="masked arrays are not supported.*filled"):
         pixmig_cl.upsample(image, 2)
+
+
+@pytest.mark.parametrize("method", ["bicubic", "migrate", "roundup"])
+def test_small_alpha_keeps_colour_in_range(method):
+    """Ringing that leaves a premultiplied colour above its small alpha is clamped,
+    not divided out into a glaring fringe (float image, colours 0-1, alpha 0/1)."""
+    rng = np.random.default_rng(11)
+    image = rng.random((32, 32, 4)).astype(np.float32)
+    image[..., 3] = rng.random((32, 32)) < 0.5
+    result = pixmig_cl.upsample(image, 4, method=method)
+    assert result[..., :3].min() >= 0 and result[..., :3].max() <= 1
+
+
+def test_float_alpha_outside_0_1_keeps_the_colour():
+    image = np.zeros((4, 4, 4), np.float32)
+    image[..., :3] = 0.5
+    image[..., 3] = 2.0
+    result = pixmig_cl.upsample(image, 2, method="nearest")
+    np.testing.assert_allclose(result[..., :3], 0.5, rtol=1e-6)
+    np.testing.assert_array_equal(result[..., 3], 2.0)

@@ -83,3 +83,11 @@ def test_upsample_keywords_raise_parameter_errors(kwargs, needle):
     with pytest.raises(ParameterError) as info:
         pixmig_cl.upsample(IMAGE, 2, **kwargs)
     assert needle in str(info.value)
+
+
+def test_bool_parameters_take_true_false_1_and_0():
+    for value in (True, 1, 0, np.bool_(True)):
+        assert pixmig_cl.warp(IMAGE, seed=1, smooth=value, style="none").shape == IMAGE.shape
+    for value in ("yes", 2, np.ones(2)):
+        with pytest.raises(ParameterError, match="smooth must be true or false"):
+            pixmig_cl.warp(IMAGE, seed=1, smooth=value)

@@ -5,7 +5,7 @@ import pytest
 
 from pixmig_cl import stages
 
-from .patterns import SHAPES, random_image, structured, upload
+from .patterns import SHAPES, random_image, structured, unpremultiply_reference, upload
 from .reference import resample as ref
 
 METHODS = ["nearest", "bilinear", "bicubic"]
@@ -157,7 +157,8 @@ def test_store_image_kernel_reference(rt, rng, out_dtype, count):
 @pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16, np.float32])
 @pytest.mark.parametrize("channels", [2, 4])
 def test_store_unpremultiplied_kernel_reference(rt, rng, out_dtype, channels):
-    """kernels/store.cl's store_unpremultiplied against a float64 division.
+    """kernels/store.cl's store_unpremultiplied against a float64 division and clamp
+    (tests/patterns.unpremultiply_reference).
 
     Tolerance: float outputs within 2 ulp of the float64 quotient (one float32
     division); integer outputs exact except within max * 2^-21 of a half-code
@@ -165,25 +166,29 @@ def test_store_unpremultiplied_kernel_reference(rt, rng, out_dtype, channels):
     from .reference.interpolate import store as ref_store
 
     premultiplied = {"random": rng.random((7, 9, channels), dtype=np.float32)}
-    for name, image in structured(7, 9, channels).items():
-        premultiplied[name] = image
     premultiplied["random"][..., :-1] *= premultiplied["random"][..., -1:]
     premultiplied["random"][0, :3, -1] = (0.0, 0.1 / 65535, 0.3 / 65535)  # about transparent
+    # Ringing: colour above its small alpha, and below 0.
+    premultiplied["random"][1, :3, 0] = (0.05, -0.02, 0.9)
+    premultiplied["random"][1, :3, -1] = (0.01, 0.01, 0.3)
+    premultiplied.update(structured(7, 9, channels))
+    bounds_sets = [np.array([[0.0] * channels, [1.0] * channels]),
+                   np.array([[-0.5] * channels, [1.25] * channels])]
     for name, floats in premultiplied.items():
         floats = np.ascontiguousarray(floats, np.float32)
-        out = stages.empty(rt, floats.size * np.dtype(out_dtype).itemsize)
-        stages.store_unpremultiplied(rt, upload(rt, floats), out, floats.shape, out_dtype)
-        got = stages.from_device(rt, out, floats.shape, out_dtype)
-        alpha = floats[..., -1:].astype(np.float64)
-        visible = alpha > 0.2 / 65535
-        want = floats.astype(np.float64)
-        want[..., :-1] = np.where(visible, want[..., :-1] / np.where(visible, alpha, 1), 0)
-        if out_dtype == np.float32:
-            np.testing.assert_allclose(got, want, rtol=2.4e-7, atol=0, err_msg=name)
-            continue
-        top = np.iinfo(out_dtype).max
-        product = want * top
-        near_half = np.abs(product - np.floor(product) - 0.5) < top * 2.0**-21
-        diff = np.abs(got.astype(np.int64) - ref_store(want, out_dtype).astype(np.int64))
-        assert diff[~near_half].max(initial=0) == 0 and diff.max(initial=0) <= 1, name
-        assert np.all(got[..., :-1][~visible[..., 0]] == 0), name
+        for bounds in bounds_sets:
+            out = stages.empty(rt, floats.size * np.dtype(out_dtype).itemsize)
+            stages.store_unpremultiplied(rt, upload(rt, floats), out, floats.shape, out_dtype,
+                                         upload(rt, bounds.astype(np.float32)))
+            got = stages.from_device(rt, out, floats.shape, out_dtype)
+            want = unpremultiply_reference(floats, bounds)
+            if out_dtype == np.float32:
+                np.testing.assert_allclose(got, want, rtol=2.4e-7, atol=0, err_msg=name)
+                continue
+            top = np.iinfo(out_dtype).max
+            product = want * top
+            near_half = np.abs(product - np.floor(product) - 0.5) < top * 2.0**-21
+            diff = np.abs(got.astype(np.int64) - ref_store(want, out_dtype).astype(np.int64))
+            assert diff[~near_half].max(initial=0) == 0 and diff.max(initial=0) <= 1, name
+            invisible = floats[..., -1] <= 0.2 / 65535
+            assert np.all(got[..., :-1][invisible] == 0), name
