@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import signal
 import sys
 import threading
@@ -263,8 +264,9 @@ def build_parser() -> argparse.ArgumentParser:
                     "nearest, bilinear, bicubic, migrate, roundup, geodesic) and write "
                     "the panels side by side, labelled, to OUT.")
     compare.add_argument("input", metavar="IN")
-    compare.add_argument("--output", "-o", metavar="OUT", required=True,
-                         help="the sheet (PNG, JPEG, ...)")
+    compare.add_argument("sheet", metavar="OUT", nargs="?",
+                         help="the sheet (PNG, JPEG, ...), here or as -o OUT")
+    compare.add_argument("--output", "-o", metavar="OUT", help="the sheet, as OUT")
     compare.add_argument("--scale", "-s", type=_integer, required=True,
                          help="integer upsampling factor U (1-32)")
     compare.add_argument("--crop", metavar="ROW,COL,HEIGHT,WIDTH",
@@ -291,6 +293,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name, command in commands.choices.items():
         if name not in ("devices", "demo"):  # every command that reads images
             _add_limits(command, name)
+        # main() names a bad value by its option rather than the Python keyword.
+        command.set_defaults(option_names=frozenset(command._option_string_actions))
     return parser
 
 
@@ -632,6 +636,9 @@ def _cmd_compare(args) -> int:
     from .compare import compare_sheet, parse_crop, parse_methods
     from .imagefile import read_image, write_image
 
+    if (args.sheet is None) == (args.output is None):
+        raise UsageError("give the sheet's file once: compare IN OUT, or compare IN -o OUT")
+    args.output = args.output or args.sheet
     _check_paths(args.input, args.output)
     methods = parse_methods(args.methods) if args.methods else None
     crop = parse_crop(args.crop) if args.crop else None
@@ -764,6 +771,16 @@ def _restore_sigterm(previous):
         signal.signal(signal.SIGTERM, previous)
 
 
+def _as_option(message: str, args) -> str:
+    """'segment_size must ...' as '--segment-size must ...' where the command has that option."""
+    match = re.match(r"([a-z_]+) must ", message)
+    if match:
+        option = "--" + match.group(1).replace("_", "-")
+        if option in getattr(args, "option_names", ()):
+            return option + message[len(match.group(1)):]
+    return message
+
+
 def _one_line(error: BaseException) -> str:
     """The error's message as one line (its first), for `pixmig: error: ...`."""
     if isinstance(error, OSError) and error.strerror and not str(error).strip().count("\n"):
@@ -789,7 +806,7 @@ def main(argv=None) -> int:
                     max_output_pixels=getattr(args, "max_output_pixels", None)):
             return COMMANDS[args.command](args)
     except (UsageError, ImageFileError, ValueError) as error:
-        print(f"pixmig: error: {_one_line(error)}", file=sys.stderr)
+        print(f"pixmig: error: {_as_option(_one_line(error), args)}", file=sys.stderr)
         return EXIT_USAGE
     except OSError as error:  # permission, disk full, a folder where a file should be...
         print(f"pixmig: error: {_one_line(error)}", file=sys.stderr)

@@ -240,10 +240,10 @@ def test_warp_unknown_style_is_a_usage_error(tmp_path, blocks, capsys):
 
 @pytest.mark.parametrize("argv, needle", [
     (["warp", "{in}", "{out}", "--alpha", "3"], "alpha"),
-    (["warp", "{in}", "{out}", "--segment-size", "1"], "segment_size"),
+    (["warp", "{in}", "{out}", "--segment-size", "1"], "--segment-size must"),
     (["watercolor", "{in}", "{out}", "--size", "99"], "size"),
     (["warp", "{in}", "{out}", "--variations", "0"], "--variations must be from 1"),
-    (["warp", "{in}", "{out}", "--segment-size", "0"], "segment_size"),
+    (["warp", "{in}", "{out}", "--segment-size", "0"], "--segment-size must"),
     (["warp", "{in}", "{out}", "--seed", "-1"], "--seed must be an integer between 0"),
     (["warp", "{in}", "{out}", "--seed", str(2**32 - 1), "--variations", "2"], "--variations"),
 ])
@@ -499,3 +499,19 @@ def test_main_from_another_thread_leaves_process_state_alone(tmp_path, photo):
     worker.join()
     assert codes == [0]
     assert (warnings.showwarning, signal.getsignal(signal.SIGTERM)) == before
+
+
+def test_compare_takes_out_as_argument_or_option(tmp_path, photo, capsys):
+    path, _ = photo
+    assert run(["compare", path, tmp_path / "a.png", "-s", "2", "-q"], capsys)[0] == 0
+    assert run(["compare", path, "-o", tmp_path / "b.png", "-s", "2", "-q"], capsys)[0] == 0
+    assert read_image(tmp_path / "a.png").shape == read_image(tmp_path / "b.png").shape
+    code, _, err = run(["compare", path, tmp_path / "c.png", "-o", tmp_path / "d.png", "-s",
+                        "2"], capsys)
+    _assert_usage_error(code, err, "give the sheet's file once")
+
+
+def test_bad_values_are_named_by_their_option(tmp_path, photo, capsys):
+    path, _ = photo
+    code, _, err = run(["warp", path, tmp_path / "o.png", "--alpha", "3"], capsys)
+    _assert_usage_error(code, err, "--alpha must be a finite number from 0 to 1")
