@@ -148,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="batch mode: write each result to DIR/<input name>")
     up.add_argument("--overwrite", action="store_true",
                     help="batch mode: redo outputs that already exist (default: skip them)")
+    up.add_argument("--recursive", "-r", action="store_true",
+                    help="batch mode: take the images in subfolders too, and mirror the "
+                         "folders in DIR")
     up.add_argument("--depth", choices=sorted(DEPTHS),
                     help="sample type of the output (default: the input's)")
     up.add_argument("--method", "-m", choices=METHODS, default="migrate",
@@ -442,7 +445,8 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
 
 
 def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
-    """(input, out_dir / its name) for every distinct input; UsageError if two share an output.
+    """(input, out_dir / its relative name) for every distinct input of `batch_inputs`;
+    UsageError if two share an output.
 
     The same file named twice is done once.  Two different files with one name
     (a/x.png and b/x.png) are refused before any work: one result would
@@ -451,8 +455,8 @@ def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
     from .imagefile import same_file
 
     pairs, owner = [], {}
-    for input_path in inputs:
-        output_path = out_dir / input_path.name
+    for input_path, name in inputs:
+        output_path = out_dir / name
         key = os.path.normcase(str(output_path.resolve()))
         if key in owner:
             if same_file(owner[key], input_path):
@@ -464,17 +468,32 @@ def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
     return pairs
 
 
-def batch_inputs(paths) -> list[Path]:
-    """The files named, and the image files directly inside the folders named, in order."""
+def batch_inputs(paths, recursive: bool = False, skip: Path | None = None):
+    """(file, output name) for the files named and the image files in the folders named.
+
+    A folder gives the images directly inside it, named as they are; with
+    `recursive`, every image below it, named by its path relative to the
+    folder, so the results mirror the tree.  Hidden files and folders, and
+    anything under `skip` (the output folder), are left out.
+    """
     from .imagefile import FORMATS
+
+    skip = skip.resolve() if skip is not None else None
+
+    def wanted(file: Path, top: Path) -> bool:
+        hidden = any(part.startswith(".") for part in file.relative_to(top).parts)
+        inside_skip = skip is not None and file.resolve().is_relative_to(skip)
+        return (file.is_file() and file.suffix.lower() in FORMATS and not hidden
+                and not inside_skip)
 
     found = []
     for path in map(Path, paths):
         if path.is_dir():
-            found += sorted(p for p in path.iterdir()
-                            if p.is_file() and p.suffix.lower() in FORMATS)
+            files = path.rglob("*") if recursive else path.iterdir()
+            found += sorted((file, file.relative_to(path)) for file in files
+                            if wanted(file, path))
         else:
-            found.append(path)
+            found.append((path, Path(path.name)))
     return found
 
 
@@ -493,11 +512,11 @@ def _cmd_upsample(args) -> int:
     out_dir = Path(args.output_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: is a file; -o takes the folder the results go to")
-    inputs = batch_inputs(args.paths)
+    inputs = batch_inputs(args.paths, recursive=args.recursive, skip=out_dir)
     if not inputs:
-        raise UsageError(f"no image files in {' '.join(args.paths)}")
+        raise UsageError(f"no image files in {' '.join(args.paths)}"
+                         + ("" if args.recursive else " (-r looks into subfolders)"))
     pairs = batch_outputs(inputs, out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
     written = skipped = 0
     failed = []
     todo = []
@@ -505,6 +524,7 @@ def _cmd_upsample(args) -> int:
         if output_path.exists() and not args.overwrite:
             skipped += 1
         else:
+            output_path.parent.mkdir(parents=True, exist_ok=True)
             todo.append((input_path, output_path))
     files = _Progress("files", args.quiet or len(todo) < 2, "files")
     if args.jobs > 1 and len(todo) > 1:
@@ -531,7 +551,8 @@ def _cmd_upsample(args) -> int:
                 # Interrupted: files not started are dropped, running ones end whole.
                 pool.shutdown(wait=True, cancel_futures=True)
                 raise
-        failed.sort(key=inputs.index)
+        order = [input_path for input_path, _ in pairs]
+        failed.sort(key=order.index)
     else:
         for done, (input_path, output_path) in enumerate(todo, 1):
             # One bad file must not stop the batch: report it and go on.

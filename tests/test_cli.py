@@ -515,3 +515,23 @@ def test_bad_values_are_named_by_their_option(tmp_path, photo, capsys):
     path, _ = photo
     code, _, err = run(["warp", path, tmp_path / "o.png", "--alpha", "3"], capsys)
     _assert_usage_error(code, err, "--alpha must be a finite number from 0 to 1")
+
+
+def test_recursive_batch_mirrors_the_folders(tmp_path, rng, capsys):
+    shots = tmp_path / "shots"
+    for name in ("a.png", "trip/b.png", "trip/day2/c.tif", "trip/.cache/d.png", ".e.png"):
+        (shots / name).parent.mkdir(parents=True, exist_ok=True)
+        write_image(shots / name, rng.integers(0, 256, (4, 5, 3), dtype=np.uint8))
+    (shots / "trip" / "notes.txt").write_text("not an image")
+    out = shots / "big"  # inside the input folder: never taken as input
+    code, _, err = run(["upsample", shots, "-o", out, "-s", "2", "-r", "-q"], capsys)
+    assert code == 0 and "3 written, 0 skipped, 0 failed" in err, err
+    made = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
+    assert made == ["a.png", "trip/b.png", "trip/day2/c.tif"]
+    assert read_image(out / "trip" / "day2" / "c.tif").shape == (8, 10, 3)
+    # Run again: everything is there (the outputs are not inputs), nothing is redone.
+    code, _, err = run(["upsample", shots, "-o", out, "-s", "2", "-r", "-q"], capsys)
+    assert code == 0 and "0 written, 3 skipped" in err, err
+    # Without -r only the top level; hidden files never.
+    code, _, err = run(["upsample", shots, "-o", tmp_path / "flat", "-s", "2", "-q"], capsys)
+    assert code == 0 and sorted(p.name for p in (tmp_path / "flat").iterdir()) == ["a.png"]
