@@ -424,24 +424,103 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
 
     Internal errors are reported like bad input, so that the batch goes on.
     """
-    from .imagefile import ImageFileError, limits
-
     import multiprocessing
 
-    if multiprocessing.parent_process() is not None:  # a --jobs worker: set up like main()
-        _on_sigterm_raise()  # killed by SIGTERM, it still removes its temporary file
+    from .imagefile import ImageFileError, limits
+
+    in_worker = multiprocessing.parent_process() is not None
+    if in_worker and _batch_stopped is not None and _batch_stopped.is_set():
+        return None, "not started: the batch was stopped"
+    if in_worker:
+        # Stoppable while it works (its temporary file is removed); idle, the
+        # worker ignores signals (`_worker_ignores_signals`) and the parent ends it.
+        signal.signal(signal.SIGTERM, _raise_terminated)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         warnings.showwarning = _show_warning
     try:
         with limits(max_pixels=args.max_pixels, max_output_pixels=args.max_output_pixels):
             return _upsample_file(args, params, input_path, output_path, bars=bars), None
-    except Terminated:
-        if multiprocessing.parent_process() is None:
+    except (Terminated, KeyboardInterrupt):
+        if not in_worker:
             raise  # the whole command was stopped
-        return None, "terminated (SIGTERM) before it was written"
+        return None, "stopped by a signal before it was written"
     except (UsageError, ImageFileError, ValueError, OSError) as error:
         return None, _one_line(error)
     except Exception as error:  # noqa: BLE001 - reported per file, the batch goes on
         return None, f"internal error: {type(error).__name__}: {_one_line(error)}"
+    finally:
+        if in_worker:
+            _worker_ignores_signals()
+
+
+#: In a --jobs worker, the parent's "stop" event: files queued to the worker
+#: before the batch was stopped are then skipped (the executor cannot cancel them).
+_batch_stopped = None
+
+
+def _worker_setup(stopped):
+    global _batch_stopped
+    _batch_stopped = stopped
+    _worker_ignores_signals()
+
+
+def _worker_ignores_signals():
+    """A --jobs worker between files: SIGINT and SIGTERM are left to the parent."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _run_in_workers(args, params, todo, report):
+    """Upsample `todo`'s (input, output) pairs in `args.jobs` spawned processes.
+
+    ``report(input, line, error)`` is called as each file ends.  Ctrl-C or
+    SIGTERM only set a flag here: raised inside the executor's bookkeeping,
+    they could leave it waiting forever.  Then the files not started are
+    dropped, the running ones end (whole, unless the signal reached the
+    workers too, which then stop and remove their temporary files), and the
+    signal is raised again once the pool is shut down.
+    """
+    import concurrent.futures
+    import multiprocessing
+
+    stop = []
+    context = multiprocessing.get_context("spawn")
+    stopped = context.Event()
+
+    def request_stop(signum, frame):
+        stop.append(signum)
+        stopped.set()
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = {}
+    if main_thread:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            previous[sig] = signal.signal(sig, request_stop)
+    try:
+        # Spawned workers: each gets a fresh OpenCL runtime of its own.
+        with concurrent.futures.ProcessPoolExecutor(
+                max_workers=min(args.jobs, len(todo)), mp_context=context,
+                initializer=_worker_setup, initargs=(stopped,)) as pool:
+            pending = {pool.submit(_upsample_job, args, params, *pair): pair[0]
+                       for pair in todo}
+            while pending and not stop:
+                finished, _ = concurrent.futures.wait(
+                    pending, timeout=0.2, return_when=concurrent.futures.FIRST_COMPLETED)
+                for future in finished:
+                    input_path = pending.pop(future)
+                    try:
+                        line, error = future.result()
+                    except Exception as died:  # noqa: BLE001 - a worker that died
+                        line, error = None, f"internal error: {type(died).__name__}: " \
+                                            f"{_one_line(died)}"
+                    report(input_path, line, error)
+            if stop:
+                pool.shutdown(wait=True, cancel_futures=True)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if stop:
+        raise KeyboardInterrupt if stop[0] == signal.SIGINT else Terminated()
 
 
 def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
@@ -528,29 +607,21 @@ def _cmd_upsample(args) -> int:
             todo.append((input_path, output_path))
     files = _Progress("files", args.quiet or len(todo) < 2, "files")
     if args.jobs > 1 and len(todo) > 1:
-        import concurrent.futures
-        import multiprocessing
+        done = []
 
-        # Spawned workers: each gets a fresh OpenCL runtime of its own.
-        with concurrent.futures.ProcessPoolExecutor(
-                max_workers=min(args.jobs, len(todo)),
-                mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {pool.submit(_upsample_job, args, params, *pair): pair[0] for pair in todo}
-            try:
-                for done, future in enumerate(concurrent.futures.as_completed(futures), 1):
-                    line, error = future.result()
-                    if error is None:
-                        written += 1
-                        if not args.quiet:
-                            print(line, file=sys.stderr)
-                    else:
-                        print(f"pixmig: error: {error}", file=sys.stderr)
-                        failed.append(futures[future])
-                    files(done, len(todo))
-            except BaseException:
-                # Interrupted: files not started are dropped, running ones end whole.
-                pool.shutdown(wait=True, cancel_futures=True)
-                raise
+        def report(input_path, line, error):
+            nonlocal written
+            if error is None:
+                written += 1
+                if not args.quiet:
+                    print(line, file=sys.stderr)
+            else:
+                print(f"pixmig: error: {error}", file=sys.stderr)
+                failed.append(input_path)
+            done.append(input_path)
+            files(len(done), len(todo))
+
+        _run_in_workers(args, params, todo, report)
         order = [input_path for input_path, _ in pairs]
         failed.sort(key=order.index)
     else:

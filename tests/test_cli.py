@@ -535,3 +535,54 @@ def test_recursive_batch_mirrors_the_folders(tmp_path, rng, capsys):
     # Without -r only the top level; hidden files never.
     code, _, err = run(["upsample", shots, "-o", tmp_path / "flat", "-s", "2", "-q"], capsys)
     assert code == 0 and sorted(p.name for p in (tmp_path / "flat").iterdir()) == ["a.png"]
+
+
+def _start_batch(tmp_path, rng, jobs=2, files=4):
+    import time
+
+    src = tmp_path / "src"
+    src.mkdir()
+    for k in range(files):
+        write_image(src / f"p{k}.png", rng.integers(0, 256, (64, 64, 3), dtype=np.uint8))
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "pixmig_cl", "upsample", str(src), "-o",
+                             str(out), "-s", "8", "--tile", "1", "--jobs", str(jobs), "-q"],
+                            stderr=subprocess.PIPE, text=True, start_new_session=True,
+                            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    deadline = time.monotonic() + 90
+    while not list(out.glob(".p*")) and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the batch ended before a file started: make it longer"
+    return proc, out
+
+
+@pytest.mark.parametrize("group", [True, False])
+def test_stopping_a_parallel_batch(tmp_path, rng, group):
+    """SIGTERM to the process group (Ctrl-C, `timeout`) stops the workers too; to the
+    main process alone, the running files finish whole and the queued ones are
+    skipped.  Either way: exit 143, no temporary file, no worker left behind."""
+    import signal
+
+    proc, out = _start_batch(tmp_path, rng)
+    if group:
+        os.killpg(proc.pid, signal.SIGTERM)
+    else:
+        proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=90)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert err.strip().splitlines()[-1] == "pixmig: terminated"
+    names = sorted(p.name for p in out.iterdir())
+    assert not [n for n in names if n.startswith(".")], names
+    for name in names:  # whatever was written is whole
+        assert read_image(out / name).shape == (512, 512, 3)
+    assert len(names) <= (0 if group else 2), (names, err)
+    import time
+
+    deadline = time.monotonic() + 10  # workers and the resource tracker exit after it
+    while time.monotonic() < deadline:
+        leftover = subprocess.run(["pgrep", "-a", "-s", str(proc.pid)], capture_output=True,
+                                  text=True).stdout.strip()
+        if not leftover:
+            break
+        time.sleep(0.1)
+    assert not leftover, f"processes outlived the batch: {leftover}"
