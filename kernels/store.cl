@@ -11,10 +11,17 @@ __kernel void store_image(__global const float *input, __global OUT_T *output, c
 
 // Premultiplied colour (CHANNELS 2 or 4, alpha last) back to straight colour,
 // then stored: the colour channels are divided by the pixel's alpha (0 where
-// alpha is at most ALPHA_EPSILON, a fifth of a 16-bit step) and clamped to
-// bounds[ch] .. bounds[CHANNELS + ch], the input's range joined with 0-1:
-// ringing can leave a premultiplied colour above a small alpha.
+// alpha is at most ALPHA_EPSILON: where an integer alpha stores as 0, else a
+// fifth of a 16-bit step) and clamped to bounds[ch] .. bounds[CHANNELS + ch],
+// the input's range joined with 0-1: ringing can leave a premultiplied colour
+// above a small alpha.
+#if defined(OUT_UCHAR)
+#define ALPHA_EPSILON (0.5f / 255.0f)
+#elif defined(OUT_USHORT)
+#define ALPHA_EPSILON (0.5f / 65535.0f)
+#else
 #define ALPHA_EPSILON (0.2f / 65535.0f)
+#endif
 
 __kernel void store_unpremultiplied(__global const float *input, __global OUT_T *output,
                                     const int pixels, __global const float *bounds)

@@ -430,7 +430,7 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
 
     in_worker = multiprocessing.parent_process() is not None
     if in_worker and _batch_stopped is not None and _batch_stopped.is_set():
-        return None, "not started: the batch was stopped"
+        return None, f"{input_path}: not started: the batch was stopped"
     if in_worker:
         # Stoppable while it works (its temporary file is removed); idle, the
         # worker ignores signals (`_worker_ignores_signals`) and the parent ends it.
@@ -443,7 +443,7 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
     except (Terminated, KeyboardInterrupt):
         if not in_worker:
             raise  # the whole command was stopped
-        return None, "stopped by a signal before it was written"
+        return None, f"{input_path}: stopped by a signal before it was written"
     except (UsageError, ImageFileError, ValueError, OSError) as error:
         return None, _one_line(error)
     except Exception as error:  # noqa: BLE001 - reported per file, the batch goes on
@@ -533,9 +533,16 @@ def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
     """
     from .imagefile import same_file
 
-    pairs, owner = [], {}
+    pairs, owner, seen = [], {}, set()
     for input_path, name in inputs:
+        source = os.path.normcase(str(input_path.resolve()))
+        if source in seen:  # named twice, or found through two folders given
+            continue
+        seen.add(source)
         output_path = out_dir / name
+        if same_file(input_path, output_path):
+            raise UsageError(f"{input_path}: its output {output_path} would be the input "
+                             f"itself; choose another -o folder")
         key = os.path.normcase(str(output_path.resolve()))
         if key in owner:
             if same_file(owner[key], input_path):
@@ -585,6 +592,9 @@ def _cmd_upsample(args) -> int:
     if args.output_dir is None:
         if len(args.paths) != 2:
             raise UsageError("give IN and OUT, or several inputs with -o DIR")
+        if args.recursive or args.jobs > 1 or args.overwrite:
+            raise UsageError("-r, --jobs and --overwrite apply to batches (-o DIR); with IN OUT, "
+                             "OUT is simply replaced")
         _upsample_file(args, params, *args.paths)
         return EXIT_OK
     choose_device(args.device)  # a bad --device is one error, not one per file

@@ -7,11 +7,13 @@ device is made in exactly one place.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import hashlib
 import os
 import re
+import signal
 import sys
 import tempfile
 import threading
@@ -192,6 +194,10 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
     entries = list_devices()
     if not entries:
         raise OpenCLUnavailable(INSTALL_HINT)
+    if isinstance(spec, int) and not isinstance(spec, bool):
+        spec = str(spec)  # device=1 means index 1, as "1" does
+    elif spec is not None and not isinstance(spec, str):
+        raise DeviceNotFound(f"device must be an index or a name, got {spec!r}")
     for candidate in (spec, os.environ.get("PIXMIG_DEVICE")):
         if candidate:
             if _PLATFORM_DEVICE.match(candidate.strip()):
@@ -226,6 +232,24 @@ def _match_pyopencl_ctx(spec: str, entries: list[DeviceEntry],
     return _match(device_spec, on_platform)
 
 
+@contextlib.contextmanager
+def _keeping_sigterm_handler():
+    """Put SIGTERM's handler back after the block.
+
+    PoCL installs its own SIGTERM handler, with SA_RESETHAND, when it creates
+    its first context: a second SIGTERM (``timeout`` sends one to the process
+    and one to its group) then killed the process before `pixmig` could
+    remove its temporary file.
+    """
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGTERM) if main else None
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
 class Runtime:
     """One context and queue, with its program and kernel caches."""
 
@@ -234,7 +258,8 @@ class Runtime:
         _, device = _all_devices()[entry.index]
         self.entry = entry
         self.device = device
-        self.context = cl.Context([device])
+        with _keeping_sigterm_handler():
+            self.context = cl.Context([device])
         self.queue = cl.CommandQueue(self.context)
         self._programs: dict[tuple[str, str], object] = {}
         self._kernels: dict[tuple[str, str, str], object] = {}

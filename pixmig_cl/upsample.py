@@ -183,17 +183,18 @@ def _params(preset: str | None, overrides: dict) -> MigrateParams:
     return replace(base, **{k: v for k, v in overrides.items() if v is not None}).check()
 
 
-def _as_float_image(image) -> tuple[np.ndarray, np.dtype, bool]:
-    """Normalise to float32 (rows, cols, channels) in 0-1 (integers) or as is (floats)."""
+def _as_float_image(image, name: str = "image") -> tuple[np.ndarray, np.dtype, bool]:
+    """Normalise to float32 (rows, cols, channels) in 0-1 (integers) or as is (floats);
+    `name` is the argument's, for the messages."""
     if isinstance(image, np.ma.MaskedArray):
         raise ValueError("masked arrays are not supported: fill the masked pixels first "
                          "(image.filled(value)) or pass the mask as an alpha channel")
     image = np.asarray(image)
     if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
-        raise ValueError(f"image must have shape (rows, cols) or (rows, cols, 1-4 channels); "
+        raise ValueError(f"{name} must have shape (rows, cols) or (rows, cols, 1-4 channels); "
                          f"got {image.shape}")
     if image.shape[0] < 1 or image.shape[1] < 1:
-        raise ValueError(f"image is empty: shape {image.shape}")
+        raise ValueError(f"{name} is empty: shape {image.shape}")
     dtype = image.dtype  # the result's; the work is on native byte order
     if not dtype.isnative:
         image = image.astype(dtype.newbyteorder("="))
@@ -206,9 +207,9 @@ def _as_float_image(image) -> tuple[np.ndarray, np.dtype, bool]:
     elif np.issubdtype(image.dtype, np.floating):
         data = image.astype(np.float32)
         if not np.all(np.isfinite(data)):
-            raise ValueError("image holds NaN or infinite values; replace them first")
+            raise ValueError(f"{name} holds NaN or infinite values; replace them first")
     else:
-        raise ValueError(f"unsupported image dtype {dtype}; use uint8, uint16 or float")
+        raise ValueError(f"unsupported {name} dtype {dtype}; use uint8, uint16 or float")
     grey = data.ndim == 2
     if grey:
         data = data[:, :, None]
@@ -253,6 +254,9 @@ def premultiply(colour: np.ndarray) -> np.ndarray:
     """
     flat = colour.reshape(-1, colour.shape[-1])
     bounds = np.stack([np.minimum(flat.min(axis=0), 0), np.maximum(flat.max(axis=0), 1)])
+    # Negative alpha (a float input's) is taken as 0: it must weigh nothing, in
+    # the colour and in the alpha the colour is divided by.
+    np.maximum(colour[..., -1:], 0, out=colour[..., -1:])
     colour[..., :-1] *= colour[..., -1:]
     return bounds.astype(np.float32)
 

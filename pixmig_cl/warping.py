@@ -95,7 +95,9 @@ def segment(image, *, segment_size=40.0, compactness=150.0) -> np.ndarray:
     segment_size = check_float("segment_size", segment_size, low=4, high=400)
     compactness = check_float("compactness", compactness, above=0)
     colour, _, _ = _as_float_image(image)
-    rows, cols, _ = colour.shape
+    rows, cols, channels = colour.shape
+    if has_alpha(channels):
+        premultiply(colour)  # hidden colour under alpha 0 must not shape the regions
     rgb = _colour_channels(colour).astype(np.float64) * 255.0
     n_segments = max(int(round(rows * cols / float(segment_size) ** 2)), 1)
     # scikit-image rescales the image to 0-1 and divides colour distances by
@@ -238,7 +240,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     colour, dtype, grey = _as_float_image(image)
     rows, cols, _ = colour.shape
     if picture is not None:
-        moved, dtype, grey = _as_float_image(picture)
+        moved, dtype, grey = _as_float_image(picture, "picture")
         if moved.shape[:2] != (rows, cols):
             raise ParameterError(f"picture must have the image's {rows} rows and {cols} "
                                  f"columns, got shape {np.shape(picture)}")

@@ -73,11 +73,17 @@ def straight_range(image):
     return np.stack([np.minimum(flat.min(0), 0), np.maximum(flat.max(0), 1)])
 
 
-def unpremultiply_reference(result, bounds):
-    """Colour over alpha (0 where alpha <= 0.2 / 65535), clamped to `bounds`."""
+def alpha_epsilon(dtype) -> float:
+    """The alpha at or below which colour stores as 0: where the output's alpha is 0."""
+    return {np.dtype(np.uint8): 0.5 / 255, np.dtype(np.uint16): 0.5 / 65535}.get(
+        np.dtype(dtype), 0.2 / 65535)
+
+
+def unpremultiply_reference(result, bounds, dtype=np.float32):
+    """Colour over alpha (0 where alpha <= `alpha_epsilon(dtype)`), clamped to `bounds`."""
     result = np.array(result, np.float64)
     alpha = result[..., -1:]
-    visible = alpha > 0.2 / 65535
+    visible = alpha > alpha_epsilon(dtype)
     straight = np.where(visible, result[..., :-1] / np.where(visible, alpha, 1), 0)
     result[..., :-1] = np.clip(straight, bounds[0, :-1], bounds[1, :-1])
     return result
@@ -90,6 +96,7 @@ def premultiplied_reference(reference, image, *args, **kwargs):
     image = np.asarray(image, np.float64)
     if image.ndim != 3 or image.shape[2] not in (2, 4):
         return reference(image, *args, **kwargs)
-    premultiplied = np.concatenate([image[..., :-1] * image[..., -1:], image[..., -1:]], -1)
+    alpha = np.maximum(image[..., -1:], 0)  # negative alpha counts as 0
+    premultiplied = np.concatenate([image[..., :-1] * alpha, alpha], -1)
     return unpremultiply_reference(reference(premultiplied, *args, **kwargs),
                                    straight_range(image))

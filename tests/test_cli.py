@@ -586,3 +586,38 @@ def test_stopping_a_parallel_batch(tmp_path, rng, group):
             break
         time.sleep(0.1)
     assert not leftover, f"processes outlived the batch: {leftover}"
+
+
+def test_batch_refuses_writing_over_its_inputs_and_dedupes(tmp_path, rng, capsys):
+    folder = tmp_path / "in"
+    (folder / "sub").mkdir(parents=True)
+    write_image(folder / "a.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    write_image(folder / "sub" / "b.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    code, _, err = run(["upsample", folder / "a.png", "-o", folder, "-s", "2"], capsys)
+    _assert_usage_error(code, err, "would be the input itself")
+    # b.png is found through both folders: done once.
+    out = tmp_path / "out"
+    code, _, err = run(["upsample", folder, folder / "sub", "-o", out, "-s", "2", "-r", "-q"],
+                       capsys)
+    assert code == 0 and "2 written, 0 skipped, 0 failed" in err, err
+
+
+@pytest.mark.parametrize("flag", [["-r"], ["--jobs", "2"], ["--overwrite"]])
+def test_batch_flags_with_in_out_are_refused(tmp_path, photo, capsys, flag):
+    path, _ = photo
+    code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2"] + flag, capsys)
+    _assert_usage_error(code, err, "apply to batches (-o DIR)")
+
+
+def test_pocl_does_not_take_over_sigterm():
+    """PoCL's own SIGTERM handler (SA_RESETHAND) made a second SIGTERM fatal."""
+    code = ("import os, signal, time, numpy as np, pixmig_cl\n"
+            "hits = []\n"
+            "signal.signal(signal.SIGTERM, lambda *a: hits.append(1))\n"
+            "pixmig_cl.upsample(np.zeros((4, 4), np.uint8), 2)\n"
+            "for _ in range(3):\n"
+            "    os.kill(os.getpid(), signal.SIGTERM); time.sleep(0.05)\n"
+            "print(len(hits))\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    assert proc.returncode == 0 and proc.stdout.strip() == "3", (proc.returncode, proc.stderr)

@@ -205,3 +205,29 @@ def test_float_alpha_outside_0_1_keeps_the_colour():
     result = pixmig_cl.upsample(image, 2, method="nearest")
     np.testing.assert_allclose(result[..., :3], 0.5, rtol=1e-6)
     np.testing.assert_array_equal(result[..., 3], 2.0)
+
+
+def test_negative_float_alpha_is_transparent():
+    image = np.zeros((2, 2, 2), np.float32)
+    image[:, 0] = (0.2, 1.0)
+    for hidden in (0.0, 1.0):
+        image[:, 1] = (hidden, -0.5)
+        result = pixmig_cl.upsample(image, 4, method="bilinear")
+        assert result[..., 1].min() == 0  # negative alpha counts as 0
+        visible = result[..., 1] > 0.05
+        np.testing.assert_allclose(result[..., 0][visible], 0.2, atol=1e-6)
+
+
+@pytest.mark.parametrize("method", ["migrate", "roundup", "bicubic"])
+def test_uint8_pixels_stored_transparent_have_no_colour(method):
+    rng = np.random.default_rng(2)
+    image = rng.integers(0, 256, (16, 16, 4), dtype=np.uint8)
+    image[..., 3] = np.where(rng.random((16, 16)) < 0.5, 0, 255)
+    result = pixmig_cl.upsample(image, 4, method=method)
+    assert result[result[..., 3] == 0][:, :3].max(initial=0) == 0
+
+
+def test_device_given_as_an_int_is_an_index(rt):
+    image = np.zeros((4, 4), np.uint8)
+    np.testing.assert_array_equal(pixmig_cl.upsample(image, 2, device=0),
+                                  pixmig_cl.upsample(image, 2, device="0"))

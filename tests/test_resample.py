@@ -5,7 +5,8 @@ import pytest
 
 from pixmig_cl import stages
 
-from .patterns import SHAPES, random_image, structured, unpremultiply_reference, upload
+from .patterns import (SHAPES, alpha_epsilon, random_image, structured,
+                       unpremultiply_reference, upload)
 from .reference import resample as ref
 
 METHODS = ["nearest", "bilinear", "bicubic"]
@@ -162,12 +163,13 @@ def test_store_unpremultiplied_kernel_reference(rt, rng, out_dtype, channels):
 
     Tolerance: float outputs within 2 ulp of the float64 quotient (one float32
     division); integer outputs exact except within max * 2^-21 of a half-code
-    (one code); colour 0 wherever alpha <= 0.2 / 65535."""
+    (one code); colour 0 wherever the stored alpha is 0 (`alpha_epsilon`)."""
     from .reference.interpolate import store as ref_store
 
     premultiplied = {"random": rng.random((7, 9, channels), dtype=np.float32)}
     premultiplied["random"][..., :-1] *= premultiplied["random"][..., -1:]
-    premultiplied["random"][0, :3, -1] = (0.0, 0.1 / 65535, 0.3 / 65535)  # about transparent
+    premultiplied["random"][0, :5, -1] = (0.0, 0.1 / 65535, 0.3 / 65535, 0.4 / 255,
+                                          0.6 / 255)  # about transparent, each side
     # Ringing: colour above its small alpha, and below 0.
     premultiplied["random"][1, :3, 0] = (0.05, -0.02, 0.9)
     premultiplied["random"][1, :3, -1] = (0.01, 0.01, 0.3)
@@ -181,7 +183,7 @@ def test_store_unpremultiplied_kernel_reference(rt, rng, out_dtype, channels):
             stages.store_unpremultiplied(rt, upload(rt, floats), out, floats.shape, out_dtype,
                                          upload(rt, bounds.astype(np.float32)))
             got = stages.from_device(rt, out, floats.shape, out_dtype)
-            want = unpremultiply_reference(floats, bounds)
+            want = unpremultiply_reference(floats, bounds, out_dtype)
             if out_dtype == np.float32:
                 np.testing.assert_allclose(got, want, rtol=2.4e-7, atol=0, err_msg=name)
                 continue
@@ -190,5 +192,5 @@ def test_store_unpremultiplied_kernel_reference(rt, rng, out_dtype, channels):
             near_half = np.abs(product - np.floor(product) - 0.5) < top * 2.0**-21
             diff = np.abs(got.astype(np.int64) - ref_store(want, out_dtype).astype(np.int64))
             assert diff[~near_half].max(initial=0) == 0 and diff.max(initial=0) <= 1, name
-            invisible = floats[..., -1] <= 0.2 / 65535
+            invisible = floats[..., -1] <= alpha_epsilon(out_dtype)
             assert np.all(got[..., :-1][invisible] == 0), name

@@ -207,3 +207,19 @@ def test_picture_moves_exactly_as_the_image(rng):
     np.testing.assert_array_equal(grey, plain[..., 1])
     with pytest.raises(ValueError, match="picture must have the image's 48 rows and 64"):
         pixmig_cl.warp(image, picture=image[:10], **settings)
+
+
+def test_hidden_colour_does_not_shape_the_regions():
+    """segment (and so warp) sees premultiplied colour: what lies under alpha 0 is
+    not part of the picture."""
+    rng = np.random.default_rng(8)
+    base = rng.integers(0, 256, (32, 32, 4), dtype=np.uint8)
+    base[..., 3] = 0
+    base[8:24, 8:24, 3] = 255
+    white, black = base.copy(), base.copy()
+    white[base[..., 3] == 0, :3] = 255
+    black[base[..., 3] == 0, :3] = 0
+    np.testing.assert_array_equal(W.segment(white, segment_size=10),
+                                  W.segment(black, segment_size=10))
+    np.testing.assert_array_equal(pixmig_cl.warp(white, seed=3, style="none", segment_size=10),
+                                  pixmig_cl.warp(black, seed=3, style="none", segment_size=10))
