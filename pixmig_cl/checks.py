@@ -57,6 +57,14 @@ def check_bool(name: str, value) -> bool:
     raise ParameterError(f"{name} must be true or false, got {value!r}")
 
 
+def check_callback(name: str, value):
+    """None, or something callable as ``value(done, total)``."""
+    if value is not None and not callable(value):
+        raise ParameterError(f"{name} must be a function called as {name}(done, total), or "
+                             f"None; got {value!r}")
+    return value
+
+
 def check_seed(seed, name: str = "seed") -> int:
     """A seed for numpy's generators and the kernels' hashes: an int in [0, 2**32)."""
     if not isinstance(seed, numbers.Integral) or isinstance(seed, (bool, np.bool_)) \

@@ -32,7 +32,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_int
+from .checks import ParameterError, check_bool, check_int
 from .runtime import get_runtime
 from .upsample import _as_input_dtype
 
@@ -401,7 +401,10 @@ class TiledUpsample:
         unknown = sorted(set(params) - allowed)
         if unknown:
             raise ParameterError(f"unknown {method} parameter(s) {', '.join(unknown)}; "
-                            f"known: {', '.join(sorted(allowed))}")
+                                 f"known: {', '.join(sorted(allowed))}")
+        for name in ("cross", "prefilter"):
+            if name in params:
+                check_bool(name, params[name])
 
     @property
     def tiles(self) -> int:

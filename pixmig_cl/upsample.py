@@ -7,7 +7,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_bool, check_float, check_int
+from .checks import ParameterError, check_bool, check_callback, check_float, check_int
 from .runtime import get_runtime
 
 METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
@@ -339,6 +339,7 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
         pixels; pixel (i, j) starts at ((i + 0.5) U - 0.5, (j + 0.5) U - 0.5).
     """
     scale = _check_scale(scale)
+    check_callback("progress", progress)
     settings = _params(preset, params)
     colour, _, _ = _as_float_image(image)
     rows, cols, channels = colour.shape
@@ -395,6 +396,7 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
     """
     from .tiling import TiledUpsample
 
+    check_callback("progress", progress)
     job = TiledUpsample(image, scale, method=method, preset=preset, device=device, tile=tile,
                         **params)
     return job.run(progress=progress)

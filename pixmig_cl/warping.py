@@ -8,7 +8,8 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_bool, check_float, check_int, check_seed
+from .checks import (ParameterError, check_bool, check_callback, check_float, check_int,
+                     check_seed)
 from .runtime import get_runtime
 from .tiling import check_lattice_fits
 from .upsample import _as_float_image, _as_input_dtype, _device_dtype, has_alpha, premultiply
@@ -233,6 +234,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                           iterations=iterations, smooth=smooth, **params).check()
     if seed is not None:
         seed = check_seed(seed)
+    check_callback("progress", progress)
     if style != "none":
         from .painterly import check_size
 

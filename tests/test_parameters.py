@@ -91,3 +91,19 @@ def test_bool_parameters_take_true_false_1_and_0():
     for value in ("yes", 2, np.ones(2)):
         with pytest.raises(ParameterError, match="smooth must be true or false"):
             pixmig_cl.warp(IMAGE, seed=1, smooth=value)
+
+
+@pytest.mark.parametrize("call", [
+    lambda: pixmig_cl.upsample(IMAGE, 2, progress=5),
+    lambda: pixmig_cl.migrate_lattice(IMAGE, 2, progress="bar"),
+    lambda: pixmig_cl.warp(IMAGE, seed=1, progress=5),
+])
+def test_progress_must_be_callable(call):
+    with pytest.raises(ParameterError, match="progress must be a function"):
+        call()
+
+
+@pytest.mark.parametrize("kwargs", [dict(cross="yes"), dict(cross=None), dict(prefilter=2)])
+def test_filter_switches_are_booleans(kwargs):
+    with pytest.raises(ParameterError, match="must be true or false"):
+        pixmig_cl.upsample(IMAGE, 2, method="roundup", **kwargs)
