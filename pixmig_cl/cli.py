@@ -424,50 +424,69 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
 
     Internal errors are reported like bad input, so that the batch goes on.
     """
-    import multiprocessing
-
     from .imagefile import ImageFileError, limits
 
-    in_worker = multiprocessing.parent_process() is not None
-    if in_worker and _batch_stopped is not None and _batch_stopped.is_set():
+    in_worker = _batch_stopped is not None  # set by `_worker_setup` only
+    if in_worker and _batch_stopped.is_set():
         return None, f"{input_path}: not started: the batch was stopped"
     if in_worker:
-        # Stoppable while it works (its temporary file is removed); idle, the
-        # worker ignores signals (`_worker_ignores_signals`) and the parent ends it.
+        # Stoppable while it works: its temporary file is removed.
         signal.signal(signal.SIGTERM, _raise_terminated)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         warnings.showwarning = _show_warning
     try:
         with limits(max_pixels=args.max_pixels, max_output_pixels=args.max_output_pixels):
             return _upsample_file(args, params, input_path, output_path, bars=bars), None
-    except (Terminated, KeyboardInterrupt):
+    except (Terminated, KeyboardInterrupt) as stopped:
         if not in_worker:
             raise  # the whole command was stopped
-        return None, f"{input_path}: stopped by a signal before it was written"
+        # A worker is only signalled when everything stops (Ctrl-C, `timeout`, or its
+        # parent's death): its temporary file is gone, and so is it.  Returning to
+        # the executor's queue could wait forever on a parent that no longer exists.
+        os._exit(130 if isinstance(stopped, KeyboardInterrupt) else 128 + signal.SIGTERM)
     except (UsageError, ImageFileError, ValueError, OSError) as error:
         return None, _one_line(error)
     except Exception as error:  # noqa: BLE001 - reported per file, the batch goes on
         return None, f"internal error: {type(error).__name__}: {_one_line(error)}"
     finally:
-        if in_worker:
-            _worker_ignores_signals()
+        if in_worker:  # idle, a signal just ends the worker (the parent sees to the rest)
+            _signals_end_the_process()
 
 
 #: In a --jobs worker, the parent's "stop" event: files queued to the worker
 #: before the batch was stopped are then skipped (the executor cannot cancel them).
 _batch_stopped = None
 
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
 
 def _worker_setup(stopped):
+    """A --jobs worker's start: it dies with its parent, then takes signals again
+    (the parent blocked them while it started the workers)."""
     global _batch_stopped
     _batch_stopped = stopped
-    _worker_ignores_signals()
+    _die_with_parent()
+    _signals_end_the_process()
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
 
 
-def _worker_ignores_signals():
-    """A --jobs worker between files: SIGINT and SIGTERM are left to the parent."""
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _signals_end_the_process():
+    for sig in _STOP_SIGNALS:  # quietly: no traceback from an idle worker
+        signal.signal(sig, signal.SIG_DFL)
+
+
+def _die_with_parent():
+    """Linux: SIGTERM this process when its parent dies, so a killed `pixmig` leaves
+    no worker behind (one in the middle of a file removes its temporary file
+    first).  Elsewhere nothing: the executor's pipes end the workers."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
 
 def _run_in_workers(args, params, todo, report):
@@ -478,7 +497,9 @@ def _run_in_workers(args, params, todo, report):
     they could leave it waiting forever.  Then the files not started are
     dropped, the running ones end (whole, unless the signal reached the
     workers too, which then stop and remove their temporary files), and the
-    signal is raised again once the pool is shut down.
+    signal is raised again once the pool is shut down.  A worker that dies
+    (killed, out of memory) fails the files not done, whose temporary files
+    are removed.
     """
     import concurrent.futures
     import multiprocessing
@@ -494,15 +515,24 @@ def _run_in_workers(args, params, todo, report):
     main_thread = threading.current_thread() is threading.main_thread()
     previous = {}
     if main_thread:
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in _STOP_SIGNALS:
             previous[sig] = signal.signal(sig, request_stop)
+    outputs = dict(todo)
+    started = time.time()
+    lost = []  # (input, exception name) of files whose worker died
     try:
-        # Spawned workers: each gets a fresh OpenCL runtime of its own.
-        with concurrent.futures.ProcessPoolExecutor(
+        # Spawned workers: each gets a fresh OpenCL runtime of its own.  They start
+        # with the stop signals blocked, so a Ctrl-C then does not break their start.
+        signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
+        try:
+            pool = concurrent.futures.ProcessPoolExecutor(
                 max_workers=min(args.jobs, len(todo)), mp_context=context,
-                initializer=_worker_setup, initargs=(stopped,)) as pool:
+                initializer=_worker_setup, initargs=(stopped,))
             pending = {pool.submit(_upsample_job, args, params, *pair): pair[0]
                        for pair in todo}
+        finally:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+        with pool:
             while pending and not stop:
                 finished, _ = concurrent.futures.wait(
                     pending, timeout=0.2, return_when=concurrent.futures.FIRST_COMPLETED)
@@ -510,9 +540,9 @@ def _run_in_workers(args, params, todo, report):
                     input_path = pending.pop(future)
                     try:
                         line, error = future.result()
-                    except Exception as died:  # noqa: BLE001 - a worker that died
-                        line, error = None, f"internal error: {type(died).__name__}: " \
-                                            f"{_one_line(died)}"
+                    except Exception as error:  # noqa: BLE001 - a worker that died
+                        lost.append((input_path, type(error).__name__))
+                        continue
                     report(input_path, line, error)
             if stop:
                 pool.shutdown(wait=True, cancel_futures=True)
@@ -521,6 +551,22 @@ def _run_in_workers(args, params, todo, report):
             signal.signal(sig, handler)
     if stop:
         raise KeyboardInterrupt if stop[0] == signal.SIGINT else Terminated()
+    # The pool is down and its workers gone: what did the files of a broken pool become?
+    for input_path, kind in lost:
+        output = outputs[input_path]
+        _remove_temporaries(output)
+        if output.exists() and output.stat().st_mtime >= started:
+            report(input_path, f"wrote {output}", None)  # renamed into place, whole
+        else:
+            report(input_path, None, f"{input_path}: internal error: a worker died ({kind})")
+
+
+def _remove_temporaries(output_path: Path):
+    """The temporary files `imagefile._atomic_write` may have left for `output_path`
+    (a worker killed while writing cannot remove its own)."""
+    for leftover in output_path.parent.glob(f".{output_path.stem}.*{output_path.suffix}"):
+        if len(leftover.name) == len(output_path.name) + 10:  # "." + stem + "." + 8 + suffix
+            leftover.unlink(missing_ok=True)
 
 
 def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:

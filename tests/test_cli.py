@@ -576,16 +576,7 @@ def test_stopping_a_parallel_batch(tmp_path, rng, group):
     for name in names:  # whatever was written is whole
         assert read_image(out / name).shape == (512, 512, 3)
     assert len(names) <= (0 if group else 2), (names, err)
-    import time
-
-    deadline = time.monotonic() + 10  # workers and the resource tracker exit after it
-    while time.monotonic() < deadline:
-        leftover = subprocess.run(["pgrep", "-a", "-s", str(proc.pid)], capture_output=True,
-                                  text=True).stdout.strip()
-        if not leftover:
-            break
-        time.sleep(0.1)
-    assert not leftover, f"processes outlived the batch: {leftover}"
+    assert _session_gone(proc.pid) == ""  # workers and the resource tracker follow it
 
 
 def test_batch_refuses_writing_over_its_inputs_and_dedupes(tmp_path, rng, capsys):
@@ -621,3 +612,48 @@ def test_pocl_does_not_take_over_sigterm():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
     assert proc.returncode == 0 and proc.stdout.strip() == "3", (proc.returncode, proc.stderr)
+
+
+def _session_gone(pid, seconds=15):
+    import time
+
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        left = subprocess.run(["pgrep", "-a", "-s", str(pid)], capture_output=True,
+                              text=True).stdout.strip()
+        if not left:
+            return ""
+        time.sleep(0.1)
+    return left
+
+
+def test_killed_batch_leaves_no_worker_and_no_temporary(tmp_path, rng):
+    """SIGKILL of `pixmig` itself: its workers follow it (PR_SET_PDEATHSIG) and remove
+    their temporary files."""
+    proc, out = _start_batch(tmp_path, rng)
+    proc.kill()
+    proc.communicate(timeout=60)
+    assert _session_gone(proc.pid) == ""
+    assert not [p.name for p in out.iterdir() if p.name.startswith(".")]
+
+
+def test_a_dead_worker_fails_only_what_it_lost(tmp_path, rng):
+    """A worker killed mid-file (out of memory, say): the batch ends with a true summary,
+    no temporary file, and every file it reports written is whole."""
+    import re
+    import signal
+
+    proc, out = _start_batch(tmp_path, rng)
+    workers = subprocess.run(["pgrep", "-P", str(proc.pid), "-f", "spawn_main"],
+                             capture_output=True, text=True).stdout.split()
+    assert workers, "no worker process found"
+    os.kill(int(workers[0]), signal.SIGKILL)
+    _, err = proc.communicate(timeout=90)
+    assert proc.returncode == 2, err
+    written, failed = map(int, re.search(r"(\d+) written, 0 skipped, (\d+) failed", err).groups())
+    names = sorted(p.name for p in out.iterdir())
+    assert not [n for n in names if n.startswith(".")], names
+    assert written + failed == 4 and failed >= 1 and len(names) == written, (names, err)
+    for name in names:
+        assert read_image(out / name).shape == (512, 512, 3)
+    assert _session_gone(proc.pid) == ""
