@@ -363,7 +363,17 @@ def _upsample_params(args) -> dict:
         raise UsageError("--iterations, --preset and --param apply to --method migrate only")
     if not args.textures and (args.enrich_strength is not None or args.enrich_seed is not None):
         raise UsageError("--strength and --enrich-seed apply to --enrich only")
-    return _migrate_params(args) if args.method == "migrate" else filter_options
+    params = _migrate_params(args) if args.method == "migrate" else filter_options
+    # Checked once here: in a batch, a bad value is one error, not one per file.
+    if args.method == "migrate":
+        from .upsample import _params
+
+        _params(args.preset, params)
+    elif args.method in FILTER_OPTIONS:
+        from .tiling import TiledUpsample
+
+        TiledUpsample._check_filter(args.method, params)
+    return params
 
 
 def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> str:

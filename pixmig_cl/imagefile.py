@@ -600,14 +600,21 @@ def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
 
 
 def convert_depth(image: np.ndarray, dtype) -> np.ndarray:
-    """Convert between uint8, uint16 and float32 (0-1) sample types."""
+    """Convert between uint8, uint16 and float32 (0-1) sample types.
+
+    With alpha (2 or 4 channels), a pixel whose alpha converts to 0 in an
+    integer type gets colour 0, as `upsample` stores it.
+    """
     dtype = np.dtype(dtype)
     if image.dtype == dtype:
         return image
     scale = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
     value = image.astype(np.float64) / scale.get(image.dtype, 1.0)
     if dtype in scale:
-        return np.clip(np.rint(value * scale[dtype]), 0, scale[dtype]).astype(dtype)
+        out = np.clip(np.rint(value * scale[dtype]), 0, scale[dtype]).astype(dtype)
+        if out.ndim == 3 and out.shape[2] in (2, 4):
+            out[..., :-1] *= (out[..., -1:] != 0).astype(dtype)
+        return out
     return value.astype(dtype)
 
 

@@ -657,3 +657,25 @@ def test_a_dead_worker_fails_only_what_it_lost(tmp_path, rng):
     for name in names:
         assert read_image(out / name).shape == (512, 512, 3)
     assert _session_gone(proc.pid) == ""
+
+
+def test_a_bad_value_in_a_batch_is_one_error(tmp_path, rng, capsys):
+    for name in ("a.png", "b.png", "c.png"):
+        write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    code, _, err = run(["upsample", tmp_path, "-o", tmp_path / "out", "-s", "2", "-m", "roundup",
+                        "--mask", "0"], capsys)
+    _assert_usage_error(code, err, "--mask must be an integer from 1 to")
+
+
+def test_depth_conversion_keeps_transparent_pixels_colourless(tmp_path, capsys):
+    image = np.zeros((6, 6, 4), np.uint16)
+    image[..., :3] = 40000
+    image[..., 3] = np.where(np.arange(6) < 3, 100, 65535)[None, :]  # 100 rounds to 0 in 8 bits
+    src = tmp_path / "in.png"
+    write_image(src, image)
+    code, _, err = run(["upsample", src, tmp_path / "o.png", "-s", "2", "--depth", "8", "-q"],
+                       capsys)
+    assert code == 0, err
+    result = read_image(tmp_path / "o.png")
+    assert result.dtype == np.uint8 and (result[..., 3] == 0).any()
+    assert result[result[..., 3] == 0][:, :3].max() == 0
