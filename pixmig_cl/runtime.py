@@ -11,6 +11,7 @@ import contextlib
 import ctypes
 import ctypes.util
 import hashlib
+import numbers
 import os
 import re
 import signal
@@ -194,8 +195,8 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
     entries = list_devices()
     if not entries:
         raise OpenCLUnavailable(INSTALL_HINT)
-    if isinstance(spec, int) and not isinstance(spec, bool):
-        spec = str(spec)  # device=1 means index 1, as "1" does
+    if isinstance(spec, numbers.Integral) and not isinstance(spec, bool):
+        spec = str(int(spec))  # device=1 means index 1, as "1" does
     elif spec is not None and not isinstance(spec, str):
         raise DeviceNotFound(f"device must be an index or a name, got {spec!r}")
     for candidate in (spec, os.environ.get("PIXMIG_DEVICE")):
