@@ -599,7 +599,7 @@ def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
         if same_file(input_path, output_path):
             raise UsageError(f"{input_path}: its output {output_path} would be the input "
                              f"itself; choose another -o folder")
-        key = os.path.normcase(str(output_path.resolve()))
+        key = _name_key(output_path)
         if key in owner:
             if same_file(owner[key], input_path):
                 continue
@@ -608,6 +608,12 @@ def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
         owner[key] = input_path
         pairs.append((input_path, output_path))
     return pairs
+
+
+def _name_key(path: Path) -> str:
+    """How the file system compares names: macOS and Windows ignore case."""
+    name = os.path.normcase(str(path.resolve()))
+    return name.lower() if sys.platform == "darwin" else name
 
 
 def batch_inputs(paths, recursive: bool = False, skip: Path | None = None):
@@ -931,7 +937,7 @@ def _restore_sigterm(previous):
 
 def _as_option(message: str, args) -> str:
     """'segment_size must ...' as '--segment-size must ...' where the command has that option."""
-    match = re.match(r"([a-z_]+) must ", message)
+    match = re.match(r"([a-z_]+)(?= (?:\([^)]*\) )?must )", message)
     if match:
         option = "--" + match.group(1).replace("_", "-")
         if option in getattr(args, "option_names", ()):

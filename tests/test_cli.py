@@ -679,3 +679,9 @@ def test_depth_conversion_keeps_transparent_pixels_colourless(tmp_path, capsys):
     result = read_image(tmp_path / "o.png")
     assert result.dtype == np.uint8 and (result[..., 3] == 0).any()
     assert result[result[..., 3] == 0][:, :3].max() == 0
+
+
+def test_option_names_with_a_note_in_brackets(tmp_path, photo, capsys):
+    path, _ = photo
+    code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2", "--tile", "0"], capsys)
+    _assert_usage_error(code, err, "--tile (input pixels) must be a whole number >= 1")
