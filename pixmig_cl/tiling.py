@@ -34,7 +34,7 @@ import numpy as np
 from . import stages
 from .checks import ParameterError, check_bool, check_int
 from .runtime import get_runtime
-from .upsample import _as_input_dtype
+from .upsample import _as_input_dtype, channel_range
 
 # Device memory one tile may use (also capped at a quarter of the device's
 # memory): CPU devices' buffers are host memory, so they get less.
@@ -150,13 +150,6 @@ def plan_bands(rows: int, cols: int, side: int, band_rows: int) -> list[list[Til
     return bands
 
 
-def _channel_bounds(colour: np.ndarray) -> np.ndarray:
-    """Per channel the range the back-projection may not leave, shape (2, channels):
-    the nominal [0, 1] joined with the image's own minimum and maximum."""
-    flat = np.asarray(colour, np.float32).reshape(-1, colour.shape[-1])
-    return np.stack([np.minimum(flat.min(axis=0), 0), np.maximum(flat.max(axis=0), 1)])
-
-
 class _MigrateRenderer:
     """One lattice (the image, or a strip of it) relaxed once; output windows per tile.
 
@@ -187,7 +180,7 @@ class _MigrateRenderer:
                     rt, self.position, self.colour_buf, self.source_buf, rows, cols, channels,
                     scale, settings.backproject_scale, settings.backproject, self.rings)
                 if bounds is None:  # the whole image's range (a strip gets it passed)
-                    bounds = _channel_bounds(colour)
+                    bounds = channel_range(colour)
                 lo, hi = stages.backprojection_range(rt, self.source_buf, rows, cols, channels,
                                                      settings.backproject_slack, bounds)
                 self.residual = (residual, lo, hi)
@@ -418,7 +411,7 @@ class TiledUpsample:
         rows = self.colour.shape[0]
         first, end = max(row0 - LATTICE_HALO, 0), min(row1 + LATTICE_HALO, rows)
         if self._bounds is None:
-            self._bounds = _channel_bounds(self.colour)
+            self._bounds = channel_range(self.colour)
         renderer = _MigrateRenderer(self.rt, self.colour[first:end], self.scale, self.out_dtype,
                                     self.settings, progress, origin=first, bounds=self._bounds,
                                     alpha_bounds=self.alpha_bounds)

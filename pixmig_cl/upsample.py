@@ -252,13 +252,20 @@ def premultiply(colour: np.ndarray) -> np.ndarray:
     migrate's back-projection) that leaves a premultiplied colour above its
     small alpha would divide out to a glaring fringe.
     """
-    flat = colour.reshape(-1, colour.shape[-1])
-    bounds = np.stack([np.minimum(flat.min(axis=0), 0), np.maximum(flat.max(axis=0), 1)])
+    bounds = channel_range(colour)
     # Negative alpha (a float input's) is taken as 0: it must weigh nothing, in
     # the colour and in the alpha the colour is divided by.
     np.maximum(colour[..., -1:], 0, out=colour[..., -1:])
     colour[..., :-1] *= colour[..., -1:]
-    return bounds.astype(np.float32)
+    return bounds
+
+
+def channel_range(colour: np.ndarray) -> np.ndarray:
+    """Per channel the nominal [0, 1] joined with the image's own minimum and
+    maximum, float32 (2, channels): the range the back-projection and the
+    alpha store keep the output in."""
+    flat = np.asarray(colour, np.float32).reshape(-1, colour.shape[-1])
+    return np.stack([np.minimum(flat.min(axis=0), 0), np.maximum(flat.max(axis=0), 1)])
 
 
 def _check_scale(scale) -> int:
