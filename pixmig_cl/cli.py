@@ -365,6 +365,15 @@ def _upsample_params(args) -> dict:
         raise UsageError("--strength and --enrich-seed apply to --enrich only")
     params = _migrate_params(args) if args.method == "migrate" else filter_options
     # Checked once here: in a batch, a bad value is one error, not one per file.
+    if args.textures:
+        from .checks import check_float, check_seed
+        from .enrich import _check_names
+
+        _check_names(_texture_list(args.textures))
+        if args.enrich_strength is not None:
+            check_float("strength", args.enrich_strength, low=0)
+        if args.enrich_seed is not None:
+            check_seed(args.enrich_seed, "enrich_seed")
     if args.method == "migrate":
         from .upsample import _params
 
@@ -507,7 +516,8 @@ def _run_in_workers(args, params, todo, report):
     they could leave it waiting forever.  Then the files not started are
     dropped, the running ones end (whole, unless the signal reached the
     workers too, which then stop and remove their temporary files), and the
-    signal is raised again once the pool is shut down.  A worker that dies
+    signal is raised again once the pool is shut down, unless every file was
+    already done.  A worker that dies
     (killed, out of memory) fails the files not done, whose temporary files
     are removed.
     """
@@ -559,7 +569,7 @@ def _run_in_workers(args, params, todo, report):
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    if stop:
+    if stop and pending:  # a signal once every file was done (the pool shutting down) stops nothing
         raise KeyboardInterrupt if stop[0] == signal.SIGINT else Terminated()
     # The pool is down and its workers gone: what did the files of a broken pool become?
     for input_path, kind in lost:

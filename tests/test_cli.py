@@ -685,3 +685,41 @@ def test_option_names_with_a_note_in_brackets(tmp_path, photo, capsys):
     path, _ = photo
     code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2", "--tile", "0"], capsys)
     _assert_usage_error(code, err, "--tile (input pixels) must be a whole number >= 1")
+
+
+def test_a_signal_once_every_file_is_done_stops_nothing(tmp_path, rng, capsys, monkeypatch):
+    """Ctrl-C while the --jobs pool shuts down, after the last file was written: the
+    batch ends as done, with its summary, not as stopped."""
+    import concurrent.futures
+    import signal
+
+    for name in ("a.png", "b.png"):
+        write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    real_shutdown = concurrent.futures.ProcessPoolExecutor.shutdown
+
+    def interrupted_shutdown(self, *args, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)  # caught by the batch's flag-only handler
+        return real_shutdown(self, *args, **kwargs)
+
+    monkeypatch.setattr(concurrent.futures.ProcessPoolExecutor, "shutdown", interrupted_shutdown)
+    code, _, err = run(["upsample", tmp_path / "a.png", tmp_path / "b.png", "-o",
+                        tmp_path / "out", "-s", "2", "--jobs", "2", "-q"], capsys)
+    assert code == 0 and "2 written, 0 skipped, 0 failed" in err, (code, err)
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["a.png", "b.png"]
+
+
+@pytest.mark.parametrize("option, message", [
+    (["--enrich-seed", "-1"], "--enrich-seed must be an integer between 0 and 2**32 - 1"),
+    (["--strength", "-2"], "--strength must be a finite number >= 0"),
+    (["--enrich", "noise,nosuch"], "unknown texture 'nosuch'"),
+])
+def test_bad_enrichment_values_are_one_error_named_by_option(tmp_path, rng, capsys, option,
+                                                             message):
+    for name in ("a.png", "b.png"):
+        write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    if option[0] != "--enrich":
+        option = ["--enrich", "noise,canvas"] + option
+    code, _, err = run(["upsample", tmp_path, "-o", tmp_path / "out", "-s", "2", "-m", "roundup"]
+                       + option, capsys)
+    _assert_usage_error(code, err, message)
+    assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())
