@@ -132,7 +132,7 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
                         cols, channels)
         backproject = None
         if params.backproject > 0:
-            from pixmig_cl.tiling import _channel_bounds
+            from pixmig_cl.upsample import channel_range
 
             source_buf = stages.to_device(rt, colour)
             residual = step(f"back-projection residual ({params.backproject} steps)",
@@ -141,7 +141,7 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
                             params.backproject, params.search_rings())
             lo, hi = step("back-projection ranges", stages.backprojection_range, rt,
                           source_buf, rows, cols, channels, params.backproject_slack,
-                          _channel_bounds(colour))
+                          channel_range(colour))
             backproject = (residual, lo, hi)
         output = step("interpolate lattice" + (" + back-projection" if backproject else ""),
                       stages.interpolate_lattice, rt, position, colour_buf, diagonal, rows,
