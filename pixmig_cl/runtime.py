@@ -263,18 +263,24 @@ class Runtime:
             self.context = cl.Context([device])
         self.queue = cl.CommandQueue(self.context)
         self._programs: dict[tuple[str, str], object] = {}
-        self._kernels: dict[tuple[str, str, str], object] = {}
+        self._threads = threading.local()  # each thread's own kernel objects
         self._lock = threading.Lock()
 
     def kernel(self, filename: str, name: str, options: tuple[str, ...] = ()):
-        """The cached `cl.Kernel` `name` of ``kernels/<filename>`` built with `options`."""
+        """The cached `cl.Kernel` `name` of ``kernels/<filename>`` built with `options`.
+
+        The program is built once per context; the kernel object is this
+        thread's own, because setting a kernel's arguments and enqueueing it
+        are two steps that another thread must not come between.
+        """
         opts = " ".join(("-cl-std=CL1.2",) + tuple(options))
         key = (filename, opts, name)
-        with self._lock:
-            kernel = self._kernels.get(key)
-            if kernel is None:
+        kernels = self._threads.__dict__.setdefault("kernels", {})
+        kernel = kernels.get(key)
+        if kernel is None:
+            with self._lock:
                 program = self._program(filename, opts)
-                kernel = self._kernels[key] = getattr(program, name)
+            kernel = kernels[key] = _cl().Kernel(program, name)
         return kernel
 
     def _program(self, filename: str, options: str):

@@ -170,3 +170,49 @@ def test_device_is_chosen_afresh_on_every_call(monkeypatch):
     assert runtime.get_runtime() == ("runtime of", "Intel UHD")
     assert runtime.get_runtime("cpu") is runtime.get_runtime("0")  # one runtime per device
     assert len(runtime._runtimes) == 3
+
+
+def test_each_thread_gets_its_own_kernel_objects(rt):
+    """Setting a shared kernel's arguments from two threads launched one thread's
+    kernel with the other's buffers (wrong pictures, or a crash)."""
+    import threading
+
+    found = []
+    thread = threading.Thread(target=lambda: found.append(
+        rt.kernel("sobel.cl", "sobel_gradient", ("-DCHANNELS=3",))))
+    thread.start()
+    thread.join()
+    here = rt.kernel("sobel.cl", "sobel_gradient", ("-DCHANNELS=3",))
+    assert found[0] is not here and found[0].program.int_ptr == here.program.int_ptr
+
+
+def test_calls_from_two_threads_at_once_give_their_own_results():
+    import sys
+    import threading
+
+    import numpy as np
+
+    import pixmig_cl
+
+    rng = np.random.default_rng(0)
+    images = [rng.integers(0, 256, (24, 24, 3), dtype=np.uint8),
+              rng.integers(0, 256, (16, 40), dtype=np.uint8)]
+    expected = [pixmig_cl.migrate_lattice(image, 3) for image in images]
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-5)  # switch threads often, as a loaded machine would
+    try:
+        for _ in range(40):
+            results = [None, None]
+
+            def work(k):
+                results[k] = pixmig_cl.migrate_lattice(images[k], 3)
+
+            threads = [threading.Thread(target=work, args=(k,)) for k in (0, 1)]
+            for thread in threads:
+                thread.start()
+            for thread in threads:
+                thread.join()
+            for result, reference in zip(results, expected):
+                assert result is not None and np.array_equal(result, reference)
+    finally:
+        sys.setswitchinterval(interval)
