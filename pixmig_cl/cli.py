@@ -569,7 +569,7 @@ def _run_in_workers(args, params, todo, report):
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    if stop and pending:  # a signal once every file was done (the pool shutting down) stops nothing
+    if stop and (pending or lost):  # once every file was done (the pool shutting down), nothing
         raise KeyboardInterrupt if stop[0] == signal.SIGINT else Terminated()
     # The pool is down and its workers gone: what did the files of a broken pool become?
     for input_path, kind in lost:

@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from . import stages
-from .checks import ParameterError
+from .checks import ParameterError, _is_number, check_float, check_int
 from .runtime import Runtime
 
 MAX_REGION = 31
@@ -41,35 +41,24 @@ def default_region(mask: int) -> int:
     return int(min(max(odd, 3), MAX_REGION))
 
 
-def _is_int(value) -> bool:
-    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, np.integer))
-
-
 def check_settings(mask, region, alpha, passes, edge_penalty) -> tuple[int, int, float, int, float]:
     """Validated (mask, region, alpha, passes, edge_penalty); region None -> default."""
-    if not _is_int(mask) or not 1 <= mask <= MAX_MASK:
-        raise ParameterError(f"mask must be an integer from 1 to {MAX_MASK}, got {mask!r}")
-    mask = int(mask)
+    mask = check_int("mask", mask, low=1, high=MAX_MASK)
     if region is None:
         region = default_region(mask)
-    if not _is_int(region) or region < 1 or region % 2 == 0 or region > MAX_REGION:
-        raise ParameterError(f"region must be an odd integer from 1 to {MAX_REGION}, got {region!r}; "
-                         f"leave it out for the default")
+    if not _is_number(region) or region != region // 1 or region < 1 or region % 2 == 0 \
+            or region > MAX_REGION:
+        raise ParameterError(f"region must be an odd whole number from 1 to {MAX_REGION}, got "
+                             f"{region!r}; leave it out for the default")
     region = int(region)
     if region * region < mask:
         raise ParameterError(f"mask larger than region: a {region}x{region} region holds "
                          f"{region * region} samples, fewer than mask={mask}; "
                          f"use a larger region or a smaller mask")
-    if not (isinstance(alpha, (int, float, np.integer, np.floating))
-            and math.isfinite(alpha) and alpha >= 0):
-        raise ParameterError(f"alpha must be a finite number >= 0, got {alpha!r}")
-    if not _is_int(passes) or passes < 1:
-        raise ParameterError(f"passes must be an integer >= 1, got {passes!r}")
-    if not (isinstance(edge_penalty, (int, float, np.integer, np.floating))
-            and math.isfinite(edge_penalty) and edge_penalty >= 0):
-        raise ParameterError(f"edge_penalty must be a finite number >= 0 (0 turns it off), "
-                         f"got {edge_penalty!r}")
-    return mask, region, float(alpha), int(passes), float(edge_penalty)
+    alpha = check_float("alpha", alpha, low=0)
+    passes = check_int("passes", passes, low=1)
+    edge_penalty = check_float("edge_penalty", edge_penalty, low=0)
+    return mask, region, alpha, passes, edge_penalty
 
 
 def _row_lanes(region: int) -> int:
@@ -200,6 +189,6 @@ def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=T
     from .tiling import TiledUpsample
 
     settings = dict(mask=mask, region=region, alpha=alpha, passes=passes,
-                    edge_penalty=edge_penalty, cross=bool(cross), prefilter=bool(prefilter))
+                    edge_penalty=edge_penalty, cross=cross, prefilter=prefilter)
     return TiledUpsample(image, scale, method="roundup", device=device, tile=tile,
                          **settings).run()

@@ -37,8 +37,7 @@ import math
 import numpy as np
 
 from . import stages
-from .checks import ParameterError
-from .filtering import _is_int
+from .checks import check_float, check_int
 from .runtime import Runtime
 
 MAX_MASK = 256
@@ -100,13 +99,7 @@ def _use_block_kernel(rt: Runtime, scale: int, mask: int, channels: int) -> bool
 
 def check_settings(mask, gamma) -> tuple[int, float]:
     """Validated (mask, gamma)."""
-    if not _is_int(mask) or not 1 <= mask <= MAX_MASK:
-        raise ParameterError(f"mask must be an integer from 1 to {MAX_MASK}, got {mask!r}")
-    if not (isinstance(gamma, (int, float, np.integer, np.floating))
-            and not isinstance(gamma, (bool, np.bool_))
-            and math.isfinite(gamma) and gamma >= 0):
-        raise ParameterError(f"gamma must be a finite number >= 0, got {gamma!r}")
-    return int(mask), float(gamma)
+    return check_int("mask", mask, low=1, high=MAX_MASK), check_float("gamma", gamma, low=0)
 
 
 def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, centres,
@@ -193,4 +186,4 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=
     from .tiling import TiledUpsample
 
     return TiledUpsample(image, scale, method="geodesic", device=device, tile=tile, mask=mask,
-                         gamma=gamma, cross=bool(cross)).run()
+                         gamma=gamma, cross=cross).run()

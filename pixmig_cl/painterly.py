@@ -7,12 +7,10 @@ device-level functions take and return float32 interleaved buffers, like
 
 from __future__ import annotations
 
-import numbers
-
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_float, check_seed
+from .checks import check_bool, check_float, check_int, check_seed
 from .runtime import Runtime, _cl, get_runtime
 from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype
 
@@ -22,10 +20,7 @@ _SOURCE = "watercolor.cl"
 
 def check_size(size, name: str = "size") -> int:
     """The structuring element's diameter: an int from 1 to MAX_SIZE."""
-    if isinstance(size, (bool, np.bool_)) or not isinstance(size, numbers.Integral) \
-            or not 1 <= size <= MAX_SIZE:
-        raise ParameterError(f"{name} must be an integer between 1 and {MAX_SIZE}, got {size!r}")
-    return int(size)
+    return check_int(name, size, low=1, high=MAX_SIZE)
 
 
 def footprint(size: int) -> np.ndarray:
@@ -303,7 +298,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     rt = get_runtime(device)
     _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = watercolor_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
-                                      size=size, full=bool(full), seed=seed, **strengths)
+                                      size=size, full=check_bool("full", full), seed=seed,
+                                      **strengths)
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         result = result[:, :, 0]

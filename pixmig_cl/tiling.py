@@ -322,6 +322,7 @@ class TiledUpsample:
         else:
             if preset is not None:
                 raise ParameterError("preset applies to method 'migrate' only")
+            params = {k: v for k, v in params.items() if v is not None}  # None: the default
             self.settings = None
             if method in ("roundup", "geodesic"):
                 self._check_filter(method, params)

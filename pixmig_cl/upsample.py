@@ -393,7 +393,8 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         for bit, except in the rare cases `pixmig_cl.tiling` lists.
     **params
         Overrides of `MigrateParams` fields, e.g. ``iterations=30``, or the
-        filter options of ``roundup`` and ``geodesic``.
+        filter options of ``roundup`` and ``geodesic``; None keeps a
+        field's default.
 
     Returns
     -------

@@ -664,7 +664,7 @@ def test_a_bad_value_in_a_batch_is_one_error(tmp_path, rng, capsys):
         write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
     code, _, err = run(["upsample", tmp_path, "-o", tmp_path / "out", "-s", "2", "-m", "roundup",
                         "--mask", "0"], capsys)
-    _assert_usage_error(code, err, "--mask must be an integer from 1 to")
+    _assert_usage_error(code, err, "--mask must be a whole number from 1 to")
 
 
 def test_depth_conversion_keeps_transparent_pixels_colourless(tmp_path, capsys):

@@ -5,6 +5,7 @@ import pytest
 
 import pixmig_cl
 from pixmig_cl.checks import ParameterError
+from pixmig_cl.geodesic import geodesic
 
 IMAGE = np.random.default_rng(3).integers(0, 256, (8, 9, 3), dtype=np.uint8)
 
@@ -45,7 +46,7 @@ def test_scale_is_checked(scale):
 @pytest.mark.parametrize("kwargs, needle", [
     (dict(seed=-1), "seed must be an integer between 0 and 2**32 - 1, got -1"),
     (dict(seed=1.5), "seed must be an integer"),
-    (dict(watercolor_size=0), "watercolor_size must be an integer between 1 and 63"),
+    (dict(watercolor_size=0), "watercolor_size must be a whole number from 1 to 63"),
     (dict(segment_size=0), "segment_size must be a finite number from 4 to 400"),
     (dict(iterations=-1), "iterations must be a whole number >= 0"),
     (dict(style="oil"), "unknown style 'oil'"),
@@ -70,8 +71,8 @@ def test_segment_sizes_are_checked(kwargs):
 
 
 @pytest.mark.parametrize("kwargs, needle", [
-    (dict(method="roundup", mask=0), "mask must be an integer from 1 to"),
-    (dict(method="roundup", region=4), "region must be an odd integer"),
+    (dict(method="roundup", mask=0), "mask must be a whole number from 1 to"),
+    (dict(method="roundup", region=4), "region must be an odd whole number"),
     (dict(method="geodesic", gamma=-1), "gamma must be a finite number >= 0"),
     (dict(method="lanczos"), "unknown method 'lanczos'"),
     (dict(preset="fast"), "unknown preset 'fast'"),
@@ -103,7 +104,32 @@ def test_progress_must_be_callable(call):
         call()
 
 
-@pytest.mark.parametrize("kwargs", [dict(cross="yes"), dict(cross=None), dict(prefilter=2)])
+@pytest.mark.parametrize("kwargs", [dict(cross="yes"), dict(cross=0.5), dict(prefilter=2)])
 def test_filter_switches_are_booleans(kwargs):
     with pytest.raises(ParameterError, match="must be true or false"):
         pixmig_cl.upsample(IMAGE, 2, method="roundup", **kwargs)
+
+
+@pytest.mark.parametrize("call, needle", [
+    (lambda: pixmig_cl.roundup(IMAGE, 2, cross="False"), "cross must be true or false"),
+    (lambda: pixmig_cl.roundup(IMAGE, 2, prefilter="no"), "prefilter must be true or false"),
+    (lambda: geodesic(IMAGE, 2, cross="no"), "cross must be true or false"),
+    (lambda: pixmig_cl.watercolor(IMAGE, full="no"), "full must be true or false"),
+    (lambda: pixmig_cl.roundup(IMAGE, 2, alpha=True), "alpha must be a finite number"),
+    (lambda: pixmig_cl.roundup(IMAGE, 2, edge_penalty=True), "edge_penalty must be a finite"),
+    (lambda: pixmig_cl.roundup(IMAGE, 2, region=5.5), "region must be an odd whole number"),
+])
+def test_the_method_functions_check_like_upsample(call, needle):
+    """roundup(), geodesic() and watercolor() once turned any truthy string into True."""
+    with pytest.raises(ParameterError, match=needle):
+        call()
+
+
+def test_whole_floats_and_none_mean_the_same_everywhere():
+    assert np.array_equal(pixmig_cl.roundup(IMAGE, 2, mask=9.0, region=5.0, passes=1.0),
+                          pixmig_cl.roundup(IMAGE, 2, mask=9, region=5, passes=1))
+    assert np.array_equal(pixmig_cl.watercolor(IMAGE, size=5.0), pixmig_cl.watercolor(IMAGE, size=5))
+    # None keeps the default, for the filter options as for the migrate ones.
+    assert np.array_equal(pixmig_cl.upsample(IMAGE, 2, method="roundup", mask=None),
+                          pixmig_cl.upsample(IMAGE, 2, method="roundup"))
+    assert np.array_equal(pixmig_cl.upsample(IMAGE, 2, iterations=None), pixmig_cl.upsample(IMAGE, 2))

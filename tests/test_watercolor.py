@@ -318,10 +318,10 @@ def test_floats_outside_unit_range_are_not_clipped_by_the_filter(rng):
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(size=0), "size must be an integer between 1 and 63"),
-    (dict(size=64), "size must be an integer between 1 and 63"),
-    (dict(size=2.5), "size must be an integer"),
-    (dict(size=True), "size must be an integer"),
+    (dict(size=0), "size must be a whole number from 1 to 63"),
+    (dict(size=64), "size must be a whole number from 1 to 63"),
+    (dict(size=2.5), "size must be a whole number"),
+    (dict(size=True), "size must be a whole number"),
     (dict(paper=-0.1), "paper must be a finite number >= 0"),
     (dict(turbulence=float("nan")), "turbulence must be a finite number >= 0"),
     (dict(edges=float("inf")), "edges must be a finite number >= 0"),
