@@ -38,10 +38,14 @@ __kernel void resample_nearest(__global const float *colour, __global OUT_T *out
 // plane of rows x out_cols; pass 2 (resample_columns) resamples that plane
 // along y into the output: 2 x 4 taps per output pixel instead of 4 x 4.
 // method: 1 bilinear, 2 bicubic.
-inline int taps(const float s, const int method, float *w)
+// The sample position (x + 0.5) / U - 0.5 = i0 + f is split in integers:
+// f = rem / 2U exactly, the same for x and x + kU, so a tile cropped at
+// any input pixel gets the whole image's weights bit for bit.
+inline int taps(const int x, const int scale, const int method, float *w)
 {
-    const int i0 = (int)FLOOR(s);
-    const float f = s - i0;
+    const int twice = 2 * scale, num = 2 * x + 1 - scale;   // num >= 1 - scale > -twice
+    const int i0 = num >= 0 ? num / twice : -1;
+    const float f = (float)(num - i0 * twice) / (float)twice;
     if (method == 1) {
         w[0] = 1.0f - f; w[1] = f; w[2] = 0.0f; w[3] = 0.0f;
         return i0;
@@ -58,7 +62,7 @@ __kernel void resample_rows(__global const float *colour, __global float *plane,
     const int r = get_global_id(1);
     if (r >= rows || x >= out_cols) return;
     float w[4];
-    const int first = taps((x + 0.5f) / scale - 0.5f, method, w);
+    const int first = taps(x, scale, method, w);
     const int n = method == 1 ? 2 : 4;
     float acc[CHANNELS];
     for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] = 0.0f;
@@ -78,7 +82,7 @@ __kernel void resample_columns(__global const float *plane, __global OUT_T *outp
     const int y = get_global_id(1);
     if (y >= out_rows || x >= out_cols) return;
     float w[4];
-    const int first = taps((y + 0.5f) / scale - 0.5f, method, w);
+    const int first = taps(y, scale, method, w);
     const int n = method == 1 ? 2 : 4;
     float acc[CHANNELS];
     for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] = 0.0f;

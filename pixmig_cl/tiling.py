@@ -12,14 +12,18 @@ How each method stays exact across tiles:
   bit-identical to the untiled result at every scale.  Only an input whose
   lattice does not fit the device (`LATTICE_BYTES_PER_NODE` per pixel) is
   relaxed in strips of rows, each with `LATTICE_HALO` rows above and below;
-  those results differ from one whole lattice by at most 2/255.
-* The filters (``roundup``, ``geodesic``) and the classic resamplers run on
+  those results differ from one whole lattice by at most 16/255 on rare
+  pixels (`tests/test_tiling.py` states what was measured).
+* The classic resamplers and the filters (``roundup``, ``geodesic``) run on
   the tile's input crop plus a halo wide enough that no output pixel of the
-  tile can see past the crop (`halo`).  Crops start on input pixels, so
-  output pixels map to the same sample positions: the result is
-  bit-identical for power-of-two scales; for other scales the sample
+  tile can see past the crop (`halo`).  Crops start on input pixels.  The
+  resamplers compute each sample position's fraction in integers, so they
+  are bit-identical at every scale and in every dtype.  The filters are
+  bit-identical at power-of-two scales; at other scales their sample
   positions are rounded from different float32 expressions and may differ in
   the last bit, which can move a value by one step at 8 or 16 bits.
+* No tile is larger than the kernels' 32-bit indices can reach
+  (`max_tile_side`), whatever ``tile`` asks for.
 """
 
 from __future__ import annotations
@@ -46,6 +50,8 @@ MIN_TILE = 16
 # Device bytes per lattice node of migrate (positions, velocities, forces, the
 # packed springs and their parameters, maps; measured buffers rounded up).
 LATTICE_BYTES_PER_NODE = 320
+# The kernels index buffers with (32-bit) int: no buffer may hold more samples.
+INDEX_LIMIT = 2**31 - 1
 # Input rows above and below a lattice strip: measured on a photo at 8x, 24
 # rows already give the whole lattice's result within 1/255 (0.03 px).
 LATTICE_HALO = 32
@@ -127,7 +133,12 @@ def tile_side(rt, method: str, scale: int, channels: int, itemsize: int,
     # No single buffer (a float32 plane of the tile) may pass max_mem_alloc_size.
     pixels = min(pixels, rt.max_alloc() // (4 * channels + 4))
     side = int(math.isqrt(max(pixels, 1)) // scale)
-    return max(MIN_TILE, side - side % 8)
+    return min(max(MIN_TILE, side - side % 8), max_tile_side(scale, channels))
+
+
+def max_tile_side(scale: int, channels: int) -> int:
+    """The largest tile side whose output planes the kernels can index (INDEX_LIMIT)."""
+    return max(1, math.isqrt(INDEX_LIMIT // (channels + 1)) // scale)
 
 
 @dataclass(frozen=True)
@@ -347,7 +358,10 @@ class TiledUpsample:
             side = tile_side(self.rt, method, self.scale, channels,
                              itemsize + 4 * (self.alpha_bounds is not None), params)
         else:
-            side = check_int("tile (input pixels)", tile, low=1)
+            # Any side gives the same picture; larger than the kernels' int indices can
+            # reach (a 32x output tile of 1400^2 input px) would write out of bounds.
+            side = min(check_int("tile (input pixels)", tile, low=1),
+                       max_tile_side(self.scale, channels))
         # Output bytes of one input row; a band holds at most band_budget of them.
         input_row_bytes = cols * self.scale ** 2 * channels * itemsize
         band_rows = max(1, int(band_budget) // input_row_bytes)
@@ -374,9 +388,17 @@ class TiledUpsample:
         if self.method != "migrate":
             return rows  # the filters' tiles carry their own halos
         budget = lattice_budget(self.rt)
-        if rows * cols * LATTICE_BYTES_PER_NODE <= budget:
+        per_node, samples_per_node = LATTICE_BYTES_PER_NODE, 8  # maps: one float8 a triangle
+        for rounds, sub in ((self.settings.fidelity, self.settings.fidelity_scale),
+                            (self.settings.backproject, self.settings.backproject_scale)):
+            if rounds > 0:  # the lattice rendered at min(sub, U) per node, float32
+                render = min(sub, self.scale) ** 2 * self.colour.shape[2]
+                per_node = max(per_node, LATTICE_BYTES_PER_NODE + 4 * render)
+                samples_per_node = max(samples_per_node, render)
+        nodes = min(budget // per_node, INDEX_LIMIT // samples_per_node)
+        if rows * cols <= nodes:
             return rows
-        return max(budget // (cols * LATTICE_BYTES_PER_NODE) - 2 * LATTICE_HALO, 64)
+        return max(nodes // cols - 2 * LATTICE_HALO, 64)
 
     @staticmethod
     def _check_filter(method, params):

@@ -273,7 +273,17 @@ def _check_scale(scale) -> int:
 
 
 def _check_fits(rt, rows, cols, channels, scale, dtype):
-    nbytes = rows * scale * cols * scale * channels * np.dtype(dtype).itemsize
+    """Refuse an image whose (rows*U, cols*U, channels) buffer the device cannot hold,
+    or the kernels' int indices cannot reach."""
+    from .tiling import INDEX_LIMIT
+
+    samples = rows * scale * cols * scale * channels
+    if samples + rows * scale * cols * scale > INDEX_LIMIT:  # and a plane beside it
+        raise ValueError(
+            f"the {cols * scale}x{rows * scale} result has {samples / 1e9:.1f} billion samples, "
+            f"more than one device buffer can index (2**31 with a plane beside it); "
+            f"use a smaller scale or image")
+    nbytes = samples * np.dtype(dtype).itemsize
     if nbytes > rt.max_alloc():
         raise ValueError(
             f"the {cols * scale}x{rows * scale} output needs {nbytes / 2**20:.0f} MiB, more than "

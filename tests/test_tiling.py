@@ -1,7 +1,7 @@
 """Tiled upsampling against untiled: pixmig_cl.tiling.
 
 Stated tolerance: migrate and the resamplers are bit-identical at every
-scale; roundup and geodesic are bit-identical at power-of-two scales and, at
+scale, in every dtype; roundup and geodesic are bit-identical at power-of-two scales and, at
 other scales, differ in at most 0.1 % of the samples, by at most 16/255.
 """
 
@@ -54,6 +54,46 @@ def test_tiled_equals_untiled(rng, method, params, scale):
         assert np.mean(diff > 0) <= 1e-3 and diff.max() <= 16
     else:
         np.testing.assert_array_equal(tiled, whole)
+
+
+@pytest.mark.parametrize("method", ["nearest", "bilinear", "bicubic"])
+@pytest.mark.parametrize("dtype", [np.float32, np.uint16])
+def test_resampler_tiles_are_exact_at_every_scale(rng, method, dtype):
+    """The sample positions were once tile-local floats: at scale 3, 57 % of float
+    samples moved by up to 3.5e-6 when tiled (uint8 rounding hid it)."""
+    image = _image(rng, (29, 34, 3), dtype)
+    for scale in (3, 5, 6, 7):
+        whole = pixmig_cl.upsample(image, scale, method=method, tile=10**6)
+        tiled = pixmig_cl.upsample(image, scale, method=method, tile=8)
+        np.testing.assert_array_equal(tiled, whole)
+
+
+def test_tiles_stay_within_the_kernels_int_indices():
+    """A 32x tile of 700000 input columns had 2.15e9 output samples: out-of-bounds
+    writes and a crash.  User and automatic tiles are capped."""
+    image = np.zeros((1, 700000, 3), np.uint8)
+    job = TiledUpsample(image, 32, method="nearest", tile=700000)
+    assert job.tile_side == tiling.max_tile_side(32, 3)
+    assert (job.tile_side * 32) ** 2 * 4 <= tiling.INDEX_LIMIT
+    assert tiling.max_tile_side(1, 1) ** 2 * 2 <= tiling.INDEX_LIMIT
+
+
+def test_whole_image_buffers_stay_within_int_indices(rt):
+    from pixmig_cl.upsample import _check_fits
+
+    _check_fits(rt, 8000, 8000, 4, 1, np.uint8)
+    with pytest.raises(ValueError, match="more than one device buffer can index"):
+        _check_fits(rt, 26000, 26000, 3, 1, np.uint8)
+
+
+def test_lattice_strips_leave_room_for_the_back_projection_render(rt, rng, monkeypatch):
+    """The back-projection renders the lattice at min(backproject_scale, U) per node."""
+    image = rng.integers(0, 256, (300, 200, 3), dtype=np.uint8)
+    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 200 * 300 * 400)
+    assert len(TiledUpsample(image, 8).strips) == 1
+    job = TiledUpsample(image, 8, backproject_scale=8)  # 8 * 8 * 3 floats a node
+    assert len(job.strips) > 1
+    assert job.strip_rows * 200 * (tiling.LATTICE_BYTES_PER_NODE + 4 * 64 * 3) <= 200 * 300 * 400
 
 
 @pytest.mark.parametrize("shape,dtype", [((30, 33), np.uint16), ((30, 33, 4), np.uint8),
