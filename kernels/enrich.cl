@@ -83,7 +83,8 @@ __kernel void enrich(__global const float *colour, __global float *output,
         const float phi = texture_weight(intensity, i, m, range);
         if (phi > 0.0f) {
             const int4 tile = layout[i];
-            const float t = tiles[tile.x + ((row0 + row) % tile.y) * tile.z + col % tile.z];
+            // row0 % tile.y first: row0 + row could pass INT_MAX.
+            const float t = tiles[tile.x + ((row0 % tile.y + row) % tile.y) * tile.z + col % tile.z];
             sum += phi * (t - means[i]);
             total += phi;
         }

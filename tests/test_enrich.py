@@ -297,3 +297,13 @@ def test_bands_with_row_offsets_join_without_a_seam(rng):
                     seed=3, row_offset=r) for r in range(0, 70, 25)]
     np.testing.assert_array_equal(np.concatenate(bands), whole)
 
+
+
+def test_row_offsets_near_the_int_limit_keep_the_texture_phase():
+    """(row0 + row) % tile rows overflowed int: 2**31 - 1 is 1023 modulo the
+    generated tiles' 1024 rows, and must give the same rows."""
+    image = np.full((4, 8, 3), 0.5, np.float32)
+    near = en.enrich(image, textures=("noise", "canvas"), strength=1.0, row_offset=1023)
+    far = en.enrich(image, textures=("noise", "canvas"), strength=1.0, row_offset=2**31 - 1)
+    np.testing.assert_array_equal(far, near)
+    assert not np.array_equal(near[0], near[1])  # the rows do differ: the phase matters
