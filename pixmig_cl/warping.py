@@ -12,7 +12,8 @@ from .checks import (ParameterError, check_bool, check_callback, check_float, ch
                      check_seed)
 from .runtime import get_runtime
 from .tiling import check_lattice_fits
-from .upsample import _as_float_image, _as_input_dtype, _device_dtype, has_alpha, premultiply
+from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype, has_alpha,
+                       premultiply)
 
 STYLES = ("none", "watercolor", "watercolor-full")
 
@@ -163,6 +164,10 @@ def _check_labels(labels, rows: int, cols: int) -> np.ndarray:
     if not np.issubdtype(labels.dtype, np.integer) or labels.size and labels.min() < 0:
         raise ParameterError("labels must be non-negative integers, as `segment` returns, got "
                              f"dtype {labels.dtype}")
+    if labels.size and int(labels.max()) >= labels.size:
+        # Numbered 0 .. n-1 in their order (the draw order): the per-region tables
+        # then have one entry a region, not one a possible number (2**63 of them).
+        labels = np.unique(labels, return_inverse=True)[1].reshape(rows, cols)
     return labels
 
 
@@ -205,7 +210,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     watercolor_size : int
         Diameter of the watercolor filter's disc structuring element, in px.
     labels : ndarray of int, optional
-        Precomputed regions (from `segment`), to skip the segmentation.
+        Precomputed regions (from `segment`), to skip the segmentation.  Any
+        non-negative integers; numbers as large as the pixel count or larger
+        are renumbered 0, 1, ... in increasing order first.
     picture : ndarray, optional
         Another image with `image`'s rows and columns to move instead of it:
         the regions, springs and smoothing still come from `image`, so the
@@ -249,6 +256,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     rt = get_runtime(device)
     # The warp relaxes one lattice of the whole image (its output is the input's size).
     check_lattice_fits(rt, rows, cols, "the warp")
+    _check_fits(rt, rows, cols, colour.shape[2], 1, np.float32)
     if labels is None:
         labels = segment(image, segment_size=settings.segment_size,
                          compactness=settings.compactness)
