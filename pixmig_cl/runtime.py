@@ -15,6 +15,7 @@ import numbers
 import os
 import re
 import signal
+import stat
 import sys
 import tempfile
 import threading
@@ -63,12 +64,28 @@ def register_container_nvidia_icd(vendors_dir: Path = _SYSTEM_VENDORS) -> Path |
         ctypes.CDLL(_NVIDIA_LIBRARY)
     except OSError:
         return None
-    folder = Path(tempfile.gettempdir()) / f"pixmig-cl-icd-{os.getuid()}"
-    folder.mkdir(exist_ok=True)
+    folder = _private_folder(Path(tempfile.gettempdir()) / f"pixmig-cl-icd-{os.getuid()}")
+    for planted in folder.glob("*.icd"):  # only the files written here are loaded
+        planted.unlink()
     for icd in existing:
         (folder / icd.name).write_text(icd.read_text())
     (folder / "nvidia.icd").write_text(_NVIDIA_LIBRARY + "\n")
     os.environ["OCL_ICD_VENDORS"] = str(folder)
+    return folder
+
+
+def _private_folder(folder: Path) -> Path:
+    """`folder`, made with mode 0700, if it is ours alone; else a fresh private one.
+
+    The ICD loader loads every library the folder's files name, so a folder in
+    /tmp that someone else made (or could write to) must not be used."""
+    try:
+        folder.mkdir(mode=0o700)
+    except FileExistsError:
+        pass
+    info = os.lstat(folder)
+    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or info.st_mode & 0o077:
+        return Path(tempfile.mkdtemp(prefix="pixmig-cl-icd-"))
     return folder
 
 

@@ -1,5 +1,6 @@
 """Device choice, ICD registration, and the per-context program cache."""
 
+import os
 import re
 from pathlib import Path
 
@@ -67,6 +68,28 @@ def test_nvidia_icd_registered_in_private_folder(monkeypatch, tmp_path):
     assert runtime.os.environ["OCL_ICD_VENDORS"] == str(folder)  # a folder, not a file
     assert (folder / "nvidia.icd").read_text().strip() == "libnvidia-opencl.so.1"
     assert (folder / "pocl.icd").read_text() == "libpocl.so.2\n"
+
+
+def test_nvidia_icd_folder_is_private(monkeypatch, tmp_path):
+    """The loader loads whatever library a folder's .icd files name: a planted file
+    must not survive, and a folder others can write to is not used."""
+    vendors = tmp_path / "vendors"
+    vendors.mkdir()
+    monkeypatch.delenv("OCL_ICD_VENDORS", raising=False)
+    monkeypatch.delenv("OCL_ICD_FILENAMES", raising=False)
+    monkeypatch.setattr(runtime.ctypes, "CDLL", lambda name: object())
+    monkeypatch.setattr(runtime.tempfile, "gettempdir", lambda: str(tmp_path))
+    shared = tmp_path / f"pixmig-cl-icd-{os.getuid()}"
+    shared.mkdir(mode=0o777)
+    shared.chmod(0o777)
+    (shared / "zz-planted.icd").write_text("/tmp/evil.so\n")
+    folder = runtime.register_container_nvidia_icd(vendors)
+    assert folder != shared and folder.stat().st_mode & 0o077 == 0
+    assert sorted(p.name for p in folder.iterdir()) == ["nvidia.icd"]
+    monkeypatch.delenv("OCL_ICD_VENDORS")
+    shared.chmod(0o700)  # ours alone now: used, with the planted file gone
+    assert runtime.register_container_nvidia_icd(vendors) == shared
+    assert sorted(p.name for p in shared.iterdir()) == ["nvidia.icd"]
 
 
 def test_nvidia_icd_left_alone_when_named_or_absent(monkeypatch, tmp_path):
