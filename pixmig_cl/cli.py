@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import glob
 import os
 import re
 import signal
@@ -584,7 +585,8 @@ def _run_in_workers(args, params, todo, report):
 def _remove_temporaries(output_path: Path):
     """The temporary files `imagefile._atomic_write` may have left for `output_path`
     (a worker killed while writing cannot remove its own)."""
-    for leftover in output_path.parent.glob(f".{output_path.stem}.*{output_path.suffix}"):
+    pattern = f".{glob.escape(output_path.stem)}.*{glob.escape(output_path.suffix)}"
+    for leftover in output_path.parent.glob(pattern):  # a name may hold [ ] * ?
         if len(leftover.name) == len(output_path.name) + 10:  # "." + stem + "." + 8 + suffix
             leftover.unlink(missing_ok=True)
 

@@ -723,3 +723,13 @@ def test_bad_enrichment_values_are_one_error_named_by_option(tmp_path, rng, caps
                        + option, capsys)
     _assert_usage_error(code, err, message)
     assert not (tmp_path / "out").exists() or not list((tmp_path / "out").iterdir())
+
+
+def test_dead_workers_temporaries_are_found_whatever_the_name(tmp_path):
+    from pixmig_cl.cli import _remove_temporaries
+
+    for name in (".img[1].abcd1234.png", ".img1.abcd1234.png", ".a*b.abcd1234.tif"):
+        (tmp_path / name).write_bytes(b"partial")
+    _remove_temporaries(tmp_path / "img[1].png")
+    _remove_temporaries(tmp_path / "a*b.tif")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".img1.abcd1234.png"]

@@ -133,3 +133,14 @@ def test_whole_floats_and_none_mean_the_same_everywhere():
     assert np.array_equal(pixmig_cl.upsample(IMAGE, 2, method="roundup", mask=None),
                           pixmig_cl.upsample(IMAGE, 2, method="roundup"))
     assert np.array_equal(pixmig_cl.upsample(IMAGE, 2, iterations=None), pixmig_cl.upsample(IMAGE, 2))
+
+
+def test_warp_labels_are_renumbered_when_their_numbers_pass_the_pixel_count():
+    """labels.max() + 1 entries per table: 10**9 took 7.45 GiB, 2**63 failed."""
+    image = np.random.default_rng(0).integers(0, 256, (24, 24, 3), dtype=np.uint8)
+    labels = pixmig_cl.segment(image)
+    want = pixmig_cl.warp(image, seed=1, labels=labels)
+    spread = labels.astype(np.uint64) * np.uint64(10**9)  # the same regions, same order
+    assert np.array_equal(pixmig_cl.warp(image, seed=1, labels=spread), want)
+    one = pixmig_cl.warp(image, seed=1, labels=np.full((24, 24), 2**63, np.uint64))
+    assert np.array_equal(one, pixmig_cl.warp(image, seed=1, labels=np.zeros((24, 24), int)))
