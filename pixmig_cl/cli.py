@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .compare import as_rgb8 as _as_rgb8, contact_sheet  # one sheet maker
+from .progress import say
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
 
@@ -312,6 +313,8 @@ def _Progress(label: str, quiet: bool, unit: str = "iterations"):
 def _check_paths(input_path, output_path):
     from .imagefile import check_output_path, same_file
 
+    if not Path(input_path).exists():  # before the output's name is judged
+        raise UsageError(f"{input_path}: no such file or folder")
     if same_file(input_path, output_path):
         raise UsageError(f"{output_path}: output would overwrite the input; choose another name")
     check_output_path(output_path)  # a known type, not a folder, in a writable folder
@@ -435,7 +438,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     line = (f"wrote {output_path} ({job.out_shape[1]}x{job.out_shape[0]}, {args.method}, "
             f"{args.scale}x{tiles}, {elapsed:.2f} s)")
     if not args.quiet and bars:
-        print(line, file=sys.stderr)
+        say(line)
     return line
 
 
@@ -633,25 +636,30 @@ def batch_inputs(paths, recursive: bool = False, skip: Path | None = None):
 
     A folder gives the images directly inside it, named as they are; with
     `recursive`, every image below it, named by its path relative to the
-    folder, so the results mirror the tree.  Hidden files and folders, and
-    anything under `skip` (the output folder), are left out.
+    folder, so the results mirror the tree.  Hidden files and folders are left
+    out, and so is `skip` (the output folder) where it lies inside a folder
+    named: its results are not inputs.  A folder named that lies inside `skip`
+    (``pixmig upsample small -o .``) is read as any other.
     """
     from .imagefile import FORMATS
 
     skip = skip.resolve() if skip is not None else None
 
-    def wanted(file: Path, top: Path) -> bool:
+    def wanted(file: Path, top: Path, skipped: Path | None) -> bool:
         hidden = any(part.startswith(".") for part in file.relative_to(top).parts)
-        inside_skip = skip is not None and file.resolve().is_relative_to(skip)
+        inside_skip = skipped is not None and file.resolve().is_relative_to(skipped)
         return (file.is_file() and file.suffix.lower() in FORMATS and not hidden
                 and not inside_skip)
 
     found = []
     for path in map(Path, paths):
         if path.is_dir():
+            top = path.resolve()
+            skipped = skip if skip is not None and skip != top and skip.is_relative_to(top) \
+                else None
             files = path.rglob("*") if recursive else path.iterdir()
             found += sorted((file, file.relative_to(path)) for file in files
-                            if wanted(file, path))
+                            if wanted(file, path, skipped))
         else:
             found.append((path, Path(path.name)))
     return found
@@ -698,9 +706,9 @@ def _cmd_upsample(args) -> int:
             if error is None:
                 written += 1
                 if not args.quiet:
-                    print(line, file=sys.stderr)
+                    say(line)
             else:
-                print(f"pixmig: error: {error}", file=sys.stderr)
+                say(f"pixmig: error: {error}")
                 failed.append(input_path)
             done.append(input_path)
             files(len(done), len(todo))
@@ -715,13 +723,12 @@ def _cmd_upsample(args) -> int:
             if error is None:
                 written += 1
             else:
-                print(f"pixmig: error: {error}", file=sys.stderr)
+                say(f"pixmig: error: {error}")
                 failed.append(input_path)
             files(done, len(todo))
     hint = " (already there; --overwrite redoes them)" if skipped else ""
-    print(f"{written} written, {skipped} skipped{hint}, "
-          f"{len(failed)} failed" + (f": {', '.join(map(str, failed))}" if failed else ""),
-          file=sys.stderr)
+    say(f"{written} written, {skipped} skipped{hint}, "
+        f"{len(failed)} failed" + (f": {', '.join(map(str, failed))}" if failed else ""))
     return EXIT_USAGE if failed else EXIT_OK
 
 
@@ -939,7 +946,7 @@ def _on_sigterm_raise():
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     """Library warnings on one line, like the command's own."""
-    print(f"pixmig: warning: {message}", file=sys.stderr if file is None else file)
+    say(f"pixmig: warning: {message}", file)
 
 
 def _restore_sigterm(previous):

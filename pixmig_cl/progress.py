@@ -57,5 +57,22 @@ class Progress:
 
     def close(self):
         if self.bar is not None:
+            if not self.leave:
+                # tqdm.write (`say`) can draw a bar before its delay is up, and
+                # tqdm then thinks there is nothing to clear.
+                self.bar.clear()
             self.bar.close()
             self.bar = None
+
+
+def say(text: str, stream=None):
+    """Print a line to `stream` (stderr) above the progress bars drawn there.
+
+    A plain print lands on the bar's own line (``files: 50%|...wrote b.png``);
+    tqdm.write clears the bars, prints, and draws them again."""
+    stream = sys.stderr if stream is None else stream
+    tqdm = sys.modules.get("tqdm")
+    if tqdm is not None and getattr(tqdm.tqdm, "_instances", None):
+        tqdm.tqdm.write(text, file=stream)
+    else:
+        print(text, file=stream)

@@ -733,3 +733,23 @@ def test_dead_workers_temporaries_are_found_whatever_the_name(tmp_path):
     _remove_temporaries(tmp_path / "img[1].png")
     _remove_temporaries(tmp_path / "a*b.tif")
     assert sorted(p.name for p in tmp_path.iterdir()) == [".img1.abcd1234.png"]
+
+
+def test_a_folder_inside_the_output_folder_is_read(tmp_path, rng, capsys, monkeypatch):
+    """`pixmig upsample small -o .` once found "no image files in small"."""
+    (tmp_path / "small").mkdir()
+    for name in ("a.png", "b.png"):
+        write_image(tmp_path / "small" / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(["upsample", "small", "-o", ".", "-s", "2", "-q"], capsys)
+    assert code == 0 and "2 written" in err, err
+    # The output folder inside a folder walked is still left out.
+    code, _, err = run(["upsample", ".", "-o", "out", "-s", "2", "-r", "-q"], capsys)
+    assert code == 0 and "4 written" in err, err
+    code, _, err = run(["upsample", ".", "-o", "out", "-s", "2", "-r", "-q"], capsys)
+    assert code == 0 and "0 written, 4 skipped" in err, err
+
+
+def test_a_missing_input_in_a_batch_is_named_as_missing(tmp_path, capsys):
+    code, _, err = run(["upsample", tmp_path / "shot", "-o", tmp_path / "out", "-s", "2"], capsys)
+    assert code == 2 and f"{tmp_path / 'shot'}: no such file or folder" in err, err

@@ -100,3 +100,24 @@ def test_one_step_work_prints_no_plain_line(monkeypatch):
     monkeypatch.setattr("pixmig_cl.progress.time.monotonic", lambda: next(clock))
     Progress("photo.png", "tiles", stream=stream)(1, 1)
     assert stream.getvalue() == ""
+
+
+def test_lines_said_during_a_bar_start_on_a_clean_line():
+    """`wrote b.png` once landed on the bar's line: ``files: 50%|...| 3/6 [...]wrote``."""
+    from pixmig_cl.progress import say
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Terminal()
+    progress = Progress("files", "files", stream=stream)
+    progress.start -= 10  # drawn at once
+    progress(1, 3)
+    say("wrote a.png", stream)
+    progress(2, 3)
+    progress(3, 3)  # closed: the bar goes, the summary has the line to itself
+    say("3 written", stream)
+    lines = [line.split("\r")[-1] for line in stream.getvalue().split("\n")]
+    assert "wrote a.png" in lines and "3 written" in lines, stream.getvalue()
+    assert "files" in stream.getvalue()  # the bar was drawn
