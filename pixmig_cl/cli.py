@@ -218,7 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     warp.add_argument("--scale", "-s", type=_integer, default=1,
                       help="upsample with migrate by this factor first (default 1)")
     _add_device(warp)
-    warp.add_argument("--quiet", "-q", action="store_true")
+    warp.add_argument("--quiet", "-q", action="store_true",
+                      help="no progress or report; a fresh seed is still printed")
 
     water = commands.add_parser("watercolor", help="the watercolor filter on its own",
                                 description="Apply the morphological watercolor filter.")
@@ -870,9 +871,11 @@ def _cmd_warp(args) -> int:
         write_image(args.output, contact_sheet(pictures, [f"seed {s}" for s in seeds]))
     else:
         write_image(args.output, pictures[0])
+    which = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seed}"
     if not args.quiet:
-        which = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seed}"
         print(f"wrote {args.output} ({which}; --seed {seed} reproduces it)", file=sys.stderr)
+    elif args.seed is None:  # even quiet: a fresh seed is the only way to make it again
+        print(f"{args.output}: --seed {seed}", file=sys.stderr)
     return EXIT_OK
 
 

@@ -157,18 +157,6 @@ def upsample_crop(image, scale, crop, method, *, margin=MARGIN, device=None) -> 
     return big[r0:r0 + height * scale, c0:c0 + width * scale]
 
 
-def _on_white(image: np.ndarray) -> np.ndarray:
-    """RGB uint8 of any supported image; alpha is composited over white."""
-    from .imagefile import convert_depth
-
-    channels = 1 if image.ndim == 2 else image.shape[2]
-    if channels not in (2, 4):
-        return as_rgb8(image)
-    value = convert_depth(image, np.float32)
-    colour, alpha = value[..., :-1], np.clip(value[..., -1:], 0.0, 1.0)
-    return as_rgb8(colour * alpha + (1.0 - alpha))
-
-
 def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device=None,
                   margin=MARGIN, panel_px=PANEL_PX, return_crop=False):
     """A labelled sheet of one crop of `image` upsampled by each method.
@@ -187,7 +175,8 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
         The crop in input pixels.  Default: `auto_crop` with `crop_size` (about
         `panel_px` / U input pixels a side) at the strongest edges.
     columns : int, optional
-        Panels per row; default all in one row up to 4 panels, else two rows.
+        Panels per row (at most one per method); default all in one row up to
+        4 panels, else two rows.
     device : str, optional
         Device index or name substring; see `pixmig devices`.
     margin : int
@@ -201,7 +190,8 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     -------
     sheet : ndarray of uint8, shape (sheet rows, sheet cols, 3)
         Panels of (height*U, width*U) pixels, each under a label strip with the
-        method's name and the scale; alpha is shown composited over white.
+        method's name and the scale; alpha is shown over a light grey
+        checkerboard (`as_rgb8`), as in the other sheets.
     crop : (row, col, height, width)
         Only with `return_crop`: the crop shown, in input pixels.
 
@@ -220,13 +210,14 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
         crop = auto_crop(image, crop_size(scale, image.shape, panel_px))
     else:
         crop = check_crop(crop, image.shape)
-    panels = [_on_white(upsample_crop(image, scale, crop, method, margin=margin,
+    panels = [as_rgb8(upsample_crop(image, scale, crop, method, margin=margin,
                                       device=device)) for method in methods]
     if columns is not None and (isinstance(columns, bool) or int(columns) != columns
                                 or columns < 1):
         raise ValueError(f"columns must be a positive integer, got {columns!r}")
     if columns is None:
         columns = len(panels) if len(panels) <= 4 else -(-len(panels) // 2)
+    columns = min(int(columns), len(panels))  # no empty columns
     labels = [f"{method} {scale}x" for method in methods]
     sheet = contact_sheet(panels, labels, columns, font_size=LABEL_FONT_SIZE)
     return (sheet, crop) if return_crop else sheet

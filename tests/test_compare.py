@@ -92,9 +92,11 @@ def test_grey_sixteen_bit_and_alpha_inputs_give_rgb8_sheets(rng):
     assert sheet.dtype == np.uint8 and sheet.shape[2] == 3
     expected = np.rint(np.repeat(np.repeat(grey, 2, 0), 2, 1) / 257.0).astype(np.uint8)
     assert np.array_equal(panel(sheet, 0, 1, (24, 24))[..., 1], expected)
-    clear = np.zeros((12, 12, 4), np.uint8)  # fully transparent black: shown as white
+    clear = np.zeros((12, 12, 4), np.uint8)  # fully transparent: the sheets' checkerboard
     sheet = compare_sheet(clear, 2, methods=["nearest"], crop=(0, 0, 12, 12))
-    assert (panel(sheet, 0, 1, (24, 24)) == 255).all()
+    shown = panel(sheet, 0, 1, (24, 24))
+    np.testing.assert_array_equal(shown, compare.as_rgb8(np.zeros((24, 24, 4), np.uint8)))
+    assert set(np.unique(shown)) == {204, 255}
 
 
 def test_crop_size_rule():
@@ -227,3 +229,12 @@ def test_as_rgb8_shows_alpha_over_a_checkerboard():
                                                        + 204 * (1 - 128 / 255)))
     grey_alpha = np.dstack([np.full((4, 4), 50, np.uint16), np.full((4, 4), 65535, np.uint16)])
     np.testing.assert_array_equal(compare.as_rgb8(grey_alpha), np.full((4, 4, 3), 50 / 257).round())
+
+
+def test_more_columns_than_panels_leave_no_empty_columns(rng):
+    image = rng.integers(0, 256, (12, 12, 3), dtype=np.uint8)
+    wide = compare_sheet(image, 2, methods=["nearest", "bilinear"], crop=(0, 0, 12, 12),
+                         columns=10)
+    two = compare_sheet(image, 2, methods=["nearest", "bilinear"], crop=(0, 0, 12, 12),
+                        columns=2)
+    np.testing.assert_array_equal(wide, two)
