@@ -768,7 +768,13 @@ def _cmd_devices(args) -> int:
     if not entries:
         print(INSTALL_HINT, file=sys.stderr)
         return EXIT_INTERNAL
-    chosen = choose_device(args.device)
+    from .runtime import DeviceNotFound
+
+    try:
+        chosen = choose_device(args.device)
+    except DeviceNotFound as error:  # the list is what the user needs to fix it
+        print(f"pixmig: warning: {error}", file=sys.stderr)
+        chosen = None
     for entry in entries:
         mark = "*" if entry == chosen else " "
         print(f"{mark} {entry.index}: [{entry.kind}] {entry.label}  "

@@ -170,7 +170,8 @@ def _match(spec: str, entries: list[DeviceEntry]) -> DeviceEntry:
         if index < len(entries):
             return entries[index]
         raise DeviceNotFound(
-            f"device index {index} does not exist; `pixmig devices` lists {len(entries)}")
+            f"device index {index} does not exist; there are {len(entries)} (0 to "
+            f"{len(entries) - 1}), listed by `pixmig devices` or pixmig_cl.list_devices()")
     lowered = spec.lower()
     hits = [e for e in entries if lowered in e.label.lower() or lowered == e.kind.lower()]
     if not hits:
@@ -215,12 +216,22 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
     if isinstance(spec, numbers.Integral) and not isinstance(spec, bool):
         spec = str(int(spec))  # device=1 means index 1, as "1" does
     elif spec is not None and not isinstance(spec, str):
-        raise DeviceNotFound(f"device must be an index or a name, got {spec!r}")
-    for candidate in (spec, os.environ.get("PIXMIG_DEVICE")):
+        from .checks import ParameterError
+
+        raise ParameterError(f"device must be an index (int) or a name (str), got {spec!r}")
+    for origin, candidate in (("device ", spec),
+                              ("PIXMIG_DEVICE=", os.environ.get("PIXMIG_DEVICE"))):
         if candidate:
-            if _PLATFORM_DEVICE.match(candidate.strip()):
-                return _match_pyopencl_ctx(candidate.strip(), entries, origin="device ")
-            return _match(candidate, entries)
+            try:
+                if _PLATFORM_DEVICE.match(candidate.strip()):
+                    return _match_pyopencl_ctx(candidate.strip(), entries, origin=origin)
+                return _match(candidate, entries)
+            except DeviceNotFound as error:
+                if origin == "device " or str(error).startswith(origin):
+                    raise
+                # The variable may be long forgotten: name it.
+                raise DeviceNotFound(f"{origin}{candidate!r} (from the environment): {error}") \
+                    from None
     ctx_spec = os.environ.get("PYOPENCL_CTX")
     if ctx_spec:
         return _match_pyopencl_ctx(ctx_spec, entries)
@@ -245,8 +256,13 @@ def _match_pyopencl_ctx(spec: str, entries: list[DeviceEntry],
     on_platform = [e for e in entries if e.platform == platform]
     if not device_spec:
         return on_platform[0]
-    if device_spec.isdigit() and int(device_spec) < len(on_platform):
-        return on_platform[int(device_spec)]
+    if device_spec.isdigit():
+        if int(device_spec) < len(on_platform):
+            return on_platform[int(device_spec)]
+        raise DeviceNotFound(
+            f"{origin}{spec!r}: platform {platforms.index(platform)} ({platform}) has no device "
+            f"{device_spec}, only {len(on_platform)} (0 to {len(on_platform) - 1}); "
+            f"`pixmig devices` lists them")
     return _match(device_spec, on_platform)
 
 

@@ -766,3 +766,11 @@ def test_quiet_warp_still_prints_a_fresh_seed(tmp_path, rng, capsys):
                         str(seed)], capsys)
     assert code == 0 and err == ""  # a seed given is known: quiet is quiet
     assert np.array_equal(read_image(tmp_path / "a.png"), read_image(tmp_path / "b.png"))
+
+
+def test_devices_lists_even_when_the_environment_names_none(capsys, monkeypatch):
+    """`pixmig devices` is what the error suggests: it must not fail the same way."""
+    monkeypatch.setenv("PIXMIG_DEVICE", "no-such-device")
+    code, out, err = run(["devices"], capsys)
+    assert code == 0 and "0: [" in out and "*" not in out.split("(* =")[0], out
+    assert err.startswith("pixmig: warning: PIXMIG_DEVICE='no-such-device'"), err

@@ -239,3 +239,24 @@ def test_calls_from_two_threads_at_once_give_their_own_results():
                 assert result is not None and np.array_equal(result, reference)
     finally:
         sys.setswitchinterval(interval)
+
+
+def test_device_errors_name_their_source(monkeypatch):
+    """A forgotten PIXMIG_DEVICE once gave only "no OpenCL device matches 'amd'"."""
+    monkeypatch.setattr(runtime, "list_devices", lambda: ENTRIES)
+    monkeypatch.delenv("PYOPENCL_CTX", raising=False)
+    monkeypatch.setenv("PIXMIG_DEVICE", "amd")
+    with pytest.raises(runtime.DeviceNotFound,
+                       match=r"^PIXMIG_DEVICE='amd' \(from the environment\): no OpenCL device"):
+        runtime.choose_device()
+    monkeypatch.setenv("PIXMIG_DEVICE", "7")
+    with pytest.raises(runtime.DeviceNotFound, match=r"there are 3 \(0 to 2\)"):
+        runtime.choose_device()
+    monkeypatch.delenv("PIXMIG_DEVICE")
+    with pytest.raises(runtime.DeviceNotFound,
+                       match=r"device '1:3': platform 1 \(Plat1\) has no device 3, only 1"):
+        runtime.choose_device("1:3")
+    from pixmig_cl.checks import ParameterError
+
+    with pytest.raises(ParameterError, match="device must be an index"):
+        runtime.choose_device(0.0)
