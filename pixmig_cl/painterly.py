@@ -243,7 +243,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
         alpha is not darkened.
     size : int, optional
         Diameter of the disc structuring element in pixels, 1-63; 1 leaves
-        the image unchanged.  The result equals scipy.ndimage's
+        the image unchanged (float64 is rounded to the device's float32 and
+        back).  The result equals scipy.ndimage's
         ``grey_closing`` then ``grey_opening`` with ``footprint=footprint(size)``
         and ``mode='nearest'``, per channel, even sizes included.
     full : bool, optional

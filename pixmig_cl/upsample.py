@@ -205,9 +205,15 @@ def _as_float_image(image, name: str = "image") -> tuple[np.ndarray, np.dtype, b
     elif image.dtype == np.bool_:
         data = image.astype(np.float32)
     elif np.issubdtype(image.dtype, np.floating):
+        finite = np.isfinite(image)
+        if not np.all(finite):
+            raise ValueError(f"{name} holds {np.count_nonzero(~finite)} NaN or infinite "
+                             f"values; replace them first (e.g. numpy.nan_to_num)")
+        largest = float(np.max(np.abs(image))) if image.size else 0.0
+        if largest > float(np.finfo(np.float32).max):  # the device works in float32
+            raise ValueError(f"{name} holds values up to {largest:.3g}, beyond float32's "
+                             f"{np.finfo(np.float32).max:.3g}; scale it into [0, 1] first")
         data = image.astype(np.float32)
-        if not np.all(np.isfinite(data)):
-            raise ValueError(f"{name} holds NaN or infinite values; replace them first")
     else:
         raise ValueError(f"unsupported {name} dtype {dtype}; use uint8, uint16 or float")
     grey = data.ndim == 2

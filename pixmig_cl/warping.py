@@ -195,7 +195,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     strength : float
         gamma of Eq. 5.3; larger warps more. 0 does not move the image (with
         ``style="none"`` it comes back unchanged, except that fully
-        transparent pixels come back with colour 0).
+        transparent pixels come back with colour 0 and float64 is rounded
+        to the device's float32).
     alpha : float
         Exponent of Eq. 5.2 in [0, 1]: lower values push rest lengths to the
         extremes.

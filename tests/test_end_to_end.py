@@ -97,8 +97,12 @@ def test_api_errors_say_how_to_fix():
         pixmig_cl.upsample(image, 2, method="lanczos")
     with pytest.raises(TypeError, match="unknown migrate parameter"):
         pixmig_cl.upsample(image, 2, stiffnes=2)
-    with pytest.raises(ValueError, match="NaN"):
+    with pytest.raises(ValueError, match="holds 9 NaN or infinite values"):
         pixmig_cl.upsample(np.full((3, 3), np.nan, np.float32), 2)
+    huge = np.full((3, 3), 0.5)
+    huge[1, 1] = 1e39  # finite in float64, not in the device's float32
+    with pytest.raises(ValueError, match="up to 1e\\+39, beyond float32's"):
+        pixmig_cl.upsample(huge, 2)
     with pytest.raises(ValueError, match="dtype"):
         pixmig_cl.upsample(np.zeros((3, 3), np.int64), 2)
 
