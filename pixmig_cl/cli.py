@@ -458,6 +458,8 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
         signal.signal(signal.SIGTERM, _raise_terminated)
         signal.signal(signal.SIGINT, signal.default_int_handler)
         warnings.showwarning = _show_warning
+    global _warning_prefix
+    _warning_prefix = f"{input_path}: "  # which file of the batch a warning is about
     try:
         with limits(max_pixels=args.max_pixels, max_output_pixels=args.max_output_pixels):
             return _upsample_file(args, params, input_path, output_path, bars=bars), None
@@ -473,6 +475,7 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
     except Exception as error:  # noqa: BLE001 - reported per file, the batch goes on
         return None, f"internal error: {type(error).__name__}: {_one_line(error)}"
     finally:
+        _warning_prefix = ""
         if in_worker:  # idle, a signal just ends the worker (the parent sees to the rest)
             _signals_end_the_process()
 
@@ -693,7 +696,10 @@ def _cmd_upsample(args) -> int:
     failed = []
     todo = []
     for input_path, output_path in pairs:
-        if output_path.exists() and not args.overwrite:
+        if output_path.is_dir():  # not a result already there
+            say(f"pixmig: error: {input_path}: its output {output_path} is a folder; move it")
+            failed.append(input_path)
+        elif output_path.exists() and not args.overwrite:
             skipped += 1
         else:
             output_path.parent.mkdir(parents=True, exist_ok=True)
@@ -794,6 +800,8 @@ def _cmd_demo(args) -> int:
 
     check_int("--scale", args.scale, low=1, high=MAX_SCALE)  # before anything is written
     out_dir = Path(args.output_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise UsageError(f"{out_dir}: is a file; the demo writes its pictures into a folder")
     out_dir.mkdir(parents=True, exist_ok=True)
     photo = data.astronaut()[0:400, 100:400]  # the face and the helmet's rim
     small = np.rint(downscale_local_mean(photo, (4, 4, 1))).astype(np.uint8)
@@ -953,9 +961,13 @@ def _on_sigterm_raise():
     return previous
 
 
+#: "<input>: " while a batch works on that file, so its warnings say which.
+_warning_prefix = ""
+
+
 def _show_warning(message, category, filename, lineno, file=None, line=None):
     """Library warnings on one line, like the command's own."""
-    say(f"pixmig: warning: {message}", file)
+    say(f"pixmig: warning: {_warning_prefix}{message}", file)
 
 
 def _restore_sigterm(previous):

@@ -53,7 +53,7 @@ def check_settings(mask, region, alpha, passes, edge_penalty) -> tuple[int, int,
     region = int(region)
     if region * region < mask:
         raise ParameterError(f"mask larger than region: a {region}x{region} region holds "
-                         f"{region * region} samples, fewer than mask={mask}; "
+                         f"{region * region} samples, fewer than the mask's {mask}; "
                          f"use a larger region or a smaller mask")
     alpha = check_float("alpha", alpha, low=0)
     passes = check_int("passes", passes, low=1)

@@ -774,3 +774,23 @@ def test_devices_lists_even_when_the_environment_names_none(capsys, monkeypatch)
     code, out, err = run(["devices"], capsys)
     assert code == 0 and "0: [" in out and "*" not in out.split("(* =")[0], out
     assert err.startswith("pixmig: warning: PIXMIG_DEVICE='no-such-device'"), err
+
+
+def test_batch_warnings_name_their_file_and_a_folder_in_the_way_fails(tmp_path, rng, capsys):
+    for name in ("a.jpg", "b.png"):
+        write_image(tmp_path / name, rng.integers(0, 256, (8, 8, 3), dtype=np.uint8))
+    out = tmp_path / "out"
+    (out / "b.png").mkdir(parents=True)  # not a result: must not count as skipped
+    code, _, err = run(["upsample", tmp_path / "a.jpg", tmp_path / "b.png", "-o", out, "-s", "2",
+                        "--depth", "16", "-q"], capsys)
+    assert code == 2, err
+    # WARNING-PREFIX
+    assert f"its output {out / 'b.png'} is a folder" in err
+    assert "1 written, 0 skipped, 1 failed" in err, err
+
+
+def test_demo_into_a_file_is_one_clear_error(tmp_path, capsys):
+    target = tmp_path / "afile"
+    target.write_text("x")
+    code, _, err = run(["demo", target], capsys)
+    _assert_usage_error(code, err, "is a file; the demo writes its pictures into a folder")

@@ -179,7 +179,7 @@ def test_distance_table_is_exact(rt, rng, monkeypatch, scale, region):
 def test_images_smaller_than_the_window_get_a_warning(method, shape, kwargs):
     import pixmig_cl
 
-    with pytest.warns(UserWarning, match=f"{method}: a .* image clips the .* a smaller mask"):
+    with pytest.warns(UserWarning, match=f"{method}: a .* image clips the .* a mask of \\d+ or less"):
         pixmig_cl.upsample(np.zeros(shape, np.uint8), 2, method=method, **kwargs)
 
 
