@@ -388,7 +388,10 @@ def _device_failure(error: BaseException) -> bool:
         text = str(error).upper()
         return any(code in text for code in ("OUT_OF_RESOURCES", "OUT_OF_HOST_MEMORY",
                                               "MEM_OBJECT_ALLOCATION_FAILURE",
-                                              "BUILD_PROGRAM_FAILURE", "INVALID_BUFFER_SIZE"))
+                                              "BUILD_PROGRAM_FAILURE", "INVALID_BUFFER_SIZE",
+                                              # roundup's 16 x 1 and geodesic's 8 x 8 groups
+                                              # on a kernel whose registers allow fewer
+                                              "INVALID_WORK_GROUP_SIZE"))
     return False
 
 

@@ -48,6 +48,23 @@ def test_allocation_failure_falls_back(fake_devices):
     assert runtime.with_cpu_fallback(work, "gpu", warn=lambda _: None) == 7
 
 
+def test_a_work_group_too_large_for_the_gpu_falls_back(fake_devices, rt):
+    """A real INVALID_WORK_GROUP_SIZE, as a GPU whose registers allow fewer work-items
+    than roundup's or geodesic's fixed groups would give."""
+    cl = runtime._cl()
+    program = cl.Program(rt.context, "__kernel void k(__global float *x) "
+                                     "{ x[get_global_id(0)] = 1.0f; }").build()
+    too_many = 2 * int(rt.device.max_work_group_size)
+    buffer = cl.Buffer(rt.context, cl.mem_flags.READ_WRITE, 4 * too_many)
+
+    def work(device):
+        if device != "1":
+            program.k(rt.queue, (too_many,), (too_many,), buffer)
+        return 8
+
+    assert runtime.with_cpu_fallback(work, "gpu", warn=lambda _: None) == 8
+
+
 def test_other_errors_and_cpu_errors_propagate(fake_devices):
     def bad_input(device):
         raise ValueError("image is empty")
