@@ -2,10 +2,10 @@
 
 Tolerance: a pixel matches when every channel is within 1e-5 of the float64
 reference (float32 means of <= 256 values in 0-1; measured < 1e-6).  The
-kernel accumulates float32 costs, so a near-tie between two candidates can
-pop them in the other order than float64 does and change a mask; random
-inputs are allowed 1% of such pixels per image (none seen in practice),
-structured inputs (exact ties, computed identically in both) 2%.
+kernel accumulates float32 costs, so a near-tie between two candidates could
+pop them in the other order than float64 does and change a mask; the
+fixed-seed inputs here hold none (structured inputs' exact ties are computed
+identically in both), so every pixel must match.
 """
 
 import numpy as np
@@ -50,7 +50,7 @@ def test_pipeline_random(rng, channels, scale, mask, cross):
     got = geo.geodesic(image, scale, mask=mask, cross=cross)
     want = premultiplied_reference(ref.geodesic, image, scale, mask=mask, cross=cross)
     assert got.shape == want.shape and got.dtype == np.float32
-    assert mismatch(got, want) <= 0.01
+    assert mismatch(got, want) == 0
 
 
 @pytest.mark.parametrize("gamma", [0.0, 0.5, 3.0])
@@ -58,7 +58,7 @@ def test_gamma(rng, gamma):
     image = random_image(rng, 7, 8, 3)
     got = geo.geodesic(image, 2, mask=9, gamma=gamma)
     want = ref.geodesic(image, 2, mask=9, gamma=gamma)
-    assert mismatch(got, want) <= 0.01
+    assert mismatch(got, want) == 0
 
 
 @pytest.mark.parametrize("channels", [1, 3])
@@ -67,11 +67,11 @@ def test_structured(rt, channels):
         for gamma in (0.0, 1.0):
             got = run_pass(rt, image, image, 1, 7, gamma)
             want = ref.geodesic_pass(image, image, 1, 7, gamma)
-            assert mismatch(got, want) <= 0.02, (name, gamma, "plain")
+            assert mismatch(got, want) == 0, (name, gamma, "plain")
         big = device_bicubic(rt, image, 2)       # the same centres for both
         got = run_pass(rt, image, big, 2, 9)
         want = ref.geodesic_pass(image, big, 2, 9)
-        assert mismatch(got, want) <= 0.02, (name, "cross")
+        assert mismatch(got, want) == 0, (name, "cross")
 
 
 def test_mask_100_and_256(rt, rng):
@@ -79,11 +79,11 @@ def test_mask_100_and_256(rt, rng):
     big = device_bicubic(rt, image, 2)
     got = run_pass(rt, image, big, 2, 100)
     want = ref.geodesic_pass(image, big, 2, 100)
-    assert mismatch(got, want) <= 0.01
+    assert mismatch(got, want) == 0
     image = random_image(rng, 18, 17, 1)
     got = run_pass(rt, image, image, 1, 256, 0.7)
     want = ref.geodesic_pass(image, image, 1, 256, 0.7)
-    assert mismatch(got, want) <= 0.01
+    assert mismatch(got, want) == 0
 
 
 def test_mask_larger_than_image(rng):
@@ -218,7 +218,7 @@ def test_window_bound(rt):
     assert max(cols) == 5 + geo.radius(25)
     got = run_pass(rt, image, image, 1, 25)
     want = ref.geodesic_pass(image, image, 1, 25)
-    assert mismatch(got, want) <= 0.01
+    assert mismatch(got, want) == 0
 
 
 @pytest.mark.parametrize("channels", [1, 3, 4])
@@ -244,7 +244,7 @@ def test_block_kernel_equals_pixel_kernel(rt, rng, monkeypatch, channels, scale,
             outputs[block] = run_pass(rt, samples, centres, scale, mask)
         np.testing.assert_array_equal(outputs[True], outputs[False])
         if samples is images[0]:  # and the reference's, by test_pipeline_random's rule
-            assert mismatch(outputs[True], ref.geodesic_pass(samples, centres, scale, mask)) <= 0.01
+            assert mismatch(outputs[True], ref.geodesic_pass(samples, centres, scale, mask)) == 0
 
 
 def test_block_kernel_is_chosen_where_it_fits(rt):

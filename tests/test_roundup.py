@@ -1,10 +1,12 @@
 """kernels/roundup.cl and pixmig_cl.filtering against the float64 reference.
 
 Tolerance: a pixel matches when every channel is within 1e-5 of the float64
-reference (float32 sums of <= 49 values in 0-1; measured ~2e-7).  The kernel
-ranks float32 weights, so a near-tie in W can pick a different sample than
-float64 does; random inputs are allowed 1% of such pixels per image (none seen
-in practice), structured inputs (exact ties, computed identically in both) 2%.
+reference (float32 sums of <= 49 values in 0-1; measured ~2e-7), and every
+pixel must match.  The kernel ranks float32 weights, so a near-tie in W could
+pick another sample than float64 does; the fixed-seed inputs here hold none
+(structured inputs' exact ties are computed identically in both), so no
+mismatch is excused.  A failure on another device is worth reading for a
+near-tie before blaming the kernel.
 """
 
 import numpy as np
@@ -44,7 +46,7 @@ def test_single_pass_random(rng, channels, scale, mask, region, cross):
     want = premultiplied_reference(ref.roundup, image, scale, mask=mask, region=region,
                                    passes=1, cross=cross)
     assert got.shape == want.shape and got.dtype == np.float32
-    assert mismatch(got, want) <= 0.01
+    assert mismatch(got, want) == 0
 
 
 @pytest.mark.parametrize("channels", [1, 3])
@@ -53,7 +55,7 @@ def test_structured_pass(rt, channels):
         for alpha in (0.0, 0.15):
             got = run_pass(rt, image, image, 1, 7, 5, alpha)
             want = ref.roundup_pass(image, image, 1, 7, 5, alpha)
-            assert mismatch(got, want) <= 0.02, (name, alpha)
+            assert mismatch(got, want) == 0, (name, alpha)
 
 
 def test_pipeline_options(rng):
@@ -63,7 +65,7 @@ def test_pipeline_options(rng):
         settings = dict(mask=7, region=5, **kwargs)
         got = filtering.roundup(image, 2, **settings)
         want = ref.roundup(image, 2, **settings)
-        assert mismatch(got, want) <= 0.01, kwargs
+        assert mismatch(got, want) == 0, kwargs
 
 
 def test_default_region_and_uint8(rng):
@@ -169,7 +171,7 @@ def test_distance_table_is_exact(rt, rng, monkeypatch, scale, region):
     np.testing.assert_array_equal(with_table, without)
     if scale <= 2:
         want = ref.roundup_pass(image, centres, scale, 9, region, 0.15)
-        assert mismatch(with_table, want) <= 0.01
+        assert mismatch(with_table, want) == 0
 
 
 @pytest.mark.parametrize("method, shape, kwargs", [
