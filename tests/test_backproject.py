@@ -46,6 +46,22 @@ def test_residual_target_reference(rt, rng, sub, channels):
     np.testing.assert_allclose(got, ref.residual_target(source, render, sub), rtol=0, atol=2e-6)
 
 
+@pytest.mark.parametrize("sub", [1, 3, 8])
+def test_residual_target_structured(rt, sub):
+    """Steps, ramps, a disk and a checkerboard as the render, the same picture shifted
+    by half as the source: block means of sharp edges and exact ties."""
+    rows, cols, channels = 6, 9, 3
+    fine = structured(rows * sub, cols * sub, channels)
+    coarse = structured(rows, cols, channels)
+    for name, render in fine.items():
+        source = coarse[name][::-1].copy()  # a different picture: residuals of both signs
+        out = stages.residual_target(rt, upload(rt, source), upload(rt, render), rows, cols,
+                                     channels, sub)
+        got = stages.from_device(rt, out, (rows, cols, channels), np.float32)
+        np.testing.assert_allclose(got, ref.residual_target(source, render, sub), rtol=0,
+                                   atol=2e-6, err_msg=name)
+
+
 @pytest.mark.parametrize("spacing,rounds", [(8, 1), (8, 6), (3, 8), (2, 4)])
 @pytest.mark.parametrize("shape", [(7, 10, 3), (1, 5, 1), (6, 1, 2), (9, 9, 4)])
 def test_residual_steps_reference(rt, rng, spacing, rounds, shape):

@@ -58,6 +58,17 @@ def test_structured_pass(rt, channels):
             assert mismatch(got, want) == 0, (name, alpha)
 
 
+@pytest.mark.parametrize("region", [17, 25, 31])
+def test_wide_regions_two_vectors_a_row(rt, rng, region):
+    """Regions over 16 columns take two vectors per row in the kernel (ROW_BITS)."""
+    image = random_image(rng, 12, 13, 3)
+    image[:, 6:] += 0.5  # an edge inside the region as well
+    image = np.clip(image, 0, 1).astype(np.float32)
+    got = run_pass(rt, image, image, 1, 40, region, 0.15)
+    want = ref.roundup_pass(image, image, 1, 40, region, 0.15)
+    assert mismatch(got, want) == 0
+
+
 def test_pipeline_options(rng):
     image = random_image(rng, 8, 7, 3)
     for kwargs in (dict(), dict(cross=False), dict(prefilter=True, passes=3),
