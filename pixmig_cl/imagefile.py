@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import io
 import logging
 import os
 import re
@@ -240,6 +241,169 @@ def _read_png16(path) -> np.ndarray:
     return image.reshape(height, width, planes) if planes > 1 else image.reshape(height, width)
 
 
+#: Chunks that may carry an EXIF orientation as Pillow reads it (eXIf; ImageMagick's
+#: "Raw profile type exif" text; XMP's tiff:Orientation in iTXt).
+_PNG_METADATA = frozenset((b"eXIf", b"tEXt", b"zTXt", b"iTXt"))
+
+
+def _png_scan(path, wanted=(), until=b"IEND"):
+    """(chunk types, {type: data of its first chunk for types in `wanted`}, complete).
+
+    Walks the chunk headers (seeking over the data) up to the first `until`
+    chunk; `complete` is False where the file ends or is damaged before it.
+    """
+    types, found = set(), {}
+    with open(path, "rb") as handle:
+        handle.seek(8)
+        while True:
+            head = handle.read(8)
+            if len(head) < 8:
+                return types, found, False
+            length, tag = int.from_bytes(head[:4], "big"), bytes(head[4:])
+            if length > 2**31 - 1:
+                return types, found, False
+            types.add(tag)
+            if tag == until:
+                return types, found, True
+            if tag in wanted and tag not in found:
+                data = handle.read(length)
+                if len(data) < length:
+                    return types, found, False
+                found[tag] = data
+                handle.seek(4, os.SEEK_CUR)
+            else:
+                handle.seek(length + 4, os.SEEK_CUR)
+
+
+def _png_orientation(path, image=None, limit: int = 0, notes=None) -> int:
+    """A PNG's EXIF orientation as Pillow reads it (from `image`, or opened here).
+
+    Pillow loads (decodes) a PNG to look for an eXIf chunk after the pixels;
+    a file without any chunk that could hold one is answered without Pillow.
+    """
+    types, _, complete = _png_scan(path)
+    if complete and not types & _PNG_METADATA:
+        return 1
+    if image is not None:
+        return _pillow_orientation(image, notes)
+    try:
+        with _open_pillow(path, limit) as opened:
+            return _pillow_orientation(opened, notes)
+    except ImageFileError:
+        raise
+    except Exception:  # noqa: BLE001 - Pillow cannot open it: the pixels' reader decides
+        if notes is not None:
+            notes.append("EXIF orientation unreadable; not applied")
+        return 1
+
+
+def _png_colour_key(path, image: np.ndarray, depth: int, colour: int, notes) -> np.ndarray:
+    """A grey or RGB PNG's tRNS colour key as an alpha channel (0 at the key, max elsewhere).
+
+    The key is read from the file in the file's own bit depth; grey below 8
+    bits is decoded scaled to 0-255 (by Pillow), so the key is scaled alike.
+    """
+    if colour not in (0, 2):
+        return image
+    found = _png_scan(path, wanted=(b"tRNS",), until=b"IDAT")[1]
+    if b"tRNS" not in found:
+        return image
+    data, samples = found[b"tRNS"], 1 if colour == 0 else 3
+    if len(data) < 2 * samples or image.ndim != (2 if colour == 0 else 3):
+        notes.append("tRNS (colour-key transparency) chunk damaged; transparency not applied")
+        return image
+    key = np.frombuffer(data[:2 * samples], ">u2").astype(np.int64)
+    if depth < 8:
+        key = np.where(key <= (1 << depth) - 1, key * (255 // ((1 << depth) - 1)), -1)
+    clear = image == key[0] if colour == 0 else np.all(image == key, axis=-1)
+    if image.dtype.kind == "i":  # Pillow's mode I holding 16-bit grey
+        image = image.astype(np.uint16)
+    alpha = np.where(clear, 0, np.iinfo(image.dtype).max).astype(image.dtype)
+    notes.append(f"colour-key transparency (tRNS) read as an alpha channel "
+                 f"({'grey+alpha' if colour == 0 else 'RGBA'})")
+    return np.dstack([image, alpha])
+
+
+def _pillow_orientation(image, notes=None) -> int:
+    """EXIF orientation (1-8) as `PIL.ImageOps.exif_transpose` reads it; 1 if none.
+
+    Unreadable EXIF gives 1, with a note in `notes` (damaged EXIF must not
+    lose the picture).
+    """
+    try:
+        value = image.getexif().get(0x0112, 1)
+    except Exception:  # noqa: BLE001 - any damage in the EXIF block
+        if notes is not None:
+            notes.append("EXIF orientation unreadable; not applied")
+        return 1
+    return value if isinstance(value, int) and 1 <= value <= 8 else 1
+
+
+def _tiff_orientation(page) -> int:
+    """A TIFF page's orientation (tag 274; else XMP's tiff:Orientation, as Pillow reads it)."""
+    try:
+        value = page.tags.valueof(274)
+        if value is None:
+            xmp = page.tags.valueof(700)
+            xmp = xmp.encode("latin-1") if isinstance(xmp, str) else bytes(xmp or b"")
+            found = re.search(rb'tiff:Orientation(="|>)([0-9])', xmp)
+            value = int(found[2]) if found else 1
+        value = int(getattr(value, "value", value))
+    except Exception:  # noqa: BLE001 - a damaged tag is ignored, like damaged EXIF
+        return 1
+    return value if 1 <= value <= 8 else 1
+
+
+def _orient(image: np.ndarray, orientation: int) -> np.ndarray:
+    """`image` turned as EXIF `orientation` says, as `PIL.ImageOps.exif_transpose` does."""
+    if orientation == 2:  # mirrored left to right
+        return image[:, ::-1]
+    if orientation == 3:  # upside down
+        return image[::-1, ::-1]
+    if orientation == 4:  # mirrored top to bottom
+        return image[::-1]
+    if orientation == 5:  # transposed
+        return image.swapaxes(0, 1)
+    if orientation == 6:  # turned a quarter anticlockwise: turn it clockwise
+        return np.rot90(image, -1)
+    if orientation == 7:  # transversed
+        return image[::-1, ::-1].swapaxes(0, 1)
+    if orientation == 8:
+        return np.rot90(image, 1)
+    return image
+
+
+def _unpremultiply(path, data: np.ndarray, colours: int) -> np.ndarray:
+    """Associated (premultiplied) alpha undone: colour / alpha, rounded and clipped.
+
+    The alpha is the sample after the `colours` colour samples; colour is 0
+    where alpha is 0 (or below, in floats).  Done in pieces of rows so that the
+    float64 arithmetic stays small.
+    """
+    if data.ndim != 3 or data.shape[2] <= colours:
+        return data
+    data = np.array(data, copy=True) if not data.flags.writeable else data
+    if data.dtype.kind == "u":
+        top, low, high = float(np.iinfo(data.dtype).max), 0.0, float(np.iinfo(data.dtype).max)
+    elif data.dtype.kind == "f":
+        top, high = 1.0, float(np.finfo(data.dtype).max)
+        low = -high
+    else:
+        raise ImageFileError(f"{path}: premultiplied alpha with {data.dtype} samples is not "
+                             f"supported; convert the file to 8- or 16-bit first")
+    step = max(1, (1 << 20) // max(1, data.shape[1] * data.shape[2]))
+    for start in range(0, data.shape[0], step):
+        piece = data[start:start + step]
+        alpha = piece[..., colours:colours + 1].astype(np.float64)
+        colour = piece[..., :colours].astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            value = np.where(alpha > 0, colour * top / alpha, 0.0)
+        if data.dtype.kind == "u":
+            value = np.rint(value)
+        piece[..., :colours] = np.clip(value, low, high)
+    return data
+
+
 def _open_pillow(path, limit: int, formats=_PILLOW_FORMATS):
     """Image.open (lazy: the header only), with Pillow's bomb check at `limit`."""
     from PIL import Image
@@ -274,8 +438,6 @@ _CMYK_NOTE = ("CMYK converted to RGB by the simple formula R = (1 - C)(1 - K), w
 
 
 def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS) -> np.ndarray:
-    from PIL import ImageOps
-
     image = _open_pillow(path, limit, formats)
     with image:
         cols, rows = image.size
@@ -286,10 +448,7 @@ def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS) -> np.ndarray:
             notes.append(f"{image.n_frames} frames; only the first is read")
         mode = image.mode
         image.load()
-        try:
-            ImageOps.exif_transpose(image, in_place=True)
-        except Exception:  # noqa: BLE001 - damaged EXIF must not lose the picture
-            notes.append("EXIF orientation unreadable; not applied")
+        orientation = _pillow_orientation(image, notes)  # as ImageOps.exif_transpose
         if mode == "P" or mode == "PA":
             alpha = mode == "PA" or image.has_transparency_data
             image = image.convert("RGBA" if alpha else "RGB")
@@ -310,7 +469,7 @@ def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS) -> np.ndarray:
     if mode == "CMYK":
         array = _cmyk_to_rgb(array)
         notes.append(_CMYK_NOTE)
-    return array
+    return _orient(array, orientation)
 
 
 #: TIFF colour spaces read as they are; PALETTE, MINISWHITE and SEPARATED (CMYK) are converted.
@@ -345,6 +504,10 @@ def _read_tiff(path, limit, notes) -> np.ndarray:
             data, axes = np.moveaxis(data, 0, -1), "YXS"
         if axes not in ("YX", "YXS"):
             raise ImageFileError(f"{path}: TIFF page has axes {axes}; expected a 2-D image")
+        extras = tuple(int(kind) for kind in (page.extrasamples or ()))
+        if extras and extras[0] == 1 and photometric in ("MINISBLACK", "RGB", "SEPARATED"):
+            # associated alpha: the colour is stored multiplied by it
+            data = _unpremultiply(path, data, int(page.samplesperpixel) - len(extras))
         if photometric == "PALETTE":
             data = _apply_palette(path, data, page.colormap)
             notes.append(f"palette TIFF read as {'RGBA' if data.shape[-1] == 4 else 'RGB'}")
@@ -356,7 +519,7 @@ def _read_tiff(path, limit, notes) -> np.ndarray:
             notes.append(_CMYK_NOTE)
         elif data.dtype == np.bool_:
             notes.append("1-bit image read as 8-bit grey (0 and 255)")
-    return data
+        return _orient(data, _tiff_orientation(page))
 
 
 class _UsePillow(Exception):
@@ -418,7 +581,8 @@ def _header(path: Path, fmt: str, limit: int) -> tuple[int, int]:
 
         try:
             with tifffile.TiffFile(path) as tif:
-                rows, cols = _tiff_layout(path, tif)[1:3]
+                page, rows, cols, stacked = _tiff_layout(path, tif)
+                turned = not stacked and _tiff_orientation(page) in (5, 6, 7, 8)
         except ImageFileError:
             raise
         except Exception as error:  # noqa: BLE001 - a damaged header of any kind
@@ -426,7 +590,7 @@ def _header(path: Path, fmt: str, limit: int) -> tuple[int, int]:
                 raise
         else:
             _check_input_pixels(path, rows, cols, limit)
-            return rows, cols
+            return (cols, rows) if turned else (rows, cols)  # as _read_tiff turns it
     if fmt == "PNG":
         width, height = _png_ihdr(path)[:2]
         _check_input_pixels(path, height, width, limit)
@@ -434,11 +598,11 @@ def _header(path: Path, fmt: str, limit: int) -> tuple[int, int]:
     with image:
         cols, rows = image.size
         _check_input_pixels(path, rows, cols, limit)
-        try:
-            if image.getexif().get(0x0112, 1) in (5, 6, 7, 8):  # EXIF turns it a quarter
-                rows, cols = cols, rows
-        except Exception:  # noqa: BLE001 - damaged EXIF is ignored, as on reading
-            pass
+        # As reading turns it (damaged EXIF is ignored there too): both use these helpers.
+        orientation = (_png_orientation(path, image) if fmt == "PNG"
+                       else _pillow_orientation(image))
+        if orientation in (5, 6, 7, 8):  # EXIF turns it a quarter
+            rows, cols = cols, rows
     return rows, cols
 
 
@@ -534,7 +698,9 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
         if depth == 16 and colour != 0:  # Pillow drops 16-bit colour PNGs to 8 bits
             if width == 0 or height == 0:
                 raise ImageFileError(f"{path}: image has zero size ({width}x{height})")
-            return _read_png16(path)
+            orientation = _png_orientation(path, limit=limit, notes=notes)  # pypng: no EXIF
+            return _orient(_read_png16(path), orientation)  # pypng applies tRNS itself
+        return _png_colour_key(path, _read_pillow(path, limit, notes), depth, colour, notes)
     if fmt == "TIFF":
         try:
             return _read_tiff(path, limit, notes)
@@ -831,22 +997,52 @@ def _write_png_rows(handle, shape, dtype, bands, compression: int, icc_profile=N
     _png_chunk(handle, b"IEND", b"")
 
 
+_TIFF_PIECE_BYTES = 4 << 20
+
+
 def _write_tiff_rows(handle, shape, dtype, bands, icc_profile=None):
-    """Uncompressed TIFF (BigTIFF past 4 GB) written band by band with tifffile."""
+    """Uncompressed TIFF (BigTIFF past 4 GB) written band by band with tifffile.
+
+    The pixels reach tifffile as bytes, pieces of at most `_TIFF_PIECE_BYTES`,
+    so that it writes them with ``handle.write``: given arrays, it writes
+    them with ``ndarray.tofile``, which loses a full disk's error (the
+    file came out truncated and was reported written).  The file's size is
+    checked against the pixel data as well.
+    """
     import tifffile
 
     channels = 1 if len(shape) == 2 else shape[2]
-    nbytes = int(np.prod(shape)) * np.dtype(dtype).itemsize
+    wire = np.dtype(dtype).newbyteorder("<")
+    nbytes = int(np.prod(shape)) * wire.itemsize
+    row_bytes = max(1, nbytes // max(1, shape[0]))
+    step = max(1, _TIFF_PIECE_BYTES // row_bytes)
     extra = {}
     if channels in (2, 4):
         extra["extrasamples"] = ("unassalpha",)
     if icc_profile:
         extra["iccprofile"] = icc_profile
-    rows_iter = (row for band in bands for row in band)
-    with tifffile.TiffWriter(handle, bigtiff=nbytes > 2**32 - 2**25) as tif:
-        tif.write(rows_iter, shape=tuple(shape), dtype=np.dtype(dtype),
+
+    def pieces():
+        for band in bands:
+            band = np.asarray(band)
+            if band.dtype.newbyteorder("<") != wire or band.shape[1:] != tuple(shape[1:]):
+                raise ValueError(f"a band of {band.dtype} {band.shape[1:]} does not fit an "
+                                 f"image of {np.dtype(dtype)} {tuple(shape)}")
+            for start in range(0, len(band), step):
+                yield np.ascontiguousarray(band[start:start + step], wire).tobytes()
+
+    with tifffile.TiffWriter(handle, bigtiff=nbytes > 2**32 - 2**25, byteorder="<") as tif:
+        tif.write(pieces(), shape=tuple(shape), dtype=wire,
                   photometric="rgb" if channels >= 3 else "minisblack",
                   planarconfig="contig" if channels > 1 else None, **extra)
+    handle.flush()
+    try:
+        size = os.fstat(handle.fileno()).st_size
+    except (AttributeError, ValueError, io.UnsupportedOperation):  # not a real file
+        return
+    if size < nbytes:
+        raise OSError(errno.EIO, f"the file came out {size} bytes long, shorter than its "
+                                 f"{nbytes} bytes of pixels (is the disk full?)")
 
 
 def _write_error(path, error: OSError) -> ImageWriteError:

@@ -1,0 +1,460 @@
+"""imagefile: what files mean, kept on reading and writing.
+
+A TIFF that does not fit on the disk fails like a PNG (exit 2, no file); a
+TIFF's premultiplied (associated) alpha is undone; a PNG's tRNS colour key
+becomes an alpha channel; EXIF orientation is applied on every reading path
+(Pillow, pypng for 16-bit colour PNGs, tifffile), and `image_size` agrees with
+the image `read_image` returns.  Pillow, or pypng where Pillow cannot read the
+file right, is the reference.
+"""
+
+import errno
+import io
+import os
+import struct
+import subprocess
+import sys
+import textwrap
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pixmig_cl import cli, imagefile
+from pixmig_cl.imagefile import ImageWriteError, image_size, read_image, write_image_bands
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def run(argv, capsys):
+    code = cli.main([str(a) for a in argv])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def one_error_line(err, notes=False):
+    """The one error line in `err` (with `notes`, after any ``pixmig: note:`` lines)."""
+    lines = [line for line in err.splitlines() if line.strip()
+             and not (notes and line.startswith("pixmig: note: "))]
+    assert len(lines) == 1 and lines[0].startswith("pixmig: error: "), err
+    return lines[0]
+
+
+def files(folder: Path) -> dict:
+    """Every file under `folder`, hidden ones too, with its bytes."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+# --- 1. a TIFF on a full disk ----------------------------------------------------------
+
+class _FullDisk:
+    """A file that takes `room` bytes through ``write``, then fails as a full disk does.
+
+    Everything else (fileno, seek, ...) is the real file's: a writer that goes
+    round ``write`` (``ndarray.tofile`` writes to the descriptor) is not
+    stopped, as the old TIFF writer was not, and its file came out truncated.
+    """
+
+    def __init__(self, handle, room):
+        self.handle, self.room = handle, room
+
+    def write(self, data):
+        data = bytes(data)
+        if len(data) > self.room:
+            self.handle.write(data[:self.room])
+            self.room = 0
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self.room -= len(data)
+        return self.handle.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self.handle, name)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.handle.close()
+
+
+def _fill_up_at(monkeypatch, room):
+    real_open = open
+
+    def opener(name, mode="r", *args, **kwargs):
+        handle = real_open(name, mode, *args, **kwargs)
+        return _FullDisk(handle, room) if "w" in mode else handle
+
+    monkeypatch.setattr(imagefile, "open", opener, raising=False)
+
+
+@pytest.mark.parametrize("dtype, channels", [(np.uint8, 3), (np.uint8, 1), (np.uint16, 4),
+                                             (np.float32, 2)])
+def test_tiff_bands_on_a_full_disk_raise_and_leave_nothing(tmp_path, rng, monkeypatch, dtype,
+                                                           channels):
+    shape = (640, 640) if channels == 1 else (640, 640, channels)
+    image = rng.integers(0, 256, shape).astype(dtype)
+    out = tmp_path / "out.tif"
+    out.write_bytes(b"the previous result, which must survive")
+    _fill_up_at(monkeypatch, 64 << 10)  # the tester's 64 KiB tmpfs
+    with pytest.raises(ImageWriteError) as info:
+        write_image_bands(out, shape, dtype, (image[r:r + 100] for r in range(0, 640, 100)))
+    assert info.value.errno == errno.ENOSPC
+    assert "No space left on device; free some space" in str(info.value)
+    assert files(tmp_path) == {"out.tif": b"the previous result, which must survive"}
+
+
+def test_cli_tiff_on_a_full_disk_exits_2_and_writes_nothing(tmp_path, rng, monkeypatch,
+                                                            capsys):
+    source = tmp_path / "in.png"
+    imagefile.write_image(source, rng.integers(0, 256, (80, 80, 3), dtype=np.uint8))
+    before = files(tmp_path)
+    _fill_up_at(monkeypatch, 64 << 10)
+    code, _, err = run(["upsample", source, tmp_path / "out.tif", "-s", "8", "-m", "nearest"],
+                       capsys)
+    assert code == 2, err
+    assert "out.tif: cannot write (No space left on device" in one_error_line(err)
+    assert files(tmp_path) == before  # no output, no temporary file
+
+
+class _LosesData(_FullDisk):
+    """A file that takes everything, but stores only the first `room` bytes: no error."""
+
+    def write(self, data):
+        data = bytes(data)
+        kept, self.room = data[:self.room], max(0, self.room - len(data))
+        self.handle.write(kept)
+        return len(data)
+
+
+def test_a_tiff_shorter_than_its_pixels_is_not_reported_written(tmp_path, rng, monkeypatch):
+    """The size check behind the writes: a file that came out short is an error too."""
+    real_open = open
+    monkeypatch.setattr(imagefile, "open", lambda name, mode="r", *a, **k: (
+        _LosesData(real_open(name, mode, *a, **k), 4096) if "w" in mode
+        else real_open(name, mode, *a, **k)), raising=False)
+    image = rng.integers(0, 256, (200, 200, 3), dtype=np.uint8)
+    with pytest.raises(ImageWriteError, match="shorter than its 120000 bytes of pixels"):
+        write_image_bands(tmp_path / "out.tif", image.shape, image.dtype, [image])
+    assert list(tmp_path.iterdir()) == []
+
+
+_LIMITED_WRITE = textwrap.dedent("""
+    import resource, signal, sys
+    import numpy as np
+    from pixmig_cl.imagefile import ImageWriteError, write_image_bands
+
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails (EFBIG)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (64 << 10, 64 << 10))
+    image = np.random.default_rng(1).integers(0, 256, (640, 640, 3)).astype(np.uint8)
+    try:
+        write_image_bands(sys.argv[1], image.shape, image.dtype,
+                          (image[r:r + 64] for r in range(0, 640, 64)))
+    except ImageWriteError as error:
+        print("refused:", error)
+        sys.exit(2)
+    print("written")
+""")
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="RLIMIT_FSIZE is POSIX")
+def test_tiff_write_failing_in_the_kernel_is_reported(tmp_path):
+    """A real write(2) failure, no simulation: a process whose files may not pass 64 KiB."""
+    out = tmp_path / "out.tif"
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONDONTWRITEBYTECODE="1")
+    done = subprocess.run([sys.executable, "-c", _LIMITED_WRITE, str(out)], cwd=tmp_path,
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "out.tif: cannot write (File too large" in done.stdout
+    assert list(tmp_path.iterdir()) == []
+
+
+# --- 2. premultiplied (associated) alpha in TIFFs --------------------------------------
+
+def _unpremultiplied(data, top):
+    """The reference: colour * top / alpha, rounded (floats: not) and clipped; 0 at alpha 0."""
+    data = data.astype(np.float64)
+    colour, alpha = data[..., :-1], data[..., -1:]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        value = np.where(alpha > 0, colour * top / alpha, 0.0)
+    if top > 1:
+        value = np.clip(np.rint(value), 0, top)
+    return np.concatenate([value, alpha], axis=-1)
+
+
+def test_associated_alpha_uint8_is_undone_like_pillow(tmp_path):
+    import tifffile
+    from PIL import Image
+
+    colour, alpha = np.meshgrid(np.arange(256), np.arange(256), indexing="ij")
+    rgba = np.dstack([colour, colour // 2, 255 - colour, alpha]).astype(np.uint8)
+    path = tmp_path / "premultiplied.tif"
+    tifffile.imwrite(path, rgba, photometric="rgb", extrasamples=["assocalpha"])
+    result = read_image(path)
+    assert result.dtype == np.uint8 and result.shape == rgba.shape
+    assert np.array_equal(result, _unpremultiplied(rgba, 255))
+    assert tuple(result[100, 128]) == (199, 100, 255, 128)  # the tester's 100 -> 199
+    assert not result[alpha == 0][:, :3].any() and np.array_equal(result[..., 3], alpha)
+    pillow = np.asarray(Image.open(path)).astype(int)  # Pillow truncates, we round
+    assert np.abs(result.astype(int) - pillow).max() <= 1
+
+    grey = np.dstack([colour, alpha]).astype(np.uint8)
+    tifffile.imwrite(path, grey, photometric="minisblack", planarconfig="contig",
+                     extrasamples=["assocalpha"])
+    result = read_image(path)
+    assert np.array_equal(result, _unpremultiplied(grey, 255))
+    pillow = np.asarray(Image.open(path).convert("LA")).astype(int)
+    seen = alpha > 0  # where alpha is 0, Pillow's La -> LA keeps the colour; we store 0
+    assert np.abs(result.astype(int) - pillow)[seen].max() <= 1
+
+    tifffile.imwrite(path, rgba, photometric="rgb", extrasamples=["unassalpha"])
+    assert np.array_equal(read_image(path), rgba)  # straight alpha stays as it is
+
+
+@pytest.mark.parametrize("dtype, channels, planar", [(np.uint16, 4, False), (np.uint16, 2, False),
+                                                     (np.uint16, 4, True), (np.float32, 4, False),
+                                                     (np.float32, 2, False)])
+def test_associated_alpha_16bit_and_float_is_undone(tmp_path, rng, dtype, channels, planar):
+    import tifffile
+
+    shape = (9, 11, channels)
+    if dtype == np.float32:
+        top = 1.0
+        data = rng.random(shape, dtype=np.float32)
+        data[..., -1] = rng.choice([0.0, 0.25, 0.5, 1.0], shape[:2])
+        data[..., :-1] *= data[..., -1:]  # premultiplied: colour <= alpha
+    else:
+        top = 65535
+        alpha = rng.integers(0, 65536, shape[:2])
+        alpha[0, :4] = (0, 1, 2, 65535)
+        colour = (rng.random(shape[:2] + (channels - 1,)) * alpha[..., None]).astype(np.int64)
+        data = np.dstack([colour, alpha]).astype(np.uint16)
+        data[0, 0, 0] = 7  # colour under alpha 0: invalid, and read as 0
+    path = tmp_path / "premultiplied.tif"
+    stored = np.moveaxis(data, -1, 0) if planar else data
+    tifffile.imwrite(path, stored, photometric="rgb" if channels == 4 else "minisblack",
+                     planarconfig="separate" if planar else "contig",
+                     extrasamples=["assocalpha"])
+    result = read_image(path)
+    assert result.dtype == dtype and result.shape == shape
+    want = _unpremultiplied(data, top)
+    if dtype == np.float32:
+        np.testing.assert_allclose(result, want, rtol=1e-6, atol=1e-7)
+    else:
+        assert np.array_equal(result, want)
+        assert tuple(result[0, 0, :-1]) == (0,) * (channels - 1)
+    assert not result[result[..., -1] == 0][:, :-1].any()
+
+
+# --- 3. PNG colour-key transparency (tRNS) ---------------------------------------------
+
+def _png_with_key(path, rng, greyscale, bitdepth):
+    import png
+
+    top = (1 << bitdepth) - 1
+    planes = 1 if greyscale else 3
+    values = rng.integers(0, top + 1, (10, 12, planes))
+    key = tuple(int(v) for v in values[3, 4])  # a colour that is in the image
+    values[:2, :3] = key
+    kwargs = {"transparent": key[0] if greyscale else key}
+    with open(path, "wb") as handle:
+        png.Writer(12, 10, greyscale=greyscale, bitdepth=bitdepth, **kwargs).write(
+            handle, values.reshape(10, -1).astype(np.uint16 if bitdepth > 8 else np.uint8))
+    clear = np.all(values == np.array(key), axis=-1)
+    return values, clear
+
+
+@pytest.mark.parametrize("greyscale, bitdepth", [(False, 8), (True, 8), (True, 16), (True, 1),
+                                                 (True, 2), (True, 4)])
+def test_png_colour_key_becomes_alpha(tmp_path, rng, capsys, greyscale, bitdepth):
+    import png
+    from PIL import Image
+
+    path = tmp_path / "key.png"
+    values, clear = _png_with_key(path, rng, greyscale, bitdepth)
+    result = read_image(path)
+    dtype = np.uint16 if bitdepth == 16 else np.uint8
+    top = np.iinfo(dtype).max
+    assert result.dtype == dtype and result.shape == (10, 12, 2 if greyscale else 4)
+    assert clear.sum() >= 6 and not clear.all()
+    assert np.array_equal(result[..., -1], np.where(clear, 0, top))
+    scale = 255 // ((1 << bitdepth) - 1) if bitdepth < 8 else 1
+    assert np.array_equal(result[..., :-1], values * scale)  # the colour as it was
+    # pypng applies tRNS too (in the file's bit depth): the same alpha
+    _, _, rows, info = png.Reader(filename=str(path)).asDirect()
+    direct = np.vstack([np.asarray(row, np.uint16) for row in rows]).reshape(10, 12, -1)
+    assert info["alpha"] and np.array_equal(direct[..., -1] != 0, ~clear)
+    if bitdepth == 8:  # and Pillow, converting to an alpha mode
+        pillow = np.asarray(Image.open(path).convert("LA" if greyscale else "RGBA"))
+        assert np.array_equal(result, pillow)
+    assert "colour-key transparency (tRNS) read as an alpha channel" in capsys.readouterr().err
+
+
+def test_cli_keeps_colour_key_transparency(tmp_path, rng, capsys):
+    path = tmp_path / "key.png"
+    _, clear = _png_with_key(path, rng, greyscale=False, bitdepth=8)
+    out = tmp_path / "out.png"
+    code, _, err = run(["upsample", path, out, "-s", "2", "-m", "nearest", "-q"], capsys)
+    assert code == 0, err
+    result = read_image(out)
+    assert result.shape == (20, 24, 4)
+    assert np.array_equal(result[::2, ::2, 3] == 0, clear)
+    code, _, err = run(["upsample", path, tmp_path / "out.jpg", "-s", "2", "-m", "nearest"],
+                       capsys)  # the alpha is not dropped silently
+    assert code == 2 and "JPEG cannot store alpha" in one_error_line(err, notes=True)
+    assert not (tmp_path / "out.jpg").exists()
+    for already in ("rgb16", "palette"):  # these kept their transparency before, still do
+        source = tmp_path / f"{already}.png"
+        if already == "rgb16":
+            _png_with_key(source, rng, greyscale=False, bitdepth=16)
+        else:
+            from PIL import Image
+
+            image = Image.fromarray(rng.integers(0, 4, (6, 6), dtype=np.uint8), "P")
+            image.putpalette([255, 0, 0, 0, 255, 0, 0, 0, 255, 9, 9, 9])
+            image.save(source, transparency=3)
+        assert read_image(source).shape[2] == 4
+
+
+# --- 4. EXIF orientation on every path, and image_size agrees ---------------------------
+
+def _exif(orientation: int) -> bytes:
+    from PIL import Image
+
+    exif = Image.Exif()
+    exif[0x0112] = orientation
+    data = exif.tobytes()
+    return data[6:] if data.startswith(b"Exif\0\0") else data
+
+
+def _chunk(tag: bytes, data: bytes) -> bytes:
+    return (struct.pack(">I", len(data)) + tag + data
+            + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF))
+
+
+def _with_orientation(png_bytes: bytes, orientation: int, where: str) -> bytes:
+    """The PNG with its orientation in an eXIf chunk before or after the pixels, or in
+    ImageMagick's "Raw profile type exif" text chunk (Pillow reads all three)."""
+    if where == "text":
+        data = b"Exif\0\0" + _exif(orientation)
+        text = f"\nexif\n{len(data):8}\n{data.hex()}\n".encode()
+        chunk = _chunk(b"tEXt", b"Raw profile type exif\0" + text)
+    else:
+        chunk = _chunk(b"eXIf", _exif(orientation))
+    at = 33 if where != "after" else png_bytes.rindex(b"IEND") - 4
+    return png_bytes[:at] + chunk + png_bytes[at:]
+
+
+def _picture(rng, rows=5, cols=8, channels=3):
+    """Small, wider than tall, and with no symmetry: every orientation differs."""
+    return rng.integers(0, 256, (rows, cols, channels), dtype=np.uint8)
+
+
+def _pillow_turned(path):
+    from PIL import Image, ImageOps
+
+    with Image.open(path) as image:
+        return np.asarray(ImageOps.exif_transpose(image))
+
+
+@pytest.mark.parametrize("where", ["before", "after", "text"])
+@pytest.mark.parametrize("orientation", range(2, 9))
+def test_16bit_colour_png_orientation_like_pillow(tmp_path, rng, orientation, where):
+    import png
+
+    picture = _picture(rng)
+    eight, deep = tmp_path / "eight.png", tmp_path / "deep.png"
+    buffer = io.BytesIO()
+    png.Writer(8, 5, greyscale=False, bitdepth=8).write(buffer, picture.reshape(5, -1))
+    eight.write_bytes(_with_orientation(buffer.getvalue(), orientation, where))
+    buffer = io.BytesIO()
+    png.Writer(8, 5, greyscale=False, bitdepth=16).write(
+        buffer, (picture.astype(np.uint16) * 257).reshape(5, -1))
+    deep.write_bytes(_with_orientation(buffer.getvalue(), orientation, where))
+    want = _pillow_turned(eight)
+    assert want.shape != picture.shape or not np.array_equal(want, picture)
+    assert np.array_equal(read_image(eight), want)
+    result = read_image(deep)
+    assert result.dtype == np.uint16 and np.array_equal(result, want.astype(np.uint16) * 257)
+    assert image_size(deep) == result.shape[:2] == image_size(eight)
+
+
+@pytest.mark.parametrize("orientation", range(2, 9))
+@pytest.mark.parametrize("kind", ["rgb8", "grey16", "rgba8"])
+def test_tiff_orientation_like_pillow(tmp_path, rng, orientation, kind):
+    """tifffile's reading turned like Pillow's (libtiff) reading of the same picture.
+
+    The reference is an LZW copy that Pillow writes and reads through libtiff:
+    Pillow 13 reading an uncompressed grey or RGBA TIFF with orientation 5-8
+    swaps the size but not the pixels.
+    """
+    import tifffile
+    from PIL import Image
+
+    picture = _picture(rng, channels=4 if kind == "rgba8" else 3)
+    if kind == "grey16":
+        picture = picture[..., 0].astype(np.uint16) * 257 + 3
+    path, copy = tmp_path / "turned.tif", tmp_path / "pillow.tif"
+    tifffile.imwrite(path, picture, photometric="minisblack" if kind == "grey16" else "rgb",
+                     extrasamples=["unassalpha"] if kind == "rgba8" else None,
+                     extratags=[(274, "H", 1, orientation, True)])
+    Image.fromarray(picture).save(copy, compression="tiff_lzw", exif=b"Exif\0\0" + _exif(orientation))
+    want = _pillow_turned(copy)
+    assert want.shape[:2] == ((8, 5) if orientation >= 5 else (5, 8))
+    result = read_image(path)
+    assert result.dtype == picture.dtype and np.array_equal(result, want)
+    assert image_size(path) == result.shape[:2]
+
+
+def test_tiff_xmp_orientation_like_pillow(tmp_path, rng):
+    import tifffile
+
+    picture = _picture(rng)
+    path = tmp_path / "xmp.tif"
+    xmp = b'<x:xmpmeta><rdf:Description tiff:Orientation="6"/></x:xmpmeta>'
+    tifffile.imwrite(path, picture, photometric="rgb", extratags=[(700, "B", len(xmp), xmp, True)])
+    want = _pillow_turned(path)
+    assert want.shape == (8, 5, 3)
+    assert np.array_equal(read_image(path), want) and image_size(path) == (8, 5)
+
+
+def _every_path(tmp_path, rng, orientation):
+    """A file for each reading path, the same picture turned by `orientation`."""
+    import png
+    import tifffile
+    from PIL import Image
+
+    picture = _picture(rng, rows=16, cols=24)
+    exif = b"Exif\0\0" + _exif(orientation)
+    made = {}
+
+    def pillow(name, image, **save):
+        made[name] = tmp_path / name
+        image.save(made[name], exif=exif, **save)
+
+    pillow("photo.jpg", Image.fromarray(picture), quality=95)
+    pillow("photo.webp", Image.fromarray(picture), lossless=True)
+    pillow("rgb8.png", Image.fromarray(picture))
+    pillow("grey16.png", Image.fromarray(picture[..., 0].astype(np.uint16) * 257))
+    pillow("pillow.tif", Image.fromarray(picture))  # orientation in the TIFF's own tags
+    pillow("ycbcr.tif", Image.fromarray(picture).convert("YCbCr"))  # read by Pillow's libtiff
+    buffer = io.BytesIO()
+    png.Writer(24, 16, greyscale=False, bitdepth=16).write(
+        buffer, (picture.astype(np.uint16) * 257).reshape(16, -1))
+    made["rgb16.png"] = tmp_path / "rgb16.png"  # read by pypng
+    made["rgb16.png"].write_bytes(_with_orientation(buffer.getvalue(), orientation, "before"))
+    made["tifffile.tif"] = tmp_path / "tifffile.tif"  # read by tifffile
+    tifffile.imwrite(made["tifffile.tif"], picture.astype(np.float32) / 255, photometric="rgb",
+                     extratags=[(274, "H", 1, orientation, True)])
+    return made
+
+
+@pytest.mark.parametrize("orientation", [5, 6, 7, 8])  # the ones that swap the sides
+def test_image_size_agrees_with_read_image_on_every_path(tmp_path, rng, orientation):
+    for name, path in _every_path(tmp_path, rng, orientation).items():
+        shape = read_image(path).shape
+        assert shape[:2] == (24, 16), name
+        assert image_size(path) == shape[:2], name
+        if name not in ("rgb16.png", "tifffile.tif"):  # Pillow reads these right
+            assert _pillow_turned(path).shape[:2] == shape[:2], name
