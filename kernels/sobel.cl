@@ -53,12 +53,13 @@ __kernel void sobel_gradient(__global const float *colour,
     const float lambda = 0.5f * (sxx + syy) + SQRT(half_diff * half_diff + sxy * sxy);
     float2 u = (float2)(sxy, lambda - sxx);
     const float2 v = (float2)(lambda - syy, sxy);
-    if (dot(v, v) > dot(u, u)) u = v;
-    float norm = SQRT(dot(u, u));
+    // Squared lengths spelled out: dot() may be fused into FMAs on some devices.
+    if (v.x * v.x + v.y * v.y > u.x * u.x + u.y * u.y) u = v;
+    float norm = SQRT(u.x * u.x + u.y * u.y);
     if (norm <= 1e-20f) {
         // Isotropic or empty tensor: fall back to the summed response.
         u = (float2)(sum_x, sum_y);
-        norm = SQRT(dot(u, u));
+        norm = SQRT(u.x * u.x + u.y * u.y);
         if (norm <= 1e-20f) { u = (float2)(1.0f, 0.0f); norm = 1.0f; }
     }
     u = u / norm;

@@ -297,6 +297,12 @@ class Runtime:
         self.queue = cl.CommandQueue(self.context)
         self._programs: dict[tuple[str, str], object] = {}
         self._threads = threading.local()  # each thread's own kernel objects
+        # OpenCL lets float division and sqrt be off by 2.5 and 3 ulp; the
+        # roundup ranking, the hash noise and the weights then differ between
+        # devices.  Ask for IEEE rounding where the device offers it.
+        self.base_options = ("-cl-std=CL1.2",)
+        if device.single_fp_config & cl.device_fp_config.CORRECTLY_ROUNDED_DIVIDE_SQRT:
+            self.base_options += ("-cl-fp32-correctly-rounded-divide-sqrt",)
         self._lock = threading.Lock()
 
     def kernel(self, filename: str, name: str, options: tuple[str, ...] = ()):
@@ -306,7 +312,7 @@ class Runtime:
         thread's own, because setting a kernel's arguments and enqueueing it
         are two steps that another thread must not come between.
         """
-        opts = " ".join(("-cl-std=CL1.2",) + tuple(options))
+        opts = " ".join(self.base_options + tuple(options))
         key = (filename, opts, name)
         kernels = self._threads.__dict__.setdefault("kernels", {})
         kernel = kernels.get(key)
