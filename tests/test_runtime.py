@@ -260,3 +260,13 @@ def test_device_errors_name_their_source(monkeypatch):
 
     with pytest.raises(ParameterError, match="device must be an index"):
         runtime.choose_device(0.0)
+
+
+def test_builds_ask_for_ieee_division_where_the_device_offers_it(rt):
+    cl = runtime._cl()
+    offered = bool(rt.device.single_fp_config & cl.device_fp_config.CORRECTLY_ROUNDED_DIVIDE_SQRT)
+    assert ("-cl-fp32-correctly-rounded-divide-sqrt" in rt.base_options) == offered
+    assert rt.base_options[0] == "-cl-std=CL1.2"
+    kernel = rt.kernel("sobel.cl", "sobel_gradient", ("-DCHANNELS=1",))
+    assert "-cl-fp32-correctly-rounded-divide-sqrt" in kernel.program.get_build_info(
+        rt.device, cl.program_build_info.OPTIONS) or not offered
