@@ -9,7 +9,6 @@ import logging
 import os
 import re
 import struct
-import sys
 import tempfile
 import threading
 import warnings
@@ -652,8 +651,10 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
         except Exception as error:  # noqa: BLE001 - every decoder has its own exception types
             raise ImageFileError(f"{path}: cannot read image ({_reason(error, fmt)})") from None
     image = _normalise(path, np.asarray(image))
+    from .progress import say  # above any progress bar
+
     for note in notes:
-        print(f"pixmig: note: {path}: {note}", file=sys.stderr)
+        say(f"pixmig: note: {path}: {note}")
     return image
 
 
@@ -756,8 +757,10 @@ def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
     check_format_holds(path, channels)
     if image.dtype.type not in _DEPTHS[fmt]:
         target = _DEPTHS[fmt][-1] if fmt != "TIFF" else np.float32
-        print(f"pixmig: warning: {fmt} stores {np.dtype(target).name}; "
-              f"converting from {image.dtype.name}", file=sys.stderr)
+        from .progress import say
+
+        say(f"pixmig: warning: {path}: {fmt} stores {np.dtype(target).name}; "
+            f"converting from {image.dtype.name}")
         image = convert_depth(image, target)
     if fmt == "WebP" and channels == 2:
         grey, alpha = image[..., 0], image[..., 1]

@@ -784,7 +784,8 @@ def test_batch_warnings_name_their_file_and_a_folder_in_the_way_fails(tmp_path, 
     code, _, err = run(["upsample", tmp_path / "a.jpg", tmp_path / "b.png", "-o", out, "-s", "2",
                         "--depth", "16", "-q"], capsys)
     assert code == 2, err
-    # WARNING-PREFIX
+    warning = [line for line in err.splitlines() if line.startswith("pixmig: warning:")]
+    assert warning and warning[0].startswith(f"pixmig: warning: {out / 'a.jpg'}: "), err
     assert f"its output {out / 'b.png'} is a folder" in err
     assert "1 written, 0 skipped, 1 failed" in err, err
 
