@@ -704,7 +704,7 @@ def _cmd_upsample(args) -> int:
         else:
             output_path.parent.mkdir(parents=True, exist_ok=True)
             todo.append((input_path, output_path))
-    files = _Progress("files", args.quiet or len(todo) < 2, "files")
+    files = _Progress("batch", args.quiet or len(todo) < 2, "files")
     if args.jobs > 1 and len(todo) > 1:
         done = []
 
@@ -762,8 +762,8 @@ def _cmd_lattice(args) -> int:
     positions = xy[..., ::-1]  # (row, col)
     write_image(args.output, draw_nodes(result, positions))
     if not args.quiet:
-        print(f"wrote {args.output}: {positions.shape[0] * positions.shape[1]} nodes marked red",
-              file=sys.stderr)
+        nodes = _count(positions.shape[0] * positions.shape[1], "node")
+        print(f"wrote {args.output}: {nodes} marked red", file=sys.stderr)
     return EXIT_OK
 
 
@@ -936,7 +936,7 @@ def _cmd_segments(args) -> int:
     write_image(args.output, contact_sheet([marked, warped],
                                            ["SLIC regions", f"warped (seed {args.seed})"], 2))
     if not args.quiet:
-        print(f"wrote {args.output}: {labels.max() + 1} regions", file=sys.stderr)
+        print(f"wrote {args.output}: {_count(labels.max() + 1, 'region')}", file=sys.stderr)
     return EXIT_OK
 
 
@@ -959,6 +959,11 @@ def _on_sigterm_raise():
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _raise_terminated)
     return previous
+
+
+def _count(number: int, noun: str) -> str:
+    """'1 node', '2 nodes'."""
+    return f"{number} {noun}{'' if number == 1 else 's'}"
 
 
 #: "<input>: " while a batch works on that file, so its warnings say which.

@@ -247,7 +247,7 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int):
     seen = min(side, rows) * min(side, cols)
     if seen < side * side and seen < 2 * mask:  # clipped by the image, not chosen so
         warnings.warn(f"{method}: a {rows}x{cols} image clips the {side}x{side} sampling window "
-                      f"to {seen} samples, so the mask of {mask} averages {min(mask, seen)} of "
+                      f"to {seen} sample{'s' * (seen != 1)}, so the mask of {mask} averages {min(mask, seen)} of "
                       f"them and flattens the picture; a mask of {max(1, seen // 4)} or less "
                       f"keeps its detail", UserWarning, stacklevel=4)
 
