@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+
 import numpy as np
 
 from pixmig_cl import stages
@@ -100,3 +102,33 @@ def premultiplied_reference(reference, image, *args, **kwargs):
     premultiplied = np.concatenate([image[..., :-1] * alpha, alpha], -1)
     return unpremultiply_reference(reference(premultiplied, *args, **kwargs),
                                    straight_range(image))
+
+
+class FullDisk:
+    """A file that takes `room` bytes through ``write``, then fails as a full disk does.
+
+    Everything else (fileno, seek, ...) is the real file's: a writer that goes
+    round ``write`` (``ndarray.tofile`` writes to the descriptor) is not
+    stopped, as the old TIFF writer was not, and its file came out truncated.
+    """
+
+    def __init__(self, handle, room):
+        self.handle, self.room = handle, room
+
+    def write(self, data):
+        data = bytes(data)
+        if len(data) > self.room:
+            self.handle.write(data[:self.room])
+            self.room = 0
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self.room -= len(data)
+        return self.handle.write(data)
+
+    def __getattr__(self, name):
+        return getattr(self.handle, name)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.handle.close()

@@ -19,6 +19,8 @@ from pixmig_cl import cli, imagefile
 from pixmig_cl.imagefile import (ImageFileError, ImageWriteError, check_output_size,
                                  image_size, read_image, write_image)
 
+from .patterns import FullDisk
+
 METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
 
 
@@ -394,31 +396,6 @@ def test_output_would_be_the_input(work, capsys, how):
                   "output would overwrite the input")
 
 
-class _FillsUp:
-    """A file object that takes `room` bytes, then fails like a full disk."""
-
-    def __init__(self, handle, room):
-        self.handle, self.room = handle, room
-
-    def write(self, data):
-        data = bytes(data)
-        if len(data) > self.room:
-            self.handle.write(data[: self.room])
-            self.room = 0
-            raise OSError(errno.ENOSPC, "No space left on device")
-        self.room -= len(data)
-        return self.handle.write(data)
-
-    def __getattr__(self, name):
-        return getattr(self.handle, name)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.handle.close()
-
-
 @pytest.mark.parametrize("ext, image", [
     ("png", np.zeros((40, 40, 3), np.uint8)),
     ("png", np.zeros((40, 40, 3), np.uint16)),
@@ -432,7 +409,7 @@ def test_disk_full_leaves_nothing_and_loses_nothing(work, capsys, monkeypatch, e
     out.write_bytes(b"the previous result, which must survive")
     real_open = open
     monkeypatch.setattr(imagefile, "open",
-                        lambda name, *a, **k: _FillsUp(real_open(name, *a, **k), 100),
+                        lambda name, *a, **k: FullDisk(real_open(name, *a, **k), 100),
                         raising=False)
     check_refused(folder, ["upsample", src, out, "-s", "2", "-m", "nearest"], capsys,
                   f"o.{ext}: cannot write (No space left on device; free some space")

@@ -24,6 +24,8 @@ import pytest
 from pixmig_cl import cli, imagefile
 from pixmig_cl.imagefile import ImageWriteError, image_size, read_image, write_image_bands
 
+from .patterns import FullDisk as _FullDisk
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -48,36 +50,6 @@ def files(folder: Path) -> dict:
 
 
 # --- 1. a TIFF on a full disk ----------------------------------------------------------
-
-class _FullDisk:
-    """A file that takes `room` bytes through ``write``, then fails as a full disk does.
-
-    Everything else (fileno, seek, ...) is the real file's: a writer that goes
-    round ``write`` (``ndarray.tofile`` writes to the descriptor) is not
-    stopped, as the old TIFF writer was not, and its file came out truncated.
-    """
-
-    def __init__(self, handle, room):
-        self.handle, self.room = handle, room
-
-    def write(self, data):
-        data = bytes(data)
-        if len(data) > self.room:
-            self.handle.write(data[:self.room])
-            self.room = 0
-            raise OSError(errno.ENOSPC, "No space left on device")
-        self.room -= len(data)
-        return self.handle.write(data)
-
-    def __getattr__(self, name):
-        return getattr(self.handle, name)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.handle.close()
-
 
 def _fill_up_at(monkeypatch, room):
     real_open = open
