@@ -7,6 +7,7 @@ accepts and the value given, so a caller can fix the call from the message.
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numpy as np
@@ -24,22 +25,44 @@ def _is_number(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
+def _finite(value) -> bool:
+    """np.isfinite for any real number, Python's big ints included (10**400 is not)."""
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
+def _shown(value) -> str:
+    """`value` for a message: 1e+300 and 2**70 not spelled out in hundreds of digits."""
+    if isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)) \
+            and abs(int(value)) >= 10**15:
+        return f"about 1e{len(str(abs(int(value)))) - 1}"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return repr(value)
+
+
 def check_int(name: str, value, *, low: int | None = None, high: int | None = None) -> int:
     """`value` as an int within [low, high]; integral floats such as 3.0 are accepted."""
-    if not _is_number(value) or not np.isfinite(value) or int(value) != value:
-        raise ParameterError(f"{name} must be a whole number{_range(low, high)}, got {value!r}")
+    given = value
+    if not _is_number(value) or (not isinstance(value, numbers.Integral)
+                                 and (not _finite(value) or int(value) != value)):
+        raise ParameterError(f"{name} must be a whole number{_range(low, high)}, "
+                             f"got {_shown(value)}")
     value = int(value)
     if (low is not None and value < low) or (high is not None and value > high):
-        raise ParameterError(f"{name} must be a whole number{_range(low, high)}, got {value}")
+        raise ParameterError(f"{name} must be a whole number{_range(low, high)}, "
+                             f"got {_shown(given)}")
     return value
 
 
 def check_float(name: str, value, *, low: float | None = None, high: float | None = None,
                 above: float | None = None) -> float:
     """`value` as a finite float within [low, high], and > `above` when that is given."""
-    if not _is_number(value) or not np.isfinite(value):
+    if not _is_number(value) or not _finite(value):
         raise ParameterError(f"{name} must be a finite number{_range(low, high, above)}, "
-                             f"got {value!r}")
+                             f"got {_shown(value)}")
     value = float(value)
     if (low is not None and value < low) or (high is not None and value > high) \
             or (above is not None and not value > above):

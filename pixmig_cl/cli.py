@@ -314,7 +314,7 @@ def _Progress(label: str, quiet: bool, unit: str = "iterations"):
 def _check_paths(input_path, output_path):
     from .imagefile import check_output_path, same_file
 
-    if not Path(input_path).exists():  # before the output's name is judged
+    if not Path(input_path).exists() and not Path(input_path).is_symlink():  # before the output
         raise UsageError(f"{input_path}: no such file or folder")
     if same_file(input_path, output_path):
         raise UsageError(f"{output_path}: output would overwrite the input; choose another name")

@@ -315,6 +315,8 @@ def _png_colour_key(path, image: np.ndarray, depth: int, colour: int, notes) -> 
     if depth < 8:
         key = np.where(key <= (1 << depth) - 1, key * (255 // ((1 << depth) - 1)), -1)
     clear = image == key[0] if colour == 0 else np.all(image == key, axis=-1)
+    if not clear.any():  # nothing is transparent: no alpha to keep (JPEG stays possible)
+        return image
     if image.dtype.kind == "i":  # Pillow's mode I holding 16-bit grey
         image = image.astype(np.uint16)
     alpha = np.where(clear, 0, np.iinfo(image.dtype).max).astype(image.dtype)

@@ -294,12 +294,13 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
                      turbulence=check_float("turbulence", turbulence, low=0),
                      edges=check_float("edges", edges, low=0))
     seed = check_seed(seed)
+    full = check_bool("full", full)
     colour, dtype, grey = _as_float_image(image)
     rows, cols, channels = colour.shape
     rt = get_runtime(device)
     _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = watercolor_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
-                                      size=size, full=check_bool("full", full), seed=seed,
+                                      size=size, full=full, seed=seed,
                                       **strengths)
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:

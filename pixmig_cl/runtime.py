@@ -75,18 +75,28 @@ def register_container_nvidia_icd(vendors_dir: Path = _SYSTEM_VENDORS) -> Path |
 
 
 def _private_folder(folder: Path) -> Path:
-    """`folder`, made with mode 0700, if it is ours alone; else a fresh private one.
+    """`folder` as ours alone (mode 0700); a fresh private one if someone else owns it.
 
     The ICD loader loads every library the folder's files name, so a folder in
-    /tmp that someone else made (or could write to) must not be used."""
+    /tmp that someone else made, or a link, must not be used.  Our own folder
+    (older versions made it 0755) is closed to others first; the caller then
+    removes every .icd file in it.  A fresh folder is removed at exit.
+    """
     try:
         folder.mkdir(mode=0o700)
     except FileExistsError:
         pass
     info = os.lstat(folder)
-    if not stat.S_ISDIR(info.st_mode) or info.st_uid != os.getuid() or info.st_mode & 0o077:
-        return Path(tempfile.mkdtemp(prefix="pixmig-cl-icd-"))
-    return folder
+    if stat.S_ISDIR(info.st_mode) and info.st_uid == os.getuid():
+        if info.st_mode & 0o077:
+            os.chmod(folder, 0o700)
+        return folder
+    import atexit
+    import shutil
+
+    fresh = Path(tempfile.mkdtemp(prefix="pixmig-cl-icd-"))
+    atexit.register(shutil.rmtree, fresh, ignore_errors=True)
+    return fresh
 
 
 _icd_checked = False
@@ -234,7 +244,13 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
                     from None
     ctx_spec = os.environ.get("PYOPENCL_CTX")
     if ctx_spec:
-        return _match_pyopencl_ctx(ctx_spec, entries)
+        try:
+            return _match_pyopencl_ctx(ctx_spec, entries)
+        except DeviceNotFound as error:
+            if str(error).startswith("PYOPENCL_CTX="):
+                raise
+            raise DeviceNotFound(f"PYOPENCL_CTX={ctx_spec!r} (from the environment): {error}") \
+                from None
     return max(entries, key=_score)
 
 

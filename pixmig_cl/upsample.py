@@ -205,15 +205,16 @@ def _as_float_image(image, name: str = "image") -> tuple[np.ndarray, np.dtype, b
     elif image.dtype == np.bool_:
         data = image.astype(np.float32)
     elif np.issubdtype(image.dtype, np.floating):
-        finite = np.isfinite(image)
-        if not np.all(finite):
-            raise ValueError(f"{name} holds {np.count_nonzero(~finite)} NaN or infinite "
-                             f"values; replace them first (e.g. numpy.nan_to_num)")
-        largest = float(np.max(np.abs(image))) if image.size else 0.0
-        if largest > float(np.finfo(np.float32).max):  # the device works in float32
+        with np.errstate(over="ignore"):  # float64 beyond float32's range: told apart below
+            data = image.astype(np.float32)
+        if not np.isfinite(data).all():  # one pass over float32; the rest only on failure
+            bad = np.count_nonzero(~np.isfinite(image))
+            if bad:
+                raise ValueError(f"{name} holds {bad} NaN or infinite values; replace them "
+                                 f"first (e.g. numpy.nan_to_num)")
+            largest = max(abs(float(np.min(image))), abs(float(np.max(image))))
             raise ValueError(f"{name} holds values up to {largest:.3g}, beyond float32's "
                              f"{np.finfo(np.float32).max:.3g}; scale it into [0, 1] first")
-        data = image.astype(np.float32)
     else:
         raise ValueError(f"unsupported {name} dtype {dtype}; use uint8, uint16 or float")
     grey = data.ndim == 2

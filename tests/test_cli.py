@@ -795,3 +795,10 @@ def test_demo_into_a_file_is_one_clear_error(tmp_path, capsys):
     target.write_text("x")
     code, _, err = run(["demo", target], capsys)
     _assert_usage_error(code, err, "is a file; the demo writes its pictures into a folder")
+
+
+def test_a_broken_link_is_named_as_one(tmp_path, capsys):
+    link = tmp_path / "broken.png"
+    link.symlink_to(tmp_path / "gone.png")
+    code, _, err = run(["upsample", link, tmp_path / "o.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "broken symbolic link")

@@ -144,3 +144,25 @@ def test_warp_labels_are_renumbered_when_their_numbers_pass_the_pixel_count():
     assert np.array_equal(pixmig_cl.warp(image, seed=1, labels=spread), want)
     one = pixmig_cl.warp(image, seed=1, labels=np.full((24, 24), 2**63, np.uint64))
     assert np.array_equal(one, pixmig_cl.warp(image, seed=1, labels=np.zeros((24, 24), int)))
+
+
+@pytest.mark.parametrize("call, needle", [
+    (lambda: pixmig_cl.roundup(IMAGE, 2, mask=2**70), "mask must be a whole number from 1 to 256, "
+                                                       "got about 1e21"),
+    (lambda: pixmig_cl.roundup(IMAGE, 2, mask=1e300), "got 1e+300"),
+    (lambda: pixmig_cl.watercolor(IMAGE, size=10**400), "size must be a whole number"),
+    (lambda: pixmig_cl.roundup(IMAGE, 2, alpha=10**400), "alpha must be a finite number"),
+])
+def test_huge_numbers_are_parameter_errors_with_short_messages(call, needle):
+    """np.isfinite cannot take 2**64 and beyond: a TypeError escaped as an internal error."""
+    with pytest.raises(ParameterError) as info:
+        call()
+    assert needle in str(info.value) and len(str(info.value)) < 120
+
+
+def test_watercolor_checks_full_before_any_upload(monkeypatch):
+    from pixmig_cl import stages
+
+    monkeypatch.setattr(stages, "to_device", lambda *a: pytest.fail("uploaded first"))
+    with pytest.raises(ParameterError, match="full must be true or false"):
+        pixmig_cl.watercolor(IMAGE, full="no")

@@ -72,7 +72,8 @@ def test_nvidia_icd_registered_in_private_folder(monkeypatch, tmp_path):
 
 def test_nvidia_icd_folder_is_private(monkeypatch, tmp_path):
     """The loader loads whatever library a folder's .icd files name: a planted file
-    must not survive, and a folder others can write to is not used."""
+    must not survive, our own folder is closed to others (older versions made it
+    0755), and a link is not followed."""
     vendors = tmp_path / "vendors"
     vendors.mkdir()
     monkeypatch.delenv("OCL_ICD_VENDORS", raising=False)
@@ -80,16 +81,22 @@ def test_nvidia_icd_folder_is_private(monkeypatch, tmp_path):
     monkeypatch.setattr(runtime.ctypes, "CDLL", lambda name: object())
     monkeypatch.setattr(runtime.tempfile, "gettempdir", lambda: str(tmp_path))
     shared = tmp_path / f"pixmig-cl-icd-{os.getuid()}"
-    shared.mkdir(mode=0o777)
+    shared.mkdir()
     shared.chmod(0o777)
     (shared / "zz-planted.icd").write_text("/tmp/evil.so\n")
-    folder = runtime.register_container_nvidia_icd(vendors)
-    assert folder != shared and folder.stat().st_mode & 0o077 == 0
-    assert sorted(p.name for p in folder.iterdir()) == ["nvidia.icd"]
-    monkeypatch.delenv("OCL_ICD_VENDORS")
-    shared.chmod(0o700)  # ours alone now: used, with the planted file gone
     assert runtime.register_container_nvidia_icd(vendors) == shared
+    assert shared.stat().st_mode & 0o777 == 0o700
     assert sorted(p.name for p in shared.iterdir()) == ["nvidia.icd"]
+    monkeypatch.delenv("OCL_ICD_VENDORS")
+    for p in shared.iterdir():
+        p.unlink()
+    shared.rmdir()
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    shared.symlink_to(elsewhere)  # someone's link to a folder they control
+    folder = runtime.register_container_nvidia_icd(vendors)
+    assert folder not in (shared, elsewhere) and folder.stat().st_mode & 0o077 == 0
+    assert list(elsewhere.iterdir()) == []
 
 
 def test_nvidia_icd_left_alone_when_named_or_absent(monkeypatch, tmp_path):
@@ -256,6 +263,11 @@ def test_device_errors_name_their_source(monkeypatch):
     with pytest.raises(runtime.DeviceNotFound,
                        match=r"device '1:3': platform 1 \(Plat1\) has no device 3, only 1"):
         runtime.choose_device("1:3")
+    monkeypatch.setenv("PYOPENCL_CTX", "0:zzz")
+    with pytest.raises(runtime.DeviceNotFound,
+                       match=r"^PYOPENCL_CTX='0:zzz' \(from the environment\): no OpenCL"):
+        runtime.choose_device()
+    monkeypatch.delenv("PYOPENCL_CTX")
     from pixmig_cl.checks import ParameterError
 
     with pytest.raises(ParameterError, match="device must be an index"):
