@@ -284,20 +284,24 @@ def _match_pyopencl_ctx(spec: str, entries: list[DeviceEntry],
 
 @contextlib.contextmanager
 def _keeping_sigterm_handler():
-    """Put SIGTERM's handler back after the block.
+    """Put the SIGTERM and SIGINT handlers back after the block.
 
-    PoCL installs its own SIGTERM handler, with SA_RESETHAND, when it creates
-    its first context: a second SIGTERM (``timeout`` sends one to the process
-    and one to its group) then killed the process before `pixmig` could
-    remove its temporary file.
+    PoCL installs its own handlers for both, with SA_RESETHAND, when it
+    creates its first context: a second SIGTERM (``timeout`` sends one to the
+    process and one to its group) then killed the process before `pixmig`
+    could remove its temporary file, and a SIGINT that the shell had told the
+    process to ignore (``cmd &`` in a script, nohup) broke a kernel build
+    ("1 error generated.") instead of being ignored.
     """
     main = threading.current_thread() is threading.main_thread()
-    previous = signal.getsignal(signal.SIGTERM) if main else None
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)} \
+        if main else {}
     try:
         yield
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            if handler is not None:  # None: not set from Python; nothing to put back
+                signal.signal(sig, handler)
 
 
 class Runtime:

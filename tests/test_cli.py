@@ -615,6 +615,23 @@ def test_pocl_does_not_take_over_sigterm():
     assert proc.returncode == 0 and proc.stdout.strip() == "3", (proc.returncode, proc.stderr)
 
 
+def test_pocl_does_not_take_over_an_ignored_sigint():
+    """`pixmig ... &` in a script ignores SIGINT; PoCL's own handler replaced that, so a
+    SIGINT then broke a kernel build ("1 error generated.") instead of being ignored."""
+    code = ("import ctypes, signal, numpy as np\n"
+            "signal.signal(signal.SIGINT, signal.SIG_IGN)\n"
+            "import pixmig_cl\n"
+            "pixmig_cl.upsample(np.zeros((4, 4), np.uint8), 2)\n"
+            "action = ctypes.create_string_buffer(256)\n"
+            "ctypes.CDLL(None).sigaction(signal.SIGINT, None, action)\n"
+            "print(int.from_bytes(action.raw[:8], 'little'))\n")  # sa_handler comes first
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    import signal
+
+    assert proc.returncode == 0 and proc.stdout.strip() == str(int(signal.SIG_IGN)), proc.stderr
+
+
 def _session_gone(pid, seconds=15):
     import time
 
