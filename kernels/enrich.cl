@@ -93,7 +93,12 @@ __kernel void enrich(__global const float *colour, __global float *output,
 
 #if CHANNELS == 2 || CHANNELS == 4
     const int colours = CHANNELS - 1;
-    output[base + colours] = colour[base + colours];
+    const float alpha = colour[base + colours];
+    output[base + colours] = alpha;
+    if (alpha <= 0.0f) {  // fully transparent: no texture, colour 0 (as every output stores it)
+        for (int c = 0; c < colours; ++c) output[base + c] = 0.0f;
+        return;
+    }
 #else
     const int colours = CHANNELS;
 #endif

@@ -12,7 +12,7 @@ import numpy as np
 from . import stages
 from .checks import check_bool, check_float, check_int, check_seed
 from .runtime import Runtime, _cl, get_runtime
-from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype
+from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype, has_alpha
 
 MAX_SIZE = 63
 _SOURCE = "watercolor.cl"
@@ -240,7 +240,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
         Grey, grey+alpha, RGB or RGBA; uint8, uint16 or float.  Floats are
         taken as 0-1: with ``full`` the paper and pigment layers clip to
         0-1.  Every channel, alpha included, goes through the morphology;
-        alpha is not darkened.
+        alpha is not darkened.  Colour under alpha 0 counts as 0, as in
+        `warp`'s filter, so what is hidden cannot change what shows.
     size : int, optional
         Diameter of the disc structuring element in pixels, 1-63; 1 leaves
         the image unchanged (float64 is rounded to the device's float32 and
@@ -297,6 +298,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     full = check_bool("full", full)
     colour, dtype, grey = _as_float_image(image)
     rows, cols, channels = colour.shape
+    if has_alpha(channels):  # what alpha 0 hides must not shape what shows
+        colour[..., :-1][colour[..., -1] <= 0] = 0
     rt = get_runtime(device)
     _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = watercolor_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,

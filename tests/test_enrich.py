@@ -100,6 +100,8 @@ def test_enrich_matches_reference(rt, rng, tmp_path, channels):
     names = ("noise", "brick", str(path), "canvas", "paper")
     colour = random_image(rng, 45, 70, channels)
     colour[:5] = np.linspace(0, 1, 70, dtype=np.float32)[None, :, None]
+    if channels in (2, 4):  # fully transparent pixels get no texture: colour 0
+        colour[10:14, 20:30, -1] = 0
     for seed, strength in ((0, 0.5), (7, 2.0)):
         textures, tiles = device_tiles(rt, names, seed)
         want = ref.enrich(colour, tiles, strength, seed)

@@ -336,3 +336,17 @@ def test_bad_arguments(kwargs, match):
 def test_bad_image():
     with pytest.raises(ValueError, match="image must have shape"):
         wc.watercolor(np.zeros((4, 4, 5), np.uint8))
+
+
+@pytest.mark.parametrize("full", [False, True])
+def test_hidden_colour_does_not_show(rng, full):
+    """The same opaque picture over transparent black or white: `--full` once
+    differed in 232 opaque pixels, by up to 11/255."""
+    rows, cols = np.mgrid[0:40, 0:48]
+    shape = ((rows - 20) ** 2 + (cols - 24) ** 2 < 12 ** 2) | ((cols - 5) % 9 < 2) & (rows > 30)
+    image = np.zeros((40, 48, 4), np.uint8)
+    image[shape] = (200, 30, 40, 255)
+    white = image.copy()
+    white[~shape, :3] = 255
+    np.testing.assert_array_equal(wc.watercolor(image, full=full, seed=4),
+                                  wc.watercolor(white, full=full, seed=4))

@@ -9,7 +9,8 @@ Spec:
 * Texture with lookup L_i: tiles[order[i]] (order = numpy PCG64 permutation
   of range(m) seeded with seed), read at (y mod rows_i, x mod cols_i).
 * Delta I = sum_i w_i (T_i - mean T_i); every colour channel gets
-  strength * Delta I / 255; alpha (last of 2 or 4 channels) is copied.
+  strength * Delta I / 255; alpha (last of 2 or 4 channels) is copied, and
+  where it is 0 (or below) the colour is 0.
 * Generated tiles (size N = 1024, periodic): lowbias32 `mix`; texture key
   mix(mix(seed) + 0x632be5ab * (slot + 1)); sub key mix(key + 0x9e3779b9 *
   (layer + 1)); lattice (mix(mix(key ^ i) + j) >> 8) / 2**24 with the
@@ -146,4 +147,6 @@ def enrich(image: np.ndarray, tiles, strength: float, seed: int) -> np.ndarray:
     out = image.copy()
     colours = channels - 1 if channels in (2, 4) else channels
     out[..., :colours] += strength * change[..., None] / 255.0
+    if colours < channels:  # fully transparent pixels: colour 0, no texture
+        out[..., :colours][image[..., -1] <= 0] = 0.0
     return out
