@@ -202,7 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     warp.add_argument("--segment-size", type=float, default=40.0,
                       help="superpixel diameter S in px (default 40; thesis 20-80)")
     warp.add_argument("--strength", type=float, default=2.0,
-                      help="spring strength gamma (default 2; 0 = no warp)")
+                      help="spring strength gamma, 0-100 (default 2; 0 = no warp; above "
+                           "about 4 slower)")
     warp.add_argument("--alpha", type=float, default=0.5,
                       help="rest-length exponent in [0, 1] (default 0.5)")
     warp.add_argument("--iterations", type=_integer, default=50,

@@ -3,6 +3,7 @@ mass-spring relaxation on the original plane, then a painterly filter."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -16,6 +17,10 @@ from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dt
                        premultiply)
 
 STYLES = ("none", "watercolor", "watercolor-full")
+
+
+#: Beyond it the stable steps (`_substeps`) would take too long: 100 needs 6 a step.
+MAX_STRENGTH = 100.0
 
 
 @dataclass(frozen=True)
@@ -51,7 +56,7 @@ class WarpParams:
             rest_min=check_float("rest_min", self.rest_min, above=0),
             rest_spread=check_float("rest_spread", self.rest_spread, low=0),
             alpha=check_float("alpha", self.alpha, low=0, high=1),
-            strength=check_float("strength", self.strength, low=0),
+            strength=check_float("strength", self.strength, low=0, high=MAX_STRENGTH),
             iterations=check_int("iterations", self.iterations, low=0),
             smooth_range=check_float("smooth_range", self.smooth_range, above=0),
             damping=check_float("damping", self.damping, low=0),
@@ -152,8 +157,27 @@ def warp_on_device(rt, colour_buf, colour: np.ndarray, labels: np.ndarray, seed,
             sigma_spatial=params.segment_size / 4.0, sigma_range=params.smooth_range,
             stride=max(int(params.segment_size) // 8, 1))
     springs = stages.region_springs(rt, region_map, rows, cols, params.damping)
-    return stages.relax(rt, springs, rows, cols, _relax_settings(params, _max_offset(params)),
-                        int(params.iterations), progress=progress)
+    settings = _relax_settings(params, _max_offset(params))
+    steps = _substeps(float(stiffness.max()) if stiffness.size else 0.0, params.time_step)
+    settings.update(time_step=params.time_step / steps, max_step=params.max_step / steps)
+    return stages.relax(rt, springs, rows, cols, settings, int(params.iterations) * steps,
+                        progress=progress)
+
+
+def _substeps(max_stiffness: float, time_step: float) -> int:
+    """Steps each of `time_step` is cut into so that the explicit relaxation stays stable.
+
+    A node of unit mass on four springs of stiffness k oscillates at
+    w = sqrt(4k); the symplectic Euler step is stable for dt w < 2.  Past that
+    (gamma above about 4) the nodes overshot more with every step and the
+    max_step clamp left them jittering about home, so a stronger warp moved
+    less (mean move 1.85 px at gamma 3, 0.69 px at 10).  Cut into n steps of
+    dt / n, with n times the iterations and max_step / n, the lattice covers
+    the same time at the same top speed.  1 at the default gamma 2, where
+    nothing changes.
+    """
+    rate = time_step * math.sqrt(4.0 * max(max_stiffness, 0.0))
+    return max(1, math.ceil(rate / 1.8))  # 90 % of the stability limit
 
 
 def _check_labels(labels, rows: int, cols: int) -> np.ndarray:
@@ -193,7 +217,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     segment_size : float
         Approximate superpixel diameter S in pixels (20-80 in the thesis).
     strength : float
-        gamma of Eq. 5.3; larger warps more. 0 does not move the image (with
+        gamma of Eq. 5.3, 0 to 100; larger warps more (above about 4 the
+        relaxation takes more, smaller steps to stay stable, so it is slower:
+        2 steps an iteration at 5, 6 at 100).  0 does not move the image (with
         ``style="none"`` it comes back unchanged, except that fully
         transparent pixels come back with colour 0 and float64 is rounded
         to the device's float32).

@@ -223,3 +223,27 @@ def test_hidden_colour_does_not_shape_the_regions():
                                   W.segment(black, segment_size=10))
     np.testing.assert_array_equal(pixmig_cl.warp(white, seed=3, style="none", segment_size=10),
                                   pixmig_cl.warp(black, seed=3, style="none", segment_size=10))
+
+
+def test_a_stronger_warp_moves_further():
+    """Past gamma ~4 the explicit steps went unstable and the warp moved *less*
+    (measured on chelsea: 1.85 px at 3, 0.69 at 10, 0.49 at 1e9)."""
+    from pixmig_cl import warping
+    from skimage import data, transform
+
+    image = np.rint(transform.resize(data.chelsea(), (60, 90), anti_aliasing=True) * 255)
+    image = image.astype(np.uint8)
+    rows, cols = np.mgrid[0:60, 0:90]
+    where = np.dstack([rows / 60.0, cols / 90.0, np.zeros((60, 90))]).astype(np.float32)
+    labels = pixmig_cl.segment(image, segment_size=20)
+    moves = []
+    for strength in (2, 5, 10):  # (it saturates later: regions of 20 px can only shrink so far)
+        moved = pixmig_cl.warp(image, seed=7, strength=strength, style="none", picture=where,
+                               labels=labels, segment_size=20)
+        moves.append(np.hypot((moved[..., 0] - where[..., 0]) * 60,
+                              (moved[..., 1] - where[..., 1]) * 90)[5:-5, 5:-5].mean())
+    assert all(a < b for a, b in zip(moves, moves[1:])), moves
+    assert warping._substeps(1.8, 0.5) == 1  # the default gamma 2: unchanged
+    assert warping._substeps(90.0, 0.5) == 6
+    with pytest.raises(ValueError, match="strength must be a finite number from 0 to 100"):
+        pixmig_cl.warp(image, seed=1, strength=101)
