@@ -266,8 +266,9 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
     `label_height(font_size)` pixels above it, with `GAP` px of white around
     cells; pictures sit at their cell's top-left corner, below the label.
     `font_size` None is Pillow's default font at its default size; a number is
-    the same font (Aileron, bundled with Pillow >= 10.1) at that size in pixels,
-    and then cells are widened where needed so that no label is cut.
+    the same font (Aileron, bundled with Pillow >= 10.1) at that size in pixels.
+    Cells are widened where a label is wider than the pictures, so that no
+    label is cut or runs into the next (small pictures, long labels).
     """
     from PIL import Image, ImageDraw
 
@@ -277,9 +278,9 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
     grid_rows = int(np.ceil(len(tiles) / columns))
     label_px, gap = label_height(font_size), GAP
     font = None if font_size is None else _font(font_size)
-    cell_px = cols_px
-    if font is not None:
-        cell_px = max([cols_px] + [int(np.ceil(font.getlength(label))) + 4 for label in labels])
+    measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+    cell_px = max([cols_px] + [int(np.ceil(measure.textlength(label, font=font))) + 4
+                               for label in labels])
     sheet = Image.new("RGB", (columns * (cell_px + gap) + gap,
                               grid_rows * (rows_px + label_px + gap) + gap), "white")
     draw = ImageDraw.Draw(sheet)

@@ -150,11 +150,22 @@ def test_unknown_method_is_a_value_error(photo):
 
 
 def test_contact_sheet_keeps_its_layout_for_the_other_commands(rng):
-    tiles = [rng.integers(0, 256, (20, 30, 3), dtype=np.uint8) for _ in range(5)]
+    tiles = [rng.integers(0, 256, (20, 60, 3), dtype=np.uint8) for _ in range(5)]
     sheet = contact_sheet(tiles, [f"seed {k}" for k in range(5)])
-    assert sheet.shape == (2 * (20 + 16 + 6) + 6, 3 * (30 + 6) + 6, 3)
-    assert np.array_equal(sheet[6 + 16:6 + 16 + 20, 6:36], tiles[0])
+    assert sheet.shape == (2 * (20 + 16 + 6) + 6, 3 * (60 + 6) + 6, 3)
+    assert np.array_equal(sheet[6 + 16:6 + 16 + 20, 6:66], tiles[0])
     assert cli.contact_sheet is contact_sheet
+
+
+def test_labels_wider_than_small_pictures_widen_their_cells(rng):
+    """`warp --variations` of a sprite once ran its labels together: "seed 1seed 2"."""
+    tiles = [rng.integers(0, 256, (12, 10, 3), dtype=np.uint8) for _ in range(2)]
+    sheet = contact_sheet(tiles, ["seed 1", "seed 2"], 2)
+    cell = (sheet.shape[1] - 6) // 2 - 6
+    assert cell > 10  # wider than the pictures
+    label_strip = sheet[6:6 + 16]
+    blank = np.all(label_strip == 255, axis=(0, 2))
+    assert blank[6 + cell - 2:6 + cell + 6].all()  # white between the two labels
 
 
 # ------------------------------------------------------------------------ CLI
