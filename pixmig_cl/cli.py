@@ -880,8 +880,13 @@ def _cmd_warp(args) -> int:
                    iterations=args.iterations, style=args.style, smooth=not args.no_smooth,
                    labels=labels, device=args.device)
     seeds = [seed + k for k in range(args.variations)]
-    pictures = [warp(image, seed=s, progress=_Progress(f"seed {s}", args.quiet), **options)
-                for s in seeds]
+    variations = _Progress("variations", args.quiet or len(seeds) < 2, "pictures")
+    variations(0, len(seeds))  # the clock starts now
+    pictures = []
+    for s in seeds:  # each warp may be too short for its own bar; the sheet is not
+        pictures.append(warp(image, seed=s, progress=_Progress(f"seed {s}", args.quiet),
+                             **options))
+        variations(len(pictures), len(seeds))
     if args.variations > 1:
         write_image(args.output, contact_sheet(pictures, [f"seed {s}" for s in seeds]))
     else:

@@ -115,8 +115,9 @@ def check_output_size(rows: int, cols: int, scale: int, limit: int | None = None
     Returns the output's (rows, cols); raises `ImageFileError` (one line)
     before any work is done.
     """
-    if isinstance(scale, bool) or not isinstance(scale, (int, np.integer)) or scale < 1:
-        raise ValueError(f"scale must be a positive integer, got {scale!r}")
+    from .upsample import _check_scale  # the one rule, with its range
+
+    scale = _check_scale(scale)
     limit = _LIMITS["max_output_pixels"] if limit is None else _limit_value("limit", limit)
     out_rows, out_cols = int(rows) * int(scale), int(cols) * int(scale)
     pixels = out_rows * out_cols

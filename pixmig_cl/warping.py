@@ -4,6 +4,7 @@ mass-spring relaxation on the original plane, then a painterly filter."""
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, fields, replace
 
 import numpy as np
@@ -289,6 +290,10 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                          compactness=settings.compactness)
     else:
         labels = _check_labels(labels, rows, cols)
+    if settings.strength > 0 and labels.size and labels.min() == labels.max():
+        # One rest length everywhere: the lattice shrinks evenly and nothing moves.
+        warnings.warn(f"warp: the {cols}x{rows} image is one region, so nothing moves; use a "
+                      f"segment size well below {min(rows, cols)}", UserWarning, stacklevel=2)
     # Premultiplied alpha, see docs/DESIGN.md; `bounds` is the straight colour's range.
     bounds = premultiply(colour) if has_alpha(colour.shape[2]) else None
     colour_buf = stages.to_device(rt, colour)

@@ -776,11 +776,12 @@ def test_a_missing_input_in_a_batch_is_named_as_missing(tmp_path, capsys):
 def test_quiet_warp_still_prints_a_fresh_seed(tmp_path, rng, capsys):
     src = tmp_path / "in.png"
     write_image(src, rng.integers(0, 256, (24, 24, 3), dtype=np.uint8))
-    code, _, err = run(["warp", src, tmp_path / "a.png", "-q", "--iterations", "2"], capsys)
+    code, _, err = run(["warp", src, tmp_path / "a.png", "-q", "--iterations", "2",
+                        "--segment-size", "8"], capsys)
     assert code == 0
     seed = int(re.search(r"--seed (\d+)$", err.strip()).group(1))
-    code, _, err = run(["warp", src, tmp_path / "b.png", "-q", "--iterations", "2", "--seed",
-                        str(seed)], capsys)
+    code, _, err = run(["warp", src, tmp_path / "b.png", "-q", "--iterations", "2",
+                        "--segment-size", "8", "--seed", str(seed)], capsys)
     assert code == 0 and err == ""  # a seed given is known: quiet is quiet
     assert np.array_equal(read_image(tmp_path / "a.png"), read_image(tmp_path / "b.png"))
 

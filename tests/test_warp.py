@@ -247,3 +247,10 @@ def test_a_stronger_warp_moves_further():
     assert warping._substeps(90.0, 0.5) == 6
     with pytest.raises(ValueError, match="strength must be a finite number from 0 to 100"):
         pixmig_cl.warp(image, seed=1, strength=101)
+
+
+def test_one_region_warns_that_nothing_moves():
+    image = (np.random.default_rng(0).random((40, 50, 3)) * 255).astype(np.uint8)
+    with pytest.warns(UserWarning, match="one region, so nothing moves; use a segment size"):
+        out = pixmig_cl.warp(image, seed=1, segment_size=400, style="none")
+    assert np.array_equal(out, image)
