@@ -233,7 +233,7 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int):
     fewer than twice the mask's samples, the mean of most of them flattens
     the picture (a 1 x N strip or a 5 x 5 icon becomes a ramp or one colour).
     """
-    if not params.get("cross", True):
+    if not params.get("cross", True) or rows * cols <= 1:  # one pixel: nothing to flatten
         return
     mask = int(params.get("mask", 25))
     if method == "roundup":

@@ -199,6 +199,7 @@ def test_images_smaller_than_the_window_get_a_warning(method, shape, kwargs):
 @pytest.mark.parametrize("method, shape, kwargs", [
     ("roundup", (40, 40), {}), ("roundup", (5, 5, 3), dict(mask=6)),
     ("geodesic", (1, 40), dict(cross=False)), ("geodesic", (12, 12), {}),
+    ("geodesic", (1, 1), {}), ("roundup", (1, 1, 4), {}),  # one pixel: nothing to flatten
 ])
 def test_no_warning_where_the_mask_fits(method, shape, kwargs):
     import warnings
