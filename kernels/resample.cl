@@ -43,8 +43,11 @@ __kernel void resample_nearest(__global const float *colour, __global OUT_T *out
 // any input pixel gets the whole image's weights bit for bit.
 inline int taps(const int x, const int scale, const int method, float *w)
 {
-    const int twice = 2 * scale, num = 2 * x + 1 - scale;   // num >= 1 - scale > -twice
-    const int i0 = num >= 0 ? num / twice : -1;
+    const int twice = 2 * scale, num = 2 * x + 1 - scale;
+    // floor(num / twice) in floats, which vectorise where int division does not
+    // (bicubic ran 1.4x slower): exact, as num and twice are integers below 2^24
+    // and a quotient that is not whole lies >= 1/twice from the next integer.
+    const int i0 = (int)FLOOR((float)num / (float)twice);
     const float f = (float)(num - i0 * twice) / (float)twice;
     if (method == 1) {
         w[0] = 1.0f - f; w[1] = f; w[2] = 0.0f; w[3] = 0.0f;
