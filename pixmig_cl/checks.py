@@ -34,13 +34,16 @@ def _finite(value) -> bool:
 
 
 def _shown(value) -> str:
-    """`value` for a message: 1e+300 and 2**70 not spelled out in hundreds of digits."""
-    if isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)) \
-            and abs(int(value)) >= 10**15:
-        return f"about 1e{len(str(abs(int(value)))) - 1}"
-    if isinstance(value, float):
-        return f"{value:g}"
-    return repr(value)
+    """`value` for a message: 300 for np.int64(300), and 1e+300 and 2**70 not spelled
+    out in hundreds of digits."""
+    if isinstance(value, (bool, np.bool_)) or not _is_number(value):
+        return repr(value)
+    if isinstance(value, numbers.Integral):
+        number = int(value)
+        if abs(number) >= 10**15:
+            return f"about {'-' if number < 0 else ''}1e{len(str(abs(number))) - 1}"
+        return str(number)
+    return f"{float(value):.15g}"
 
 
 def check_int(name: str, value, *, low: int | None = None, high: int | None = None) -> int:
@@ -54,6 +57,8 @@ def check_int(name: str, value, *, low: int | None = None, high: int | None = No
     if (low is not None and value < low) or (high is not None and value > high):
         raise ParameterError(f"{name} must be a whole number{_range(low, high)}, "
                              f"got {_shown(given)}")
+    if abs(value) > 2**31 - 1:  # counts of steps and passes: 10**400 would run forever
+        raise ParameterError(f"{name} must be below 2**31, got {_shown(given)}")
     return value
 
 

@@ -258,7 +258,7 @@ def build_parser() -> argparse.ArgumentParser:
     segments.add_argument("--segment-size", type=float, default=40.0,
                           help="superpixel diameter S in px (default 40)")
     segments.add_argument("--strength", type=float, default=2.0,
-                          help="spring strength gamma (default 2)")
+                          help="spring strength gamma, 0-100 (default 2)")
     _add_device(segments)
     segments.add_argument("--quiet", "-q", action="store_true")
 
@@ -685,6 +685,9 @@ def _cmd_upsample(args) -> int:
         _upsample_file(args, params, *args.paths)
         return EXIT_OK
     choose_device(args.device)  # a bad --device is one error, not one per file
+    from .upsample import _check_scale
+
+    _check_scale(args.scale)  # and so is a bad --scale
     out_dir = Path(args.output_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: is a file; -o takes the folder the results go to")

@@ -263,7 +263,9 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     Returns
     -------
     ndarray
-        Same shape and dtype as `image`; alpha is untouched.  Integer
+        Same shape and dtype as `image`; alpha is untouched, and fully
+        transparent pixels get colour 0, no texture (at strength 0 the image
+        comes back as it was).  Integer
         outputs round half to even and saturate; floats are not clipped
         (float64 is computed in float32 on the device).
 

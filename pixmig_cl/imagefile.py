@@ -113,7 +113,7 @@ def check_output_size(rows: int, cols: int, scale: int, limit: int | None = None
     `set_limits`; 0: none).  With `path`, the output format's own largest
     width and height are checked too (JPEG 65500, WebP 16383, BMP 4 GiB).
     Returns the output's (rows, cols); raises `ImageFileError` (one line)
-    before any work is done.
+    before any work is done, or `ParameterError` for a scale outside 1-32.
     """
     from .upsample import _check_scale  # the one rule, with its range
 
@@ -703,7 +703,11 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
             if width == 0 or height == 0:
                 raise ImageFileError(f"{path}: image has zero size ({width}x{height})")
             orientation = _png_orientation(path, limit=limit, notes=notes)  # pypng: no EXIF
-            return _orient(_read_png16(path), orientation)  # pypng applies tRNS itself
+            image = _read_png16(path)  # pypng applies tRNS itself
+            if colour == 2 and image.ndim == 3 and image.shape[2] == 4 \
+                    and np.all(image[..., 3] == 65535):
+                image = image[..., :3]  # a colour key no pixel has: nothing to keep
+            return _orient(image, orientation)
         return _png_colour_key(path, _read_pillow(path, limit, notes), depth, colour, notes)
     if fmt == "TIFF":
         try:

@@ -245,7 +245,7 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     size : int, optional
         Diameter of the disc structuring element in pixels, 1-63; 1 leaves
         the image unchanged (float64 is rounded to the device's float32 and
-        back).  The result equals scipy.ndimage's
+        back, and colour under alpha 0 becomes 0).  The result equals scipy.ndimage's
         ``grey_closing`` then ``grey_opening`` with ``footprint=footprint(size)``
         and ``mode='nearest'``, per channel, even sizes included.
     full : bool, optional

@@ -65,8 +65,11 @@ def register_container_nvidia_icd(vendors_dir: Path = _SYSTEM_VENDORS) -> Path |
     except OSError:
         return None
     folder = _private_folder(Path(tempfile.gettempdir()) / f"pixmig-cl-icd-{os.getuid()}")
-    for planted in folder.glob("*.icd"):  # only the files written here are loaded
-        planted.unlink()
+    try:
+        for planted in folder.glob("*.icd"):  # only the files written here are loaded
+            planted.unlink()
+    except OSError:  # a folder named x.icd, say: start afresh rather than fail
+        folder = _fresh_private_folder()
     for icd in existing:
         (folder / icd.name).write_text(icd.read_text())
     (folder / "nvidia.icd").write_text(_NVIDIA_LIBRARY + "\n")
@@ -91,6 +94,11 @@ def _private_folder(folder: Path) -> Path:
         if info.st_mode & 0o077:
             os.chmod(folder, 0o700)
         return folder
+    return _fresh_private_folder()
+
+
+def _fresh_private_folder() -> Path:
+    """A new mode-0700 folder in the temporary directory, removed at exit."""
     import atexit
     import shutil
 

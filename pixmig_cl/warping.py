@@ -22,6 +22,7 @@ STYLES = ("none", "watercolor", "watercolor-full")
 
 #: Beyond it the stable steps (`_substeps`) would take too long: 100 needs 6 a step.
 MAX_STRENGTH = 100.0
+MAX_SUBSTEPS = 16
 
 
 @dataclass(frozen=True)
@@ -161,6 +162,9 @@ def warp_on_device(rt, colour_buf, colour: np.ndarray, labels: np.ndarray, seed,
     settings = _relax_settings(params, _max_offset(params))
     steps = _substeps(float(stiffness.max()) if stiffness.size else 0.0, params.time_step)
     settings.update(time_step=params.time_step / steps, max_step=params.max_step / steps)
+    if progress is not None and steps > 1:  # counted in the caller's iterations
+        report = progress
+        progress = lambda done, total: report(done // steps, total // steps)  # noqa: E731
     return stages.relax(rt, springs, rows, cols, settings, int(params.iterations) * steps,
                         progress=progress)
 
@@ -172,13 +176,15 @@ def _substeps(max_stiffness: float, time_step: float) -> int:
     w = sqrt(4k); the symplectic Euler step is stable for dt w < 2.  Past that
     (gamma above about 4) the nodes overshot more with every step and the
     max_step clamp left them jittering about home, so a stronger warp moved
-    less (mean move 1.85 px at gamma 3, 0.69 px at 10).  Cut into n steps of
+    less (chelsea, seed 7: mean move 1.79 px at gamma 3, 0.70 px at 10).  Cut into n steps of
     dt / n, with n times the iterations and max_step / n, the lattice covers
     the same time at the same top speed.  1 at the default gamma 2, where
     nothing changes.
     """
     rate = time_step * math.sqrt(4.0 * max(max_stiffness, 0.0))
-    return max(1, math.ceil(rate / 1.8))  # 90 % of the stability limit
+    # 90 % of the stability limit; at most MAX_SUBSTEPS, whatever time_step and
+    # rest_spread (unbounded WarpParams fields) ask for: cost stays bounded.
+    return min(max(1, math.ceil(rate / 1.8)), MAX_SUBSTEPS)
 
 
 def _check_labels(labels, rows: int, cols: int) -> np.ndarray:
@@ -285,15 +291,26 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     # The warp relaxes one lattice of the whole image (its output is the input's size).
     check_lattice_fits(rt, rows, cols, "the warp")
     _check_fits(rt, rows, cols, colour.shape[2], 1, np.float32)
+    given_labels = labels is not None
     if labels is None:
         labels = segment(image, segment_size=settings.segment_size,
                          compactness=settings.compactness)
     else:
         labels = _check_labels(labels, rows, cols)
-    if settings.strength > 0 and labels.size and labels.min() == labels.max():
+    if settings.strength > 0 and labels.size and min(rows, cols) < 2:
+        # A lattice needs 2 x 2 nodes to draw (as in upsample): the picture is kept.
+        warnings.warn(f"warp: a {cols}x{rows} image is one pixel high or wide, so nothing "
+                      f"moves", UserWarning, stacklevel=2)
+    elif settings.strength > 0 and labels.size and labels.min() == labels.max():
         # One rest length everywhere: the lattice shrinks evenly and nothing moves.
-        warnings.warn(f"warp: the {cols}x{rows} image is one region, so nothing moves; use a "
-                      f"segment size well below {min(rows, cols)}", UserWarning, stacklevel=2)
+        if given_labels:
+            advice = "the labels given name one region"
+        elif min(rows, cols) > 8:
+            advice = f"use a segment size well below {min(rows, cols)}"
+        else:
+            advice = "the image is too small for two regions"
+        warnings.warn(f"warp: the {cols}x{rows} image is one region, so nothing moves; {advice}",
+                      UserWarning, stacklevel=2)
     # Premultiplied alpha, see docs/DESIGN.md; `bounds` is the straight colour's range.
     bounds = premultiply(colour) if has_alpha(colour.shape[2]) else None
     colour_buf = stages.to_device(rt, colour)

@@ -820,3 +820,10 @@ def test_a_broken_link_is_named_as_one(tmp_path, capsys):
     link.symlink_to(tmp_path / "gone.png")
     code, _, err = run(["upsample", link, tmp_path / "o.png", "-s", "2"], capsys)
     _assert_usage_error(code, err, "broken symbolic link")
+
+
+def test_a_bad_scale_in_a_batch_is_one_error_named_by_option(tmp_path, rng, capsys):
+    for name in ("a.png", "b.png"):
+        write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    code, _, err = run(["upsample", tmp_path, "-o", tmp_path / "out", "-s", "0"], capsys)
+    _assert_usage_error(code, err, "--scale must be a whole number from 1 to 32, got 0")

@@ -263,16 +263,16 @@ def test_png_colour_key_becomes_alpha(tmp_path, rng, capsys, greyscale, bitdepth
     assert "colour-key transparency (tRNS) read as an alpha channel" in capsys.readouterr().err
 
 
-@pytest.mark.parametrize("greyscale", [False, True])
-def test_a_colour_key_no_pixel_has_adds_no_alpha(tmp_path, capsys, greyscale):
+@pytest.mark.parametrize("greyscale, bitdepth", [(False, 8), (True, 8), (False, 16), (True, 16)])
+def test_a_colour_key_no_pixel_has_adds_no_alpha(tmp_path, capsys, greyscale, bitdepth):
     """Nothing is transparent, so nothing is to keep: JPEG output stays possible."""
     import png
 
     planes = 1 if greyscale else 3
-    values = np.full((6, 7, planes), 90, np.uint8)
+    values = np.full((6, 7, planes), 90, np.uint16 if bitdepth == 16 else np.uint8)
     path = tmp_path / "opaque-key.png"
     with open(path, "wb") as handle:
-        png.Writer(7, 6, greyscale=greyscale, bitdepth=8,
+        png.Writer(7, 6, greyscale=greyscale, bitdepth=bitdepth,
                    transparent=7 if greyscale else (7, 7, 7)).write(handle, values.reshape(6, -1))
     result = read_image(path)
     assert result.shape == ((6, 7) if greyscale else (6, 7, 3))

@@ -86,6 +86,7 @@ def test_upsample_keywords_raise_parameter_errors(kwargs, needle):
     assert needle in str(info.value)
 
 
+@pytest.mark.filterwarnings("ignore:warp. the 9x8 image is one region")  # 8 x 9 px: one region
 def test_bool_parameters_take_true_false_1_and_0():
     for value in (True, 1, 0, np.bool_(True)):
         assert pixmig_cl.warp(IMAGE, seed=1, smooth=value, style="none").shape == IMAGE.shape
@@ -138,12 +139,16 @@ def test_whole_floats_and_none_mean_the_same_everywhere():
 def test_warp_labels_are_renumbered_when_their_numbers_pass_the_pixel_count():
     """labels.max() + 1 entries per table: 10**9 took 7.45 GiB, 2**63 failed."""
     image = np.random.default_rng(0).integers(0, 256, (24, 24, 3), dtype=np.uint8)
-    labels = pixmig_cl.segment(image)
+    labels = pixmig_cl.segment(image, segment_size=8)
+    assert labels.max() > 2  # several regions, or nothing moves and the test proves nothing
     want = pixmig_cl.warp(image, seed=1, labels=labels)
     spread = labels.astype(np.uint64) * np.uint64(10**9)  # the same regions, same order
     assert np.array_equal(pixmig_cl.warp(image, seed=1, labels=spread), want)
-    one = pixmig_cl.warp(image, seed=1, labels=np.full((24, 24), 2**63, np.uint64))
-    assert np.array_equal(one, pixmig_cl.warp(image, seed=1, labels=np.zeros((24, 24), int)))
+    with pytest.warns(UserWarning, match="the labels given name one region"):
+        one = pixmig_cl.warp(image, seed=1, labels=np.full((24, 24), 2**63, np.uint64))
+        assert np.array_equal(one, pixmig_cl.warp(image, seed=1,
+                                                  labels=np.zeros((24, 24), int)))
+    assert not np.array_equal(one, want)  # the regions do move the picture
 
 
 @pytest.mark.parametrize("call, needle", [
@@ -166,3 +171,39 @@ def test_watercolor_checks_full_before_any_upload(monkeypatch):
     monkeypatch.setattr(stages, "to_device", lambda *a: pytest.fail("uploaded first"))
     with pytest.raises(ParameterError, match="full must be true or false"):
         pixmig_cl.watercolor(IMAGE, full="no")
+
+
+def test_messages_show_numbers_plainly_and_counts_are_bounded():
+    from pixmig_cl.checks import check_int
+
+    for value, shown in ((np.int64(300), "got 300"), (np.float32(300.0), "got 300"),
+                         (123456789.0, "got 123456789"), (-2**70, "got about -1e21")):
+        with pytest.raises(ParameterError, match=shown + "$"):
+            check_int("mask", value, low=1, high=256)
+    # No upper bound of their own: 10**400 passes would run forever.
+    with pytest.raises(ParameterError, match="passes must be below 2\\*\\*31"):
+        pixmig_cl.roundup(IMAGE, 2, passes=10**400)
+    with pytest.raises(ParameterError, match="iterations must be below 2\\*\\*31"):
+        pixmig_cl.warp(IMAGE, seed=1, iterations=2**40)
+
+
+def test_warp_substeps_are_bounded_and_progress_counts_iterations():
+    from pixmig_cl import warping
+
+    assert warping._substeps(1e12, 2000.0) == warping.MAX_SUBSTEPS
+    image = np.random.default_rng(0).integers(0, 256, (30, 30, 3), dtype=np.uint8)
+    seen = []
+    pixmig_cl.warp(image, seed=1, strength=100, iterations=10, segment_size=8,
+                   progress=lambda done, total: seen.append((done, total)))
+    assert seen and seen[-1] == (10, 10)
+
+
+@pytest.mark.parametrize("shape, kwargs, advice", [
+    ((40, 50, 3), dict(segment_size=400), "use a segment size well below 40"),
+    ((6, 6, 3), dict(segment_size=4), "too small for two regions"),
+    ((1, 24, 3), dict(segment_size=4), "one pixel high or wide, so nothing moves"),
+])
+def test_one_region_advice_fits_the_case(shape, kwargs, advice):
+    image = np.random.default_rng(0).integers(0, 256, shape, dtype=np.uint8)
+    with pytest.warns(UserWarning, match=advice):
+        pixmig_cl.warp(image, seed=1, style="none", **kwargs)

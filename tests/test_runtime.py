@@ -97,6 +97,11 @@ def test_nvidia_icd_folder_is_private(monkeypatch, tmp_path):
     folder = runtime.register_container_nvidia_icd(vendors)
     assert folder not in (shared, elsewhere) and folder.stat().st_mode & 0o077 == 0
     assert list(elsewhere.iterdir()) == []
+    monkeypatch.delenv("OCL_ICD_VENDORS")
+    shared.unlink()
+    (shared / "planted.icd").mkdir(parents=True)  # cannot be unlinked as a file
+    folder = runtime.register_container_nvidia_icd(vendors)
+    assert folder != shared and (folder / "nvidia.icd").is_file()
 
 
 def test_nvidia_icd_left_alone_when_named_or_absent(monkeypatch, tmp_path):

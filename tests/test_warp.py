@@ -227,7 +227,7 @@ def test_hidden_colour_does_not_shape_the_regions():
 
 def test_a_stronger_warp_moves_further():
     """Past gamma ~4 the explicit steps went unstable and the warp moved *less*
-    (measured on chelsea: 1.85 px at 3, 0.69 at 10, 0.49 at 1e9)."""
+    (chelsea, seed 7: 1.79 px at 3, 0.70 at 10, 0.48 at 100)."""
     from pixmig_cl import warping
     from skimage import data, transform
 
