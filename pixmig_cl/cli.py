@@ -330,7 +330,13 @@ def _check_output_size(input_path, output_path, scale: int, copies: int = 1):
     if copies > 1:  # a contact sheet: about `copies` pictures in a square-ish grid
         columns = int(np.ceil(np.sqrt(copies)))
         rows, cols = rows * int(np.ceil(copies / columns)), cols * columns
-    check_output_size(rows, cols, scale, path=output_path)
+    try:
+        check_output_size(rows, cols, scale, path=output_path)
+    except ValueError as error:
+        if copies > 1:  # fewer pictures is the likelier fix than a smaller scale
+            raise UsageError(f"{error} (a sheet of {copies} pictures: fewer --variations "
+                             f"make it smaller)") from None
+        raise
 
 
 def _migrate_params(args) -> dict:

@@ -827,3 +827,11 @@ def test_a_bad_scale_in_a_batch_is_one_error_named_by_option(tmp_path, rng, caps
         write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
     code, _, err = run(["upsample", tmp_path, "-o", tmp_path / "out", "-s", "0"], capsys)
     _assert_usage_error(code, err, "--scale must be a whole number from 1 to 32, got 0")
+
+
+def test_a_sheet_too_wide_for_its_format_suggests_fewer_variations(tmp_path, capsys):
+    src = tmp_path / "strip.png"
+    write_image(src, np.zeros((10, 3000, 3), np.uint8))
+    code, _, err = run(["warp", src, tmp_path / "sheet.webp", "--variations", "64"], capsys)
+    _assert_usage_error(code, err, "WebP stores at most 16383 pixels a side",
+                        "fewer --variations make it smaller")
