@@ -64,8 +64,17 @@ __kernel void texture_weights(__global const float *colour, __global float *weig
 }
 
 // ---- Enrichment (Eq. 3.3) ----------------------------------------------------
-// layout[i] = (offset into tiles, tile rows, tile cols, unused) of the texture
+// layout[i] = (offset into tiles, tile rows, tile cols, mirrored) of the texture
 // with lookup intensity L_i; means[i] its mean.  scale = strength / 255.
+// A mirrored tile (a photograph, not one of the periodic generated tiles)
+// repeats reflected, period 2 x its size, so its edges meet without a seam.
+inline int tile_index(const int at, const int size, const int mirrored)
+{
+    const int period = mirrored ? 2 * size : size;
+    const int t = at % period;
+    return t < size ? t : period - 1 - t;
+}
+
 // row0: the image's first row in the whole picture (bands of one picture).
 __kernel void enrich(__global const float *colour, __global float *output,
                      __global const float *tiles, __global const int4 *layout,
@@ -83,8 +92,10 @@ __kernel void enrich(__global const float *colour, __global float *output,
         const float phi = texture_weight(intensity, i, m, range);
         if (phi > 0.0f) {
             const int4 tile = layout[i];
-            // row0 % tile.y first: row0 + row could pass INT_MAX.
-            const float t = tiles[tile.x + ((row0 % tile.y + row) % tile.y) * tile.z + col % tile.z];
+            // row0 reduced first: row0 + row could pass INT_MAX.
+            const int period_y = tile.w ? 2 * tile.y : tile.y;
+            const int y = tile_index(row0 % period_y + row, tile.y, tile.w);
+            const float t = tiles[tile.x + y * tile.z + tile_index(col, tile.z, tile.w)];
             sum += phi * (t - means[i]);
             total += phi;
         }

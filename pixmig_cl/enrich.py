@@ -136,7 +136,7 @@ class Textures:
     """The tiles of a texture list on the device, in lookup order.
 
     `tiles` is one float32 buffer holding every tile (0-255 scale), `layout`
-    an int4 (offset, rows, cols, 0) a tile and `means` their float64 means
+    an int4 (offset, rows, cols, mirrored) a tile and `means` their float64 means
     (as float32 on the device); `order` is `texture_order`, `names` the list.
     """
 
@@ -162,9 +162,11 @@ class Textures:
             means[slot] = tile.mean(dtype=np.float64)
         self.names, self.order, self.shapes = names, texture_order(m, seed), shapes
         self.offsets, self.host_means = offsets[:-1], means
+        # Photographs and files are not periodic: they repeat mirrored (no seam).
+        self.mirrored = [host is not None for host in hosts]
         layout = np.zeros((m, 4), np.int32)
         for i, slot in enumerate(self.order):
-            layout[i, :3] = (offsets[slot], *shapes[slot])
+            layout[i] = (offsets[slot], *shapes[slot], self.mirrored[slot])
         self.layout = stages.to_device(rt, layout)
         self.means = stages.to_device(rt, means[self.order].astype(np.float32))
         self._rt = rt
@@ -182,13 +184,23 @@ def load_textures(names, rows: int, cols: int, *, seed: int = 0, device=None) ->
 
     Returns float32 (m, rows, cols) on the 0-255 scale, in the order of
     `names` (not the lookup order; see `texture_order`): each tile repeated
-    from the top-left corner.  See `enrich` for the names.
+    from the top-left corner, photographs and files mirrored at every other
+    repeat (so that their edges meet without a seam).  See `enrich` for the
+    names.
     """
     rt = get_runtime(device)
     textures = Textures(rt, names, seed)
     y, x = np.mgrid[0:rows, 0:cols]
-    return np.stack([textures.tile(slot)[y % r, x % c]
-                     for slot, (r, c) in enumerate(textures.shapes)])
+    return np.stack([textures.tile(slot)[_repeat(y, r, mirrored), _repeat(x, c, mirrored)]
+                     for slot, ((r, c), mirrored)
+                     in enumerate(zip(textures.shapes, textures.mirrored))])
+
+
+def _repeat(at: np.ndarray, size: int, mirrored: bool) -> np.ndarray:
+    """kernels/enrich.cl's tile_index: `at` wrapped onto a tile of `size`."""
+    period = 2 * size if mirrored else size
+    t = at % period
+    return np.where(t < size, t, period - 1 - t)
 
 
 def texture_weights(rt: Runtime, colour_buffer, rows: int, cols: int, channels: int, m: int):

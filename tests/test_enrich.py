@@ -104,7 +104,7 @@ def test_enrich_matches_reference(rt, rng, tmp_path, channels):
         colour[10:14, 20:30, -1] = 0
     for seed, strength in ((0, 0.5), (7, 2.0)):
         textures, tiles = device_tiles(rt, names, seed)
-        want = ref.enrich(colour, tiles, strength, seed)
+        want = ref.enrich(colour, tiles, strength, seed, textures.mirrored)
         np.testing.assert_allclose(device_enrich(rt, colour, textures, strength), want,
                                    rtol=0, atol=TOL_ENRICH, err_msg=f"seed {seed}")
 
@@ -114,8 +114,8 @@ def test_public_api_matches_reference_on_a_large_image(rt, rng):
     image = (rng.random((1100, 1030, 3)) * 255).astype(np.uint8)
     names = ("gravel", "noise", "grass")
     out = en.enrich(image, textures=names, strength=1.0, seed=3)
-    _, tiles = device_tiles(rt, names, 3)
-    want = ref.enrich(image / 255.0, tiles, 1.0, 3)
+    textures, tiles = device_tiles(rt, names, 3)
+    want = ref.enrich(image / 255.0, tiles, 1.0, 3, textures.mirrored)
     assert np.abs(out.astype(np.int64) - np.rint(np.clip(want, 0, 1) * 255)).max() <= 1
     assert np.mean(out != image) > 0.5
 
@@ -147,8 +147,8 @@ def test_dtype_channels_kept_and_alpha_untouched(rt, rng, dtype, channels):
     out = en.enrich(image, textures=names, strength=1.5, seed=4)
     assert out.shape == image.shape and out.dtype == image.dtype
     planes = (image if channels else image[:, :, None]).astype(np.float64) / top
-    _, tiles = device_tiles(rt, names, 4)
-    want = ref.enrich(planes, tiles, 1.5, 4)
+    textures, tiles = device_tiles(rt, names, 4)
+    want = ref.enrich(planes, tiles, 1.5, 4, textures.mirrored)
     got = (out if channels else out[:, :, None]).astype(np.float64)
     if np.issubdtype(dtype, np.integer):
         # Float32 on the device vs float64 here may round a half the other way.
@@ -185,7 +185,7 @@ def test_same_seed_same_output_other_seed_other_order(tmp_path, rng):
     assert not np.array_equal(a, b)
     tiles = [ref.tiled(np.asarray(en._file_texture(p)), 9 + k, 11) for k, p in enumerate(paths)]
     for seed, out in ((0, a), (1, b)):
-        want = ref.enrich(image / 255.0, tiles, 1, seed)
+        want = ref.enrich(image / 255.0, tiles, 1, seed, [True] * 3)  # files: mirrored
         assert np.abs(out - np.rint(np.clip(want, 0, 1) * 255)).max() <= 1
     # Generated textures: the same seed gives the same output too.
     c = en.enrich(image, seed=9)
@@ -204,10 +204,12 @@ def test_user_files_are_grey_and_tiled(tmp_path, rng):
     got = en.load_textures(names, 13, 20)
     assert got.shape == (3, 13, 20) and got.dtype == np.float32
     lum = rgb.astype(np.float64) @ np.array(ref.LUMA)
-    np.testing.assert_allclose(got[0], ref.tiled(lum, 13, 20), atol=1e-4)
-    np.testing.assert_allclose(got[1], ref.tiled(grey16 * (255 / 65535), 13, 20), atol=1e-4)
+    np.testing.assert_allclose(got[0], ref.tiled(lum, 13, 20, True), atol=1e-4)
+    np.testing.assert_allclose(got[1], ref.tiled(grey16 * (255 / 65535), 13, 20, True),
+                               atol=1e-4)
     np.testing.assert_array_equal(got[2], got[0])
-    np.testing.assert_array_equal(got[0][5:10, 7:14], got[0][:5, :7])   # repeats
+    np.testing.assert_array_equal(got[0][5:10, :7], got[0][4::-1, :7])  # repeats, mirrored
+    np.testing.assert_array_equal(got[0][10:13, :7], got[0][:3, :7])
 
 
 def test_skimage_textures_load():
@@ -217,7 +219,7 @@ def test_skimage_textures_load():
     assert got.shape == (3, 600, 530)
     for texture, name in zip(got, ("brick", "grass", "gravel")):
         source = getattr(data, name)()
-        np.testing.assert_array_equal(texture, ref.tiled(source, 600, 530))
+        np.testing.assert_array_equal(texture, ref.tiled(source, 600, 530, True))
 
 
 def test_works_after_an_upsampler(rng):
@@ -309,3 +311,13 @@ def test_row_offsets_near_the_int_limit_keep_the_texture_phase():
     far = en.enrich(image, textures=("noise", "canvas"), strength=1.0, row_offset=2**31 - 1)
     np.testing.assert_array_equal(far, near)
     assert not np.array_equal(near[0], near[1])  # the rows do differ: the phase matters
+
+
+def test_photograph_textures_repeat_without_a_seam():
+    """Brick, grass and gravel (512 px photographs) showed a seam every 512 px: the
+    last row met the first.  Mirrored, neighbours across a repeat are equal."""
+    got = en.load_textures(("brick", "noise"), 1100, 1100)
+    brick, noise = got
+    np.testing.assert_array_equal(brick[511], brick[512])
+    np.testing.assert_array_equal(brick[:, 511], brick[:, 512])
+    np.testing.assert_array_equal(noise[1024], noise[0])  # the generated tiles are periodic

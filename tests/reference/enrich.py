@@ -128,13 +128,20 @@ def weights(image: np.ndarray, m: int) -> np.ndarray:
     return phi / phi.sum(axis=2, keepdims=True)
 
 
-def tiled(tile: np.ndarray, rows: int, cols: int) -> np.ndarray:
+def tiled(tile: np.ndarray, rows: int, cols: int, mirrored: bool = False) -> np.ndarray:
+    """`tile` repeated over rows x cols; `mirrored`: every other repeat reflected."""
     y, x = np.mgrid[0:rows, 0:cols]
-    return np.asarray(tile, np.float64)[y % tile.shape[0], x % tile.shape[1]]
+    r, c = tile.shape
+    if mirrored:
+        y, x = y % (2 * r), x % (2 * c)
+        y = np.where(y < r, y, 2 * r - 1 - y)
+        x = np.where(x < c, x, 2 * c - 1 - x)
+    return np.asarray(tile, np.float64)[y % r, x % c]
 
 
-def enrich(image: np.ndarray, tiles, strength: float, seed: int) -> np.ndarray:
-    """Eq. 3.3 on a float (rows, cols, channels) image; `tiles` in list order."""
+def enrich(image: np.ndarray, tiles, strength: float, seed: int, mirrored=None) -> np.ndarray:
+    """Eq. 3.3 on a float (rows, cols, channels) image; `tiles` in list order,
+    `mirrored[k]` whether tile k repeats reflected (photographs and files)."""
     image = np.asarray(image, np.float64)
     rows, cols, channels = image.shape
     m = len(tiles)
@@ -143,7 +150,8 @@ def enrich(image: np.ndarray, tiles, strength: float, seed: int) -> np.ndarray:
     change = np.zeros((rows, cols))
     for i, slot in enumerate(perm):
         tile = np.asarray(tiles[slot], np.float64)
-        change += w[..., i] * (tiled(tile, rows, cols) - tile.mean())
+        flip = bool(mirrored[slot]) if mirrored is not None else False
+        change += w[..., i] * (tiled(tile, rows, cols, flip) - tile.mean())
     out = image.copy()
     colours = channels - 1 if channels in (2, 4) else channels
     out[..., :colours] += strength * change[..., None] / 255.0
