@@ -312,6 +312,38 @@ def _Progress(label: str, quiet: bool, unit: str = "iterations"):
     return Progress(label, unit, quiet=quiet)
 
 
+def _while_showing_time(label: str, quiet: bool, work):
+    """`work()`, with a bar of its elapsed time on a terminal once it passes a second.
+
+    For steps that report no progress of their own (scikit-image's SLIC takes
+    20 s on 16 MP): the work runs in a thread while this one ticks the bar.
+    """
+    from .progress import Progress
+
+    progress = Progress(label, "step", quiet=quiet)
+    if quiet or not progress.interactive:
+        return work()
+    outcome = {}
+
+    def run():
+        try:
+            outcome["value"] = work()
+        except BaseException as error:  # noqa: BLE001 - raised again in the caller's thread
+            outcome["error"] = error
+
+    thread = threading.Thread(target=run, daemon=True)  # Ctrl-C still ends the process
+    thread.start()
+    while thread.is_alive():
+        thread.join(0.25)
+        progress(0, 1)
+        if progress.bar is not None:
+            progress.bar.refresh()  # the elapsed time moves although nothing is counted
+    progress(1, 1)
+    if "error" in outcome:
+        raise outcome["error"]
+    return outcome["value"]
+
+
 def _check_paths(input_path, output_path):
     from .imagefile import check_output_path, same_file
 
@@ -884,7 +916,8 @@ def _cmd_warp(args) -> int:
         image = upsample(image, args.scale, device=args.device,
                          progress=_Progress(args.input, args.quiet))
     seed = new_seed() if args.seed is None else args.seed
-    labels = segment(image, segment_size=args.segment_size)
+    labels = _while_showing_time(f"{args.input}: segments", args.quiet,
+                                 lambda: segment(image, segment_size=args.segment_size))
     options = dict(segment_size=args.segment_size, strength=args.strength, alpha=args.alpha,
                    iterations=args.iterations, style=args.style, smooth=not args.no_smooth,
                    labels=labels, device=args.device)
@@ -942,7 +975,8 @@ def _cmd_segments(args) -> int:
 
     _check_paths(args.input, args.output)
     image = read_image(args.input)
-    labels = segment(image, segment_size=args.segment_size)
+    labels = _while_showing_time(f"{args.input}: segments", args.quiet,
+                                 lambda: segment(image, segment_size=args.segment_size))
     marked = _as_rgb8(image)
     marked[find_boundaries(labels, mode="inner")] = (255, 0, 0)
     # The outlines moved exactly as the photo moves shows where the regions went.

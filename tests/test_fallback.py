@@ -138,3 +138,28 @@ def test_lines_said_during_a_bar_start_on_a_clean_line():
     lines = [line.split("\r")[-1] for line in stream.getvalue().split("\n")]
     assert "wrote a.png" in lines and "3 written" in lines, stream.getvalue()
     assert "files" in stream.getvalue()  # the bar was drawn
+
+
+def test_silent_steps_show_their_time_on_a_terminal(monkeypatch):
+    """SLIC reports nothing: `pixmig warp` and `segments` sat silent for 20 s on 16 MP."""
+    import sys
+    import time
+
+    from pixmig_cl import cli
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Terminal()
+    monkeypatch.setattr(sys, "stderr", stream)
+    assert cli._while_showing_time("photo.png: segments", False,
+                                   lambda: time.sleep(1.4) or 42) == 42
+    assert "photo.png: segments" in stream.getvalue() and "00:01" in stream.getvalue()
+
+    def broken():
+        raise ValueError("bad image")
+
+    with pytest.raises(ValueError, match="bad image"):
+        cli._while_showing_time("x", False, broken)
+    assert cli._while_showing_time("x", True, lambda: 7) == 7  # quiet: no thread, no bar
