@@ -395,7 +395,9 @@ class TiledUpsample:
                 render = min(sub, self.scale) ** 2 * self.colour.shape[2]
                 per_node = max(per_node, LATTICE_BYTES_PER_NODE + 4 * render)
                 samples_per_node = max(samples_per_node, render)
-        nodes = min(budget // per_node, INDEX_LIMIT // samples_per_node)
+        # The render is one buffer: it must also pass max_mem_alloc_size.
+        nodes = min(budget // per_node, INDEX_LIMIT // samples_per_node,
+                    self.rt.max_alloc() // (4 * samples_per_node))
         if rows * cols <= nodes:
             return rows
         return max(nodes // cols - 2 * LATTICE_HALO, 64)

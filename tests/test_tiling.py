@@ -188,3 +188,13 @@ def test_lattice_strips_when_the_device_is_small(rt, rng, monkeypatch):
     assert len(job.strips) > 1
     assert all(r1 - r0 <= job.strip_rows for r0, r1, _ in job.strips)
     assert job.run().shape == (600, 400, 3)
+
+
+def test_lattice_strips_keep_the_render_under_the_largest_buffer(rt, rng, monkeypatch):
+    image = rng.integers(0, 256, (300, 200, 3), dtype=np.uint8)
+    render_bytes = 300 * 200 * 8 * 8 * 3 * 4  # backproject_scale 8 at 8x
+    monkeypatch.setattr(type(rt), "max_alloc", lambda self: render_bytes // 2)
+    job = TiledUpsample(image, 8, backproject_scale=8)
+    assert len(job.strips) > 1
+    assert (job.strip_rows + 2 * tiling.LATTICE_HALO) * 200 * 8 * 8 * 3 * 4 <= render_bytes // 2 \
+        or job.strip_rows == 64
