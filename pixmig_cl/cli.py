@@ -333,11 +333,9 @@ def _while_showing_time(label: str, quiet: bool, work):
 
     thread = threading.Thread(target=run, daemon=True)  # Ctrl-C still ends the process
     thread.start()
+    progress(0, 1)  # the bar keeps its own clock running (`Progress`)
     while thread.is_alive():
-        thread.join(0.25)
-        progress(0, 1)
-        if progress.bar is not None:
-            progress.bar.refresh()  # the elapsed time moves although nothing is counted
+        thread.join(0.25)  # in short waits: Ctrl-C is taken between them
     progress(1, 1)
     if "error" in outcome:
         raise outcome["error"]

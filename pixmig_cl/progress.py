@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import sys
+import threading
 import time
 
 # Work shorter than this shows no progress at all.
@@ -33,6 +34,8 @@ class Progress:
         self.start = time.monotonic()
         self.bar = None
         self.interactive = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._lock = threading.Lock()
+        self._closed = threading.Event()
 
     def __call__(self, done: int, total: int):
         if self.quiet:
@@ -48,6 +51,9 @@ class Progress:
                                 delay=max(DELAY_S - (time.monotonic() - self.start), 0.0),
                                 leave=self.leave, dynamic_ncols=sized,
                                 ncols=None if sized else 80, nrows=None if sized else 24)
+                # tqdm redraws only when counted: a long step (one big tile) would
+                # sit at 0 % with a frozen clock.
+                threading.Thread(target=self._keep_time, daemon=True).start()
             self.bar.total = total
             self.bar.update(done - self.bar.n)
             if done >= total:
@@ -55,14 +61,23 @@ class Progress:
         elif done >= total > 1 and time.monotonic() - self.start >= DELAY_S:
             print(f"{self.label}: {done}/{total} {self.unit}", file=self.stream)
 
+    def _keep_time(self):
+        """Redraw the bar twice a second (its elapsed time) until it is closed."""
+        while not self._closed.wait(0.5):
+            with self._lock:
+                if self.bar is not None and time.monotonic() - self.start >= DELAY_S:
+                    self.bar.refresh()
+
     def close(self):
-        if self.bar is not None:
-            if not self.leave:
-                # tqdm.write (`say`) can draw a bar before its delay is up, and
-                # tqdm then thinks there is nothing to clear.
-                self.bar.clear()
-            self.bar.close()
-            self.bar = None
+        with self._lock:
+            self._closed.set()
+            if self.bar is not None:
+                if not self.leave:
+                    # tqdm.write (`say`) can draw a bar before its delay is up, and
+                    # tqdm then thinks there is nothing to clear.
+                    self.bar.clear()
+                self.bar.close()
+                self.bar = None
 
 
 def say(text: str, stream=None):

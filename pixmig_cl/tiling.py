@@ -491,6 +491,8 @@ class TiledUpsample:
         host = target if target is not None and self.out_dtype == self.dtype else None
         if host is None:
             host = np.empty(shape, self.out_dtype)
+        if tile_progress is not None and done == 0:
+            tile_progress(0, self.tiles)  # the clock starts: one long tile shows its time
         for tile in band:
             width = (tile.col1 - tile.col0) * u
             renderer.render(tile, host[:, tile.col0 * u:tile.col0 * u + width])

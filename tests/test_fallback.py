@@ -163,3 +163,22 @@ def test_silent_steps_show_their_time_on_a_terminal(monkeypatch):
     with pytest.raises(ValueError, match="bad image"):
         cli._while_showing_time("x", False, broken)
     assert cli._while_showing_time("x", True, lambda: 7) == 7  # quiet: no thread, no bar
+
+
+def test_a_bar_keeps_its_clock_running_between_counts(monkeypatch):
+    """One long tile sat at "0/1 [00:00<?]" for 14 s: tqdm redraws only when counted."""
+    import time
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    stream = Terminal()
+    progress = Progress("big.png", "tiles", stream=stream)
+    progress.start -= 10  # past the delay
+    progress(0, 1)
+    time.sleep(1.3)  # nothing counted meanwhile
+    shown = stream.getvalue()
+    progress(1, 1)
+    assert "00:01" in shown, shown
+    assert progress._closed.is_set() and progress.bar is None

@@ -124,7 +124,7 @@ def test_tile_progress_counts_every_tile(rng):
     seen = []
     TiledUpsample(image, 2, method="bicubic", tile=8).run(
         tile_progress=lambda done, total: seen.append((done, total)))
-    assert seen == [(i, 9) for i in range(1, 10)]
+    assert seen == [(i, 9) for i in range(0, 10)]  # 0 first: the clock starts
 
 
 def test_plan_covers_the_image_once():
