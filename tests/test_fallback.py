@@ -8,6 +8,13 @@ from pixmig_cl import runtime
 from pixmig_cl.progress import Progress
 
 
+class Terminal(io.StringIO):
+    """A stream that says it is a terminal: Progress draws tqdm bars on it."""
+
+    def isatty(self):
+        return True
+
+
 def _entries():
     gpu = runtime.DeviceEntry(0, "Vendor", "Big GPU", "GPU", 100, 8 << 30, 2 << 30)
     cpu = runtime.DeviceEntry(1, "PoCL", "cpu-x86", "CPU", 2, 4 << 30, 1 << 30)
@@ -99,10 +106,6 @@ def test_progress_quiet_and_short_work_print_nothing():
 
 
 def test_progress_bar_on_a_terminal():
-    class Terminal(io.StringIO):
-        def isatty(self):
-            return True
-
     stream = Terminal()
     progress = Progress("c", "tiles", stream=stream, leave=True)
     progress.start -= 10  # as if it had run for a while
@@ -122,10 +125,6 @@ def test_one_step_work_prints_no_plain_line(monkeypatch):
 def test_lines_said_during_a_bar_start_on_a_clean_line():
     """`wrote b.png` once landed on the bar's line: ``files: 50%|...| 3/6 [...]wrote``."""
     from pixmig_cl.progress import say
-
-    class Terminal(io.StringIO):
-        def isatty(self):
-            return True
 
     stream = Terminal()
     progress = Progress("files", "files", stream=stream)
@@ -147,10 +146,6 @@ def test_silent_steps_show_their_time_on_a_terminal(monkeypatch):
 
     from pixmig_cl import cli
 
-    class Terminal(io.StringIO):
-        def isatty(self):
-            return True
-
     stream = Terminal()
     monkeypatch.setattr(sys, "stderr", stream)
     assert cli._while_showing_time("photo.png: segments", False,
@@ -168,10 +163,6 @@ def test_silent_steps_show_their_time_on_a_terminal(monkeypatch):
 def test_a_bar_keeps_its_clock_running_between_counts(monkeypatch):
     """One long tile sat at "0/1 [00:00<?]" for 14 s: tqdm redraws only when counted."""
     import time
-
-    class Terminal(io.StringIO):
-        def isatty(self):
-            return True
 
     stream = Terminal()
     progress = Progress("big.png", "tiles", stream=stream)
