@@ -212,6 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
                       default="watercolor",
                       help="painterly filter after the warp (default watercolor; "
                            "watercolor-full adds paper, pigment and edge darkening)")
+    warp.add_argument("--watercolor-size", type=_integer, default=5,
+                      help="diameter in px of the watercolor filter's disc (default 5; "
+                           "features narrower than it merge away; 1 keeps them)")
     warp.add_argument("--no-smooth", action="store_true",
                       help="skip the cross-bilateral smoothing of the spring parameters")
     warp.add_argument("--variations", type=_integer, default=1,
@@ -863,10 +866,12 @@ def _cmd_demo(args) -> int:
     warp_seconds = time.perf_counter() - start
     write_image(out_dir / "warp-before-after.png",
                 contact_sheet([cat, painting], ["photograph", "warp + watercolor, seed 7"], 2))
-    print(f"upsampled a {small.shape[1]}x{small.shape[0]} photo {args.scale}x with pixel "
-          f"migration in {elapsed:.2f} s and painted a {cat.shape[1]}x{cat.shape[0]} photo "
-          f"in {warp_seconds:.2f} s; results in {out_dir.resolve()}/ (side-by-side.png: "
-          f"bicubic left, migrate right; warp-before-after.png)")
+    if not args.quiet:  # a report, like every command's: on stderr
+        print(f"upsampled a {small.shape[1]}x{small.shape[0]} photo {args.scale}x with pixel "
+              f"migration in {elapsed:.2f} s and painted a {cat.shape[1]}x{cat.shape[0]} "
+              f"photo in {warp_seconds:.2f} s; results in {out_dir.resolve()}/ "
+              f"(side-by-side.png: bicubic left, migrate right; warp-before-after.png)",
+              file=sys.stderr)
     return EXIT_OK
 
 
@@ -918,7 +923,7 @@ def _cmd_warp(args) -> int:
                                  lambda: segment(image, segment_size=args.segment_size))
     options = dict(segment_size=args.segment_size, strength=args.strength, alpha=args.alpha,
                    iterations=args.iterations, style=args.style, smooth=not args.no_smooth,
-                   labels=labels, device=args.device)
+                   watercolor_size=args.watercolor_size, labels=labels, device=args.device)
     seeds = [seed + k for k in range(args.variations)]
     variations = _Progress("variations", args.quiet or len(seeds) < 2, "pictures")
     variations(0, len(seeds))  # the clock starts now

@@ -7,6 +7,8 @@ device-level functions take and return float32 interleaved buffers, like
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from . import stages
@@ -16,6 +18,11 @@ from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dty
 
 MAX_SIZE = 63
 _SOURCE = "watercolor.cl"
+#: A filter that moves more of the pixels than this by over half their range
+#: has erased line art or text: 0.2 % at most on the photographs measured,
+#: 4-11 % on scanned text and 1-3 px line drawings (docs/DESIGN.md).
+ERASED_WARNING_FRACTION = 0.01
+_ERASED_BAND_VALUES = 4 << 20  # float32 values read back at a time: 16 MB
 
 
 def check_size(size, name: str = "size") -> int:
@@ -182,6 +189,35 @@ def _copy(rt: Runtime, source, target, nbytes: int):
     _cl().enqueue_copy(rt.queue, target, source, byte_count=nbytes)
 
 
+def erased_fraction(rt: Runtime, before, after, rows: int, cols: int, channels: int) -> float:
+    """Fraction of the pixels whose value the filter moved by more than 0.5 in some channel.
+
+    Read back in bands of rows, so the host holds 2 x 16 MB at a time.
+    """
+    cl = _cl()
+    band_rows = max(1, _ERASED_BAND_VALUES // max(1, cols * channels))
+    moved = 0
+    for start in range(0, rows, band_rows):
+        count = min(band_rows, rows - start)
+        old = np.empty((count, cols, channels), np.float32)
+        new = np.empty_like(old)
+        offset = start * cols * channels * 4
+        cl.enqueue_copy(rt.queue, old, before, src_offset=offset)
+        cl.enqueue_copy(rt.queue, new, after, src_offset=offset)
+        moved += int(np.count_nonzero((np.abs(new - old) > 0.5).any(axis=2)))
+    return moved / (rows * cols) if rows * cols else 0.0
+
+
+def _warn_if_erased(rt: Runtime, before, after, rows, cols, channels, size, advice):
+    fraction = erased_fraction(rt, before, after, rows, cols, channels)
+    if fraction > ERASED_WARNING_FRACTION:
+        who, _, what = advice.partition(": ")
+        what_filter = "filter" if who == "watercolor" else "watercolor filter"
+        warnings.warn(f"{who}: the size-{size} {what_filter} erased thin features "
+                      f"({100 * fraction:.1f} % of the pixels moved by over half their range: "
+                      f"line art or text?); {what}", UserWarning, stacklevel=4)
+
+
 def noise_fields(rt: Runtime, rows: int, cols: int, seed: int):
     """Device buffers (paper, turbulence), float32 (rows, cols), values in [0, 1]."""
     seed = check_seed(seed)
@@ -208,10 +244,13 @@ def pigment_density(rt: Runtime, colour, rows: int, cols: int, channels: int, *,
 
 def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels: int, *,
                          size: int = 5, full: bool = False, paper: float = 0.25,
-                         turbulence: float = 0.35, edges: float = 0.6, seed: int = 0):
+                         turbulence: float = 0.35, edges: float = 0.6, seed: int = 0,
+                         erased_advice: str | None = None):
     """`watercolor` on a float32 interleaved device buffer; returns a new one.
 
-    `colour_buffer` is only read.  See `watercolor` for the options.
+    `colour_buffer` is only read.  See `watercolor` for the options.  With
+    `erased_advice` ("who: what to do"), a filter that erases thin features
+    warns, as `erased_fraction` measures it.
     """
     size = check_size(size)
     strengths = dict(paper=check_float("paper", paper, low=0),
@@ -219,6 +258,8 @@ def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, chann
                      edges=check_float("edges", edges, low=0))
     seed = check_seed(seed)
     filtered = close_open(rt, colour_buffer, rows, cols, channels, size)
+    if erased_advice is not None and size > 1:
+        _warn_if_erased(rt, colour_buffer, filtered, rows, cols, channels, size, erased_advice)
     if not full or not any(strengths.values()):
         return filtered
     return pigment_density(rt, filtered, rows, cols, channels, seed=seed, **strengths)
@@ -271,6 +312,14 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
         are not clipped; with ``full=True`` colours are clipped to [0, 1].
         Integer outputs round half to even and saturate (kernels/store.h).
 
+    Warns
+    -----
+    UserWarning
+        When the filter moved more than 1 % of the pixels by over half their
+        range (0-1, or the integer type's): it merges away features narrower
+        than `size`, so it erases line art and text.  Photographs stay below
+        0.2 %.
+
     Notes
     -----
     The density modification is Bousseau et al.'s ``C' = C - (C - C^2)(d -
@@ -303,8 +352,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     rt = get_runtime(device)
     _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = watercolor_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
-                                      size=size, full=full, seed=seed,
-                                      **strengths)
+                                      size=size, full=full, seed=seed, **strengths,
+                                      erased_advice="watercolor: a smaller size keeps them")
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         result = result[:, :, 0]

@@ -242,7 +242,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     smooth : bool
         Cross-bilateral smoothing of the spring parameters against the image.
     watercolor_size : int
-        Diameter of the watercolor filter's disc structuring element, in px.
+        Diameter of the watercolor filter's disc structuring element, in px;
+        features narrower than it merge away, and 1 keeps them.
     labels : ndarray of int, optional
         Precomputed regions (from `segment`), to skip the segmentation.  Any
         non-negative integers; numbers as large as the pixel count or larger
@@ -263,6 +264,13 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     -------
     ndarray
         The warped, filtered image: same shape and dtype as the input.
+
+    Warns
+    -----
+    UserWarning
+        When the image is one region or one pixel high or wide (nothing
+        moves), and when the watercolor filter erases thin features such as
+        line art or text (see `watercolor`).
     """
     if style not in STYLES:
         raise ParameterError(f"unknown style {style!r}; choose one of {', '.join(STYLES)}")
@@ -340,7 +348,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
 
         result = watercolor_on_device(rt, result, rows, cols, channels,
                                       size=watercolor_size, full=style == "watercolor-full",
-                                      seed=0 if seed is None else int(seed))
+                                      seed=0 if seed is None else int(seed),
+                                      erased_advice="warp: a smaller watercolor size, or "
+                                                    "style none, keeps them")
     out = stages.read_result(rt, result, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         out = out[:, :, 0]

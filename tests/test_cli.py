@@ -775,7 +775,11 @@ def test_a_missing_input_in_a_batch_is_named_as_missing(tmp_path, capsys):
 
 def test_quiet_warp_still_prints_a_fresh_seed(tmp_path, rng, capsys):
     src = tmp_path / "in.png"
-    write_image(src, rng.integers(0, 256, (24, 24, 3), dtype=np.uint8))
+    # Smooth, so that the watercolor filter erases nothing and has nothing to warn about.
+    ramp = np.linspace(0, 1, 24)
+    write_image(src, np.rint(255 * np.dstack([np.outer(ramp, ramp), np.tile(ramp, (24, 1)),
+                                              rng.uniform(0.4, 0.6) * np.ones((24, 24))]))
+                .astype(np.uint8))
     code, _, err = run(["warp", src, tmp_path / "a.png", "-q", "--iterations", "2",
                         "--segment-size", "8"], capsys)
     assert code == 0
@@ -835,3 +839,51 @@ def test_a_sheet_too_wide_for_its_format_suggests_fewer_variations(tmp_path, cap
     code, _, err = run(["warp", src, tmp_path / "sheet.webp", "--variations", "64"], capsys)
     _assert_usage_error(code, err, "WebP stores at most 16383 pixels a side",
                         "fewer --variations make it smaller")
+
+
+def _line_drawing(size=96):
+    """Black 1-2 px lines on white: what the watercolor filter erases."""
+    drawing = np.full((size, size), 255, np.uint8)
+    for k in range(6, size, 12):
+        drawing[k, :] = 0
+        drawing[:, k:k + 2] = 0
+    return drawing
+
+
+def test_warp_warns_when_its_watercolor_erases_line_art(tmp_path, capsys):
+    src = tmp_path / "drawing.png"
+    write_image(src, _line_drawing())
+    code, _, err = run(["warp", src, tmp_path / "a.png", "--seed", "1", "--iterations", "2",
+                        "-q"], capsys)
+    assert code == 0
+    assert ("pixmig: warning: warp: the size-5 watercolor filter erased thin features" in err
+            and "a smaller watercolor size, or style none, keeps them" in err), err
+    # The advice works: a 1 px disc keeps the lines, and nothing is said.
+    code, _, err = run(["warp", src, tmp_path / "b.png", "--seed", "1", "--iterations", "2",
+                        "-q", "--watercolor-size", "1"], capsys)
+    assert code == 0 and err == "", err
+    assert (read_image(tmp_path / "b.png") < 128).mean() > 0.1  # the lines are still there
+    code, _, err = run(["warp", src, tmp_path / "c.png", "--watercolor-size", "0"], capsys)
+    _assert_usage_error(code, err, "--watercolor-size must be")
+
+
+def test_watercolor_command_warns_when_it_erases_line_art(tmp_path, capsys):
+    src = tmp_path / "drawing.png"
+    write_image(src, _line_drawing())
+    code, _, err = run(["watercolor", src, tmp_path / "a.png", "-q"], capsys)
+    assert code == 0 and "watercolor: the size-5 filter erased thin features" in err, err
+    assert "a smaller size keeps them" in err
+
+
+def test_demo_writes_its_pictures_and_quiet_is_quiet(tmp_path, capsys):
+    out = tmp_path / "demo"
+    code, stdout, err = run(["demo", out, "-s", "2", "-q"], capsys)
+    assert code == 0 and stdout == "" and err == "", (stdout, err)
+    small = read_image(out / "input.png")
+    assert small.shape == (100, 75, 3)
+    for name in ("migrate-2x.png", "bicubic-2x.png"):
+        assert read_image(out / name).shape == (200, 150, 3)
+    assert read_image(out / "side-by-side.png").shape == (200, 2 * 150 + 8, 3)
+    assert read_image(out / "warp-before-after.png").ndim == 3
+    code, stdout, err = run(["demo", out, "-s", "2"], capsys)
+    assert code == 0 and stdout == "" and "upsampled a 75x100 photo 2x" in err, err

@@ -1,5 +1,7 @@
 """kernels/watercolor.cl and pixmig_cl.painterly against the float64 reference."""
 
+import warnings
+
 import numpy as np
 import pytest
 from scipy import ndimage as ndi
@@ -350,3 +352,34 @@ def test_hidden_colour_does_not_show(rng, full):
     white[~shape, :3] = 255
     np.testing.assert_array_equal(wc.watercolor(image, full=full, seed=4),
                                   wc.watercolor(white, full=full, seed=4))
+
+
+def test_erasing_line_art_warns_and_photographs_do_not():
+    from skimage import data
+
+    drawing = np.full((80, 80), 1.0, np.float32)
+    drawing[::10, :] = 0  # 1 px lines: a closing with any disc wider than 1 px fills them
+    with pytest.warns(UserWarning, match=r"size-3 filter erased thin features \(1[0-9]\.\d %"):
+        result = wc.watercolor(drawing, size=3)
+    assert result.min() == 1.0  # erased indeed
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        wc.watercolor(drawing, size=1)  # the identity erases nothing
+        wc.watercolor(data.chelsea(), size=5)  # a photograph: 0.00 % moved by over 0.5
+        # The threshold is 1 % of the pixels moved by over 0.5; one line of 80 is 1.25 %.
+        one_line = np.ones((80, 80), np.float32)
+        one_line[40, :] = 0.6  # moved by 0.4: not over half the range
+        wc.watercolor(one_line, size=3)
+    one_line[40, :] = 0.4
+    with pytest.warns(UserWarning, match=r"\(1\.2 % of the pixels"):
+        wc.watercolor(one_line, size=3)
+
+
+def test_erased_fraction_matches_a_host_count(rt, rng, monkeypatch):
+    monkeypatch.setattr(wc, "_ERASED_BAND_VALUES", 5 * 29 * 3)  # 8 bands, the last of 2 rows
+    before = rng.uniform(0, 1, (37, 29, 3)).astype(np.float32)
+    after = before + rng.choice([0, 0.3, 0.51, -0.7], size=before.shape).astype(np.float32)
+    expected = np.mean((np.abs(after.astype(np.float64) - before) > 0.5).any(axis=2))
+    measured = wc.erased_fraction(rt, stages.to_device(rt, before), stages.to_device(rt, after),
+                                  37, 29, 3)
+    assert measured == pytest.approx(expected, abs=1e-12) and 0.3 < measured < 0.9
