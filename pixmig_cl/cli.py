@@ -928,10 +928,13 @@ def _cmd_warp(args) -> int:
     variations = _Progress("variations", args.quiet or len(seeds) < 2, "pictures")
     variations(0, len(seeds))  # the clock starts now
     pictures = []
-    for s in seeds:  # each warp may be too short for its own bar; the sheet is not
-        pictures.append(warp(image, seed=s, progress=_Progress(f"seed {s}", args.quiet),
-                             **options))
-        variations(len(pictures), len(seeds))
+    with warnings.catch_warnings():
+        for s in seeds:  # each warp may be too short for its own bar; the sheet is not
+            pictures.append(warp(image, seed=s, progress=_Progress(f"seed {s}", args.quiet),
+                                 **options))
+            variations(len(pictures), len(seeds))
+            # Every seed filters alike: one warning about erased lines is enough.
+            warnings.filterwarnings("ignore", r"warp: the size-\d+ watercolor filter erased")
     if args.variations > 1:
         write_image(args.output, contact_sheet(pictures, [f"seed {s}" for s in seeds]))
     else:

@@ -863,6 +863,9 @@ def test_warp_warns_when_its_watercolor_erases_line_art(tmp_path, capsys):
                         "-q", "--watercolor-size", "1"], capsys)
     assert code == 0 and err == "", err
     assert (read_image(tmp_path / "b.png") < 128).mean() > 0.1  # the lines are still there
+    code, _, err = run(["warp", src, tmp_path / "v.png", "--seed", "1", "--iterations", "2",
+                        "-q", "--variations", "3", "--segment-size", "20"], capsys)
+    assert code == 0 and err.count("erased thin features") == 1, err  # not once per seed
     code, _, err = run(["warp", src, tmp_path / "c.png", "--watercolor-size", "0"], capsys)
     _assert_usage_error(code, err, "--watercolor-size must be")
 
