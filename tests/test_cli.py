@@ -850,6 +850,7 @@ def _line_drawing(size=96):
     return drawing
 
 
+@pytest.mark.filterwarnings("default::UserWarning")
 def test_warp_warns_when_its_watercolor_erases_line_art(tmp_path, capsys):
     src = tmp_path / "drawing.png"
     write_image(src, _line_drawing())
@@ -870,6 +871,7 @@ def test_warp_warns_when_its_watercolor_erases_line_art(tmp_path, capsys):
     _assert_usage_error(code, err, "--watercolor-size must be")
 
 
+@pytest.mark.filterwarnings("default::UserWarning")
 def test_watercolor_command_warns_when_it_erases_line_art(tmp_path, capsys):
     src = tmp_path / "drawing.png"
     write_image(src, _line_drawing())
