@@ -22,7 +22,7 @@ _SOURCE = "watercolor.cl"
 #: has erased line art or text: 0.2 % at most on the photographs measured,
 #: 4-11 % on scanned text and 1-3 px line drawings (docs/DESIGN.md).
 ERASED_WARNING_FRACTION = 0.01
-_ERASED_BAND_VALUES = 4 << 20  # float32 values read back at a time: 16 MB
+_MOVED_BLOCK = 64  # columns per count of kernels/watercolor.cl's count_moved
 
 
 def check_size(size, name: str = "size") -> int:
@@ -192,20 +192,18 @@ def _copy(rt: Runtime, source, target, nbytes: int):
 def erased_fraction(rt: Runtime, before, after, rows: int, cols: int, channels: int) -> float:
     """Fraction of the pixels whose value the filter moved by more than 0.5 in some channel.
 
-    Read back in bands of rows, so the host holds 2 x 16 MB at a time.
+    Counted on the device per row and block of `_MOVED_BLOCK` columns
+    (kernels/watercolor.cl, ``count_moved``); only the counts come back.
     """
-    cl = _cl()
-    band_rows = max(1, _ERASED_BAND_VALUES // max(1, cols * channels))
-    moved = 0
-    for start in range(0, rows, band_rows):
-        count = min(band_rows, rows - start)
-        old = np.empty((count, cols, channels), np.float32)
-        new = np.empty_like(old)
-        offset = start * cols * channels * 4
-        cl.enqueue_copy(rt.queue, old, before, src_offset=offset)
-        cl.enqueue_copy(rt.queue, new, after, src_offset=offset)
-        moved += int(np.count_nonzero((np.abs(new - old) > 0.5).any(axis=2)))
-    return moved / (rows * cols) if rows * cols else 0.0
+    if rows * cols == 0:
+        return 0.0
+    blocks = -(-cols // _MOVED_BLOCK)
+    counts = stages.empty(rt, rows * blocks * 4)
+    kernel = rt.kernel(_SOURCE, "count_moved", stages._channel_options(channels))
+    kernel(rt.queue, stages._grid(blocks, rows), None, before, after, counts, np.int32(rows),
+           np.int32(cols), np.int32(blocks))
+    moved = stages.from_device(rt, counts, (rows * blocks,), np.int32)
+    return int(moved.sum(dtype=np.int64)) / (rows * cols)
 
 
 def _warn_if_erased(rt: Runtime, before, after, rows, cols, channels, size, advice):

@@ -375,11 +375,17 @@ def test_erasing_line_art_warns_and_photographs_do_not():
         wc.watercolor(one_line, size=3)
 
 
-def test_erased_fraction_matches_a_host_count(rt, rng, monkeypatch):
-    monkeypatch.setattr(wc, "_ERASED_BAND_VALUES", 5 * 29 * 3)  # 8 bands, the last of 2 rows
-    before = rng.uniform(0, 1, (37, 29, 3)).astype(np.float32)
-    after = before + rng.choice([0, 0.3, 0.51, -0.7], size=before.shape).astype(np.float32)
-    expected = np.mean((np.abs(after.astype(np.float64) - before) > 0.5).any(axis=2))
+@pytest.mark.parametrize("shape", [(37, 29, 3), (5, 200, 4), (1, 1, 1), (64, 128, 2)])
+def test_erased_fraction_matches_a_host_count(rt, rng, shape):
+    # Column blocks of 64: one partial, several whole and partial, exactly two.
+    before = rng.uniform(0, 1, shape).astype(np.float32)
+    after = before + rng.choice([0, 0.3, 0.5, 0.51, -0.7], size=shape).astype(np.float32)
+    # The device's difference is float32, correctly rounded: so is this one, since
+    # the threshold decides exact ties (a step of 0.5 rounds to 0.5 or just past it).
+    moved = np.abs(after - before) > np.float32(0.5)
+    expected = np.mean(moved.any(axis=2))
     measured = wc.erased_fraction(rt, stages.to_device(rt, before), stages.to_device(rt, after),
-                                  37, 29, 3)
-    assert measured == pytest.approx(expected, abs=1e-12) and 0.3 < measured < 0.9
+                                  *shape)
+    assert measured == pytest.approx(expected, abs=1e-12)
+    if shape[0] * shape[1] > 1:
+        assert 0.2 < measured < 0.95  # a test with something to count
