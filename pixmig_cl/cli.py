@@ -167,6 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="zlib level of PNG outputs (default 3: fast, near level 6's size)")
     up.add_argument("--jpeg-quality", type=_quality, default=95, metavar="1-100",
                     help="quality of JPEG and WebP outputs (default 95)")
+    up.add_argument("--webp-lossless", action="store_true",
+                    help="write WebP outputs lossless (default: lossy at --jpeg-quality)")
     _add_migrate_options(up)
     roundup = up.add_argument_group(
         "roundup and geodesic (thesis ch. 3; defaults: cross-filtered, roundup 2 passes)")
@@ -345,6 +347,13 @@ def _while_showing_time(label: str, quiet: bool, work):
     return outcome["value"]
 
 
+def _write_output(args, image):
+    """`args.output` written atomically, with the ICC colour profile of `args.input`."""
+    from .imagefile import read_icc_profile, write_image
+
+    write_image(args.output, image, icc_profile=read_icc_profile(args.input))
+
+
 def _check_paths(input_path, output_path):
     from .imagefile import check_output_path, same_file
 
@@ -470,7 +479,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
             bands = ((row, convert_depth(band, dtype)) for row, band in bands)
         write_image_bands(output_path, job.out_shape, dtype, (band for _, band in bands),
                           quality=args.jpeg_quality, compression=args.png_compression,
-                          icc_profile=profile)
+                          icc_profile=profile, lossless=args.webp_lossless)
         return job
 
     job = with_cpu_fallback(run, args.device)
@@ -793,7 +802,7 @@ def draw_nodes(picture: np.ndarray, positions: np.ndarray) -> np.ndarray:
 
 
 def _cmd_lattice(args) -> int:
-    from .imagefile import read_image, write_image
+    from .imagefile import read_image
     from .upsample import _upsample
 
     _check_paths(args.input, args.output)
@@ -803,7 +812,7 @@ def _cmd_lattice(args) -> int:
                            _Progress(args.input, args.quiet), _migrate_params(args),
                            with_positions=True)
     positions = xy[..., ::-1]  # (row, col)
-    write_image(args.output, draw_nodes(result, positions))
+    _write_output(args, draw_nodes(result, positions))
     if not args.quiet:
         nodes = _count(positions.shape[0] * positions.shape[1], "node")
         print(f"wrote {args.output}: {nodes} marked red", file=sys.stderr)
@@ -877,7 +886,7 @@ def _cmd_demo(args) -> int:
 
 def _cmd_compare(args) -> int:
     from .compare import compare_sheet, parse_crop, parse_methods
-    from .imagefile import read_image, write_image
+    from .imagefile import read_image
 
     if (args.sheet is None) == (args.output is None):
         raise UsageError("give the sheet's file once: compare IN OUT, or compare IN -o OUT")
@@ -889,7 +898,7 @@ def _cmd_compare(args) -> int:
     start = time.perf_counter()
     sheet, used = compare_sheet(image, args.scale, methods=methods, crop=crop,
                                 columns=args.columns, device=args.device, return_crop=True)
-    write_image(args.output, sheet)
+    _write_output(args, sheet)
     if not args.quiet:
         print(f"wrote {args.output} ({sheet.shape[1]}x{sheet.shape[0]}; crop "
               f"{','.join(map(str, used))} of the {image.shape[1]}x{image.shape[0]} input; "
@@ -903,7 +912,7 @@ MAX_VARIATIONS = 64
 
 def _cmd_warp(args) -> int:
     from .checks import check_seed
-    from .imagefile import read_image, write_image
+    from .imagefile import read_image
     from .upsample import upsample
     from .warping import new_seed, segment, warp
 
@@ -936,9 +945,9 @@ def _cmd_warp(args) -> int:
             # Every seed filters alike: one warning about erased lines is enough.
             warnings.filterwarnings("ignore", r"warp: the size-\d+ watercolor filter erased")
     if args.variations > 1:
-        write_image(args.output, contact_sheet(pictures, [f"seed {s}" for s in seeds]))
+        _write_output(args, contact_sheet(pictures, [f"seed {s}" for s in seeds]))
     else:
-        write_image(args.output, pictures[0])
+        _write_output(args, pictures[0])
     which = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seed}"
     if not args.quiet:
         print(f"wrote {args.output} ({which}; --seed {seed} reproduces it)", file=sys.stderr)
@@ -948,13 +957,13 @@ def _cmd_warp(args) -> int:
 
 
 def _cmd_watercolor(args) -> int:
-    from .imagefile import read_image, write_image
+    from .imagefile import read_image
     from .painterly import watercolor
 
     _check_paths(args.input, args.output)
     result = watercolor(read_image(args.input), size=args.size, full=args.full,
                         seed=args.seed, device=args.device)
-    write_image(args.output, result)
+    _write_output(args, result)
     if not args.quiet:
         print(f"wrote {args.output}", file=sys.stderr)
     return EXIT_OK
@@ -962,12 +971,12 @@ def _cmd_watercolor(args) -> int:
 
 def _cmd_enrich(args) -> int:
     from .enrich import enrich
-    from .imagefile import read_image, write_image
+    from .imagefile import read_image
 
     _check_paths(args.input, args.output)
     result = enrich(read_image(args.input), textures=_texture_list(args.textures),
                     strength=args.strength, seed=args.seed, device=args.device)
-    write_image(args.output, result)
+    _write_output(args, result)
     if not args.quiet:
         print(f"wrote {args.output}", file=sys.stderr)
     return EXIT_OK
@@ -976,7 +985,7 @@ def _cmd_enrich(args) -> int:
 def _cmd_segments(args) -> int:
     from skimage.segmentation import find_boundaries
 
-    from .imagefile import read_image, write_image
+    from .imagefile import read_image
     from .warping import segment, warp
 
     _check_paths(args.input, args.output)
@@ -988,7 +997,7 @@ def _cmd_segments(args) -> int:
     # The outlines moved exactly as the photo moves shows where the regions went.
     warped = warp(image, picture=marked, seed=args.seed, segment_size=args.segment_size,
                   strength=args.strength, style="none", labels=labels, device=args.device)
-    write_image(args.output, contact_sheet([marked, warped],
+    _write_output(args, contact_sheet([marked, warped],
                                            ["SLIC regions", f"warped (seed {args.seed})"], 2))
     if not args.quiet:
         print(f"wrote {args.output}: {_count(labels.max() + 1, 'region')}", file=sys.stderr)

@@ -275,6 +275,23 @@ def _png_scan(path, wanted=(), until=b"IEND"):
                 handle.seek(length + 4, os.SEEK_CUR)
 
 
+def _note_png_gamma(path, notes):
+    """A note when the PNG's gAMA chunk is not sRGB's and no profile says more.
+
+    The output carries an ICC profile (iCCP) but not gAMA: a viewer then
+    shows it as sRGB, so the user should know (linear 16-bit renders have
+    gamma 1.0).
+    """
+    types, found, _ = _png_scan(path, wanted=(b"gAMA",), until=b"IDAT")
+    data = found.get(b"gAMA", b"")
+    if len(data) != 4 or b"iCCP" in types or b"sRGB" in types:
+        return
+    gamma = int.from_bytes(data, "big") / 100000  # the file's 1 / display gamma
+    if gamma > 0 and abs(gamma * 2.2 - 1) > 0.02:
+        notes.append(f"its gAMA chunk (gamma {gamma:.4g}, not sRGB's 0.4545) is not carried to "
+                     f"the output, which viewers will show as sRGB")
+
+
 def _png_orientation(path, image=None, limit: int = 0, notes=None) -> int:
     """A PNG's EXIF orientation as Pillow reads it (from `image`, or opened here).
 
@@ -454,6 +471,10 @@ def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS) -> np.ndarray:
         if mode == "P" or mode == "PA":
             alpha = mode == "PA" or image.has_transparency_data
             image = image.convert("RGBA" if alpha else "RGB")
+            if mode == "P" and alpha and image.getextrema()[3][0] == 255:
+                # Transparency entries that no pixel uses add no alpha (JPEG stays
+                # possible), as for a colour key.
+                image = image.convert("RGB")
             notes.append(f"palette image read as {image.mode}")
         elif mode == "1":
             image = image.convert("L")
@@ -488,7 +509,11 @@ def _read_tiff(path, limit, notes) -> np.ndarray:
             raise ImageFileError(f"{path}: image has zero size ({cols}x{rows})")
         if stacked:
             return tif.series[0].asarray()
-        if len(tif.pages) > 1:
+        index = _tiff_page_index(tif)
+        if index:
+            notes.append(f"{len(tif.pages)} pages; page {index + 1} is read, the first at full "
+                         f"resolution (before it: reduced-resolution previews)")
+        elif len(tif.pages) > 1:
             notes.append(f"{len(tif.pages)} pages; only the first is read")
         photometric = getattr(page.photometric, "name", str(page.photometric))
         if photometric == "YCBCR":  # subsampled and packed: libtiff (through Pillow) reads it
@@ -507,9 +532,22 @@ def _read_tiff(path, limit, notes) -> np.ndarray:
         if axes not in ("YX", "YXS"):
             raise ImageFileError(f"{path}: TIFF page has axes {axes}; expected a 2-D image")
         extras = tuple(int(kind) for kind in (page.extrasamples or ()))
+        colours = int(page.samplesperpixel) - len(extras)
+        if extras and data.ndim == 3 and data.shape[2] == colours + len(extras):
+            # Only an alpha is kept (the first, like Pillow): an "unspecified" extra
+            # sample is a mask or a selection, and must not turn into transparency.
+            alphas = [colours + k for k, kind in enumerate(extras) if kind in (1, 2)][:1]
+            dropped = len(extras) - len(alphas)
+            if dropped:
+                data = data[..., list(range(colours)) + alphas]
+                what = (f"{dropped} extra TIFF sample{'s' if dropped > 1 else ''} dropped: ")
+                notes.append(what + ("only the colour and the first alpha are read" if alphas
+                                     else "an unspecified sample (a mask or selection) is not "
+                                          "transparency, so the image is read without it"))
+            extras = tuple(extras[k - colours] for k in alphas)
         if extras and extras[0] == 1 and photometric in ("MINISBLACK", "RGB", "SEPARATED"):
             # associated alpha: the colour is stored multiplied by it
-            data = _unpremultiply(path, data, int(page.samplesperpixel) - len(extras))
+            data = _unpremultiply(path, data, colours)
         if photometric == "PALETTE":
             data = _apply_palette(path, data, page.colormap)
             notes.append(f"palette TIFF read as {'RGBA' if data.shape[-1] == 4 else 'RGB'}")
@@ -536,7 +574,7 @@ def _tiff_layout(path, tif):
     """
     if not tif.pages:
         raise ImageFileError(f"{path}: TIFF file holds no image")
-    page = tif.pages[0]
+    page = tif.pages[_tiff_page_index(tif)]
     if not hasattr(page, "imagelength"):  # a TiffFrame: read it as a page
         page = page.aspage()
     rows, cols = int(page.imagelength), int(page.imagewidth)
@@ -546,6 +584,18 @@ def _tiff_layout(path, tif):
                 and shape[0] == len(tif.pages) and page.photometric == 1:
             return page, shape[0], shape[1], True
     return page, rows, cols, False
+
+
+def _tiff_page_index(tif) -> int:
+    """The first page that is not a reduced-resolution preview (NewSubfileType bit 0).
+
+    Cameras and scanners put a thumbnail first in some files; 0 when every
+    page is one.
+    """
+    for index, page in enumerate(tif.pages):
+        if not int(getattr(page, "subfiletype", 0) or 0) & 1:
+            return index
+    return 0
 
 
 def _invert(data: np.ndarray) -> np.ndarray:
@@ -675,7 +725,7 @@ def read_icc_profile(path) -> bytes | None:
                 import tifffile
 
                 with tifffile.TiffFile(path) as tif:
-                    page = tif.pages[0]
+                    page = tif.pages[_tiff_page_index(tif)]
                     profile = page.tags.valueof(34675)  # InterColorProfile
                     if getattr(page.photometric, "name", "") == "SEPARATED":
                         profile = None
@@ -699,6 +749,7 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
     if fmt == "PNG":
         width, height, depth, colour = _png_ihdr(path)
         _check_input_pixels(path, height, width, limit)
+        _note_png_gamma(path, notes)
         if depth == 16 and colour != 0:  # Pillow drops 16-bit colour PNGs to 8 bits
             if width == 0 or height == 0:
                 raise ImageFileError(f"{path}: image has zero size ({width}x{height})")
@@ -747,8 +798,8 @@ def _normalise(path, image: np.ndarray) -> np.ndarray:
             image = image.astype(np.uint16)
         else:
             raise ImageFileError(f"{path}: unsupported sample type {image.dtype} (values "
-                                 f"{image.min()} to {image.max()}); pixmig reads 8- and "
-                                 f"16-bit integers and floats")
+                                 f"{image.min()} to {image.max()}); pixmig reads unsigned 8- "
+                                 f"and 16-bit integers and floats")
     return np.ascontiguousarray(image)
 
 
@@ -798,8 +849,11 @@ def _atomic_write(path: Path, write) -> Path:
     """``write(handle)`` into a temporary file in `path`'s folder, then rename it onto `path`.
 
     A failure (disk full included) removes the temporary file and leaves any
-    existing `path` as it was.
+    existing `path` as it was.  A symbolic link is written through, as ``cp``
+    does: its target is replaced and the link stays.
     """
+    if path.is_symlink():
+        path = Path(os.path.realpath(path))
     try:
         fd, temp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
                                          dir=path.parent)
@@ -826,14 +880,16 @@ def _atomic_write(path: Path, write) -> Path:
 
 
 def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int = 3,
-                icc_profile: bytes | None = None) -> Path:
+                icc_profile: bytes | None = None, lossless: bool = False) -> Path:
     """Write `image` to `path` atomically: a temporary file, then a rename.
 
     A failure leaves no partial file behind.  Formats that cannot hold the
     image's depth get a converted copy (with a warning); alpha is never
     dropped silently.  `compression` (0-9) applies to PNG, `quality` to JPEG
-    and WebP.  `icc_profile` is embedded in PNG, JPEG, WebP and TIFF files
-    when it describes the image's colour space (RGB or grey); else dropped.
+    and WebP; `lossless` makes WebP lossless (every format but JPEG is).
+    `icc_profile` is embedded in PNG, JPEG, WebP and TIFF files when it
+    describes the image's colour space (RGB or grey); else dropped, with a
+    warning where the format cannot hold one (BMP).
     """
     path = Path(path)
     fmt = image_format(path)
@@ -841,6 +897,11 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     image = _fit_to_format(np.asarray(image), fmt, path)
     channels = 1 if image.ndim == 2 else image.shape[2]
     profile = icc_profile if _profile_fits(icc_profile, channels) else None
+    if profile is not None and fmt == "BMP":
+        from .progress import say
+
+        say(f"pixmig: warning: {path}: BMP cannot hold the input's ICC colour profile, so "
+            f"it is left out; write PNG, TIFF, JPEG or WebP to keep it")
 
     def write(handle):
         if fmt == "PNG":
@@ -849,7 +910,9 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
         import imageio.v3 as iio
 
         kwargs = {}
-        if fmt in ("JPEG", "WebP"):
+        if fmt == "WebP" and lossless:
+            kwargs = {"lossless": True, "exact": True}  # keep colour under alpha 0 too
+        elif fmt in ("JPEG", "WebP"):
             kwargs = {"quality": quality}
         elif image.ndim == 3 and image.shape[2] == 2:  # grey + alpha, not 2-px pages
             kwargs = {"photometric": "minisblack", "planarconfig": "contig",
@@ -866,13 +929,14 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
 
 
 def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
-                      compression: int = 3, icc_profile: bytes | None = None) -> Path:
+                      compression: int = 3, icc_profile: bytes | None = None,
+                      lossless: bool = False) -> Path:
     """Write an image that arrives as row bands, top to bottom, atomically.
 
     `shape` and `dtype` are the whole image's; `bands` yields arrays of
     ``(band rows,) + shape[1:]``.  PNG and TIFF are written band by band, so
     the whole image is never in memory; the other formats are assembled
-    first.  Depth conversion and the alpha rule are `write_image`'s.
+    first.  Depth conversion, the alpha rule and the options are `write_image`'s.
     """
     path = Path(path)
     fmt = image_format(path)
@@ -885,7 +949,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
             whole[row:row + len(band)] = band
             row += len(band)
         return write_image(path, whole, quality=quality, compression=compression,
-                           icc_profile=icc_profile)
+                           icc_profile=icc_profile, lossless=lossless)
     # The target depth (and the alpha check) as write_image decides them, warned once.
     target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
     converted = (convert_depth(np.asarray(band), target) for band in bands)

@@ -449,3 +449,116 @@ def test_image_size_agrees_with_read_image_on_every_path(tmp_path, rng, orientat
         assert image_size(path) == shape[:2], name
         if name not in ("rgb16.png", "tifffile.tif"):  # Pillow reads these right
             assert _pillow_turned(path).shape[:2] == shape[:2], name
+
+
+# ---- TIFF extra samples and previews, palettes, gamma, links (third 2026-12-13 review) ----
+
+def test_an_unspecified_tiff_sample_is_not_read_as_alpha(tmp_path, rng, capsys):
+    import tifffile
+
+    colour = rng.integers(0, 256, (12, 16, 3), dtype=np.uint8)
+    mask = np.zeros((12, 16, 1), np.uint8)
+    mask[:, :5] = 255  # a saved selection: 0 must not make colour vanish
+    tifffile.imwrite(tmp_path / "sel.tif", np.concatenate([colour, mask], 2),
+                     photometric="rgb", extrasamples=["unspecified"])
+    image = read_image(tmp_path / "sel.tif")
+    assert np.array_equal(image, colour)
+    assert "1 extra TIFF sample dropped: an unspecified sample" in capsys.readouterr().err
+    # Alpha, then a mask: the alpha stays, the mask goes.
+    tifffile.imwrite(tmp_path / "both.tif", np.concatenate([colour, 255 - mask, mask], 2),
+                     photometric="rgb", extrasamples=["unassalpha", "unspecified"])
+    assert np.array_equal(read_image(tmp_path / "both.tif"),
+                          np.concatenate([colour, 255 - mask], 2))
+    assert "only the colour and the first alpha are read" in capsys.readouterr().err
+    # Grey and a mask; and a plain RGBA TIFF keeps its alpha with nothing said.
+    tifffile.imwrite(tmp_path / "grey.tif", np.dstack([colour[..., 0], mask[..., 0]]),
+                     photometric="minisblack", extrasamples=["unspecified"])
+    assert np.array_equal(read_image(tmp_path / "grey.tif"), colour[..., 0])
+    capsys.readouterr()
+    tifffile.imwrite(tmp_path / "rgba.tif", np.concatenate([colour, mask], 2), photometric="rgb")
+    assert np.array_equal(read_image(tmp_path / "rgba.tif"), np.concatenate([colour, mask], 2))
+    assert capsys.readouterr().err == ""
+
+
+def test_a_tiff_preview_page_is_skipped(tmp_path, rng, capsys):
+    import tifffile
+
+    photo = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
+    with tifffile.TiffWriter(tmp_path / "thumb.tif") as tif:
+        tif.write(photo[::4, ::4], subfiletype=1, photometric="rgb")  # reduced resolution
+        tif.write(photo, photometric="rgb", iccprofile=b"x" * 16,
+                  extratags=[(274, "H", 1, 6, False)])  # Orientation 6: turned
+    image = read_image(tmp_path / "thumb.tif")
+    assert np.array_equal(image, np.rot90(photo, -1))
+    assert image.shape[:2] == image_size(tmp_path / "thumb.tif")
+    assert imagefile.read_icc_profile(tmp_path / "thumb.tif") == b"x" * 16
+    assert "page 2 is read, the first at full resolution" in capsys.readouterr().err
+
+
+def test_a_palette_transparency_no_pixel_uses_adds_no_alpha(tmp_path, rng, capsys):
+    from PIL import Image
+
+    palette = Image.fromarray(rng.integers(0, 256, (10, 12, 3), dtype=np.uint8)).quantize(100)
+    used = int(np.asarray(palette)[0, 0])
+    palette.save(tmp_path / "unused.png", transparency=200)  # index 200: no pixel has it
+    palette.save(tmp_path / "used.png", transparency=used)
+    unused = read_image(tmp_path / "unused.png")
+    assert unused.shape == (10, 12, 3)
+    assert np.array_equal(unused, np.asarray(palette.convert("RGB")))
+    used_image = read_image(tmp_path / "used.png")
+    assert used_image.shape == (10, 12, 4) and used_image[0, 0, 3] == 0
+    code, _, err = run(["upsample", tmp_path / "unused.png", tmp_path / "out.jpg", "-s", "2"],
+                       capsys)
+    assert code == 0, err
+
+
+def _png_with_gamma(path, gamma_chunk: int | None, extra: bytes = b""):
+    def chunk(tag, data):
+        return (struct.pack(">I", len(data)) + tag + data
+                + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF))
+    rows = b"".join(b"\0" + bytes(range(4)) * 3 for _ in range(4))
+    body = chunk(b"IHDR", struct.pack(">IIBBBBB", 4, 4, 8, 2, 0, 0, 0)) + extra
+    if gamma_chunk is not None:
+        body += chunk(b"gAMA", struct.pack(">I", gamma_chunk))
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + body + chunk(b"IDAT", zlib.compress(rows))
+                     + chunk(b"IEND", b""))
+
+
+@pytest.mark.parametrize("gamma, noted", [(100000, True), (45455, False), (None, False)])
+def test_a_gamma_that_is_not_srgb_is_noted(tmp_path, capsys, gamma, noted):
+    _png_with_gamma(tmp_path / "g.png", gamma)
+    assert read_image(tmp_path / "g.png").shape == (4, 4, 3)
+    err = capsys.readouterr().err
+    assert ("gAMA chunk (gamma 1, not sRGB's 0.4545) is not carried" in err) == noted, err
+
+
+def test_a_gamma_beside_an_srgb_chunk_is_not_noted(tmp_path, capsys):
+    srgb = struct.pack(">I", 1) + b"sRGB" + b"\0"
+    srgb += struct.pack(">I", zlib.crc32(b"sRGB\0") & 0xFFFFFFFF)
+    _png_with_gamma(tmp_path / "g.png", 100000, extra=srgb)
+    read_image(tmp_path / "g.png")
+    assert capsys.readouterr().err == ""
+
+
+def test_an_output_link_is_written_through(tmp_path, rng, capsys):
+    source = tmp_path / "in.png"
+    imagefile.write_image(source, rng.integers(0, 256, (6, 5, 3), dtype=np.uint8))
+    (tmp_path / "target.png").write_bytes(b"old")
+    (tmp_path / "out.png").symlink_to("target.png")
+    (tmp_path / "dangling.png").symlink_to("new.png")
+    for link in ("out.png", "dangling.png"):
+        code, _, err = run(["upsample", source, tmp_path / link, "-s", "2", "-q"], capsys)
+        assert code == 0, err
+        assert (tmp_path / link).is_symlink()  # as cp: the link stays, its target is written
+    assert read_image(tmp_path / "target.png").shape == (12, 10, 3)
+    assert read_image(tmp_path / "new.png").shape == (12, 10, 3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "dangling.png", "in.png", "new.png", "out.png", "target.png"]
+
+
+def test_signed_samples_are_refused_with_what_is_read(tmp_path, capsys):
+    import tifffile
+
+    tifffile.imwrite(tmp_path / "i8.tif", np.array([[-3, 5]], np.int8))
+    code, _, err = run(["upsample", tmp_path / "i8.tif", tmp_path / "o.png", "-s", "2"], capsys)
+    assert code == 2 and "pixmig reads unsigned 8- and 16-bit integers and floats" in err, err

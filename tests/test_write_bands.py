@@ -100,3 +100,53 @@ def test_a_profile_of_another_colour_space_is_dropped(tmp_path, rng):
         write_image(tmp_path / name, image, icc_profile=profile)
     assert read_icc_profile(tmp_path / "grey.png") == _profile(b"GRAY")
     assert read_icc_profile(tmp_path / "rgb.png") is None
+
+
+@pytest.mark.parametrize("command", [
+    ["warp", "--seed", "1", "--iterations", "2", "--segment-size", "6"],
+    ["watercolor"], ["enrich", "--strength", "0.2"], ["lattice", "-s", "2"],
+    ["compare", "-s", "2", "--methods", "nearest,bicubic"],
+    ["segments", "--segment-size", "6"]])
+def test_every_command_carries_the_icc_profile(tmp_path, rng, capsys, command):
+    from PIL import Image
+
+    from pixmig_cl import cli
+    from pixmig_cl.imagefile import read_icc_profile
+
+    source = tmp_path / "in.png"
+    Image.fromarray(rng.integers(0, 256, (16, 18, 3), dtype=np.uint8)).save(
+        source, icc_profile=_profile(b"RGB "))
+    out = tmp_path / "out.png"
+    name, options = command[0], command[1:]
+    assert cli.main([name, str(source), str(out), "-q", *options]) == 0, capsys.readouterr().err
+    assert read_icc_profile(out) == _profile(b"RGB ")
+
+
+def test_bmp_says_it_leaves_the_profile_out(tmp_path, rng, capsys):
+    from PIL import Image
+
+    from pixmig_cl import cli
+
+    source = tmp_path / "in.png"
+    Image.fromarray(rng.integers(0, 256, (8, 8, 3), dtype=np.uint8)).save(
+        source, icc_profile=_profile(b"RGB "))
+    assert cli.main(["upsample", str(source), str(tmp_path / "out.bmp"), "-s", "2", "-q"]) == 0
+    err = capsys.readouterr().err
+    assert "BMP cannot hold the input's ICC colour profile" in err, err
+    assert cli.main(["upsample", str(source), str(tmp_path / "out.png"), "-s", "2", "-q"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_webp_lossless_keeps_every_pixel(tmp_path, rng, capsys):
+    from pixmig_cl import cli
+    from pixmig_cl.imagefile import read_image, write_image
+
+    drawing = rng.integers(0, 256, (24, 20, 4), dtype=np.uint8)
+    drawing[..., 3] |= 1  # colour under alpha 0 is made 0 (premultiplied), even at scale 1
+    source = tmp_path / "in.png"
+    write_image(source, drawing)
+    for flags, exact in (([], False), (["--webp-lossless"], True)):
+        out = tmp_path / f"out{len(flags)}.webp"
+        assert cli.main(["upsample", str(source), str(out), "-s", "1", "-m", "nearest", "-q",
+                         "--jpeg-quality", "100", *flags]) == 0
+        assert np.array_equal(read_image(out), drawing) == exact  # quality 100 is still lossy
