@@ -175,7 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
     roundup.add_argument("--mask", type=_integer, help="samples averaged per pixel (25)")
     roundup.add_argument("--gamma", type=float, help="geodesic: weight of the step term (1)")
     roundup.add_argument("--region", type=_integer,
-                         help="side of the square sampling region (odd; ~sqrt(9 mask))")
+                         help="side of the square sampling region (odd, at most 31; default "
+                              "~sqrt(9 mask))")
     roundup.add_argument("--alpha", type=float, help="weight of colour distance (0.15)")
     roundup.add_argument("--passes", type=_integer, help="roundup passes in all (2)")
     roundup.add_argument("--cross", action=argparse.BooleanOptionalAction, default=None,
