@@ -14,6 +14,14 @@ order) and outputs their mean colour.  See kernels/roundup.cl.
 original (mask 6, region 7), bicubic upsampling, a first pass that is either
 cross-filtered against the original (``cross=True``) or on the bicubic image,
 then ``passes - 1`` further passes on the previous result.
+
+The pre-filter is plain bilateral roundup, Eq. 3.2 (the thesis's "relatively
+small mask size (in the range of 5-7 pixels)" on the original, §3.2.3), with
+the caller's alpha, which the thesis gives no separate value for, and never
+the edge term: Eq. 3.6 penalises the blurry band that upsampling interpolates
+along edges, which the original does not have, and the thesis notes that it
+removes thin features (§3.3).  ``edge_penalty`` applies to the passes after
+the upsampling only.
 """
 
 from __future__ import annotations
@@ -128,8 +136,9 @@ def roundup_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int, 
     mask, region, alpha, passes, edge_penalty = check_settings(
         mask, region, alpha, passes, edge_penalty)
     if prefilter:
+        # Eq. 3.2 only: the edge term is for the upsampled image's blurry band (module doc).
         colour = roundup_pass(rt, colour, rows, cols, channels, colour, 1, PREFILTER_MASK,
-                              PREFILTER_REGION, alpha, edge_penalty)
+                              PREFILTER_REGION, alpha)
     big = stages.resample(rt, colour, rows, cols, channels, scale, "bicubic", np.float32)
     out_rows, out_cols = rows * scale, cols * scale
     current = None
@@ -171,9 +180,12 @@ def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=T
         fractional positions (thesis "cross-filtering"); else it filters the
         bicubic image itself.
     prefilter : bool
-        First filter the original with mask 6, region 7.
+        First filter the original with mask 6, region 7 and the same alpha:
+        plain roundup (Eq. 3.2), without the edge penalty.
     edge_penalty : float
-        gamma, the weight of the sample's Sobel gradient magnitude (0-255).
+        gamma, the weight of the sample's Sobel gradient magnitude (0-255;
+        Eq. 3.6) in the passes after the upsampling; the pre-filter does
+        not use it.
     device : str, optional
         Device index or name substring; see `pixmig devices`.
     tile : int, optional

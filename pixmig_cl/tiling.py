@@ -87,7 +87,7 @@ def halo(method: str, scale: int, params: dict) -> int:
         if params.get("prefilter"):
             reach += (PREFILTER_REGION - 1) // 2
         if edge_penalty > 0:
-            reach += passes  # the Sobel gradient of each pass's samples
+            reach += passes  # the Sobel gradient of each pass's samples (not the pre-filter's)
         return reach + bicubic + 1
     raise ValueError(f"no halo rule for method {method!r}")
 
@@ -225,15 +225,18 @@ class _MigrateRenderer:
             dest[...] = host
 
 
-def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int):
+def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int, scale: int = 1):
     """Warn when the image is so small that a pixel's mask takes most of what it sees.
 
-    The cross-filtered first pass samples the input in a square window (the
-    roundup region, or the geodesic mask's reach); when the image clips it to
-    fewer than twice the mask's samples, the mean of most of them flattens
-    the picture (a 1 x N strip or a 5 x 5 icon becomes a ramp or one colour).
+    The first pass samples a plane in a square window (the roundup region,
+    or the geodesic mask's reach) in that plane's pixels: the input when
+    cross-filtered (the default), else the bicubic image of rows*U x cols*U
+    pixels.  When that plane clips the window to fewer than twice the mask's
+    samples, the mean of most of them flattens the picture (a 1 x N strip or
+    a 5 x 5 icon becomes a ramp or one colour).  The clipping is per side, so
+    a thin strip warns however many pixels the plane holds.
     """
-    if not params.get("cross", True) or rows * cols <= 1:  # one pixel: nothing to flatten
+    if rows * cols <= 1:  # one pixel (any U: a constant plane): nothing to flatten
         return
     mask = int(params.get("mask", 25))
     if method == "roundup":
@@ -244,9 +247,13 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int):
         from .geodesic import radius
 
         side = 2 * radius(mask) + 1
+    upsampled = not params.get("cross", True) and scale > 1
+    if upsampled:  # the window lies on the bicubic plane
+        rows, cols = rows * scale, cols * scale
     seen = min(side, rows) * min(side, cols)
-    if seen < side * side and seen < 2 * mask:  # clipped by the image, not chosen so
-        warnings.warn(f"{method}: a {rows}x{cols} image clips the {side}x{side} sampling window "
+    if seen < side * side and seen < 2 * mask:  # clipped by the plane, not chosen so
+        plane = f"{rows}x{cols}{' upsampled' * upsampled}"
+        warnings.warn(f"{method}: a {plane} image clips the {side}x{side} sampling window "
                       f"to {seen} sample{'s' * (seen != 1)}, so the mask of {mask} averages {min(mask, seen)} of "
                       f"them and flattens the picture; a mask of {max(1, seen // 4)} or less "
                       f"keeps its detail", UserWarning, stacklevel=4)
@@ -342,7 +349,7 @@ class TiledUpsample:
         self.params = params
         self.colour, self.dtype, self.grey = _as_float_image(image)
         if method in ("roundup", "geodesic"):
-            _warn_if_mask_flattens(method, params, *self.colour.shape[:2])
+            _warn_if_mask_flattens(method, params, *self.colour.shape[:2], self.scale)
         self._bounds = None
         rows, cols, channels = self.colour.shape
         self.out_dtype = _device_dtype(self.dtype)

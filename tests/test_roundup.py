@@ -79,6 +79,28 @@ def test_pipeline_options(rng):
         assert mismatch(got, want) == 0, kwargs
 
 
+@pytest.mark.parametrize("cross", [True, False])
+def test_prefilter_is_plain_roundup(rng, cross):
+    """The pre-filter is Eq. 3.2 on the original (thesis §3.2.3): edge_penalty (Eq. 3.6,
+    meant for the upsampled image's interpolated band) only reaches the later passes.
+    It once reached the pre-filter too, which the last assertion tells apart."""
+    image = random_image(rng, 8, 7, 3)
+    settings = dict(mask=7, region=5, alpha=0.2, edge_penalty=0.3, cross=cross)
+    got = filtering.roundup(image, 2, prefilter=True, **settings)
+    plain = ref.roundup_pass(image, image, 1, filtering.PREFILTER_MASK,
+                             filtering.PREFILTER_REGION, 0.2)      # no gamma
+    want = ref.roundup(plain, 2, **settings)
+    assert mismatch(got, want) == 0
+    # The same on the device alone: the pre-filter is a plain scale-1 pass.
+    prefiltered = filtering.roundup(image, 1, mask=filtering.PREFILTER_MASK,
+                                    region=filtering.PREFILTER_REGION, alpha=0.2, passes=1,
+                                    cross=False)
+    np.testing.assert_array_equal(got, filtering.roundup(prefiltered, 2, **settings))
+    penalised = ref.roundup_pass(image, image, 1, filtering.PREFILTER_MASK,
+                                 filtering.PREFILTER_REGION, 0.2, 0.3)
+    assert mismatch(got, ref.roundup(penalised, 2, **settings)) > 0.5
+
+
 def test_default_region_and_uint8(rng):
     assert [filtering.default_region(n) for n in (1, 5, 6, 9, 25, 100, 256)] == \
         [3, 7, 7, 9, 15, 31, 31]
@@ -198,8 +220,9 @@ def test_images_smaller_than_the_window_get_a_warning(method, shape, kwargs):
 
 @pytest.mark.parametrize("method, shape, kwargs", [
     ("roundup", (40, 40), {}), ("roundup", (5, 5, 3), dict(mask=6)),
-    ("geodesic", (1, 40), dict(cross=False)), ("geodesic", (12, 12), {}),
+    ("geodesic", (3, 40), dict(cross=False)), ("geodesic", (12, 12), {}),
     ("geodesic", (1, 1), {}), ("roundup", (1, 1, 4), {}),  # one pixel: nothing to flatten
+    ("roundup", (1, 1, 4), dict(cross=False)), ("geodesic", (1, 1), dict(cross=False)),
 ])
 def test_no_warning_where_the_mask_fits(method, shape, kwargs):
     import warnings
@@ -209,3 +232,57 @@ def test_no_warning_where_the_mask_fits(method, shape, kwargs):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         pixmig_cl.upsample(np.zeros(shape, np.uint8), 2, method=method, **kwargs)
+
+
+def _flattening_warnings(method, image, scale, **kwargs):
+    import warnings
+
+    from pixmig_cl import geodesic
+
+    run = filtering.roundup if method == "roundup" else geodesic.geodesic
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        run(image, scale, **kwargs)
+    return [str(w.message) for w in caught if "flattens the picture" in str(w.message)]
+
+
+RAMP = np.linspace(0, 255, 9).astype(np.uint8)[None, :, None].repeat(3, 2)  # 1 x 9 RGB
+
+
+@pytest.mark.parametrize("method", ["roundup", "geodesic"])
+@pytest.mark.filterwarnings("ignore:roundup. a 1x9 image")  # the outputs compared below
+def test_the_warning_does_not_depend_on_cross_at_scale_1(method):
+    """At U = 1 both modes sample the image itself and give the same picture (roundup: the
+    same output); cross=False once returned before looking."""
+    side = 15 if method == "roundup" else 21
+    crossed = _flattening_warnings(method, RAMP, 1)
+    assert crossed == [f"{method}: a 1x9 image clips the {side}x{side} sampling window to 9 "
+                       f"samples, so the mask of 25 averages 9 of them and flattens the "
+                       f"picture; a mask of 2 or less keeps its detail"]
+    assert _flattening_warnings(method, RAMP, 1, cross=False) == crossed
+    if method == "roundup":
+        np.testing.assert_array_equal(filtering.roundup(RAMP, 1, cross=False),
+                                      filtering.roundup(RAMP, 1))
+
+
+@pytest.mark.parametrize("method, shape, scale, plane, seen", [
+    # The bicubic plane is U times the image per side; clipped per side, so a strip
+    # warns however many pixels it has (2 x 400 = 800 >> 2 * 25).
+    ("roundup", (1, 9), 2, "2x18", 30), ("roundup", (1, 200), 2, "2x400", 30),
+    ("geodesic", (1, 9), 2, "2x18", 36), ("geodesic", (1, 40), 2, "2x80", 42),
+])
+def test_cross_false_warns_on_the_upsampled_plane(method, shape, scale, plane, seen):
+    image = np.zeros(shape + (3,), np.uint8)
+    got = _flattening_warnings(method, image, scale, cross=False)
+    assert len(got) == 1 and got[0].startswith(f"{method}: a {plane} upsampled image clips")
+    assert f" to {seen} samples, " in got[0] and f"a mask of {seen // 4} or less" in got[0]
+
+
+@pytest.mark.parametrize("method, shape", [("roundup", (1, 9)), ("geodesic", (1, 40))])
+def test_cross_false_no_warning_where_the_upsampled_plane_is_large_enough(method, shape):
+    """At U = 8 the 1-row image is an 8-row plane: the window keeps >= 2 * 25 samples
+    (8 x 15 = 120, 8 x 21 = 168), while the cross-filtered first pass, on the 1-row
+    original, still flattens."""
+    image = np.zeros(shape + (3,), np.uint8)
+    assert _flattening_warnings(method, image, 8, cross=False) == []
+    assert len(_flattening_warnings(method, image, 8)) == 1

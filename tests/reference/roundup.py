@@ -13,7 +13,7 @@ plane, the reference of kernels/sobel.cl); the `mask` samples with the smallest
 W (stable sort: ties by row-major index) are averaged, all channels.  If the
 clipped region holds fewer than `mask` samples, all are averaged.
 
-Pipeline: optional prefilter pass (mask 6, region 7, U = 1) on the original,
+Pipeline: optional prefilter pass (mask 6, region 7, U = 1, no edge penalty) on the original,
 Keys bicubic upsampling, the first pass cross (samples from the original at
 the bicubic pixels' fractional positions) or plain on the bicubic image, then
 further plain passes on the previous result.
@@ -63,7 +63,7 @@ def roundup(image, scale, *, mask=25, region=15, alpha=0.15, passes=2, cross=Tru
     """The pipeline on a float image (rows, cols, channels); float64 result."""
     colour = np.asarray(image, np.float64)
     if prefilter:
-        colour = roundup_pass(colour, colour, 1, 6, 7, alpha, edge_penalty)
+        colour = roundup_pass(colour, colour, 1, 6, 7, alpha)  # Eq. 3.2 only, no edge term
     big = resample_ref.resample_float(colour, scale, "bicubic")
     if cross:
         current = roundup_pass(colour, big, scale, mask, region, alpha, edge_penalty)
