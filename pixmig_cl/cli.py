@@ -422,7 +422,7 @@ def _upsample_params(args) -> dict:
     # Checked once here: in a batch, a bad value is one error, not one per file.
     if args.textures:
         from .checks import check_float, check_seed
-        from .enrich import _check_names
+        from .enrichment import _check_names
 
         _check_names(_texture_list(args.textures))
         if args.enrich_strength is not None:
@@ -466,7 +466,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
         bands = job.bands(progress=_Progress(str(input_path), quiet),
                           tile_progress=_Progress(str(input_path), quiet, "tiles"))
         if args.textures:
-            from .enrich import enrich
+            from .enrichment import enrich
 
             names = _texture_list(args.textures)
             strength = 0.5 if args.enrich_strength is None else args.enrich_strength
@@ -971,7 +971,7 @@ def _cmd_watercolor(args) -> int:
 
 
 def _cmd_enrich(args) -> int:
-    from .enrich import enrich
+    from .enrichment import enrich
     from .imagefile import read_image
 
     _check_paths(args.input, args.output)

@@ -67,7 +67,7 @@ def halo(method: str, scale: int, params: dict) -> int:
     if method == "bicubic":
         return bicubic
     if method == "geodesic":
-        from .geodesic import check_settings, radius
+        from .geodesic_filter import check_settings, radius
 
         mask, _ = check_settings(params.get("mask", 25), params.get("gamma", 1.0))
         reach = radius(mask)
@@ -244,7 +244,7 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int, scal
 
         side = params.get("region") or default_region(mask)
     else:
-        from .geodesic import radius
+        from .geodesic_filter import radius
 
         side = 2 * radius(mask) + 1
     upsampled = not params.get("cross", True) and scale > 1
@@ -289,7 +289,7 @@ class _CropRenderer:
             roundup_on_device(rt, crop_buf, rows, cols, channels, u, out_dtype=out_dtype,
                               output=output, **self.params)
         elif self.method == "geodesic":
-            from .geodesic import geodesic_on_device
+            from .geodesic_filter import geodesic_on_device
 
             geodesic_on_device(rt, crop_buf, rows, cols, channels, u, out_dtype=out_dtype,
                                output=output, **self.params)
@@ -419,7 +419,7 @@ class TiledUpsample:
                            params.get("alpha", 0.15), params.get("passes", 2),
                            params.get("edge_penalty", 0.0))
         else:
-            from .geodesic import check_settings
+            from .geodesic_filter import check_settings
 
             allowed = {"mask", "gamma", "cross"}
             check_settings(params.get("mask", 25), params.get("gamma", 1.0))

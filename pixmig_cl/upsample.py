@@ -396,7 +396,7 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         ``migrate`` is pixel migration (thesis ch. 4); ``roundup`` and
         ``geodesic`` are bicubic plus bilateral roundup or cumulative range
         geodesic filtering (thesis ch. 3; parameters in
-        `pixmig_cl.filtering.roundup` and `pixmig_cl.geodesic.geodesic`); the
+        `pixmig_cl.roundup` and `pixmig_cl.geodesic`); the
         others are the classic filters, run on the same device.
     preset : {"default", "thesis"}, optional
         Parameter set for ``migrate``; ``thesis`` is thesis §4.2.3 unchanged.

@@ -5,7 +5,7 @@ import pytest
 
 import pixmig_cl
 from pixmig_cl import cli
-from pixmig_cl.enrich import enrich
+from pixmig_cl import enrich
 from pixmig_cl.imagefile import read_image, write_image
 
 

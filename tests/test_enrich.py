@@ -1,9 +1,9 @@
-"""kernels/enrich.cl and pixmig_cl.enrich against the float64 reference."""
+"""kernels/enrich.cl and pixmig_cl.enrichment against the float64 reference."""
 
 import numpy as np
 import pytest
 
-from pixmig_cl import enrich as en
+from pixmig_cl import enrichment as en
 from pixmig_cl import stages
 from pixmig_cl.imagefile import write_image
 

@@ -1,4 +1,4 @@
-"""kernels/geodesic.cl and pixmig_cl.geodesic against the float64 reference.
+"""kernels/geodesic.cl and pixmig_cl.geodesic_filter against the float64 reference.
 
 Tolerance: a pixel matches when every channel is within 1e-5 of the float64
 reference (float32 means of <= 256 values in 0-1; measured < 1e-6).  The
@@ -11,7 +11,7 @@ identically in both), so every pixel must match.
 import numpy as np
 import pytest
 
-from pixmig_cl import geodesic as geo
+from pixmig_cl import geodesic_filter as geo
 from pixmig_cl import stages
 
 from .patterns import premultiplied_reference, random_image, structured, upload

@@ -451,7 +451,7 @@ def test_image_size_agrees_with_read_image_on_every_path(tmp_path, rng, orientat
             assert _pillow_turned(path).shape[:2] == shape[:2], name
 
 
-# ---- TIFF extra samples and previews, palettes, gamma, links (second 2026-12-13 session's review) ----
+# ---- TIFF extra samples and previews, palettes, gamma, output links ----
 
 def test_an_unspecified_tiff_sample_is_not_read_as_alpha(tmp_path, rng, capsys):
     import tifffile

@@ -5,7 +5,7 @@ import pytest
 
 import pixmig_cl
 from pixmig_cl.checks import ParameterError
-from pixmig_cl.geodesic import geodesic
+from pixmig_cl import geodesic
 
 IMAGE = np.random.default_rng(3).integers(0, 256, (8, 9, 3), dtype=np.uint8)
 
@@ -207,3 +207,21 @@ def test_one_region_advice_fits_the_case(shape, kwargs, advice):
     image = np.random.default_rng(0).integers(0, 256, shape, dtype=np.uint8)
     with pytest.warns(UserWarning, match=advice):
         pixmig_cl.warp(image, seed=1, style="none", **kwargs)
+
+
+def test_every_operation_is_a_function_of_the_package():
+    """`pixmig_cl.geodesic(image, 2)`, not a module of that name (skimage's convention)."""
+    import inspect
+
+    import pixmig_cl
+
+    for name in ("upsample", "migrate_lattice", "warp", "segment", "watercolor", "roundup",
+                 "geodesic", "enrich"):
+        operation = getattr(pixmig_cl, name)
+        assert inspect.isfunction(operation), (name, operation)
+        first, *options = inspect.signature(operation).parameters.values()
+        assert first.name == "image", name
+        # image first, then at most the scale by position; every option by keyword only
+        assert all(p.kind in (p.KEYWORD_ONLY, p.VAR_KEYWORD) for p in options
+                   if p.name != "scale"), name
+    assert set(pixmig_cl.__all__) <= set(dir(pixmig_cl))

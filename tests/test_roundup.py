@@ -239,7 +239,7 @@ def _flattening_warnings(method, image, scale, **kwargs):
 
     from pixmig_cl import geodesic
 
-    run = filtering.roundup if method == "roundup" else geodesic.geodesic
+    run = filtering.roundup if method == "roundup" else geodesic
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         run(image, scale, **kwargs)

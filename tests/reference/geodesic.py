@@ -1,4 +1,4 @@
-"""Float64 reference of kernels/geodesic.cl and of pixmig_cl.geodesic.geodesic.
+"""Float64 reference of kernels/geodesic.cl and of pixmig_cl.geodesic.
 
 One pass (thesis §3.2.1, Eq. 3.1): for each centre pixel 0 of the centre plane
 (U times the sample plane; U = 1 and the same image for a plain pass), the

@@ -297,7 +297,7 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     Examples
     --------
     >>> import numpy as np
-    >>> from pixmig_cl.enrich import enrich
+    >>> from pixmig_cl import enrich
     >>> image = np.full((32, 32, 3), 128, np.uint8)
     >>> enrich(image, strength=0.5).shape
     (32, 32, 3)
