@@ -216,3 +216,39 @@ __kernel void relax_step(__global const float2 *position_in,
     // The velocity is the move actually made, after every constraint.
     velocity_out[node] = (q - p) / cfg.time_step;
 }
+
+// One separable pass of the [1 2 1] / 4 binomial filter over the nodes'
+// displacements from home, along rows (along_rows = 1) or columns, with the
+// edge node repeated (scipy's mode 'nearest').  A lattice of four-neighbour
+// springs has no shear stiffness, so a region hemmed in by its neighbours
+// buckles at the node scale; the filter removes that mode (period 2 exactly)
+// and leaves linear fields, so uniformly swelling or shrinking regions, as
+// they are.  Frame nodes keep their normal coordinate at home, as in
+// relax_step; convex weights keep every other constraint.
+inline float2 home_of(const int col, const int row, const float spacing)
+{
+    return (float2)((col + 0.5f) * spacing - 0.5f, (row + 0.5f) * spacing - 0.5f);
+}
+
+__kernel void smooth_displacement(__global const float2 *position_in,
+                                  __global float2 *position_out,
+                                  const int rows, const int cols, const float spacing,
+                                  const int along_rows)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    const int col_b = along_rows ? IMAX(col - 1, 0) : col;
+    const int col_a = along_rows ? IMIN(col + 1, cols - 1) : col;
+    const int row_b = along_rows ? row : IMAX(row - 1, 0);
+    const int row_a = along_rows ? row : IMIN(row + 1, rows - 1);
+    const float2 home = home_of(col, row, spacing);
+    const float2 moved =
+        0.25f * (position_in[row_b * cols + col_b] - home_of(col_b, row_b, spacing))
+        + 0.5f * (position_in[row * cols + col] - home)
+        + 0.25f * (position_in[row_a * cols + col_a] - home_of(col_a, row_a, spacing));
+    float2 q = home + moved;
+    if (col == 0 || col == cols - 1) q.x = home.x;
+    if (row == 0 || row == rows - 1) q.y = home.y;
+    position_out[row * cols + col] = q;
+}

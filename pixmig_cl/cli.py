@@ -220,6 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
                            "features narrower than it merge away; 1 keeps them)")
     warp.add_argument("--no-smooth", action="store_true",
                       help="skip the cross-bilateral smoothing of the spring parameters")
+    warp.add_argument("--unbuckle", type=_integer, default=2, metavar="N",
+                      help="rounds of the filter that removes the lattice's node-scale "
+                           "buckling (default 2; 0 = the thesis's lattice, which shreds "
+                           "fine texture where regions swell)")
     warp.add_argument("--variations", type=_integer, default=1,
                       help="write a contact sheet of this many seeds instead of one picture")
     warp.add_argument("--scale", "-s", type=_integer, default=1,
@@ -933,7 +937,8 @@ def _cmd_warp(args) -> int:
                                  lambda: segment(image, segment_size=args.segment_size))
     options = dict(segment_size=args.segment_size, strength=args.strength, alpha=args.alpha,
                    iterations=args.iterations, style=args.style, smooth=not args.no_smooth,
-                   watercolor_size=args.watercolor_size, labels=labels, device=args.device)
+                   watercolor_size=args.watercolor_size, unbuckle=args.unbuckle,
+                   labels=labels, device=args.device)
     seeds = [seed + k for k in range(args.variations)]
     variations = _Progress("variations", args.quiet or len(seeds) < 2, "pictures")
     variations(0, len(seeds))  # the clock starts now

@@ -269,6 +269,27 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
     return position
 
 
+def smooth_displacement(rt: Runtime, position, rows: int, cols: int, spacing: float,
+                        passes: int):
+    """`passes` rounds of the [1 2 1]^2 / 16 filter over the nodes' displacements.
+
+    Rows then columns each round (kernels/forces.cl, ``smooth_displacement``);
+    returns a new buffer, or `position` itself for 0 passes.
+    """
+    if passes <= 0:
+        return position
+    kernel = rt.kernel("forces.cl", "smooth_displacement")
+    grid = _grid(cols, rows)
+    source, spare = position, empty(rt, rows * cols * 8)
+    target, other = spare, empty(rt, rows * cols * 8)
+    for _ in range(passes):
+        for along_rows in (1, 0):
+            kernel(rt.queue, grid, None, source, target, np.int32(rows), np.int32(cols),
+                   np.float32(spacing), np.int32(along_rows))
+            source, target = target, (other if target is spare else spare)
+    return source
+
+
 def choose_diagonals(rt: Runtime, colour, rows: int, cols: int, channels: int):
     """Per-quad diagonal choice (uchar): 1 splits along the anti-diagonal."""
     diagonal = empty(rt, (rows - 1) * (cols - 1))

@@ -23,6 +23,7 @@ STYLES = ("none", "watercolor", "watercolor-full")
 #: Beyond it the stable steps (`_substeps`) would take too long: 100 needs 6 a step.
 MAX_STRENGTH = 100.0
 MAX_SUBSTEPS = 16
+MAX_UNBUCKLE = 64  # rounds of the unbuckling filter
 
 
 @dataclass(frozen=True)
@@ -48,6 +49,12 @@ class WarpParams:
     damping: float = 0.3
     time_step: float = 0.5
     max_step: float = 0.5
+    # Four-neighbour springs give the lattice no shear stiffness: a region
+    # hemmed in by its neighbours buckles at the node scale (15 % of the
+    # triangles folded on chelsea, the texture shredded).  Rounds of a
+    # binomial filter over the relaxed displacements remove it; 0 = the
+    # thesis's lattice as relaxed (docs/DESIGN.md).
+    unbuckle: int = 2
 
     def check(self) -> "WarpParams":
         """A copy with every field checked and typed; ParameterError names a bad one."""
@@ -64,6 +71,7 @@ class WarpParams:
             damping=check_float("damping", self.damping, low=0),
             time_step=check_float("time_step", self.time_step, above=0),
             max_step=check_float("max_step", self.max_step, above=0),
+            unbuckle=check_int("unbuckle", self.unbuckle, low=0, high=MAX_UNBUCKLE),
             smooth=check_bool("smooth", self.smooth))
         return params
 
@@ -165,8 +173,9 @@ def warp_on_device(rt, colour_buf, colour: np.ndarray, labels: np.ndarray, seed,
     if progress is not None and steps > 1:  # counted in the caller's iterations
         report = progress
         progress = lambda done, total: report(done // steps, total // steps)  # noqa: E731
-    return stages.relax(rt, springs, rows, cols, settings, int(params.iterations) * steps,
-                        progress=progress)
+    position = stages.relax(rt, springs, rows, cols, settings, int(params.iterations) * steps,
+                            progress=progress)
+    return stages.smooth_displacement(rt, position, rows, cols, 1.0, params.unbuckle)
 
 
 def _substeps(max_stiffness: float, time_step: float) -> int:

@@ -892,3 +892,21 @@ def test_demo_writes_its_pictures_and_quiet_is_quiet(tmp_path, capsys):
     assert read_image(out / "warp-before-after.png").ndim == 3
     code, stdout, err = run(["demo", out, "-s", "2"], capsys)
     assert code == 0 and stdout == "" and "upsampled a 75x100 photo 2x" in err, err
+
+
+def test_warp_unbuckle_reaches_the_api(tmp_path, rng, capsys):
+    import pixmig_cl
+
+    image = (np.kron(rng.integers(0, 256, (6, 8, 3)), np.ones((8, 8, 1)))
+             + rng.integers(0, 20, (48, 64, 3))).astype(np.uint8)
+    src = tmp_path / "in.png"
+    write_image(src, image)
+    for rounds in ("0", "3"):
+        code, _, err = run(["warp", src, tmp_path / f"u{rounds}.png", "--seed", "5", "-q",
+                            "--segment-size", "12", "--style", "none", "--unbuckle", rounds],
+                           capsys)
+        assert code == 0, err
+        want = pixmig_cl.warp(image, seed=5, segment_size=12, style="none",
+                              unbuckle=int(rounds))
+        assert np.array_equal(read_image(tmp_path / f"u{rounds}.png"), want)
+    assert not np.array_equal(read_image(tmp_path / "u0.png"), read_image(tmp_path / "u3.png"))

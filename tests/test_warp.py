@@ -254,3 +254,73 @@ def test_one_region_warns_that_nothing_moves():
     with pytest.warns(UserWarning, match="one region, so nothing moves; use a segment size"):
         out = pixmig_cl.warp(image, seed=1, segment_size=400, style="none")
     assert np.array_equal(out, image)
+
+
+# ---- unbuckling: the binomial filter over the relaxed displacements ----
+
+def _smoothed(rt, position, passes, spacing=1.0):
+    rows, cols, _ = position.shape
+    buffer = stages.smooth_displacement(rt, stages.to_device(rt, position.astype(np.float32)),
+                                        rows, cols, spacing, passes)
+    return stages.from_device(rt, buffer, position.shape, np.float32)
+
+
+@pytest.mark.parametrize("rows, cols, spacing, passes", [
+    (17, 23, 1.0, 1), (9, 40, 1.0, 2), (2, 2, 1.0, 1), (31, 5, 4.0, 3), (1, 12, 1.0, 1)])
+def test_smooth_displacement_matches_the_reference(rt, rng, rows, cols, spacing, passes):
+    home = stages.rest_positions(rows, cols, spacing)
+    position = home + rng.uniform(-2, 2, home.shape).astype(np.float32)
+    got = _smoothed(rt, position, passes, spacing)
+    want = ref.smooth_displacement(position, spacing, passes)
+    # float32 sums of a few terms of size ~ the coordinates (<= 160 px): a few ulps
+    np.testing.assert_allclose(got, want, rtol=0, atol=2e-5)
+
+
+def test_smoothing_removes_the_zigzag_and_keeps_linear_fields(rt):
+    rows, cols = 12, 16
+    home = stages.rest_positions(rows, cols, 1.0)
+    yy, xx = np.mgrid[:rows, :cols]
+    # A uniform swelling about the centre (linear in the node index) stays as it is inside.
+    swell = home + 0.2 * np.dstack([xx - 7.5, yy - 5.5]).astype(np.float32)
+    swell[:, [0, -1], 0] = home[:, [0, -1], 0]
+    swell[[0, -1], :, 1] = home[[0, -1], :, 1]
+    got = _smoothed(rt, swell, 2)  # the frame's kink reaches one node further per round
+    np.testing.assert_allclose(got[3:-3, 3:-3], swell[3:-3, 3:-3], atol=1e-5)
+    # Node-scale buckling, alternate columns pushed up and down: one pass removes it.
+    zigzag = home.copy()
+    zigzag[1:-1, :, 1] += np.where(xx[1:-1] % 2 == 0, 0.4, -0.4)
+    got = _smoothed(rt, zigzag, 1)
+    np.testing.assert_allclose(got[:, 1:-1], home[:, 1:-1], atol=1e-5)
+    assert np.array_equal(_smoothed(rt, home, 3), home)  # rest stays exactly at rest
+    assert stages.smooth_displacement(rt, "buffer", rows, cols, 1.0, 0) == "buffer"
+
+
+def _folded_fraction(position):
+    def cross(u, v):
+        return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    a, b = position[:-1, :-1], position[:-1, 1:]
+    c, d = position[1:, :-1], position[1:, 1:]
+    return float(((cross(b - a, c - a) < 0) | (cross(d - b, c - b) < 0)).mean())
+
+
+def test_the_default_warp_does_not_fold_the_lattice(rt):
+    """Swelling regions hemmed in by their neighbours buckled (about 15 % of chelsea's
+    quads folded over, texture shredded); the default unbuckles them."""
+    from skimage import data
+    from skimage.transform import resize
+
+    photo = resize(data.chelsea(), (150, 225), anti_aliasing=True).astype(np.float32)
+    labels = W.segment(photo, segment_size=40)
+    buf = stages.to_device(rt, photo)
+    home = stages.rest_positions(150, 225, 1.0)
+    moves = {}
+    for unbuckle in (0, W.WarpParams().unbuckle):
+        params = W.WarpParams(unbuckle=unbuckle)
+        position = stages.from_device(rt, W.warp_on_device(rt, buf, photo, labels, 7, params),
+                                      (150, 225, 2), np.float32)
+        moves[unbuckle] = (_folded_fraction(position),
+                           float(np.linalg.norm(position - home, axis=-1).mean()))
+    (raw_folded, raw_move), (folded, move) = moves[0], moves[W.WarpParams().unbuckle]
+    assert raw_folded > 0.05  # the thesis's lattice as relaxed: the defect is real
+    assert folded < 0.002
+    assert move > 0.75 * raw_move and move > 1.0  # and the warp is still a warp

@@ -53,3 +53,23 @@ def cross_bilateral(values, guide, radius, stride, sigma_spatial, sigma_range):
                     weight += w
             out[i, j] = total / weight
     return out
+
+
+def smooth_displacement(position, spacing, passes):
+    """forces.cl smooth_displacement: per round, [1 2 1] / 4 along rows then columns
+    over position - home (edge node repeated), frame nodes' normal coordinate at home."""
+    position = np.asarray(position, np.float64)
+    rows, cols, _ = position.shape
+    home = np.empty_like(position)
+    home[..., 0] = (np.arange(cols)[None, :] + 0.5) * spacing - 0.5
+    home[..., 1] = (np.arange(rows)[:, None] + 0.5) * spacing - 0.5
+    moved = position - home
+    for _ in range(passes):
+        for axis in (1, 0):
+            n = moved.shape[axis]
+            before = np.take(moved, np.maximum(np.arange(n) - 1, 0), axis=axis)
+            after = np.take(moved, np.minimum(np.arange(n) + 1, n - 1), axis=axis)
+            moved = 0.25 * before + 0.5 * moved + 0.25 * after
+            moved[:, [0, -1], 0] = 0.0
+            moved[[0, -1], :, 1] = 0.0
+    return home + moved
