@@ -203,7 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     warp.add_argument("output", metavar="OUT")
     warp.add_argument("--seed", type=int, help="random seed (default: a fresh one, printed)")
     warp.add_argument("--segment-size", type=float, default=40.0,
-                      help="superpixel diameter S in px (default 40; thesis 20-80)")
+                      help="superpixel diameter S in px of the picture warped, after "
+                           "--scale (default 40; thesis 20-80)")
     warp.add_argument("--strength", type=float, default=2.0,
                       help="spring strength gamma, 0-100 (default 2; 0 = no warp; above "
                            "about 4 slower)")
@@ -227,7 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
     warp.add_argument("--variations", type=_integer, default=1,
                       help="write a contact sheet of this many seeds instead of one picture")
     warp.add_argument("--scale", "-s", type=_integer, default=1,
-                      help="upsample with migrate by this factor first (default 1)")
+                      help="upsample with migrate by this factor first (default 1); the "
+                           "segment and watercolor sizes are then in upsampled pixels")
     _add_device(warp)
     warp.add_argument("--quiet", "-q", action="store_true",
                       help="no progress or report; a fresh seed is still printed")
@@ -928,6 +930,15 @@ def _cmd_warp(args) -> int:
         check_seed(args.seed + args.variations - 1, "--seed plus --variations - 1")
     _check_paths(args.input, args.output)
     _check_output_size(args.input, args.output, args.scale, copies=args.variations)
+    if args.scale > 1:  # the warp's lattice is the upsampled image's: refuse before upsampling
+        from .imagefile import image_size
+        from .runtime import get_runtime
+        from .tiling import check_lattice_fits
+
+        rows, cols = image_size(args.input)
+        check_lattice_fits(get_runtime(args.device), rows * args.scale, cols * args.scale,
+                           "the warp", advice=f"use a smaller --scale than {args.scale}, or "
+                                              f"a device with more memory")
     image = read_image(args.input)
     if args.scale > 1:
         image = upsample(image, args.scale, device=args.device,

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stages
-from .checks import check_float, check_seed
+from .checks import check_float, check_int, check_seed
 from .imagefile import read_image
 from .runtime import Runtime, _cl, get_runtime
 from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype
@@ -305,18 +305,16 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     strength = check_float("strength", strength, low=0)
     seed = check_seed(seed)
     names = _check_names(textures)
+    row_offset = check_int("row_offset", row_offset, low=0, high=2**31 - 1)
     colour, dtype, grey = _as_float_image(image)
     if strength == 0:  # exactly the input, float64 included (the device is float32)
         return np.array(image, copy=True)
     rows, cols, channels = colour.shape
     rt = get_runtime(device)
     _check_fits(rt, rows, cols, channels, 1, np.float32)
-    if isinstance(row_offset, (bool, np.bool_)) or int(row_offset) != row_offset \
-            or not 0 <= int(row_offset) < 2**31:
-        raise ValueError(f"row_offset must be an integer >= 0, got {row_offset!r}")
     result_buf = enrich_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
                                   textures=Textures(rt, names, seed), strength=strength,
-                                  row_offset=int(row_offset))
+                                  row_offset=row_offset)
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         result = result[:, :, 0]

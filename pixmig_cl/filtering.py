@@ -197,6 +197,14 @@ def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=T
     ndarray
         Shape (rows*U, cols*U[, channels]) in the input's dtype; integer
         outputs saturate, floats are not clipped.
+
+    Warns
+    -----
+    UserWarning
+        When the image is so small that it clips the sampling window to
+        fewer than twice the mask's samples (a 1 x N strip, an icon): the
+        mean then flattens the picture, and the message names a mask that
+        keeps the detail.
     """
     from .tiling import TiledUpsample
 

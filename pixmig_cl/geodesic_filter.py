@@ -57,7 +57,7 @@ _BLOCK_STATE_LIMIT = 32 * 1024
 def radius(mask: int) -> int:
     """Chebyshev radius of the window around the seed that a mask may grow in.
 
-    min(mask - 1, max(4, ceil(1.5 sqrt(mask))) + 2): 6 for mask 5, 10 for 25,
+    min(mask - 1, max(4, ceil(1.5 sqrt(mask))) + 2): 4 for mask 5, 10 for 25,
     17 for 100, 26 for 256.  A mask of n always lies within n - 1 of its seed,
     so up to 7 pixels nothing is clipped; see kernels/geodesic.cl.
     """
@@ -182,6 +182,14 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=
     ndarray
         Shape (rows*U, cols*U[, channels]) in the input's dtype; integer
         outputs saturate, floats are not clipped.
+
+    Warns
+    -----
+    UserWarning
+        When the image is so small that it clips the sampling window to
+        fewer than twice the mask's samples (a 1 x N strip, an icon): the
+        mean then flattens the picture, and the message names a mask that
+        keeps the detail.
     """
     from .tiling import TiledUpsample
 

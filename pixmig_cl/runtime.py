@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from .checks import ParameterError
+
 INSTALL_HINT = 'no OpenCL platform found: install one with pip install "pixmig-cl[pocl]"'
 _NVIDIA_LIBRARY = "libnvidia-opencl.so.1"
 _SYSTEM_VENDORS = Path("/etc/OpenCL/vendors")
@@ -32,8 +34,11 @@ class OpenCLUnavailable(RuntimeError):
     """No OpenCL platform or no device that matches the request."""
 
 
-class DeviceNotFound(OpenCLUnavailable):
-    """A device spec (``--device``, ``PIXMIG_DEVICE``, ``PYOPENCL_CTX``) that matches nothing."""
+class DeviceNotFound(OpenCLUnavailable, ParameterError):
+    """A device spec (``--device``, ``PIXMIG_DEVICE``, ``PYOPENCL_CTX``) that matches nothing.
+
+    A ParameterError too, like every other bad keyword (``device=``).
+    """
 
 
 class KernelBuildError(RuntimeError):

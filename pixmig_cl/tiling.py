@@ -98,14 +98,15 @@ def lattice_budget(rt) -> int:
                rt.max_alloc() // 64 * LATTICE_BYTES_PER_NODE)  # maps: 64 B a quad
 
 
-def check_lattice_fits(rt, rows: int, cols: int, what: str):
+def check_lattice_fits(rt, rows: int, cols: int, what: str,
+                       advice: str = "downsample the image or use a device with more memory"):
     """Refuse, before any work, a whole-image lattice larger than `lattice_budget`."""
     need = rows * cols * LATTICE_BYTES_PER_NODE
     if need > lattice_budget(rt):
         raise ValueError(
             f"{what} of a {cols}x{rows} image needs about {need / 2**30:.1f} GiB on "
             f"{rt.entry.name}, more than the {lattice_budget(rt) / 2**30:.1f} GiB it can "
-            f"give one lattice; downsample the image or use a device with more memory")
+            f"give one lattice; {advice}")
 
 
 def _bytes_per_output_pixel(method: str, channels: int, itemsize: int, params: dict) -> int:
@@ -252,7 +253,7 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int, scal
         rows, cols = rows * scale, cols * scale
     seen = min(side, rows) * min(side, cols)
     if seen < side * side and seen < 2 * mask:  # clipped by the plane, not chosen so
-        plane = f"{rows}x{cols}{' upsampled' * upsampled}"
+        plane = f"{cols}x{rows}{' upsampled' * upsampled}"  # width x height, as elsewhere
         warnings.warn(f"{method}: a {plane} image clips the {side}x{side} sampling window "
                       f"to {seen} sample{'s' * (seen != 1)}, so the mask of {mask} averages {min(mask, seen)} of "
                       f"them and flattens the picture; a mask of {max(1, seen // 4)} or less "

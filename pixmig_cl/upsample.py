@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
+import warnings
+
 import numpy as np
 
 from . import stages
@@ -107,6 +109,9 @@ class MigrateParams:
         return int(np.ceil(self.max_offset)) + 1
 
 
+#: Input px a node may stray from home; the interpolation searches
+#: (ceil(max_offset) + 1)^2 cells around each pixel, so it bounds the cost.
+MAX_OFFSET = 16.0
 # field: (type, low, high, strictly above); None = unbounded.
 _FIELD_RANGES = dict(
     iterations=(int, 0, None, None), min_strength=(float, 0, None, None),
@@ -116,7 +121,7 @@ _FIELD_RANGES = dict(
     damping_weak=(float, 0, None, None), angular=(float, 0, None, None),
     time_step=(float, None, None, 0), max_step=(float, None, None, 0),
     tether_radius=(float, 0, None, None), tether=(float, 0, None, None),
-    max_offset=(float, None, None, 0), pinned=(int, 0, None, None),
+    max_offset=(float, None, MAX_OFFSET, 0), pinned=(int, 0, None, None),
     mass_from_springs=(bool, None, None, None),
     edge_floor=(float, 0, None, None), edge_peak=(float, 0, None, None),
     edge_reach=(int, 0, 4, None),
@@ -172,7 +177,7 @@ def parse_migrate_param(text: str, base: MigrateParams | None = None) -> tuple[s
 def _params(preset: str | None, overrides: dict) -> MigrateParams:
     if preset is None:
         preset = "default"
-    if preset not in PRESETS:
+    if not isinstance(preset, str) or preset not in PRESETS:
         raise ParameterError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
     base = PRESETS[preset]
     known = set(asdict(base))
@@ -215,12 +220,29 @@ def _as_float_image(image, name: str = "image") -> tuple[np.ndarray, np.dtype, b
             largest = max(abs(float(np.min(image))), abs(float(np.max(image))))
             raise ValueError(f"{name} holds values up to {largest:.3g}, beyond float32's "
                              f"{np.finfo(np.float32).max:.3g}; scale it into [0, 1] first")
+        _warn_if_integer_scaled(data, name)
     else:
         raise ValueError(f"unsupported {name} dtype {dtype}; use uint8, uint16 or float")
     grey = data.ndim == 2
     if grey:
         data = data[:, :, None]
     return np.ascontiguousarray(data), dtype, grey
+
+
+def _warn_if_integer_scaled(data: np.ndarray, name: str):
+    """Floats are 0-1; whole numbers up to 255 or 65535 are 8- or 16-bit data in a float.
+
+    Outputs are then clipped to 0-1 where a filter clips, and thresholds
+    meant for 0-1 (the watercolor's erased-lines check) misfire.
+    """
+    top = float(data.max()) if data.size else 0.0
+    if top > 1.5 and top <= 65535 and float(data.min()) >= 0 \
+            and np.array_equal(data, np.floor(data)):
+        full = 255 if top <= 255 else 65535
+        kind = "uint8" if full == 255 else "uint16"
+        warnings.warn(f"{name} is a float array of whole numbers up to {top:g}: floats are "
+                      f"taken as 0-1, so divide it by {full} first, or pass it as {kind}",
+                      UserWarning, stacklevel=4)
 
 
 def _device_dtype(dtype: np.dtype) -> np.dtype:
@@ -418,6 +440,12 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
     ndarray
         Shape (rows*U, cols*U[, channels]), the input's dtype.  Floats are not
         clipped; integer outputs saturate.
+
+    Warns
+    -----
+    UserWarning
+        With ``method="roundup"`` or ``"geodesic"``, when the image is too
+        small for their sampling window (see `roundup`).
     """
     from .tiling import TiledUpsample
 

@@ -201,9 +201,12 @@ def _check_labels(labels, rows: int, cols: int) -> np.ndarray:
     if labels.shape != (rows, cols):
         raise ParameterError(f"labels must have shape {(rows, cols)} (the image's rows and "
                              f"columns), got {labels.shape}")
-    if not np.issubdtype(labels.dtype, np.integer) or labels.size and labels.min() < 0:
+    if not np.issubdtype(labels.dtype, np.integer):
         raise ParameterError("labels must be non-negative integers, as `segment` returns, got "
                              f"dtype {labels.dtype}")
+    if labels.size and labels.min() < 0:
+        raise ParameterError("labels must be non-negative integers, as `segment` returns, got "
+                             f"a minimum of {int(labels.min())}")
     if labels.size and int(labels.max()) >= labels.size:
         # Numbered 0 .. n-1 in their order (the draw order): the per-region tables
         # then have one entry a region, not one a possible number (2**63 of them).

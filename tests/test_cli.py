@@ -910,3 +910,25 @@ def test_warp_unbuckle_reaches_the_api(tmp_path, rng, capsys):
                               unbuckle=int(rounds))
         assert np.array_equal(read_image(tmp_path / f"u{rounds}.png"), want)
     assert not np.array_equal(read_image(tmp_path / "u0.png"), read_image(tmp_path / "u3.png"))
+
+
+def test_warp_scale_is_refused_before_upsampling_when_the_lattice_cannot_fit(
+        tmp_path, rng, capsys, monkeypatch):
+    import importlib
+
+    from pixmig_cl import tiling
+
+    upsample_module = importlib.import_module("pixmig_cl.upsample")  # not the function
+
+    src = tmp_path / "in.png"
+    write_image(src, rng.integers(0, 256, (30, 40, 3), dtype=np.uint8))
+    # The 40x30 input fits, its 160x120 upsample does not.
+    monkeypatch.setattr(tiling, "lattice_budget",
+                        lambda rt: 50 * 50 * tiling.LATTICE_BYTES_PER_NODE)
+    calls = []
+    monkeypatch.setattr(upsample_module, "upsample", lambda *a, **k: calls.append(1))
+    code, _, err = run(["warp", src, tmp_path / "out.png", "--scale", "4", "--seed", "1"],
+                       capsys)
+    _assert_usage_error(code, err, "the warp of a 160x120 image needs about")
+    assert "use a smaller --scale than 4, or a device with more memory" in err
+    assert calls == [] and not (tmp_path / "out.png").exists()

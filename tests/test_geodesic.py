@@ -104,8 +104,8 @@ def test_mask_one_is_seed(rt, rng):
                                       device_bicubic(rt, image, scale))
 
 
-@pytest.mark.filterwarnings("ignore:geodesic. a 6x7 image")  # small on purpose
-@pytest.mark.filterwarnings("ignore:geodesic. a 12x14 upsampled image")  # cross=False, U = 2
+@pytest.mark.filterwarnings("ignore:geodesic. a 7x6 image")  # small on purpose
+@pytest.mark.filterwarnings("ignore:geodesic. a 14x12 upsampled image")  # cross=False, U = 2
 def test_constant_stays_constant():
     # Cross masks average original pixels: exact at any U.  On the bicubic
     # plane the output is exact where bicubic is: U = 2 (dyadic Keys weights);

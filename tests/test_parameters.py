@@ -225,3 +225,71 @@ def test_every_operation_is_a_function_of_the_package():
         assert all(p.kind in (p.KEYWORD_ONLY, p.VAR_KEYWORD) for p in options
                    if p.name != "scale"), name
     assert set(pixmig_cl.__all__) <= set(dir(pixmig_cl))
+
+
+# ---- the second 2026-12-13 API walkthrough ----
+
+def test_a_device_that_matches_nothing_is_a_parameter_error():
+    import pixmig_cl
+    from pixmig_cl.checks import ParameterError
+    from pixmig_cl.runtime import OpenCLUnavailable
+
+    image = np.zeros((4, 4, 3), np.uint8)
+    for call in (lambda: pixmig_cl.upsample(image, 2, device="no-such-device"),
+                 lambda: pixmig_cl.warp(image, seed=1, device="no-such-device"),
+                 lambda: pixmig_cl.watercolor(image, device="no-such-device")):
+        with pytest.raises(ParameterError, match="no OpenCL device matches 'no-such-device'") \
+                as caught:
+            call()
+        assert isinstance(caught.value, OpenCLUnavailable)  # still, for callers catching that
+
+
+@pytest.mark.parametrize("row_offset", [None, float("nan"), float("inf"), 2**31, -1, 1.5])
+def test_enrich_row_offset_is_checked_even_at_strength_0(row_offset):
+    import pixmig_cl
+    from pixmig_cl.checks import ParameterError
+
+    image = np.zeros((4, 4, 3), np.uint8)
+    for strength in (0, 0.5):
+        with pytest.raises(ParameterError, match="row_offset must be a whole number from 0 to"):
+            pixmig_cl.enrich(image, strength=strength, row_offset=row_offset)
+
+
+def test_max_offset_is_bounded_and_an_unhashable_preset_is_named():
+    import pixmig_cl
+    from pixmig_cl.checks import ParameterError
+
+    image = np.zeros((6, 6, 3), np.uint8)
+    for value in (3e9, 1e300, 17):
+        with pytest.raises(ParameterError, match="max_offset must be"):
+            pixmig_cl.upsample(image, 2, max_offset=value)
+    assert pixmig_cl.upsample(image, 2, max_offset=16).shape == (12, 12, 3)
+    for preset in (["thesis"], {}):
+        with pytest.raises(ParameterError, match="unknown preset .*; choose one of default"):
+            pixmig_cl.upsample(image, 2, preset=preset)
+
+
+def test_negative_labels_name_their_minimum():
+    import pixmig_cl
+    from pixmig_cl.checks import ParameterError
+
+    with pytest.raises(ParameterError, match="got a minimum of -1"):
+        pixmig_cl.warp(np.zeros((8, 8, 3), np.uint8), seed=1, labels=np.full((8, 8), -1))
+
+
+def test_whole_number_floats_are_taken_for_8_or_16_bit_data():
+    import warnings
+
+    import pixmig_cl
+
+    ramp = np.tile(np.arange(0, 256, 16, dtype=np.float32), (8, 1))
+    with pytest.warns(UserWarning, match="whole numbers up to 240: floats are taken as 0-1, "
+                                         "so divide it by 255 first, or pass it as uint8"):
+        pixmig_cl.upsample(ramp, 2, method="nearest")
+    with pytest.warns(UserWarning, match="divide it by 65535 first, or pass it as uint16"):
+        pixmig_cl.watercolor(ramp * 200)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        pixmig_cl.upsample(ramp / 255, 2, method="nearest")  # 0-1: nothing to say
+        pixmig_cl.upsample(ramp / 100, 2, method="nearest")  # HDR above 1, not whole
+        pixmig_cl.upsample(np.ones((4, 4), np.float32), 2, method="nearest")  # 0 and 1 only

@@ -250,13 +250,13 @@ RAMP = np.linspace(0, 255, 9).astype(np.uint8)[None, :, None].repeat(3, 2)  # 1 
 
 
 @pytest.mark.parametrize("method", ["roundup", "geodesic"])
-@pytest.mark.filterwarnings("ignore:roundup. a 1x9 image")  # the outputs compared below
+@pytest.mark.filterwarnings("ignore:roundup. a 9x1 image")  # the outputs compared below
 def test_the_warning_does_not_depend_on_cross_at_scale_1(method):
     """At U = 1 both modes sample the image itself and give the same picture (roundup: the
     same output); cross=False once returned before looking."""
     side = 15 if method == "roundup" else 21
     crossed = _flattening_warnings(method, RAMP, 1)
-    assert crossed == [f"{method}: a 1x9 image clips the {side}x{side} sampling window to 9 "
+    assert crossed == [f"{method}: a 9x1 image clips the {side}x{side} sampling window to 9 "
                        f"samples, so the mask of 25 averages 9 of them and flattens the "
                        f"picture; a mask of 2 or less keeps its detail"]
     assert _flattening_warnings(method, RAMP, 1, cross=False) == crossed
@@ -267,9 +267,9 @@ def test_the_warning_does_not_depend_on_cross_at_scale_1(method):
 
 @pytest.mark.parametrize("method, shape, scale, plane, seen", [
     # The bicubic plane is U times the image per side; clipped per side, so a strip
-    # warns however many pixels it has (2 x 400 = 800 >> 2 * 25).
-    ("roundup", (1, 9), 2, "2x18", 30), ("roundup", (1, 200), 2, "2x400", 30),
-    ("geodesic", (1, 9), 2, "2x18", 36), ("geodesic", (1, 40), 2, "2x80", 42),
+    # warns however many pixels it has (400 x 2 = 800 >> 2 * 25).
+    ("roundup", (1, 9), 2, "18x2", 30), ("roundup", (1, 200), 2, "400x2", 30),
+    ("geodesic", (1, 9), 2, "18x2", 36), ("geodesic", (1, 40), 2, "80x2", 42),
 ])
 def test_cross_false_warns_on_the_upsampled_plane(method, shape, scale, plane, seen):
     image = np.zeros(shape + (3,), np.uint8)
