@@ -96,6 +96,31 @@ def _add_limits(parser, command: str):
                                 f"{DEFAULT_MAX_OUTPUT_PIXELS // 10**9}G; 0 = no limit)")
 
 
+def _add_lattice_options(parser):
+    """The regions and springs of the warp: `warp` and `segments` move pictures alike."""
+    parser.add_argument("--segment-size", type=float, default=40.0,
+                        help="superpixel diameter S in px of the picture warped "
+                             "(default 40; thesis 20-80)")
+    parser.add_argument("--strength", type=float, default=2.0,
+                        help="spring strength gamma, 0-100 (default 2; 0 = no warp; above "
+                             "about 4 slower)")
+    parser.add_argument("--alpha", type=float, default=0.5,
+                        help="rest-length exponent in [0, 1] (default 0.5)")
+    parser.add_argument("--iterations", type=_integer, default=50,
+                        help="relaxation steps (default 50)")
+    parser.add_argument("--no-smooth", action="store_true",
+                        help="skip the cross-bilateral smoothing of the spring parameters")
+    parser.add_argument("--unbuckle", type=_integer, default=2, metavar="N",
+                        help="rounds of the filter that removes the lattice's node-scale "
+                             "buckling (default 2; 0 = the thesis's lattice, which shreds "
+                             "fine texture where regions swell)")
+
+
+def _lattice_options(args) -> dict:
+    return dict(segment_size=args.segment_size, strength=args.strength, alpha=args.alpha,
+                iterations=args.iterations, smooth=not args.no_smooth, unbuckle=args.unbuckle)
+
+
 def _add_device(parser):
     parser.add_argument("--device", help="OpenCL device: index or part of its name "
                         "(see `pixmig devices`); default: PIXMIG_DEVICE, PYOPENCL_CTX, "
@@ -202,16 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     warp.add_argument("input", metavar="IN")
     warp.add_argument("output", metavar="OUT")
     warp.add_argument("--seed", type=int, help="random seed (default: a fresh one, printed)")
-    warp.add_argument("--segment-size", type=float, default=40.0,
-                      help="superpixel diameter S in px of the picture warped, after "
-                           "--scale (default 40; thesis 20-80)")
-    warp.add_argument("--strength", type=float, default=2.0,
-                      help="spring strength gamma, 0-100 (default 2; 0 = no warp; above "
-                           "about 4 slower)")
-    warp.add_argument("--alpha", type=float, default=0.5,
-                      help="rest-length exponent in [0, 1] (default 0.5)")
-    warp.add_argument("--iterations", type=_integer, default=50,
-                      help="relaxation steps (default 50)")
+    _add_lattice_options(warp)
     warp.add_argument("--style", choices=("none", "watercolor", "watercolor-full"),
                       default="watercolor",
                       help="painterly filter after the warp (default watercolor; "
@@ -219,12 +235,6 @@ def build_parser() -> argparse.ArgumentParser:
     warp.add_argument("--watercolor-size", type=_integer, default=5,
                       help="diameter in px of the watercolor filter's disc (default 5; "
                            "features narrower than it merge away; 1 keeps them)")
-    warp.add_argument("--no-smooth", action="store_true",
-                      help="skip the cross-bilateral smoothing of the spring parameters")
-    warp.add_argument("--unbuckle", type=_integer, default=2, metavar="N",
-                      help="rounds of the filter that removes the lattice's node-scale "
-                           "buckling (default 2; 0 = the thesis's lattice, which shreds "
-                           "fine texture where regions swell)")
     warp.add_argument("--variations", type=_integer, default=1,
                       help="write a contact sheet of this many seeds instead of one picture")
     warp.add_argument("--scale", "-s", type=_integer, default=1,
@@ -267,10 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     segments.add_argument("input", metavar="IN")
     segments.add_argument("output", metavar="OUT")
     segments.add_argument("--seed", type=int, default=1, help="warp seed (default 1)")
-    segments.add_argument("--segment-size", type=float, default=40.0,
-                          help="superpixel diameter S in px (default 40)")
-    segments.add_argument("--strength", type=float, default=2.0,
-                          help="spring strength gamma, 0-100 (default 2)")
+    _add_lattice_options(segments)
     _add_device(segments)
     segments.add_argument("--quiet", "-q", action="store_true")
 
@@ -946,10 +953,8 @@ def _cmd_warp(args) -> int:
     seed = new_seed() if args.seed is None else args.seed
     labels = _while_showing_time(f"{args.input}: segments", args.quiet,
                                  lambda: segment(image, segment_size=args.segment_size))
-    options = dict(segment_size=args.segment_size, strength=args.strength, alpha=args.alpha,
-                   iterations=args.iterations, style=args.style, smooth=not args.no_smooth,
-                   watercolor_size=args.watercolor_size, unbuckle=args.unbuckle,
-                   labels=labels, device=args.device)
+    options = dict(_lattice_options(args), style=args.style,
+                   watercolor_size=args.watercolor_size, labels=labels, device=args.device)
     seeds = [seed + k for k in range(args.variations)]
     variations = _Progress("variations", args.quiet or len(seeds) < 2, "pictures")
     variations(0, len(seeds))  # the clock starts now
@@ -1012,8 +1017,8 @@ def _cmd_segments(args) -> int:
     marked = _as_rgb8(image)
     marked[find_boundaries(labels, mode="inner")] = (255, 0, 0)
     # The outlines moved exactly as the photo moves shows where the regions went.
-    warped = warp(image, picture=marked, seed=args.seed, segment_size=args.segment_size,
-                  strength=args.strength, style="none", labels=labels, device=args.device)
+    warped = warp(image, picture=marked, seed=args.seed, style="none", labels=labels,
+                  device=args.device, **_lattice_options(args))
     _write_output(args, contact_sheet([marked, warped],
                                            ["SLIC regions", f"warped (seed {args.seed})"], 2))
     if not args.quiet:

@@ -932,3 +932,17 @@ def test_warp_scale_is_refused_before_upsampling_when_the_lattice_cannot_fit(
     _assert_usage_error(code, err, "the warp of a 160x120 image needs about")
     assert "use a smaller --scale than 4, or a device with more memory" in err
     assert calls == [] and not (tmp_path / "out.png").exists()
+
+
+def test_segments_takes_the_warps_lattice_options(tmp_path, rng, capsys):
+    image = (np.kron(rng.integers(0, 256, (5, 6, 3)), np.ones((10, 10, 1)))
+             + rng.integers(0, 20, (50, 60, 3))).astype(np.uint8)
+    src = tmp_path / "in.png"
+    write_image(src, image)
+    sheets = []
+    for extra in ([], ["--alpha", "0", "--iterations", "5", "--no-smooth", "--unbuckle", "0"]):
+        out = tmp_path / f"s{len(extra)}.png"
+        code, _, err = run(["segments", src, out, "--segment-size", "12", "-q", *extra], capsys)
+        assert code == 0, err
+        sheets.append(read_image(out))
+    assert sheets[0].shape == sheets[1].shape and not np.array_equal(*sheets)
