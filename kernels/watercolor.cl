@@ -336,12 +336,13 @@ __kernel void pigment_density(__global const float *colour, __global float *outp
 
 // ---- What the filter erased -------------------------------------------------
 // counts[row * blocks + b] = pixels of columns b*MOVED_BLOCK .. +MOVED_BLOCK-1
-// of `row` whose value moved by more than 0.5 in some channel between `before`
-// and `after`.  Integer counts, one per work-item: the host's sum is exact.
+// of `row` whose value moved by more than `threshold` in some channel between
+// `before` and `after`.  Integer counts, one per work-item: the host's sum is
+// exact.
 #define MOVED_BLOCK 64
 __kernel void count_moved(__global const float *before, __global const float *after,
                           __global int *counts, const int rows, const int cols,
-                          const int blocks)
+                          const int blocks, const float threshold)
 {
     const int block = get_global_id(0);
     const int row = get_global_id(1);
@@ -353,7 +354,7 @@ __kernel void count_moved(__global const float *before, __global const float *af
         const int base = (row * cols + col) * CHANNELS;
         int any = 0;
         for (int c = 0; c < CHANNELS; ++c)
-            any |= FABS(after[base + c] - before[base + c]) > 0.5f;
+            any |= FABS(after[base + c] - before[base + c]) > threshold;
         moved += any;
     }
     counts[row * blocks + block] = moved;

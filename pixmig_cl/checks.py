@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import math
 import numbers
+import os
+import sys
+import warnings
 
 import numpy as np
 
@@ -112,3 +115,18 @@ def _range(low, high, above=None) -> str:
     if high is not None:
         parts.append(f"<= {high:g}")
     return (" " + " and ".join(parts)) if parts else ""
+
+
+_PACKAGE = os.path.dirname(os.path.abspath(__file__)) + os.sep
+
+
+def warn_caller(message: str, category=UserWarning):
+    """`warnings.warn` at the first frame outside pixmig_cl, however deep the call.
+
+    The default filter then shows it once per line of the caller's code, and
+    two checks of one call (a warp reads its image twice) warn once.
+    """
+    level, frame = 2, sys._getframe(1)
+    while frame is not None and os.path.abspath(frame.f_code.co_filename).startswith(_PACKAGE):
+        frame, level = frame.f_back, level + 1
+    warnings.warn(message, category, stacklevel=level)

@@ -689,6 +689,15 @@ def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
                              f"{output_path}; rename one, or run them into different folders")
         owner[key] = input_path
         pairs.append((input_path, output_path))
+    for input_path, output_path in pairs:  # a link among the outputs must not reach an input
+        try:
+            target = os.path.normcase(str(output_path.resolve()))
+        except (RuntimeError, OSError):  # a loop: reported when it is written
+            continue
+        if target in seen and not same_file(input_path, output_path):
+            raise UsageError(f"{output_path}: is a link to the input {output_path.resolve()}, "
+                             f"which writing {input_path} would replace; remove the link or "
+                             f"choose another -o folder")
     return pairs
 
 
@@ -960,12 +969,13 @@ def _cmd_warp(args) -> int:
     variations(0, len(seeds))  # the clock starts now
     pictures = []
     with warnings.catch_warnings():
+        # Every seed warns alike: each warning once, whatever its figures.
+        warnings.simplefilter("always")
+        warnings.showwarning = _once_per_text(warnings.showwarning)
         for s in seeds:  # each warp may be too short for its own bar; the sheet is not
             pictures.append(warp(image, seed=s, progress=_Progress(f"seed {s}", args.quiet),
                                  **options))
             variations(len(pictures), len(seeds))
-            # Every seed filters alike: one warning about erased lines is enough.
-            warnings.filterwarnings("ignore", r"warp: the size-\d+ watercolor filter erased")
     if args.variations > 1:
         _write_output(args, contact_sheet(pictures, [f"seed {s}" for s in seeds]))
     else:
@@ -976,6 +986,18 @@ def _cmd_warp(args) -> int:
     elif args.seed is None:  # even quiet: a fresh seed is the only way to make it again
         print(f"{args.output}: --seed {seed}", file=sys.stderr)
     return EXIT_OK
+
+
+def _once_per_text(show):
+    """`show` (a warnings.showwarning) for the first warning of each text, numbers aside."""
+    shown = set()
+
+    def once(message, category, filename, lineno, file=None, line=None):
+        key = (category, re.sub(r"\d+(?:\.\d+)?", "#", str(message)))
+        if key not in shown:
+            shown.add(key)
+            show(message, category, filename, lineno, file, line)
+    return once
 
 
 def _cmd_watercolor(args) -> int:

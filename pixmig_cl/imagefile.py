@@ -456,14 +456,17 @@ _CMYK_NOTE = ("CMYK converted to RGB by the simple formula R = (1 - C)(1 - K), w
               "colour management (approximate; convert it yourself for exact colours)")
 
 
-def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS) -> np.ndarray:
+def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS, page: int = 0) -> np.ndarray:
     image = _open_pillow(path, limit, formats)
     with image:
+        if page:
+            image.seek(page)  # a TIFF's full-resolution page (`_tiff_page_index`)
         cols, rows = image.size
         _check_input_pixels(path, rows, cols, limit)
         if rows == 0 or cols == 0:
             raise ImageFileError(f"{path}: image has zero size ({cols}x{rows})")
-        if getattr(image, "n_frames", 1) > 1 and image.format != "MPO":  # MPO: previews
+        if getattr(image, "n_frames", 1) > 1 and image.format not in ("MPO", "TIFF"):
+            # MPO: previews; TIFF: noted by `_note_tiff_page`, as tifffile counts pages
             notes.append(f"{image.n_frames} frames; only the first is read")
         mode = image.mode
         image.load()
@@ -509,12 +512,7 @@ def _read_tiff(path, limit, notes) -> np.ndarray:
             raise ImageFileError(f"{path}: image has zero size ({cols}x{rows})")
         if stacked:
             return tif.series[0].asarray()
-        index = _tiff_page_index(tif)
-        if index:
-            notes.append(f"{len(tif.pages)} pages; page {index + 1} is read, the first at full "
-                         f"resolution (before it: reduced-resolution previews)")
-        elif len(tif.pages) > 1:
-            notes.append(f"{len(tif.pages)} pages; only the first is read")
+        _note_tiff_page(tif, _tiff_page_index(tif), notes)
         photometric = getattr(page.photometric, "name", str(page.photometric))
         if photometric == "YCBCR":  # subsampled and packed: libtiff (through Pillow) reads it
             raise _UsePillow(photometric)
@@ -589,13 +587,32 @@ def _tiff_layout(path, tif):
 def _tiff_page_index(tif) -> int:
     """The first page that is not a reduced-resolution preview (NewSubfileType bit 0).
 
-    Cameras and scanners put a thumbnail first in some files; 0 when every
-    page is one.
+    Cameras and scanners put a thumbnail first in some files; when every page
+    is one, the largest.
     """
+    sizes = []
     for index, page in enumerate(tif.pages):
-        if not int(getattr(page, "subfiletype", 0) or 0) & 1:
+        if not hasattr(page, "subfiletype"):  # a TiffFrame: as its first page
+            page = page.aspage()
+        if not int(page.subfiletype or 0) & 1:
             return index
-    return 0
+        sizes.append(int(page.imagelength) * int(page.imagewidth))
+    return int(np.argmax(sizes)) if sizes else 0  # all previews: the largest
+
+
+def _note_tiff_page(tif, index: int, notes):
+    pages = len(tif.pages)
+    if pages < 2:
+        return
+    page = tif.pages[index]
+    if int(getattr(page, "subfiletype", 0) or 0) & 1:
+        notes.append(f"{pages} pages, all reduced-resolution previews; page {index + 1}, the "
+                     f"largest, is read")
+    elif index:
+        notes.append(f"{pages} pages; page {index + 1} is read, the first at full resolution "
+                     f"(before it: reduced-resolution previews)")
+    else:
+        notes.append(f"{pages} pages; only the first is read")
 
 
 def _invert(data: np.ndarray) -> np.ndarray:
@@ -769,7 +786,12 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
             if not isinstance(error, _UsePillow) and "imagecodecs" not in str(error):
                 raise
             notes.clear()  # a compression tifffile cannot decode alone: Pillow's libtiff can
-            return _read_pillow(path, limit, notes, formats=("TIFF",))
+            import tifffile
+
+            with tifffile.TiffFile(path) as tif:
+                page = _tiff_page_index(tif)
+                _note_tiff_page(tif, page, notes)
+            return _read_pillow(path, limit, notes, formats=("TIFF",), page=page)
     return _read_pillow(path, limit, notes)
 
 
@@ -852,8 +874,7 @@ def _atomic_write(path: Path, write) -> Path:
     existing `path` as it was.  A symbolic link is written through, as ``cp``
     does: its target is replaced and the link stays.
     """
-    if path.is_symlink():
-        path = Path(os.path.realpath(path))
+    path = _written_path(path)
     try:
         fd, temp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
                                          dir=path.parent)
@@ -1140,13 +1161,26 @@ def check_output_path(path) -> Path:
         raise ImageFileError(f"{path}: is a folder; give the output a file name, such as "
                              f"{path / 'result.png'}")
     image_format(path)
-    parent = path.parent
+    parent = _written_path(path).parent
     if not parent.is_dir():
         what = "is a file, not a folder" if parent.exists() else "does not exist"
         raise ImageFileError(f"{path}: {parent} {what}")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ImageFileError(f"{path}: cannot write in folder {parent} (permission denied)")
     return path
+
+
+def _written_path(path: Path) -> Path:
+    """The file a write to `path` replaces: a symbolic link's target, as ``cp`` writes."""
+    if not path.is_symlink():
+        return path
+    try:
+        return path.resolve(strict=True)
+    except FileNotFoundError:  # a dangling link: its target is created
+        return Path(os.path.realpath(path))
+    except (RuntimeError, OSError):  # a loop (RuntimeError before Python 3.13)
+        raise ImageFileError(f"{path}: is a symbolic link that loops; remove it or give "
+                             f"another output") from None
 
 
 def _umask() -> int:
@@ -1160,7 +1194,10 @@ def same_file(a, b) -> bool:
     a, b = Path(a), Path(b)
     if a.exists() and b.exists():
         return os.path.samefile(a, b)
-    return a.resolve() == b.resolve()
+    try:
+        return a.resolve() == b.resolve()
+    except (RuntimeError, OSError):  # a symbolic link loop names no file
+        return False
 
 
 __all__ = ["check_format_holds", "read_icc_profile", "read_image", "write_image", "write_image_bands",

@@ -189,8 +189,10 @@ def _copy(rt: Runtime, source, target, nbytes: int):
     _cl().enqueue_copy(rt.queue, target, source, byte_count=nbytes)
 
 
-def erased_fraction(rt: Runtime, before, after, rows: int, cols: int, channels: int) -> float:
-    """Fraction of the pixels whose value the filter moved by more than 0.5 in some channel.
+def erased_fraction(rt: Runtime, before, after, rows: int, cols: int, channels: int,
+                    threshold: float = 0.5) -> float:
+    """Fraction of the pixels whose value the filter moved by more than `threshold` in some
+    channel.
 
     Counted on the device per row and block of `_MOVED_BLOCK` columns
     (kernels/watercolor.cl, ``count_moved``); only the counts come back.
@@ -201,13 +203,16 @@ def erased_fraction(rt: Runtime, before, after, rows: int, cols: int, channels: 
     counts = stages.empty(rt, rows * blocks * 4)
     kernel = rt.kernel(_SOURCE, "count_moved", stages._channel_options(channels))
     kernel(rt.queue, stages._grid(blocks, rows), None, before, after, counts, np.int32(rows),
-           np.int32(cols), np.int32(blocks))
+           np.int32(cols), np.int32(blocks), np.float32(threshold))
     moved = stages.from_device(rt, counts, (rows * blocks,), np.int32)
     return int(moved.sum(dtype=np.int64)) / (rows * cols)
 
 
-def _warn_if_erased(rt: Runtime, before, after, rows, cols, channels, size, advice):
-    fraction = erased_fraction(rt, before, after, rows, cols, channels)
+def _warn_if_erased(rt: Runtime, before, after, rows, cols, channels, size, advice,
+                    value_range):
+    # Half the range: 0.5 for integer images (0-1) and for floats within 0-1.
+    fraction = erased_fraction(rt, before, after, rows, cols, channels,
+                               0.5 * max(1.0, value_range))
     if fraction > ERASED_WARNING_FRACTION:
         who, _, what = advice.partition(": ")
         what_filter = "filter" if who == "watercolor" else "watercolor filter"
@@ -243,12 +248,13 @@ def pigment_density(rt: Runtime, colour, rows: int, cols: int, channels: int, *,
 def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels: int, *,
                          size: int = 5, full: bool = False, paper: float = 0.25,
                          turbulence: float = 0.35, edges: float = 0.6, seed: int = 0,
-                         erased_advice: str | None = None):
+                         erased_advice: str | None = None, value_range: float = 1.0):
     """`watercolor` on a float32 interleaved device buffer; returns a new one.
 
     `colour_buffer` is only read.  See `watercolor` for the options.  With
     `erased_advice` ("who: what to do"), a filter that erases thin features
-    warns, as `erased_fraction` measures it.
+    warns, as `erased_fraction` measures it against half of `value_range`
+    (the image's max - min; at least 1).
     """
     size = check_size(size)
     strengths = dict(paper=check_float("paper", paper, low=0),
@@ -257,7 +263,8 @@ def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, chann
     seed = check_seed(seed)
     filtered = close_open(rt, colour_buffer, rows, cols, channels, size)
     if erased_advice is not None and size > 1:
-        _warn_if_erased(rt, colour_buffer, filtered, rows, cols, channels, size, erased_advice)
+        _warn_if_erased(rt, colour_buffer, filtered, rows, cols, channels, size, erased_advice,
+                        value_range)
     if not full or not any(strengths.values()):
         return filtered
     return pigment_density(rt, filtered, rows, cols, channels, seed=seed, **strengths)
@@ -314,9 +321,9 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     -----
     UserWarning
         When the filter moved more than 1 % of the pixels by over half their
-        range (0-1, or the integer type's): it merges away features narrower
-        than `size`, so it erases line art and text.  Photographs stay below
-        0.2 %.
+        range (0-1: the integer type's, or a float image's own max - min when
+        that is wider): it merges away features narrower than `size`, so it
+        erases line art and text.  Photographs stay below 0.2 %.
 
     Notes
     -----
@@ -351,7 +358,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = watercolor_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
                                       size=size, full=full, seed=seed, **strengths,
-                                      erased_advice="watercolor: a smaller size keeps them")
+                                      erased_advice="watercolor: a smaller size keeps them",
+                                      value_range=float(np.ptp(colour)))
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         result = result[:, :, 0]

@@ -4,12 +4,11 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
 
-import warnings
-
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_bool, check_callback, check_float, check_int
+from .checks import (ParameterError, check_bool, check_callback, check_float, check_int,
+                     warn_caller)
 from .runtime import get_runtime
 
 METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
@@ -230,19 +229,24 @@ def _as_float_image(image, name: str = "image") -> tuple[np.ndarray, np.dtype, b
 
 
 def _warn_if_integer_scaled(data: np.ndarray, name: str):
-    """Floats are 0-1; whole numbers up to 255 or 65535 are 8- or 16-bit data in a float.
+    """Floats are 0-1; whole numbers from 16 up to 255 or 65535 are 8- or 16-bit data.
 
-    Outputs are then clipped to 0-1 where a filter clips, and thresholds
-    meant for 0-1 (the watercolor's erased-lines check) misfire.
+    Outputs are then clipped to 0-1 where a filter clips, and thresholds meant
+    for 0-1 (the watercolor's erased-lines check) misfire.  A class map (0-4)
+    or a mask (0 and 1) is left alone; a sample of 4096 values rules out most
+    real-valued images before the whole array is compared.
     """
     top = float(data.max()) if data.size else 0.0
-    if top > 1.5 and top <= 65535 and float(data.min()) >= 0 \
-            and np.array_equal(data, np.floor(data)):
-        full = 255 if top <= 255 else 65535
-        kind = "uint8" if full == 255 else "uint16"
-        warnings.warn(f"{name} is a float array of whole numbers up to {top:g}: floats are "
-                      f"taken as 0-1, so divide it by {full} first, or pass it as {kind}",
-                      UserWarning, stacklevel=4)
+    if not 16 <= top <= 65535 or float(data.min()) < 0:
+        return
+    flat = data.reshape(-1)
+    sample = flat[::max(1, flat.size // 4096)]
+    if not np.array_equal(sample, np.floor(sample)) or not np.array_equal(flat, np.floor(flat)):
+        return
+    full, bits = (255, 8) if top <= 255 else (65535, 16)
+    warn_caller(f"{name} holds floats that are whole numbers up to {top:g}: floats are taken "
+                f"as 0-1, so it looks like {bits}-bit data; scale it by 1/{full} first, or "
+                f"pass it as uint{bits}")
 
 
 def _device_dtype(dtype: np.dtype) -> np.dtype:

@@ -323,8 +323,11 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                       f"moves", UserWarning, stacklevel=2)
     elif settings.strength > 0 and labels.size and labels.min() == labels.max():
         # One rest length everywhere: the lattice shrinks evenly and nothing moves.
-        if given_labels:
-            advice = "the labels given name one region"
+        if given_labels and min(rows, cols) > 8:  # from `segment` too, as the CLI's are
+            advice = (f"the labels name one region; from `segment`, use a segment size well "
+                      f"below {min(rows, cols)}")
+        elif given_labels:
+            advice = "the labels name one region"
         elif min(rows, cols) > 8:
             advice = f"use a segment size well below {min(rows, cols)}"
         else:
@@ -362,7 +365,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                                       size=watercolor_size, full=style == "watercolor-full",
                                       seed=0 if seed is None else int(seed),
                                       erased_advice="warp: a smaller watercolor size, or "
-                                                    "style none, keeps them")
+                                                    "style none, keeps them",
+                                      value_range=float(np.ptp(moved)))
     out = stages.read_result(rt, result, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         out = out[:, :, 0]

@@ -946,3 +946,12 @@ def test_segments_takes_the_warps_lattice_options(tmp_path, rng, capsys):
         assert code == 0, err
         sheets.append(read_image(out))
     assert sheets[0].shape == sheets[1].shape and not np.array_equal(*sheets)
+
+
+def test_variations_show_each_warning_once(tmp_path, capsys):
+    src = tmp_path / "flat.png"
+    write_image(src, np.full((30, 30, 3), 90, np.uint8))  # one region: nothing moves
+    code, _, err = run(["warp", src, tmp_path / "v.png", "--variations", "4", "--seed", "3",
+                        "-q"], capsys)
+    assert code == 0 and err.count("is one region, so nothing moves") == 1, err
+    assert "use a segment size well below 30" in err  # the CLI's own labels: advice that fits

@@ -562,3 +562,57 @@ def test_signed_samples_are_refused_with_what_is_read(tmp_path, capsys):
     tifffile.imwrite(tmp_path / "i8.tif", np.array([[-3, 5]], np.int8))
     code, _, err = run(["upsample", tmp_path / "i8.tif", tmp_path / "o.png", "-s", "2"], capsys)
     assert code == 2 and "pixmig reads unsigned 8- and 16-bit integers and floats" in err, err
+
+
+def test_a_compressed_tiff_preview_is_skipped_by_pillow_too(tmp_path, rng, capsys):
+    """LZW (no imagecodecs): Pillow's libtiff decodes it and must read the same page."""
+    from PIL import Image
+
+    photo = rng.integers(0, 256, (32, 48, 3), dtype=np.uint8)
+    full = Image.fromarray(photo)
+    full.encoderinfo = {"tiffinfo": {254: 0}, "compression": "tiff_lzw"}
+    Image.fromarray(np.ascontiguousarray(photo[::4, ::4])).save(
+        tmp_path / "lzw.tif", save_all=True, append_images=[full], compression="tiff_lzw",
+        tiffinfo={254: 1})
+    image = read_image(tmp_path / "lzw.tif")
+    assert np.array_equal(image, photo) and image_size(tmp_path / "lzw.tif") == (32, 48)
+    assert "page 2 is read, the first at full resolution" in capsys.readouterr().err
+
+
+def test_when_every_page_is_a_preview_the_largest_is_read(tmp_path, rng, capsys):
+    import tifffile
+
+    photo = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
+    with tifffile.TiffWriter(tmp_path / "previews.tif") as tif:
+        tif.write(photo[::4, ::4], subfiletype=1, photometric="rgb")
+        tif.write(photo, subfiletype=1, photometric="rgb")
+        tif.write(photo[::2, ::2], subfiletype=1, photometric="rgb")
+    assert np.array_equal(read_image(tmp_path / "previews.tif"), photo)
+    assert image_size(tmp_path / "previews.tif") == (20, 30)
+    assert "all reduced-resolution previews; page 2, the largest, is read" in \
+        capsys.readouterr().err
+
+
+def test_output_links_that_loop_or_dangle_fail_before_work(tmp_path, rng, capsys):
+    source = tmp_path / "in.png"
+    imagefile.write_image(source, rng.integers(0, 256, (6, 5, 3), dtype=np.uint8))
+    (tmp_path / "loop.png").symlink_to("loop.png")
+    (tmp_path / "dangle.png").symlink_to("nowhere/out.png")
+    code, _, err = run(["upsample", source, tmp_path / "loop.png", "-s", "2"], capsys)
+    assert code == 2 and "is a symbolic link that loops" in one_error_line(err), err
+    code, _, err = run(["upsample", source, tmp_path / "dangle.png", "-s", "2"], capsys)
+    assert code == 2 and f"{tmp_path / 'nowhere'} does not exist" in one_error_line(err), err
+
+
+def test_a_batch_output_that_links_to_another_input_is_refused(tmp_path, rng, capsys):
+    inputs, out = tmp_path / "in", tmp_path / "out"
+    inputs.mkdir()
+    out.mkdir()
+    imagefile.write_image(inputs / "a.png", np.zeros((10, 10, 3), np.uint8))
+    imagefile.write_image(inputs / "b.png", np.full((12, 14, 3), 200, np.uint8))
+    (out / "a.png").symlink_to(inputs / "b.png")
+    before = (inputs / "b.png").read_bytes()
+    code, _, err = run(["upsample", inputs / "a.png", inputs / "b.png", "-o", out, "-s", "2",
+                        "--overwrite"], capsys)
+    assert code == 2 and "is a link to the input" in err, err
+    assert (inputs / "b.png").read_bytes() == before and not (out / "b.png").exists()

@@ -144,7 +144,8 @@ def test_warp_labels_are_renumbered_when_their_numbers_pass_the_pixel_count():
     want = pixmig_cl.warp(image, seed=1, labels=labels)
     spread = labels.astype(np.uint64) * np.uint64(10**9)  # the same regions, same order
     assert np.array_equal(pixmig_cl.warp(image, seed=1, labels=spread), want)
-    with pytest.warns(UserWarning, match="the labels given name one region"):
+    with pytest.warns(UserWarning, match="the labels name one region; from `segment`, use a "
+                                         "segment size well below 24"):
         one = pixmig_cl.warp(image, seed=1, labels=np.full((24, 24), 2**63, np.uint64))
         assert np.array_equal(one, pixmig_cl.warp(image, seed=1,
                                                   labels=np.zeros((24, 24), int)))
@@ -283,13 +284,20 @@ def test_whole_number_floats_are_taken_for_8_or_16_bit_data():
     import pixmig_cl
 
     ramp = np.tile(np.arange(0, 256, 16, dtype=np.float32), (8, 1))
-    with pytest.warns(UserWarning, match="whole numbers up to 240: floats are taken as 0-1, "
-                                         "so divide it by 255 first, or pass it as uint8"):
+    with pytest.warns(UserWarning, match="whole numbers up to 240: floats are taken as 0-1, so "
+                                         "it looks like 8-bit data; scale it by 1/255") as got:
         pixmig_cl.upsample(ramp, 2, method="nearest")
-    with pytest.warns(UserWarning, match="divide it by 65535 first, or pass it as uint16"):
+    assert got[0].filename == __file__  # the caller's line, however deep the check ran
+    with pytest.warns(UserWarning, match="16-bit data; scale it by 1/65535"):
         pixmig_cl.watercolor(ramp * 200)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        pixmig_cl.warp(ramp, seed=1, segment_size=4, style="none")  # segment reads it too
+    assert [str(w.message).count("whole numbers") for w in caught] == [1], caught
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         pixmig_cl.upsample(ramp / 255, 2, method="nearest")  # 0-1: nothing to say
         pixmig_cl.upsample(ramp / 100, 2, method="nearest")  # HDR above 1, not whole
         pixmig_cl.upsample(np.ones((4, 4), np.float32), 2, method="nearest")  # 0 and 1 only
+        classes = np.arange(12, dtype=np.float32).reshape(3, 4) % 5  # a class map, 0-4
+        pixmig_cl.upsample(classes, 2, method="nearest")

@@ -375,17 +375,34 @@ def test_erasing_line_art_warns_and_photographs_do_not():
         wc.watercolor(one_line, size=3)
 
 
-@pytest.mark.parametrize("shape", [(37, 29, 3), (5, 200, 4), (1, 1, 1), (64, 128, 2)])
-def test_erased_fraction_matches_a_host_count(rt, rng, shape):
+@pytest.mark.parametrize("shape, threshold", [
+    ((37, 29, 3), 0.5), ((5, 200, 4), 0.5), ((1, 1, 1), 0.5), ((64, 128, 2), 0.5),
+    ((20, 70, 3), 2.0)])
+def test_erased_fraction_matches_a_host_count(rt, rng, shape, threshold):
     # Column blocks of 64: one partial, several whole and partial, exactly two.
     before = rng.uniform(0, 1, shape).astype(np.float32)
-    after = before + rng.choice([0, 0.3, 0.5, 0.51, -0.7], size=shape).astype(np.float32)
+    steps = np.array([0, 0.3, 0.5, 0.51, -0.7]) * (threshold / 0.5)
+    after = before + rng.choice(steps, size=shape).astype(np.float32)
     # The device's difference is float32, correctly rounded: so is this one, since
     # the threshold decides exact ties (a step of 0.5 rounds to 0.5 or just past it).
-    moved = np.abs(after - before) > np.float32(0.5)
+    moved = np.abs(after - before) > np.float32(threshold)
     expected = np.mean(moved.any(axis=2))
     measured = wc.erased_fraction(rt, stages.to_device(rt, before), stages.to_device(rt, after),
-                                  *shape)
+                                  *shape, threshold)
     assert measured == pytest.approx(expected, abs=1e-12)
     if shape[0] * shape[1] > 1:
         assert 0.2 < measured < 0.95  # a test with something to count
+
+
+def test_floats_beyond_0_1_are_measured_against_their_own_range():
+    """An HDR photo (0-4) is not line art: the threshold is half its range."""
+    from skimage import data
+
+    hdr = data.chelsea().astype(np.float32) / 64.0  # 0-4, a photograph
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        wc.watercolor(hdr)
+    drawing = np.full((80, 80), 4.0, np.float32)
+    drawing[::10, :] = 0  # line art on the same scale still warns
+    with pytest.warns(UserWarning, match="erased thin features"):
+        wc.watercolor(drawing, size=3)
