@@ -1,10 +1,11 @@
 // Maths that compiles to inline instructions.  Clang's builtins become LLVM
 // intrinsics; PoCL's library versions of the same functions are calls, which
-// cost time on the hot paths and stop its compiler from vectorising.  Other
-// compilers get the standard OpenCL functions.
+// cost time on the hot paths and stop its compiler from vectorising.  The host
+// defines PIXMIG_POCL on PoCL only: other compilers, clang-based GPU ones too,
+// get the standard OpenCL functions, whose rounding the build options set.
 #ifndef PIXMIG_BUILTINS_H
 #define PIXMIG_BUILTINS_H
-#ifdef __clang__
+#if defined(__clang__) && defined(PIXMIG_POCL)
 #define SQRT __builtin_sqrtf
 #define FABS __builtin_fabsf
 #define FMAX __builtin_fmaxf

@@ -62,7 +62,7 @@
 // PoCL's min, max, select and vloadn are library calls that its compiler
 // does not inline; these spell them out (clang: an unaligned vector type).
 // (The ternary works lane-wise on vectors.)
-#ifdef __clang__
+#if defined(__clang__) && defined(PIXMIG_POCL)  // (builtins.h)
 #define CTZ64(u) __builtin_ctzl(u)
 typedef float floatV_unaligned __attribute__((ext_vector_type(VW), aligned(4)));
 #define LOADV(p) (*(const __global floatV_unaligned *)(p))

@@ -47,7 +47,7 @@ typedef float16 floatv;
 // Vector min and max with fmin/fmax's semantics.  PoCL's library fmin on
 // vectors is a call per element; Clang's elementwise builtins are one
 // instruction (the passes ran 2x faster with them).
-#if defined(__clang__) && defined(__has_builtin)
+#if defined(__clang__) && defined(PIXMIG_POCL) && defined(__has_builtin)
 #if __has_builtin(__builtin_elementwise_min) && __has_builtin(__builtin_elementwise_max)
 #define VMIN __builtin_elementwise_min
 #define VMAX __builtin_elementwise_max

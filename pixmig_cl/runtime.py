@@ -336,6 +336,10 @@ class Runtime:
         self.base_options = ("-cl-std=CL1.2",)
         if device.single_fp_config & cl.device_fp_config.CORRECTLY_ROUNDED_DIVIDE_SQRT:
             self.base_options += ("-cl-fp32-correctly-rounded-divide-sqrt",)
+        if "portable computing language" in device.platform.name.lower():
+            # kernels/builtins.h: clang builtins where PoCL's library calls are slow; other
+            # clang-based compilers (ROCm, NEO) keep the standard functions and their rounding.
+            self.base_options += ("-DPIXMIG_POCL",)
         self._lock = threading.Lock()
 
     def kernel(self, filename: str, name: str, options: tuple[str, ...] = ()):
@@ -438,14 +442,15 @@ def with_cpu_fallback(work, device: str | None = None, warn=None):
     """``work(device)``; if that runs on a GPU and fails to build or allocate, ``work(cpu)``.
 
     The retry uses the best CPU device, after a one-line warning through
-    `warn` (default: printed to stderr).  Errors on CPU devices, and errors
-    that are not device failures, propagate unchanged.
+    `warn` (default: printed to stderr).  Errors on CPU devices, errors that
+    are not device failures, and every error while the environment variable
+    PIXMIG_NO_CPU_FALLBACK is set, propagate unchanged.
     """
     try:
         return work(device)
     except Exception as error:  # noqa: BLE001 - filtered just below
-        if not _device_failure(error):
-            raise
+        if not _device_failure(error) or os.environ.get("PIXMIG_NO_CPU_FALLBACK"):
+            raise  # (the switch: a GPU check must see the GPU's failures)
         entry = choose_device(device)
         cpus = [e for e in list_devices() if e.kind == "CPU"]
         if entry.kind != "GPU" or not cpus:

@@ -134,12 +134,19 @@ def tile_side(rt, method: str, scale: int, channels: int, itemsize: int,
     # No single buffer (a float32 plane of the tile) may pass max_mem_alloc_size.
     pixels = min(pixels, rt.max_alloc() // (4 * channels + 4))
     side = int(math.isqrt(max(pixels, 1)) // scale)
-    return min(max(MIN_TILE, side - side % 8), max_tile_side(scale, channels))
+    reach = halo(method, scale, params or {}) if method != "migrate" else 0
+    return min(max(MIN_TILE, side - side % 8), max_tile_side(scale, channels, reach))
 
 
-def max_tile_side(scale: int, channels: int) -> int:
-    """The largest tile side whose output planes the kernels can index (INDEX_LIMIT)."""
-    return max(1, math.isqrt(INDEX_LIMIT // (channels + 1)) // scale)
+def max_tile_side(scale: int, channels: int, halo_px: int = 0) -> int:
+    """The largest tile side whose output planes the kernels can index (INDEX_LIMIT).
+
+    The kernels index a tile with its halo (`halo_px` input px a side) as
+    channels + 2 planes at most (the colour planes, an output or a previous
+    pass, roundup's Sobel plane), each row padded by up to 64 samples.
+    """
+    out_side = math.isqrt(INDEX_LIMIT // (channels + 2)) - 64
+    return max(1, out_side // scale - 2 * halo_px)
 
 
 @dataclass(frozen=True)
@@ -368,8 +375,9 @@ class TiledUpsample:
         else:
             # Any side gives the same picture; larger than the kernels' int indices can
             # reach (a 32x output tile of 1400^2 input px) would write out of bounds.
+            reach = halo(method, self.scale, params) if method != "migrate" else 0
             side = min(check_int("tile (input pixels)", tile, low=1),
-                       max_tile_side(self.scale, channels))
+                       max_tile_side(self.scale, channels, reach))
         # Output bytes of one input row; a band holds at most band_budget of them.
         input_row_bytes = cols * self.scale ** 2 * channels * itemsize
         band_rows = max(1, int(band_budget) // input_row_bytes)

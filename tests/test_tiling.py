@@ -78,6 +78,23 @@ def test_tiles_stay_within_the_kernels_int_indices():
     assert tiling.max_tile_side(1, 1) ** 2 * 2 <= tiling.INDEX_LIMIT
 
 
+@pytest.mark.filterwarnings("ignore:roundup. a 1000000x1 image clips")  # one row, not run
+@pytest.mark.parametrize("scale, channels, params", [
+    (2, 3, dict(edge_penalty=0.5, prefilter=True)), (1, 4, dict(mask=256)), (8, 1, {})])
+def test_a_roundup_tile_with_its_halo_and_padding_stays_within_int_indices(scale, channels,
+                                                                         params):
+    """roundup indexes ch * plane + at over channels + 2 padded planes of the tile *with*
+    its halo: the cap counts them (RGB at 2x with the edge penalty reached 2.16e9)."""
+    reach = tiling.halo("roundup", scale, params)
+    side = tiling.max_tile_side(scale, channels, reach)
+    out_side = (side + 2 * reach) * scale
+    pitch = out_side + 64  # row padding: up to ROW_BITS (32) and a rounding to 16
+    assert (channels + 2) * pitch * out_side <= tiling.INDEX_LIMIT
+    job = TiledUpsample(np.zeros((1, 10**6, channels), np.uint8), scale, method="roundup",
+                        tile=10**6, **params)
+    assert job.tile_side == side
+
+
 def test_whole_image_buffers_stay_within_int_indices(rt):
     from pixmig_cl.upsample import _check_fits
 

@@ -1,33 +1,68 @@
 #!/usr/bin/env bash
 # One prepared run for a machine with a GPU: correctness on the GPU, then the
-# GPU's speed beside PoCL's, all in a few minutes.  Writes everything under
-# ${OUT:-device-check}/.
+# GPU's speed beside PoCL's, inside one 10-minute command.  Writes everything
+# under ${OUT:-device-check}/.
 #
-#   bash tools/device_check.sh            # DEVICE=nvidia by default
-#   DEVICE=amd bash tools/device_check.sh
-#   PY=python3 bash tools/device_check.sh # use this environment, install nothing
-set -u
+#   bash tools/device_check.sh                # the best GPU (DEVICE=gpu)
+#   DEVICE=nvidia bash tools/device_check.sh  # a GPU named so
+#   PY=python3 bash tools/device_check.sh     # use this environment, install nothing
+#   TESTS=240 BENCH=60 bash ...               # seconds for the tests, and per bench run
+#   ALLOW_CPU=1 DEVICE=cpu bash ...            # a dry run of the script without a GPU
+#
+# The lent machines cannot install: run tools/fetch_device_wheels.sh here first
+# and carry .whl (its header has the one device command).
+#
+# It fails (exit 3) when DEVICE does not name a GPU: a substring such as
+# "intel" or "amd" can match PoCL's CPU label, and the suite would then pass
+# without touching a GPU.  PIXMIG_NO_CPU_FALLBACK=1 makes a GPU failure fail
+# the test instead of being redone on the CPU.
+set -u -o pipefail
 OUT=${OUT:-device-check}
-DEVICE=${DEVICE:-nvidia}
+DEVICE=${DEVICE:-gpu}
+TESTS=${TESTS:-240}
+BENCH=${BENCH:-60}
 mkdir -p "$OUT"
 # PY=/path/to/python uses an environment that already has the package's
 # dependencies (a machine without network); else a fresh venv is installed.
 if [ -z "${PY:-}" ]; then
-    python3 -m venv "$OUT/venv" && "$OUT/venv/bin/pip" install -q ".[test]" > "$OUT/install.log" 2>&1
+    if ! { python3 -m venv "$OUT/venv" && "$OUT/venv/bin/pip" install -q ".[test]"; } \
+            > "$OUT/install.log" 2>&1; then
+        echo "install failed; see $OUT/install.log"; tail -5 "$OUT/install.log"; exit 1
+    fi
     PY="$OUT/venv/bin/python"
 else
     export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 fi
 "$PY" -m pixmig_cl.cli devices | tee "$OUT/devices.txt"
-# The suite on the GPU (kernel references, tiling, end to end); the fuzz test
-# only exercises file handling, so it is left to the CPU runs.
-PIXMIG_DEVICE=$DEVICE timeout 400 "$PY" -m pytest -q -x -p no:cacheprovider tests \
-    --deselect tests/test_fuzz.py > "$OUT/tests-gpu.txt" 2>&1
+if ! "$PY" - "$DEVICE" <<'PY' | tee "$OUT/chosen.txt"; then
+import sys
+from pixmig_cl.runtime import choose_device, get_runtime
+entry = choose_device(sys.argv[1])
+rt = get_runtime(sys.argv[1])
+print(f"chosen: {entry.label} ({entry.kind}); build options {' '.join(rt.base_options)}")
+sys.exit(0 if entry.kind == "GPU" else 3)
+PY
+    if [ "${ALLOW_CPU:-}" != 1 ]; then  # ALLOW_CPU=1: a dry run of the script on a CPU
+        echo "DEVICE=$DEVICE is not a GPU: nothing to check"; exit 3
+    fi
+fi
+export PIXMIG_DEVICE=$DEVICE PIXMIG_NO_CPU_FALLBACK=1
+# Kernel references first, every failure reported (no -x); the fuzz test only
+# exercises file handling and is left to the CPU runs.
+timeout "$TESTS" "$PY" -m pytest -q -p no:cacheprovider --durations=15 \
+    --junitxml="$OUT/tests-gpu.xml" \
+    tests/test_sobel.py tests/test_springs.py tests/test_forces.py tests/test_interpolate.py \
+    tests/test_resample.py tests/test_subpixel.py tests/test_freedom.py \
+    tests/test_backproject.py tests/test_roundup.py tests/test_geodesic.py \
+    tests/test_watercolor.py tests/test_enrich.py tests/test_warp.py tests/test_tiling.py \
+    tests/test_end_to_end.py tests/test_quality_election.py tests/test_runtime.py \
+    > "$OUT/tests-gpu.txt" 2>&1
 echo "tests on $DEVICE: exit $? ($(tail -1 "$OUT/tests-gpu.txt"))"
+grep -E "^(FAILED|ERROR)" "$OUT/tests-gpu.txt" | head -20
 for device in "$DEVICE" cpu; do
-    timeout 300 "$PY" tools/bench.py --device "$device" --scales 8 \
-        --methods migrate bicubic roundup geodesic --repeats 3 --markdown \
+    timeout "$BENCH" "$PY" tools/bench.py --device "$device" --scales 8 \
+        --methods migrate bicubic --repeats 3 --no-stages --markdown \
         > "$OUT/bench-$device.md" 2>&1
     echo "bench on $device: exit $?"
 done
-grep -h "^| migrate\|^| bicubic\|^| roundup\|^| geodesic" "$OUT"/bench-*.md
+grep -h "^| migrate\|^| bicubic" "$OUT"/bench-*.md
