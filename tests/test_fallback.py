@@ -43,6 +43,20 @@ def test_gpu_build_failure_falls_back_to_the_cpu(fake_devices):
     assert "Big GPU failed" in warnings[0] and "PoCL / cpu-x86" in warnings[0]
 
 
+def test_no_fallback_when_a_gpu_check_asks_for_none(fake_devices, monkeypatch):
+    """tools/device_check.sh: a GPU's failure must fail, not pass on the CPU."""
+    monkeypatch.setenv("PIXMIG_NO_CPU_FALLBACK", "1")
+    calls = []
+
+    def work(device):
+        calls.append(device)
+        raise runtime.KernelBuildError("building kernels/x.cl failed on Big GPU:\nlog")
+
+    with pytest.raises(runtime.KernelBuildError):
+        runtime.with_cpu_fallback(work, None, warn=lambda _: pytest.fail("no fallback"))
+    assert calls == [None]
+
+
 def test_allocation_failure_falls_back(fake_devices):
     cl = runtime._cl()
 
