@@ -287,3 +287,12 @@ def test_builds_ask_for_ieee_division_where_the_device_offers_it(rt):
     kernel = rt.kernel("sobel.cl", "sobel_gradient", ("-DCHANNELS=1",))
     assert "-cl-fp32-correctly-rounded-divide-sqrt" in kernel.program.get_build_info(
         rt.device, cl.program_build_info.OPTIONS) or not offered
+
+
+def test_pocl_builds_use_the_inline_builtins(rt):
+    """kernels/builtins.h: PoCL gets clang's builtins (its library calls are slow and
+    stop vectorisation); other compilers keep the standard functions."""
+    on_pocl = "portable computing language" in rt.device.platform.name.lower()
+    assert ("-DPIXMIG_POCL" in rt.base_options) == on_pocl
+    source = (Path(__file__).resolve().parents[1] / "kernels" / "builtins.h").read_text()
+    assert "#if defined(__clang__) && defined(PIXMIG_POCL)" in source
