@@ -186,10 +186,8 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=
     Warns
     -----
     UserWarning
-        When the image is so small that it clips the sampling window to
-        fewer than twice the mask's samples (a 1 x N strip, an icon): the
-        mean then flattens the picture, and the message names a mask that
-        keeps the detail.
+        As `roundup`'s: an image too small for the mask's window (here the
+        window the mask may grow in, `radius`).
     """
     from .tiling import TiledUpsample
 
