@@ -209,7 +209,7 @@ def texture_weights(rt: Runtime, colour_buffer, rows: int, cols: int, channels: 
         raise ValueError(f"enrichment needs at least 2 textures, got {m!r}")
     weights = stages.empty(rt, rows * cols * m * 4)
     rt.kernel(_SOURCE, "texture_weights", stages._channel_options(channels))(
-        rt.queue, stages._grid(cols, rows), None, colour_buffer, weights, np.int32(rows),
+        rt.queue, *stages.launch(rt, cols, rows), colour_buffer, weights, np.int32(rows),
         np.int32(cols), np.int32(m), np.float32(effective_range(m)))
     return weights
 
@@ -230,7 +230,7 @@ def enrich_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels:
     if output is None:
         output = stages.empty(rt, rows * cols * channels * 4)
     rt.kernel(_SOURCE, "enrich", stages._channel_options(channels))(
-        rt.queue, stages._grid(cols, rows), None, colour_buffer, output, textures.tiles,
+        rt.queue, *stages.launch(rt, cols, rows), colour_buffer, output, textures.tiles,
         textures.layout, textures.means, np.int32(rows), np.int32(cols), np.int32(m),
         np.float32(effective_range(m)), np.float32(strength / 255.0), np.int32(row_offset))
     return output

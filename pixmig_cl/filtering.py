@@ -105,7 +105,7 @@ def roundup_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, 
     n_planes = channels + (1 if edge_penalty > 0 else 0)
     planes = stages.empty(rt, n_planes * s_rows * pitch * 4)
     rt.kernel("roundup.cl", "roundup_planes", options)(
-        rt.queue, stages._grid(pitch, s_rows), None, *plane_args, planes,
+        rt.queue, *stages.launch(rt, pitch, s_rows), *plane_args, planes,
         np.int32(s_rows), np.int32(s_cols), np.int32(pitch), np.float32(edge_penalty * 255.0))
     # Position distances as a table where they are exact (power-of-two scales).
     phases, distances = 0, planes

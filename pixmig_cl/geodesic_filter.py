@@ -125,7 +125,7 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
     # gamma |I(h) - I(g)| for every right and down neighbour pair.
     edges = stages.empty(rt, 2 * s_rows * s_cols * 4)
     rt.kernel("geodesic.cl", "geodesic_edges", options)(
-        rt.queue, stages._grid(s_cols, s_rows), None, samples, edges,
+        rt.queue, *stages.launch(rt, s_cols, s_rows), samples, edges,
         np.int32(s_rows), np.int32(s_cols), np.float32(gamma))
     kernel = rt.kernel("geodesic.cl", name, options)
     grid = tuple(-(-n // l) * l for n, l in zip(work, local))

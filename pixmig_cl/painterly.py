@@ -202,7 +202,7 @@ def erased_fraction(rt: Runtime, before, after, rows: int, cols: int, channels: 
     blocks = -(-cols // _MOVED_BLOCK)
     counts = stages.empty(rt, rows * blocks * 4)
     kernel = rt.kernel(_SOURCE, "count_moved", stages._channel_options(channels))
-    kernel(rt.queue, stages._grid(blocks, rows), None, before, after, counts, np.int32(rows),
+    kernel(rt.queue, *stages.launch(rt, blocks, rows), before, after, counts, np.int32(rows),
            np.int32(cols), np.int32(blocks), np.float32(threshold))
     moved = stages.from_device(rt, counts, (rows * blocks,), np.int32)
     return int(moved.sum(dtype=np.int64)) / (rows * cols)
@@ -226,7 +226,7 @@ def noise_fields(rt: Runtime, rows: int, cols: int, seed: int):
     seed = check_seed(seed)
     paper, turbulence = stages.empty(rt, rows * cols * 4), stages.empty(rt, rows * cols * 4)
     kernel = rt.kernel(_SOURCE, "noise_fields", stages._channel_options(1))
-    kernel(rt.queue, stages._grid(cols, rows), None, paper, turbulence, np.int32(rows),
+    kernel(rt.queue, *stages.launch(rt, cols, rows), paper, turbulence, np.int32(rows),
            np.int32(cols), np.uint32(seed))
     return paper, turbulence
 
@@ -237,7 +237,7 @@ def pigment_density(rt: Runtime, colour, rows: int, cols: int, channels: int, *,
     if output is None:
         output = stages.empty(rt, rows * cols * channels * 4)
     kernel = rt.kernel(_SOURCE, "pigment_density", stages._channel_options(channels))
-    kernel(rt.queue, stages._grid(cols, rows), None, colour, output, np.int32(rows),
+    kernel(rt.queue, *stages.launch(rt, cols, rows), colour, output, np.int32(rows),
            np.int32(cols), np.uint32(check_seed(seed)),
            np.float32(check_float("paper", paper, low=0)),
            np.float32(check_float("turbulence", turbulence, low=0)),

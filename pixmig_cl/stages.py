@@ -98,7 +98,7 @@ def read_result(rt: Runtime, buffer, shape, dtype) -> np.ndarray:
     count = int(np.prod(shape))
     if count:
         rt.kernel("store.cl", "store_image", _channel_options(1, dtype))(
-            rt.queue, (count,), None, buffer, output, np.int32(count))
+            rt.queue, *launch(rt, count), buffer, output, np.int32(count))
     return finish_host_output(rt, output, result)
 
 
@@ -111,12 +111,33 @@ def store_unpremultiplied(rt: Runtime, floats, output, shape, dtype, bounds):
     pixels = int(np.prod(shape[:-1]))
     if pixels:
         rt.kernel("store.cl", "store_unpremultiplied", _channel_options(channels, dtype))(
-            rt.queue, (pixels,), None, floats, output, np.int32(pixels), bounds)
+            rt.queue, *launch(rt, pixels), floats, output, np.int32(pixels), bounds)
     return output
 
 
 def _grid(cols: int, rows: int):
     return (max(int(cols), 1), max(int(rows), 1))
+
+
+#: Work-group shape of the launches.  Fixed, so that PoCL compiles each kernel
+#: once instead of once for every work-group size it would pick for a new image
+#: or tile size (an upsample of a size not seen before spent 1.8 s compiling);
+#: a GPU wants groups of 64 or more.  The kernels bounds-check the padding.
+LAUNCH_GROUP = 64
+
+
+def launch(rt: Runtime, cols: int, rows: int | None = None):
+    """(global, local) sizes for cols (x rows) work-items: cols padded to the group.
+
+    One-dimensional without `rows`.  Left to the device (local None) where
+    it cannot take a group of LAUNCH_GROUP.
+    """
+    if rt.device.max_work_group_size < LAUNCH_GROUP:
+        return (_grid(cols, 1)[:1] if rows is None else _grid(cols, rows)), None
+    width = -(-max(int(cols), 1) // LAUNCH_GROUP) * LAUNCH_GROUP
+    if rows is None:
+        return (width,), (LAUNCH_GROUP,)
+    return (width, max(int(rows), 1)), (LAUNCH_GROUP, 1)
 
 
 def _channel_options(channels: int, out_dtype=None) -> tuple[str, ...]:
@@ -131,7 +152,7 @@ def sobel_gradient(rt: Runtime, colour, rows: int, cols: int, channels: int):
     """Per-pixel gradient (Gx, Gy) as float2; see kernels/sobel.cl."""
     gradient = empty(rt, rows * cols * 8)
     kernel = rt.kernel("sobel.cl", "sobel_gradient", _channel_options(channels))
-    kernel(rt.queue, _grid(cols, rows), None, colour, gradient, np.int32(rows), np.int32(cols))
+    kernel(rt.queue, *launch(rt, cols, rows), colour, gradient, np.int32(rows), np.int32(cols))
     return gradient
 
 
@@ -154,7 +175,7 @@ def spring_strength(rt: Runtime, gradient, rows: int, cols: int) -> SpringBuffer
     springs = SpringBuffers(empty(rt, n_h * 4), empty(rt, n_v * 4),
                             empty(rt, n_h * 8), empty(rt, n_v * 8))
     kernel = rt.kernel("springs.cl", "spring_strength")
-    kernel(rt.queue, _grid(cols, rows), None, gradient, springs.strength_h, springs.strength_v,
+    kernel(rt.queue, *launch(rt, cols, rows), gradient, springs.strength_h, springs.strength_v,
            springs.tangent_h, springs.tangent_v, np.int32(rows), np.int32(cols))
     return springs
 
@@ -168,7 +189,7 @@ def assign_springs(rt: Runtime, springs: SpringBuffers, rows: int, cols: int,
     for name in SPRING_TABLE.names:
         packed[name] = table.get(name, 0.0)
     kernel = rt.kernel("springs.cl", "assign_springs")
-    kernel(rt.queue, _grid(cols, rows), None, springs.strength_h, springs.strength_v,
+    kernel(rt.queue, *launch(rt, cols, rows), springs.strength_h, springs.strength_v,
            springs.params_h, springs.params_v, np.int32(rows), np.int32(cols), packed)
     return springs
 
@@ -184,7 +205,7 @@ def region_springs(rt: Runtime, region_map, rows: int, cols: int,
         if count:
             cl.enqueue_fill_buffer(rt.queue, buffer, np.float32(0), 0, count * 8)
     rt.kernel("springs.cl", "region_springs")(
-        rt.queue, _grid(cols, rows), None, region_map, springs.params_h, springs.params_v,
+        rt.queue, *launch(rt, cols, rows), region_map, springs.params_h, springs.params_v,
         np.int32(rows), np.int32(cols), np.float32(damping))
     return springs
 
@@ -196,7 +217,7 @@ def cross_bilateral(rt: Runtime, values, guide, rows: int, cols: int, channels: 
     radius = stride * max(int(np.ceil(2.0 * sigma_spatial / stride)), 1)
     smoothed = empty(rt, rows * cols * 8)
     rt.kernel("smoothing.cl", "cross_bilateral", _channel_options(channels))(
-        rt.queue, _grid(cols, rows), None, values, guide, smoothed, np.int32(rows),
+        rt.queue, *launch(rt, cols, rows), values, guide, smoothed, np.int32(rows),
         np.int32(cols), np.int32(radius), np.int32(stride),
         np.float32(1.0 / (2.0 * sigma_spatial ** 2)), np.float32(1.0 / (2.0 * sigma_range ** 2)))
     return smoothed
@@ -238,25 +259,25 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
         anchor = empty(rt, 32)
     if home_pull is None:
         home_pull = empty(rt, 4)
-    grid = _grid(cols, rows)
+    grid = launch(rt, cols, rows)
     packed_h, packed_v = empty(rt, rows * (cols - 1) * 16), empty(rt, (rows - 1) * cols * 16)
     rt.kernel("forces.cl", "pack_springs")(
-        rt.queue, grid, None, springs.params_h, springs.params_v, springs.tangent_h,
+        rt.queue, *grid, springs.params_h, springs.params_v, springs.tangent_h,
         springs.tangent_v, packed_h, packed_v, np.int32(rows), np.int32(cols))
     forces = rt.kernel("forces.cl", "spring_forces")
     forces.set_args(position, packed_h, packed_v, force_h, force_v,
                     np.int32(rows), np.int32(cols), np.float32(settings["angular"]))
     constants = empty(rt, nbytes)
     rt.kernel("forces.cl", "node_constants")(
-        rt.queue, grid, None, springs.params_h, springs.params_v, constants, np.int32(rows),
+        rt.queue, *grid, springs.params_h, springs.params_v, constants, np.int32(rows),
         np.int32(cols), np.int32(bool(settings.get("mass_from_springs"))))
     step_kernel = rt.kernel("forces.cl", "relax_step")
     step_kernel.set_args(position, velocity, position_next, velocity_next, constants,
                          force_h, force_v, anchor, home_pull, np.int32(rows), np.int32(cols),
                          constants_struct)
     for step in range(iterations):
-        cl.enqueue_nd_range_kernel(rt.queue, forces, grid, None)
-        cl.enqueue_nd_range_kernel(rt.queue, step_kernel, grid, None)
+        cl.enqueue_nd_range_kernel(rt.queue, forces, *grid)
+        cl.enqueue_nd_range_kernel(rt.queue, step_kernel, *grid)
         position, position_next = position_next, position
         velocity, velocity_next = velocity_next, velocity
         forces.set_arg(0, position)
@@ -279,12 +300,12 @@ def smooth_displacement(rt: Runtime, position, rows: int, cols: int, spacing: fl
     if passes <= 0:
         return position
     kernel = rt.kernel("forces.cl", "smooth_displacement")
-    grid = _grid(cols, rows)
+    grid = launch(rt, cols, rows)
     source, spare = position, empty(rt, rows * cols * 8)
     target, other = spare, empty(rt, rows * cols * 8)
     for _ in range(passes):
         for along_rows in (1, 0):
-            kernel(rt.queue, grid, None, source, target, np.int32(rows), np.int32(cols),
+            kernel(rt.queue, *grid, source, target, np.int32(rows), np.int32(cols),
                    np.float32(spacing), np.int32(along_rows))
             source, target = target, (other if target is spare else spare)
     return source
@@ -294,7 +315,7 @@ def choose_diagonals(rt: Runtime, colour, rows: int, cols: int, channels: int):
     """Per-quad diagonal choice (uchar): 1 splits along the anti-diagonal."""
     diagonal = empty(rt, (rows - 1) * (cols - 1))
     kernel = rt.kernel("interpolate.cl", "choose_diagonals", _channel_options(channels))
-    kernel(rt.queue, _grid(cols - 1, rows - 1), None, colour, diagonal,
+    kernel(rt.queue, *launch(rt, cols - 1, rows - 1), colour, diagonal,
            np.int32(rows), np.int32(cols))
     return diagonal
 
@@ -303,7 +324,7 @@ def triangle_maps(rt: Runtime, position, diagonal, rows: int, cols: int, channel
     """Per-triangle barycentric maps of the deformed lattice (float8 per triangle)."""
     maps = empty(rt, (rows - 1) * (cols - 1) * 2 * 32)
     rt.kernel("interpolate.cl", "triangle_maps", _channel_options(channels))(
-        rt.queue, _grid(cols - 1, rows - 1), None, position, diagonal, maps, np.int32(rows),
+        rt.queue, *launch(rt, cols - 1, rows - 1), position, diagonal, maps, np.int32(rows),
         np.int32(cols))
     return maps
 
@@ -336,9 +357,9 @@ def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int,
     q_col1 = min((col0 + win_cols - 1) // spacing + margin, cols - 2)
     window_args = (np.int32(row0), np.int32(col0), np.int32(win_rows), np.int32(win_cols))
     claim = rt.kernel("interpolate.cl", "claim_pixels", _channel_options(channels))
-    quads = _grid(q_col1 - q_col0 + 1, q_row1 - q_row0 + 1)
+    quads = launch(rt, q_col1 - q_col0 + 1, q_row1 - q_row0 + 1)
     for verify in (0, 1):
-        claim(rt.queue, quads, None, position, diagonal, owner, np.int32(rows), np.int32(cols),
+        claim(rt.queue, *quads, position, diagonal, owner, np.int32(rows), np.int32(cols),
               *window_args, np.int32(q_row0), np.int32(q_col0), np.int32(verify))
     options = _channel_options(channels, out_dtype)
     extra = ()
@@ -346,10 +367,10 @@ def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int,
         options += ("-DBACKPROJECT",)
         extra = tuple(backproject) + (np.int32(rows), np.int32(cols), np.int32(spacing))
     rt.kernel("interpolate.cl", "interpolate_owned", options + (f"-DRUN={_RUN}",))(
-        rt.queue, _grid(-(-win_cols // _RUN), win_rows), None, maps, diagonal, owner, colour,
+        rt.queue, *launch(rt, -(-win_cols // _RUN), win_rows), maps, diagonal, owner, colour,
         output, np.int32(cols), *window_args, *extra)
     rt.kernel("interpolate.cl", "interpolate_rest", options)(
-        rt.queue, _grid(win_cols, win_rows), None, maps, diagonal, owner, colour, output,
+        rt.queue, *launch(rt, win_cols, win_rows), maps, diagonal, owner, colour, output,
         np.int32(rows), np.int32(cols), *window_args, np.float32(spacing),
         np.int32(search_rings), *extra)
     return output
@@ -375,16 +396,16 @@ def resample(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: in
     options = _channel_options(channels, out_dtype)
     if method == "nearest":
         rt.kernel("resample.cl", "resample_nearest", options)(
-            rt.queue, _grid(out_cols, out_rows), None, colour, output, np.int32(rows),
+            rt.queue, *launch(rt, out_cols, out_rows), colour, output, np.int32(rows),
             np.int32(cols), np.int32(out_rows), np.int32(out_cols), np.int32(scale))
         return output
     # Separable: along rows into a float plane, then along columns.
     plane = empty(rt, rows * out_cols * channels * 4)
     rt.kernel("resample.cl", "resample_rows", options)(
-        rt.queue, _grid(out_cols, rows), None, colour, plane, np.int32(rows), np.int32(cols),
+        rt.queue, *launch(rt, out_cols, rows), colour, plane, np.int32(rows), np.int32(cols),
         np.int32(out_cols), np.int32(scale), code)
     rt.kernel("resample.cl", "resample_columns", options)(
-        rt.queue, _grid(out_cols, out_rows), None, plane, output, np.int32(rows),
+        rt.queue, *launch(rt, out_cols, out_rows), plane, output, np.int32(rows),
         np.int32(out_rows), np.int32(out_cols), np.int32(scale), code)
     return output
 
@@ -397,13 +418,13 @@ def elect_springs(rt: Runtime, colour, springs: SpringBuffers, rows: int, cols: 
     flags (`elected_h`, `elected_v`, for `edge_anchors`)."""
     n_h, n_v = rows * (cols - 1), (rows - 1) * cols
     flags_h, flags_v = empty(rt, n_h), empty(rt, n_v)
-    grid = _grid(cols, rows)
+    grid = launch(rt, cols, rows)
     rt.kernel("election.cl", "elect_springs", _channel_options(channels))(
-        rt.queue, grid, None, colour, flags_h, flags_v, np.int32(rows), np.int32(cols),
+        rt.queue, *grid, colour, flags_h, flags_v, np.int32(rows), np.int32(cols),
         np.float32(floor), np.float32(peak))
     gated_h, gated_v = empty(rt, n_h * 4), empty(rt, n_v * 4)
     rt.kernel("election.cl", "gate_springs", _channel_options(channels))(
-        rt.queue, grid, None, flags_h, flags_v, springs.strength_h, springs.strength_v,
+        rt.queue, *grid, flags_h, flags_v, springs.strength_h, springs.strength_v,
         gated_h, gated_v, np.int32(rows), np.int32(cols), np.int32(reach))
     springs.strength_h, springs.strength_v = gated_h, gated_v
     springs.elected_h, springs.elected_v = flags_h, flags_v
@@ -417,7 +438,7 @@ def edge_anchors(rt: Runtime, colour, springs: SpringBuffers, rows: int, cols: i
     per node, (A.xx, A.xy, A.yy, b.x, b.y, 0, 0, 0), force = b - A p."""
     anchor = empty(rt, rows * cols * 32)
     rt.kernel("subpixel.cl", "edge_anchors", _channel_options(channels))(
-        rt.queue, _grid(cols, rows), None, colour, springs.elected_h, springs.elected_v,
+        rt.queue, *launch(rt, cols, rows), colour, springs.elected_h, springs.elected_v,
         springs.tangent_h, springs.tangent_v, anchor, np.int32(rows), np.int32(cols),
         np.float32(spacing), np.float32(gap), np.float32(stiffness), np.float32(min_contrast))
     return anchor
@@ -427,17 +448,17 @@ def home_pull(rt: Runtime, colour, rows: int, cols: int, channels: int, strength
               radius: int, full_contrast: float, coherence_low: float, coherence_high: float):
     """Per-node stiffness of the pull towards home (kernels/freedom.cl): float per node."""
     options = _channel_options(channels) + (f"-DRADIUS={int(radius)}",)
-    grid = _grid(cols, rows)
+    grid = launch(rt, cols, rows)
     tensor = empty(rt, rows * cols * 3 * 4)
     rt.kernel("freedom.cl", "pixel_tensor", options)(
-        rt.queue, grid, None, colour, tensor, np.int32(rows), np.int32(cols))
+        rt.queue, *grid, colour, tensor, np.int32(rows), np.int32(cols))
     features = empty(rt, rows * cols * (2 * channels + 3) * 4)
     rt.kernel("freedom.cl", "window_rows", options)(
-        rt.queue, grid, None, colour, tensor, features, np.int32(rows), np.int32(cols))
+        rt.queue, *grid, colour, tensor, features, np.int32(rows), np.int32(cols))
     del tensor
     pull = empty(rt, rows * cols * 4)
     rt.kernel("freedom.cl", "home_pull", options)(
-        rt.queue, grid, None, features, pull, np.int32(rows), np.int32(cols),
+        rt.queue, *grid, features, pull, np.int32(rows), np.int32(cols),
         np.float32(strength), np.float32(full_contrast), np.float32(coherence_low),
         np.float32(coherence_high))
     return pull
@@ -449,7 +470,7 @@ def fidelity_update(rt: Runtime, source, current, render, rows: int, cols: int,
     if next_colour is None:
         next_colour = empty(rt, rows * cols * channels * 4)
     rt.kernel("fidelity.cl", "fidelity_update", _channel_options(channels))(
-        rt.queue, _grid(cols, rows), None, source, current, render, next_colour,
+        rt.queue, *launch(rt, cols, rows), source, current, render, next_colour,
         np.int32(rows), np.int32(cols), np.int32(sub), np.float32(gain))
     return next_colour
 
@@ -532,7 +553,7 @@ def residual_target(rt: Runtime, source, render, rows: int, cols: int, channels:
     """source - (mean of each node's sub x sub block of `render`); kernels/backproject.cl."""
     target = empty(rt, rows * cols * channels * 4)
     rt.kernel("backproject.cl", "residual_target", _channel_options(channels))(
-        rt.queue, _grid(cols, rows), None, source, render, target, np.int32(rows),
+        rt.queue, *launch(rt, cols, rows), source, render, target, np.int32(rows),
         np.int32(cols), np.int32(sub))
     return target
 
@@ -546,7 +567,7 @@ def residual_steps(rt: Runtime, target, rows: int, cols: int, channels: int, spa
     step = rt.kernel("backproject.cl", "residual_step", _channel_options(channels))
     w = np.float32(side_weight(spacing))
     for _ in range(int(rounds)):
-        step(rt.queue, _grid(cols, rows), None, target, current, spare, np.int32(rows),
+        step(rt.queue, *launch(rt, cols, rows), target, current, spare, np.int32(rows),
              np.int32(cols), w)
         current, spare = spare, current
     return current
@@ -561,6 +582,6 @@ def backprojection_range(rt: Runtime, source, rows: int, cols: int, channels: in
     lo, hi = empty(rt, nbytes), empty(rt, nbytes)
     bounds_buf = to_device(rt, np.asarray(bounds, np.float32).reshape(2, channels))
     rt.kernel("backproject.cl", "local_range", _channel_options(channels))(
-        rt.queue, _grid(cols, rows), None, source, bounds_buf, lo, hi, np.int32(rows),
+        rt.queue, *launch(rt, cols, rows), source, bounds_buf, lo, hi, np.int32(rows),
         np.int32(cols), np.float32(slack))
     return lo, hi

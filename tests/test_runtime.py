@@ -296,3 +296,20 @@ def test_pocl_builds_use_the_inline_builtins(rt):
     assert ("-DPIXMIG_POCL" in rt.base_options) == on_pocl
     source = (Path(__file__).resolve().parents[1] / "kernels" / "builtins.h").read_text()
     assert "#if defined(__clang__) && defined(PIXMIG_POCL)" in source
+
+
+def test_launches_use_one_work_group_shape(rt):
+    """PoCL compiles a kernel once per work-group size: left to it, every new image or
+    tile size was a new compile (1.8 s for an upsample of a size not seen before)."""
+    from types import SimpleNamespace
+
+    from pixmig_cl import stages
+
+    group = stages.LAUNCH_GROUP
+    assert stages.launch(rt, 100, 7) == ((2 * group, 7), (group, 1))
+    assert stages.launch(rt, group, 1) == ((group, 1), (group, 1))
+    assert stages.launch(rt, 0, 0) == ((group, 1), (group, 1))
+    assert stages.launch(rt, 3 * group + 1) == ((4 * group,), (group,))
+    small = SimpleNamespace(device=SimpleNamespace(max_work_group_size=group // 2))
+    assert stages.launch(small, 100, 7) == ((100, 7), None)
+    assert stages.launch(small, 100) == ((100,), None)
