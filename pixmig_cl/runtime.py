@@ -444,12 +444,12 @@ def with_cpu_fallback(work, device: str | None = None, warn=None):
     The retry uses the best CPU device, after a one-line warning through
     `warn` (default: printed to stderr).  Errors on CPU devices, errors that
     are not device failures, and every error while the environment variable
-    PIXMIG_NO_CPU_FALLBACK is set, propagate unchanged.
+    PIXMIG_NO_CPU_FALLBACK is set (to anything but 0), propagate unchanged.
     """
     try:
         return work(device)
     except Exception as error:  # noqa: BLE001 - filtered just below
-        if not _device_failure(error) or os.environ.get("PIXMIG_NO_CPU_FALLBACK"):
+        if not _device_failure(error) or os.environ.get("PIXMIG_NO_CPU_FALLBACK", "0") != "0":
             raise  # (the switch: a GPU check must see the GPU's failures)
         entry = choose_device(device)
         cpus = [e for e in list_devices() if e.kind == "CPU"]

@@ -146,7 +146,12 @@ def max_tile_side(scale: int, channels: int, halo_px: int = 0) -> int:
     pass, roundup's Sobel plane), each row padded by up to 64 samples.
     """
     out_side = math.isqrt(INDEX_LIMIT // (channels + 2)) - 64
-    return max(1, out_side // scale - 2 * halo_px)
+    side = out_side // scale - 2 * halo_px
+    if side < 1:  # even a 1-px tile's halo reaches past the kernels' indices
+        raise ParameterError(f"these settings reach {halo_px} input px around each pixel, too "
+                             f"far for tiles at scale {scale}; use fewer passes, a smaller "
+                             f"region or mask, or a smaller scale")
+    return side
 
 
 @dataclass(frozen=True)

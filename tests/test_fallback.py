@@ -26,6 +26,7 @@ def fake_devices(monkeypatch):
     monkeypatch.setattr(runtime, "list_devices", _entries)
     monkeypatch.delenv("PIXMIG_DEVICE", raising=False)
     monkeypatch.delenv("PYOPENCL_CTX", raising=False)
+    monkeypatch.delenv("PIXMIG_NO_CPU_FALLBACK", raising=False)  # as device_check.sh sets
 
 
 def test_gpu_build_failure_falls_back_to_the_cpu(fake_devices):
@@ -55,6 +56,11 @@ def test_no_fallback_when_a_gpu_check_asks_for_none(fake_devices, monkeypatch):
     with pytest.raises(runtime.KernelBuildError):
         runtime.with_cpu_fallback(work, None, warn=lambda _: pytest.fail("no fallback"))
     assert calls == [None]
+    monkeypatch.setenv("PIXMIG_NO_CPU_FALLBACK", "0")  # 0 is off, as for any switch
+    calls.clear()
+    with pytest.raises(runtime.KernelBuildError):
+        runtime.with_cpu_fallback(work, None, warn=lambda _: None)
+    assert calls == [None, "1"]
 
 
 def test_allocation_failure_falls_back(fake_devices):

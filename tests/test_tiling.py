@@ -215,3 +215,14 @@ def test_lattice_strips_keep_the_render_under_the_largest_buffer(rt, rng, monkey
     assert len(job.strips) > 1
     assert (job.strip_rows + 2 * tiling.LATTICE_HALO) * 200 * 8 * 8 * 3 * 4 <= render_bytes // 2 \
         or job.strip_rows == 64
+
+
+@pytest.mark.filterwarnings("ignore:roundup. a 4x4 image")  # small on purpose
+def test_a_halo_too_wide_to_tile_is_an_error_not_a_clamp():
+    """roundup region 31 with 1000 passes at 32x reaches 487 px: a 1-px tile would still
+    index about 3.9e9 samples, so it is refused instead of clamped to 1."""
+    from pixmig_cl.checks import ParameterError
+
+    with pytest.raises(ParameterError, match="too far for tiles at scale 32"):
+        TiledUpsample(np.zeros((4, 4, 3), np.uint8), 32, method="roundup", region=31,
+                      passes=1000)

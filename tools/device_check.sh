@@ -34,22 +34,27 @@ else
     export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 fi
 "$PY" -m pixmig_cl.cli devices | tee "$OUT/devices.txt"
-if ! "$PY" - "$DEVICE" <<'PY' | tee "$OUT/chosen.txt"; then
+"$PY" - "$DEVICE" <<'PY' 2>&1 | tee "$OUT/chosen.txt"
 import sys
 from pixmig_cl.runtime import choose_device, get_runtime
-entry = choose_device(sys.argv[1])
-rt = get_runtime(sys.argv[1])
+try:
+    entry = choose_device(sys.argv[1])
+    rt = get_runtime(sys.argv[1])
+except Exception as error:  # a probe that fails is not "no GPU"
+    print(f"cannot open DEVICE={sys.argv[1]}: {type(error).__name__}: {error}")
+    sys.exit(4)
 print(f"chosen: {entry.label} ({entry.kind}); build options {' '.join(rt.base_options)}")
 sys.exit(0 if entry.kind == "GPU" else 3)
 PY
-    if [ "${ALLOW_CPU:-}" != 1 ]; then  # ALLOW_CPU=1: a dry run of the script on a CPU
-        echo "DEVICE=$DEVICE is not a GPU: nothing to check"; exit 3
-    fi
+probe=$?
+if [ "$probe" = 4 ]; then exit 4; fi
+if [ "$probe" != 0 ] && [ "${ALLOW_CPU:-}" != 1 ]; then  # ALLOW_CPU=1: a dry run on a CPU
+    echo "DEVICE=$DEVICE is not a GPU: nothing to check"; exit 3
 fi
 export PIXMIG_DEVICE=$DEVICE PIXMIG_NO_CPU_FALLBACK=1
 # Kernel references first, every failure reported (no -x); the fuzz test only
 # exercises file handling and is left to the CPU runs.
-timeout "$TESTS" "$PY" -m pytest -q -p no:cacheprovider --durations=15 \
+timeout -k 10 "$TESTS" "$PY" -m pytest -q -p no:cacheprovider --durations=15 \
     --junitxml="$OUT/tests-gpu.xml" \
     tests/test_sobel.py tests/test_springs.py tests/test_forces.py tests/test_interpolate.py \
     tests/test_resample.py tests/test_subpixel.py tests/test_freedom.py \
@@ -57,12 +62,23 @@ timeout "$TESTS" "$PY" -m pytest -q -p no:cacheprovider --durations=15 \
     tests/test_watercolor.py tests/test_enrich.py tests/test_warp.py tests/test_tiling.py \
     tests/test_end_to_end.py tests/test_quality_election.py tests/test_runtime.py \
     > "$OUT/tests-gpu.txt" 2>&1
-echo "tests on $DEVICE: exit $? ($(tail -1 "$OUT/tests-gpu.txt"))"
+tests=$?
+if [ "$tests" = 124 ] || [ "$tests" = 137 ]; then
+    echo "tests on $DEVICE: TIMED OUT after $TESTS s (raise TESTS); the log is $OUT/tests-gpu.txt"
+else
+    echo "tests on $DEVICE: exit $tests ($(tail -1 "$OUT/tests-gpu.txt"))"
+fi
 grep -E "^(FAILED|ERROR)" "$OUT/tests-gpu.txt" | head -20
+bench=0
 for device in "$DEVICE" cpu; do
-    timeout "$BENCH" "$PY" tools/bench.py --device "$device" --scales 8 \
+    timeout -k 10 "$BENCH" "$PY" tools/bench.py --device "$device" --scales 8 \
         --methods migrate bicubic --repeats 3 --no-stages --markdown \
         > "$OUT/bench-$device.md" 2>&1
-    echo "bench on $device: exit $?"
+    status=$?
+    echo "bench on $device: exit $status"
+    [ "$status" = 0 ] || bench=$status
 done
 grep -h "^| migrate\|^| bicubic" "$OUT"/bench-*.md
+# Non-zero when anything failed: the tests first, then the benchmarks.
+if [ "$tests" != 0 ]; then exit "$tests"; fi
+exit "$bench"
