@@ -200,8 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     roundup.add_argument("--mask", type=_integer, help="samples averaged per pixel (25)")
     roundup.add_argument("--gamma", type=float, help="geodesic: weight of the step term (1)")
     roundup.add_argument("--region", type=_integer,
-                         help="side of the square sampling region (odd, at most 31; default "
-                              "~sqrt(9 mask))")
+                         help="roundup: side of the square sampling region (odd, at most 31; "
+                              "default ~sqrt(9 mask))")
     roundup.add_argument("--alpha", type=float, help="weight of colour distance (0.15)")
     roundup.add_argument("--passes", type=_integer, help="roundup passes in all (2)")
     roundup.add_argument("--cross", action=argparse.BooleanOptionalAction, default=None,
@@ -852,16 +852,18 @@ def _cmd_devices(args) -> int:
     from .runtime import DeviceNotFound
 
     try:
-        chosen = choose_device(args.device)
-    except DeviceNotFound as error:  # the list is what the user needs to fix it
-        print(f"pixmig: warning: {error}", file=sys.stderr)
-        chosen = None
+        chosen, problem = choose_device(args.device), None
+    except DeviceNotFound as error:  # the list is what the user needs to fix it: list, then fail
+        chosen, problem = None, error
     for entry in entries:
         mark = "*" if entry == chosen else " "
         print(f"{mark} {entry.index}: [{entry.kind}] {entry.label}  "
               f"({entry.compute_units} compute units, {entry.global_mem / 2**30:.1f} GiB, "
               f"largest buffer {entry.max_alloc / 2**20:.0f} MiB)")
     print("(* = the device used; choose another with --device, PIXMIG_DEVICE or PYOPENCL_CTX)")
+    if problem is not None:
+        print(f"pixmig: error: {problem}", file=sys.stderr)
+        return EXIT_USAGE
     return EXIT_OK
 
 

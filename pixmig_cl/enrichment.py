@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stages
-from .checks import check_float, check_int, check_seed
+from .checks import ParameterError, check_float, check_int, check_seed
 from .imagefile import read_image
 from .runtime import Runtime, _cl, get_runtime
 from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype
@@ -35,20 +35,20 @@ def _check_names(textures) -> tuple:
     try:
         names = tuple(textures)
     except TypeError:
-        raise ValueError(f"textures must be a list of names or paths, got {textures!r}") from None
+        raise ParameterError(f"textures must be a list of names or paths, got {textures!r}") from None
     for name in names:
         if not isinstance(name, (str, Path)):
-            raise ValueError(f"a texture is a name or a path, got {name!r}")
+            raise ParameterError(f"a texture is a name or a path, got {name!r}")
         if isinstance(name, str) and name in KNOWN:
             continue
         if not Path(name).exists():
             if isinstance(name, Path) or Path(name).suffix or "/" in name or "\\" in name:
-                raise ValueError(f"texture file {str(name)!r} does not exist; give an existing "
+                raise ParameterError(f"texture file {str(name)!r} does not exist; give an existing "
                                  f"image file or one of {', '.join(KNOWN)}")
-            raise ValueError(f"unknown texture {str(name)!r}: use one of "
+            raise ParameterError(f"unknown texture {str(name)!r}: use one of "
                              f"{', '.join(KNOWN)} or the path of an existing image file")
     if len(names) < 2:
-        raise ValueError(f"enrichment needs at least 2 textures, got {len(names)} "
+        raise ParameterError(f"enrichment needs at least 2 textures, got {len(names)} "
                          f"({', '.join(map(str, names)) or 'none'}): the thesis blends them by "
                          f"brightness; to use one texture everywhere, give it twice")
     return names

@@ -193,8 +193,10 @@ def _match(spec: str, entries: list[DeviceEntry]) -> DeviceEntry:
         if index < len(entries):
             return entries[index]
         raise DeviceNotFound(
-            f"device index {index} does not exist; there are {len(entries)} (0 to "
-            f"{len(entries) - 1}), listed by `pixmig devices` or pixmig_cl.list_devices()")
+            f"device index {index} does not exist; "
+            + ("there is 1 (index 0)" if len(entries) == 1
+               else f"there are {len(entries)} (0 to {len(entries) - 1})")
+            + ", listed by `pixmig devices` or pixmig_cl.list_devices()")
     lowered = spec.lower()
     hits = [e for e in entries if lowered in e.label.lower() or lowered == e.kind.lower()]
     if not hits:

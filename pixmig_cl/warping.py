@@ -324,8 +324,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     elif settings.strength > 0 and labels.size and labels.min() == labels.max():
         # One rest length everywhere: the lattice shrinks evenly and nothing moves.
         if given_labels and min(rows, cols) > 8:  # from `segment` too, as the CLI's are
-            advice = (f"the labels name one region; from `segment`, use a segment size well "
-                      f"below {min(rows, cols)}")
+            advice = (f"the labels name one region; a segment size well below "
+                      f"{min(rows, cols)} gives more")
         elif given_labels:
             advice = "the labels name one region"
         elif min(rows, cols) > 8:

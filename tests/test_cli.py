@@ -794,8 +794,10 @@ def test_devices_lists_even_when_the_environment_names_none(capsys, monkeypatch)
     """`pixmig devices` is what the error suggests: it must not fail the same way."""
     monkeypatch.setenv("PIXMIG_DEVICE", "no-such-device")
     code, out, err = run(["devices"], capsys)
-    assert code == 0 and "0: [" in out and "*" not in out.split("(* =")[0], out
-    assert err.startswith("pixmig: warning: PIXMIG_DEVICE='no-such-device'"), err
+    # The list, to fix it from; then the one-line error and exit 2, as everywhere.
+    assert code == 2 and "0: [" in out and "*" not in out.split("(* =")[0], out
+    assert err.startswith("pixmig: error: PIXMIG_DEVICE='no-such-device'"), err
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_batch_warnings_name_their_file_and_a_folder_in_the_way_fails(tmp_path, rng, capsys):
@@ -954,4 +956,4 @@ def test_variations_show_each_warning_once(tmp_path, capsys):
     code, _, err = run(["warp", src, tmp_path / "v.png", "--variations", "4", "--seed", "3",
                         "-q"], capsys)
     assert code == 0 and err.count("is one region, so nothing moves") == 1, err
-    assert "use a segment size well below 30" in err  # the CLI's own labels: advice that fits
+    assert "a segment size well below 30 gives more" in err  # the CLI's own labels

@@ -144,8 +144,8 @@ def test_warp_labels_are_renumbered_when_their_numbers_pass_the_pixel_count():
     want = pixmig_cl.warp(image, seed=1, labels=labels)
     spread = labels.astype(np.uint64) * np.uint64(10**9)  # the same regions, same order
     assert np.array_equal(pixmig_cl.warp(image, seed=1, labels=spread), want)
-    with pytest.warns(UserWarning, match="the labels name one region; from `segment`, use a "
-                                         "segment size well below 24"):
+    with pytest.warns(UserWarning, match="the labels name one region; a segment size well "
+                                         "below 24 gives more"):
         one = pixmig_cl.warp(image, seed=1, labels=np.full((24, 24), 2**63, np.uint64))
         assert np.array_equal(one, pixmig_cl.warp(image, seed=1,
                                                   labels=np.zeros((24, 24), int)))
@@ -301,3 +301,13 @@ def test_whole_number_floats_are_taken_for_8_or_16_bit_data():
         pixmig_cl.upsample(np.ones((4, 4), np.float32), 2, method="nearest")  # 0 and 1 only
         classes = np.arange(12, dtype=np.float32).reshape(3, 4) % 5  # a class map, 0-4
         pixmig_cl.upsample(classes, 2, method="nearest")
+
+
+def test_bad_texture_lists_are_parameter_errors():
+    import pixmig_cl
+
+    image = np.zeros((4, 4, 3), np.uint8)
+    for textures, needle in ((("noise",), "needs at least 2 textures"), (5, "list of names"),
+                             (("noise", 3), "a name or a path"), (("noise", "nope"), "unknown")):
+        with pytest.raises(ParameterError, match=needle):
+            pixmig_cl.enrich(image, textures=textures)

@@ -19,3 +19,15 @@ def test_bench_stage_pipeline_equals_upsample(rng):
     names = [name for name, _ in table]
     assert any(name.startswith("relax") for name in names) and "download" in names
     assert all(seconds >= 0 for _, seconds in table)
+
+
+def test_the_memory_tool_runs_its_job():
+    """README cites tools/memory.py; it had passed an option the command refuses."""
+    import subprocess
+
+    tools = Path(__file__).resolve().parent.parent / "tools"
+    done = subprocess.run([sys.executable, str(tools / "memory.py"), "--megapixels", "0.01",
+                           "--scale", "2", "--method", "bicubic"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert ", exit 0" in done.stdout and "peak RSS" in done.stdout, done.stdout

@@ -55,7 +55,7 @@ def main(argv=None) -> int:
     iio.imwrite(source, photo)
     target = folder / f"photo-{args.method}-{args.scale}x.{args.format}"
     command = [sys.executable, "-m", "pixmig_cl.cli", "upsample", str(source), str(target),
-               "--scale", str(args.scale), "--method", args.method, "--overwrite",
+               "--scale", str(args.scale), "--method", args.method,
                *args.extra.split()]
     start = time.perf_counter()
     done = subprocess.run(command)
