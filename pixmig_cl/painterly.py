@@ -7,12 +7,10 @@ device-level functions take and return float32 interleaved buffers, like
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 
 from . import stages
-from .checks import check_bool, check_float, check_int, check_seed
+from .checks import check_bool, check_float, check_int, check_seed, warn_caller
 from .runtime import Runtime, _cl, get_runtime
 from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype, has_alpha
 
@@ -216,9 +214,9 @@ def _warn_if_erased(rt: Runtime, before, after, rows, cols, channels, size, advi
     if fraction > ERASED_WARNING_FRACTION:
         who, _, what = advice.partition(": ")
         what_filter = "filter" if who == "watercolor" else "watercolor filter"
-        warnings.warn(f"{who}: the size-{size} {what_filter} erased thin features "
-                      f"({100 * fraction:.1f} % of the pixels moved by over half their range: "
-                      f"line art or text?); {what}", UserWarning, stacklevel=4)
+        warn_caller(f"{who}: the size-{size} {what_filter} erased thin features "
+                    f"({100 * fraction:.1f} % of the pixels moved by over half their range: "
+                    f"line art or text?); {what}")
 
 
 def noise_fields(rt: Runtime, rows: int, cols: int, seed: int):

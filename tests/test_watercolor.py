@@ -406,3 +406,15 @@ def test_floats_beyond_0_1_are_measured_against_their_own_range():
     drawing[::10, :] = 0  # line art on the same scale still warns
     with pytest.warns(UserWarning, match="erased thin features"):
         wc.watercolor(drawing, size=3)
+
+
+def test_the_erased_lines_warning_points_at_the_callers_line():
+    import pixmig_cl
+
+    drawing = np.full((40, 40), 1.0, np.float32)
+    drawing[::8, :] = 0
+    for call in (lambda: wc.watercolor(drawing, size=3),
+                 lambda: pixmig_cl.warp(drawing, seed=1, segment_size=10, iterations=2)):
+        with pytest.warns(UserWarning, match="erased thin features") as got:
+            call()
+        assert [w.filename for w in got if "erased" in str(w.message)] == [__file__]
