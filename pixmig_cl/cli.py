@@ -361,11 +361,13 @@ def _while_showing_time(label: str, quiet: bool, work):
     return outcome["value"]
 
 
-def _write_output(args, image):
-    """`args.output` written atomically, with the ICC colour profile of `args.input`."""
-    from .imagefile import read_icc_profile, write_image
+def _write_output(args, image, sheet: bool = False):
+    """`args.output` written atomically, with the ICC colour profile of `args.input`, and
+    its EXIF (camera, date...) unless the output is a `sheet` of several pictures."""
+    from .imagefile import read_exif, read_icc_profile, write_image
 
-    write_image(args.output, image, icc_profile=read_icc_profile(args.input))
+    write_image(args.output, image, icc_profile=read_icc_profile(args.input),
+                exif=None if sheet else read_exif(args.input))
 
 
 def _check_paths(input_path, output_path):
@@ -460,8 +462,8 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     (`runtime.with_cpu_fallback`).  `bars` False keeps the progress quiet
     (parallel jobs).
     """
-    from .imagefile import (check_format_holds, convert_depth, read_icc_profile, read_image,
-                            write_image_bands)
+    from .imagefile import (check_format_holds, convert_depth, read_exif, read_icc_profile,
+                            read_image, write_image_bands)
     from .runtime import with_cpu_fallback
     from .tiling import TiledUpsample
 
@@ -469,7 +471,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     _check_output_size(input_path, output_path, args.scale)
     image = read_image(input_path)
     check_format_holds(output_path, 1 if image.ndim == 2 else image.shape[2])
-    profile = read_icc_profile(input_path)
+    profile, exif = read_icc_profile(input_path), read_exif(input_path)
     start = time.perf_counter()
     quiet = args.quiet or not bars
 
@@ -493,7 +495,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
             bands = ((row, convert_depth(band, dtype)) for row, band in bands)
         write_image_bands(output_path, job.out_shape, dtype, (band for _, band in bands),
                           quality=args.jpeg_quality, compression=args.png_compression,
-                          icc_profile=profile, lossless=args.webp_lossless)
+                          icc_profile=profile, lossless=args.webp_lossless, exif=exif)
         return job
 
     job = with_cpu_fallback(run, args.device)
@@ -923,7 +925,7 @@ def _cmd_compare(args) -> int:
     start = time.perf_counter()
     sheet, used = compare_sheet(image, args.scale, methods=methods, crop=crop,
                                 columns=args.columns, device=args.device, return_crop=True)
-    _write_output(args, sheet)
+    _write_output(args, sheet, sheet=True)
     if not args.quiet:
         print(f"wrote {args.output} ({sheet.shape[1]}x{sheet.shape[0]}; crop "
               f"{','.join(map(str, used))} of the {image.shape[1]}x{image.shape[0]} input; "
@@ -979,7 +981,8 @@ def _cmd_warp(args) -> int:
                                  **options))
             variations(len(pictures), len(seeds))
     if args.variations > 1:
-        _write_output(args, contact_sheet(pictures, [f"seed {s}" for s in seeds]))
+        _write_output(args, contact_sheet(pictures, [f"seed {s}" for s in seeds]),
+                      sheet=True)
     else:
         _write_output(args, pictures[0])
     which = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seed}"
@@ -1044,7 +1047,8 @@ def _cmd_segments(args) -> int:
     warped = warp(image, picture=marked, seed=args.seed, style="none", labels=labels,
                   device=args.device, **_lattice_options(args))
     _write_output(args, contact_sheet([marked, warped],
-                                           ["SLIC regions", f"warped (seed {args.seed})"], 2))
+                                      ["SLIC regions", f"warped (seed {args.seed})"], 2),
+                  sheet=True)
     if not args.quiet:
         print(f"wrote {args.output}: {_count(labels.max() + 1, 'region')}", file=sys.stderr)
     return EXIT_OK

@@ -754,6 +754,36 @@ def read_icc_profile(path) -> bytes | None:
     return bytes(profile) if profile else None
 
 
+#: EXIF tags that a result must not carry over: Orientation (the pixels are
+#: turned already: a viewer would turn them again), the pixel dimensions and
+#: the thumbnail's pointers (the thumbnail itself is dropped).
+_EXIF_STALE = (0x0112, 0xA002, 0xA003, 0x0201, 0x0202)
+
+
+def read_exif(path) -> bytes | None:
+    """The file's EXIF block for the result (camera, date, exposure...), or None.
+
+    Read through Pillow's header only, for JPEG, PNG, WebP and TIFF; the
+    Orientation is removed, since reading applies it, and so are the pixel
+    dimensions.  Unreadable EXIF gives None, as for no EXIF.
+    """
+    path = Path(path)
+    try:
+        with _quiet_decoders(), _open_pillow(path, 0) as image:
+            exif = image.getexif()
+            if not exif:
+                return None
+            for tag in _EXIF_STALE:
+                exif.pop(tag, None)
+            details = exif.get_ifd(0x8769)  # the Exif sub-IFD: where the dimensions are
+            for tag in _EXIF_STALE:
+                details.pop(tag, None)
+            data = exif.tobytes()
+    except Exception:  # noqa: BLE001 - no EXIF is the safe answer; read_image reports errors
+        return None
+    return data if len(data) > 8 else None
+
+
 def _profile_fits(profile: bytes | None, channels: int) -> bool:
     """Whether an ICC profile describes images of `channels` (its colour space, bytes 16-20)."""
     if not profile or len(profile) < 128:
@@ -901,7 +931,8 @@ def _atomic_write(path: Path, write) -> Path:
 
 
 def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int = 3,
-                icc_profile: bytes | None = None, lossless: bool = False) -> Path:
+                icc_profile: bytes | None = None, lossless: bool = False,
+                exif: bytes | None = None) -> Path:
     """Write `image` to `path` atomically: a temporary file, then a rename.
 
     A failure leaves no partial file behind.  Formats that cannot hold the
@@ -910,7 +941,8 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     and WebP; `lossless` makes WebP lossless (every format but JPEG is).
     `icc_profile` is embedded in PNG, JPEG, WebP and TIFF files when it
     describes the image's colour space (RGB or grey); else dropped, with a
-    warning where the format cannot hold one (BMP).
+    warning where the format cannot hold one (BMP).  `exif` (from
+    `read_exif`) goes into PNG, JPEG and WebP files.
     """
     path = Path(path)
     fmt = image_format(path)
@@ -926,7 +958,8 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
 
     def write(handle):
         if fmt == "PNG":
-            _write_png_rows(handle, image.shape, image.dtype, [image], compression, profile)
+            _write_png_rows(handle, image.shape, image.dtype, [image], compression, profile,
+                            exif)
             return
         import imageio.v3 as iio
 
@@ -940,6 +973,8 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
                       "extrasamples": ["unassalpha"]}
         if profile is not None and fmt in ("JPEG", "WebP"):
             kwargs["icc_profile"] = profile
+        if exif and fmt in ("JPEG", "WebP"):
+            kwargs["exif"] = exif
         elif profile is not None and fmt == "TIFF":
             kwargs["iccprofile"] = profile
         plugin = "tifffile" if fmt == "TIFF" else "pillow"
@@ -951,7 +986,7 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
 
 def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
                       compression: int = 3, icc_profile: bytes | None = None,
-                      lossless: bool = False) -> Path:
+                      lossless: bool = False, exif: bytes | None = None) -> Path:
     """Write an image that arrives as row bands, top to bottom, atomically.
 
     `shape` and `dtype` are the whole image's; `bands` yields arrays of
@@ -970,7 +1005,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
             whole[row:row + len(band)] = band
             row += len(band)
         return write_image(path, whole, quality=quality, compression=compression,
-                           icc_profile=icc_profile, lossless=lossless)
+                           icc_profile=icc_profile, lossless=lossless, exif=exif)
     # The target depth (and the alpha check) as write_image decides them, warned once.
     target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
     converted = (convert_depth(np.asarray(band), target) for band in bands)
@@ -979,7 +1014,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
 
     def write(handle):
         if fmt == "PNG":
-            _write_png_rows(handle, shape, target, converted, compression, profile)
+            _write_png_rows(handle, shape, target, converted, compression, profile, exif)
         else:
             _write_tiff_rows(handle, shape, target, converted, profile)
 
@@ -1043,7 +1078,8 @@ def _png_pieces(shape, dtype, bands):
         yield filtered
 
 
-def _write_png_rows(handle, shape, dtype, bands, compression: int, icc_profile=None):
+def _write_png_rows(handle, shape, dtype, bands, compression: int, icc_profile=None,
+                    exif=None):
     """PNG written band by band: 8 or 16 bits, grey, grey+alpha, RGB or RGBA.
 
     The zlib stream is made like pigz makes it: pieces of rows are deflated
@@ -1064,6 +1100,8 @@ def _write_png_rows(handle, shape, dtype, bands, compression: int, icc_profile=N
                                             _PNG_COLOUR_TYPES[channels], 0, 0, 0))
     if icc_profile:
         _png_chunk(handle, b"iCCP", b"ICC profile\0\0" + zlib.compress(icc_profile))
+    if exif:  # eXIf holds the TIFF-format block, without JPEG's "Exif\0\0" prefix
+        _png_chunk(handle, b"eXIf", exif[6:] if exif.startswith(b"Exif\0\0") else exif)
     level = int(compression)
     workers = max(1, min(os.cpu_count() or 1, 8))
     checksum = 1
@@ -1200,7 +1238,7 @@ def same_file(a, b) -> bool:
         return False
 
 
-__all__ = ["check_format_holds", "read_icc_profile", "read_image", "write_image", "write_image_bands",
+__all__ = ["check_format_holds", "read_icc_profile", "read_exif", "read_image", "write_image", "write_image_bands",
            "convert_depth", "ImageFileError", "FORMATS", "same_file", "ImageWriteError", "image_size", "check_output_size",
            "check_output_path", "set_limits", "get_limits", "limits", "DEFAULT_MAX_PIXELS",
            "DEFAULT_MAX_OUTPUT_PIXELS"]

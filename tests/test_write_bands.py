@@ -150,3 +150,53 @@ def test_webp_lossless_keeps_every_pixel(tmp_path, rng, capsys):
         assert cli.main(["upsample", str(source), str(out), "-s", "1", "-m", "nearest", "-q",
                          "--jpeg-quality", "100", *flags]) == 0
         assert np.array_equal(read_image(out), drawing) == exact  # quality 100 is still lossy
+
+
+def _photo_with_exif(path, rng, orientation=6):
+    from PIL import Image
+
+    exif = Image.Exif()
+    exif[0x010F], exif[0x0110], exif[0x0132] = "Canon", "EOS R5", "2026:12:13 10:00:00"
+    exif[0x0112] = orientation
+    details = exif.get_ifd(0x8769)
+    details[0xA002], details[0xA003], details[0x829A] = 30, 20, (1, 250)
+    photo = rng.integers(0, 256, (20, 30, 3), dtype=np.uint8)
+    Image.fromarray(photo).save(path, exif=exif.tobytes(), quality=95)
+
+
+@pytest.mark.parametrize("suffix", [".jpg", ".png", ".webp"])
+def test_exif_is_carried_without_its_orientation(tmp_path, rng, suffix):
+    """Camera, date and exposure stay; the Orientation goes, or a viewer would turn the
+    already upright pixels again; the old pixel dimensions go too."""
+    from PIL import Image
+
+    from pixmig_cl import cli
+    from pixmig_cl.imagefile import read_image
+
+    source = tmp_path / "shot.jpg"
+    _photo_with_exif(source, rng)
+    out = tmp_path / f"big{suffix}"
+    assert cli.main(["upsample", str(source), str(out), "-s", "2", "-q"]) == 0
+    exif = Image.open(out).getexif()
+    assert (exif.get(0x010F), exif.get(0x0110), exif.get(0x0132)) == (
+        "Canon", "EOS R5", "2026:12:13 10:00:00")
+    assert 0x0112 not in exif
+    details = exif.get_ifd(0x8769)
+    assert details.get(0x829A) == (1, 250) and 0xA002 not in details and 0xA003 not in details
+    assert read_image(out).shape == (60, 40, 3)  # turned once, on reading the source
+
+
+def test_exif_follows_single_pictures_not_sheets(tmp_path, rng):
+    from PIL import Image
+
+    from pixmig_cl import cli
+
+    source = tmp_path / "shot.jpg"
+    _photo_with_exif(source, rng, orientation=1)
+    commands = {"wash.jpg": ["watercolor"], "painted.jpg": ["warp", "--seed", "1"],
+                "sheet.png": ["compare", "-s", "2", "--methods", "nearest,bicubic"]}
+    for name, command in commands.items():
+        assert cli.main([command[0], str(source), str(tmp_path / name), "-q", *command[1:]]) == 0
+    assert Image.open(tmp_path / "wash.jpg").getexif().get(0x010F) == "Canon"
+    assert Image.open(tmp_path / "painted.jpg").getexif().get(0x010F) == "Canon"
+    assert not Image.open(tmp_path / "sheet.png").getexif()
