@@ -754,30 +754,36 @@ def read_icc_profile(path) -> bytes | None:
     return bytes(profile) if profile else None
 
 
-#: EXIF tags that a result must not carry over: Orientation (the pixels are
-#: turned already: a viewer would turn them again), the pixel dimensions and
-#: the thumbnail's pointers (the thumbnail itself is dropped).
-_EXIF_STALE = (0x0112, 0xA002, 0xA003, 0x0201, 0x0202)
+#: EXIF tags of the main directory that a result keeps: what describes the
+#: photo (description, camera, software, date, artist, copyright) and the
+#: pointers to the Exif and GPS directories.  Not the Orientation (the pixels
+#: are turned already: a viewer would turn them again), nor a TIFF's own
+#: layout tags (sizes, strips, sample format), which Pillow reports as EXIF.
+_EXIF_KEPT = (0x010E, 0x010F, 0x0110, 0x0131, 0x0132, 0x013B, 0x8298, 0x8769, 0x8825)
+#: ... and of the Exif directory, all but the old pixel dimensions.
+_EXIF_STALE = (0xA002, 0xA003)
 
 
 def read_exif(path) -> bytes | None:
     """The file's EXIF block for the result (camera, date, exposure...), or None.
 
-    Read through Pillow's header only, for JPEG, PNG, WebP and TIFF; the
-    Orientation is removed, since reading applies it, and so are the pixel
-    dimensions.  Unreadable EXIF gives None, as for no EXIF.
+    Read through Pillow's header only, for JPEG, PNG, WebP and TIFF; only the
+    tags that describe the photo are kept (`_EXIF_KEPT`): not the
+    Orientation, which reading applies, nor the pixel dimensions.
+    Unreadable EXIF gives None, as for no EXIF.
     """
     path = Path(path)
     try:
         with _quiet_decoders(), _open_pillow(path, 0) as image:
             exif = image.getexif()
-            if not exif:
-                return None
-            for tag in _EXIF_STALE:
-                exif.pop(tag, None)
-            details = exif.get_ifd(0x8769)  # the Exif sub-IFD: where the dimensions are
+            details = exif.get_ifd(0x8769)  # the Exif directory: where the dimensions are
+            for tag in list(exif):
+                if tag not in _EXIF_KEPT:
+                    del exif[tag]
             for tag in _EXIF_STALE:
                 details.pop(tag, None)
+            if not exif:
+                return None
             data = exif.tobytes()
     except Exception:  # noqa: BLE001 - no EXIF is the safe answer; read_image reports errors
         return None

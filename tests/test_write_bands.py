@@ -200,3 +200,20 @@ def test_exif_follows_single_pictures_not_sheets(tmp_path, rng):
     assert Image.open(tmp_path / "wash.jpg").getexif().get(0x010F) == "Canon"
     assert Image.open(tmp_path / "painted.jpg").getexif().get(0x010F) == "Canon"
     assert not Image.open(tmp_path / "sheet.png").getexif()
+
+
+def test_a_tiffs_layout_tags_are_not_exif(tmp_path, rng):
+    """Pillow reports a TIFF's own tags (sizes, strips) as EXIF; only the camera's pass."""
+    import tifffile
+    from PIL import Image
+
+    from pixmig_cl import cli
+
+    photo = rng.integers(0, 256, (16, 24, 3), dtype=np.uint8)
+    tifffile.imwrite(tmp_path / "scan.tif", photo, photometric="rgb",
+                     extratags=[(0x010F, "s", 0, "Nikon", True)])
+    assert cli.main(["upsample", str(tmp_path / "scan.tif"), str(tmp_path / "big.jpg"),
+                     "-s", "2", "-q"]) == 0
+    exif = Image.open(tmp_path / "big.jpg").getexif()
+    assert exif.get(0x010F) == "Nikon"
+    assert not set(exif) & {0x0100, 0x0101, 0x0111, 0x0117}  # width, height, strips
