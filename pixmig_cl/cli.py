@@ -121,6 +121,17 @@ def _lattice_options(args) -> dict:
                 iterations=args.iterations, smooth=not args.no_smooth, unbuckle=args.unbuckle)
 
 
+def _add_output_options(parser):
+    """How the output file is encoded: every command that writes one takes these."""
+    parser.add_argument("--png-compression", type=_compression, default=3, metavar="0-9",
+                        help="zlib level of PNG outputs (default 3: fast, near level 6's "
+                             "size)")
+    parser.add_argument("--jpeg-quality", type=_quality, default=95, metavar="1-100",
+                        help="quality of JPEG and WebP outputs (default 95)")
+    parser.add_argument("--webp-lossless", action="store_true",
+                        help="write WebP outputs lossless (default: lossy at --jpeg-quality)")
+
+
 def _add_device(parser):
     parser.add_argument("--device", help="OpenCL device: index or part of its name "
                         "(see `pixmig devices`); default: PIXMIG_DEVICE, PYOPENCL_CTX, "
@@ -188,12 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("--jobs", "-j", type=_integer, default=1, metavar="N",
                     help="batch mode: files processed in parallel, each in its own process "
                          "(default 1)")
-    up.add_argument("--png-compression", type=_compression, default=3, metavar="0-9",
-                    help="zlib level of PNG outputs (default 3: fast, near level 6's size)")
-    up.add_argument("--jpeg-quality", type=_quality, default=95, metavar="1-100",
-                    help="quality of JPEG and WebP outputs (default 95)")
-    up.add_argument("--webp-lossless", action="store_true",
-                    help="write WebP outputs lossless (default: lossy at --jpeg-quality)")
+    _add_output_options(up)
     _add_migrate_options(up)
     roundup = up.add_argument_group(
         "roundup and geodesic (thesis ch. 3; defaults: cross-filtered, roundup 2 passes)")
@@ -219,6 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
     lattice.add_argument("input", metavar="IN")
     lattice.add_argument("output", metavar="OUT")
     _add_migrate_options(lattice)
+    _add_output_options(lattice)
 
     warp = commands.add_parser(
         "warp", help="painterly warp: SLIC regions, random springs, watercolor",
@@ -241,6 +248,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="upsample with migrate by this factor first (default 1); the "
                            "segment and watercolor sizes are then in upsampled pixels")
     _add_device(warp)
+    _add_output_options(warp)
     warp.add_argument("--quiet", "-q", action="store_true",
                       help="no progress or report; a fresh seed is still printed")
 
@@ -255,6 +263,7 @@ def build_parser() -> argparse.ArgumentParser:
     water.add_argument("--seed", type=int, default=0,
                        help="seed of the paper and pigment noise (default 0)")
     _add_device(water)
+    _add_output_options(water)
     water.add_argument("--quiet", "-q", action="store_true")
 
     enrich = commands.add_parser("enrich", help="add fine texture to an image",
@@ -269,6 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     enrich.add_argument("--seed", type=int, default=0,
                         help="seed of the texture order (default 0)")
     _add_device(enrich)
+    _add_output_options(enrich)
     enrich.add_argument("--quiet", "-q", action="store_true")
 
     segments = commands.add_parser(
@@ -279,6 +289,7 @@ def build_parser() -> argparse.ArgumentParser:
     segments.add_argument("--seed", type=int, default=1, help="warp seed (default 1)")
     _add_lattice_options(segments)
     _add_device(segments)
+    _add_output_options(segments)
     segments.add_argument("--quiet", "-q", action="store_true")
 
     devices = commands.add_parser("devices", help="list OpenCL devices")
@@ -303,6 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--columns", type=_integer,
                          help="panels per row (default: one row up to 4, else two rows)")
     _add_device(compare)
+    _add_output_options(compare)
     compare.add_argument("--quiet", "-q", action="store_true")
 
     demo = commands.add_parser(
@@ -367,7 +379,8 @@ def _write_output(args, image, sheet: bool = False):
     from .imagefile import read_exif, read_icc_profile, write_image
 
     write_image(args.output, image, icc_profile=read_icc_profile(args.input),
-                exif=None if sheet else read_exif(args.input))
+                exif=None if sheet else read_exif(args.input), quality=args.jpeg_quality,
+                compression=args.png_compression, lossless=args.webp_lossless)
 
 
 def _check_paths(input_path, output_path):

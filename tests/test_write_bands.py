@@ -217,3 +217,27 @@ def test_a_tiffs_layout_tags_are_not_exif(tmp_path, rng):
     exif = Image.open(tmp_path / "big.jpg").getexif()
     assert exif.get(0x010F) == "Nikon"
     assert not set(exif) & {0x0100, 0x0101, 0x0111, 0x0117}  # width, height, strips
+
+
+@pytest.mark.parametrize("command", [["watercolor", "--size", "1"], ["enrich", "--strength", "0"],
+                                     ["warp", "--seed", "1", "--strength", "0", "--style", "none"]])
+def test_every_command_writes_webp_lossless_when_asked(tmp_path, rng, command):
+    """Encoding options were upsample's only: the others wrote lossy WebP at quality 95."""
+    from pixmig_cl import cli
+    from pixmig_cl.imagefile import read_image, write_image
+
+    image = rng.integers(0, 256, (16, 20, 3), dtype=np.uint8)
+    source = tmp_path / "in.png"
+    write_image(source, image)
+    name, options = command[0], command[1:]
+    for flags, exact in (([], False), (["--webp-lossless"], True)):
+        out = tmp_path / f"out{len(flags)}.webp"
+        assert cli.main([name, str(source), str(out), "-q", *options, *flags]) == 0
+        assert np.array_equal(read_image(out), image) == exact
+    sizes = []
+    for quality in ("5", "95"):
+        out = tmp_path / f"q{quality}.jpg"
+        assert cli.main([name, str(source), str(out), "-q", *options,
+                         "--jpeg-quality", quality]) == 0
+        sizes.append(out.stat().st_size)
+    assert sizes[0] < sizes[1]  # --jpeg-quality reached the encoder
