@@ -755,11 +755,16 @@ def read_icc_profile(path) -> bytes | None:
 
 
 #: EXIF tags of the main directory that a result keeps: what describes the
-#: photo (description, camera, software, date, artist, copyright) and the
+#: photo (description, camera, date, artist, copyright) and the
 #: pointers to the Exif and GPS directories.  Not the Orientation (the pixels
 #: are turned already: a viewer would turn them again), nor a TIFF's own
 #: layout tags (sizes, strips, sample format), which Pillow reports as EXIF.
-_EXIF_KEPT = (0x010E, 0x010F, 0x0110, 0x0131, 0x0132, 0x013B, 0x8298, 0x8769, 0x8825)
+_EXIF_KEPT = (0x010E, 0x010F, 0x0110, 0x0132, 0x013B, 0x8298, 0x8769, 0x8825)
+#: ImageDescription written by a program, not a person: tifffile's shape JSON,
+#: OME-XML, ImageJ's header (they hold the old dimensions).
+_MACHINE_DESCRIPTIONS = ('{"shape"', "<?xml", "<OME", "ImageJ=")
+#: JPEG's APP1 segment holds at most 65533 bytes, "Exif\0\0" included.
+_JPEG_EXIF_LIMIT = 65533
 #: ... and of the Exif directory, all but the old pixel dimensions.
 _EXIF_STALE = (0xA002, 0xA003)
 
@@ -776,12 +781,17 @@ def read_exif(path) -> bytes | None:
     try:
         with _quiet_decoders(), _open_pillow(path, 0) as image:
             exif = image.getexif()
-            details = exif.get_ifd(0x8769)  # the Exif directory: where the dimensions are
+            if 0x8769 in exif:  # the Exif directory: where the dimensions are
+                details = exif.get_ifd(0x8769)
+                for tag in _EXIF_STALE:
+                    details.pop(tag, None)
             for tag in list(exif):
                 if tag not in _EXIF_KEPT:
                     del exif[tag]
-            for tag in _EXIF_STALE:
-                details.pop(tag, None)
+            description = exif.get(0x010E)
+            if isinstance(description, str) and description.lstrip().startswith(
+                    _MACHINE_DESCRIPTIONS):
+                del exif[0x010E]
             if not exif:
                 return None
             data = exif.tobytes()
@@ -961,6 +971,13 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
 
         say(f"pixmig: warning: {path}: BMP cannot hold the input's ICC colour profile, so "
             f"it is left out; write PNG, TIFF, JPEG or WebP to keep it")
+    if exif and fmt == "JPEG" and len(exif) > _JPEG_EXIF_LIMIT:
+        from .progress import say
+
+        say(f"pixmig: warning: {path}: the input's EXIF ({len(exif)} bytes) is larger than "
+            f"JPEG can hold ({_JPEG_EXIF_LIMIT}), so it is left out; write PNG or WebP to "
+            f"keep it")
+        exif = None
 
     def write(handle):
         if fmt == "PNG":

@@ -241,3 +241,46 @@ def test_every_command_writes_webp_lossless_when_asked(tmp_path, rng, command):
                          "--jpeg-quality", quality]) == 0
         sizes.append(out.stat().st_size)
     assert sizes[0] < sizes[1]  # --jpeg-quality reached the encoder
+
+
+def test_exif_too_large_for_jpeg_is_left_out_with_a_warning(tmp_path, rng, capsys):
+    from PIL import Image
+
+    from pixmig_cl import cli
+
+    exif = Image.Exif()
+    exif[0x010F] = "Canon"
+    exif.get_ifd(0x8769)[0x9286] = b"ASCII\0\0\0" + b"x" * 100_000  # a long UserComment
+    source = tmp_path / "big-exif.png"
+    Image.fromarray(rng.integers(0, 256, (12, 10, 3), dtype=np.uint8)).save(
+        source, exif=exif.tobytes())
+    for name in ("out.jpg", "out.png"):
+        assert cli.main(["upsample", str(source), str(tmp_path / name), "-s", "1", "-q"]) == 0
+    err = capsys.readouterr().err
+    assert err.count("is larger than JPEG can hold (65533), so it is left out") == 1, err
+    assert not Image.open(tmp_path / "out.jpg").getexif()
+    assert Image.open(tmp_path / "out.png").getexif().get(0x010F) == "Canon"  # PNG keeps it
+
+
+def test_machine_descriptions_and_empty_directories_are_not_carried(tmp_path, rng):
+    """pixmig's own TIFF (tifffile's shape JSON, 'tifffile.py') must not leave the old
+    dimensions in a later result; a person's description stays."""
+    import tifffile
+    from PIL import Image
+
+    from pixmig_cl import cli
+    from pixmig_cl.imagefile import read_exif
+
+    photo = rng.integers(0, 256, (16, 24, 3), dtype=np.uint8)
+    tifffile.imwrite(tmp_path / "mid.tif", photo, photometric="rgb")  # shape JSON, Software
+    assert read_exif(tmp_path / "mid.tif") is None
+    tifffile.imwrite(tmp_path / "ome.tif", photo, photometric="rgb",
+                     description='<?xml version="1.0"?><OME><Pixels SizeX="24"/></OME>')
+    assert read_exif(tmp_path / "ome.tif") is None
+    Image.fromarray(photo).save(tmp_path / "caption.tif",
+                                tiffinfo={0x010E: "Harbour at dawn", 0x010F: "Nikon"})
+    assert cli.main(["upsample", str(tmp_path / "caption.tif"), str(tmp_path / "out.png"),
+                     "-s", "2", "-q"]) == 0
+    exif = Image.open(tmp_path / "out.png").getexif()
+    assert exif.get(0x010E) == "Harbour at dawn" and exif.get(0x010F) == "Nikon"
+    assert 0x8769 not in exif and 0x0131 not in exif  # no empty Exif directory, no Software
