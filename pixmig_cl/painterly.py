@@ -105,14 +105,6 @@ def block_width(size: int) -> int:
 _MORPH_GROUP = (8, 8)
 
 
-def _launch_shape(rt: Runtime, width: int, height: int):
-    """Global and local size for `width` x `height` work-items (padded)."""
-    gx, gy = _MORPH_GROUP
-    if rt.device.max_work_group_size < gx * gy:
-        return stages._grid(width, height), None
-    return (-(-max(width, 1) // gx) * gx, -(-max(height, 1) // gy) * gy), _MORPH_GROUP
-
-
 class _Runs:
     """`spans(size)` on the device, with the passes' other run arguments."""
 
@@ -129,7 +121,7 @@ def _pass(rt: Runtime, source, target, rows, cols, channels, runs: _Runs, blocks
     """One erosion or dilation; `blocks` is a scratch buffer the size of the
     image, or None when `runs.block` is 1."""
     options = stages._channel_options(channels)
-    grid, group = _launch_shape(rt, -(-cols * channels // _MORPH_WIDTH), rows)
+    grid, group = stages.launch(rt, -(-cols * channels // _MORPH_WIDTH), rows, _MORPH_GROUP)
     block = np.int32(runs.block)
     if runs.block > 1:
         rt.kernel(_SOURCE, "max_blocks" if take_max else "min_blocks", options)(
@@ -212,7 +204,7 @@ def _warn_if_erased(rt: Runtime, before, after, rows, cols, channels, size, advi
     fraction = erased_fraction(rt, before, after, rows, cols, channels,
                                0.5 * max(1.0, value_range))
     if fraction > ERASED_WARNING_FRACTION:
-        who, _, what = advice.partition(": ")
+        who, what = advice
         what_filter = "filter" if who == "watercolor" else "watercolor filter"
         warn_caller(f"{who}: the size-{size} {what_filter} erased thin features "
                     f"({100 * fraction:.1f} % of the pixels moved by over half their range: "
@@ -246,11 +238,12 @@ def pigment_density(rt: Runtime, colour, rows: int, cols: int, channels: int, *,
 def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels: int, *,
                          size: int = 5, full: bool = False, paper: float = 0.25,
                          turbulence: float = 0.35, edges: float = 0.6, seed: int = 0,
-                         erased_advice: str | None = None, value_range: float = 1.0):
+                         erased_advice: tuple[str, str] | None = None,
+                         value_range: float = 1.0):
     """`watercolor` on a float32 interleaved device buffer; returns a new one.
 
     `colour_buffer` is only read.  See `watercolor` for the options.  With
-    `erased_advice` ("who: what to do"), a filter that erases thin features
+    `erased_advice` ((who, what to do)), a filter that erases thin features
     warns, as `erased_fraction` measures it against half of `value_range`
     (the image's max - min; at least 1).
     """
@@ -356,7 +349,7 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = watercolor_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
                                       size=size, full=full, seed=seed, **strengths,
-                                      erased_advice="watercolor: a smaller size keeps them",
+                                      erased_advice=("watercolor", "a smaller size keeps them"),
                                       value_range=float(np.ptp(colour)))
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:

@@ -115,10 +115,6 @@ def store_unpremultiplied(rt: Runtime, floats, output, shape, dtype, bounds):
     return output
 
 
-def _grid(cols: int, rows: int):
-    return (max(int(cols), 1), max(int(rows), 1))
-
-
 #: Work-group shape of the launches.  Fixed, so that PoCL compiles each kernel
 #: once instead of once for every work-group size it would pick for a new image
 #: or tile size (an upsample of a size not seen before spent 1.8 s compiling);
@@ -126,18 +122,19 @@ def _grid(cols: int, rows: int):
 LAUNCH_GROUP = 64
 
 
-def launch(rt: Runtime, cols: int, rows: int | None = None):
-    """(global, local) sizes for cols (x rows) work-items: cols padded to the group.
+def launch(rt: Runtime, cols: int, rows: int | None = None, group=None):
+    """(global, local) sizes for cols (x rows) work-items, padded to the work-group.
 
-    One-dimensional without `rows`.  Left to the device (local None) where
-    it cannot take a group of LAUNCH_GROUP.
+    One-dimensional without `rows`.  `group` is the work-group shape
+    (default LAUNCH_GROUP x 1); left to the device (local None) where it
+    cannot take a group that large.
     """
-    if rt.device.max_work_group_size < LAUNCH_GROUP:
-        return (_grid(cols, 1)[:1] if rows is None else _grid(cols, rows)), None
-    width = -(-max(int(cols), 1) // LAUNCH_GROUP) * LAUNCH_GROUP
-    if rows is None:
-        return (width,), (LAUNCH_GROUP,)
-    return (width, max(int(rows), 1)), (LAUNCH_GROUP, 1)
+    if group is None:
+        group = (LAUNCH_GROUP,) if rows is None else (LAUNCH_GROUP, 1)
+    sizes = (cols,) if rows is None else (cols, rows)
+    if rt.device.max_work_group_size < int(np.prod(group)):
+        return tuple(max(int(n), 1) for n in sizes), None
+    return tuple(-(-max(int(n), 1) // g) * g for n, g in zip(sizes, group)), tuple(group)
 
 
 def _channel_options(channels: int, out_dtype=None) -> tuple[str, ...]:

@@ -364,8 +364,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         result = watercolor_on_device(rt, result, rows, cols, channels,
                                       size=watercolor_size, full=style == "watercolor-full",
                                       seed=0 if seed is None else int(seed),
-                                      erased_advice="warp: a smaller watercolor size, or "
-                                                    "style none, keeps them",
+                                      erased_advice=("warp", "a smaller watercolor size, "
+                                                             "or style none, keeps them"),
                                       value_range=float(np.ptp(moved)))
     out = stages.read_result(rt, result, (rows, cols, channels), _device_dtype(dtype))
     if grey:
