@@ -175,14 +175,16 @@ void geodesic(__global const float *samples,   // s_rows x s_cols x CHANNELS
     __global const float *down = edges + s_rows * s_cols;
     WINDOW_BOUNDS(sr, sc);
     float cost[CELLS];
+    int where[CELLS];  // set before any read, so no lane reads an undefined value
     for (int i = 0; i < W; ++i) {
         const bool row_in = i >= i_lo && i <= i_hi;
-        for (int j = 0; j < W; ++j)
+        for (int j = 0; j < W; ++j) {
             cost[i * W + j] = (row_in && j >= j_lo && j <= j_hi) ? UNSEEN : DONE;
+            where[i * W + j] = 0;
+        }
     }
     const int origin = top * s_cols + left;  // pixel of cell 0 (may be off the image)
     POOL_DECLARE;
-    int where[CELLS];
     float acc[CHANNELS];
 
 #define PIXEL_OF(cell) (origin + ((cell) / W) * s_cols + (cell) % W)
@@ -216,6 +218,7 @@ void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNE
     __global const float *down = edges + s_rows * s_cols;
     WINDOW_BOUNDS(sr, sc);
     float cost[CELLS];
+    int where[CELLS];  // set before any read, so no lane reads an undefined value
     float colour[CHANNELS][CELLS];  // planar, so the node-cost loop vectorises
     float step_right[CELLS], step_down[CELLS];
     for (int i = 0; i < W; ++i) {
@@ -225,6 +228,7 @@ void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNE
             const bool in = row_in && j >= j_lo && j <= j_hi;
             const int p = in ? (top + i) * s_cols + left + j : 0;
             cost[cell] = in ? UNSEEN : DONE;
+            where[cell] = 0;
             for (int ch = 0; ch < CHANNELS; ++ch)
                 colour[ch][cell] = in ? samples[p * CHANNELS + ch] : 0.0f;
             step_right[cell] = in ? right[p] : 0.0f;
@@ -233,7 +237,6 @@ void geodesic_block(__global const float *samples,   // s_rows x s_cols x CHANNE
     }
     float node[CELLS];  // |I(h) - I(0)| of every window cell for the current pixel
     POOL_DECLARE;
-    int where[CELLS];
     int touched[MASK + POOL_CAP + 1];  // the cells to reset to UNSEEN (+ a dummy)
     float acc[CHANNELS];
 

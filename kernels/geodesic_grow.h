@@ -1,6 +1,6 @@
 // One mask's growth over the window (kernels/geodesic.cl), included by both
-// of its kernels.  In scope: float cost[CELLS] (initialised), int where[CELLS],
-// ulong *pool (POOL_CAP + 1 entries, 32-byte aligned), float acc[CHANNELS];
+// of its kernels.  In scope: float cost[CELLS] and int where[CELLS] (both
+// initialised), ulong *pool (POOL_CAP + 1 entries, 32-byte aligned), float acc[CHANNELS];
 // macros ADD_COLOUR(gi) (acc += colour of cell gi), REACH(k, gi, hi, old)
 // (|I(h) - I(0)| + gamma |I(h) - I(g)| for the neighbour hi of gi in
 // direction k: up, left, right, down), TOUCH(hi, fresh) (note a cell seen for
