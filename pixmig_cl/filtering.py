@@ -120,10 +120,11 @@ def roundup_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, 
     # A small, fixed work-group: PoCL keeps each work-item's private arrays
     # (4 KiB with region 31) for the whole group on a thread's stack, which
     # larger groups of its own choosing overflowed.
-    kernel(rt.queue, *stages.launch(rt, c_cols, c_rows, LOCAL_SIZE), samples, planes, centres, output,
-           np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),
-           np.int32(pitch), np.int32(scale), np.int32(mask), np.float32(alpha * 255.0),
-           distances, np.int32(phases))
+    args = (samples, planes, centres, output, np.int32(s_rows), np.int32(s_cols),
+            np.int32(c_rows), np.int32(c_cols), np.int32(pitch), np.int32(scale), np.int32(mask),
+            np.float32(alpha * 255.0), distances, np.int32(phases))
+    stages.enqueue_in_bands(rt, kernel, *stages.launch(rt, c_cols, c_rows, LOCAL_SIZE), args,
+                            work_per_item=region * region)
     return output
 
 

@@ -116,11 +116,14 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
         output = stages.empty(rt, c_rows * c_cols * channels * np.dtype(out_dtype).itemsize)
     options = stages._channel_options(channels, out_dtype) + (
         f"-DMASK={int(mask)}", f"-DRADIUS={radius(mask)}")
+    # Work per item for launch banding: a mask's growth costs about 16 x mask.
     if _use_block_kernel(rt, scale, mask, channels):
         name, local, work = "geodesic_block", _BLOCK_LOCAL, (s_cols, s_rows)
         options += (f"-DNODE_BAND={_node_band(mask)}",)
+        item_work = 16 * mask * scale * scale
     else:
         name, local, work = "geodesic", _LOCAL, (c_cols, c_rows)
+        item_work = 16 * mask
     options += (f"-DLOCAL_X={local[0]}", f"-DLOCAL_Y={local[1]}")
     # gamma |I(h) - I(g)| for every right and down neighbour pair.
     edges = stages.empty(rt, 2 * s_rows * s_cols * 4)
@@ -129,9 +132,9 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
         np.int32(s_rows), np.int32(s_cols), np.float32(gamma))
     kernel = rt.kernel("geodesic.cl", name, options)
     grid = tuple(-(-n // l) * l for n, l in zip(work, local))
-    kernel(rt.queue, grid, local, samples, edges, centres, output,
-           np.int32(s_rows), np.int32(s_cols), np.int32(c_rows), np.int32(c_cols),
-           np.int32(scale))
+    args = (samples, edges, centres, output, np.int32(s_rows), np.int32(s_cols),
+            np.int32(c_rows), np.int32(c_cols), np.int32(scale))
+    stages.enqueue_in_bands(rt, kernel, grid, local, args, work_per_item=item_work)
     return output
 
 

@@ -343,6 +343,9 @@ class Runtime:
             # clang-based compilers (ROCm, NEO) keep the standard functions and their rounding.
             self.base_options += ("-DPIXMIG_POCL",)
         self._lock = threading.Lock()
+        #: The largest work-group every kernel built so far can take (stages.launch);
+        #: a kernel's own limit may be below the device's where it needs many registers.
+        self.group_limit = int(device.max_work_group_size)
 
     def kernel(self, filename: str, name: str, options: tuple[str, ...] = ()):
         """The cached `cl.Kernel` `name` of ``kernels/<filename>`` built with `options`.
@@ -356,9 +359,13 @@ class Runtime:
         kernels = self._threads.__dict__.setdefault("kernels", {})
         kernel = kernels.get(key)
         if kernel is None:
+            cl = _cl()
             with self._lock:
                 program = self._program(filename, opts)
-            kernel = kernels[key] = _cl().Kernel(program, name)
+                kernel = kernels[key] = cl.Kernel(program, name)
+                limit = kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE,
+                                                   self.device)
+                self.group_limit = min(self.group_limit, int(limit))
         return kernel
 
     def _program(self, filename: str, options: str):

@@ -126,15 +126,38 @@ def launch(rt: Runtime, cols: int, rows: int | None = None, group=None):
     """(global, local) sizes for cols (x rows) work-items, padded to the work-group.
 
     One-dimensional without `rows`.  `group` is the work-group shape
-    (default LAUNCH_GROUP x 1); left to the device (local None) where it
-    cannot take a group that large.
+    (default LAUNCH_GROUP x 1); left to the device (local None) where it, or
+    a kernel built on it, cannot take a group that large.
     """
     if group is None:
         group = (LAUNCH_GROUP,) if rows is None else (LAUNCH_GROUP, 1)
     sizes = (cols,) if rows is None else (cols, rows)
-    if rt.device.max_work_group_size < int(np.prod(group)):
+    if rt.group_limit < int(np.prod(group)):
         return tuple(max(int(n), 1) for n in sizes), None
     return tuple(-(-max(int(n), 1) // g) * g for n, g in zip(sizes, group)), tuple(group)
+
+
+#: Work one launch of a heavy kernel may hold, in the units of the callers'
+#: `work_per_item` (about 0.5 s on a 2-core CPU, tens of ms on a GPU), so that
+#: however large the tile, no launch runs into a display GPU's watchdog (2 s
+#: on Windows) and a long job stays interruptible between bands.
+BAND_WORK = 1 << 28
+
+
+def enqueue_in_bands(rt: Runtime, kernel, grid, local, args, work_per_item: int):
+    """Enqueue `kernel` over the 2-D `grid` in bands of rows of at most BAND_WORK work.
+
+    Bands are whole work-group rows (the kernels read their global ids, which
+    include the band's offset), so the result is the same as one launch.
+    """
+    cols, rows = int(grid[0]), int(grid[1])
+    step = 1 if local is None else int(local[1])
+    per_row = max(1, int(work_per_item)) * cols
+    band = max(step, BAND_WORK // per_row // step * step)
+    for first in range(0, rows, band):
+        kernel(rt.queue, (cols, min(band, rows - first)), local, *args, global_offset=(0, first))
+        if band < rows:
+            rt.queue.flush()  # each band reaches the device as it is queued
 
 
 def _channel_options(channels: int, out_dtype=None) -> tuple[str, ...]:

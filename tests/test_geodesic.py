@@ -253,3 +253,16 @@ def test_block_kernel_is_chosen_where_it_fits(rt):
     assert geo._use_block_kernel(rt, 8, 25, 3) == cpu
     assert not geo._use_block_kernel(rt, 1, 25, 3)     # one pixel per seed
     assert not geo._use_block_kernel(rt, 8, 256, 3)    # window state too large
+
+
+@pytest.mark.parametrize("block", [False, True])
+def test_banded_launches_give_the_same_output(rt, rng, monkeypatch, block):
+    """A launch split into bands (for GPU watchdogs) is bit for bit one launch."""
+    monkeypatch.setattr(geo, "_use_block_kernel", lambda *args: block)
+    samples = random_image(rng, 19, 11, 3)
+    centres = device_bicubic(rt, samples, 3)
+    whole = run_pass(rt, samples, centres, 3, 9)
+    monkeypatch.setattr(stages, "BAND_WORK", 1)  # one work-group row a launch
+    banded = run_pass(rt, samples, centres, 3, 9)
+    np.testing.assert_array_equal(banded, whole)
+    assert mismatch(banded, ref.geodesic_pass(samples, centres, 3, 9)) == 0

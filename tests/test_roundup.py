@@ -286,3 +286,14 @@ def test_cross_false_no_warning_where_the_upsampled_plane_is_large_enough(method
     image = np.zeros(shape + (3,), np.uint8)
     assert _flattening_warnings(method, image, 8, cross=False) == []
     assert len(_flattening_warnings(method, image, 8)) == 1
+
+
+def test_banded_launches_give_the_same_output(rt, rng, monkeypatch):
+    """A launch split into bands (for GPU watchdogs) is bit for bit one launch."""
+    samples = random_image(rng, 13, 11, 3)
+    centres = random_image(rng, 26, 22, 3)
+    whole = run_pass(rt, samples, centres, 2, 7, 5, 0.3)
+    monkeypatch.setattr(stages, "BAND_WORK", 1)  # one work-group row a launch
+    banded = run_pass(rt, samples, centres, 2, 7, 5, 0.3)
+    np.testing.assert_array_equal(banded, whole)
+    assert mismatch(banded, ref.roundup_pass(samples, centres, 2, 7, 5, 0.3)) == 0

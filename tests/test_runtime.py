@@ -3,6 +3,7 @@
 import os
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -301,8 +302,6 @@ def test_pocl_builds_use_the_inline_builtins(rt):
 def test_launches_use_one_work_group_shape(rt):
     """PoCL compiles a kernel once per work-group size: left to it, every new image or
     tile size was a new compile (1.8 s for an upsample of a size not seen before)."""
-    from types import SimpleNamespace
-
     from pixmig_cl import stages
 
     group = stages.LAUNCH_GROUP
@@ -310,6 +309,65 @@ def test_launches_use_one_work_group_shape(rt):
     assert stages.launch(rt, group, 1) == ((group, 1), (group, 1))
     assert stages.launch(rt, 0, 0) == ((group, 1), (group, 1))
     assert stages.launch(rt, 3 * group + 1) == ((4 * group,), (group,))
-    small = SimpleNamespace(device=SimpleNamespace(max_work_group_size=group // 2))
+    small = SimpleNamespace(group_limit=group // 2)
     assert stages.launch(small, 100, 7) == ((100, 7), None)
     assert stages.launch(small, 100) == ((100,), None)
+
+
+def test_the_group_limit_follows_each_kernel_built(rt):
+    """A GPU kernel that needs many registers may take fewer work-items than the
+    device's largest group; launch() must then leave the group to the device."""
+    cl = runtime._cl()
+    kernel = rt.kernel("sobel.cl", "sobel_gradient", ("-DCHANNELS=3",))
+    own = kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE, rt.device)
+    assert rt.group_limit <= min(own, rt.device.max_work_group_size)
+
+
+def test_a_kernel_with_a_small_group_limit_lowers_the_runtimes(monkeypatch):
+    """The limit is taken from the kernel when it is created, before its first launch."""
+    rt = runtime.Runtime(runtime.choose_device("cpu"))
+    real = runtime._cl()
+
+    class SmallKernel:
+        def __init__(self, program, name):
+            self.inner = real.Kernel(program, name)
+
+        def get_work_group_info(self, what, device):
+            return 16
+
+    monkeypatch.setattr(runtime, "_cl", lambda: SimpleNamespace(
+        Kernel=SmallKernel, kernel_work_group_info=real.kernel_work_group_info,
+        Program=real.Program, RuntimeError=real.RuntimeError))
+    rt.kernel("sobel.cl", "sobel_gradient", ("-DCHANNELS=1",))
+    assert rt.group_limit == 16
+    from pixmig_cl import stages
+    assert stages.launch(rt, 100, 7) == ((100, 7), None)
+
+
+@pytest.mark.parametrize("rows, local, work, budget", [
+    (70, (16, 1), 9, 16 * 9 * 5),       # bands of 5 rows and a last one of 0 < 5
+    (64, (8, 8), 40, 8 * 40 * 20),      # 20 rows round down to 16, whole groups
+    (64, (8, 8), 40, 1),                # less than one group row: one group row a band
+    (12, None, 3, 1 << 40),             # all in one launch
+])
+def test_bands_cover_every_row_once_in_whole_groups(monkeypatch, rows, local, work, budget):
+    from pixmig_cl import stages
+
+    cols = 16 if local is None or local[0] == 16 else 8
+    launches = []
+
+    def kernel(queue, grid, group, *args, global_offset):
+        assert group == local and args == ("a", 2)
+        launches.append((global_offset[1], grid[1]))
+        assert global_offset[0] == 0 and grid[0] == cols
+
+    monkeypatch.setattr(stages, "BAND_WORK", budget)
+    fake = SimpleNamespace(queue=SimpleNamespace(flush=lambda: None))
+    stages.enqueue_in_bands(fake, kernel, (cols, rows), local, ("a", 2), work_per_item=work)
+    covered = [row for first, count in launches for row in range(first, first + count)]
+    assert covered == list(range(rows))
+    step = 1 if local is None else local[1]
+    for first, count in launches:
+        assert first % step == 0 and count % step == 0 or first + count == rows
+        assert count * cols * work <= budget or count == step
+    assert (len(launches) == 1) == (budget >= rows * cols * work)
