@@ -78,10 +78,14 @@ def test_residual_steps_reference(rt, rng, spacing, rounds, shape):
 
 
 def test_residual_steps_converge(rt, rng):
-    """K's eigenvalues lie in [1/4, 1]: the Jacobi steps solve K R = t."""
+    """K's eigenvalues lie in [1/4, 1]: the Jacobi steps solve K R = t, on the
+    device as in the reference."""
     target = (rng.random((12, 9, 1)) - 0.5).astype(np.float32)
     r = ref.residual_steps(target, 8, 60)
     np.testing.assert_allclose(ref.block_operator(r, 8), target, atol=1e-6)
+    out = stages.residual_steps(rt, upload(rt, target), 12, 9, 1, 8, 60)
+    got = stages.from_device(rt, out, target.shape, np.float32).astype(np.float64)
+    np.testing.assert_allclose(ref.block_operator(got, 8), target, atol=1e-5)
 
 
 @pytest.mark.parametrize("slack", [0.0, 0.1, 1.0])

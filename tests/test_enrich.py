@@ -7,7 +7,7 @@ from pixmig_cl import enrichment as en
 from pixmig_cl import stages
 from pixmig_cl.imagefile import write_image
 
-from .patterns import random_image, upload
+from .patterns import random_image, structured, upload
 from .reference import enrich as ref
 
 # Generated tiles, 0-255 scale: float32 lerps of 24-bit lattice values
@@ -107,6 +107,18 @@ def test_enrich_matches_reference(rt, rng, tmp_path, channels):
         want = ref.enrich(colour, tiles, strength, seed, textures.mirrored)
         np.testing.assert_allclose(device_enrich(rt, colour, textures, strength), want,
                                    rtol=0, atol=TOL_ENRICH, err_msg=f"seed {seed}")
+
+
+@pytest.mark.parametrize("channels", [1, 3, 4])
+def test_enrich_of_structured_images_matches_reference(rt, channels):
+    """Steps, a disk, a checker and flat colour: the weights' jumps between
+    texture levels, and (4 channels) a step in alpha down to 0."""
+    names = ("noise", "brick", "canvas")
+    textures, tiles = device_tiles(rt, names, 5)
+    for name, colour in structured(33, 41, channels).items():
+        want = ref.enrich(colour, tiles, 1.0, 5, textures.mirrored)
+        np.testing.assert_allclose(device_enrich(rt, colour, textures, 1.0), want,
+                                   rtol=0, atol=TOL_ENRICH, err_msg=name)
 
 
 def test_public_api_matches_reference_on_a_large_image(rt, rng):

@@ -230,6 +230,28 @@ def test_single_node_hooke_by_hand(rt, dt):
     np.testing.assert_allclose(got_v[1, 1, 0], dt * 0.5 * (length - 4) / length, atol=1e-6)
 
 
+def test_a_node_without_stiffness_has_the_floor_mass(rt):
+    """mass_from_springs with springs of stiffness 0: the mass is the 1e-3 floor,
+    so a tether force of 5e-5 moves the node dt^2 F / 1e-3 in one step."""
+    rows, cols, scale, dt = 3, 3, 4, 0.5
+    colour = np.zeros((rows, cols, 1), np.float32)            # flat: all springs weak
+    table = dict(_spring_table(MigrateParams(), scale), stiffness_weak=0.0, damping_weak=0.0)
+    springs, host = device_springs(rt, colour, table)
+    settings = dict(spacing=scale, angular=0.0, time_step=dt, max_step=100.0,
+                    tether_radius=0.5, tether=1e-4, max_offset=12.0, pinned=0,
+                    mass_from_springs=1)
+    home = stages.rest_positions(rows, cols, scale)
+    position = home.copy()
+    position[1, 1, 0] += 1.0                                  # 0.5 px past the tether radius
+    _, got = run_steps(rt, springs, position, settings, 1)
+    move = dt * dt * (1e-4 * 0.5) / 1e-3                      # 0.0125 px back towards home
+    np.testing.assert_allclose(got[1, 1], (position[1, 1, 0] - move, home[1, 1, 1]), atol=1e-6)
+    want, _ = ref.relax_step(position.astype(np.float64), np.zeros_like(position, np.float64),
+                             host["params_h"], host["params_v"], host["tangent_h"],
+                             host["tangent_v"], settings)
+    np.testing.assert_allclose(got, want, rtol=0, atol=STEP_ATOL)
+
+
 @pytest.mark.parametrize("angle_deg", [-44.0, -30.0, -12.0, -1.0, 0.0, 3.0, 20.0, 37.0, 44.0,
                                        46.0, 60.0, 130.0, 150.0, 170.0, -160.0])
 def test_angular_force_of_one_spring(rt, angle_deg):

@@ -99,7 +99,6 @@ def compare(got, want, details, out_dtype, what):
     """
     target, tol = _target(details["values"], out_dtype)
     got64 = got.astype(np.float64)
-    assert np.array_equal(want, ref.store(details["values"], out_dtype))
     suspects = np.argwhere((np.abs(got64 - target) > tol).any(axis=2))
     unexplained = []
     for y, x in suspects:

@@ -115,6 +115,27 @@ def test_store_rounds_half_to_even_and_saturates(rt):
     np.testing.assert_array_equal(ref.store(colour[0, :, 0].astype(np.float64), np.uint16), got16)
 
 
+@pytest.mark.parametrize("out_dtype, top, ties, want", [
+    # float32 values whose float32 product with the top is exactly the tie
+    (np.uint8, 255, [126.5, 2.5, 127.5, 3.5], [126, 2, 128, 4]),
+    (np.uint16, 65535, [32766.5, 1000.5, 32767.5], [32766, 1000, 32768]),
+])
+def test_store_ties_go_to_the_even_code(rt, out_dtype, top, ties, want):
+    """Half-way values with an even floor round down, with an odd floor up:
+    round half up would give one more on the even ones."""
+    values = np.array([np.float32(k / top) for k in ties], np.float32)
+    for k, v in zip(ties, values):  # nudge to the float32 whose product is the exact tie
+        for _ in range(8):
+            if np.float32(v) * np.float32(top) == np.float32(k):
+                break
+            v = np.nextafter(v, np.float32(2) if np.float32(v) * np.float32(top) < k
+                             else np.float32(-1), dtype=np.float32)
+        assert np.float32(v) * np.float32(top) == np.float32(k)
+        values[ties.index(k)] = v
+    got = run_resample(rt, values.reshape(1, -1, 1), 1, "nearest", out_dtype)[0, :, 0]
+    np.testing.assert_array_equal(got, want)
+
+
 @pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16, np.float32])
 @pytest.mark.parametrize("count", [1, 7, 1001])
 def test_store_image_kernel_reference(rt, rng, out_dtype, count):

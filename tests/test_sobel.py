@@ -93,6 +93,24 @@ def test_linear_ramp_is_exactly_8a_8b(rt, shape):
     # first/last column (one-sided difference), 8b still along it.
     np.testing.assert_array_equal(got[1:-1, 0, 0], 4 * a)
     np.testing.assert_array_equal(got[1:-1, -1, 0], 4 * a)
+    # ... and 4b on the first/last row, 8a still along it.
+    np.testing.assert_array_equal(got[0, 1:-1, 1], 4 * b)
+    np.testing.assert_array_equal(got[-1, 1:-1, 1], 4 * b)
+    np.testing.assert_array_equal(got[0, 1:-1, 0], 8 * a)
+
+
+def test_isotropic_tensor_falls_back_to_the_summed_response(rt):
+    """Two channels ramp along columns (slopes 3, 4), one along rows (slope 5):
+    sxx = syy and sxy = 0, so every direction is an eigenvector and the kernel
+    takes the channels' summed response, (3 + 4, 5), at magnitude 8 * 5."""
+    rows, cols = 6, 7
+    unit = 1 / 64                        # dyadic: every sum is exact in float32
+    r, c = np.mgrid[0:rows, 0:cols]
+    colour = np.dstack([3 * unit * c, 4 * unit * c, 5 * unit * r]).astype(np.float32)
+    got = run_sobel(rt, colour)[1:-1, 1:-1]
+    want = 8 * 5 * unit * np.array([7.0, 5.0]) / np.hypot(7.0, 5.0)
+    np.testing.assert_allclose(got, np.broadcast_to(want, got.shape), rtol=1e-6)
+    np.testing.assert_allclose(got, ref.sobel_gradient(colour)[1:-1, 1:-1], rtol=1e-6)
 
 
 def test_colour_ramp_magnitude_and_sign(rt):

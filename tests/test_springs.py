@@ -212,8 +212,10 @@ def test_contrast_floor(rt):
     sv = np.full((rows - 1, cols), 0.1)
     sh[3, 3] = 1.0                     # locally strongest, but below the floor of 1.5
     sh[3, 5] = 2.0                     # above the floor
+    sh[0, 0] = 1.5                     # at the floor exactly: not below it, so ranked
     table = _spring_table(MigrateParams(min_strength=1.5), 4)
     ph, pv = run_assign(rt, sh, sv, table)
+    assert ph[0, 0, 3] == 0.0          # the strongest in its window
     assert ph[3, 3, 3] == 1.0 and ph[3, 3, 0] == 4.0 and ph[3, 3, 1] == np.float32(0.3)
     assert ph[3, 5, 3] == 0.0 and ph[3, 5, 0] == np.float32(0.1)
     # The floored spring still counts in its neighbours' windows: h(3, 4)

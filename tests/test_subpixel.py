@@ -83,7 +83,9 @@ def test_edge_anchors_reference_random(rt, rng, shape, channels, scale):
     # Smooth it a little so that some windows pass the estimate's gates.
     if min(shape) > 2:
         colour = (colour + np.roll(colour, 1, 0) + np.roll(colour, 1, 1)) / 3
-    check_anchors(rt, colour, scale, params, f"random {shape}x{channels} U={scale}")
+    got, _ = check_anchors(rt, colour, scale, params, f"random {shape}x{channels} U={scale}")
+    if min(shape) >= 6:  # the tiny lattices have no window that passes the gates
+        assert np.any(got["anchor"][..., 0] != 0), "nothing anchored: the comparison is empty"
 
 
 @pytest.mark.parametrize("channels", [1, 3])

@@ -276,6 +276,19 @@ def test_smooth_displacement_matches_the_reference(rt, rng, rows, cols, spacing,
     np.testing.assert_allclose(got, want, rtol=0, atol=2e-5)
 
 
+@pytest.mark.parametrize("rows, cols, spacing", [(16, 21, 1.0), (9, 12, 3.0)])
+def test_smooth_displacement_of_structured_fields_matches_the_reference(rt, rows, cols,
+                                                                        spacing):
+    """Displacements shaped as the structured images (steps, disk, checker, ramp):
+    the jumps and corners where the filter's borders and frame rules matter."""
+    home = stages.rest_positions(rows, cols, spacing)
+    for name, field in structured(rows, cols, 2).items():
+        position = home + (1.5 * field - 0.4).astype(np.float32) * np.float32([1.0, -0.7])
+        got = _smoothed(rt, position, 2, spacing)
+        want = ref.smooth_displacement(position, spacing, 2)
+        np.testing.assert_allclose(got, want, rtol=0, atol=2e-5, err_msg=name)
+
+
 def test_smoothing_removes_the_zigzag_and_keeps_linear_fields(rt):
     rows, cols = 12, 16
     home = stages.rest_positions(rows, cols, 1.0)

@@ -45,12 +45,7 @@ def device_density(rt, colour, **options):
 def test_footprint_is_the_disc(size):
     disc = wc.footprint(size)
     assert disc.shape == (size, size) and disc.dtype == bool
-    r = (size - 1) / 2
-    i, j = np.mgrid[0:size, 0:size]
-    want = (i - r) ** 2 + (j - r) ** 2 <= r * r
-    if size == 2:          # no pixel centre within 0.5 of the middle: the 2x2 block
-        want[:] = True
-    np.testing.assert_array_equal(disc, want)
+    np.testing.assert_array_equal(disc, ref.footprint(size))  # size 2: the 2x2 block
     # A disc: symmetric, and each row one run (what the kernels' spans need).
     for view in (disc[::-1], disc[:, ::-1], disc.T):
         np.testing.assert_array_equal(view, disc)
@@ -392,6 +387,25 @@ def test_erased_fraction_matches_a_host_count(rt, rng, shape, threshold):
     assert measured == pytest.approx(expected, abs=1e-12)
     if shape[0] * shape[1] > 1:
         assert 0.2 < measured < 0.95  # a test with something to count
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_erased_fraction_of_structured_images_matches_a_host_count(rt, channels):
+    """Steps, a disk, a checker and thin lines, closed then opened as the
+    filter does: the device counts what a host count of the same planes does."""
+    rows, cols = 40, 70
+    images = structured(rows, cols, channels)
+    lines = np.ones((rows, cols, channels), np.float32)
+    lines[::6] = 0.0                                   # one-pixel dark lines
+    images["lines"] = lines
+    for name, before in images.items():
+        after = ndi.grey_opening(ndi.grey_closing(before, size=(3, 3, 1)), size=(3, 3, 1))
+        moved = np.abs(after - before) > np.float32(0.5)
+        measured = wc.erased_fraction(rt, stages.to_device(rt, before),
+                                      stages.to_device(rt, after), rows, cols, channels, 0.5)
+        assert measured == pytest.approx(np.mean(moved.any(axis=2)), abs=1e-12), name
+        if name in ("lines", "checker"):
+            assert measured > 0.1, name  # the filter erases these: a count that can fail
 
 
 def test_floats_beyond_0_1_are_measured_against_their_own_range():

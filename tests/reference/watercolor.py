@@ -3,8 +3,9 @@
 Spec (kernel header and thesis ch. 5, after Bousseau et al. 2006):
 
 * Filter: per channel, ``scipy.ndimage.grey_closing`` then ``grey_opening``
-  with ``footprint=pixmig_cl.painterly.footprint(n)`` (the disc of diameter
-  n; the one helper both sides use) and ``mode='nearest'``.
+  with the disc of diameter n as footprint (pixel centres within
+  r = (n - 1) / 2 of the array's centre; for n = 2, the 2x2 block) and
+  ``mode='nearest'``.
 * Hash: ``mix`` is lowbias32 on uint32; the key of an octave is
   ``mix(mix(seed) + 0x9e3779b9 * (octave + 1))`` and the lattice value at
   integer (i, j) is ``(mix(mix(key ^ i) + j) >> 8) / 2**24``.
@@ -32,10 +33,16 @@ import numpy as np
 from .hash import _u32, mix  # the hash of kernels/hash.h
 from scipy import ndimage as ndi
 
-from pixmig_cl.painterly import footprint
-
 PAPER_MEAN = 0.5         # kernels/watercolor.cl
 TURBULENCE_MEAN = 0.357  # kernels/watercolor.cl (measured; see there)
+
+
+def footprint(size: int) -> np.ndarray:
+    """The disc of diameter `size`, written out here rather than taken from the package."""
+    r = (size - 1) / 2
+    i, j = np.mgrid[0:size, 0:size]
+    disc = (i - r) ** 2 + (j - r) ** 2 <= r * r
+    return np.ones((2, 2), bool) if size == 2 else disc
 
 
 def close_open(image: np.ndarray, size: int) -> np.ndarray:
