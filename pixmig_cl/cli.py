@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import glob
 import os
 import re
 import signal
@@ -388,13 +387,16 @@ def _check_paths(input_path, output_path):
 
     if not Path(input_path).exists() and not Path(input_path).is_symlink():  # before the output
         raise UsageError(f"{input_path}: no such file or folder")
+    check_output_path(output_path)  # a name that fits, a known type, not a folder, writable
     if same_file(input_path, output_path):
         raise UsageError(f"{output_path}: output would overwrite the input; choose another name")
-    check_output_path(output_path)  # a known type, not a folder, in a writable folder
 
 
-def _check_output_size(input_path, output_path, scale: int, copies: int = 1):
-    """Refuse, from the input's header and before any work, an output over the limit."""
+def _check_output_size(input_path, output_path, scale: int, copies: int = 1,
+                       sheet: str = "fewer --variations make it smaller"):
+    """Refuse, from the input's header and before any work, an output over the limit.
+
+    `copies` > 1 is a sheet of that many pictures; `sheet` ends the message then."""
     from .imagefile import check_output_size, image_size
 
     rows, cols = image_size(input_path)
@@ -405,8 +407,7 @@ def _check_output_size(input_path, output_path, scale: int, copies: int = 1):
         check_output_size(rows, cols, scale, path=output_path)
     except ValueError as error:
         if copies > 1:  # fewer pictures is the likelier fix than a smaller scale
-            raise UsageError(f"{error} (a sheet of {copies} pictures: fewer --variations "
-                             f"make it smaller)") from None
+            raise UsageError(f"{error} (a sheet of {copies} pictures: {sheet})") from None
         raise
 
 
@@ -668,12 +669,11 @@ def _run_in_workers(args, params, todo, report):
 
 
 def _remove_temporaries(output_path: Path):
-    """The temporary files `imagefile._atomic_write` may have left for `output_path`
-    (a worker killed while writing cannot remove its own)."""
-    pattern = f".{glob.escape(output_path.stem)}.*{glob.escape(output_path.suffix)}"
-    for leftover in output_path.parent.glob(pattern):  # a name may hold [ ] * ?
-        if len(leftover.name) == len(output_path.name) + 10:  # "." + stem + "." + 8 + suffix
-            leftover.unlink(missing_ok=True)
+    """Remove the temporary files a worker killed while writing `output_path` left."""
+    from .imagefile import leftover_temporaries
+
+    for leftover in leftover_temporaries(output_path):
+        leftover.unlink(missing_ok=True)
 
 
 def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
@@ -756,6 +756,27 @@ def batch_inputs(paths, recursive: bool = False, skip: Path | None = None):
     return found
 
 
+def _check_output_folder_inside_inputs(args, out_dir: Path):
+    """With -r, an output folder inside an input folder is not read; say so when it holds
+    images, and refuse --overwrite then: they may be originals, not earlier results."""
+    if not args.recursive or not out_dir.is_dir():
+        return
+    inside = [Path(p) for p in args.paths if Path(p).is_dir()
+              and out_dir.resolve() != Path(p).resolve()
+              and out_dir.resolve().is_relative_to(Path(p).resolve())]
+    held = batch_inputs([out_dir], recursive=True) if inside else []
+    if not held:
+        return
+    images = _count(len(held), "image")
+    if args.overwrite:
+        raise UsageError(f"-o {out_dir} lies inside {inside[0]}, so -r does not read its "
+                         f"{images} (such as {out_dir / held[0][1]}), and --overwrite "
+                         f"would replace any that share a result's name, originals or not; "
+                         f"choose an output folder outside {inside[0]}")
+    say(f"pixmig: note: -o {out_dir} lies inside {inside[0]}: its {images} are not read "
+        f"as inputs, and results already there are skipped")
+
+
 def _cmd_upsample(args) -> int:
     from .runtime import choose_device
 
@@ -777,6 +798,7 @@ def _cmd_upsample(args) -> int:
     out_dir = Path(args.output_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: is a file; -o takes the folder the results go to")
+    _check_output_folder_inside_inputs(args, out_dir)
     inputs = batch_inputs(args.paths, recursive=args.recursive, skip=out_dir)
     if not inputs:
         raise UsageError(f"no image files in {' '.join(args.paths)}"
@@ -1023,6 +1045,7 @@ def _cmd_watercolor(args) -> int:
     from .painterly import watercolor
 
     _check_paths(args.input, args.output)
+    _check_output_size(args.input, args.output, 1)
     result = watercolor(read_image(args.input), size=args.size, full=args.full,
                         seed=args.seed, device=args.device)
     _write_output(args, result)
@@ -1036,6 +1059,7 @@ def _cmd_enrich(args) -> int:
     from .imagefile import read_image
 
     _check_paths(args.input, args.output)
+    _check_output_size(args.input, args.output, 1)
     result = enrich(read_image(args.input), textures=_texture_list(args.textures),
                     strength=args.strength, seed=args.seed, device=args.device)
     _write_output(args, result)
@@ -1051,6 +1075,8 @@ def _cmd_segments(args) -> int:
     from .warping import segment, warp
 
     _check_paths(args.input, args.output)
+    _check_output_size(args.input, args.output, 1, copies=2,
+                       sheet="the regions and the warp side by side")
     image = read_image(args.input)
     labels = _while_showing_time(f"{args.input}: segments", args.quiet,
                                  lambda: segment(image, segment_size=args.segment_size))

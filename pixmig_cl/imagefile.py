@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import glob
 import io
 import logging
 import os
@@ -134,7 +135,8 @@ def check_output_size(rows: int, cols: int, scale: int, limit: int | None = None
         if max(out_rows, out_cols) > side:
             raise ImageFileError(
                 f"{where}output would be {out_cols}x{out_rows}, but {fmt} stores at most "
-                f"{side} pixels a side; write TIFF or PNG, or use a smaller scale")
+                f"{side} pixels a side; write TIFF or PNG"
+                + (", or use a smaller scale" if scale > 1 else ""))
         if fmt == "BMP" and out_rows * ((out_cols * 3 + 3) // 4 * 4) >= 2**32 - 1024:
             raise ImageFileError(f"{where}output would be {out_cols}x{out_rows}, over BMP's "
                                  f"4 GiB file size; write TIFF or PNG")
@@ -922,7 +924,7 @@ def _atomic_write(path: Path, write) -> Path:
     """
     path = _written_path(path)
     try:
-        fd, temp_name = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
+        fd, temp_name = tempfile.mkstemp(prefix=_temporary_prefix(path), suffix=path.suffix,
                                          dir=path.parent)
     except OSError as error:
         raise _write_error(path, error) from None
@@ -946,6 +948,29 @@ def _atomic_write(path: Path, write) -> Path:
     return path
 
 
+_NAME_MAX = 255  # bytes in a file name on the common file systems
+_RANDOM_PART = 8  # characters mkstemp puts between the prefix and the suffix
+
+
+def _temporary_prefix(path: Path) -> str:
+    """"." + `path`'s stem + ".", the stem cut where a temporary name
+    (prefix, 8 random characters, suffix) would pass 255 bytes."""
+    stem = path.stem
+    room = _NAME_MAX - len(path.suffix.encode()) - 2 - _RANDOM_PART
+    while stem and len(stem.encode()) > room:
+        stem = stem[:-1]
+    return f".{stem}."
+
+
+def leftover_temporaries(path) -> list[Path]:
+    """The temporary files a killed `_atomic_write` to `path` may have left."""
+    path = Path(path)
+    prefix = _temporary_prefix(path)
+    length = len(prefix) + _RANDOM_PART + len(path.suffix)
+    pattern = glob.escape(prefix) + "*" + glob.escape(path.suffix)  # a name may hold [ ] * ?
+    return [p for p in path.parent.glob(pattern) if len(p.name) == length]
+
+
 def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int = 3,
                 icc_profile: bytes | None = None, lossless: bool = False,
                 exif: bytes | None = None) -> Path:
@@ -963,7 +988,13 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     path = Path(path)
     fmt = image_format(path)
     check_output_path(path)
-    image = _fit_to_format(np.asarray(image), fmt, path)
+    image = np.asarray(image)
+    if image.ndim >= 2 and max(image.shape[:2]) > _MAX_SIDE[fmt]:  # the encoder's own error
+        raise ImageFileError(                                     # is cryptic, or two lines
+            f"{path}: the image is {image.shape[1]}x{image.shape[0]}, but {fmt} stores at "
+            f"most {_MAX_SIDE[fmt]} pixels a side; write TIFF or PNG")
+    grey = image.ndim == 2 or image.shape[2] <= 2
+    image = _fit_to_format(image, fmt, path)
     channels = 1 if image.ndim == 2 else image.shape[2]
     profile = icc_profile if _profile_fits(icc_profile, channels) else None
     if profile is not None and fmt == "BMP":
@@ -971,6 +1002,13 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
 
         say(f"pixmig: warning: {path}: BMP cannot hold the input's ICC colour profile, so "
             f"it is left out; write PNG, TIFF, JPEG or WebP to keep it")
+    if fmt == "WebP" and grey and _profile_fits(icc_profile, 1):
+        from .progress import say
+
+        say(f"pixmig: note: {path}: WebP stores a grey picture as RGB, which the input's "
+            f"grey ICC profile does not describe, so it is left out; write PNG, TIFF or JPEG "
+            f"to keep it")
+        profile = None
     if exif and fmt == "JPEG" and len(exif) > _JPEG_EXIF_LIMIT:
         from .progress import say
 
@@ -1214,10 +1252,20 @@ def _write_error(path, error: OSError) -> ImageWriteError:
 def check_output_path(path) -> Path:
     """Check, before any work, that an image can be written at `path`.
 
-    Raises `ImageFileError` (one line) for an unknown extension, a path that
-    is a folder, a missing folder, or a folder without write permission.
+    Raises `ImageFileError` (one line) for a name longer than the folder
+    takes, an unknown extension, a path that is a folder, a missing folder,
+    or a folder without write permission.
     """
     path = Path(path)
+    try:
+        name_max = os.pathconf(path.parent, "PC_NAME_MAX")
+    except (OSError, ValueError, AttributeError):  # no such folder (said below), or no pathconf
+        name_max = _NAME_MAX
+    length = len(path.name.encode())
+    if length > name_max:
+        raise ImageFileError(f"{path.name[:24]}...{path.suffix}: the file name is {length} "
+                             f"bytes, but folder {path.parent} takes at most {name_max}; "
+                             f"give a shorter name")
     if path.is_dir():
         raise ImageFileError(f"{path}: is a folder; give the output a file name, such as "
                              f"{path / 'result.png'}")

@@ -753,6 +753,74 @@ def test_dead_workers_temporaries_are_found_whatever_the_name(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == [".img1.abcd1234.png"]
 
 
+def test_names_near_the_file_systems_limit_are_written(tmp_path, rng, capsys, monkeypatch):
+    """A 250-byte name the file system takes: its temporary name was 10 bytes
+    longer and failed after all the work; one too long is refused before it."""
+    import pixmig_cl.imagefile as imagefile
+
+    source = tmp_path / "in.png"
+    write_image(source, rng.integers(0, 256, (4, 5, 3), dtype=np.uint8))
+    long_name = tmp_path / ("y" * 246 + ".png")
+    assert run(["upsample", source, long_name, "-s", "2", "-m", "bicubic"], capsys)[0] == 0
+    assert read_image(long_name).shape == (8, 10, 3)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["in.png", long_name.name])
+    # A worker killed mid-write leaves a temporary of the cut prefix: it is found.
+    leftover = tmp_path / (imagefile._temporary_prefix(long_name) + "abcd1234.png")
+    assert len(leftover.name.encode()) <= 255
+    leftover.write_bytes(b"partial")
+    assert imagefile.leftover_temporaries(long_name) == [leftover]
+    calls = []
+    monkeypatch.setattr("pixmig_cl.cli._cmd_upsample", lambda *a: calls.append(a))
+    code, _, err = run(["upsample", source, tmp_path / ("z" * 252 + ".png"), "-s", "2"], capsys)
+    assert code == 2 and "the file name is 256 bytes" in err and "give a shorter name" in err
+    assert len(err.strip().splitlines()) == 1 and not calls
+
+
+@pytest.mark.parametrize("command", [["watercolor"], ["enrich"], ["segments"]])
+@pytest.mark.parametrize("shape, suffix, side", [((2, 17000, 3), ".webp", 16383),
+                                                 ((1, 66000, 3), ".jpg", 65500)])
+def test_every_command_refuses_a_format_too_small_before_any_work(tmp_path, rng, capsys,
+                                                                  monkeypatch, command,
+                                                                  shape, suffix, side):
+    """watercolor, enrich and segments ran, then failed in the encoder with its own words."""
+    source = tmp_path / "wide.png"
+    write_image(source, rng.integers(0, 256, shape, dtype=np.uint8))
+    monkeypatch.setattr("pixmig_cl.imagefile.read_image", lambda *a, **k: pytest.fail("read"))
+    code, _, err = run([*command, source, tmp_path / f"out{suffix}"], capsys)
+    assert code == 2 and f"stores at most {side} pixels a side; write TIFF or PNG" in err, err
+    assert len(err.strip().splitlines()) == 1 and "smaller scale" not in err
+    assert not (tmp_path / f"out{suffix}").exists()
+
+
+def test_write_image_refuses_a_side_the_format_cannot_hold(tmp_path):
+    from pixmig_cl.imagefile import ImageFileError
+
+    with pytest.raises(ImageFileError, match=r"17000x2, but WebP stores at most 16383"):
+        write_image(tmp_path / "wide.webp", np.zeros((2, 17000, 3), np.uint8))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_output_folder_inside_the_inputs_keeps_its_images(tmp_path, rng, capsys):
+    """`upsample ph -r -o ph/sub` once skipped the original ph/sub/a.png as a result
+    already there without a word, and with --overwrite replaced it."""
+    (tmp_path / "ph" / "sub").mkdir(parents=True)
+    for name in ("a.png", "sub/a.png", "sub/b.png"):
+        write_image(tmp_path / "ph" / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    original = (tmp_path / "ph" / "sub" / "a.png").read_bytes()
+    base = ["upsample", tmp_path / "ph", "-r", "-o", tmp_path / "ph" / "sub", "-s", "2",
+            "-m", "bicubic"]
+    code, _, err = run(base + ["--overwrite"], capsys)
+    _assert_usage_error(code, err, "so -r does not read its 2 images")
+    assert "choose an output folder outside" in err
+    code, _, err = run(base, capsys)
+    assert code == 0 and "its 2 images are not read as inputs" in err, err
+    assert (tmp_path / "ph" / "sub" / "a.png").read_bytes() == original
+    # An output folder outside the inputs, or one without images, says nothing.
+    code, _, err = run(["upsample", tmp_path / "ph", "-r", "-o", tmp_path / "out", "-s", "2",
+                        "-m", "bicubic", "--overwrite"], capsys)
+    assert code == 0 and "not read as inputs" not in err
+
+
 def test_a_folder_inside_the_output_folder_is_read(tmp_path, rng, capsys, monkeypatch):
     """`pixmig upsample small -o .` once found "no image files in small"."""
     (tmp_path / "small").mkdir()

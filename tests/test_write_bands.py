@@ -137,6 +137,22 @@ def test_bmp_says_it_leaves_the_profile_out(tmp_path, rng, capsys):
     assert capsys.readouterr().err == ""
 
 
+@pytest.mark.parametrize("channels", [1, 2])
+def test_webp_leaves_a_grey_profile_out_of_its_rgb_file(tmp_path, rng, capsys, channels):
+    """WebP stores grey as RGB: a GRAY profile there is one colour managers refuse."""
+    from pixmig_cl.imagefile import read_icc_profile
+
+    shape = (10, 12) if channels == 1 else (10, 12, 2)
+    image = rng.integers(0, 256, shape, dtype=np.uint8)
+    write_image(tmp_path / "grey.webp", image, icc_profile=_profile(b"GRAY"), lossless=True)
+    assert read_icc_profile(tmp_path / "grey.webp") is None
+    assert "WebP stores a grey picture as RGB" in capsys.readouterr().err
+    for suffix in (".png", ".tif") + ((".jpg",) if channels == 1 else ()):  # these keep it
+        write_image(tmp_path / f"grey{suffix}", image, icc_profile=_profile(b"GRAY"))
+        assert read_icc_profile(tmp_path / f"grey{suffix}") == _profile(b"GRAY"), suffix
+    assert capsys.readouterr().err == ""
+
+
 def test_webp_lossless_keeps_every_pixel(tmp_path, rng, capsys):
     from pixmig_cl import cli
     from pixmig_cl.imagefile import read_image, write_image
