@@ -383,10 +383,15 @@ def _write_output(args, image, sheet: bool = False):
 
 
 def _check_paths(input_path, output_path):
-    from .imagefile import check_output_path, same_file
+    from .imagefile import check_output_path, image_format, same_file
 
     if not Path(input_path).exists() and not Path(input_path).is_symlink():  # before the output
         raise UsageError(f"{input_path}: no such file or folder")
+    if Path(input_path).is_file():
+        image_format(input_path)  # a batch's x.gif -> DIR/x.gif: the input is what to blame
+    if str(output_path).endswith(("/", os.sep)) and not Path(output_path).is_dir():
+        raise UsageError(f"{output_path}: names a folder that does not exist; give the output "
+                         f"a file name, such as {Path(output_path) / 'result.png'}")
     check_output_path(output_path)  # a name that fits, a known type, not a folder, writable
     if same_file(input_path, output_path):
         raise UsageError(f"{output_path}: output would overwrite the input; choose another name")
@@ -476,7 +481,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     (`runtime.with_cpu_fallback`).  `bars` False keeps the progress quiet
     (parallel jobs).
     """
-    from .imagefile import (check_format_holds, convert_depth, read_exif, read_icc_profile,
+    from .imagefile import (check_format_holds, depth_converter, read_exif, read_icc_profile,
                             read_image, write_image_bands)
     from .runtime import with_cpu_fallback
     from .tiling import TiledUpsample
@@ -506,7 +511,8 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
         dtype = job.dtype
         if args.depth:
             dtype = np.dtype(DEPTHS[args.depth])
-            bands = ((row, convert_depth(band, dtype)) for row, band in bands)
+            convert = depth_converter(output_path)
+            bands = ((row, convert(band, dtype)) for row, band in bands)
         write_image_bands(output_path, job.out_shape, dtype, (band for _, band in bands),
                           quality=args.jpeg_quality, compression=args.png_compression,
                           icc_profile=profile, lossless=args.webp_lossless, exif=exif)
@@ -789,6 +795,10 @@ def _cmd_upsample(args) -> int:
         if args.recursive or args.jobs > 1 or args.overwrite:
             raise UsageError("-r, --jobs and --overwrite apply to batches (-o DIR); with IN OUT, "
                              "OUT is simply replaced")
+        if Path(args.paths[0]).is_dir():
+            raise UsageError(f"{args.paths[0]}: is a folder; to upsample the images in it, "
+                             f"give the results' folder with -o: pixmig upsample "
+                             f"{args.paths[0]} -o DIR")
         _upsample_file(args, params, *args.paths)
         return EXIT_OK
     choose_device(args.device)  # a bad --device is one error, not one per file

@@ -861,7 +861,8 @@ def _normalise(path, image: np.ndarray) -> np.ndarray:
             inf = int(image.size - finite.sum()) - nan
             what = " and ".join(part for part in (f"{nan} NaN" if nan else "",
                                                   f"{inf} infinite" if inf else "") if part)
-            raise ImageFileError(f"{path}: float image has {what} samples (or values beyond "
+            noun = "sample" if nan + inf == 1 else "samples"
+            raise ImageFileError(f"{path}: float image has {what} {noun} (or values beyond "
                                  f"float32); {_HOW_TO_FIX_FLOATS}")
     elif image.dtype not in (np.uint8, np.uint16):
         if image.dtype.kind in "iu" and image.min() >= 0 and image.max() <= 65535:
@@ -889,11 +890,29 @@ def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
 
         say(f"pixmig: warning: {path}: {fmt} stores {np.dtype(target).name}; "
             f"converting from {image.dtype.name}")
-        image = convert_depth(image, target)
+        image = depth_converter(path)(image, target)
     if fmt == "WebP" and channels == 2:
         grey, alpha = image[..., 0], image[..., 1]
         image = np.dstack([grey, grey, grey, alpha])
     return image
+
+
+def depth_converter(path):
+    """`convert_depth`, saying once for `path` when float samples beyond 0-1 are clipped
+    into an integer type (an HDR picture's highlights)."""
+    said = False
+
+    def convert(image, dtype):
+        nonlocal said
+        if not said and image.dtype.kind == "f" and np.dtype(dtype).kind in "ui" \
+                and np.any((image < 0) | (image > 1)):
+            from .progress import say
+
+            said = True
+            say(f"pixmig: warning: {path}: float samples beyond 0-1 are clipped to 0-1 in "
+                f"{np.dtype(dtype).name}; write float TIFF to keep them")
+        return convert_depth(image, dtype)
+    return convert
 
 
 def convert_depth(image: np.ndarray, dtype) -> np.ndarray:
@@ -1069,7 +1088,8 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
                            icc_profile=icc_profile, lossless=lossless, exif=exif)
     # The target depth (and the alpha check) as write_image decides them, warned once.
     target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
-    converted = (convert_depth(np.asarray(band), target) for band in bands)
+    convert = depth_converter(path)
+    converted = (convert(np.asarray(band), target) for band in bands)
     channels = 1 if len(shape) == 2 else shape[2]
     profile = icc_profile if _profile_fits(icc_profile, channels) else None
 

@@ -821,6 +821,37 @@ def test_an_output_folder_inside_the_inputs_keeps_its_images(tmp_path, rng, caps
     assert code == 0 and "not read as inputs" not in err
 
 
+def test_messages_blame_the_right_path(tmp_path, rng, capsys):
+    """A batch's x.gif is the input's fault, not DIR/x.gif's; a folder as IN points
+    at -o; OUT ending in / names a folder, not a file type."""
+    source = tmp_path / "in.png"
+    write_image(source, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    (tmp_path / "anim.gif").write_bytes(b"GIF89a")
+    code, _, err = run(["upsample", tmp_path / "anim.gif", source, "-o", tmp_path / "out",
+                        "-s", "2", "-m", "bicubic"], capsys)
+    assert code == 2 and f"{tmp_path / 'anim.gif'}: unsupported file type '.gif'" in err, err
+    assert "1 written" in err
+    code, _, err = run(["upsample", tmp_path, tmp_path / "x.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "is a folder; to upsample the images in it", "-o DIR")
+    code, _, err = run(["upsample", source, f"{tmp_path / 'newdir'}/", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "names a folder that does not exist", "result.png")
+
+
+def test_clipped_float_samples_are_named(tmp_path, capsys):
+    """An HDR float TIFF written as PNG, or with --depth 8, loses its highlights: say so."""
+    image = np.full((4, 5, 3), 0.5, np.float32)
+    image[0, 0] = 3.0
+    source = tmp_path / "hdr.tif"
+    write_image(source, image)
+    for out, extra in (("a.png", []), ("b.tif", ["--depth", "8"])):
+        code, _, err = run(["upsample", source, tmp_path / out, "-s", "2", "-m", "nearest",
+                            *extra], capsys)
+        assert code == 0 and err.count("float samples beyond 0-1 are clipped") == 1, err
+    code, _, err = run(["upsample", source, tmp_path / "c.tif", "-s", "2", "-m", "nearest"],
+                       capsys)
+    assert code == 0 and "are clipped" not in err and read_image(tmp_path / "c.tif").max() == 3.0
+
+
 def test_a_folder_inside_the_output_folder_is_read(tmp_path, rng, capsys, monkeypatch):
     """`pixmig upsample small -o .` once found "no image files in small"."""
     (tmp_path / "small").mkdir()
