@@ -824,7 +824,11 @@ def _cmd_upsample(args) -> int:
         elif output_path.exists() and not args.overwrite:
             skipped += 1
         else:
-            output_path.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                output_path.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as error:
+                raise UsageError(f"-o {out_dir}: cannot create folder {output_path.parent} "
+                                 f"({error.strerror or error})") from None
             todo.append((input_path, output_path))
     files = _Progress("batch", args.quiet or len(todo) < 2, "files")
     if args.jobs > 1 and len(todo) > 1:

@@ -1295,7 +1295,12 @@ def check_output_path(path) -> Path:
         what = "is a file, not a folder" if parent.exists() else "does not exist"
         raise ImageFileError(f"{path}: {parent} {what}")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise ImageFileError(f"{path}: cannot write in folder {parent} (permission denied)")
+        try:
+            read_only = bool(os.statvfs(parent).f_flag & os.ST_RDONLY)
+        except (OSError, AttributeError):
+            read_only = False
+        why = "a read-only file system" if read_only else "permission denied"
+        raise ImageFileError(f"{path}: cannot write in folder {parent} ({why})")
     return path
 
 

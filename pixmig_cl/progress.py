@@ -9,6 +9,8 @@ import time
 
 # Work shorter than this shows no progress at all.
 DELAY_S = 1.0
+# Off a terminal (a log file), a line at most this often while the work goes on.
+LOG_EVERY_S = 30.0
 
 
 def _terminal_columns(stream) -> int:
@@ -23,15 +25,16 @@ class Progress:
 
     Call it as ``progress(done, total)``.  On a terminal it draws a tqdm bar
     that appears once the work has run for `DELAY_S`; when stderr is not a
-    terminal it prints one plain line when the work ends, and only if it took
-    that long and had more than one step; with ``quiet`` it prints nothing.
+    terminal it prints plain lines instead: one every `LOG_EVERY_S` while the
+    work goes on and one when it ends, that one only if the work took
+    `DELAY_S` and had more than one step; with ``quiet`` it prints nothing.
     """
 
     def __init__(self, label: str, unit: str, *, quiet: bool = False, stream=None,
                  leave: bool = False):
         self.label, self.unit, self.quiet, self.leave = label, unit, quiet, leave
         self.stream = sys.stderr if stream is None else stream
-        self.start = time.monotonic()
+        self.start = self._last_line = time.monotonic()
         self.bar = None
         self.interactive = bool(getattr(self.stream, "isatty", lambda: False)())
         self._lock = threading.Lock()
@@ -58,8 +61,14 @@ class Progress:
             self.bar.update(done - self.bar.n)
             if done >= total:
                 self.close()
-        elif done >= total > 1 and time.monotonic() - self.start >= DELAY_S:
-            print(f"{self.label}: {done}/{total} {self.unit}", file=self.stream)
+        else:
+            now = time.monotonic()
+            if done >= total > 1 and now - self.start >= DELAY_S:
+                print(f"{self.label}: {done}/{total} {self.unit}", file=self.stream)
+            elif 0 < done < total and now - self._last_line >= LOG_EVERY_S:
+                self._last_line = now
+                print(f"{self.label}: {done}/{total} {self.unit} ({100 * done // total} %, "
+                      f"{now - self.start:.0f} s)", file=self.stream, flush=True)
 
     def _keep_time(self):
         """Redraw the bar twice a second (its elapsed time) until it is closed."""

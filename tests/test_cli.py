@@ -837,6 +837,21 @@ def test_messages_blame_the_right_path(tmp_path, rng, capsys):
     _assert_usage_error(code, err, "names a folder that does not exist", "result.png")
 
 
+def test_an_output_folder_that_cannot_be_made_is_one_usage_error(tmp_path, rng, capsys,
+                                                                  monkeypatch):
+    import errno
+
+    source = tmp_path / "in.png"
+    write_image(source, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+
+    def refused(self, *args, **kwargs):
+        raise OSError(errno.EROFS, "Read-only file system", str(self))
+
+    monkeypatch.setattr(Path, "mkdir", refused)
+    code, _, err = run(["upsample", source, "-o", tmp_path / "ro" / "sub", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "cannot create folder", "(Read-only file system)")
+
+
 def test_clipped_float_samples_are_named(tmp_path, capsys):
     """An HDR float TIFF written as PNG, or with --depth 8, loses its highlights: say so."""
     image = np.full((4, 5, 3), 0.5, np.float32)

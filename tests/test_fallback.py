@@ -116,6 +116,19 @@ def test_progress_is_plain_off_a_terminal(monkeypatch):
     assert stream.getvalue() == "photo.png: 2/2 tiles\n"
 
 
+def test_progress_off_a_terminal_prints_a_line_every_half_minute(monkeypatch):
+    """A long job written to a log said nothing until it ended."""
+    stream = io.StringIO()
+    clock = iter([0.0, 10.0, 31.0, 40.0, 62.0, 70.0])
+    monkeypatch.setattr("pixmig_cl.progress.time.monotonic", lambda: next(clock))
+    progress = Progress("big.png", "iterations", stream=stream)
+    for done in range(1, 6):
+        progress(done, 5)
+    assert stream.getvalue().splitlines() == [
+        "big.png: 2/5 iterations (40 %, 31 s)", "big.png: 4/5 iterations (80 %, 62 s)",
+        "big.png: 5/5 iterations"]
+
+
 def test_progress_quiet_and_short_work_print_nothing():
     stream = io.StringIO()
     quiet = Progress("a", "tiles", quiet=True, stream=stream)
