@@ -382,6 +382,19 @@ def _write_output(args, image, sheet: bool = False):
                 compression=args.png_compression, lossless=args.webp_lossless)
 
 
+def _read_input(input_path, output_path, depth=None):
+    """`read_image(input_path)`, with a warning when it holds float samples beyond 0-1
+    (an HDR picture's highlights) that `output_path`'s integer format, or `depth`, clips."""
+    from .imagefile import read_image, stores_floats
+
+    image = read_image(input_path)
+    integer = depth in ("8", "16") or (depth is None and not stores_floats(output_path))
+    if integer and image.dtype.kind == "f" and np.any((image < 0) | (image > 1)):
+        say(f"pixmig: warning: {input_path}: float samples beyond 0-1 will be clipped to 0-1 "
+            f"in {output_path}; write a float TIFF to keep them")
+    return image
+
+
 def _check_paths(input_path, output_path):
     from .imagefile import check_output_path, image_format, same_file
 
@@ -392,16 +405,21 @@ def _check_paths(input_path, output_path):
     if str(output_path).endswith(("/", os.sep)) and not Path(output_path).is_dir():
         raise UsageError(f"{output_path}: names a folder that does not exist; give the output "
                          f"a file name, such as {Path(output_path) / 'result.png'}")
-    check_output_path(output_path)  # a name that fits, a known type, not a folder, writable
-    if same_file(input_path, output_path):
+    try:
+        overwrites = same_file(input_path, output_path)
+    except OSError:  # a name too long to look up: check_output_path says so
+        overwrites = False
+    if overwrites:
         raise UsageError(f"{output_path}: output would overwrite the input; choose another name")
+    check_output_path(output_path)  # a name that fits, a known type, not a folder, writable
 
 
 def _check_output_size(input_path, output_path, scale: int, copies: int = 1,
-                       sheet: str = "fewer --variations make it smaller"):
+                       sheet: str = "fewer --variations make it smaller", limit=None):
     """Refuse, from the input's header and before any work, an output over the limit.
 
-    `copies` > 1 is a sheet of that many pictures; `sheet` ends the message then."""
+    `copies` > 1 is a sheet of that many pictures; `sheet` ends the message then.
+    `limit` is `check_output_size`'s (0: the output format's largest sides only)."""
     from .imagefile import check_output_size, image_size
 
     rows, cols = image_size(input_path)
@@ -409,7 +427,7 @@ def _check_output_size(input_path, output_path, scale: int, copies: int = 1,
         columns = int(np.ceil(np.sqrt(copies)))
         rows, cols = rows * int(np.ceil(copies / columns)), cols * columns
     try:
-        check_output_size(rows, cols, scale, path=output_path)
+        check_output_size(rows, cols, scale, limit, path=output_path)
     except ValueError as error:
         if copies > 1:  # fewer pictures is the likelier fix than a smaller scale
             raise UsageError(f"{error} (a sheet of {copies} pictures: {sheet})") from None
@@ -481,14 +499,14 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     (`runtime.with_cpu_fallback`).  `bars` False keeps the progress quiet
     (parallel jobs).
     """
-    from .imagefile import (check_format_holds, depth_converter, read_exif, read_icc_profile,
-                            read_image, write_image_bands)
+    from .imagefile import (check_format_holds, convert_depth, read_exif, read_icc_profile,
+                            write_image_bands)
     from .runtime import with_cpu_fallback
     from .tiling import TiledUpsample
 
     _check_paths(input_path, output_path)
     _check_output_size(input_path, output_path, args.scale)
-    image = read_image(input_path)
+    image = _read_input(input_path, output_path, args.depth)
     check_format_holds(output_path, 1 if image.ndim == 2 else image.shape[2])
     profile, exif = read_icc_profile(input_path), read_exif(input_path)
     start = time.perf_counter()
@@ -511,8 +529,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
         dtype = job.dtype
         if args.depth:
             dtype = np.dtype(DEPTHS[args.depth])
-            convert = depth_converter(output_path)
-            bands = ((row, convert(band, dtype)) for row, band in bands)
+            bands = ((row, convert_depth(band, dtype)) for row, band in bands)
         write_image_bands(output_path, job.out_shape, dtype, (band for _, band in bands),
                           quality=args.jpeg_quality, compression=args.png_compression,
                           icc_profile=profile, lossless=args.webp_lossless, exif=exif)
@@ -762,25 +779,28 @@ def batch_inputs(paths, recursive: bool = False, skip: Path | None = None):
     return found
 
 
-def _check_output_folder_inside_inputs(args, out_dir: Path):
-    """With -r, an output folder inside an input folder is not read; say so when it holds
-    images, and refuse --overwrite then: they may be originals, not earlier results."""
+def _check_output_folder_inside_inputs(args, out_dir: Path, pairs):
+    """With -r, an output folder inside an input folder is not read: say so when it holds
+    images, and refuse --overwrite where a result would replace one of them, since they
+    may be originals, not earlier results.  `pairs` are the batch's (input, output)."""
     if not args.recursive or not out_dir.is_dir():
         return
     inside = [Path(p) for p in args.paths if Path(p).is_dir()
               and out_dir.resolve() != Path(p).resolve()
               and out_dir.resolve().is_relative_to(Path(p).resolve())]
-    held = batch_inputs([out_dir], recursive=True) if inside else []
+    held = [file for file, _ in batch_inputs([out_dir], recursive=True)] if inside else []
     if not held:
         return
-    images = _count(len(held), "image")
-    if args.overwrite:
-        raise UsageError(f"-o {out_dir} lies inside {inside[0]}, so -r does not read its "
-                         f"{images} (such as {out_dir / held[0][1]}), and --overwrite "
-                         f"would replace any that share a result's name, originals or not; "
-                         f"choose an output folder outside {inside[0]}")
-    say(f"pixmig: note: -o {out_dir} lies inside {inside[0]}: its {images} are not read "
-        f"as inputs, and results already there are skipped")
+    outputs = {output.resolve() for _, output in pairs}
+    replaced = [file for file in held if file.resolve() in outputs]
+    if args.overwrite and replaced:
+        raise UsageError(f"-o {out_dir} lies inside {inside[0]}, so -r does not read the "
+                         f"images in it, and --overwrite would replace {len(replaced)} of "
+                         f"them (such as {replaced[0]}), originals or not; choose an output "
+                         f"folder outside {inside[0]}, or remove the old results first")
+    verb = "is" if len(held) == 1 else "are"
+    say(f"pixmig: note: -o {out_dir} lies inside {inside[0]}: the {_count(len(held), 'image')} "
+        f"in it {verb} not read as inputs")
 
 
 def _cmd_upsample(args) -> int:
@@ -808,12 +828,12 @@ def _cmd_upsample(args) -> int:
     out_dir = Path(args.output_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: is a file; -o takes the folder the results go to")
-    _check_output_folder_inside_inputs(args, out_dir)
     inputs = batch_inputs(args.paths, recursive=args.recursive, skip=out_dir)
     if not inputs:
         raise UsageError(f"no image files in {' '.join(args.paths)}"
                          + ("" if args.recursive else " (-r looks into subfolders)"))
     pairs = batch_outputs(inputs, out_dir)
+    _check_output_folder_inside_inputs(args, out_dir, pairs)
     written = skipped = 0
     failed = []
     todo = []
@@ -1008,7 +1028,8 @@ def _cmd_warp(args) -> int:
         check_lattice_fits(get_runtime(args.device), rows * args.scale, cols * args.scale,
                            "the warp", advice=f"use a smaller --scale than {args.scale}, or "
                                               f"a device with more memory")
-    image = read_image(args.input)
+    image = _read_input(args.input, args.output) if args.variations == 1 \
+        else read_image(args.input)  # a sheet is 8-bit RGB anyway
     if args.scale > 1:
         image = upsample(image, args.scale, device=args.device,
                          progress=_Progress(args.input, args.quiet))
@@ -1055,12 +1076,11 @@ def _once_per_text(show):
 
 
 def _cmd_watercolor(args) -> int:
-    from .imagefile import read_image
     from .painterly import watercolor
 
     _check_paths(args.input, args.output)
-    _check_output_size(args.input, args.output, 1)
-    result = watercolor(read_image(args.input), size=args.size, full=args.full,
+    _check_output_size(args.input, args.output, 1, limit=0)  # the format's sides only
+    result = watercolor(_read_input(args.input, args.output), size=args.size, full=args.full,
                         seed=args.seed, device=args.device)
     _write_output(args, result)
     if not args.quiet:
@@ -1070,11 +1090,10 @@ def _cmd_watercolor(args) -> int:
 
 def _cmd_enrich(args) -> int:
     from .enrichment import enrich
-    from .imagefile import read_image
 
     _check_paths(args.input, args.output)
-    _check_output_size(args.input, args.output, 1)
-    result = enrich(read_image(args.input), textures=_texture_list(args.textures),
+    _check_output_size(args.input, args.output, 1, limit=0)  # the format's sides only
+    result = enrich(_read_input(args.input, args.output), textures=_texture_list(args.textures),
                     strength=args.strength, seed=args.seed, device=args.device)
     _write_output(args, result)
     if not args.quiet:
@@ -1089,7 +1108,7 @@ def _cmd_segments(args) -> int:
     from .warping import segment, warp
 
     _check_paths(args.input, args.output)
-    _check_output_size(args.input, args.output, 1, copies=2,
+    _check_output_size(args.input, args.output, 1, copies=2, limit=0,
                        sheet="the regions and the warp side by side")
     image = read_image(args.input)
     labels = _while_showing_time(f"{args.input}: segments", args.quiet,

@@ -143,6 +143,11 @@ def check_output_size(rows: int, cols: int, scale: int, limit: int | None = None
     return out_rows, out_cols
 
 
+def stores_floats(path) -> bool:
+    """Whether `path`'s format keeps float samples (TIFF); the others store integers."""
+    return np.float32 in _DEPTHS[image_format(path)]
+
+
 def image_format(path) -> str:
     suffix = Path(path).suffix.lower()
     if suffix not in FORMATS:
@@ -890,29 +895,11 @@ def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
 
         say(f"pixmig: warning: {path}: {fmt} stores {np.dtype(target).name}; "
             f"converting from {image.dtype.name}")
-        image = depth_converter(path)(image, target)
+        image = convert_depth(image, target)
     if fmt == "WebP" and channels == 2:
         grey, alpha = image[..., 0], image[..., 1]
         image = np.dstack([grey, grey, grey, alpha])
     return image
-
-
-def depth_converter(path):
-    """`convert_depth`, saying once for `path` when float samples beyond 0-1 are clipped
-    into an integer type (an HDR picture's highlights)."""
-    said = False
-
-    def convert(image, dtype):
-        nonlocal said
-        if not said and image.dtype.kind == "f" and np.dtype(dtype).kind in "ui" \
-                and np.any((image < 0) | (image > 1)):
-            from .progress import say
-
-            said = True
-            say(f"pixmig: warning: {path}: float samples beyond 0-1 are clipped to 0-1 in "
-                f"{np.dtype(dtype).name}; write float TIFF to keep them")
-        return convert_depth(image, dtype)
-    return convert
 
 
 def convert_depth(image: np.ndarray, dtype) -> np.ndarray:
@@ -971,13 +958,26 @@ _NAME_MAX = 255  # bytes in a file name on the common file systems
 _RANDOM_PART = 8  # characters mkstemp puts between the prefix and the suffix
 
 
+def _name_bytes(name: str) -> int:
+    """Bytes of a file name as the file system sees it (undecodable bytes included)."""
+    return len(os.fsencode(name))
+
+
+def _name_max(folder: Path) -> int:
+    """The longest file name, in bytes, that `folder` takes (255 where it cannot say)."""
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError, AttributeError):  # no such folder (said elsewhere), no pathconf
+        return _NAME_MAX
+
+
 def _temporary_prefix(path: Path) -> str:
     """"." + `path`'s stem + ".", the stem cut where a temporary name
-    (prefix, 8 random characters, suffix) would pass 255 bytes."""
+    (prefix, 8 random characters, suffix) would be longer than the folder takes."""
     stem = path.stem
-    room = _NAME_MAX - len(path.suffix.encode()) - 2 - _RANDOM_PART
-    while stem and len(stem.encode()) > room:
-        stem = stem[:-1]
+    room = _name_max(path.parent) - _name_bytes(path.suffix) - 2 - _RANDOM_PART
+    while stem and _name_bytes(stem) > room:
+        stem = stem[:-1]  # a whole character, or one undecodable byte
     return f".{stem}."
 
 
@@ -1088,8 +1088,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
                            icc_profile=icc_profile, lossless=lossless, exif=exif)
     # The target depth (and the alpha check) as write_image decides them, warned once.
     target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
-    convert = depth_converter(path)
-    converted = (convert(np.asarray(band), target) for band in bands)
+    converted = (convert_depth(np.asarray(band), target) for band in bands)
     channels = 1 if len(shape) == 2 else shape[2]
     profile = icc_profile if _profile_fits(icc_profile, channels) else None
 
@@ -1277,11 +1276,7 @@ def check_output_path(path) -> Path:
     or a folder without write permission.
     """
     path = Path(path)
-    try:
-        name_max = os.pathconf(path.parent, "PC_NAME_MAX")
-    except (OSError, ValueError, AttributeError):  # no such folder (said below), or no pathconf
-        name_max = _NAME_MAX
-    length = len(path.name.encode())
+    name_max, length = _name_max(path.parent), _name_bytes(path.name)
     if length > name_max:
         raise ImageFileError(f"{path.name[:24]}...{path.suffix}: the file name is {length} "
                              f"bytes, but folder {path.parent} takes at most {name_max}; "
@@ -1334,7 +1329,7 @@ def same_file(a, b) -> bool:
         return False
 
 
-__all__ = ["check_format_holds", "read_icc_profile", "read_exif", "read_image", "write_image", "write_image_bands",
+__all__ = ["check_format_holds", "stores_floats", "read_icc_profile", "read_exif", "read_image", "write_image", "write_image_bands",
            "convert_depth", "ImageFileError", "FORMATS", "same_file", "ImageWriteError", "image_size", "check_output_size",
            "check_output_path", "set_limits", "get_limits", "limits", "DEFAULT_MAX_PIXELS",
            "DEFAULT_MAX_OUTPUT_PIXELS"]

@@ -121,15 +121,17 @@ def _pass(rt: Runtime, source, target, rows, cols, channels, runs: _Runs, blocks
     """One erosion or dilation; `blocks` is a scratch buffer the size of the
     image, or None when `runs.block` is 1."""
     options = stages._channel_options(channels)
+    kernel = rt.kernel(_SOURCE, "dilate_pass" if take_max else "erode_pass", options)
+    block_kernel = rt.kernel(_SOURCE, "max_blocks" if take_max else "min_blocks", options) \
+        if runs.block > 1 else None
+    # After the kernels: their group limits count.
     grid, group = stages.launch(rt, -(-cols * channels // _MORPH_WIDTH), rows, _MORPH_GROUP)
     block = np.int32(runs.block)
-    if runs.block > 1:
-        rt.kernel(_SOURCE, "max_blocks" if take_max else "min_blocks", options)(
-            rt.queue, grid, group, source, blocks, np.int32(rows), np.int32(cols),
-            block)
+    if block_kernel is not None:
+        block_kernel(rt.queue, grid, group, source, blocks, np.int32(rows), np.int32(cols),
+                     block)
     else:
         blocks = source
-    kernel = rt.kernel(_SOURCE, "dilate_pass" if take_max else "erode_pass", options)
     kernel(rt.queue, grid, group, source, blocks, target, np.int32(rows),
            np.int32(cols), runs.buffer, *runs.args, block)
 

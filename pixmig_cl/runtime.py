@@ -363,9 +363,13 @@ class Runtime:
             with self._lock:
                 program = self._program(filename, opts)
                 kernel = kernels[key] = cl.Kernel(program, name)
-                limit = kernel.get_work_group_info(cl.kernel_work_group_info.WORK_GROUP_SIZE,
-                                                   self.device)
-                self.group_limit = min(self.group_limit, int(limit))
+                info = cl.kernel_work_group_info
+                # A kernel built for one group shape (reqd_work_group_size) is launched
+                # with that shape only, whatever limit it reports.
+                if not any(kernel.get_work_group_info(info.COMPILE_WORK_GROUP_SIZE,
+                                                      self.device)):
+                    limit = kernel.get_work_group_info(info.WORK_GROUP_SIZE, self.device)
+                    self.group_limit = min(self.group_limit, int(limit))
         return kernel
 
     def _program(self, filename: str, options: str):

@@ -140,7 +140,7 @@ def launch(rt: Runtime, cols: int, rows: int | None = None, group=None):
 #: Work one launch of a heavy kernel may hold, in the units of the callers'
 #: `work_per_item` (about 0.5 s on a 2-core CPU, tens of ms on a GPU), so that
 #: however large the tile, no launch runs into a display GPU's watchdog (2 s
-#: on Windows) and a long job stays interruptible between bands.
+#: on Windows).
 BAND_WORK = 1 << 28
 
 
@@ -279,19 +279,18 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
         anchor = empty(rt, 32)
     if home_pull is None:
         home_pull = empty(rt, 4)
-    grid = launch(rt, cols, rows)
+    pack, forces, node_constants, step_kernel = (rt.kernel("forces.cl", name) for name in (
+        "pack_springs", "spring_forces", "node_constants", "relax_step"))
+    grid = launch(rt, cols, rows)  # after the kernels: their group limits count
     packed_h, packed_v = empty(rt, rows * (cols - 1) * 16), empty(rt, (rows - 1) * cols * 16)
-    rt.kernel("forces.cl", "pack_springs")(
-        rt.queue, *grid, springs.params_h, springs.params_v, springs.tangent_h,
-        springs.tangent_v, packed_h, packed_v, np.int32(rows), np.int32(cols))
-    forces = rt.kernel("forces.cl", "spring_forces")
+    pack(rt.queue, *grid, springs.params_h, springs.params_v, springs.tangent_h,
+         springs.tangent_v, packed_h, packed_v, np.int32(rows), np.int32(cols))
     forces.set_args(position, packed_h, packed_v, force_h, force_v,
                     np.int32(rows), np.int32(cols), np.float32(settings["angular"]))
     constants = empty(rt, nbytes)
-    rt.kernel("forces.cl", "node_constants")(
-        rt.queue, *grid, springs.params_h, springs.params_v, constants, np.int32(rows),
-        np.int32(cols), np.int32(bool(settings.get("mass_from_springs"))))
-    step_kernel = rt.kernel("forces.cl", "relax_step")
+    node_constants(rt.queue, *grid, springs.params_h, springs.params_v, constants,
+                   np.int32(rows), np.int32(cols),
+                   np.int32(bool(settings.get("mass_from_springs"))))
     step_kernel.set_args(position, velocity, position_next, velocity_next, constants,
                          force_h, force_v, anchor, home_pull, np.int32(rows), np.int32(cols),
                          constants_struct)
@@ -438,14 +437,14 @@ def elect_springs(rt: Runtime, colour, springs: SpringBuffers, rows: int, cols: 
     flags (`elected_h`, `elected_v`, for `edge_anchors`)."""
     n_h, n_v = rows * (cols - 1), (rows - 1) * cols
     flags_h, flags_v = empty(rt, n_h), empty(rt, n_v)
-    grid = launch(rt, cols, rows)
-    rt.kernel("election.cl", "elect_springs", _channel_options(channels))(
-        rt.queue, *grid, colour, flags_h, flags_v, np.int32(rows), np.int32(cols),
-        np.float32(floor), np.float32(peak))
+    elect, gate = (rt.kernel("election.cl", name, _channel_options(channels))
+                   for name in ("elect_springs", "gate_springs"))
+    grid = launch(rt, cols, rows)  # after the kernels: their group limits count
+    elect(rt.queue, *grid, colour, flags_h, flags_v, np.int32(rows), np.int32(cols),
+          np.float32(floor), np.float32(peak))
     gated_h, gated_v = empty(rt, n_h * 4), empty(rt, n_v * 4)
-    rt.kernel("election.cl", "gate_springs", _channel_options(channels))(
-        rt.queue, *grid, flags_h, flags_v, springs.strength_h, springs.strength_v,
-        gated_h, gated_v, np.int32(rows), np.int32(cols), np.int32(reach))
+    gate(rt.queue, *grid, flags_h, flags_v, springs.strength_h, springs.strength_v,
+         gated_h, gated_v, np.int32(rows), np.int32(cols), np.int32(reach))
     springs.strength_h, springs.strength_v = gated_h, gated_v
     springs.elected_h, springs.elected_v = flags_h, flags_v
     return springs
@@ -468,16 +467,16 @@ def home_pull(rt: Runtime, colour, rows: int, cols: int, channels: int, strength
               radius: int, full_contrast: float, coherence_low: float, coherence_high: float):
     """Per-node stiffness of the pull towards home (kernels/freedom.cl): float per node."""
     options = _channel_options(channels) + (f"-DRADIUS={int(radius)}",)
-    grid = launch(rt, cols, rows)
+    tensor_kernel, window_kernel, pull_kernel = (rt.kernel("freedom.cl", name, options) for name
+                                                 in ("pixel_tensor", "window_rows", "home_pull"))
+    grid = launch(rt, cols, rows)  # after the kernels: their group limits count
     tensor = empty(rt, rows * cols * 3 * 4)
-    rt.kernel("freedom.cl", "pixel_tensor", options)(
-        rt.queue, *grid, colour, tensor, np.int32(rows), np.int32(cols))
+    tensor_kernel(rt.queue, *grid, colour, tensor, np.int32(rows), np.int32(cols))
     features = empty(rt, rows * cols * (2 * channels + 3) * 4)
-    rt.kernel("freedom.cl", "window_rows", options)(
-        rt.queue, *grid, colour, tensor, features, np.int32(rows), np.int32(cols))
+    window_kernel(rt.queue, *grid, colour, tensor, features, np.int32(rows), np.int32(cols))
     del tensor
     pull = empty(rt, rows * cols * 4)
-    rt.kernel("freedom.cl", "home_pull", options)(
+    pull_kernel(
         rt.queue, *grid, features, pull, np.int32(rows), np.int32(cols),
         np.float32(strength), np.float32(full_contrast), np.float32(coherence_low),
         np.float32(coherence_high))

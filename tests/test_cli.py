@@ -810,15 +810,50 @@ def test_an_output_folder_inside_the_inputs_keeps_its_images(tmp_path, rng, caps
     base = ["upsample", tmp_path / "ph", "-r", "-o", tmp_path / "ph" / "sub", "-s", "2",
             "-m", "bicubic"]
     code, _, err = run(base + ["--overwrite"], capsys)
-    _assert_usage_error(code, err, "so -r does not read its 2 images")
+    _assert_usage_error(code, err, "--overwrite would replace 1 of them", "sub/a.png")
     assert "choose an output folder outside" in err
     code, _, err = run(base, capsys)
-    assert code == 0 and "its 2 images are not read as inputs" in err, err
+    assert code == 0 and "the 2 images in it are not read as inputs" in err, err
     assert (tmp_path / "ph" / "sub" / "a.png").read_bytes() == original
+    # A re-run whose results replace none of the folder's images may overwrite.
+    (tmp_path / "ph" / "sub" / "a.png").rename(tmp_path / "ph" / "sub" / "c.png")
+    code, _, err = run(base + ["--overwrite"], capsys)
+    assert code == 0 and "1 written" in err, err
+    code, _, err = run(base + ["--overwrite"], capsys)  # now a.png there is a result
+    _assert_usage_error(code, err, "--overwrite would replace 1 of them")
     # An output folder outside the inputs, or one without images, says nothing.
     code, _, err = run(["upsample", tmp_path / "ph", "-r", "-o", tmp_path / "out", "-s", "2",
                         "-m", "bicubic", "--overwrite"], capsys)
     assert code == 0 and "not read as inputs" not in err
+
+
+def test_a_name_with_undecodable_bytes_is_written(tmp_path, rng, capsys):
+    """Linux hands such a name over with surrogates; counting its bytes as UTF-8 raised."""
+    import pixmig_cl.imagefile as imagefile
+
+    source = tmp_path / "in.png"
+    write_image(source, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    out = tmp_path / os.fsdecode(b"caf\xe9.png")
+    # -q: capsys's stream, unlike sys.stderr, cannot print the surrogates
+    assert run(["upsample", source, out, "-s", "2", "-m", "bicubic", "-q"], capsys)[0] == 0
+    assert read_image(out).shape == (8, 8, 3)
+    assert imagefile.leftover_temporaries(out) == []
+    long_out = tmp_path / os.fsdecode(b"\xe9" * 250 + b".png")  # 254 bytes
+    assert run(["upsample", source, long_out, "-s", "2", "-m", "bicubic", "-q"],
+               capsys)[0] == 0
+    assert len(os.fsencode(imagefile._temporary_prefix(long_out))) + 8 + 4 <= 255
+
+
+def test_scale_one_commands_check_only_the_formats_sides(tmp_path, monkeypatch):
+    """watercolor, enrich and segments have no --max-output-pixels: the output limit,
+    meant for upsampling, must not refuse them (their --max-pixels covers the input)."""
+    monkeypatch.setattr("pixmig_cl.imagefile.image_size", lambda path: (50000, 50000))
+    cli._check_output_size("in.png", tmp_path / "out.png", 1, limit=0)
+    cli._check_output_size("in.png", tmp_path / "out.png", 1, copies=2, limit=0)
+    with pytest.raises(ValueError, match="over the limit"):
+        cli._check_output_size("in.png", tmp_path / "out.png", 1)
+    with pytest.raises(ValueError, match="WebP stores at most 16383"):
+        cli._check_output_size("in.png", tmp_path / "out.webp", 1, limit=0)
 
 
 def test_messages_blame_the_right_path(tmp_path, rng, capsys):
@@ -861,10 +896,17 @@ def test_clipped_float_samples_are_named(tmp_path, capsys):
     for out, extra in (("a.png", []), ("b.tif", ["--depth", "8"])):
         code, _, err = run(["upsample", source, tmp_path / out, "-s", "2", "-m", "nearest",
                             *extra], capsys)
-        assert code == 0 and err.count("float samples beyond 0-1 are clipped") == 1, err
+        assert code == 0 and err.count("float samples beyond 0-1 will be clipped") == 1, err
     code, _, err = run(["upsample", source, tmp_path / "c.tif", "-s", "2", "-m", "nearest"],
                        capsys)
-    assert code == 0 and "are clipped" not in err and read_image(tmp_path / "c.tif").max() == 3.0
+    assert code == 0 and "be clipped" not in err and read_image(tmp_path / "c.tif").max() == 3.0
+    # A 0-1 input whose bicubic result rings past 0 and 1 is not an HDR picture.
+    step = np.zeros((6, 8, 1), np.float32)
+    step[:, 4:] = 1.0
+    write_image(tmp_path / "step.tif", step)
+    code, _, err = run(["upsample", tmp_path / "step.tif", tmp_path / "d.png", "-s", "2",
+                        "-m", "bicubic"], capsys)
+    assert code == 0 and "be clipped" not in err, err
 
 
 def test_a_folder_inside_the_output_folder_is_read(tmp_path, rng, capsys, monkeypatch):

@@ -2,6 +2,8 @@
 
 import os
 import re
+import sys
+import threading
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -333,7 +335,7 @@ def test_a_kernel_with_a_small_group_limit_lowers_the_runtimes(monkeypatch):
             self.inner = real.Kernel(program, name)
 
         def get_work_group_info(self, what, device):
-            return 16
+            return 16 if what == real.kernel_work_group_info.WORK_GROUP_SIZE else (0, 0, 0)
 
     monkeypatch.setattr(runtime, "_cl", lambda: SimpleNamespace(
         Kernel=SmallKernel, kernel_work_group_info=real.kernel_work_group_info,
@@ -371,3 +373,79 @@ def test_bands_cover_every_row_once_in_whole_groups(monkeypatch, rows, local, wo
         assert first % step == 0 and count % step == 0 or first + count == rows
         assert count * cols * work <= budget or count == step
     assert (len(launches) == 1) == (budget >= rows * cols * work)
+
+
+def _launches_with_a_small_kernel(monkeypatch, small, jobs, rt):
+    """Run `jobs` on CPU runtime `rt`, its kernels created anew (its programs kept), where
+    those named in `small` report a limit of 32 work-items; returns every launch as
+    (kernel name, local size)."""
+    real = runtime._cl()
+    launches = []
+
+    class Kernel:
+        def __init__(self, program, name):
+            self.kernel, self.name = real.Kernel(program, name), name
+
+        def get_work_group_info(self, what, device):
+            if what == real.kernel_work_group_info.WORK_GROUP_SIZE and self.name in small:
+                return 32
+            return self.kernel.get_work_group_info(what, device)
+
+        def __getattr__(self, attribute):  # set_arg, set_args, ...
+            return getattr(self.kernel, attribute)
+
+        def __call__(self, queue, grid, local, *args, **kwargs):
+            launches.append((self.name, local))
+            return self.kernel(queue, grid, local, *args, **kwargs)
+
+    def enqueue(queue, kernel, grid, local, *args, **kwargs):
+        launches.append((kernel.name, local))
+        return real.enqueue_nd_range_kernel(queue, kernel.kernel, grid, local, *args, **kwargs)
+
+    module = SimpleNamespace(**{name: getattr(real, name) for name in dir(real)
+                                if not name.startswith("__")})
+    module.Kernel, module.enqueue_nd_range_kernel = Kernel, enqueue
+    original = runtime._cl
+    for imported in [m for name, m in sys.modules.items() if name.startswith("pixmig_cl")]:
+        if getattr(imported, "_cl", None) is original:  # and `from .runtime import _cl`
+            monkeypatch.setattr(imported, "_cl", lambda: module)
+    rt.group_limit = int(rt.device.max_work_group_size)
+    rt._threads = threading.local()  # no kernel objects: each is created, and its limit read
+    monkeypatch.setitem(runtime._runtimes, rt.entry, rt)
+    for job in jobs:
+        job()
+    return launches
+
+
+def _small_jobs():
+    import numpy as np
+
+    import pixmig_cl
+
+    rows, cols = np.mgrid[:36, :40]
+    disk = (rows - 18) ** 2 + (cols - 20) ** 2 < 144
+    image = np.dstack([disk * 150 + 50, cols * 6, rows * 7]).astype(np.uint8)
+    return {"migrate": lambda: pixmig_cl.upsample(image, 2, device="cpu"),
+            "roundup": lambda: pixmig_cl.upsample(image, 2, method="roundup", device="cpu"),
+            "warp": lambda: pixmig_cl.warp(image, seed=1, segment_size=12, device="cpu")}
+
+
+def test_no_launch_asks_more_than_its_kernels_group_limit(monkeypatch):
+    """A GPU kernel short of registers may take fewer than 64 work-items.  The limit is
+    read when a kernel is created, so no launch may size its group before that: each
+    kernel in turn reports 32, and every launch of it must then ask for 32 at most."""
+    import numpy as np
+
+    jobs = _small_jobs()
+    rt = runtime.Runtime(runtime.choose_device("cpu"))
+    users = {}
+    for job_name, job in jobs.items():
+        with monkeypatch.context() as patch:
+            for name, _ in _launches_with_a_small_kernel(patch, set(), [job], rt):
+                users.setdefault(name, job_name)
+    assert len(users) > 20
+    for name, job_name in sorted(users.items()):
+        with monkeypatch.context() as patch:
+            launches = _launches_with_a_small_kernel(patch, {name}, [jobs[job_name]], rt)
+        asked = {local for launched, local in launches if launched == name}
+        assert all(local is None or np.prod(local) <= 32 for local in asked), (name, asked)
