@@ -807,6 +807,24 @@ def read_exif(path) -> bytes | None:
     return data if len(data) > 8 else None
 
 
+_EXIF_BULKY = (0x927C, 0x9286)  # MakerNote, UserComment: the usual bulk, the least wanted
+
+
+def _without_bulky_exif(data: bytes) -> bytes | None:
+    """`data` (from `read_exif`) without its maker notes and user comment, or None."""
+    try:
+        from PIL import Image
+
+        exif = Image.Exif()
+        exif.load(data)
+        details = exif.get_ifd(0x8769)
+        for tag in _EXIF_BULKY:
+            details.pop(tag, None)
+        return exif.tobytes()
+    except Exception:  # noqa: BLE001 - then the block is left out whole
+        return None
+
+
 def _profile_fits(profile: bytes | None, channels: int) -> bool:
     """Whether an ICC profile describes images of `channels` (its colour space, bytes 16-20)."""
     if not profile or len(profile) < 128:
@@ -1031,10 +1049,17 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     if exif and fmt == "JPEG" and len(exif) > _JPEG_EXIF_LIMIT:
         from .progress import say
 
-        say(f"pixmig: warning: {path}: the input's EXIF ({len(exif)} bytes) is larger than "
-            f"JPEG can hold ({_JPEG_EXIF_LIMIT}), so it is left out; write PNG or WebP to "
-            f"keep it")
-        exif = None
+        slim = _without_bulky_exif(exif)
+        if slim is not None and len(slim) <= _JPEG_EXIF_LIMIT:
+            say(f"pixmig: warning: {path}: the input's EXIF ({len(exif)} bytes) is larger "
+                f"than JPEG can hold ({_JPEG_EXIF_LIMIT}), so its maker notes and user "
+                f"comment are left out and the rest is kept; write PNG or WebP to keep all")
+            exif = slim
+        else:
+            say(f"pixmig: warning: {path}: the input's EXIF ({len(exif)} bytes) is larger "
+                f"than JPEG can hold ({_JPEG_EXIF_LIMIT}), so it is left out; write PNG or "
+                f"WebP to keep it")
+            exif = None
 
     def write(handle):
         if fmt == "PNG":

@@ -273,9 +273,21 @@ def test_exif_too_large_for_jpeg_is_left_out_with_a_warning(tmp_path, rng, capsy
     for name in ("out.jpg", "out.png"):
         assert cli.main(["upsample", str(source), str(tmp_path / name), "-s", "1", "-q"]) == 0
     err = capsys.readouterr().err
+    assert err.count("so its maker notes and user comment are left out") == 1, err
+    kept = Image.open(tmp_path / "out.jpg").getexif()
+    assert kept.get(0x010F) == "Canon" and 0x9286 not in kept.get_ifd(0x8769)
+    png = Image.open(tmp_path / "out.png").getexif()
+    assert png.get(0x010F) == "Canon" and len(png.get_ifd(0x8769)[0x9286]) > 100_000
+    # Bulk elsewhere (a huge artist name) cannot be slimmed: the block is left out.
+    exif[0x013B] = "A" * 70_000
+    del exif.get_ifd(0x8769)[0x9286]
+    Image.fromarray(rng.integers(0, 256, (12, 10, 3), dtype=np.uint8)).save(
+        source, exif=exif.tobytes())
+    assert cli.main(["upsample", str(source), str(tmp_path / "out2.jpg"), "-s", "1",
+                     "-q"]) == 0
+    err = capsys.readouterr().err
     assert err.count("is larger than JPEG can hold (65533), so it is left out") == 1, err
-    assert not Image.open(tmp_path / "out.jpg").getexif()
-    assert Image.open(tmp_path / "out.png").getexif().get(0x010F) == "Canon"  # PNG keeps it
+    assert not Image.open(tmp_path / "out2.jpg").getexif()
 
 
 def test_machine_descriptions_and_empty_directories_are_not_carried(tmp_path, rng):
