@@ -383,11 +383,28 @@ def _write_output(args, image, sheet: bool = False):
 
 
 def _read_input(input_path, output_path, depth=None):
-    """`read_image(input_path)`, with a warning when it holds float samples beyond 0-1
-    (an HDR picture's highlights) that `output_path`'s integer format, or `depth`, clips."""
-    from .imagefile import read_image, stores_floats
+    """`read_image(input_path)` for a result written to `output_path`, before any work.
+
+    An alpha channel the output format cannot store is refused, unless it is
+    fully opaque: then it is dropped, with a note, since nothing is lost.  Float
+    samples beyond 0-1 (an HDR picture's highlights) that the output's integer
+    format, or `depth`, clips get a warning.
+    """
+    from .imagefile import check_format_holds, read_image, stores_floats
 
     image = read_image(input_path)
+    channels = 1 if image.ndim == 2 else image.shape[2]
+    if channels in (2, 4):
+        try:
+            check_format_holds(output_path, channels)
+        except ValueError:
+            alpha = image[..., -1]
+            opaque = 1.0 if alpha.dtype.kind == "f" else np.iinfo(alpha.dtype).max
+            if not np.all(alpha == opaque):
+                raise
+            image = image[..., 0] if channels == 2 else image[..., :3]
+            say(f"pixmig: note: {input_path}: its alpha is fully opaque, so it is dropped for "
+                f"{output_path}, whose format cannot store alpha")
     integer = depth in ("8", "16") or (depth is None and not stores_floats(output_path))
     if integer and image.dtype.kind == "f" and np.any((image < 0) | (image > 1)):
         say(f"pixmig: warning: {input_path}: float samples beyond 0-1 will be clipped to 0-1 "

@@ -887,6 +887,30 @@ def test_an_output_folder_that_cannot_be_made_is_one_usage_error(tmp_path, rng, 
     _assert_usage_error(code, err, "cannot create folder", "(Read-only file system)")
 
 
+@pytest.mark.parametrize("command", [["upsample", "-s", "2"], ["warp", "--seed", "1"],
+                                     ["watercolor"], ["enrich"]])
+def test_opaque_alpha_is_dropped_for_jpeg_and_real_alpha_refused_first(tmp_path, rng, capsys,
+                                                                        monkeypatch, command):
+    image = rng.integers(0, 256, (20, 24, 4), dtype=np.uint8)
+    image[..., 3] = 255
+    write_image(tmp_path / "opaque.png", image)
+    code, _, err = run([command[0], tmp_path / "opaque.png", tmp_path / "o.jpg", "-q",
+                        *command[1:]], capsys)
+    assert code == 0 and "its alpha is fully opaque, so it is dropped" in err, err
+    assert read_image(tmp_path / "o.jpg").shape[2] == 3
+    image[3, 4, 3] = 254
+    write_image(tmp_path / "alpha.png", image)
+    import importlib
+
+    for module, name in (("tiling", "TiledUpsample"), ("warping", "warp"),
+                         ("painterly", "watercolor"), ("enrichment", "enrich")):
+        monkeypatch.setattr(importlib.import_module(f"pixmig_cl.{module}"), name,
+                            lambda *a, **k: pytest.fail("work"))
+    code, _, err = run([command[0], tmp_path / "alpha.png", tmp_path / "a.jpg", *command[1:]],
+                       capsys)
+    _assert_usage_error(code, err, "JPEG cannot store alpha")
+
+
 def test_clipped_float_samples_are_named(tmp_path, capsys):
     """An HDR float TIFF written as PNG, or with --depth 8, loses its highlights: say so."""
     image = np.full((4, 5, 3), 0.5, np.float32)
