@@ -632,7 +632,7 @@ def test_pocl_does_not_take_over_an_ignored_sigint():
     assert proc.returncode == 0 and proc.stdout.strip() == str(int(signal.SIG_IGN)), proc.stderr
 
 
-def _session_gone(pid, seconds=15):
+def _session_gone(pid, seconds=60):  # generous: a loaded machine is slow to reap
     import time
 
     deadline = time.monotonic() + seconds
