@@ -144,16 +144,27 @@ def launch(rt: Runtime, cols: int, rows: int | None = None, group=None):
 BAND_WORK = 1 << 28
 
 
+def band_work(rt: Runtime) -> int | None:
+    """The work one launch may hold on `rt`'s device: BAND_WORK on a GPU, else None
+    (one launch).  A CPU has no watchdog, and bands cost it 8 % (geodesic, mask
+    256, 1 MP: the cores idle at the end of each band)."""
+    return BAND_WORK if rt.entry.kind == "GPU" else None
+
+
 def enqueue_in_bands(rt: Runtime, kernel, grid, local, args, work_per_item: int):
-    """Enqueue `kernel` over the 2-D `grid` in bands of rows of at most BAND_WORK work.
+    """Enqueue `kernel` over the 2-D `grid` in bands of rows of at most `band_work(rt)`.
 
     Bands are whole work-group rows (the kernels read their global ids, which
     include the band's offset), so the result is the same as one launch.
     """
+    budget = band_work(rt)
     cols, rows = int(grid[0]), int(grid[1])
+    if budget is None:
+        kernel(rt.queue, (cols, rows), local, *args)
+        return
     step = 1 if local is None else int(local[1])
     per_row = max(1, int(work_per_item)) * cols
-    band = max(step, BAND_WORK // per_row // step * step)
+    band = max(step, budget // per_row // step * step)
     for first in range(0, rows, band):
         kernel(rt.queue, (cols, min(band, rows - first)), local, *args, global_offset=(0, first))
         if band < rows:

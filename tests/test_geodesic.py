@@ -262,7 +262,7 @@ def test_banded_launches_give_the_same_output(rt, rng, monkeypatch, block):
     samples = random_image(rng, 19, 11, 3)
     centres = device_bicubic(rt, samples, 3)
     whole = run_pass(rt, samples, centres, 3, 9)
-    monkeypatch.setattr(stages, "BAND_WORK", 1)  # one work-group row a launch
+    monkeypatch.setattr(stages, "band_work", lambda rt: 1)  # one work-group row a launch
     banded = run_pass(rt, samples, centres, 3, 9)
     np.testing.assert_array_equal(banded, whole)
     assert mismatch(banded, ref.geodesic_pass(samples, centres, 3, 9)) == 0

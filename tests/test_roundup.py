@@ -293,7 +293,7 @@ def test_banded_launches_give_the_same_output(rt, rng, monkeypatch):
     samples = random_image(rng, 13, 11, 3)
     centres = random_image(rng, 26, 22, 3)
     whole = run_pass(rt, samples, centres, 2, 7, 5, 0.3)
-    monkeypatch.setattr(stages, "BAND_WORK", 1)  # one work-group row a launch
+    monkeypatch.setattr(stages, "band_work", lambda rt: 1)  # one work-group row a launch
     banded = run_pass(rt, samples, centres, 2, 7, 5, 0.3)
     np.testing.assert_array_equal(banded, whole)
     assert mismatch(banded, ref.roundup_pass(samples, centres, 2, 7, 5, 0.3)) == 0

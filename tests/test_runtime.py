@@ -363,7 +363,7 @@ def test_bands_cover_every_row_once_in_whole_groups(monkeypatch, rows, local, wo
         launches.append((global_offset[1], grid[1]))
         assert global_offset[0] == 0 and grid[0] == cols
 
-    monkeypatch.setattr(stages, "BAND_WORK", budget)
+    monkeypatch.setattr(stages, "band_work", lambda rt: budget)
     fake = SimpleNamespace(queue=SimpleNamespace(flush=lambda: None))
     stages.enqueue_in_bands(fake, kernel, (cols, rows), local, ("a", 2), work_per_item=work)
     covered = [row for first, count in launches for row in range(first, first + count)]
@@ -449,3 +449,17 @@ def test_no_launch_asks_more_than_its_kernels_group_limit(monkeypatch):
             launches = _launches_with_a_small_kernel(patch, {name}, [jobs[job_name]], rt)
         asked = {local for launched, local in launches if launched == name}
         assert all(local is None or np.prod(local) <= 32 for local in asked), (name, asked)
+
+
+def test_bands_are_for_gpus_only(rt):
+    """A CPU has no display watchdog, and bands cost it load balance: one launch there."""
+    from pixmig_cl import stages
+
+    gpu = SimpleNamespace(entry=SimpleNamespace(kind="GPU"))
+    assert stages.band_work(gpu) == stages.BAND_WORK
+    assert stages.band_work(SimpleNamespace(entry=SimpleNamespace(kind="CPU"))) is None
+    launches = []
+    stages.enqueue_in_bands(SimpleNamespace(entry=SimpleNamespace(kind="CPU"), queue=None),
+                            lambda queue, grid, local, *args, **kwargs: launches.append(
+                                (grid, kwargs)), (64, 1 << 20), (64, 1), (), 1 << 20)
+    assert launches == [((64, 1 << 20), {})]
