@@ -7,6 +7,8 @@ sheet maker of the package (``pixmig demo``, ``pixmig warp --variations`` and
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 #: The classic filters, shown first so the eye has a reference.
@@ -210,8 +212,15 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
         crop = auto_crop(image, crop_size(scale, image.shape, panel_px))
     else:
         crop = check_crop(crop, image.shape)
-    panels = [as_rgb8(upsample_crop(image, scale, crop, method, margin=margin,
-                                      device=device)) for method in methods]
+    from .tiling import _warn_if_mask_flattens
+
+    with warnings.catch_warnings():
+        # The crop's own size would be named; the warning is the whole image's (below).
+        warnings.filterwarnings("ignore", r".* image clips the \d+x\d+ sampling window")
+        panels = [as_rgb8(upsample_crop(image, scale, crop, method, margin=margin,
+                                          device=device)) for method in methods]
+    for method in dict.fromkeys(m for m in methods if m in ("roundup", "geodesic")):
+        _warn_if_mask_flattens(method, {}, *image.shape[:2], scale)
     if columns is not None and (isinstance(columns, bool) or int(columns) != columns
                                 or columns < 1):
         raise ValueError(f"columns must be a positive integer, got {columns!r}")

@@ -29,14 +29,13 @@ How each method stays exact across tiles:
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 from typing import Callable, Iterator
 
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_bool, check_int
+from .checks import ParameterError, check_bool, check_int, warn_caller
 from .runtime import get_runtime
 from .upsample import _as_input_dtype, channel_range
 
@@ -266,10 +265,10 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int, scal
     seen = min(side, rows) * min(side, cols)
     if seen < side * side and seen < 2 * mask:  # clipped by the plane, not chosen so
         plane = f"{cols}x{rows}{' upsampled' * upsampled}"  # width x height, as elsewhere
-        warnings.warn(f"{method}: a {plane} image clips the {side}x{side} sampling window "
-                      f"to {seen} sample{'s' * (seen != 1)}, so the mask of {mask} averages {min(mask, seen)} of "
-                      f"them and flattens the picture; a mask of {max(1, seen // 4)} or less "
-                      f"keeps its detail", UserWarning, stacklevel=4)
+        warn_caller(f"{method}: a {plane} image clips the {side}x{side} sampling window "
+                    f"to {seen} sample{'s' * (seen != 1)}, so the mask of {mask} averages "
+                    f"{min(mask, seen)} of them and flattens the picture; a mask of "
+                    f"{max(1, seen // 4)} or less keeps its detail")
 
 
 def _render_into(rt, run, output, out_dtype, shape, alpha_bounds):

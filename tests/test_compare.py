@@ -249,3 +249,16 @@ def test_more_columns_than_panels_leave_no_empty_columns(rng):
     two = compare_sheet(image, 2, methods=["nearest", "bilinear"], crop=(0, 0, 12, 12),
                         columns=2)
     np.testing.assert_array_equal(wide, two)
+
+
+def test_the_flattening_warning_names_the_input_not_the_crop():
+    """compare upsamples a crop with context: the warning gave that region's size."""
+    import warnings
+
+    image = (np.random.default_rng(0).random((2, 256, 3)) * 255).astype(np.uint8)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        compare_sheet(image, 2, methods=["bicubic", "roundup", "geodesic"])
+    texts = [str(w.message) for w in caught if "clips the" in str(w.message)]
+    assert len(texts) == 2 and all("a 256x2 image" in text for text in texts), texts
+    assert all(w.filename == __file__ for w in caught if "clips the" in str(w.message))
