@@ -863,9 +863,11 @@ def _cmd_upsample(args) -> int:
         else:
             try:
                 output_path.parent.mkdir(parents=True, exist_ok=True)
-            except OSError as error:
-                raise UsageError(f"-o {out_dir}: cannot create folder {output_path.parent} "
-                                 f"({error.strerror or error})") from None
+            except OSError as error:  # this file's subfolder: the others may go on
+                say(f"pixmig: error: {input_path}: cannot create folder "
+                    f"{output_path.parent} for its output ({error.strerror or error})")
+                failed.append(input_path)
+                continue
             todo.append((input_path, output_path))
     files = _Progress("batch", args.quiet or len(todo) < 2, "files")
     if args.jobs > 1 and len(todo) > 1:

@@ -872,7 +872,7 @@ def test_messages_blame_the_right_path(tmp_path, rng, capsys):
     _assert_usage_error(code, err, "names a folder that does not exist", "result.png")
 
 
-def test_an_output_folder_that_cannot_be_made_is_one_usage_error(tmp_path, rng, capsys,
+def test_an_output_folder_that_cannot_be_made_fails_the_batch_clearly(tmp_path, rng, capsys,
                                                                   monkeypatch):
     import errno
 
@@ -884,7 +884,22 @@ def test_an_output_folder_that_cannot_be_made_is_one_usage_error(tmp_path, rng, 
 
     monkeypatch.setattr(Path, "mkdir", refused)
     code, _, err = run(["upsample", source, "-o", tmp_path / "ro" / "sub", "-s", "2"], capsys)
-    _assert_usage_error(code, err, "cannot create folder", "(Read-only file system)")
+    assert code == 2 and "cannot create folder" in err and "(Read-only file system)" in err
+    assert "0 written, 0 skipped, 1 failed" in err, err
+
+
+def test_a_subfolder_that_cannot_be_made_fails_its_files_only(tmp_path, rng, capsys):
+    """-r into DIR where a file already has a subfolder's name: that file fails, the
+    rest of the batch goes on."""
+    (tmp_path / "in" / "sub").mkdir(parents=True)
+    for name in ("a.png", "sub/b.png"):
+        write_image(tmp_path / "in" / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "sub").write_bytes(b"not a folder")
+    code, _, err = run(["upsample", tmp_path / "in", "-r", "-o", tmp_path / "out", "-s", "2",
+                        "-m", "bicubic"], capsys)
+    assert code == 2 and "cannot create folder" in err and "1 written" in err, err
+    assert (tmp_path / "out" / "a.png").is_file()
 
 
 @pytest.mark.parametrize("command", [["upsample", "-s", "2"], ["warp", "--seed", "1"],
