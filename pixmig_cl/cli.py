@@ -635,6 +635,21 @@ def _die_with_parent():
         pass
 
 
+class _StopRequest:
+    """A signal handler for a --jobs batch: notes the signal and sets `event` for the
+    workers, once.  `timeout` sends SIGTERM to the process and then to its group:
+    the second may land while the first handler holds the event's lock, which a
+    second set() would wait for forever."""
+
+    def __init__(self, event):
+        self.event, self.signals = event, []
+
+    def __call__(self, signum, frame):
+        self.signals.append(signum)
+        if len(self.signals) == 1:
+            self.event.set()
+
+
 def _run_in_workers(args, params, todo, report):
     """Upsample `todo`'s (input, output) pairs in `args.jobs` spawned processes.
 
@@ -651,13 +666,10 @@ def _run_in_workers(args, params, todo, report):
     import concurrent.futures
     import multiprocessing
 
-    stop = []
     context = multiprocessing.get_context("spawn")
     stopped = context.Event()
-
-    def request_stop(signum, frame):
-        stop.append(signum)
-        stopped.set()
+    request_stop = _StopRequest(stopped)
+    stop = request_stop.signals
 
     main_thread = threading.current_thread() is threading.main_thread()
     previous = {}

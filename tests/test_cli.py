@@ -1152,3 +1152,27 @@ def test_variations_show_each_warning_once(tmp_path, capsys):
                         "-q"], capsys)
     assert code == 0 and err.count("is one region, so nothing moves") == 1, err
     assert "a segment size well below 30 gives more" in err  # the CLI's own labels
+
+
+def test_a_second_stop_signal_inside_the_first_handler_does_not_hang():
+    """`timeout` signals the process, then its group: the second SIGTERM came while
+    the first handler held the workers' event lock, and the batch hung for good."""
+    import signal
+    import threading
+
+    class Event:  # a lock that cannot be taken twice, like multiprocessing's
+        def __init__(self):
+            self.lock, self.sets = threading.Lock(), 0
+
+        def set(self):
+            assert self.lock.acquire(timeout=2), "deadlock: the event's lock taken twice"
+            try:
+                self.sets += 1
+                handler(signal.SIGTERM, None)  # the second signal, inside the first
+            finally:
+                self.lock.release()
+
+    event = Event()
+    handler = cli._StopRequest(event)
+    handler(signal.SIGTERM, None)
+    assert handler.signals == [signal.SIGTERM, signal.SIGTERM] and event.sets == 1
