@@ -301,7 +301,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "the panels side by side, labelled, to OUT.")
     compare.add_argument("input", metavar="IN")
     compare.add_argument("sheet", metavar="OUT", nargs="?",
-                         help="the sheet (PNG, JPEG, ...), here or as -o OUT")
+                         help="the sheet (PNG, JPEG, ...), right after IN or as -o OUT")
     compare.add_argument("--output", "-o", metavar="OUT", help="the sheet, as OUT")
     compare.add_argument("--scale", "-s", type=_integer, required=True,
                          help="integer upsampling factor U (1-32)")
