@@ -705,6 +705,16 @@ def _run_in_workers(args, params, todo, report):
                     report(input_path, line, error)
             if stop:
                 pool.shutdown(wait=True, cancel_futures=True)
+                # The files that were running when the signal came (`kill PID`) ended
+                # whole: say so, as for any other.
+                for future in [f for f in pending if f.done() and not f.cancelled()]:
+                    input_path = pending.pop(future)
+                    try:
+                        line, error = future.result()
+                    except Exception as error:  # noqa: BLE001 - a worker that died
+                        lost.append((input_path, type(error).__name__))
+                        continue
+                    report(input_path, line, error)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

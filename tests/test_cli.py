@@ -538,7 +538,7 @@ def test_recursive_batch_mirrors_the_folders(tmp_path, rng, capsys):
     assert code == 0 and sorted(p.name for p in (tmp_path / "flat").iterdir()) == ["a.png"]
 
 
-def _start_batch(tmp_path, rng, jobs=2, files=4):
+def _start_batch(tmp_path, rng, jobs=2, files=4, quiet=True):
     import time
 
     src = tmp_path / "src"
@@ -547,7 +547,8 @@ def _start_batch(tmp_path, rng, jobs=2, files=4):
         write_image(src / f"p{k}.png", rng.integers(0, 256, (64, 64, 3), dtype=np.uint8))
     out = tmp_path / "out"
     proc = subprocess.Popen([sys.executable, "-m", "pixmig_cl", "upsample", str(src), "-o",
-                             str(out), "-s", "8", "--tile", "1", "--jobs", str(jobs), "-q"],
+                             str(out), "-s", "8", "--tile", "1", "--jobs", str(jobs)]
+                            + ["-q"] * quiet,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
                             env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
     deadline = time.monotonic() + 90
@@ -564,7 +565,7 @@ def test_stopping_a_parallel_batch(tmp_path, rng, group):
     skipped.  Either way: exit 143, no temporary file, no worker left behind."""
     import signal
 
-    proc, out = _start_batch(tmp_path, rng)
+    proc, out = _start_batch(tmp_path, rng, quiet=False)
     if group:
         os.killpg(proc.pid, signal.SIGTERM)
     else:
@@ -577,6 +578,8 @@ def test_stopping_a_parallel_batch(tmp_path, rng, group):
     for name in names:  # whatever was written is whole
         assert read_image(out / name).shape == (512, 512, 3)
     assert len(names) <= (0 if group else 2), (names, err)
+    for name in names:  # and said so: the files running at the signal ended whole
+        assert f"wrote {out / name}" in err, (name, err)
     assert _session_gone(proc.pid) == ""  # workers and the resource tracker follow it
 
 
