@@ -246,7 +246,7 @@ def _warn_if_integer_scaled(data: np.ndarray, name: str):
     full, bits = (255, 8) if top <= 255 else (65535, 16)
     warn_caller(f"{name} holds floats that are whole numbers up to {top:g}: floats are taken "
                 f"as 0-1, so it looks like {bits}-bit data; scale it by 1/{full} first, or "
-                f"pass it as uint{bits}")
+                f"store it as {bits}-bit (uint{bits})")
 
 
 def _device_dtype(dtype: np.dtype) -> np.dtype:
