@@ -313,8 +313,10 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     _check_fits(rt, rows, cols, colour.shape[2], 1, np.float32)
     given_labels = labels is not None
     if labels is None:
-        labels = segment(image, segment_size=settings.segment_size,
-                         compactness=settings.compactness)
+        with warnings.catch_warnings():  # the image's checks warned above, once
+            warnings.filterwarnings("ignore", r".* holds floats that are whole numbers")
+            labels = segment(image, segment_size=settings.segment_size,
+                             compactness=settings.compactness)
     else:
         labels = _check_labels(labels, rows, cols)
     if settings.strength > 0 and labels.size and min(rows, cols) < 2:
