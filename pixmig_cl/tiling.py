@@ -108,18 +108,35 @@ def check_lattice_fits(rt, rows: int, cols: int, what: str,
             f"give one lattice; {advice}")
 
 
-def _bytes_per_output_pixel(method: str, channels: int, itemsize: int, params: dict) -> int:
-    """Device bytes one output pixel of a tile needs, by method (float32 planes)."""
+def _bytes_per_output_pixel(method: str, channels: int, itemsize: int, params: dict,
+                            scale: int) -> float:
+    """Device bytes one output pixel of a tile may need at the peak, by method.
+
+    Float32 planes on the output plane count in full, those on the input
+    plane (the tile's crop, roundup's cross pass and pre-filter) over U^2 and
+    the resampler's row pass over U; `itemsize` is the output sample's (plus
+    the float32 staging of a premultiplied tile).  An upper bound:
+    tests/test_tiling.py measures the peak of the buffers alive.
+    """
+    u2, plane = float(scale * scale), 4.0 * channels
     out = channels * itemsize
+    crop = plane / u2
+    if method == "nearest":
+        return out + crop
+    resampled = plane / scale + plane  # the row pass, then the bicubic plane kept
+    if method in ("bilinear", "bicubic"):
+        return out + crop + plane / scale
     if method == "roundup":
-        # Bicubic plane, the previous pass and the padded sample planes of the next.
-        return 12 * channels + 8 + out
+        edge = 1 if params.get("edge_penalty", 0) > 0 else 0
+        prefilter = 2 * plane / u2 if params.get("prefilter") else 0.0  # its output and planes
+        # The previous pass and the next, the padded sample planes (+ the edge
+        # term's) and the Sobel gradient, on the output plane.
+        passes = 2 * plane + 1.3 * 4 * (channels + edge) + 8 * edge
+        return out + crop + prefilter + resampled + passes
     if method == "geodesic":
-        plain = 0 if params.get("cross", True) else 8  # step costs on the bicubic plane
-        return 4 * channels + plain + out
-    if method == "migrate":
-        return 4 + out  # owner map + output
-    return out
+        steps = 8.0 if not params.get("cross", True) else 8.0 / u2  # right and down steps
+        return out + crop + resampled + steps
+    return out + crop
 
 
 def tile_side(rt, method: str, scale: int, channels: int, itemsize: int,
@@ -128,8 +145,8 @@ def tile_side(rt, method: str, scale: int, channels: int, itemsize: int,
     gpu = rt.entry.kind == "GPU"
     budget = min(TILE_BUDGET_GPU if gpu else TILE_BUDGET_CPU,
                  int(rt.device.global_mem_size) // 4)
-    per_pixel = _bytes_per_output_pixel(method, channels, itemsize, params or {})
-    pixels = budget // per_pixel
+    per_pixel = _bytes_per_output_pixel(method, channels, itemsize, params or {}, scale)
+    pixels = int(budget // per_pixel)
     # No single buffer (a float32 plane of the tile) may pass max_mem_alloc_size.
     pixels = min(pixels, rt.max_alloc() // (4 * channels + 4))
     side = int(math.isqrt(max(pixels, 1)) // scale)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import pixmig_cl
-from pixmig_cl import tiling
+from pixmig_cl import runtime, stages, tiling
 from pixmig_cl.tiling import TiledUpsample, plan_bands
 
 
@@ -226,3 +226,67 @@ def test_a_halo_too_wide_to_tile_is_an_error_not_a_clamp():
     with pytest.raises(ParameterError, match="too far for tiles at scale 32"):
         TiledUpsample(np.zeros((4, 4, 3), np.uint8), 32, method="roundup", region=31,
                       passes=1000)
+
+
+@pytest.mark.parametrize("method, params", [
+    ("nearest", {}), ("bicubic", {}), ("roundup", {}),
+    ("roundup", {"cross": False, "edge_penalty": 0.5}), ("roundup", {"prefilter": True, "passes": 3}),
+    ("geodesic", {}), ("geodesic", {"cross": False, "mask": 64})])
+def test_a_tiles_device_buffers_fit_the_budgets_bytes_per_pixel(monkeypatch, rng, method, params):
+    """The peak of the device buffers alive while a tile renders stays within what
+    `tile_side` budgets for it (`_bytes_per_output_pixel` times the output pixels of the
+    tile and its halo); the model once left out the resampler's row pass, the crop and
+    roundup's Sobel and edge planes, and went over by up to 9x at scale 1."""
+    import weakref
+
+    import pyopencl as cl
+
+    from pixmig_cl.upsample import _as_float_image, _device_dtype, has_alpha, premultiply
+
+    live = {"now": 0, "peak": 0}
+    real = cl.Buffer
+
+    class Counted(real):  # a subclass takes weak references; pyopencl's Buffer does not
+        def __init__(self, context, flags, size=0, hostbuf=None):
+            if hostbuf is None:
+                super().__init__(context, flags, size)
+            else:
+                super().__init__(context, flags, size, hostbuf)
+            nbytes = int(size or np.asarray(hostbuf).nbytes)
+            live["now"] += nbytes
+            live["peak"] = max(live["peak"], live["now"])
+            weakref.finalize(self, _released, live, nbytes)
+
+    monkeypatch.setattr(cl, "Buffer", Counted)
+    rt = runtime.get_runtime("cpu")
+    worst = 0.0
+    for channels in (1, 3, 4):
+        for dtype in (np.uint8, np.float32):
+            for scale in (1, 2, 4):
+                image = rng.random((60, 64, channels)).astype(np.float32)
+                if dtype == np.uint8:
+                    image = (image * 255).astype(np.uint8)
+                colour, given, _ = _as_float_image(image)
+                out_dtype = _device_dtype(given)
+                bounds = (stages.to_device(rt, premultiply(colour))
+                          if has_alpha(channels) else None)
+                renderer = tiling._CropRenderer(rt, colour, scale, out_dtype, method, params,
+                                                bounds)
+                h = renderer.halo
+                rows = min(45 + h, 60) - max(15 - h, 0)
+                cols = min(49 + h, 64) - max(15 - h, 0)
+                dest = np.empty((30 * scale, 34 * scale, channels), out_dtype)
+                before = live["now"]
+                live["peak"] = before
+                renderer.render(tiling.Tile(15, 45, 15, 49), dest)
+                itemsize = np.dtype(out_dtype).itemsize + 4 * (bounds is not None)
+                budgeted = tiling._bytes_per_output_pixel(method, channels, itemsize, params,
+                                                          scale)
+                used = (live["peak"] - before) / (rows * cols * scale * scale)
+                assert used <= budgeted, (channels, np.dtype(dtype).name, scale, used, budgeted)
+                worst = max(worst, used / budgeted)
+    assert worst > 0.75  # an upper bound, not a loose one
+
+
+def _released(live, nbytes):
+    live["now"] -= nbytes
