@@ -136,7 +136,7 @@ _FIELD_RANGES = dict(
 
 PRESETS = {
     "default": MigrateParams(),
-    # Thesis §4.2.3 exactly: no step limit, tether or pinned rings, and none of
+    # Thesis §4.2.3's parameters: no step limit, tether or pinned rings, and none of
     # issue 6's additions (edge election, fidelity feedback, sub-pixel anchors,
     # output-level back-projection, home pull).
     "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=1e30, tether=0.0,
@@ -425,7 +425,8 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         `pixmig_cl.roundup` and `pixmig_cl.geodesic`); the
         others are the classic filters, run on the same device.
     preset : {"default", "thesis"}, optional
-        Parameter set for ``migrate``; ``thesis`` is thesis §4.2.3 unchanged.
+        Parameter set for ``migrate``; ``thesis`` is thesis §4.2.3's parameters
+        (docs/DESIGN.md lists where it departs from the text).
     device : str, optional
         Device index or name substring; see `pixmig devices`.
     progress : callable, optional
