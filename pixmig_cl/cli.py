@@ -691,30 +691,25 @@ def _run_in_workers(args, params, todo, report):
                        for pair in todo}
         finally:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, _STOP_SIGNALS)
+        def collect(finished):
+            for future in finished:
+                input_path = pending.pop(future)
+                try:
+                    line, error = future.result()
+                except Exception as error:  # noqa: BLE001 - a worker that died
+                    lost.append((input_path, type(error).__name__))
+                    continue
+                report(input_path, line, error)
+
         with pool:
             while pending and not stop:
-                finished, _ = concurrent.futures.wait(
-                    pending, timeout=0.2, return_when=concurrent.futures.FIRST_COMPLETED)
-                for future in finished:
-                    input_path = pending.pop(future)
-                    try:
-                        line, error = future.result()
-                    except Exception as error:  # noqa: BLE001 - a worker that died
-                        lost.append((input_path, type(error).__name__))
-                        continue
-                    report(input_path, line, error)
+                collect(concurrent.futures.wait(
+                    pending, timeout=0.2, return_when=concurrent.futures.FIRST_COMPLETED)[0])
             if stop:
                 pool.shutdown(wait=True, cancel_futures=True)
                 # The files that were running when the signal came (`kill PID`) ended
                 # whole: say so, as for any other.
-                for future in [f for f in pending if f.done() and not f.cancelled()]:
-                    input_path = pending.pop(future)
-                    try:
-                        line, error = future.result()
-                    except Exception as error:  # noqa: BLE001 - a worker that died
-                        lost.append((input_path, type(error).__name__))
-                        continue
-                    report(input_path, line, error)
+                collect([f for f in pending if f.done() and not f.cancelled()])
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
