@@ -1026,10 +1026,8 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     fmt = image_format(path)
     check_output_path(path)
     image = np.asarray(image)
-    if image.ndim >= 2 and max(image.shape[:2]) > _MAX_SIDE[fmt]:  # the encoder's own error
-        raise ImageFileError(                                     # is cryptic, or two lines
-            f"{path}: the image is {image.shape[1]}x{image.shape[0]}, but {fmt} stores at "
-            f"most {_MAX_SIDE[fmt]} pixels a side; write TIFF or PNG")
+    if image.ndim >= 2:  # the encoders' own errors are cryptic, or two lines
+        check_output_size(image.shape[0], image.shape[1], 1, 0, path=path)
     grey = image.ndim == 2 or image.shape[2] <= 2
     image = _fit_to_format(image, fmt, path)
     channels = 1 if image.ndim == 2 else image.shape[2]
