@@ -3,7 +3,8 @@
 // rows x (cols-1) of them.  Vertical spring (i, j) joins (i, j) and (i+1, j):
 // (rows-1) x cols.  A spring's strength is the gradient component along the
 // spring, averaged over its two ends: it measures the edge the spring crosses,
-// so springs that run along an edge are not elected.
+// so springs that run along an edge are not elected.  Built with
+// -DSPRING_MAGNITUDE it is the gradient magnitude instead (Eq. 4.3 literally).
 #pragma OPENCL FP_CONTRACT OFF
 #include "builtins.h"
 
@@ -23,8 +24,13 @@ __kernel void spring_strength(__global const float2 *gradient,
         if (vertical ? (row + 1 >= rows) : (col + 1 >= cols)) continue;
         const float2 gb = vertical ? gradient[(row + 1) * cols + col]
                                    : gradient[row * cols + col + 1];
+#ifdef SPRING_MAGNITUDE
+        const float along = 0.5f * (SQRT(ga.x * ga.x + ga.y * ga.y)
+                                    + SQRT(gb.x * gb.x + gb.y * gb.y));
+#else
         const float along = vertical ? 0.5f * (FABS(ga.y) + FABS(gb.y))
                                      : 0.5f * (FABS(ga.x) + FABS(gb.x));
+#endif
         // Gradients have an arbitrary sign in colour: align before summing.
         const float2 g = (ga.x * gb.x + ga.y * gb.y < 0.0f) ? ga - gb : ga + gb;
         const float norm = SQRT(g.x * g.x + g.y * g.y);

@@ -200,12 +200,15 @@ class SpringBuffers:
     elected_v: object = None
 
 
-def spring_strength(rt: Runtime, gradient, rows: int, cols: int) -> SpringBuffers:
-    """Spring strength M(s) and edge tangent for every spring."""
+def spring_strength(rt: Runtime, gradient, rows: int, cols: int,
+                    magnitude: bool = False) -> SpringBuffers:
+    """Spring strength M(s) and edge tangent for every spring; M(s) is the gradient
+    component along the spring, or with `magnitude` its magnitude (Eq. 4.3)."""
     n_h, n_v = rows * (cols - 1), (rows - 1) * cols
     springs = SpringBuffers(empty(rt, n_h * 4), empty(rt, n_v * 4),
                             empty(rt, n_h * 8), empty(rt, n_v * 8))
-    kernel = rt.kernel("springs.cl", "spring_strength")
+    kernel = rt.kernel("springs.cl", "spring_strength",
+                       ("-DSPRING_MAGNITUDE",) if magnitude else ())
     kernel(rt.queue, *launch(rt, cols, rows), gradient, springs.strength_h, springs.strength_v,
            springs.tangent_h, springs.tangent_v, np.int32(rows), np.int32(cols))
     return springs

@@ -41,6 +41,10 @@ class MigrateParams:
     max_offset: float = 3.0
     pinned: int = 2
     mass_from_springs: bool = False
+    # M(s) as the gradient magnitude, Eq. 4.3 literally, instead of the gradient
+    # component along the spring (docs/DESIGN.md: springs along an edge then
+    # collapse too).  For comparisons with the thesis's text.
+    spring_magnitude: bool = False
     # Honest edge election (issue 6, kernels/election.cl): a spring is elected
     # where the colour step across it is at least `edge_floor` (0-1 units) and
     # at least `edge_peak` times the steps two nodes before and after it; a
@@ -121,7 +125,7 @@ _FIELD_RANGES = dict(
     time_step=(float, None, None, 0), max_step=(float, None, None, 0),
     tether_radius=(float, 0, None, None), tether=(float, 0, None, None),
     max_offset=(float, None, MAX_OFFSET, 0), pinned=(int, 0, None, None),
-    mass_from_springs=(bool, None, None, None),
+    mass_from_springs=(bool, None, None, None), spring_magnitude=(bool, None, None, None),
     edge_floor=(float, 0, None, None), edge_peak=(float, 0, None, None),
     edge_reach=(int, 0, 4, None),
     fidelity=(int, 0, None, None), fidelity_scale=(int, 1, MAX_SCALE, None),
@@ -340,7 +344,7 @@ def _relax_settings(params: MigrateParams, scale: int) -> dict:
 
 def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, progress):
     gradient = stages.sobel_gradient(rt, colour_buf, rows, cols, channels)
-    springs = stages.spring_strength(rt, gradient, rows, cols)
+    springs = stages.spring_strength(rt, gradient, rows, cols, params.spring_magnitude)
     if params.edge_floor > 0 or params.edge_peak > 0:
         stages.elect_springs(rt, colour_buf, springs, rows, cols, channels,
                              params.edge_floor, params.edge_peak, params.edge_reach)

@@ -11,9 +11,10 @@ from .reference import sobel as ref_sobel
 from .reference import springs as ref
 
 
-def run_strength(rt, gradient):
+def run_strength(rt, gradient, magnitude=False):
     rows, cols, _ = gradient.shape
-    s = stages.spring_strength(rt, upload(rt, gradient.astype(np.float32)), rows, cols)
+    s = stages.spring_strength(rt, upload(rt, gradient.astype(np.float32)), rows, cols,
+                               magnitude)
     return s, (
         stages.from_device(rt, s.strength_h, (rows, cols - 1), np.float32).astype(np.float64),
         stages.from_device(rt, s.strength_v, (rows - 1, cols), np.float32).astype(np.float64),
@@ -42,11 +43,12 @@ def sign_ambiguous(gradient, vertical):
     return np.abs(dot) < 1e-4 * norms
 
 
-def check_strength(rt, gradient, what):
+def check_strength(rt, gradient, what, magnitude=False):
     gradient = gradient.astype(np.float32).astype(np.float64)
-    _, got = run_strength(rt, gradient)
-    want = ref.spring_strength(gradient)
-    # strength: one float32 add and an exact halving: correctly rounded, rtol 1e-6.
+    _, got = run_strength(rt, gradient, magnitude)
+    want = ref.spring_strength(gradient, magnitude)
+    # strength: one float32 add and an exact halving: correctly rounded, rtol 1e-6
+    # (with `magnitude`, two float32 hypotenuses as well: 1e-6 still, measured ~2e-7).
     for g, w, name in zip(got[:2], want[:2], ("strength_h", "strength_v")):
         np.testing.assert_allclose(g, w, rtol=1e-6, atol=1e-12, err_msg=f"{what} {name}")
     # tangent: unit vector from a float32 sum and sqrt: atol 1e-6 per component;
@@ -57,17 +59,42 @@ def check_strength(rt, gradient, what):
 
 
 @pytest.mark.parametrize("shape", SHAPES + [(24, 21), (1, 5), (6, 1)])
-def test_strength_random_gradient(rt, rng, shape):
+@pytest.mark.parametrize("magnitude", [False, True])
+def test_strength_random_gradient(rt, rng, shape, magnitude):
     gradient = rng.normal(size=shape + (2,)) * 3
     gradient[rng.random(shape) < 0.1] = 0.0          # some zero gradients: tangent 0
-    check_strength(rt, gradient, str(shape))
+    check_strength(rt, gradient, str(shape), magnitude)
 
 
+@pytest.mark.parametrize("magnitude", [False, True])
 @pytest.mark.parametrize("channels", [1, 3, 4])
 @pytest.mark.parametrize("shape", SHAPES)
-def test_strength_structured(rt, shape, channels):
+def test_strength_structured(rt, shape, channels, magnitude):
     for name, colour in structured(*shape, channels).items():
-        check_strength(rt, ref_sobel.sobel_gradient(colour), f"{name} {shape}x{channels}")
+        check_strength(rt, ref_sobel.sobel_gradient(colour), f"{name} {shape}x{channels}",
+                       magnitude)
+
+
+def test_the_magnitude_rule_scores_springs_along_an_edge_too(rt):
+    """An edge two columns wide, gradient (3, 4): the component along the spring
+    gives horizontal springs 3 and vertical ones 4; Eq. 4.3's magnitude gives
+    every spring on the edge 5 and half that to one with an end on it (exact)."""
+    gradient = np.zeros((5, 6, 2))
+    gradient[:, 2:4] = (3.0, 4.0)                    # |G| = 5 on the edge's two columns
+    _, (sh, sv, _, _) = run_strength(rt, gradient)
+    _, (mh, mv, _, _) = run_strength(rt, gradient, magnitude=True)
+    assert sh[0, 2] == 3.0 and sv[0, 2] == 4.0       # the components along each spring
+    assert mh[0, 2] == 5.0 and mv[0, 2] == 5.0 and mh[0, 1] == 2.5  # the mean magnitude
+
+
+def test_spring_magnitude_reaches_the_lattice():
+    import pixmig_cl
+
+    image = np.zeros((10, 12), np.float32)
+    image[:, 6:] = 1.0
+    plain = pixmig_cl.upsample(image, 4, preset="thesis")
+    literal = pixmig_cl.upsample(image, 4, preset="thesis", spring_magnitude=True)
+    assert not np.array_equal(plain, literal)
 
 
 def test_tangent_zero_when_gradient_cancels(rt):

@@ -38,8 +38,10 @@ def _tangent(ga, gb) -> np.ndarray:
     return np.array([-g[1], g[0]]) / n
 
 
-def spring_strength(gradient: np.ndarray):
-    """(strength_h, strength_v, tangent_h, tangent_v) from a (rows, cols, 2) gradient."""
+def spring_strength(gradient: np.ndarray, magnitude: bool = False):
+    """(strength_h, strength_v, tangent_h, tangent_v) from a (rows, cols, 2) gradient;
+    the strength is the mean of the ends' gradient component along the spring, or with
+    `magnitude` of their gradient magnitudes (Eq. 4.3)."""
     gradient = np.asarray(gradient, np.float64)
     rows, cols, _ = gradient.shape
     strength_h = np.zeros((rows, cols - 1))
@@ -51,11 +53,13 @@ def spring_strength(gradient: np.ndarray):
             ga = gradient[i, j]
             if j + 1 < cols:
                 gb = gradient[i, j + 1]
-                strength_h[i, j] = 0.5 * (abs(ga[0]) + abs(gb[0]))
+                strength_h[i, j] = (0.5 * (np.hypot(*ga) + np.hypot(*gb)) if magnitude
+                                    else 0.5 * (abs(ga[0]) + abs(gb[0])))
                 tangent_h[i, j] = _tangent(ga, gb)
             if i + 1 < rows:
                 gb = gradient[i + 1, j]
-                strength_v[i, j] = 0.5 * (abs(ga[1]) + abs(gb[1]))
+                strength_v[i, j] = (0.5 * (np.hypot(*ga) + np.hypot(*gb)) if magnitude
+                                    else 0.5 * (abs(ga[1]) + abs(gb[1])))
                 tangent_v[i, j] = _tangent(ga, gb)
     return strength_h, strength_v, tangent_h, tangent_v
 
