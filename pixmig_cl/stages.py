@@ -293,8 +293,11 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
         anchor = empty(rt, 32)
     if home_pull is None:
         home_pull = empty(rt, 4)
-    pack, forces, node_constants, step_kernel = (rt.kernel("forces.cl", name) for name in (
-        "pack_springs", "spring_forces", "node_constants", "relax_step"))
+    # Eq. 4.6 as written (upsample.MigrateParams.angular_along_gradient): a build option.
+    options = ("-DANGULAR_ALONG_GRADIENT",) if settings.get("angular_along_gradient") else ()
+    pack, forces, node_constants, step_kernel = (rt.kernel("forces.cl", name, options)
+                                                 for name in ("pack_springs", "spring_forces",
+                                                              "node_constants", "relax_step"))
     grid = launch(rt, cols, rows)  # after the kernels: their group limits count
     packed_h, packed_v = empty(rt, rows * (cols - 1) * 16), empty(rt, (rows - 1) * cols * 16)
     pack(rt.queue, *grid, springs.params_h, springs.params_v, springs.tangent_h,

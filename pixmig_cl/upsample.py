@@ -45,6 +45,10 @@ class MigrateParams:
     # component along the spring (docs/DESIGN.md: springs along an edge then
     # collapse too).  For comparisons with the thesis's text.
     spring_magnitude: bool = False
+    # The angular force of Eq. 4.6 as written: along the gradient direction, on
+    # every spring, instead of a turning pair on the springs within 45 degrees of
+    # the edge tangent only.  For comparisons with the thesis's text.
+    angular_along_gradient: bool = False
     # Honest edge election (issue 6, kernels/election.cl): a spring is elected
     # where the colour step across it is at least `edge_floor` (0-1 units) and
     # at least `edge_peak` times the steps two nodes before and after it; a
@@ -126,6 +130,7 @@ _FIELD_RANGES = dict(
     tether_radius=(float, 0, None, None), tether=(float, 0, None, None),
     max_offset=(float, None, MAX_OFFSET, 0), pinned=(int, 0, None, None),
     mass_from_springs=(bool, None, None, None), spring_magnitude=(bool, None, None, None),
+    angular_along_gradient=(bool, None, None, None),
     edge_floor=(float, 0, None, None), edge_peak=(float, 0, None, None),
     edge_reach=(int, 0, 4, None),
     fidelity=(int, 0, None, None), fidelity_scale=(int, 1, MAX_SCALE, None),
@@ -339,7 +344,8 @@ def _relax_settings(params: MigrateParams, scale: int) -> dict:
     return dict(spacing=scale, angular=params.angular, time_step=params.time_step,
                 max_step=params.max_step, tether_radius=params.tether_radius * scale,
                 tether=params.tether, max_offset=params.max_offset * scale,
-                pinned=params.pinned, mass_from_springs=int(params.mass_from_springs))
+                pinned=params.pinned, mass_from_springs=int(params.mass_from_springs),
+                angular_along_gradient=params.angular_along_gradient)
 
 
 def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, progress):

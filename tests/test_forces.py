@@ -41,6 +41,7 @@ def run_relax(rt, springs, rows, cols, settings, iterations, position=None):
 VARIANTS = {
     "default": MigrateParams(),
     "thesis": PRESETS["thesis"],
+    "thesis-eq-4.6": replace(PRESETS["thesis"], angular_along_gradient=True),
     "unpinned-mass": replace(MigrateParams(), pinned=0, mass_from_springs=True),
     "no-angular-small-step": replace(MigrateParams(), angular=0.0, max_step=0.25, pinned=1),
     "strong-angular-tight": replace(MigrateParams(), angular=2.0, pinned=0, tether_radius=0.5,
@@ -91,7 +92,8 @@ def check_two_steps(rt, springs, host, p0, settings, **extra):
         want, _ = ref.relax_step(before, velocity, host["params_h"], host["params_v"],
                                  host["tangent_h"], host["tangent_v"], settings,
                                  **{k: v.astype(np.float64) for k, v in extra.items()})
-        keep = ref.angular_gate_margin(before, host["tangent_h"], host["tangent_v"]) > 1e-4
+        keep = ref.angular_gate_margin(before, host["tangent_h"], host["tangent_v"],
+                                       settings.get("angular_along_gradient", False)) > 1e-4
         np.testing.assert_allclose(after[keep], want[keep], rtol=0, atol=tol)
     return p1
 
@@ -119,7 +121,8 @@ def test_one_step_random_state(rt, rng, shape, channels, scale, variant):
                                  host["tangent_h"], host["tangent_v"], settings)
         # The angular term switches on at 45 degrees between spring and
         # tangent; nodes with a spring within 1e-4 (relative) of it are excluded.
-        keep = ref.angular_gate_margin(before, host["tangent_h"], host["tangent_v"]) > 1e-4
+        keep = ref.angular_gate_margin(before, host["tangent_h"], host["tangent_v"],
+                                       settings.get("angular_along_gradient", False)) > 1e-4
         assert keep.mean() > 0.9
         np.testing.assert_allclose(after[keep], want[keep], rtol=0, atol=tol, err_msg=what)
     if variant not in ("thesis",) and rows > 2 * settings["pinned"] and cols > 2 * settings["pinned"]:
@@ -140,7 +143,8 @@ def test_one_step_structured(rt, rng, image, channels):
                                     (p1, velocity_of(p0, p1, settings), p2)):
         want, _ = ref.relax_step(before, velocity, host["params_h"], host["params_v"],
                                  host["tangent_h"], host["tangent_v"], settings)
-        keep = ref.angular_gate_margin(before, host["tangent_h"], host["tangent_v"]) > 1e-4
+        keep = ref.angular_gate_margin(before, host["tangent_h"], host["tangent_v"],
+                                       settings.get("angular_along_gradient", False)) > 1e-4
         np.testing.assert_allclose(after[keep], want[keep], rtol=0, atol=tol)
 
 
@@ -254,7 +258,8 @@ def test_a_node_without_stiffness_has_the_floor_mass(rt):
 
 @pytest.mark.parametrize("angle_deg", [-44.0, -30.0, -12.0, -1.0, 0.0, 3.0, 20.0, 37.0, 44.0,
                                        46.0, 60.0, 130.0, 150.0, 170.0, -160.0])
-def test_angular_force_of_one_spring(rt, angle_deg):
+@pytest.mark.parametrize("along_gradient", [False, True])
+def test_angular_force_of_one_spring(rt, angle_deg, along_gradient):
     """Eq. 4.6-4.7 as the kernel documents them, on one node of a 3x3 lattice.
 
     Unpinned, no damping or tether, every spring at its current length (no
@@ -262,12 +267,14 @@ def test_angular_force_of_one_spring(rt, angle_deg):
     (1, 0); that spring is turned by `angle_deg`.  The centre node must move
     by dt^2 * angular * delta * n (n the spring's left normal, delta the
     spring's angle from the tangent wrapped to [-90, 90) deg) when |delta| <
-    45 deg, and not at all otherwise (the spring crosses the edge).
+    45 deg, and not at all otherwise (the spring crosses the edge).  With
+    `along_gradient` (Eq. 4.6 as written) it moves by dt^2 * angular * delta * G^
+    at every angle, G^ = (0, +-1) the gradient's direction, signed as n.
     """
     rows, cols, scale = 3, 3, 4
     settings = dict(spacing=scale, angular=0.5, time_step=1.0, max_step=100.0,
                     tether_radius=100.0, tether=0.0, max_offset=100.0, pinned=0,
-                    mass_from_springs=0)
+                    mass_from_springs=0, angular_along_gradient=along_gradient)
     pos = stages.rest_positions(rows, cols, scale).astype(np.float64)
     theta = np.deg2rad(angle_deg)
     # Node (1, 1) is end a of its right spring; put end b, node (1, 2), at
@@ -295,7 +302,14 @@ def test_angular_force_of_one_spring(rt, angle_deg):
     d = e / length
     normal = np.array([-d[1], d[0]])
     wrapped = (angle_deg + 90.0) % 180.0 - 90.0      # the spring has no direction
-    if abs(wrapped) < 45.0:
+    if along_gradient:
+        gradient = np.array([0.0, np.sign(normal[1])])  # (0, 1) signed as the normal
+        force = settings["angular"] * np.deg2rad(wrapped) * gradient
+        # atan2 in float32: a few ulps of delta.
+        np.testing.assert_allclose(move, force, rtol=0, atol=1e-5)
+        move_b = got_p[1, 2, 1].astype(np.float64) - pos[1, 2, 1]
+        np.testing.assert_allclose(move_b, -force[1], rtol=0, atol=1e-5)
+    elif abs(wrapped) < 45.0:
         delta = np.deg2rad(wrapped)
         # Exact: angular * delta * n; the kernel's angle is within 1.6e-3 rad.
         np.testing.assert_allclose(move, settings["angular"] * delta * normal, rtol=0,
@@ -309,3 +323,14 @@ def test_angular_force_of_one_spring(rt, angle_deg):
         np.testing.assert_allclose(move, 0.0, atol=1e-5)
     np.testing.assert_allclose(got_p[1, 1], want_p[1, 1], rtol=0,
                                atol=settings["angular"] * ANGLE_ERR + 1e-5)
+
+
+def test_angular_along_gradient_reaches_the_lattice():
+    import pixmig_cl
+
+    image = np.zeros((10, 12), np.float32)
+    image[:, 6:] = 1.0
+    image[4:, :3] = 0.5
+    plain = pixmig_cl.upsample(image, 4, preset="thesis")
+    literal = pixmig_cl.upsample(image, 4, preset="thesis", angular_along_gradient=True)
+    assert not np.array_equal(plain, literal)

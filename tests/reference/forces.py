@@ -41,8 +41,10 @@ def homes(rows: int, cols: int, spacing: float) -> np.ndarray:
     return out
 
 
-def spring_force_on_a(a, b, params, tangent, angular) -> tuple[float, float]:
-    """Force (fx, fy) on end `a` of spring a->b (stretch plus gated angular term)."""
+def spring_force_on_a(a, b, params, tangent, angular,
+                      along_gradient=False) -> tuple[float, float]:
+    """Force (fx, fy) on end `a` of spring a->b (stretch plus gated angular term;
+    with `along_gradient`, Eq. 4.6 as written: on every spring, along the gradient)."""
     ex, ey = float(b[0]) - float(a[0]), float(b[1]) - float(a[1])
     length = math.hypot(ex, ey)
     if length <= 1e-12:
@@ -56,7 +58,15 @@ def spring_force_on_a(a, b, params, tangent, angular) -> tuple[float, float]:
     across = tx * ey - ty * ex         # |t| |e| sin(angle)
     if along < 0:                      # the spring has no direction
         along, across = -along, -across
-    if angular != 0 and along > abs(across):
+    if along_gradient:
+        if angular != 0 and (along != 0 or across != 0):
+            delta = math.atan2(across, along)
+            gx, gy = -ty, tx                   # the gradient's unit vector
+            if gx * -dy + gy * dx < 0:         # turning as the normal n = (-d.y, d.x)
+                gx, gy = -gx, -gy
+            fx += angular * delta * gx
+            fy += angular * delta * gy
+    elif angular != 0 and along > abs(across):
         delta = math.atan2(across, along)
         # normal n = (-d.y, d.x)
         fx += angular * delta * -dy
@@ -76,6 +86,7 @@ def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
     rows, cols, _ = position.shape
     spacing = float(settings["spacing"])
     angular = float(settings.get("angular", 0.0))
+    literal = bool(settings.get("angular_along_gradient", False))
     dt = float(settings.get("time_step", 1.0))
     max_step = float(settings.get("max_step", 0.0))
     tether_radius = float(settings.get("tether_radius", 0.0))
@@ -117,10 +128,10 @@ def relax_step(position, velocity, params_h, params_v, tangent_h, tangent_v,
                 incident.append((pos[i + 1][j], pv[i][j], tv[i][j], True))
             for other, sp, t, is_a in incident:
                 if is_a:
-                    gx, gy = spring_force_on_a((px, py), other, sp, t, angular)
+                    gx, gy = spring_force_on_a((px, py), other, sp, t, angular, literal)
                     fx, fy = fx + gx, fy + gy
                 else:
-                    gx, gy = spring_force_on_a(other, (px, py), sp, t, angular)
+                    gx, gy = spring_force_on_a(other, (px, py), sp, t, angular, literal)
                     fx, fy = fx - gx, fy - gy
                 damping = max(damping, sp[2])
                 stiffness_sum += sp[1]
@@ -172,11 +183,13 @@ def relax(params_h, params_v, tangent_h, tangent_v, settings: dict, iterations: 
     return position, velocity
 
 
-def angular_gate_margin(position, tangent_h, tangent_v) -> np.ndarray:
-    """Per node, the smallest |(|t.e| - |t x e|)| / |e| over its incident springs.
+def angular_gate_margin(position, tangent_h, tangent_v, along_gradient=False) -> np.ndarray:
+    """Per node, the smallest |(|t.e| - |t x e|)| / |e| over its incident springs
+    (with `along_gradient`, the smallest |t.e| / |e|).
 
     Small values mark nodes where float32 and float64 may disagree on whether
-    the (discontinuous) angular term is on.
+    the (discontinuous) angular term is on; with `along_gradient` (on for every
+    spring) on the side of the fold at t.e = 0, where delta jumps by pi.
     """
     position = np.asarray(position, np.float64)
     rows, cols, _ = position.shape
@@ -187,6 +200,8 @@ def angular_gate_margin(position, tangent_h, tangent_v) -> np.ndarray:
         n = np.hypot(*e)
         if n <= 1e-12 or not np.any(t):
             return np.inf
+        if along_gradient:
+            return abs(t @ e) / n
         return abs(abs(t @ e) - abs(t[0] * e[1] - t[1] * e[0])) / n
 
     for i in range(rows):
