@@ -51,16 +51,17 @@ inline float2 spring_force_on_a(const float2 a, const float2 b, const float4 spr
     // turn.
     float c = tangent.x * e.x + tangent.y * e.y;
     float s = tangent.x * e.y - tangent.y * e.x;
-    if (c < 0.0f) { c = -c; s = -s; }
+    const bool folded = c < 0.0f;
+    if (folded) { c = -c; s = -s; }
 #ifdef ANGULAR_ALONG_GRADIENT
     // Eq. 4.6 as written: every spring, the force along the gradient's unit
-    // vector G^ (the tangent's normal), signed to turn the spring as below.
+    // vector G^ (the tangent's normal), signed to turn the spring as below:
+    // G^ . n = t . e / |e|, so G^ flips with the fold (the same test, not a
+    // second, differently rounded one).
     if (angular != 0.0f && (c != 0.0f || s != 0.0f)) {
         const float delta = atan2(s, c);
-        const float2 normal = (float2)(-dir.y, dir.x);
-        float2 along_gradient = (float2)(-tangent.y, tangent.x);
-        if (along_gradient.x * normal.x + along_gradient.y * normal.y < 0.0f)
-            along_gradient = -along_gradient;
+        const float2 along_gradient = folded ? (float2)(tangent.y, -tangent.x)
+                                             : (float2)(-tangent.y, tangent.x);
         force += (angular * delta) * along_gradient;
     }
 #else

@@ -645,8 +645,9 @@ class _StopRequest:
         self.event, self.signals = event, []
 
     def __call__(self, signum, frame):
+        first = not self.signals  # decided before the append a nested handler would see
         self.signals.append(signum)
-        if len(self.signals) == 1:
+        if first:
             self.event.set()
 
 

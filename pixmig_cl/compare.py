@@ -212,14 +212,18 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
         crop = auto_crop(image, crop_size(scale, image.shape, panel_px))
     else:
         crop = check_crop(crop, image.shape)
-    from .tiling import _warn_if_mask_flattens
+    from .tiling import _warn_if_mask_flattens, halo
 
+    filters = list(dict.fromkeys(m for m in methods if m in ("roundup", "geodesic")))
+    # With context as wide as the filters reach, a crop flattens only where the
+    # whole image would: warn once with the image's size, not the crop's.
+    whole = all(margin >= halo(m, scale, {}) for m in filters)
     with warnings.catch_warnings():
-        # The crop's own size would be named; the warning is the whole image's (below).
-        warnings.filterwarnings("ignore", r".* image clips the \d+x\d+ sampling window")
+        if whole:
+            warnings.filterwarnings("ignore", r".* image clips the \d+x\d+ sampling window")
         panels = [as_rgb8(upsample_crop(image, scale, crop, method, margin=margin,
                                           device=device)) for method in methods]
-    for method in dict.fromkeys(m for m in methods if m in ("roundup", "geodesic")):
+    for method in filters if whole else ():
         _warn_if_mask_flattens(method, {}, *image.shape[:2], scale)
     if columns is not None and (isinstance(columns, bool) or int(columns) != columns
                                 or columns < 1):

@@ -120,6 +120,8 @@ def _bytes_per_output_pixel(method: str, channels: int, itemsize: int, params: d
     """
     u2, plane = float(scale * scale), 4.0 * channels
     out = channels * itemsize
+    if method == "migrate":
+        return out + 4.0  # the owner map (the lattice has a budget of its own)
     crop = plane / u2
     if method == "nearest":
         return out + crop

@@ -262,3 +262,13 @@ def test_the_flattening_warning_names_the_input_not_the_crop():
     texts = [str(w.message) for w in caught if "clips the" in str(w.message)]
     assert len(texts) == 2 and all("a 256x2 image" in text for text in texts), texts
     assert all(w.filename == __file__ for w in caught if "clips the" in str(w.message))
+
+
+def test_a_narrow_margin_keeps_the_crops_own_flattening_warning():
+    import warnings
+
+    image = (np.random.default_rng(1).random((64, 64, 3)) * 255).astype(np.uint8)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        compare_sheet(image, 2, methods=["roundup"], crop=(30, 30, 4, 4), margin=0)
+    assert any("a 4x4 image clips the" in str(w.message) for w in caught), caught

@@ -257,7 +257,7 @@ def test_a_node_without_stiffness_has_the_floor_mass(rt):
 
 
 @pytest.mark.parametrize("angle_deg", [-44.0, -30.0, -12.0, -1.0, 0.0, 3.0, 20.0, 37.0, 44.0,
-                                       46.0, 60.0, 130.0, 150.0, 170.0, -160.0])
+                                       46.0, 60.0, 90.0, 130.0, 150.0, 170.0, -160.0, -90.0])
 @pytest.mark.parametrize("along_gradient", [False, True])
 def test_angular_force_of_one_spring(rt, angle_deg, along_gradient):
     """Eq. 4.6-4.7 as the kernel documents them, on one node of a 3x3 lattice.
@@ -303,8 +303,11 @@ def test_angular_force_of_one_spring(rt, angle_deg, along_gradient):
     normal = np.array([-d[1], d[0]])
     wrapped = (angle_deg + 90.0) % 180.0 - 90.0      # the spring has no direction
     if along_gradient:
-        gradient = np.array([0.0, np.sign(normal[1])])  # (0, 1) signed as the normal
-        force = settings["angular"] * np.deg2rad(wrapped) * gradient
+        if abs(wrapped) == 90.0:  # along the gradient (t.e = 0): delta = +-pi/2 pulls a to b
+            force = settings["angular"] * (np.pi / 2) * d
+        else:
+            gradient = np.array([0.0, np.sign(normal[1])])  # (0, 1) signed as the normal
+            force = settings["angular"] * np.deg2rad(wrapped) * gradient
         # atan2 in float32: a few ulps of delta.
         np.testing.assert_allclose(move, force, rtol=0, atol=1e-5)
         move_b = got_p[1, 2, 1].astype(np.float64) - pos[1, 2, 1]

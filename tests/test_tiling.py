@@ -228,25 +228,16 @@ def test_a_halo_too_wide_to_tile_is_an_error_not_a_clamp():
                       passes=1000)
 
 
-@pytest.mark.parametrize("method, params", [
-    ("nearest", {}), ("bicubic", {}), ("roundup", {}),
-    ("roundup", {"cross": False, "edge_penalty": 0.5}), ("roundup", {"prefilter": True, "passes": 3}),
-    ("geodesic", {}), ("geodesic", {"cross": False, "mask": 64})])
-def test_a_tiles_device_buffers_fit_the_budgets_bytes_per_pixel(monkeypatch, rng, method, params):
-    """The peak of the device buffers alive while a tile renders stays within what
-    `tile_side` budgets for it (`_bytes_per_output_pixel` times the output pixels of the
-    tile and its halo); the model once left out the resampler's row pass, the crop and
-    roundup's Sobel and edge planes, and went over by up to 9x at scale 1."""
+@pytest.fixture
+def device_bytes(monkeypatch):
+    """{"now", "peak"}: bytes of the OpenCL buffers alive, and their peak."""
     import weakref
 
     import pyopencl as cl
 
-    from pixmig_cl.upsample import _as_float_image, _device_dtype, has_alpha, premultiply
-
     live = {"now": 0, "peak": 0}
-    real = cl.Buffer
 
-    class Counted(real):  # a subclass takes weak references; pyopencl's Buffer does not
+    class Counted(cl.Buffer):  # a subclass takes weak references; pyopencl's Buffer does not
         def __init__(self, context, flags, size=0, hostbuf=None):
             if hostbuf is None:
                 super().__init__(context, flags, size)
@@ -258,34 +249,73 @@ def test_a_tiles_device_buffers_fit_the_budgets_bytes_per_pixel(monkeypatch, rng
             weakref.finalize(self, _released, live, nbytes)
 
     monkeypatch.setattr(cl, "Buffer", Counted)
+    return live
+
+
+def _tile_cases(rng):
+    """(colour, out_dtype, alpha bounds buffer, itemsize) over channels and depths."""
+    from pixmig_cl.upsample import _as_float_image, _device_dtype, has_alpha, premultiply
+
     rt = runtime.get_runtime("cpu")
-    worst = 0.0
     for channels in (1, 3, 4):
         for dtype in (np.uint8, np.float32):
-            for scale in (1, 2, 4):
-                image = rng.random((60, 64, channels)).astype(np.float32)
-                if dtype == np.uint8:
-                    image = (image * 255).astype(np.uint8)
-                colour, given, _ = _as_float_image(image)
-                out_dtype = _device_dtype(given)
-                bounds = (stages.to_device(rt, premultiply(colour))
-                          if has_alpha(channels) else None)
-                renderer = tiling._CropRenderer(rt, colour, scale, out_dtype, method, params,
-                                                bounds)
-                h = renderer.halo
-                rows = min(45 + h, 60) - max(15 - h, 0)
-                cols = min(49 + h, 64) - max(15 - h, 0)
-                dest = np.empty((30 * scale, 34 * scale, channels), out_dtype)
-                before = live["now"]
-                live["peak"] = before
-                renderer.render(tiling.Tile(15, 45, 15, 49), dest)
-                itemsize = np.dtype(out_dtype).itemsize + 4 * (bounds is not None)
-                budgeted = tiling._bytes_per_output_pixel(method, channels, itemsize, params,
-                                                          scale)
-                used = (live["peak"] - before) / (rows * cols * scale * scale)
-                assert used <= budgeted, (channels, np.dtype(dtype).name, scale, used, budgeted)
-                worst = max(worst, used / budgeted)
+            image = rng.random((60, 64, channels)).astype(np.float32)
+            if dtype == np.uint8:
+                image = (image * 255).astype(np.uint8)
+            colour, given, _ = _as_float_image(image)
+            out_dtype = _device_dtype(given)
+            bounds = stages.to_device(rt, premultiply(colour)) if has_alpha(channels) else None
+            yield colour, out_dtype, bounds, np.dtype(out_dtype).itemsize + 4 * (bounds is not None)
+
+
+@pytest.mark.parametrize("method, params", [
+    ("nearest", {}), ("bicubic", {}), ("roundup", {}),
+    ("roundup", {"cross": False, "edge_penalty": 0.5}), ("roundup", {"prefilter": True, "passes": 3}),
+    ("geodesic", {}), ("geodesic", {"cross": False, "mask": 64})])
+def test_a_tiles_device_buffers_fit_the_budgets_bytes_per_pixel(device_bytes, rng, method,
+                                                                 params):
+    """The peak of the device buffers alive while a tile renders stays within what
+    `tile_side` budgets for it (`_bytes_per_output_pixel` times the output pixels of the
+    tile and its halo); the model once left out the resampler's row pass, the crop and
+    roundup's Sobel and edge planes, and went over by up to 9x at scale 1."""
+    rt = runtime.get_runtime("cpu")
+    worst = 0.0
+    for colour, out_dtype, bounds, itemsize in _tile_cases(rng):
+        channels = colour.shape[2]
+        for scale in (1, 2, 4):
+            renderer = tiling._CropRenderer(rt, colour, scale, out_dtype, method, params, bounds)
+            h = renderer.halo
+            rows = min(45 + h, 60) - max(15 - h, 0)
+            cols = min(49 + h, 64) - max(15 - h, 0)
+            dest = np.empty((30 * scale, 34 * scale, channels), out_dtype)
+            before = device_bytes["now"]
+            device_bytes["peak"] = before
+            renderer.render(tiling.Tile(15, 45, 15, 49), dest)
+            budgeted = tiling._bytes_per_output_pixel(method, channels, itemsize, params, scale)
+            used = (device_bytes["peak"] - before) / (rows * cols * scale * scale)
+            assert used <= budgeted, (channels, out_dtype, scale, used, budgeted)
+            worst = max(worst, used / budgeted)
     assert worst > 0.75  # an upper bound, not a loose one
+
+
+def test_a_migrate_tiles_device_buffers_fit_the_budget(device_bytes, rng):
+    """A migrate tile: the owner map and the output (the lattice, made before, has a
+    budget of its own).  Left out of the model once, tiles took up to 5x the budget."""
+    from pixmig_cl.upsample import _params
+
+    rt = runtime.get_runtime("cpu")
+    for colour, out_dtype, bounds, itemsize in _tile_cases(rng):
+        channels = colour.shape[2]
+        for scale in (2, 8):
+            renderer = tiling._MigrateRenderer(rt, colour, scale, out_dtype, _params(None, {}),
+                                               None, alpha_bounds=bounds)
+            dest = np.empty((30 * scale, 34 * scale, channels), out_dtype)
+            before = device_bytes["now"]
+            device_bytes["peak"] = before
+            renderer.render(tiling.Tile(15, 45, 15, 49), dest)
+            budgeted = tiling._bytes_per_output_pixel("migrate", channels, itemsize, {}, scale)
+            used = (device_bytes["peak"] - before) / (30 * 34 * scale * scale)
+            assert 0.75 * budgeted < used <= budgeted, (channels, out_dtype, scale, used)
 
 
 def _released(live, nbytes):

@@ -56,13 +56,14 @@ def spring_force_on_a(a, b, params, tangent, angular,
     tx, ty = float(tangent[0]), float(tangent[1])
     along = tx * ex + ty * ey          # |t| |e| cos(angle)
     across = tx * ey - ty * ex         # |t| |e| sin(angle)
-    if along < 0:                      # the spring has no direction
+    folded = along < 0
+    if folded:                         # the spring has no direction
         along, across = -along, -across
     if along_gradient:
         if angular != 0 and (along != 0 or across != 0):
             delta = math.atan2(across, along)
-            gx, gy = -ty, tx                   # the gradient's unit vector
-            if gx * -dy + gy * dx < 0:         # turning as the normal n = (-d.y, d.x)
+            gx, gy = -ty, tx                   # the gradient's unit vector, turning as
+            if folded:                         # the normal n = (-d.y, d.x): G.n = t.e / |e|
                 gx, gy = -gx, -gy
             fx += angular * delta * gx
             fy += angular * delta * gy
