@@ -151,8 +151,9 @@ def tile_side(rt, method: str, scale: int, channels: int, itemsize: int,
     pixels = int(budget // per_pixel)
     # No single buffer (a float32 plane of the tile) may pass max_mem_alloc_size.
     pixels = min(pixels, rt.max_alloc() // (4 * channels + 4))
-    side = int(math.isqrt(max(pixels, 1)) // scale)
     reach = halo(method, scale, params or {}) if method != "migrate" else 0
+    # The budget covers the tile's crop with its halo, not the tile alone.
+    side = int(math.isqrt(max(pixels, 1)) // scale) - 2 * reach
     return min(max(MIN_TILE, side - side % 8), max_tile_side(scale, channels, reach))
 
 

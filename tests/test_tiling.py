@@ -163,6 +163,22 @@ def test_automatic_tile_follows_the_device_memory(rt, monkeypatch):
     assert (small * 8) ** 2 * 16 <= 2**20 or small == tiling.MIN_TILE
 
 
+@pytest.mark.parametrize("method, params, scale", [
+    ("geodesic", {"mask": 256}, 4), ("roundup", {"region": 31, "passes": 4}, 2),
+    ("bicubic", {}, 8)])
+def test_automatic_tile_budgets_for_its_halo(rt, monkeypatch, method, params, scale):
+    """The budget covers a tile's crop with its halo: a wide halo once took
+    (side + 2 halo)^2 / side^2 times the budget (4x for geodesic's mask 256)."""
+    monkeypatch.setattr(tiling, "TILE_BUDGET_CPU", 64 << 20)
+    monkeypatch.setattr(tiling, "TILE_BUDGET_GPU", 64 << 20)
+    side = tiling.tile_side(rt, method, scale, 3, 1, params)
+    reach = tiling.halo(method, scale, params)
+    per_pixel = tiling._bytes_per_output_pixel(method, 3, 1, params, scale)
+    crop_bytes = ((side + 2 * reach) * scale) ** 2 * per_pixel
+    assert side > tiling.MIN_TILE and crop_bytes <= 64 << 20
+    assert crop_bytes > 0.8 * (64 << 20)  # and still uses most of it
+
+
 def test_halo_grows_with_the_filter_reach():
     assert tiling.halo("nearest", 4, {}) == 0
     assert tiling.halo("roundup", 4, {"mask": 25}) < tiling.halo("roundup", 4, {"mask": 100})
