@@ -282,19 +282,31 @@ def _png_scan(path, wanted=(), until=b"IEND"):
                 handle.seek(length + 4, os.SEEK_CUR)
 
 
-def _note_png_gamma(path, notes):
-    """A note when the PNG's gAMA chunk is not sRGB's and no profile says more.
+def _png_gamma_profile(path) -> tuple[bytes | None, float | None]:
+    """(ICC profile equivalent to the PNG's gAMA and cHRM chunks, file gamma).
 
-    The output carries an ICC profile (iCCP) but not gAMA: a viewer then
-    shows it as sRGB, so the user should know (linear 16-bit renders have
-    gamma 1.0).
+    Both are None where an iCCP or sRGB chunk says more, or there is no
+    valid gAMA; the profile alone is None where the chunks describe sRGB or
+    chromaticities that span no colour space (see `iccprofile`).
     """
-    types, found, _ = _png_scan(path, wanted=(b"gAMA",), until=b"IDAT")
+    from .iccprofile import profile_for_png
+
+    types, found, _ = _png_scan(path, wanted=(b"gAMA", b"cHRM"), until=b"IDAT")
     data = found.get(b"gAMA", b"")
     if len(data) != 4 or b"iCCP" in types or b"sRGB" in types:
-        return
-    gamma = int.from_bytes(data, "big") / 100000  # the file's 1 / display gamma
-    if gamma > 0 and abs(gamma * 2.2 - 1) > 0.02:
+        return None, None
+    gamma = int.from_bytes(data, "big") / 100000
+    chrm = found.get(b"cHRM", b"")
+    values = [int.from_bytes(chrm[i:i + 4], "big") / 100000 for i in range(0, 32, 4)]
+    chromaticities = tuple(zip(values[::2], values[1::2])) if len(chrm) == 32 else None
+    grey = _png_ihdr(path)[3] in (0, 4)
+    return profile_for_png(gamma, chromaticities, grey=grey), gamma
+
+
+def _note_png_gamma(path, notes):
+    """A note when the PNG's gAMA chunk is not sRGB's and no profile can carry it."""
+    profile, gamma = _png_gamma_profile(path)
+    if profile is None and gamma is not None and abs(gamma * 2.2 - 1) > 0.02:
         notes.append(f"its gAMA chunk (gamma {gamma:.4g}, not sRGB's 0.4545) is not carried to "
                      f"the output, which viewers will show as sRGB")
 
@@ -738,7 +750,8 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
 def read_icc_profile(path) -> bytes | None:
     """The file's embedded ICC colour profile, or None (also for unreadable files).
 
-    Only the header is read.  CMYK files give None: they are read as RGB,
+    A PNG without one whose gAMA (and cHRM) chunks are not sRGB's gives the
+    equivalent profile (`iccprofile.profile_for_png`).  Only the header is read.  CMYK files give None: they are read as RGB,
     which their profile does not describe.
     """
     path = Path(path)
@@ -756,6 +769,8 @@ def read_icc_profile(path) -> bytes | None:
             else:
                 with _open_pillow(path, 0) as image:
                     profile = None if image.mode == "CMYK" else image.info.get("icc_profile")
+                if fmt == "PNG" and not profile:
+                    profile = _png_gamma_profile(path)[0]
     except Exception:  # noqa: BLE001 - no profile is the safe answer; read_image reports errors
         return None
     return bytes(profile) if profile else None
@@ -1035,8 +1050,8 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     if profile is not None and fmt == "BMP":
         from .progress import say
 
-        say(f"pixmig: warning: {path}: BMP cannot hold the input's ICC colour profile, so "
-            f"it is left out; write PNG, TIFF, JPEG or WebP to keep it")
+        say(f"pixmig: warning: {path}: BMP cannot hold the input's colour profile (ICC, or "
+            f"a PNG's gAMA), so it is left out; write PNG, TIFF, JPEG or WebP to keep it")
     if fmt == "WebP" and grey and _profile_fits(icc_profile, 1):
         from .progress import say
 

@@ -512,24 +512,133 @@ def test_a_palette_transparency_no_pixel_uses_adds_no_alpha(tmp_path, rng, capsy
     assert code == 0, err
 
 
-def _png_with_gamma(path, gamma_chunk: int | None, extra: bytes = b""):
-    def chunk(tag, data):
-        return (struct.pack(">I", len(data)) + tag + data
-                + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF))
-    rows = b"".join(b"\0" + bytes(range(4)) * 3 for _ in range(4))
-    body = chunk(b"IHDR", struct.pack(">IIBBBBB", 4, 4, 8, 2, 0, 0, 0)) + extra
+def _png_chunk(tag, data):
+    return (struct.pack(">I", len(data)) + tag + data
+            + struct.pack(">I", zlib.crc32(tag + data) & 0xFFFFFFFF))
+
+
+def _png_with_gamma(path, gamma_chunk: int | None, extra: bytes = b"", *, grey=False,
+                    chromaticities=None):
+    """A 4x4 8-bit PNG (RGB, or grey) with a gAMA chunk and optional cHRM ((x, y) x4)."""
+    samples = 1 if grey else 3
+    rows = b"".join(b"\0" + bytes([0, 64, 128, 255] * samples) for _ in range(4))
+    body = _png_chunk(b"IHDR", struct.pack(">IIBBBBB", 4, 4, 8, 0 if grey else 2, 0, 0, 0))
+    body += extra
     if gamma_chunk is not None:
-        body += chunk(b"gAMA", struct.pack(">I", gamma_chunk))
-    path.write_bytes(b"\x89PNG\r\n\x1a\n" + body + chunk(b"IDAT", zlib.compress(rows))
-                     + chunk(b"IEND", b""))
+        body += _png_chunk(b"gAMA", struct.pack(">I", gamma_chunk))
+    if chromaticities is not None:
+        body += _png_chunk(b"cHRM", b"".join(struct.pack(">I", round(v * 100000))
+                                              for xy in chromaticities for v in xy))
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + body + _png_chunk(b"IDAT", zlib.compress(rows))
+                     + _png_chunk(b"IEND", b""))
 
 
-@pytest.mark.parametrize("gamma, noted", [(100000, True), (45455, False), (None, False)])
-def test_a_gamma_that_is_not_srgb_is_noted(tmp_path, capsys, gamma, noted):
+def _to_srgb(profile: bytes, values, grey=False) -> np.ndarray:
+    """8-bit `values` of a picture in `profile`, converted to sRGB by LittleCMS."""
+    from PIL import Image, ImageCms
+
+    source = ImageCms.ImageCmsProfile(io.BytesIO(profile))
+    transform = ImageCms.buildTransform(source, ImageCms.createProfile("sRGB"),
+                                        "L" if grey else "RGB", "RGB")
+    picture = np.array([values], np.uint8)
+    return np.asarray(ImageCms.applyTransform(Image.fromarray(picture), transform))[0]
+
+
+@pytest.mark.parametrize("gamma", [100000, 45455, None])
+def test_a_gamma_that_is_not_srgb_is_carried_not_noted(tmp_path, capsys, gamma):
+    """Only a gamma that is not sRGB's gets a profile; none gets a note."""
     _png_with_gamma(tmp_path / "g.png", gamma)
     assert read_image(tmp_path / "g.png").shape == (4, 4, 3)
-    err = capsys.readouterr().err
-    assert ("gAMA chunk (gamma 1, not sRGB's 0.4545) is not carried" in err) == noted, err
+    assert capsys.readouterr().err == ""
+    assert (imagefile.read_icc_profile(tmp_path / "g.png") is not None) == (gamma == 100000)
+
+
+@pytest.mark.parametrize("grey", [False, True])
+def test_a_linear_png_becomes_a_gamma_1_profile(tmp_path, grey):
+    """gAMA 1.0 (a linear render): linear 0.5 is sRGB 0.7354 (188) and 64/255 is
+    0.5370 (137), as LittleCMS converts the profile the PNG gets."""
+    _png_with_gamma(tmp_path / "g.png", 100000, grey=grey)
+    profile = imagefile.read_icc_profile(tmp_path / "g.png")
+    assert profile[16:20] == (b"GRAY" if grey else b"RGB ")
+    values = [128, 64, 255, 0] if grey else [[128] * 3, [64] * 3, [255, 0, 0], [0, 0, 255]]
+    srgb = _to_srgb(profile, values, grey)
+    assert np.array_equal(srgb[:2], [[188] * 3, [137] * 3]), srgb
+    if not grey:  # sRGB's own primaries: saturated colours stay where they were
+        assert np.abs(srgb[2:].astype(int) - [[255, 0, 0], [0, 0, 255]]).max() <= 1, srgb
+
+
+def test_chromaticities_give_the_colorants_of_the_published_profile():
+    """cHRM with Adobe RGB (1998)'s primaries and D65 gives its ICC profile's
+    D50 colorants (rXYZ 0.6097559 0.3111145 0.0194702 ...) within 1e-3; sRGB's
+    give sRGB's (0.4360747 0.2225045 0.0139322 ...)."""
+    from pixmig_cl.iccprofile import SRGB_CHROMATICITIES, colorants
+
+    adobe = ((0.3127, 0.3290), (0.64, 0.33), (0.21, 0.71), (0.15, 0.06))
+    published = {adobe: [[0.6097559, 0.2052401, 0.1492240], [0.3111145, 0.6256561, 0.0632314],
+                         [0.0194702, 0.0608902, 0.7448387]],
+                 SRGB_CHROMATICITIES: [[0.4360747, 0.3850649, 0.1430804],
+                                       [0.2225045, 0.7168786, 0.0606169],
+                                       [0.0139322, 0.0971045, 0.7141733]]}
+    for chromaticities, matrix in published.items():
+        white, found = colorants(chromaticities)
+        np.testing.assert_allclose(found, matrix, atol=1e-3)
+        np.testing.assert_allclose(found.sum(axis=1), [0.9642, 1.0, 0.8249], atol=1e-6)
+        np.testing.assert_allclose(white, [0.9505, 1.0, 1.0890], atol=1e-3)
+
+
+def test_a_wide_gamut_png_keeps_its_primaries(tmp_path):
+    """Adobe RGB's primaries at gamma 1/2.2: LittleCMS converts colours as the
+    published D65 matrices do (Adobe RGB to XYZ, XYZ to linear sRGB; both
+    whites are D65), within 2 levels; with sRGB's primaries they would stay."""
+    adobe = ((0.3127, 0.3290), (0.64, 0.33), (0.21, 0.71), (0.15, 0.06))
+    _png_with_gamma(tmp_path / "g.png", 45455, chromaticities=adobe)
+    profile = imagefile.read_icc_profile(tmp_path / "g.png")
+    assert b"cHRM" in profile
+    colours = np.array([[128, 64, 32], [40, 160, 90], [128, 128, 128]])
+    adobe_to_xyz = np.array([[0.5767309, 0.1855540, 0.1881852], [0.2973769, 0.6273491, 0.0752741],
+                             [0.0270343, 0.0706872, 0.9911085]])
+    xyz_to_srgb = np.array([[3.2404542, -1.5371385, -0.4985314],
+                            [-0.9692660, 1.8760108, 0.0415560],
+                            [0.0556434, -0.2040259, 1.0572252]])
+    linear = np.clip((xyz_to_srgb @ adobe_to_xyz @ ((colours / 255.0) ** (563 / 256)).T).T, 0, 1)
+    encoded = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
+    expected = np.round(encoded * 255)
+    found = _to_srgb(profile, colours.tolist()).astype(int)
+    assert np.abs(found - expected).max() <= 2, (found, expected)
+    assert np.abs(found[:2] - colours[:2]).max() >= 10  # the primaries matter here
+
+
+@pytest.mark.parametrize("extra", [b"sRGB", b"iCCP"])
+def test_a_gamma_beside_srgb_or_a_profile_gives_no_made_profile(tmp_path, extra):
+    from PIL import ImageCms
+
+    if extra == b"sRGB":
+        chunk = _png_chunk(b"sRGB", b"\0")
+    else:
+        embedded = ImageCms.ImageCmsProfile(ImageCms.createProfile("sRGB")).tobytes()
+        chunk = _png_chunk(b"iCCP", b"x\0\0" + zlib.compress(embedded))
+    _png_with_gamma(tmp_path / "g.png", 100000, extra=chunk)
+    profile = imagefile.read_icc_profile(tmp_path / "g.png")
+    assert profile is None if extra == b"sRGB" else profile == embedded
+
+
+def test_unusable_chromaticities_leave_the_gamma_noted(tmp_path, capsys):
+    """Primaries on one line span no colour space: no profile, and the old note."""
+    flat = ((0.3127, 0.3290), (0.6, 0.3), (0.4, 0.3), (0.2, 0.3))
+    _png_with_gamma(tmp_path / "g.png", 100000, chromaticities=flat)
+    assert imagefile.read_icc_profile(tmp_path / "g.png") is None
+    read_image(tmp_path / "g.png")
+    assert "gAMA chunk (gamma 1, not sRGB's 0.4545) is not carried" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("suffix", [".png", ".tif", ".jpg", ".webp"])
+def test_a_linear_pngs_profile_reaches_every_output(tmp_path, capsys, suffix):
+    _png_with_gamma(tmp_path / "g.png", 100000)
+    code, _, err = run(["upsample", tmp_path / "g.png", tmp_path / f"out{suffix}", "-s", "2",
+                        "-q"], capsys)
+    assert code == 0, err
+    assert imagefile.read_icc_profile(tmp_path / f"out{suffix}") == \
+        imagefile.read_icc_profile(tmp_path / "g.png")
 
 
 def test_a_gamma_beside_an_srgb_chunk_is_not_noted(tmp_path, capsys):

@@ -132,7 +132,7 @@ def test_bmp_says_it_leaves_the_profile_out(tmp_path, rng, capsys):
         source, icc_profile=_profile(b"RGB "))
     assert cli.main(["upsample", str(source), str(tmp_path / "out.bmp"), "-s", "2", "-q"]) == 0
     err = capsys.readouterr().err
-    assert "BMP cannot hold the input's ICC colour profile" in err, err
+    assert "BMP cannot hold the input's colour profile" in err, err
     assert cli.main(["upsample", str(source), str(tmp_path / "out.png"), "-s", "2", "-q"]) == 0
     assert capsys.readouterr().err == ""
 

@@ -1,0 +1,111 @@
+"""ICC profiles for PNG files that describe their colours with gAMA and cHRM.
+
+A PNG without an iCCP or sRGB chunk may state its transfer curve (gAMA, the
+file's 1 / display gamma) and its primaries and white (cHRM).  Linear renders
+(gamma 1.0) are the common case.  The result is written with an equivalent
+ICC v2 matrix/TRC profile instead, which every output format but BMP carries
+and colour managers read the same way (libpng's own sRGB test is followed:
+a gamma of 1/2.2 within 2 % and sRGB's chromaticities, or none, need no
+profile).
+"""
+from __future__ import annotations
+
+import struct
+
+import numpy as np
+
+#: sRGB's (Rec. 709's) chromaticities: white D65, red, green, blue as (x, y).
+SRGB_CHROMATICITIES = ((0.3127, 0.3290), (0.64, 0.33), (0.30, 0.60), (0.15, 0.06))
+#: The ICC profile connection space's white, D50, as XYZ (ICC.1 7.2.16).
+PCS_WHITE = (0.9642, 1.0, 0.8249)
+_BRADFORD = np.array([[0.8951, 0.2664, -0.1614],
+                      [-0.7502, 1.7135, 0.0367],
+                      [0.0389, -0.0685, 1.0296]])
+_SRGB_GAMMA = 1 / 2.2
+
+
+def _xyz(x: float, y: float) -> np.ndarray:
+    return np.array([x / y, 1.0, (1 - x - y) / y])
+
+
+def colorants(chromaticities) -> tuple[np.ndarray, np.ndarray]:
+    """(white XYZ with Y = 1, 3x3 matrix whose columns are the red, green and
+    blue colorants as XYZ adapted to D50 by Bradford) for ((xw, yw), (xr, yr),
+    (xg, yg), (xb, yb)); raises ValueError for chromaticities that span no
+    colour space."""
+    (xw, yw), *primaries = chromaticities
+    if yw <= 0 or any(y <= 0 for _, y in primaries):
+        raise ValueError("a chromaticity y of 0 or below")
+    white = _xyz(xw, yw)
+    basis = np.column_stack([_xyz(x, y) for x, y in primaries])
+    if abs(np.linalg.det(basis)) < 1e-6:
+        raise ValueError("the primaries lie on one line")
+    strengths = np.linalg.solve(basis, white)
+    if np.any(strengths <= 0):  # the white is outside the primaries' triangle
+        raise ValueError("the white point lies outside the primaries")
+    to_xyz = basis * strengths
+    cone_scale = (_BRADFORD @ np.array(PCS_WHITE)) / (_BRADFORD @ white)
+    adapt = np.linalg.inv(_BRADFORD) @ np.diag(cone_scale) @ _BRADFORD
+    return white, adapt @ to_xyz
+
+
+def _s15fixed16(values) -> bytes:
+    return b"".join(struct.pack(">i", int(round(v * 65536))) for v in values)
+
+
+def _xyz_tag(values) -> bytes:
+    return b"XYZ " + bytes(4) + _s15fixed16(values)
+
+
+def _text_description(text: str) -> bytes:
+    ascii_text = text.encode("ascii") + b"\0"
+    # ASCII, then empty Unicode and ScriptCode descriptions (ICC.1:2001 6.5.17).
+    return (b"desc" + bytes(4) + struct.pack(">I", len(ascii_text)) + ascii_text
+            + bytes(8) + bytes(3) + bytes(67))
+
+
+def _profile(colour_space: bytes, tags: list[tuple[bytes, bytes]]) -> bytes:
+    """An ICC v2.1 display profile with `tags` ((signature, data), shared data once)."""
+    table_size = 4 + 12 * len(tags)
+    offset, blobs, entries = 128 + table_size, {}, []
+    for signature, data in tags:
+        if data not in blobs:
+            blobs[data] = offset
+            offset += -(-len(data) // 4) * 4  # tag data starts on 4-byte boundaries
+        entries.append(signature + struct.pack(">II", blobs[data], len(data)))
+    body = b"".join(data + bytes(-len(data) % 4) for data in blobs)
+    size = 128 + table_size + len(body)
+    header = (struct.pack(">I", size) + bytes(4) + bytes([2, 0x10, 0, 0]) + b"mntr"
+              + colour_space + b"XYZ " + struct.pack(">6H", 2026, 1, 1, 0, 0, 0)
+              + b"acsp" + bytes(24) + struct.pack(">I", 0) + _s15fixed16(PCS_WHITE)
+              + bytes(4 + 16 + 28))
+    assert len(header) == 128
+    return header + struct.pack(">I", len(tags)) + b"".join(entries) + body
+
+
+def profile_for_png(file_gamma: float, chromaticities=None, *, grey: bool) -> bytes | None:
+    """The ICC profile equivalent to a PNG's gAMA (`file_gamma`, the chunk's
+    value / 100000) and cHRM (`chromaticities` as in `colorants`, or None for
+    sRGB's), or None where they describe sRGB or nothing usable."""
+    if not 0.01 <= file_gamma <= 100:
+        return None
+    srgb_primaries = chromaticities is None or np.allclose(
+        chromaticities, SRGB_CHROMATICITIES, atol=1e-3)
+    if abs(file_gamma / _SRGB_GAMMA - 1) <= 0.02 and srgb_primaries:
+        return None
+    display_gamma = min(1 / file_gamma, 255.99)
+    curve = b"curv" + bytes(4) + struct.pack(">IH", 1, int(round(display_gamma * 256)))
+    name = f"PNG gAMA {file_gamma:.5g}" + ("" if srgb_primaries else " cHRM")
+    tags = [(b"desc", _text_description(name)),
+            (b"cprt", b"text" + bytes(4) + b"No copyright, use freely\0")]
+    try:
+        white, matrix = colorants(chromaticities or SRGB_CHROMATICITIES)
+    except ValueError:
+        return None
+    if grey:  # a grey profile has the white and one curve (ICC.1 8.2 monochrome)
+        return _profile(b"GRAY", tags + [(b"wtpt", _xyz_tag(white)), (b"kTRC", curve)])
+    tags += [(b"wtpt", _xyz_tag(white))]
+    tags += [(signature, _xyz_tag(matrix[:, i])) for i, signature in
+             enumerate((b"rXYZ", b"gXYZ", b"bXYZ"))]
+    tags += [(signature, curve) for signature in (b"rTRC", b"gTRC", b"bTRC")]
+    return _profile(b"RGB ", tags)
