@@ -144,7 +144,7 @@ def _add_migrate_options(parser):
                         help="mass-spring iterations (default 50)")
     parser.add_argument("--preset", choices=["default", "thesis"],
                         help="parameter set (default: default); thesis = thesis §4.2.3's "
-                             "parameters, without the additions beyond it")
+                             "parameters and equations, without the additions beyond it")
     parser.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                         help="override one migrate parameter of the preset, repeatable, "
                              "e.g. --param home_pull=0 (names: pixmig_cl.MigrateParams)")

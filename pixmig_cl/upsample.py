@@ -43,11 +43,11 @@ class MigrateParams:
     mass_from_springs: bool = False
     # M(s) as the gradient magnitude, Eq. 4.3 literally, instead of the gradient
     # component along the spring (docs/DESIGN.md: springs along an edge then
-    # collapse too).  For comparisons with the thesis's text.
+    # collapse too).  On in the thesis preset.
     spring_magnitude: bool = False
     # The angular force of Eq. 4.6 as written: along the gradient direction, on
     # every spring, instead of a turning pair on the springs within 45 degrees of
-    # the edge tangent only.  For comparisons with the thesis's text.
+    # the edge tangent only.  On in the thesis preset.
     angular_along_gradient: bool = False
     # Honest edge election (issue 6, kernels/election.cl): a spring is elected
     # where the colour step across it is at least `edge_floor` (0-1 units) and
@@ -145,12 +145,13 @@ _FIELD_RANGES = dict(
 
 PRESETS = {
     "default": MigrateParams(),
-    # Thesis §4.2.3's parameters: no step limit, tether or pinned rings, and none of
-    # issue 6's additions (edge election, fidelity feedback, sub-pixel anchors,
-    # output-level back-projection, home pull).
+    # Thesis §4.2.3's parameters and Eq. 4.3 / 4.6 as written: no step limit,
+    # tether or pinned rings, and none of issue 6's additions (edge election,
+    # fidelity feedback, sub-pixel anchors, output-level back-projection, home pull).
     "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=1e30, tether=0.0,
                             pinned=0, edge_floor=0.0, edge_peak=0.0, fidelity=0,
-                            anchor=0.0, backproject=0, home_pull=0.0),
+                            anchor=0.0, backproject=0, home_pull=0.0,
+                            spring_magnitude=True, angular_along_gradient=True),
 }
 
 
@@ -436,7 +437,8 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         others are the classic filters, run on the same device.
     preset : {"default", "thesis"}, optional
         Parameter set for ``migrate``; ``thesis`` is thesis §4.2.3's parameters
-        (docs/DESIGN.md lists where it departs from the text).
+        with Eq. 4.3 and 4.6 as written (docs/DESIGN.md lists where it still
+        departs from the text).
     device : str, optional
         Device index or name substring; see `pixmig devices`.
     progress : callable, optional

@@ -41,7 +41,7 @@ def run_relax(rt, springs, rows, cols, settings, iterations, position=None):
 VARIANTS = {
     "default": MigrateParams(),
     "thesis": PRESETS["thesis"],
-    "thesis-eq-4.6": replace(PRESETS["thesis"], angular_along_gradient=True),
+    "thesis-turning-pair": replace(PRESETS["thesis"], angular_along_gradient=False),
     "unpinned-mass": replace(MigrateParams(), pinned=0, mass_from_springs=True),
     "no-angular-small-step": replace(MigrateParams(), angular=0.0, max_step=0.25, pinned=1),
     "strong-angular-tight": replace(MigrateParams(), angular=2.0, pinned=0, tether_radius=0.5,
@@ -334,6 +334,6 @@ def test_angular_along_gradient_reaches_the_lattice():
     image = np.zeros((10, 12), np.float32)
     image[:, 6:] = 1.0
     image[4:, :3] = 0.5
-    plain = pixmig_cl.upsample(image, 4, preset="thesis")
-    literal = pixmig_cl.upsample(image, 4, preset="thesis", angular_along_gradient=True)
+    plain = pixmig_cl.upsample(image, 4, preset="thesis", angular_along_gradient=False)
+    literal = pixmig_cl.upsample(image, 4, preset="thesis")
     assert not np.array_equal(plain, literal)

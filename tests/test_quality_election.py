@@ -153,6 +153,7 @@ def test_thesis_preset_has_no_issue6_additions():
     thesis = PRESETS["thesis"]
     assert (thesis.edge_floor, thesis.edge_peak, thesis.fidelity) == (0.0, 0.0, 0)
     assert (thesis.rank_top, thesis.rank_mid, thesis.tether, thesis.pinned) == (0.2, 0.5, 0.0, 0)
+    assert thesis.spring_magnitude and thesis.angular_along_gradient  # Eq. 4.3 and 4.6 as written
 
 
 @pytest.fixture(scope="module")

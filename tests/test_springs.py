@@ -92,8 +92,8 @@ def test_spring_magnitude_reaches_the_lattice():
 
     image = np.zeros((10, 12), np.float32)
     image[:, 6:] = 1.0
-    plain = pixmig_cl.upsample(image, 4, preset="thesis")
-    literal = pixmig_cl.upsample(image, 4, preset="thesis", spring_magnitude=True)
+    plain = pixmig_cl.upsample(image, 4, preset="thesis", spring_magnitude=False)
+    literal = pixmig_cl.upsample(image, 4, preset="thesis")
     assert not np.array_equal(plain, literal)
 
 
