@@ -309,7 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help="the crop in input pixels (default: about 320/U pixels a "
                               "side at the strongest edges)")
     compare.add_argument("--methods", metavar="LIST",
-                         help=f"comma-separated subset of {','.join(METHODS)}")
+                         help=f"comma-separated subset of {','.join(METHODS)}, or "
+                              f"thesis (migrate with --preset thesis)")
     compare.add_argument("--columns", type=_integer,
                          help="panels per row (default: one row up to 4, else two rows)")
     _add_device(compare)

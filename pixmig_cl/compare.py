@@ -13,6 +13,8 @@ import numpy as np
 
 #: The classic filters, shown first so the eye has a reference.
 CLASSIC = ("nearest", "bilinear", "bicubic")
+#: Panels that are a method with other settings: name -> (method, label, keywords).
+VARIANTS = {"thesis": ("migrate", "migrate (thesis)", {"preset": "thesis"})}
 #: Panel side aimed at, in output pixels: the crop is about PANEL_PX / scale input pixels.
 PANEL_PX = 320
 #: Input pixels of context upsampled around the crop and then cut away, so that
@@ -31,12 +33,18 @@ def default_methods() -> tuple[str, ...]:
         m for m in METHODS if m not in CLASSIC)
 
 
-def parse_methods(spec: str) -> tuple[str, ...]:
-    """``"nearest,migrate"`` -> ``("nearest", "migrate")``, checked against METHODS."""
+def panel_names() -> tuple[str, ...]:
+    """What a sheet can show: `pixmig_cl.METHODS`, then `VARIANTS` (``thesis``:
+    migrate with ``preset="thesis"``)."""
     from .upsample import METHODS
 
+    return tuple(METHODS) + tuple(VARIANTS)
+
+
+def parse_methods(spec: str) -> tuple[str, ...]:
+    """``"nearest,migrate"`` -> ``("nearest", "migrate")``, checked against `panel_names`."""
     names = [name.strip() for name in spec.split(",") if name.strip()]
-    return _check_methods(names, METHODS)
+    return _check_methods(names, panel_names())
 
 
 def _check_methods(methods, known) -> tuple[str, ...]:
@@ -145,16 +153,19 @@ def auto_crop(image, size) -> tuple[int, int, int, int]:
 
 
 def upsample_crop(image, scale, crop, method, *, margin=MARGIN, device=None) -> np.ndarray:
-    """`method`'s upsampling of the `crop` of `image`, computed on the crop plus
-    `margin` input pixels of context on each side (less at the image border),
-    then cut to the crop: shape (height*scale, width*scale[, channels])."""
+    """`method`'s upsampling (a name of `panel_names`) of the `crop` of `image`,
+    computed on the crop plus `margin` input pixels of context on each side
+    (less at the image border), then cut to the crop: shape (height*scale,
+    width*scale[, channels])."""
     from .upsample import upsample
 
+    method, _, settings = VARIANTS.get(method, (method, method, {}))
     rows, cols = image.shape[:2]
     row, col, height, width = crop
     top, left = max(row - margin, 0), max(col - margin, 0)
     bottom, right = min(row + height + margin, rows), min(col + width + margin, cols)
-    big = upsample(image[top:bottom, left:right], scale, method=method, device=device)
+    big = upsample(image[top:bottom, left:right], scale, method=method, device=device,
+                   **settings)
     r0, c0 = (row - top) * scale, (col - left) * scale
     return big[r0:r0 + height * scale, c0:c0 + width * scale]
 
@@ -170,7 +181,8 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     scale : int
         Upsampling factor U, 1-32.
     methods : sequence of str, optional
-        Methods of `pixmig_cl.METHODS`, one panel each, in this order; default
+        Methods of `pixmig_cl.METHODS`, or ``"thesis"`` (migrate with
+        ``preset="thesis"``), one panel each, in this order; default
         `default_methods()`: nearest, bilinear, bicubic, then migrate, roundup
         and geodesic, each with its default parameters.
     crop : (row, col, height, width), optional
@@ -202,12 +214,12 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     ValueError
         An unknown method, or a crop that reaches outside the image.
     """
-    from .upsample import METHODS, _as_float_image, _check_scale
+    from .upsample import _as_float_image, _check_scale
 
     scale = _check_scale(scale)
     _as_float_image(image)  # the same shape, dtype and NaN checks as upsample
     image = np.asarray(image)
-    methods = default_methods() if methods is None else _check_methods(methods, METHODS)
+    methods = default_methods() if methods is None else _check_methods(methods, panel_names())
     if crop is None:
         crop = auto_crop(image, crop_size(scale, image.shape, panel_px))
     else:
@@ -231,7 +243,7 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     if columns is None:
         columns = len(panels) if len(panels) <= 4 else -(-len(panels) // 2)
     columns = min(int(columns), len(panels))  # no empty columns
-    labels = [f"{method} {scale}x" for method in methods]
+    labels = [f"{VARIANTS.get(method, (None, method))[1]} {scale}x" for method in methods]
     sheet = contact_sheet(panels, labels, columns, font_size=LABEL_FONT_SIZE)
     return (sheet, crop) if return_crop else sheet
 

@@ -144,6 +144,28 @@ def test_crop_outside_the_image_is_a_value_error(photo, crop):
         compare_sheet(photo, 2, crop=crop, methods=["nearest"])
 
 
+def test_a_thesis_panel_is_migrate_with_the_thesis_preset(photo, monkeypatch):
+    """``thesis`` beside ``migrate``: the preset's own output, labelled as such."""
+    labels = []
+    make_sheet = compare.contact_sheet
+    monkeypatch.setattr(compare, "contact_sheet",
+                        lambda pictures, names, *a, **k: labels.extend(names)
+                        or make_sheet(pictures, names, *a, **k))
+    scale, crop = 2, (30, 5, 8, 90)  # 180 px panels: wider than the labels
+    row, col, height, width = crop
+    sheet = compare_sheet(photo, scale, methods=compare.parse_methods("migrate,thesis"),
+                          crop=crop)
+    assert labels == ["migrate 2x", "migrate (thesis) 2x"]
+    context = photo[row - 16:row + height + 16, :]
+    inner = np.s_[16 * scale:(16 + height) * scale, col * scale:(col + width) * scale]
+    shape = (height * scale, width * scale)
+    assert sheet.shape[1] == 2 * (shape[1] + GAP) + GAP
+    thesis = pixmig_cl.upsample(context, scale, preset="thesis")[inner]
+    assert np.array_equal(panel(sheet, 1, 2, shape), thesis)
+    assert np.array_equal(panel(sheet, 0, 2, shape), pixmig_cl.upsample(context, scale)[inner])
+    assert not np.array_equal(panel(sheet, 0, 2, shape), thesis)
+
+
 def test_unknown_method_is_a_value_error(photo):
     with pytest.raises(ValueError, match="unknown method"):
         compare_sheet(photo, 2, methods=["nearest", "lanczos"])
@@ -214,7 +236,10 @@ def test_cli_bad_crop_is_exit_2_with_one_line(tmp_path, photo_file, capsys, crop
 def test_cli_unknown_method_and_same_file(tmp_path, photo_file, capsys):
     code, _, err = run(["compare", photo_file, "-s", "2", "-o", tmp_path / "s.png",
                         "--methods", "nearest,sinc"], capsys)
-    assert code == 2 and "unknown method(s) sinc" in err
+    assert code == 2 and "unknown method(s) sinc" in err and "nearest, thesis" in err
+    code, _, err = run(["compare", photo_file, "-s", "2", "-o", tmp_path / "t.png",
+                        "--methods", "thesis", "--crop", "0,0,8,8", "-q"], capsys)
+    assert code == 0 and read_image(tmp_path / "t.png").shape[0] == 16 + LABEL + 2 * GAP, err
     code, _, err = run(["compare", photo_file, "-s", "2", "-o", photo_file], capsys)
     assert code == 2 and "overwrite the input" in err
 
