@@ -31,3 +31,23 @@ def test_the_memory_tool_runs_its_job():
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stdout + done.stderr
     assert ", exit 0" in done.stdout and "peak RSS" in done.stdout, done.stdout
+
+
+def test_the_self_examples_prototype_invents_nothing_on_flat_input_and_back_projects(rng):
+    """tools/self_examples_tradeoff.py (issue 6's figures): a flat picture stays flat
+    (no pasted detail), its bicubic reproduces a ramp, and back-projection makes a
+    textured result area-downsample to its source."""
+    import self_examples_tradeoff as ff
+
+    flat = np.full((9, 11, 3), 77, np.uint8)
+    np.testing.assert_allclose(ff.ff(flat, (72, 88), "RGB", 1.0, n_steps=3), 77 / 255, atol=1e-9)
+    ramp = np.broadcast_to(np.arange(11.0)[None, :, None], (9, 11, 1))
+    up = ff.bicubic(ramp, (36, 44))[:, 8:-8, 0]  # Keys' cubic reproduces a ramp exactly
+    np.testing.assert_allclose(up, np.broadcast_to((np.arange(8, 36) + 0.5) / 4 - 0.5, up.shape),
+                               atol=1e-12)
+    source = rng.integers(0, 256, (9, 11, 3), dtype=np.uint8)
+    invented = ff.ff(source, (72, 88), "Y", 1.0, n_steps=3)
+    for rounds, bound in ((0, 0.02), (20, 1e-4)):  # off by ~0.07 before, ~1e-6 after
+        down = ff.back_project(invented, source, rounds=rounds).reshape(9, 8, 11, 8, 3)
+        gap = np.abs(down.mean(axis=(1, 3)) - source / 255.0).max()
+        assert (gap > bound) if rounds == 0 else (gap < bound), (rounds, gap)
