@@ -152,8 +152,12 @@ def tile_side(rt, method: str, scale: int, channels: int, itemsize: int,
     # No single buffer (a float32 plane of the tile) may pass max_mem_alloc_size.
     pixels = min(pixels, rt.max_alloc() // (4 * channels + 4))
     reach = halo(method, scale, params or {}) if method != "migrate" else 0
-    # The budget covers the tile's crop with its halo, not the tile alone.
-    side = int(math.isqrt(max(pixels, 1)) // scale) - 2 * reach
+    # The budget covers the tile's crop with its halo, not the tile alone.  Past
+    # a halo of a quarter of the budgeted side no tile fits; then a tile is at
+    # least twice its halo wide (its crop at most 4x its output), since smaller
+    # tiles save no memory and only multiply the halos' work.
+    budgeted = int(math.isqrt(max(pixels, 1)) // scale)
+    side = max(budgeted - 2 * reach, min(budgeted, 2 * reach))
     return min(max(MIN_TILE, side - side % 8), max_tile_side(scale, channels, reach))
 
 

@@ -5,6 +5,8 @@ scale, in every dtype; roundup and geodesic are bit-identical at power-of-two sc
 other scales, differ in at most 0.1 % of the samples, by at most 16/255.
 """
 
+import math
+
 import numpy as np
 import pytest
 
@@ -167,8 +169,8 @@ def test_automatic_tile_follows_the_device_memory(rt, monkeypatch):
     ("geodesic", {"mask": 256}, 4), ("roundup", {"region": 31, "passes": 4}, 2),
     ("bicubic", {}, 8)])
 def test_automatic_tile_budgets_for_its_halo(rt, monkeypatch, method, params, scale):
-    """The budget covers a tile's crop with its halo: a wide halo once took
-    (side + 2 halo)^2 / side^2 times the budget (4x for geodesic's mask 256)."""
+    """The budget covers a tile's crop with its halo: a halo once took
+    (side + 2 halo)^2 / side^2 times the budget."""
     monkeypatch.setattr(tiling, "TILE_BUDGET_CPU", 64 << 20)
     monkeypatch.setattr(tiling, "TILE_BUDGET_GPU", 64 << 20)
     side = tiling.tile_side(rt, method, scale, 3, 1, params)
@@ -336,3 +338,21 @@ def test_a_migrate_tiles_device_buffers_fit_the_budget(device_bytes, rng):
 
 def _released(live, nbytes):
     live["now"] -= nbytes
+
+
+@pytest.mark.parametrize("passes", [2, 20, 40, 60, 100, 130])
+def test_a_halo_past_the_budget_does_not_shrink_tiles_to_nothing(rt, monkeypatch, passes):
+    """Where no tile's crop fits the budget, tiles stay at least twice their halo
+    (crops at most 4x the output) or the budgeted side: roundup with 130 passes
+    at scale 1 once got 16 px tiles, each filtering the whole image."""
+    monkeypatch.setattr(tiling, "TILE_BUDGET_CPU", 256 << 20)
+    monkeypatch.setattr(tiling, "TILE_BUDGET_GPU", 256 << 20)
+    params = {"region": 31, "passes": passes}
+    side = tiling.tile_side(rt, "roundup", 1, 3, 1, params)
+    reach = tiling.halo("roundup", 1, params)
+    per_pixel = tiling._bytes_per_output_pixel("roundup", 3, 1, params, 1)
+    budgeted = math.isqrt(int((256 << 20) // per_pixel))
+    if 4 * reach <= budgeted:  # a tile fits: the budget holds
+        assert (side + 2 * reach) ** 2 * per_pixel <= 256 << 20
+    else:
+        assert side >= min(budgeted, 2 * reach) - 8 and side > tiling.MIN_TILE
