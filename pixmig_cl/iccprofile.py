@@ -36,6 +36,8 @@ def colorants(chromaticities) -> tuple[np.ndarray, np.ndarray]:
     (xw, yw), *primaries = chromaticities
     if yw <= 0 or any(y <= 0 for _, y in primaries):
         raise ValueError("a chromaticity y of 0 or below")
+    if not all(0 <= v <= 1 for xy in chromaticities for v in xy):
+        raise ValueError("a chromaticity outside 0-1")
     white = _xyz(xw, yw)
     basis = np.column_stack([_xyz(x, y) for x, y in primaries])
     if abs(np.linalg.det(basis)) < 1e-6:
@@ -46,7 +48,12 @@ def colorants(chromaticities) -> tuple[np.ndarray, np.ndarray]:
     to_xyz = basis * strengths
     cone_scale = (_BRADFORD @ np.array(PCS_WHITE)) / (_BRADFORD @ white)
     adapt = np.linalg.inv(_BRADFORD) @ np.diag(cone_scale) @ _BRADFORD
-    return white, adapt @ to_xyz
+    matrix = adapt @ to_xyz
+    # s15Fixed16Number holds -32768 to 32767.99998.
+    if not (np.all(np.isfinite(matrix)) and np.all(np.abs(matrix) < 32000)
+            and np.all(np.abs(white) < 32000)):
+        raise ValueError("colorants beyond what an ICC profile can hold")
+    return white, matrix
 
 
 def _s15fixed16(values) -> bytes:
@@ -83,27 +90,75 @@ def _profile(colour_space: bytes, tags: list[tuple[bytes, bytes]]) -> bytes:
     return header + struct.pack(">I", len(tags)) + b"".join(entries) + body
 
 
+def _tags(profile: bytes) -> dict[bytes, bytes]:
+    """{signature: data} of an ICC profile's tag table; ValueError where it is cut short."""
+    if len(profile) < 132:
+        raise ValueError("an ICC profile shorter than its header")
+    count = struct.unpack(">I", profile[128:132])[0]
+    if 132 + 12 * count > len(profile):
+        raise ValueError("an ICC tag table past the profile's end")
+    tags = {}
+    for i in range(count):
+        signature, offset, size = struct.unpack(">4sII", profile[132 + 12 * i:144 + 12 * i])
+        if offset + size > len(profile):
+            raise ValueError("an ICC tag past the profile's end")
+        tags[signature] = profile[offset:offset + size]
+    return tags
+
+
+def grey_as_rgb(profile: bytes) -> bytes | None:
+    """An RGB profile that shows R = G = B pixels as the grey `profile` shows grey.
+
+    A grey profile maps a value g to Y = kTRC(g) times the D50 white; an RGB
+    matrix/TRC profile with kTRC as its three curves and colorants that sum to
+    D50 (sRGB's) maps (g, g, g) to the same.  For RGB results of grey inputs
+    (sheets, WebP).  None where the profile is not a grey one with a kTRC
+    'curv' tag (LUT-based or parametric profiles).
+    """
+    try:
+        if profile[16:20] != b"GRAY":
+            return None
+        tags = _tags(profile)
+    except (ValueError, struct.error):
+        return None
+    curve, white = tags.get(b"kTRC", b""), tags.get(b"wtpt", b"")
+    if curve[:4] != b"curv" or white[:4] != b"XYZ " or len(white) != 20:
+        return None
+    _, matrix = colorants(SRGB_CHROMATICITIES)
+    rgb = [(b"desc", _text_description("Grey profile as RGB")),
+           (b"cprt", b"text" + bytes(4) + b"No copyright, use freely\0"), (b"wtpt", white)]
+    rgb += [(signature, _xyz_tag(matrix[:, i])) for i, signature in
+            enumerate((b"rXYZ", b"gXYZ", b"bXYZ"))]
+    rgb += [(signature, curve) for signature in (b"rTRC", b"gTRC", b"bTRC")]
+    return _profile(b"RGB ", rgb)
+
+
 def profile_for_png(file_gamma: float, chromaticities=None, *, grey: bool) -> bytes | None:
     """The ICC profile equivalent to a PNG's gAMA (`file_gamma`, the chunk's
     value / 100000) and cHRM (`chromaticities` as in `colorants`, or None for
-    sRGB's), or None where they describe sRGB or nothing usable."""
+    sRGB's), or None where they describe sRGB or nothing usable.  A grey
+    profile needs only the white of the chromaticities."""
     if not 0.01 <= file_gamma <= 100:
         return None
-    srgb_primaries = chromaticities is None or np.allclose(
-        chromaticities, SRGB_CHROMATICITIES, atol=1e-3)
-    if abs(file_gamma / _SRGB_GAMMA - 1) <= 0.02 and srgb_primaries:
+    chromaticities = SRGB_CHROMATICITIES if chromaticities is None else tuple(chromaticities)
+    compared = slice(0, 1) if grey else slice(0, 4)
+    srgb_colours = np.allclose(chromaticities[compared], SRGB_CHROMATICITIES[compared], atol=1e-3)
+    if abs(file_gamma / _SRGB_GAMMA - 1) <= 0.02 and srgb_colours:
         return None
     display_gamma = min(1 / file_gamma, 255.99)
     curve = b"curv" + bytes(4) + struct.pack(">IH", 1, int(round(display_gamma * 256)))
-    name = f"PNG gAMA {file_gamma:.5g}" + ("" if srgb_primaries else " cHRM")
+    name = f"PNG gAMA {file_gamma:.5g}" + ("" if srgb_colours else " cHRM")
     tags = [(b"desc", _text_description(name)),
             (b"cprt", b"text" + bytes(4) + b"No copyright, use freely\0")]
+    if grey:  # a grey profile has the white and one curve (ICC.1 6.3.1.1 monochrome)
+        xw, yw = chromaticities[0]
+        if not (0 < yw <= 1 and 0 <= xw <= 1):
+            return None
+        return _profile(b"GRAY", tags + [(b"wtpt", _xyz_tag(_xyz(xw, yw))), (b"kTRC", curve)])
     try:
-        white, matrix = colorants(chromaticities or SRGB_CHROMATICITIES)
+        white, matrix = colorants(chromaticities)
     except ValueError:
         return None
-    if grey:  # a grey profile has the white and one curve (ICC.1 8.2 monochrome)
-        return _profile(b"GRAY", tags + [(b"wtpt", _xyz_tag(white)), (b"kTRC", curve)])
     tags += [(b"wtpt", _xyz_tag(white))]
     tags += [(signature, _xyz_tag(matrix[:, i])) for i, signature in
              enumerate((b"rXYZ", b"gXYZ", b"bXYZ"))]

@@ -283,24 +283,27 @@ def _png_scan(path, wanted=(), until=b"IEND"):
 
 
 def _png_gamma_profile(path) -> tuple[bytes | None, float | None]:
-    """(ICC profile equivalent to the PNG's gAMA and cHRM chunks, file gamma).
+    """(ICC profile equivalent to the PNG's gAMA and cHRM chunks, gAMA's gamma).
 
-    Both are None where an iCCP or sRGB chunk says more, or there is no
-    valid gAMA; the profile alone is None where the chunks describe sRGB or
+    Both are None where an iCCP or sRGB chunk says more, or neither chunk is
+    valid; a cHRM alone is taken with sRGB's gamma (1/2.2), and a gAMA of 0 (invalid)
+    as none.  The profile alone is None where the chunks describe sRGB or
     chromaticities that span no colour space (see `iccprofile`).
     """
     from .iccprofile import profile_for_png
 
     types, found, _ = _png_scan(path, wanted=(b"gAMA", b"cHRM"), until=b"IDAT")
-    data = found.get(b"gAMA", b"")
-    if len(data) != 4 or b"iCCP" in types or b"sRGB" in types:
+    if b"iCCP" in types or b"sRGB" in types:
         return None, None
-    gamma = int.from_bytes(data, "big") / 100000
-    chrm = found.get(b"cHRM", b"")
+    data, chrm = found.get(b"gAMA", b""), found.get(b"cHRM", b"")
+    gamma = int.from_bytes(data, "big") / 100000 if len(data) == 4 else 0.0
     values = [int.from_bytes(chrm[i:i + 4], "big") / 100000 for i in range(0, 32, 4)]
     chromaticities = tuple(zip(values[::2], values[1::2])) if len(chrm) == 32 else None
+    if gamma <= 0 and chromaticities is None:
+        return None, None
     grey = _png_ihdr(path)[3] in (0, 4)
-    return profile_for_png(gamma, chromaticities, grey=grey), gamma
+    profile = profile_for_png(gamma if gamma > 0 else 1 / 2.2, chromaticities, grey=grey)
+    return profile, (gamma if gamma > 0 else None)
 
 
 def _note_png_gamma(path, notes):
@@ -848,6 +851,30 @@ def _profile_fits(profile: bytes | None, channels: int) -> bool:
     return space == (b"GRAY" if channels <= 2 else b"RGB ")
 
 
+def _output_profile(path, fmt: str, icc_profile: bytes | None, stored: int) -> bytes | None:
+    """The profile to embed in a result of `stored` channels (WebP stores grey as
+    RGB), with a warning or note where it cannot go in.  A grey profile becomes
+    its RGB equivalent for RGB results (sheets, WebP); an RGB profile does not
+    describe a grey result."""
+    from .progress import say
+
+    if not icc_profile:
+        return None
+    profile = icc_profile if _profile_fits(icc_profile, stored) else None
+    if profile is None and stored >= 3 and _profile_fits(icc_profile, 1):
+        from .iccprofile import grey_as_rgb
+
+        profile = grey_as_rgb(icc_profile)
+        if profile is None:
+            say(f"pixmig: note: {path}: the input's grey colour profile cannot be turned into "
+                f"one for this RGB result, so it is left out")
+    if profile is not None and fmt == "BMP":
+        say(f"pixmig: warning: {path}: BMP cannot hold the input's colour profile (ICC, or "
+            f"a PNG's gAMA), so it is left out; write PNG, TIFF, JPEG or WebP to keep it")
+        return None
+    return profile
+
+
 def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
     if fmt == "PNG":
         width, height, depth, colour = _png_ihdr(path)
@@ -1043,22 +1070,9 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     image = np.asarray(image)
     if image.ndim >= 2:  # the encoders' own errors are cryptic, or two lines
         check_output_size(image.shape[0], image.shape[1], 1, 0, path=path)
-    grey = image.ndim == 2 or image.shape[2] <= 2
     image = _fit_to_format(image, fmt, path)
     channels = 1 if image.ndim == 2 else image.shape[2]
-    profile = icc_profile if _profile_fits(icc_profile, channels) else None
-    if profile is not None and fmt == "BMP":
-        from .progress import say
-
-        say(f"pixmig: warning: {path}: BMP cannot hold the input's colour profile (ICC, or "
-            f"a PNG's gAMA), so it is left out; write PNG, TIFF, JPEG or WebP to keep it")
-    if fmt == "WebP" and grey and _profile_fits(icc_profile, 1):
-        from .progress import say
-
-        say(f"pixmig: note: {path}: WebP stores a grey picture as RGB, which the input's "
-            f"grey ICC profile does not describe, so it is left out; write PNG, TIFF or JPEG "
-            f"to keep it")
-        profile = None
+    profile = _output_profile(path, fmt, icc_profile, 3 if fmt == "WebP" else channels)
     if exif and fmt == "JPEG" and len(exif) > _JPEG_EXIF_LIMIT:
         from .progress import say
 
@@ -1128,7 +1142,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
     target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
     converted = (convert_depth(np.asarray(band), target) for band in bands)
     channels = 1 if len(shape) == 2 else shape[2]
-    profile = icc_profile if _profile_fits(icc_profile, channels) else None
+    profile = _output_profile(path, fmt, icc_profile, channels)
 
     def write(handle):
         if fmt == "PNG":

@@ -631,6 +631,60 @@ def test_unusable_chromaticities_leave_the_gamma_noted(tmp_path, capsys):
     assert "gAMA chunk (gamma 1, not sRGB's 0.4545) is not carried" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("gamma", [1.0, 1 / 1.8])
+def test_a_grey_profile_as_rgb_shows_grey_pixels_the_same(gamma):
+    """LittleCMS converts (g, g, g) in the RGB equivalent as g in the grey
+    profile, within 1 level; the RGB one's curves are the grey one's kTRC."""
+    from pixmig_cl.iccprofile import _tags, grey_as_rgb, profile_for_png
+
+    grey = profile_for_png(gamma, grey=True)
+    rgb = grey_as_rgb(grey)
+    assert rgb[16:20] == b"RGB " and _tags(rgb)[b"gTRC"] == _tags(grey)[b"kTRC"]
+    values = list(range(0, 256, 15))
+    as_grey = _to_srgb(grey, values, grey=True).astype(int)
+    as_rgb = _to_srgb(rgb, [[v] * 3 for v in values]).astype(int)
+    assert np.abs(as_grey - as_rgb).max() <= 1, (as_grey, as_rgb)
+    assert grey_as_rgb(profile_for_png(1.0, grey=False)) is None  # not a grey profile
+    assert grey_as_rgb(grey[:140]) is None  # its tag table cut short
+
+
+@pytest.mark.parametrize("command", [["compare", "-s", "2", "--methods", "bicubic", "-o"],
+                                     ["lattice", "-s", "2"]])
+def test_a_linear_grey_pngs_profile_reaches_an_rgb_sheet(tmp_path, capsys, command):
+    """A sheet of a grey input is RGB: it gets the grey profile's RGB equivalent
+    (it had been dropped without a word)."""
+    from pixmig_cl.iccprofile import grey_as_rgb
+
+    _png_with_gamma(tmp_path / "g.png", 100000, grey=True)
+    argv = [command[0], tmp_path / "g.png"] + command[1:] + [tmp_path / "sheet.png", "-q"]
+    if command[0] == "lattice":
+        argv = [command[0], tmp_path / "g.png", tmp_path / "sheet.png"] + command[1:] + ["-q"]
+    code, _, err = run(argv, capsys)
+    assert code == 0, err
+    assert read_image(tmp_path / "sheet.png").shape[-1] == 3
+    assert imagefile.read_icc_profile(tmp_path / "sheet.png") == \
+        grey_as_rgb(imagefile.read_icc_profile(tmp_path / "g.png"))
+
+
+@pytest.mark.parametrize("chrm, gamma, expect", [
+    ([0.00094, 0.00002, 0.0001, 0.00001, 19903.38866, 4.58999, 0.10081, 0.03869], 100000, "note"),
+    ([0.3127, 0.329, 0.64, 0.33, 0.21, 0.71, 0.15, 0.06], None, "profile"),
+    (None, 0, None)])
+def test_odd_gamma_and_chromaticity_chunks(tmp_path, capsys, chrm, gamma, expect):
+    """Out-of-range cHRM values (once a 'damaged PNG' error) leave the gamma noted;
+    a cHRM without gAMA is taken with sRGB's gamma; a gAMA of 0 is invalid, ignored."""
+    pairs = None if chrm is None else tuple(zip(chrm[::2], chrm[1::2]))
+    _png_with_gamma(tmp_path / "g.png", gamma, chromaticities=pairs)
+    assert read_image(tmp_path / "g.png").shape == (4, 4, 3)
+    err = capsys.readouterr().err
+    assert ("is not carried" in err) == (expect == "note"), err
+    profile = imagefile.read_icc_profile(tmp_path / "g.png")
+    assert (profile is not None) == (expect == "profile")
+    if expect == "profile":  # Adobe RGB's primaries at gamma 1/2.2, not sRGB's
+        shown = _to_srgb(profile, [[128, 64, 32]])[0].astype(int)
+        assert np.abs(shown - [128, 64, 32]).max() >= 10, shown
+
+
 @pytest.mark.parametrize("suffix", [".png", ".tif", ".jpg", ".webp"])
 def test_a_linear_pngs_profile_reaches_every_output(tmp_path, capsys, suffix):
     _png_with_gamma(tmp_path / "g.png", 100000)

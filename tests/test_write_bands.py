@@ -138,15 +138,21 @@ def test_bmp_says_it_leaves_the_profile_out(tmp_path, rng, capsys):
 
 
 @pytest.mark.parametrize("channels", [1, 2])
-def test_webp_leaves_a_grey_profile_out_of_its_rgb_file(tmp_path, rng, capsys, channels):
-    """WebP stores grey as RGB: a GRAY profile there is one colour managers refuse."""
+def test_webp_gets_a_grey_profiles_rgb_equivalent(tmp_path, rng, capsys, channels):
+    """WebP stores grey as RGB: a GRAY profile there is one colour managers refuse,
+    so it goes in as its RGB equivalent, or (no kTRC to build one from) not at all."""
+    from pixmig_cl.iccprofile import grey_as_rgb, profile_for_png
     from pixmig_cl.imagefile import read_icc_profile
 
     shape = (10, 12) if channels == 1 else (10, 12, 2)
     image = rng.integers(0, 256, shape, dtype=np.uint8)
     write_image(tmp_path / "grey.webp", image, icc_profile=_profile(b"GRAY"), lossless=True)
     assert read_icc_profile(tmp_path / "grey.webp") is None
-    assert "WebP stores a grey picture as RGB" in capsys.readouterr().err
+    assert "grey colour profile cannot be turned into one for this RGB" in capsys.readouterr().err
+    linear = profile_for_png(1.0, grey=True)
+    write_image(tmp_path / "grey.webp", image, icc_profile=linear, lossless=True)
+    assert read_icc_profile(tmp_path / "grey.webp") == grey_as_rgb(linear) is not None
+    assert capsys.readouterr().err == ""
     for suffix in (".png", ".tif") + ((".jpg",) if channels == 1 else ()):  # these keep it
         write_image(tmp_path / f"grey{suffix}", image, icc_profile=_profile(b"GRAY"))
         assert read_icc_profile(tmp_path / f"grey{suffix}") == _profile(b"GRAY"), suffix
