@@ -15,7 +15,10 @@ figure is exactly what the command shown in the README writes:
   ``--method bicubic``, ``--method roundup`` and ``--method roundup --enrich
   gravel,grass,brick --strength 0.25``, on one contact sheet;
 * ``warp``: ``warp-before-after.png`` -- the one ``pixmig demo`` writes
-  (``chelsea``, ``warp(seed=7)``, default watercolor).
+  (``chelsea``, ``warp(seed=7)``, default watercolor);
+* ``thesis``: ``thesis-vs-default-NAME.jpg`` -- the photo downsampled 4x, then
+  ``pixmig compare small.png --scale 8 --methods bicubic,thesis,migrate``
+  (the thesis's method, ``--preset thesis``, beside the default).
 
     python tools/gallery.py                       # every figure into docs/images/
     python tools/gallery.py --only compare        # just the comparison sheets
@@ -45,6 +48,7 @@ from pixmig_cl.imagefile import read_image, write_image  # noqa: E402
 DOWNSAMPLE = 4          # photo -> small input
 SCALE = 8               # small input -> figure
 COMPARE_PHOTOS = ("astronaut", "chelsea", "coffee")
+THESIS_PHOTOS = ("astronaut", "chelsea")
 ENRICH_CROP = np.s_[20:276, 130:386]  # astronaut's face; 256x256 -> 64x64
 MAX_BYTES = 300_000
 
@@ -105,7 +109,22 @@ def make_warp(out_dir: Path, work: Path, device) -> list[Path]:
     return [target]
 
 
-FIGURES = {"compare": make_compare, "enrich": make_enrich, "warp": make_warp}
+def make_thesis(out_dir: Path, work: Path, device) -> list[Path]:
+    from skimage import data
+
+    written = []
+    for name in THESIS_PHOTOS:
+        source = work / f"{name}-small.png"
+        write_image(source, small_photo(getattr(data, name)()))
+        target = out_dir / f"thesis-vs-default-{name}.jpg"
+        pixmig("compare", source, "--scale", SCALE, "--methods", "bicubic,thesis,migrate",
+               "-o", target, *device)
+        written.append(target)
+    return written
+
+
+FIGURES = {"compare": make_compare, "enrich": make_enrich, "warp": make_warp,
+           "thesis": make_thesis}
 
 
 def main(argv=None) -> int:
