@@ -11,6 +11,9 @@
 //   replication), widened by slack (hi - lo) on both sides but not past the
 //   whole input's range per channel (bounds: CHANNELS minima, then maxima).
 //
+// residual_columns: the clamped residual column coordinate
+//   (x + 0.5)/U - 0.5 of every output column x, read by the interpolation.
+//
 // The output pixels then take clamp(out + bilinear(R), lo, hi) of their
 // own input pixel as they are interpolated (interpolate.cl, -DBACKPROJECT).
 #pragma OPENCL FP_CONTRACT OFF
@@ -44,18 +47,17 @@ __kernel void residual_step(__global const float *target,
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
     const float centre = 1.0f - 2.0f * w;
-    const int r[3] = {IMAX(row - 1, 0), row, IMIN(row + 1, rows - 1)};
-    const int k[3] = {IMAX(col - 1, 0), col, IMIN(col + 1, cols - 1)};
+    // Rows above, at and below (edge replication), as offsets of their first sample.
+    const int up = IMAX(row - 1, 0) * cols * CHANNELS, mid = row * cols * CHANNELS,
+              down = IMIN(row + 1, rows - 1) * cols * CHANNELS;
+    const int kl = IMAX(col - 1, 0) * CHANNELS, kc = col * CHANNELS,
+              kr = IMIN(col + 1, cols - 1) * CHANNELS;
     for (int c = 0; c < CHANNELS; ++c) {
-        float across[3];
-        for (int a = 0; a < 3; ++a) {
-            const float left = current[(r[a] * cols + k[0]) * CHANNELS + c];
-            const float mid = current[(r[a] * cols + k[1]) * CHANNELS + c];
-            const float right = current[(r[a] * cols + k[2]) * CHANNELS + c];
-            across[a] = centre * mid + w * (left + right);
-        }
-        const float filtered = centre * across[1] + w * (across[0] + across[2]);
-        const int i = (row * cols + col) * CHANNELS + c;
+        const float a0 = centre * current[up + kc + c] + w * (current[up + kl + c] + current[up + kr + c]);
+        const float a1 = centre * current[mid + kc + c] + w * (current[mid + kl + c] + current[mid + kr + c]);
+        const float a2 = centre * current[down + kc + c] + w * (current[down + kl + c] + current[down + kr + c]);
+        const float filtered = centre * a1 + w * (a0 + a2);
+        const int i = mid + kc + c;
         next[i] = current[i] + (target[i] - filtered);
     }
 }
@@ -76,4 +78,12 @@ __kernel void local_range(__global const float *source,
         lo[i] = FMAX(l - widen, bounds[c]);
         hi[i] = FMIN(h + widen, bounds[CHANNELS + c]);
     }
+}
+
+__kernel void residual_columns(__global float *table, const int out_cols, const int cols,
+                               const int spacing)
+{
+    const int x = get_global_id(0);
+    if (x >= out_cols) return;
+    table[x] = CLAMPF(((float)x + 0.5f) / (float)spacing - 0.5f, 0.0f, (float)(cols - 1));
 }

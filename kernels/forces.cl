@@ -98,29 +98,83 @@ __kernel void pack_springs(__global const float4 *params_h,
     }
 }
 
+// spring_force_on_a (without ANGULAR_ALONG_GRADIENT) in scalars and without
+// branches: every case's value is computed and the branch's one selected, so
+// the results are the same, lane by lane, and PoCL vectorises the kernel
+// across work-items (2.9x faster at 512^2 on a 2-core CPU).
+inline void spring_force_xy(const float ax, const float ay, const float bx, const float by,
+                            const float rest, const float stiffness, const float tx,
+                            const float ty, const float angular, float *fx, float *fy)
+{
+    const float ex = bx - ax, ey = by - ay;
+    const float len = SQRT(ex * ex + ey * ey);
+    const float dx = ex / len, dy = ey / len;
+    const float pull = stiffness * (len - rest);
+    float x = pull * dx, y = pull * dy;
+    float c = tx * ex + ty * ey;
+    float s = tx * ey - ty * ex;
+    const bool folded = c < 0.0f;
+    c = folded ? -c : c;
+    s = folded ? -s : s;
+    const float turn = angular * atan_unit(s / c);
+    const bool turned = angular != 0.0f && c > FABS(s);
+    x = turned ? x + turn * -dy : x;
+    y = turned ? y + turn * dx : y;
+    const bool slack = len <= 1e-12f;
+    *fx = slack ? 0.0f : x;
+    *fy = slack ? 0.0f : y;
+}
+
 // Per node, the force its right and its down spring exert on it (end `a`);
 // the other end receives the negative.  Evaluating each spring once halves
 // the work of the gather below.
-__kernel void spring_forces(__global const float2 *position,
-                            __global const float4 *packed_h,
-                            __global const float4 *packed_v,
-                            __global float2 *force_h,
-                            __global float2 *force_v,
-                            const int rows, const int cols, const float angular)
+// The float2 and float4 buffers are read as floats; `y_lane` is 1, the lane of
+// y in a float2, passed at run time: with a constant 1 the compiler pairs the
+// x and y work into 2-lane vectors, and PoCL then cannot vectorise across
+// work-items.  The last column's and row's missing springs load in-bounds
+// neighbours and drop the result.
+__kernel void spring_forces(__global const float *position,
+                            __global const float *packed_h,
+                            __global const float *packed_v,
+                            __global float *force_h,
+                            __global float *force_v,
+                            const int rows, const int cols, const float angular,
+                            const int y_lane)
 {
     const int col = get_global_id(0);
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
     const int node = row * cols + col;
-    const float2 p = position[node];
-    if (col + 1 < cols) {
-        const int s = row * (cols - 1) + col;
-        force_h[s] = spring_force_on_a(p, position[node + 1], packed_h[s], angular);
+    const bool right = col + 1 < cols, down = row + 1 < rows;
+    const int sh = right ? row * (cols - 1) + col : 0, sv = down ? node : 0;
+    const int nr = right ? node + 1 : node, nd = down ? node + cols : node;
+    const int k = y_lane;
+#ifdef ANGULAR_ALONG_GRADIENT
+    const float2 p = (float2)(position[2 * node], position[2 * node + k]);
+    if (right) {
+        const float2 f = spring_force_on_a(p, (float2)(position[2 * nr], position[2 * nr + k]),
+                                           (float4)(packed_h[4 * sh], packed_h[4 * sh + k],
+                                                    packed_h[4 * sh + 2 * k], packed_h[4 * sh + 3 * k]), angular);
+        force_h[2 * sh] = f.x; force_h[2 * sh + k] = f.y;
     }
-    if (row + 1 < rows) {
-        const int s = row * cols + col;
-        force_v[s] = spring_force_on_a(p, position[node + cols], packed_v[s], angular);
+    if (down) {
+        const float2 f = spring_force_on_a(p, (float2)(position[2 * nd], position[2 * nd + k]),
+                                           (float4)(packed_v[4 * sv], packed_v[4 * sv + k],
+                                                    packed_v[4 * sv + 2 * k], packed_v[4 * sv + 3 * k]), angular);
+        force_v[2 * sv] = f.x; force_v[2 * sv + k] = f.y;
     }
+#else
+    const float px = position[2 * node], py = position[2 * node + k];
+    float hx, hy, vx, vy;
+    spring_force_xy(px, py, position[2 * nr], position[2 * nr + k], packed_h[4 * sh],
+                    packed_h[4 * sh + k], packed_h[4 * sh + 2 * k], packed_h[4 * sh + 3 * k],
+                    angular, &hx, &hy);
+    spring_force_xy(px, py, position[2 * nd], position[2 * nd + k], packed_v[4 * sv],
+                    packed_v[4 * sv + k], packed_v[4 * sv + 2 * k], packed_v[4 * sv + 3 * k],
+                    angular, &vx, &vy);
+    if (right) { force_h[2 * sh] = hx; force_h[2 * sh + k] = hy; }
+    if (down) { force_v[2 * sv] = vx; force_v[2 * sv + k] = vy; }
+#endif
 }
 
 // Per node, constants of the whole relaxation: (damping, mass).  A node is
@@ -159,76 +213,100 @@ __kernel void node_constants(__global const float4 *params_h,
 // Gather the (at most 4) spring forces of each node, add the anchor, the home pull and
 // the tether, damp
 // (Eq. 4.8) and take the Euler step under the constraints.
-__kernel void relax_step(__global const float2 *position_in,
-                         __global const float2 *velocity_in,
-                         __global float2 *position_out,
-                         __global float2 *velocity_out,
-                         __global const float2 *constants,
-                         __global const float2 *force_h,
-                         __global const float2 *force_v,
-                         __global const float8 *anchor,
+// Like spring_forces: float2 and float8 buffers read as floats with y at
+// y_lane (1), and every branch a selection of values computed for every node
+// (pinned nodes included), so that PoCL vectorises it across work-items.
+__kernel void relax_step(__global const float *position_in,
+                         __global const float *velocity_in,
+                         __global float *position_out,
+                         __global float *velocity_out,
+                         __global const float *constants,
+                         __global const float *force_h,
+                         __global const float *force_v,
+                         __global const float *anchor,
                          __global const float *home_pull,
                          const int rows, const int cols,
-                         const relax_settings cfg)
+                         const relax_settings cfg, const int y_lane)
 {
     const int col = get_global_id(0);
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
     const int node = row * cols + col;
-    const float2 home = (float2)((col + 0.5f) * cfg.spacing - 0.5f,
-                                 (row + 0.5f) * cfg.spacing - 0.5f);
-    const float2 p = position_in[node];
-    const float2 v = velocity_in[node];
+    const float hx = (col + 0.5f) * cfg.spacing - 0.5f, hy = (row + 0.5f) * cfg.spacing - 0.5f;
+    const float px = position_in[2 * node], py = position_in[2 * node + y_lane];
+    const float vx = velocity_in[2 * node], vy = velocity_in[2 * node + y_lane];
 
     const int pin = cfg.pinned;
-    if (row < pin || col < pin || row >= rows - pin || col >= cols - pin) {
-        position_out[node] = home;
-        velocity_out[node] = (float2)(0.0f, 0.0f);
-        return;
-    }
+    const bool pinned = row < pin || col < pin || row >= rows - pin || col >= cols - pin;
 
     // Fixed order: left, right, up, down.
-    float2 force = (float2)(0.0f, 0.0f);
-    if (col > 0) force -= force_h[row * (cols - 1) + col - 1];
-    if (col + 1 < cols) force += force_h[row * (cols - 1) + col];
-    if (row > 0) force -= force_v[(row - 1) * cols + col];
-    if (row + 1 < rows) force += force_v[row * cols + col];
+    const bool left = col > 0, right = col + 1 < cols, up = row > 0, down = row + 1 < rows;
+    const int sl = left ? row * (cols - 1) + col - 1 : 0, sr = right ? row * (cols - 1) + col : 0;
+    const int su = up ? (row - 1) * cols + col : 0, sd = down ? row * cols + col : 0;
+    float fx = 0.0f, fy = 0.0f;
+    fx = left ? fx - force_h[2 * sl] : fx;        fy = left ? fy - force_h[2 * sl + y_lane] : fy;
+    fx = right ? fx + force_h[2 * sr] : fx;       fy = right ? fy + force_h[2 * sr + y_lane] : fy;
+    fx = up ? fx - force_v[2 * su] : fx;          fy = up ? fy - force_v[2 * su + y_lane] : fy;
+    fx = down ? fx + force_v[2 * sd] : fx;        fy = down ? fy + force_v[2 * sd + y_lane] : fy;
     // Sub-pixel edge anchor (subpixel.cl): pulls the node onto its edge line.
-    if (cfg.anchored) {
-        const float8 an = anchor[node];
-        force += (float2)(an.s3 - (an.s0 * p.x + an.s1 * p.y),
-                          an.s4 - (an.s1 * p.x + an.s2 * p.y));
+    {
+        const int a = cfg.anchored ? 8 * node : 0;
+        const float a0 = anchor[a], a1 = anchor[a + y_lane], a2 = anchor[a + 2 * y_lane],
+                    a3 = anchor[a + 3 * y_lane], a4 = anchor[a + 4 * y_lane];
+        const float ax = a3 - (a0 * px + a1 * py), ay = a4 - (a1 * px + a2 * py);
+        fx = cfg.anchored ? fx + ax : fx;
+        fy = cfg.anchored ? fy + ay : fy;
     }
     // Pull towards home, weaker near strong coherent edges (freedom.cl).
-    if (cfg.pulled) force -= home_pull[node] * (p - home);
-    const float2 node_constant = constants[node];
-    const float damping = node_constant.x, mass = node_constant.y;
+    {
+        const float k = home_pull[cfg.pulled ? node : 0];
+        fx = cfg.pulled ? fx - k * (px - hx) : fx;
+        fy = cfg.pulled ? fy - k * (py - hy) : fy;
+    }
+    const float damping = constants[2 * node], mass = constants[2 * node + y_lane];
 
-    float2 offset = p - home;
-    float dist = SQRT(offset.x * offset.x + offset.y * offset.y);
-    if (dist > cfg.tether_radius)
-        force -= (cfg.tether * (dist - cfg.tether_radius) / dist) * offset;
+    float ox = px - hx, oy = py - hy;
+    float dist = SQRT(ox * ox + oy * oy);
+    {
+        const float t = cfg.tether * (dist - cfg.tether_radius) / dist;
+        const bool tethered = dist > cfg.tether_radius;
+        fx = tethered ? fx - t * ox : fx;
+        fy = tethered ? fy - t * oy : fy;
+    }
 
-    const float2 v_new = v + (cfg.time_step / mass) * (force - damping * v);
-    float2 step = cfg.time_step * v_new;
-    const float step_len = SQRT(step.x * step.x + step.y * step.y);
-    if (step_len > cfg.max_step) step *= cfg.max_step / step_len;
-    float2 q = p + step;
+    const float rate = cfg.time_step / mass;
+    const float nvx = vx + rate * (fx - damping * vx), nvy = vy + rate * (fy - damping * vy);
+    float sx = cfg.time_step * nvx, sy = cfg.time_step * nvy;
+    const float step_len = SQRT(sx * sx + sy * sy);
+    {
+        const float shrink = cfg.max_step / step_len;
+        const bool limited = step_len > cfg.max_step;
+        sx = limited ? sx * shrink : sx;
+        sy = limited ? sy * shrink : sy;
+    }
+    float qx = px + sx, qy = py + sy;
 
     // Border nodes slide along the frame; nobody leaves the frame or strays
     // further than max_offset from home (this bounds the interpolation search).
-    const float2 lo = (float2)(0.5f * cfg.spacing - 0.5f, 0.5f * cfg.spacing - 0.5f);
-    const float2 hi = (float2)((cols - 0.5f) * cfg.spacing - 0.5f,
-                               (rows - 0.5f) * cfg.spacing - 0.5f);
-    offset = q - home;
-    dist = SQRT(offset.x * offset.x + offset.y * offset.y);
-    if (dist > cfg.max_offset) q = home + (cfg.max_offset / dist) * offset;
-    q = (float2)(FMIN(FMAX(q.x, lo.x), hi.x), FMIN(FMAX(q.y, lo.y), hi.y));
-    if (col == 0 || col == cols - 1) q.x = home.x;
-    if (row == 0 || row == rows - 1) q.y = home.y;
-    position_out[node] = q;
+    const float lo_x = 0.5f * cfg.spacing - 0.5f, lo_y = 0.5f * cfg.spacing - 0.5f;
+    const float hi_x = (cols - 0.5f) * cfg.spacing - 0.5f, hi_y = (rows - 0.5f) * cfg.spacing - 0.5f;
+    ox = qx - hx; oy = qy - hy;
+    dist = SQRT(ox * ox + oy * oy);
+    {
+        const float pull = cfg.max_offset / dist;
+        const bool far = dist > cfg.max_offset;
+        qx = far ? hx + pull * ox : qx;
+        qy = far ? hy + pull * oy : qy;
+    }
+    qx = FMIN(FMAX(qx, lo_x), hi_x);
+    qy = FMIN(FMAX(qy, lo_y), hi_y);
+    qx = (col == 0 || col == cols - 1) ? hx : qx;
+    qy = (row == 0 || row == rows - 1) ? hy : qy;
+    position_out[2 * node] = pinned ? hx : qx;
+    position_out[2 * node + y_lane] = pinned ? hy : qy;
     // The velocity is the move actually made, after every constraint.
-    velocity_out[node] = (q - p) / cfg.time_step;
+    velocity_out[2 * node] = pinned ? 0.0f : (qx - px) / cfg.time_step;
+    velocity_out[2 * node + y_lane] = pinned ? 0.0f : (qy - py) / cfg.time_step;
 }
 
 // One separable pass of the [1 2 1] / 4 binomial filter over the nodes'

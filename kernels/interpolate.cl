@@ -234,10 +234,14 @@ inline float4 node_colour(__global const float *colour, const int node)
 // whole plane adds the bilinear sample of the input-sized residual R at
 // ((y + 0.5)/U - 0.5, (x + 0.5)/U - 0.5) (clamped to the input: edge
 // replication; blended down the rows first, then across) and is clamped to
-// [lo, hi] of its own input pixel.
+// [lo, hi] of its own input pixel.  The clamped column coordinate of every
+// output column, (x + 0.5)/U - 0.5, comes from bp_table (one float per column
+// of the whole plane, backproject.cl's residual_columns): a load instead of a
+// division per pixel.
 #ifdef BACKPROJECT
 #define BP_PARAMS , __global const float *residual, __global const float *bp_lo, \
-    __global const float *bp_hi, const int bp_rows, const int bp_cols, const int bp_spacing
+    __global const float *bp_hi, const int bp_rows, const int bp_cols, const int bp_spacing, \
+    __global const float *bp_table
 
 // The row part of a pixel's sample: rows i0, i1 and weight wy of output row y.
 inline void bp_row(const int y, const int bp_rows, const int bp_spacing,
@@ -248,11 +252,9 @@ inline void bp_row(const int y, const int bp_rows, const int bp_spacing,
     *i0 = (int)fy; *i1 = IMIN(*i0 + 1, bp_rows - 1); *wy = fy - (float)*i0;
 }
 
-inline void bp_col(const int x, const int bp_cols, const int bp_spacing,
-                   int *j0, int *j1, float *wx)
+// The column part of output column x, from its coordinate fx = bp_table[x].
+inline void bp_col(const float fx, const int bp_cols, int *j0, int *j1, float *wx)
 {
-    const float fx = CLAMPF(((float)x + 0.5f) / (float)bp_spacing - 0.5f, 0.0f,
-                            (float)(bp_cols - 1));
     *j0 = (int)fx; *j1 = IMIN(*j0 + 1, bp_cols - 1); *wx = fx - (float)*j0;
 }
 
@@ -277,16 +279,24 @@ inline float4 bp_apply(const float4 value, const float4 left, const float4 right
 inline void store_pixel(__global OUT_T *output, const int pixel, const float4 value)
 {
     const int out_index = pixel * CHANNELS;
-    output[out_index] = store_value(value.x);
+#if defined(OUT_UCHAR) || defined(OUT_USHORT)
+    // Rounded in one vector; the same values as store_value lane by lane.
+    const uint4 bits = store_bits4(value);
+#define STORE_LANE(lane) ((OUT_T)bits.lane)
+#else
+#define STORE_LANE(lane) store_value(value.lane)
+#endif
+    output[out_index] = STORE_LANE(x);
 #if CHANNELS > 1
-    output[out_index + 1] = store_value(value.y);
+    output[out_index + 1] = STORE_LANE(y);
 #endif
 #if CHANNELS > 2
-    output[out_index + 2] = store_value(value.z);
+    output[out_index + 2] = STORE_LANE(z);
 #endif
 #if CHANNELS > 3
-    output[out_index + 3] = store_value(value.w);
+    output[out_index + 3] = STORE_LANE(w);
 #endif
+#undef STORE_LANE
 }
 
 inline float4 blend(const float3 w, const float4 ca, const float4 cb, const float4 cc)
@@ -346,7 +356,7 @@ __kernel void interpolate_owned(__global const float8 *maps,
         const float wb = m.s2 * dx + m.s3 * dy, wc = m.s4 * dx + m.s5 * dy;
         float4 value = blend((float3)(1.0f - wb - wc, wb, wc), ca, cb, cc);
 #ifdef BACKPROJECT
-        bp_col(x, bp_cols, bp_spacing, &j0, &j1, &col_w);
+        bp_col(bp_table[x], bp_cols, &j0, &j1, &col_w);
         if (j0 != cached_j) {
             left = bp_column(residual, bp_cols, i0, i1, row_w, j0);
             right = bp_column(residual, bp_cols, i0, i1, row_w, j1);
@@ -399,7 +409,7 @@ __kernel void interpolate_rest(__global const float8 *maps,
         int i0, i1, j0, j1;
         float row_w, col_w;
         bp_row(y, bp_rows, bp_spacing, &i0, &i1, &row_w);
-        bp_col(x, bp_cols, bp_spacing, &j0, &j1, &col_w);
+        bp_col(bp_table[x], bp_cols, &j0, &j1, &col_w);
         const int home = (y / bp_spacing) * bp_cols + x / bp_spacing;
         value = bp_apply(value, bp_column(residual, bp_cols, i0, i1, row_w, j0),
                          bp_column(residual, bp_cols, i0, i1, row_w, j1), col_w,

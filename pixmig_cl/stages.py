@@ -302,15 +302,16 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
     packed_h, packed_v = empty(rt, rows * (cols - 1) * 16), empty(rt, (rows - 1) * cols * 16)
     pack(rt.queue, *grid, springs.params_h, springs.params_v, springs.tangent_h,
          springs.tangent_v, packed_h, packed_v, np.int32(rows), np.int32(cols))
+    # y_lane = 1: where y lies in a float2, a kernel argument (kernels/forces.cl).
     forces.set_args(position, packed_h, packed_v, force_h, force_v,
-                    np.int32(rows), np.int32(cols), np.float32(settings["angular"]))
+                    np.int32(rows), np.int32(cols), np.float32(settings["angular"]), np.int32(1))
     constants = empty(rt, nbytes)
     node_constants(rt.queue, *grid, springs.params_h, springs.params_v, constants,
                    np.int32(rows), np.int32(cols),
                    np.int32(bool(settings.get("mass_from_springs"))))
     step_kernel.set_args(position, velocity, position_next, velocity_next, constants,
                          force_h, force_v, anchor, home_pull, np.int32(rows), np.int32(cols),
-                         constants_struct)
+                         constants_struct, np.int32(1))
     for step in range(iterations):
         cl.enqueue_nd_range_kernel(rt.queue, forces, *grid)
         cl.enqueue_nd_range_kernel(rt.queue, step_kernel, *grid)
@@ -375,7 +376,8 @@ def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int,
     pixels equal the whole output's there (kernels/interpolate.cl).
     `backproject` = (residual, lo, hi) input-sized buffers
     (`backprojection_residual`, `backprojection_range`) adds the bilinear
-    residual to every pixel, clamped to [lo, hi] of its input pixel.
+    residual to every pixel, clamped to [lo, hi] of its input pixel; a fourth
+    buffer, `backprojection_columns` of the lattice, saves making it per window.
     """
     cl = _cl()
     row0, col0, win_rows, win_cols = (int(v) for v in window)
@@ -401,7 +403,9 @@ def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int,
     extra = ()
     if backproject is not None:
         options += ("-DBACKPROJECT",)
-        extra = tuple(backproject) + (np.int32(rows), np.int32(cols), np.int32(spacing))
+        residual, lo, hi, *columns = backproject
+        columns = columns[0] if columns else backprojection_columns(rt, cols, channels, spacing)
+        extra = (residual, lo, hi, np.int32(rows), np.int32(cols), np.int32(spacing), columns)
     rt.kernel("interpolate.cl", "interpolate_owned", options + (f"-DRUN={_RUN}",))(
         rt.queue, *launch(rt, -(-win_cols // _RUN), win_rows), maps, diagonal, owner, colour,
         output, np.int32(cols), *window_args, *extra)
@@ -607,6 +611,17 @@ def residual_steps(rt: Runtime, target, rows: int, cols: int, channels: int, spa
              np.int32(cols), w)
         current, spare = spare, current
     return current
+
+
+def backprojection_columns(rt: Runtime, cols: int, channels: int, spacing: int):
+    """The residual's clamped column coordinate (x + 0.5)/U - 0.5 of every output
+    column x of the (cols * U)-wide plane (float each; kernels/backproject.cl)."""
+    out_cols = int(cols) * int(spacing)
+    table = empty(rt, out_cols * 4)
+    rt.kernel("backproject.cl", "residual_columns", _channel_options(channels))(
+        rt.queue, *launch(rt, out_cols), table, np.int32(out_cols), np.int32(cols),
+        np.int32(spacing))
+    return table
 
 
 def backprojection_range(rt: Runtime, source, rows: int, cols: int, channels: int,

@@ -230,7 +230,8 @@ class _MigrateRenderer:
                     bounds = channel_range(colour)
                 lo, hi = stages.backprojection_range(rt, self.source_buf, rows, cols, channels,
                                                      settings.backproject_slack, bounds)
-                self.residual = (residual, lo, hi)
+                self.residual = (residual, lo, hi,
+                                 stages.backprojection_columns(rt, cols, channels, scale))
         else:
             self.position = None  # a lattice needs 2x2 nodes: piecewise linear instead
             self.fallback = _CropRenderer(rt, colour, scale, out_dtype, "bilinear", {},

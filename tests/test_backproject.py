@@ -141,6 +141,25 @@ def test_fused_store_reference(rt, rng, scale, channels):
         rings, window, backproject=(upload(rt, residual), lo, hi)),
         (4 * scale, 5 * scale, channels), np.float32)
     np.testing.assert_array_equal(part, fused[2 * scale:6 * scale, 3 * scale:8 * scale])
+    # The lattice's own column table (tiling passes it) gives the same pixels.
+    table = stages.backprojection_columns(rt, cols, channels, scale)
+    given = stages.from_device(rt, stages.interpolate_window(
+        rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
+        rings, window, backproject=(upload(rt, residual), lo, hi, table)),
+        (4 * scale, 5 * scale, channels), np.float32)
+    np.testing.assert_array_equal(given, part)
+
+
+@pytest.mark.parametrize("cols, scale", [(1, 4), (12, 3), (37, 8), (5, 32)])
+def test_residual_columns_reference(rt, cols, scale):
+    """The column table: (x + 0.5)/U - 0.5 clamped to the input, per output column
+    (float64 reference; exact in float32 for these sizes up to one rounding)."""
+    table = stages.from_device(rt, stages.backprojection_columns(rt, cols, 3, scale),
+                               (cols * scale,), np.float32)
+    x = np.arange(cols * scale, dtype=np.float64)
+    want = np.clip((x + 0.5) / scale - 0.5, 0, cols - 1)
+    np.testing.assert_allclose(table, want, rtol=0, atol=1e-6)
+    assert table[0] == 0 and table[-1] == cols - 1  # the clamped ends
 
 
 # ------------------------------------------------------------ focused guards
