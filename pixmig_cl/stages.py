@@ -277,6 +277,8 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
     `home_pull`) a pull of that stiffness towards each node's home.
     """
     cl = _cl()
+    if rows < 2 or cols < 2:  # spring_forces loads a node's right and down springs
+        raise ValueError(f"a lattice to relax needs 2x2 nodes or more, got {cols}x{rows}")
     nbytes = rows * cols * 8
     if position is None:
         position = to_device(rt, rest_positions(rows, cols, settings["spacing"]))
@@ -289,10 +291,12 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
         constants_struct[name] = settings.get(name, 0)
     constants_struct["anchored"] = int(anchor is not None)
     constants_struct["pulled"] = int(home_pull is not None)
+    # relax_step reads these for every node and drops the values unless they are
+    # on: zeros, so that no uninitialised memory is read.
     if anchor is None:
-        anchor = empty(rt, 32)
+        anchor = to_device(rt, np.zeros(8, np.float32))
     if home_pull is None:
-        home_pull = empty(rt, 4)
+        home_pull = to_device(rt, np.zeros(1, np.float32))
     # Eq. 4.6 as written (upsample.MigrateParams.angular_along_gradient): a build option.
     options = ("-DANGULAR_ALONG_GRADIENT",) if settings.get("angular_along_gradient") else ()
     pack, forces, node_constants, step_kernel = (rt.kernel("forces.cl", name, options)

@@ -337,3 +337,11 @@ def test_angular_along_gradient_reaches_the_lattice():
     plain = pixmig_cl.upsample(image, 4, preset="thesis", angular_along_gradient=False)
     literal = pixmig_cl.upsample(image, 4, preset="thesis")
     assert not np.array_equal(plain, literal)
+
+
+def test_relax_refuses_a_lattice_under_two_by_two(rt):
+    """spring_forces loads each node's right and down springs: a 1-row or 1-column
+    lattice has none to load, so relax says so instead of reading past its buffers."""
+    springs = stages.SpringBuffers(*(stages.empty(rt, 16) for _ in range(4)))
+    with pytest.raises(ValueError, match="needs 2x2 nodes"):
+        stages.relax(rt, springs, 1, 5, {"spacing": 4.0}, 1)

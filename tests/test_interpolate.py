@@ -333,3 +333,44 @@ def test_degenerate_triangles(rt, rng):
     p = pos.astype(np.float64)
     a, b, c = p[2, 4], p[2, 5], p[3, 5]                   # a quad's corners with a == b
     assert np.cross(np.append(b - a, 0), np.append(c - a, 0))[2] == 0
+
+
+def _scaled_to(code: float, top: int) -> np.float32:
+    """The float32 v whose float32 product with `top` is exactly `code`."""
+    v = np.float32(code / top)
+    for _ in range(16):
+        product = np.float32(v) * np.float32(top)
+        if product == np.float32(code):
+            return v
+        v = np.nextafter(v, np.float32(2) if product < code else np.float32(-1),
+                         dtype=np.float32)
+    raise AssertionError(f"no float32 gives {code} times {top}")
+
+
+@pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16])
+def test_the_four_lane_store_gives_the_scalar_stores_codes(rt, out_dtype):
+    """interpolate's store (four lanes at once, kernels/store.h store_bits4) and the
+    resampler's (store_value, one sample) give the same codes on ties of both
+    parities, their float32 neighbours, saturation, and the one value where both
+    keep the earlier rounding's quirk: v * top = 0.5 + 2^-24 stores 0, not 1."""
+    top = int(np.iinfo(out_dtype).max)
+    ties = [2.5, 3.5, 126.5, 127.5] if top == 255 else [2.5, 3.5, 32766.5, 32767.5]
+    codes = [float.fromhex("0x1.000002p-1")] + ties + [top - 0.5]
+    values = [_scaled_to(c, top) for c in codes]
+    values += [np.nextafter(v, np.float32(d), dtype=np.float32) for v in values[1:]
+               for d in (-1, 2)]
+    values += [np.float32(-0.25), np.float32(0.0), np.float32(1.0), np.float32(1.5)]
+    colour = np.array(values, np.float32).reshape(1, -1, 1)
+    colour = np.concatenate([colour, colour], axis=0)  # a lattice needs 2 rows
+    rows, cols, _ = colour.shape
+    diagonal = np.zeros((rows - 1, cols - 1), np.uint8)
+    lanes = run_interpolate(rt, stages.rest_positions(rows, cols, 1), colour, diagonal, 1,
+                            out_dtype)[0, :, 0]
+    single = stages.from_device(rt, stages.resample(rt, upload(rt, colour), rows, cols, 1, 1,
+                                                    "nearest", out_dtype),
+                                (rows, cols, 1), out_dtype)[0, :, 0]
+    np.testing.assert_array_equal(lanes, single)
+    # The pinned codes: the quirk, then ties to even, then top - 0.5 to even.
+    even = [int(c) + (int(c) % 2) if c % 1 == 0.5 else round(c) for c in codes[1:]]
+    np.testing.assert_array_equal(lanes[:len(codes)], [0] + even)
+    np.testing.assert_array_equal(lanes[-4:], [0, 0, top, top])
