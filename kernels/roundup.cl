@@ -147,6 +147,37 @@ inline uint lane_bits(const intV c)
     return hor(AS_UINTV(c) & LANE_BITS);
 }
 
+// Lane comparisons as bit masks (bit j: lane j of a <= t, a < t, a == t).
+// On PoCL with AVX-512 they are one compare into a mask register each
+// (clang's x86 builtins; predicates 2, 1, 0: LE, LT, EQ), and the bisection
+// counts with popcounts of them; elsewhere lane_bits of the vector compare
+// (-DPIXMIG_NO_KMASK forces that; tests/test_roundup.py compares the two).
+#if defined(__clang__) && defined(PIXMIG_POCL) && defined(__AVX512F__) \
+    && defined(__AVX512VL__) && !defined(PIXMIG_NO_KMASK)
+#define KMASK 1
+#if VW == 4
+typedef int kmask_vec __attribute__((vector_size(16)));
+#define KCMP(a, t, p) ((uint)__builtin_ia32_ucmpd128_mask((kmask_vec)(a), (kmask_vec)(uintV)(t), \
+                                                          p, (unsigned char)0xf))
+#elif VW == 8
+typedef int kmask_vec __attribute__((vector_size(32)));
+#define KCMP(a, t, p) ((uint)__builtin_ia32_ucmpd256_mask((kmask_vec)(a), (kmask_vec)(uintV)(t), \
+                                                          p, (unsigned char)0xff))
+#else
+typedef int kmask_vec __attribute__((vector_size(64)));
+#define KCMP(a, t, p) ((uint)__builtin_ia32_ucmpd512_mask((kmask_vec)(a), (kmask_vec)(uintV)(t), \
+                                                          p, (unsigned short)0xffff))
+#endif
+#define LE_BITS(a, t) KCMP(a, t, 2)
+#define LT_BITS(a, t) KCMP(a, t, 1)
+#define EQ_BITS(a, t) KCMP(a, t, 0)
+#define POPCOUNT(u) __builtin_popcount(u)
+#else
+#define LE_BITS(a, t) lane_bits((a) <= (uintV)(t))
+#define LT_BITS(a, t) lane_bits((a) < (uintV)(t))
+#define EQ_BITS(a, t) lane_bits((a) == (uintV)(t))
+#endif
+
 // The sample plane as padded planes: plane ch (0 <= ch < CHANNELS) holds
 // channel ch, plane CHANNELS (EDGE_PENALTY only) gamma255 * |G|; each plane
 // is s_rows x pitch, pitch >= s_cols + ROW_BITS (a row's vector loads stay in it), the
@@ -202,7 +233,9 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
                       const int c_rows, const int c_cols, const int pitch,
                       const int scale, const int mask, const float alpha255,
                       __global const float *distances, // from roundup_distances
-                      const int phases)                // 0: no table
+                      const int phases,                // 0: no table
+                      const float lower,               // a lower bound of the n-th smallest W
+                      const int block_half)            // (side - 1) / 2 of the bounding block
 {
     const int x = get_global_id(0);
     const int y = get_global_id(1);
@@ -222,14 +255,21 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
     const int m = width * height;
     const int plane = s_rows * pitch;
 
-    intV valid[NV];
+    intV valid[NV], in_block[NV];
     floatV dx2[NV];
     for (int v = 0; v < NV; ++v) {
         const intV column = LANES + (c_lo + v * VW);
         valid[v] = column <= (intV)c_hi;
+        in_block[v] = (column >= (intV)(nc - block_half)) & (column <= (intV)(nc + block_half));
         const floatV dx = CONVERT_FLOATV(column) - (floatV)cx;
         dx2[v] = dx * dx;
     }
+    // The block of (2 block_half + 1)^2 >= mask samples around the nearest one,
+    // where it lies in the region and on the image: the n-th smallest W is at
+    // most the block's largest.
+    const int block_on_image = block_half <= HALF && nr >= block_half
+                               && nr + block_half < s_rows && nc >= block_half
+                               && nc + block_half < s_cols;
 
     // Unclipped on the top and left, with a table: |X(p) - X(c)| from it.
     __global const float *table = 0;
@@ -240,15 +280,17 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
     // Weight bits, 0xffffffff outside the clipped region: never counted
     // (every bisection bound is below w_max <= 0xffffffff) nor taken.
     uintV w[REGION][NV];
-    uintV vmin = (uintV)0xffffffffu, vmax = (uintV)0u;
+    uintV vmin = (uintV)0xffffffffu, vmax = (uintV)0u, bmax = (uintV)0u;
     for (int i = 0; i < REGION; ++i) {
         const int row_in = i < height;
         const int r = row_in ? r_lo + i : r_lo;
+        const int row_in_block = r >= nr - block_half && r <= nr + block_half;
         const float dy = (float)r - cy;
         const floatV dy2 = (floatV)(dy * dy);
         for (int v = 0; v < NV; ++v) {
             const int at = r * pitch + c_lo + v * VW;
             floatV d2 = (floatV)0.0f;
+            _Pragma("unroll")
             for (int ch = 0; ch < CHANNELS; ++ch) {
                 const floatV d = LOADV(planes + ch * plane + at) - (floatV)centre[ch];
                 d2 += d * d;
@@ -265,23 +307,39 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
             w[i][v] = bits | ~keep;
             vmin = IMIN(vmin, w[i][v]);
             vmax = IMAX(vmax, bits & keep);
+            const intV block = row_in_block ? in_block[v] : (intV)0;
+            bmax = IMAX(bmax, bits & AS_UINTV(block));
         }
     }
     const uint w_min = hmin(vmin), w_max = hmax(vmax);
+    const uint w_block = block_on_image ? hmax(bmax) : 0xffffffffu;
     const int n = IMIN(mask, m);
 
     // Smallest t with #{w <= t} >= n.  `inclusive` short-cuts the search when
     // some t has exactly n weights at or below it: then those are the mask.
-    uint lo = w_min, hi = w_max;
+    // The search starts from [max(w_min, lower), min(w_max, w_block)].  On a
+    // plain pass (scale 1) the block is often exactly the mask, so the first
+    // probe is w_block itself rather than a bound that no probe would reach.
+    const uint lower_bits = as_uint(lower);
+    uint lo = IMAX(w_min, lower_bits), hi = w_max;
+    int probe = scale == 1 && w_block < hi;
+    hi = probe ? hi : IMIN(hi, w_block);
     int inclusive = (n == m);
-    if (inclusive) lo = w_max;
+    if (inclusive) lo = hi = w_max;
     // Branch-free updates: the bounds jump unpredictably.
     while (lo < hi) {
-        const uint mid = lo + (hi - lo) / 2u;
+        const uint mid = probe ? w_block : lo + (hi - lo) / 2u;
+        probe = 0;
+#ifdef KMASK
+        int count = 0;
+        for (int i = 0; i < REGION; ++i)
+            for (int v = 0; v < NV; ++v) count += POPCOUNT(LE_BITS(w[i][v], mid));
+#else
         intV counts = (intV)0;
         for (int i = 0; i < REGION; ++i)
             for (int v = 0; v < NV; ++v) counts -= w[i][v] <= (uintV)mid;
         const int count = hsum(counts);
+#endif
         const int hit = count == n, above = count > n;
         inclusive |= hit;
         lo = hit ? mid : above ? lo : mid + 1u;
@@ -300,14 +358,15 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
     // (r_lo + i, c_lo + j); ROW_BITS bits a row, ROWS_PER_WORD rows a ulong.
     ulong chosen[WORDS];
     for (int q = 0; q < WORDS; ++q) chosen[q] = 0ul;
+    _Pragma("unroll")
     for (int i = 0; i < REGION; ++i) {
         ulong row = 0ul;
         for (int v = 0; v < NV; ++v) {
-            const uintV t = (uintV)threshold;
-            const intV take = (inclusive ? (w[i][v] <= t) : (w[i][v] < t)) & valid[v];
-            uint bits = lane_bits(take);
+            const uint valid_bits = lane_bits(valid[v]);
+            uint bits = (inclusive ? LE_BITS(w[i][v], threshold) : LT_BITS(w[i][v], threshold))
+                        & valid_bits;
             if (ties > 0) {
-                uint tied = lane_bits((w[i][v] == t) & valid[v]);
+                uint tied = EQ_BITS(w[i][v], threshold) & valid_bits;
                 while (ties > 0 && tied) {
                     const uint low = tied & (0u - tied);
                     bits |= low;
@@ -330,7 +389,7 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
         while (word == 0ul && q < WORDS - 1) word = chosen[++q];
         const int bit = q * 64 + CTZ64(word);
         word &= word - 1ul;
-        const int r = r_lo + bit / ROW_BITS, c = c_lo + bit % ROW_BITS;
+        const int r = r_lo + (int)((uint)bit / ROW_BITS), c = c_lo + (int)((uint)bit % ROW_BITS);
         const int base = (r * s_cols + c) * CHANNELS;
         for (int ch = 0; ch < CHANNELS; ++ch) acc[ch] += samples[base + ch];
     }

@@ -81,6 +81,27 @@ def _plane_pitch(s_cols: int, region: int) -> int:
     return -(-(s_cols + _row_lanes(region)) // 16) * 16
 
 
+def _search_bounds(mask: int) -> tuple[float, int]:
+    """Where kernels/roundup.cl starts its search for the mask-th smallest weight.
+
+    lower: k / 2 (k = isqrt(mask - 1)), less 0.1 %: the open disk of radius
+    k / 2 around any centre lies in an open square of side k, which holds at most
+    k^2 < mask sample positions, and every weight is at least its position
+    distance, so fewer than `mask` weights lie below it (the 0.1 % covers the
+    float rounding of the distances).  Exactness does not depend on these: any
+    bounds that hold the mask-th smallest weight select the same samples.
+    block_half: the smallest b with (2b + 1)^2 >= mask; the block of that side
+    around the nearest sample bounds the mask-th smallest weight from above
+    where it lies on the image (and in the region).
+    """
+    mask = int(mask)
+    lower = math.isqrt(max(mask - 1, 0)) / 2.0 * 0.999
+    block_half = 0
+    while (2 * block_half + 1) ** 2 < mask:
+        block_half += 1
+    return lower, block_half
+
+
 def roundup_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, centres,
                  scale: int, mask: int, region: int, alpha: float, edge_penalty: float = 0.0,
                  out_dtype=np.float32, output=None):
@@ -116,13 +137,15 @@ def roundup_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, 
         rt.kernel("roundup.cl", "roundup_distances", options)(
             rt.queue, (row_bits, region, phases * phases), None, distances,
             np.int32(scale), np.int32(phases))
+    lower, block_half = _search_bounds(mask)
     kernel = rt.kernel("roundup.cl", "roundup", options)
     # A small, fixed work-group: PoCL keeps each work-item's private arrays
     # (4 KiB with region 31) for the whole group on a thread's stack, which
     # larger groups of its own choosing overflowed.
     args = (samples, planes, centres, output, np.int32(s_rows), np.int32(s_cols),
             np.int32(c_rows), np.int32(c_cols), np.int32(pitch), np.int32(scale), np.int32(mask),
-            np.float32(alpha * 255.0), distances, np.int32(phases))
+            np.float32(alpha * 255.0), distances, np.int32(phases), np.float32(lower),
+            np.int32(block_half))
     stages.enqueue_in_bands(rt, kernel, *stages.launch(rt, c_cols, c_rows, LOCAL_SIZE), args,
                             work_per_item=region * region)
     return output

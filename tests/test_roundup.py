@@ -297,3 +297,41 @@ def test_banded_launches_give_the_same_output(rt, rng, monkeypatch):
     banded = run_pass(rt, samples, centres, 2, 7, 5, 0.3)
     np.testing.assert_array_equal(banded, whole)
     assert mismatch(banded, ref.roundup_pass(samples, centres, 2, 7, 5, 0.3)) == 0
+
+
+@pytest.mark.parametrize("mask", [1, 2, 4, 5, 9, 10, 25, 26, 100, 256])
+def test_search_bounds_hold_the_mask_th_smallest_distance(rng, mask):
+    """kernels/roundup.cl starts its search between `lower` and the largest weight
+    of a (2 block_half + 1)^2 block: fewer than `mask` lattice samples lie closer than
+    `lower` to any centre, and the block is the smallest square of at least `mask`."""
+    lower, block_half = filtering._search_bounds(mask)
+    assert (2 * block_half + 1) ** 2 >= mask > (2 * block_half - 1) ** 2 or block_half == 0
+    rows, cols = np.mgrid[-20:21, -20:21]
+    for cy, cx in rng.random((200, 2)):
+        distance = np.sqrt((rows - cy) ** 2 + (cols - cx) ** 2)
+        assert np.count_nonzero(distance < lower) < mask
+        assert np.sort(distance.ravel())[mask - 1] >= lower  # the mask-th smallest
+
+
+@pytest.mark.parametrize("region, mask", [(3, 5), (7, 25), (15, 100), (31, 256)])
+@pytest.mark.parametrize("scale", [1, 3])
+def test_mask_register_counting_equals_the_vector_compare(rt, rng, monkeypatch, region, mask,
+                                                          scale):
+    """The AVX-512 mask-register counts (PoCL on such CPUs) select the same samples
+    as the portable vector compares (-DPIXMIG_NO_KMASK), bit for bit.  Where the CPU
+    has no AVX-512 both builds are the portable one."""
+    samples = random_image(rng, 40, 44, 3)
+    centres = samples if scale == 1 else stages.from_device(
+        rt, stages.resample(rt, upload(rt, samples), 40, 44, 3, scale, "bicubic", np.float32),
+        (40 * scale, 44 * scale, 3), np.float32)
+    masked = run_pass(rt, samples, centres, scale, mask, region, 0.15, 0.5)
+    build = type(rt).kernel
+
+    def portable(self, filename, name, options=()):
+        if filename == "roundup.cl":
+            options = tuple(options) + ("-DPIXMIG_NO_KMASK",)
+        return build(self, filename, name, options)
+
+    monkeypatch.setattr(type(rt), "kernel", portable)
+    np.testing.assert_array_equal(run_pass(rt, samples, centres, scale, mask, region, 0.15, 0.5),
+                                  masked)
