@@ -335,3 +335,24 @@ def test_mask_register_counting_equals_the_vector_compare(rt, rng, monkeypatch, 
     monkeypatch.setattr(type(rt), "kernel", portable)
     np.testing.assert_array_equal(run_pass(rt, samples, centres, scale, mask, region, 0.15, 0.5),
                                   masked)
+
+
+@pytest.mark.parametrize("scale, mask, region, alpha, gamma", [
+    (1, 25, 15, 0.15, 0.0), (1, 100, 15, 0.0, 0.0), (2, 49, 11, 0.15, 0.5), (3, 10, 7, 2.0, 0.0),
+    (1, 26, 9, 0.15, 0.0)])
+def test_narrow_search_brackets_select_the_references_samples(rt, rng, scale, mask, region,
+                                                              alpha, gamma):
+    """Masks whose bounding block lies on the image in the interior (block_half 2-5),
+    on random, structured and flat (all ties) samples: the reference's selection."""
+    base = random_image(rng, 22, 23, 3)
+    flat = np.full_like(base, 0.4)
+    step = base.copy()
+    step[:, 11:] = np.clip(step[:, 11:] + 0.5, 0, 1)
+    for name, samples in {"random": base, "flat": flat, "step": step}.items():
+        samples = samples.astype(np.float32)
+        centres = samples if scale == 1 else np.clip(
+            np.repeat(np.repeat(samples, scale, 0), scale, 1)
+            + 0.05 * rng.random((22 * scale, 23 * scale, 3)), 0, 1).astype(np.float32)
+        got = run_pass(rt, samples, centres, scale, mask, region, alpha, gamma)
+        want = ref.roundup_pass(samples, centres, scale, mask, region, alpha, gamma)
+        assert mismatch(got, want) == 0, name
