@@ -67,17 +67,23 @@ def pixmig(*argv) -> None:
         raise SystemExit(f"pixmig {' '.join(argv)} failed with exit code {code}")
 
 
-def make_compare(out_dir: Path, work: Path, device) -> list[Path]:
+def _compare_sheets(out_dir: Path, work: Path, device, photos, stem: str,
+                    options=()) -> list[Path]:
+    """`pixmig compare` of each photo downsampled DOWNSAMPLE x, as `stem`-NAME.jpg."""
     from skimage import data
 
     written = []
-    for name in COMPARE_PHOTOS:
+    for name in photos:
         source = work / f"{name}-small.png"
         write_image(source, small_photo(getattr(data, name)()))
-        target = out_dir / f"compare-{name}.jpg"
-        pixmig("compare", source, "--scale", SCALE, "-o", target, *device)
+        target = out_dir / f"{stem}-{name}.jpg"
+        pixmig("compare", source, "--scale", SCALE, *options, "-o", target, *device)
         written.append(target)
     return written
+
+
+def make_compare(out_dir: Path, work: Path, device) -> list[Path]:
+    return _compare_sheets(out_dir, work, device, COMPARE_PHOTOS, "compare")
 
 
 def make_enrich(out_dir: Path, work: Path, device) -> list[Path]:
@@ -110,17 +116,8 @@ def make_warp(out_dir: Path, work: Path, device) -> list[Path]:
 
 
 def make_thesis(out_dir: Path, work: Path, device) -> list[Path]:
-    from skimage import data
-
-    written = []
-    for name in THESIS_PHOTOS:
-        source = work / f"{name}-small.png"
-        write_image(source, small_photo(getattr(data, name)()))
-        target = out_dir / f"thesis-vs-default-{name}.jpg"
-        pixmig("compare", source, "--scale", SCALE, "--methods", "bicubic,thesis,migrate",
-               "-o", target, *device)
-        written.append(target)
-    return written
+    return _compare_sheets(out_dir, work, device, THESIS_PHOTOS, "thesis-vs-default",
+                           ("--methods", "bicubic,thesis,migrate"))
 
 
 FIGURES = {"compare": make_compare, "enrich": make_enrich, "warp": make_warp,
