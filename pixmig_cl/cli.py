@@ -1026,7 +1026,7 @@ def _cmd_compare(args) -> int:
         raise UsageError("give the sheet's file once: compare IN OUT, or compare IN -o OUT")
     args.output = args.output or args.sheet
     _check_paths(args.input, args.output)
-    methods = parse_methods(args.methods) if args.methods else None
+    methods = parse_methods(args.methods) if args.methods is not None else None
     crop = parse_crop(args.crop) if args.crop else None
     image = read_image(args.input)
     start = time.perf_counter()

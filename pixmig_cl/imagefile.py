@@ -870,7 +870,7 @@ def _output_profile(path, fmt: str, icc_profile: bytes | None, stored: int) -> b
                 f"one for this RGB result, so it is left out")
     if profile is not None and fmt == "BMP":
         say(f"pixmig: warning: {path}: BMP cannot hold the input's colour profile (ICC, or "
-            f"a PNG's gAMA), so it is left out; write PNG, TIFF, JPEG or WebP to keep it")
+            f"a PNG's gAMA/cHRM), so it is left out; write PNG, TIFF, JPEG or WebP to keep it")
         return None
     return profile
 

@@ -237,6 +237,10 @@ def test_cli_unknown_method_and_same_file(tmp_path, photo_file, capsys):
     code, _, err = run(["compare", photo_file, "-s", "2", "-o", tmp_path / "s.png",
                         "--methods", "nearest,sinc"], capsys)
     assert code == 2 and "unknown method(s) sinc" in err and "nearest, thesis" in err
+    for empty in ("", ","):  # an empty list is an error, not the default sheet
+        code, _, err = run(["compare", photo_file, "-s", "2", "-o", tmp_path / "e.png",
+                            "--methods", empty], capsys)
+        assert code == 2 and "no methods given" in err and not (tmp_path / "e.png").exists()
     code, _, err = run(["compare", photo_file, "-s", "2", "-o", tmp_path / "t.png",
                         "--methods", "thesis", "--crop", "0,0,8,8", "-q"], capsys)
     assert code == 0 and read_image(tmp_path / "t.png").shape[0] == 16 + LABEL + 2 * GAP, err
