@@ -23,6 +23,13 @@
 #define FMA fma
 #endif
 #define CLAMPF(x, lo, hi) FMIN(FMAX((x), (lo)), (hi))
+// Unrolling measured on PoCL only: a GPU compiler keeps its own judgement
+// (a long loop unrolled may cost it registers).
+#if defined(__clang__) && defined(PIXMIG_POCL)
+#define POCL_UNROLL _Pragma("unroll")
+#else
+#define POCL_UNROLL
+#endif
 // Integer min, max and clamp are library calls on PoCL too.  The ternary
 // also works lane-wise on integer vectors.
 #define IMIN(a, b) ((a) < (b) ? (a) : (b))

@@ -358,7 +358,7 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
     // (r_lo + i, c_lo + j); ROW_BITS bits a row, ROWS_PER_WORD rows a ulong.
     ulong chosen[WORDS];
     for (int q = 0; q < WORDS; ++q) chosen[q] = 0ul;
-    _Pragma("unroll")
+    POCL_UNROLL  // the chosen-row loop (REGION rows)
     for (int i = 0; i < REGION; ++i) {
         ulong row = 0ul;
         for (int v = 0; v < NV; ++v) {
