@@ -125,6 +125,15 @@ inline void spring_force_xy(const float ax, const float ay, const float bx, cons
     *fy = slack ? 0.0f : y;
 }
 
+// Where y lies in a float2 (1): the kernel argument on PoCL (see spring_forces);
+// a constant elsewhere, so that a GPU compiler may merge the x and y loads.
+// -DPIXMIG_CONST_LANE takes the constant on PoCL too (tests compare the two).
+#if defined(PIXMIG_POCL) && !defined(PIXMIG_CONST_LANE)
+#define LANE_OF(argument) (argument)
+#else
+#define LANE_OF(argument) 1
+#endif
+
 // Per node, the force its right and its down spring exert on it (end `a`);
 // the other end receives the negative.  Evaluating each spring once halves
 // the work of the gather below.
@@ -148,7 +157,7 @@ __kernel void spring_forces(__global const float *position,
     const bool right = col + 1 < cols, down = row + 1 < rows;
     const int sh = right ? row * (cols - 1) + col : 0, sv = down ? node : 0;
     const int nr = right ? node + 1 : node, nd = down ? node + cols : node;
-    const int k = y_lane;
+    const int k = LANE_OF(y_lane);
 #ifdef ANGULAR_ALONG_GRADIENT
     const float2 p = (float2)(position[2 * node], position[2 * node + k]);
     if (right) {
@@ -226,8 +235,9 @@ __kernel void relax_step(__global const float *position_in,
                          __global const float *anchor,
                          __global const float *home_pull,
                          const int rows, const int cols,
-                         const relax_settings cfg, const int y_lane)
+                         const relax_settings cfg, const int y_lane_argument)
 {
+    const int y_lane = LANE_OF(y_lane_argument);
     const int col = get_global_id(0);
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;

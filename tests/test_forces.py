@@ -345,3 +345,26 @@ def test_relax_refuses_a_lattice_under_two_by_two(rt):
     springs = stages.SpringBuffers(*(stages.empty(rt, 16) for _ in range(4)))
     with pytest.raises(ValueError, match="needs 2x2 nodes"):
         stages.relax(rt, springs, 1, 5, {"spacing": 4.0}, 1)
+
+
+@pytest.mark.parametrize("variant", ["default", "thesis", "unpinned-mass"])
+def test_the_constant_lane_build_relaxes_bit_for_bit_alike(rt, rng, monkeypatch, variant):
+    """GPUs get y's lane as a constant (kernels/forces.cl LANE_OF), PoCL as a kernel
+    argument so that it vectorises: -DPIXMIG_CONST_LANE builds the GPU form here,
+    and both give the same positions bit for bit."""
+    import pixmig_cl
+
+    image = random_image(rng, 14, 17, 3)
+    from dataclasses import asdict
+
+    params = asdict(VARIANTS[variant])
+    argument = pixmig_cl.migrate_lattice(image, 4, **params)
+    build = type(rt).kernel
+
+    def constant(self, filename, name, options=()):
+        if filename == "forces.cl":
+            options = tuple(options) + ("-DPIXMIG_CONST_LANE",)
+        return build(self, filename, name, options)
+
+    monkeypatch.setattr(type(rt), "kernel", constant)
+    np.testing.assert_array_equal(pixmig_cl.migrate_lattice(image, 4, **params), argument)
