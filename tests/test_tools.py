@@ -51,3 +51,18 @@ def test_the_self_examples_prototype_invents_nothing_on_flat_input_and_back_proj
         down = ff.back_project(invented, source, rounds=rounds).reshape(9, 8, 11, 8, 3)
         gap = np.abs(down.mean(axis=(1, 3)) - source / 255.0).max()
         assert (gap > bound) if rounds == 0 else (gap < bound), (rounds, gap)
+
+
+def test_migrate_plus_examples_pastes_ff_detail_onto_its_base(rng):
+    """tools/migrate_plus_examples.py: with FF's own low band as the base, a step is
+    FF's step; with another base, the base moves by exactly the pasted detail."""
+    import migrate_plus_examples as mff
+    import self_examples_tradeoff as ff
+
+    image = rng.random((9, 10, 1))
+    plain = ff.ff_step(image, 12, 13)
+    low = ff.resize(image, 12, 13)
+    np.testing.assert_allclose(mff.ff_step_base(image, 12, 13, low), plain, atol=1e-12)
+    other = rng.random((12, 13, 1))
+    np.testing.assert_allclose(mff.ff_step_base(image, 12, 13, other, gain=0.5) - other,
+                               0.5 * (plain - low), atol=1e-12)
