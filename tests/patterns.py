@@ -47,6 +47,18 @@ def random_image(rng, rows: int, cols: int, channels: int) -> np.ndarray:
     return rng.random((rows, cols, channels), dtype=np.float32)
 
 
+def build_with_option(monkeypatch, rt, filename: str, option: str):
+    """From now on, build kernels/`filename` with `option` added (another program)."""
+    build = type(rt).kernel
+
+    def with_option(self, name_of_file, name, options=()):
+        if name_of_file == filename:
+            options = tuple(options) + (option,)
+        return build(self, name_of_file, name, options)
+
+    monkeypatch.setattr(type(rt), "kernel", with_option)
+
+
 def upload(rt, array):
     array = np.ascontiguousarray(array)
     if array.size == 0:            # e.g. the vertical springs of a 1-row lattice

@@ -8,7 +8,7 @@ import pytest
 from pixmig_cl import stages
 from pixmig_cl.upsample import PRESETS, MigrateParams, _relax_settings, _spring_table
 
-from .patterns import device_springs, random_image, structured, upload
+from .patterns import build_with_option, device_springs, random_image, structured, upload
 from .reference import forces as ref
 
 
@@ -359,12 +359,5 @@ def test_the_constant_lane_build_relaxes_bit_for_bit_alike(rt, rng, monkeypatch,
 
     params = asdict(VARIANTS[variant])
     argument = pixmig_cl.migrate_lattice(image, 4, **params)
-    build = type(rt).kernel
-
-    def constant(self, filename, name, options=()):
-        if filename == "forces.cl":
-            options = tuple(options) + ("-DPIXMIG_CONST_LANE",)
-        return build(self, filename, name, options)
-
-    monkeypatch.setattr(type(rt), "kernel", constant)
+    build_with_option(monkeypatch, rt, "forces.cl", "-DPIXMIG_CONST_LANE")
     np.testing.assert_array_equal(pixmig_cl.migrate_lattice(image, 4, **params), argument)

@@ -14,7 +14,8 @@ import pytest
 
 from pixmig_cl import filtering, stages
 
-from .patterns import premultiplied_reference, random_image, structured, upload
+from .patterns import (build_with_option, premultiplied_reference, random_image, structured,
+                       upload)
 from .reference import roundup as ref
 
 ATOL = 1e-5
@@ -325,14 +326,7 @@ def test_mask_register_counting_equals_the_vector_compare(rt, rng, monkeypatch, 
         rt, stages.resample(rt, upload(rt, samples), 40, 44, 3, scale, "bicubic", np.float32),
         (40 * scale, 44 * scale, 3), np.float32)
     masked = run_pass(rt, samples, centres, scale, mask, region, 0.15, 0.5)
-    build = type(rt).kernel
-
-    def portable(self, filename, name, options=()):
-        if filename == "roundup.cl":
-            options = tuple(options) + ("-DPIXMIG_NO_KMASK",)
-        return build(self, filename, name, options)
-
-    monkeypatch.setattr(type(rt), "kernel", portable)
+    build_with_option(monkeypatch, rt, "roundup.cl", "-DPIXMIG_NO_KMASK")
     np.testing.assert_array_equal(run_pass(rt, samples, centres, scale, mask, region, 0.15, 0.5),
                                   masked)
 

@@ -64,13 +64,8 @@ def with_y(y, chroma_src_rgb):
 
 def ff_first_steps(src_y, shape, n_steps, upto):
     """ft.ff_upscale's first `upto` of `n_steps` steps (same sizes)."""
-    h0, w0 = src_y.shape[:2]
-    rows_t, cols_t = shape
     cur = src_y
-    for k in range(1, upto + 1):
-        f = (rows_t / h0) ** (k / n_steps)
-        rows = rows_t if k == n_steps else int(round(h0 * f))
-        cols = cols_t if k == n_steps else int(round(w0 * (cols_t / w0) ** (k / n_steps)))
+    for _, (rows, cols) in zip(range(upto), ft.step_sizes(*src_y.shape[:2], shape, n_steps)):
         cur = ft.ff_step(cur, rows, cols)
     return cur
 

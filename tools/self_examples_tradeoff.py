@@ -167,15 +167,21 @@ def ff_step(image: np.ndarray, rows: int, cols: int, gain: float = 1.0,
     return big_l + gain * pasted
 
 
+def step_sizes(h0: int, w0: int, shape, n_steps: int):
+    """(rows, cols) after each of `n_steps` equal-ratio steps from h0 x w0 to `shape`."""
+    rows_t, cols_t = shape
+    for k in range(1, n_steps + 1):
+        if k == n_steps:
+            yield rows_t, cols_t
+        else:
+            yield (int(round(h0 * (rows_t / h0) ** (k / n_steps))),
+                   int(round(w0 * (cols_t / w0) ** (k / n_steps))))
+
+
 def ff_upscale(channels: np.ndarray, shape, n_steps: int = 9, gain: float = 1.0,
                radius: int = 2, patch: int = 5) -> np.ndarray:
-    h0, w0 = channels.shape[:2]
-    rows_t, cols_t = shape
     current = channels
-    for k in range(1, n_steps + 1):
-        f = (rows_t / h0) ** (k / n_steps)
-        rows = rows_t if k == n_steps else int(round(h0 * f))
-        cols = cols_t if k == n_steps else int(round(w0 * (cols_t / w0) ** (k / n_steps)))
+    for rows, cols in step_sizes(*channels.shape[:2], shape, n_steps):
         current = ff_step(current, rows, cols, gain=gain, radius=radius, patch=patch)
     return current
 
