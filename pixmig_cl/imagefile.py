@@ -286,8 +286,8 @@ def _png_gamma_profile(path) -> tuple[bytes | None, float | None]:
     """(ICC profile equivalent to the PNG's gAMA and cHRM chunks, gAMA's gamma).
 
     Both are None where an iCCP or sRGB chunk says more, or neither chunk is
-    valid; a cHRM alone is taken with sRGB's gamma (1/2.2), and a gAMA of 0 (invalid)
-    as none.  The profile alone is None where the chunks describe sRGB or
+    valid; a cHRM alone is taken with sRGB's gamma (1/2.2), and a gAMA of 0
+    (invalid) as none.  The profile alone is None where the chunks describe sRGB or
     chromaticities that span no colour space (see `iccprofile`).
     """
     from .iccprofile import profile_for_png
@@ -753,9 +753,10 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
 def read_icc_profile(path) -> bytes | None:
     """The file's embedded ICC colour profile, or None (also for unreadable files).
 
-    A PNG without one whose gAMA (and cHRM) chunks are not sRGB's gives the
-    equivalent profile (`iccprofile.profile_for_png`).  Only the header is read.  CMYK files give None: they are read as RGB,
-    which their profile does not describe.
+    A PNG without one whose gAMA or cHRM chunks are not sRGB's gives the
+    equivalent profile (`iccprofile.profile_for_png`).  Only the header is
+    read.  CMYK files give None: they are read as RGB, which their profile
+    does not describe.
     """
     path = Path(path)
     try:
