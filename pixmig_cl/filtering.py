@@ -88,8 +88,8 @@ def _search_bounds(mask: int) -> tuple[float, int]:
     k / 2 around any centre lies in an open square of side k, which holds at most
     k^2 < mask sample positions, and every weight is at least its position
     distance, so fewer than `mask` weights lie below it (the 0.1 % covers the
-    float rounding of the distances).  Exactness does not depend on these: any
-    bounds that hold the mask-th smallest weight select the same samples.
+    float rounding of the distances).  Exactness needs only that the bounds hold
+    the mask-th smallest weight: any such bounds select the same samples.
     block_half: the smallest b with (2b + 1)^2 >= mask; the block of that side
     around the nearest sample bounds the mask-th smallest weight from above
     where it lies on the image (and in the region).

@@ -90,6 +90,21 @@ def _profile(colour_space: bytes, tags: list[tuple[bytes, bytes]]) -> bytes:
     return header + struct.pack(">I", len(tags)) + b"".join(entries) + body
 
 
+def _named(description: str) -> list[tuple[bytes, bytes]]:
+    """The description and copyright tags every profile here starts with."""
+    return [(b"desc", _text_description(description)),
+            (b"cprt", b"text" + bytes(4) + b"No copyright, use freely\0")]
+
+
+def _rgb_profile(description: str, white_tag: bytes, matrix: np.ndarray, curve: bytes) -> bytes:
+    """A matrix/TRC RGB profile: colorant columns of `matrix`, one `curve` for all three."""
+    tags = _named(description) + [(b"wtpt", white_tag)]
+    tags += [(signature, _xyz_tag(matrix[:, i])) for i, signature in
+             enumerate((b"rXYZ", b"gXYZ", b"bXYZ"))]
+    tags += [(signature, curve) for signature in (b"rTRC", b"gTRC", b"bTRC")]
+    return _profile(b"RGB ", tags)
+
+
 def _tags(profile: bytes) -> dict[bytes, bytes]:
     """{signature: data} of an ICC profile's tag table; ValueError where it is cut short."""
     if len(profile) < 132:
@@ -125,12 +140,7 @@ def grey_as_rgb(profile: bytes) -> bytes | None:
     if curve[:4] != b"curv" or white[:4] != b"XYZ " or len(white) != 20:
         return None
     _, matrix = colorants(SRGB_CHROMATICITIES)
-    rgb = [(b"desc", _text_description("Grey profile as RGB")),
-           (b"cprt", b"text" + bytes(4) + b"No copyright, use freely\0"), (b"wtpt", white)]
-    rgb += [(signature, _xyz_tag(matrix[:, i])) for i, signature in
-            enumerate((b"rXYZ", b"gXYZ", b"bXYZ"))]
-    rgb += [(signature, curve) for signature in (b"rTRC", b"gTRC", b"bTRC")]
-    return _profile(b"RGB ", rgb)
+    return _rgb_profile("Grey profile as RGB", white, matrix, curve)
 
 
 def profile_for_png(file_gamma: float, chromaticities=None, *, grey: bool) -> bytes | None:
@@ -148,19 +158,14 @@ def profile_for_png(file_gamma: float, chromaticities=None, *, grey: bool) -> by
     display_gamma = min(1 / file_gamma, 255.99)
     curve = b"curv" + bytes(4) + struct.pack(">IH", 1, int(round(display_gamma * 256)))
     name = f"PNG gAMA {file_gamma:.5g}" + ("" if srgb_colours else " cHRM")
-    tags = [(b"desc", _text_description(name)),
-            (b"cprt", b"text" + bytes(4) + b"No copyright, use freely\0")]
     if grey:  # a grey profile has the white and one curve (ICC.1 6.3.1.1 monochrome)
         xw, yw = chromaticities[0]
         if not (0 < yw <= 1 and 0 <= xw <= 1):
             return None
-        return _profile(b"GRAY", tags + [(b"wtpt", _xyz_tag(_xyz(xw, yw))), (b"kTRC", curve)])
+        return _profile(b"GRAY", _named(name) + [(b"wtpt", _xyz_tag(_xyz(xw, yw))),
+                                                 (b"kTRC", curve)])
     try:
         white, matrix = colorants(chromaticities)
     except ValueError:
         return None
-    tags += [(b"wtpt", _xyz_tag(white))]
-    tags += [(signature, _xyz_tag(matrix[:, i])) for i, signature in
-             enumerate((b"rXYZ", b"gXYZ", b"bXYZ"))]
-    tags += [(signature, curve) for signature in (b"rTRC", b"gTRC", b"bTRC")]
-    return _profile(b"RGB ", tags)
+    return _rgb_profile(name, _xyz_tag(white), matrix, curve)
