@@ -257,6 +257,38 @@ def cross_bilateral(rt: Runtime, values, guide, rows: int, cols: int, channels: 
     return smoothed
 
 
+def _slic_options(channels: int, colours: int, summed: bool = False) -> tuple[str, ...]:
+    return (_channel_options(channels) + (f"-DCOLOURS={int(colours)}",)
+            + (("-DSLIC_SUM",) if summed else ()))
+
+
+def slic_assign(rt: Runtime, colour, centres, labels, rows: int, cols: int, channels: int,
+                colours: int, cells: tuple[int, int], colour_weight: float,
+                spatial_weight: float, summed: bool = False):
+    """Label every pixel with its nearest centre (kernels/slic.cl); `summed` adds the
+    colour and spatial terms (Eq. 5.1) where the default adds them in quadrature."""
+    rt.kernel("slic.cl", "slic_assign", _slic_options(channels, colours, summed))(
+        rt.queue, *launch(rt, cols, rows), colour, centres, labels, np.int32(rows),
+        np.int32(cols), np.int32(cells[0]), np.int32(cells[1]), np.float32(colour_weight),
+        np.float32(spatial_weight))
+    return labels
+
+
+def slic_update(rt: Runtime, colour, labels, windows, centres, partials, cols: int,
+                channels: int, colours: int, centre_count: int, strips: int, strip: int):
+    """Move every centre to the centroid of its members, in place; `windows` are the
+    (first row, end row, first column, end column) that hold each centre's members,
+    summed in `strips` strips of `strip` rows into `partials`."""
+    options = _slic_options(channels, colours)
+    rt.kernel("slic.cl", "slic_strip_sums", options)(
+        rt.queue, *launch(rt, strips * centre_count), colour, labels, windows, partials,
+        np.int32(cols), np.int32(centre_count), np.int32(strips), np.int32(strip))
+    rt.kernel("slic.cl", "slic_update", options)(
+        rt.queue, *launch(rt, centre_count), partials, windows, centres, np.int32(centre_count),
+        np.int32(strips))
+    return centres
+
+
 def rest_positions(rows: int, cols: int, spacing: float) -> np.ndarray:
     """Rest position (x, y) of every node, in output pixels, shape (rows, cols, 2)."""
     x = (np.arange(cols, dtype=np.float32) + 0.5) * spacing - 0.5

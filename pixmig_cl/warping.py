@@ -82,8 +82,17 @@ def _colour_channels(colour: np.ndarray) -> np.ndarray:
     return colour[..., : channels - 1] if channels in (2, 4) else colour
 
 
-def segment(image, *, segment_size=40.0, compactness=150.0) -> np.ndarray:
-    """SLIC superpixels with the thesis's distance (Eq. 5.1).
+SEGMENT_BACKENDS = ("opencl", "scikit-image")
+SEGMENT_DISTANCES = ("quadrature", "sum")
+SLIC_ITERATIONS = 10
+#: Pieces of a region smaller than this share of S^2 join a neighbour
+#: (scikit-image's min_size_factor).
+MIN_REGION_SHARE = 0.5
+
+
+def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature",
+            backend="opencl", device=None):
+    """SLIC superpixels with the thesis's weights (Eq. 5.1).
 
     Parameters
     ----------
@@ -93,28 +102,60 @@ def segment(image, *, segment_size=40.0, compactness=150.0) -> np.ndarray:
         Approximate superpixel diameter S in pixels (the thesis uses 20-80).
     compactness : float
         m of Eq. 5.1, for colours on the 0-255 scale.
+    distance : {"quadrature", "sum"}
+        How the colour distance (0-255) and (m/S) times the distance in pixels
+        combine: "quadrature" (default) as Achanta et al. 2012, sqrt(a^2 + b^2),
+        which gives compact regions; "sum", a + b, as Eq. 5.1 writes it, whose
+        boundaries follow texture more (docs/DESIGN.md).
+    backend : {"opencl", "scikit-image"}
+        "opencl" (default) runs pixmig's SLIC kernels on the device;
+        "scikit-image" runs ``skimage.segmentation.slic`` (quadrature only), as
+        pixmig did before 2026-12-13: the same seed then gives the same
+        picture as it did.
+    device : str or int, optional
+        The OpenCL device, as in `upsample`; only for the "opencl" backend.
 
     Returns
     -------
     labels : ndarray of int32, shape (rows, cols)
-        Region index of every pixel, from 0.
+        Region index of every pixel, from 0, numbered in the raster order of
+        the regions' first pixels; every region is 4-connected.
 
     Notes
     -----
-    Runs scikit-image's SLIC on the colours with a grid step of S and its
-    compactness scaled so that both terms of Eq. 5.1 carry the thesis's
-    weights (colour distance on 0-255 against (m/S) times the distance in
-    pixels); scikit-image combines them as sqrt(d_rgb^2 + ((m/S) d_xy)^2)
-    where the thesis adds them.
+    Centres start on a grid of about S px; 10 rounds assign every pixel to
+    the nearest of the 9 centres of the grid cells around its own (gSLIC's
+    gather form) and move every centre to its members' centroid.  Pieces of a
+    region cut off from it, and regions smaller than S^2 / 2, then join their
+    largest neighbour.  See docs/DESIGN.md.
     """
-    from skimage.segmentation import slic
-
     segment_size = check_float("segment_size", segment_size, low=4, high=400)
     compactness = check_float("compactness", compactness, above=0)
+    if backend not in SEGMENT_BACKENDS:
+        raise ParameterError(f"backend must be one of {', '.join(SEGMENT_BACKENDS)}, "
+                             f"got {backend!r}")
+    if distance not in SEGMENT_DISTANCES:
+        raise ParameterError(f"distance must be one of {', '.join(SEGMENT_DISTANCES)}, "
+                             f"got {distance!r}")
+    if backend == "scikit-image" and distance != "quadrature":
+        raise ParameterError("the scikit-image backend adds the terms in quadrature only; "
+                             "use backend='opencl' for distance='sum'")
     colour, _, _ = _as_float_image(image)
-    rows, cols, channels = colour.shape
-    if has_alpha(channels):
+    if has_alpha(colour.shape[2]):
         premultiply(colour)  # hidden colour under alpha 0 must not shape the regions
+    if backend == "scikit-image":
+        return _segment_with_skimage(colour, segment_size, compactness)
+    rt = get_runtime(device)
+    _check_fits(rt, *colour.shape[:2], colour.shape[2], 1, np.float32)
+    return segment_on_device(rt, stages.to_device(rt, colour), colour, segment_size,
+                             compactness, summed=distance == "sum")
+
+
+def _segment_with_skimage(colour: np.ndarray, segment_size: float,
+                          compactness: float) -> np.ndarray:
+    from skimage.segmentation import slic
+
+    rows, cols, _ = colour.shape
     rgb = _colour_channels(colour).astype(np.float64) * 255.0
     n_segments = max(int(round(rows * cols / float(segment_size) ** 2)), 1)
     # scikit-image rescales the image to 0-1 and divides colour distances by
@@ -125,6 +166,126 @@ def segment(image, *, segment_size=40.0, compactness=150.0) -> np.ndarray:
                   convert2lab=False, start_label=0, channel_axis=-1, max_num_iter=10,
                   enforce_connectivity=True)
     return labels.astype(np.int32)
+
+
+@dataclass(frozen=True)
+class SlicGrid:
+    """The starting grid of SLIC centres over an image of `rows` x `cols`.
+
+    Cell i of `cells[0]` holds the rows ``row_edges[i] .. row_edges[i+1] - 1``
+    (the rows with ``row * cells[0] // rows == i``, as the kernels compute),
+    likewise for columns.  ``windows[k]`` = (first row, end row, first
+    column, end column) of the 3 x 3 cells around centre k's cell, where all
+    its members lie.
+    """
+    cells: tuple
+    row_edges: np.ndarray
+    col_edges: np.ndarray
+    windows: np.ndarray
+
+    @classmethod
+    def over(cls, rows: int, cols: int, segment_size: float) -> "SlicGrid":
+        cells = (max(int(round(rows / segment_size)), 1), max(int(round(cols / segment_size)), 1))
+        row_edges = -(-np.arange(cells[0] + 1) * rows // cells[0])
+        col_edges = -(-np.arange(cells[1] + 1) * cols // cells[1])
+        i, j = np.meshgrid(np.arange(cells[0]), np.arange(cells[1]), indexing="ij")
+        windows = np.stack([row_edges[np.maximum(i - 1, 0)], row_edges[np.minimum(i + 2, cells[0])],
+                            col_edges[np.maximum(j - 1, 0)], col_edges[np.minimum(j + 2, cells[1])]],
+                           axis=-1).reshape(-1, 4).astype(np.int32)
+        return cls(cells, row_edges, col_edges, windows)
+
+    def centres(self, colour: np.ndarray, colours: int) -> np.ndarray:
+        """Starting centres (y, x, colours...): each cell's middle and its colour there."""
+        y = (self.row_edges[:-1] + self.row_edges[1:] - 1) / 2.0
+        x = (self.col_edges[:-1] + self.col_edges[1:] - 1) / 2.0
+        yy, xx = np.meshgrid(y, x, indexing="ij")
+        sampled = colour[np.floor(yy).astype(int), np.floor(xx).astype(int), :colours]
+        return np.concatenate([yy[..., None], xx[..., None], sampled], axis=-1).reshape(
+            -1, 2 + colours).astype(np.float32)
+
+    def strips(self, pixels: int) -> tuple[int, int]:
+        """(strips a window, rows a strip): enough work-items to fill a device, and
+        partial sums a small share of the image (an eighth of a float per pixel)."""
+        window_rows = int((self.windows[:, 1] - self.windows[:, 0]).max())
+        count = len(self.windows)
+        strips = int(np.clip(pixels // (8 * count), 1, window_rows))
+        strip = -(-window_rows // strips)
+        return -(-window_rows // strip), strip
+
+
+def segment_on_device(rt, colour_buf, colour: np.ndarray, segment_size: float,
+                      compactness: float, iterations: int = SLIC_ITERATIONS,
+                      summed: bool = False) -> np.ndarray:
+    """`segment` of the image `colour` (float, premultiplied) already in `colour_buf`."""
+    rows, cols, channels = colour.shape
+    colours = 3 if channels >= 3 else 1
+    grid = SlicGrid.over(rows, cols, segment_size)
+    count = len(grid.windows)
+    strips, strip = grid.strips(rows * cols)
+    centres = stages.to_device(rt, grid.centres(colour, colours))
+    windows = stages.to_device(rt, grid.windows)
+    partials = stages.empty(rt, count * strips * (3 + colours) * 4)
+    labels = stages.empty(rt, rows * cols * 4)
+    weights = (255.0, float(compactness) / float(segment_size))
+    for _ in range(int(iterations)):
+        stages.slic_assign(rt, colour_buf, centres, labels, rows, cols, channels, colours,
+                           grid.cells, *weights, summed)
+        stages.slic_update(rt, colour_buf, labels, windows, centres, partials, cols, channels,
+                           colours, count, strips, strip)
+    stages.slic_assign(rt, colour_buf, centres, labels, rows, cols, channels, colours,
+                       grid.cells, *weights, summed)
+    labels = stages.from_device(rt, labels, (rows, cols), np.int32)
+    return connected_regions(labels, MIN_REGION_SHARE * float(segment_size) ** 2)
+
+
+def connected_regions(labels: np.ndarray, min_size: float) -> np.ndarray:
+    """Labels with every region 4-connected and, where it has a neighbour, at least
+    `min_size` px: each piece is its own region, and one below `min_size` joins
+    its largest neighbour (of equal sizes, the one whose first pixel comes first
+    in raster order) where that is larger, or as large and first.  Numbered from
+    0 in the raster order of their first pixels."""
+    from skimage.measure import label as connected
+
+    pieces = _raster_numbered(connected(labels, background=-1, connectivity=1))
+    while True:
+        count = int(pieces.max()) + 1
+        # Touching pieces, both ways, as one int64 a * count + b (np.unique is
+        # many times faster on a 1-D array than on rows).
+        left, right = pieces[:, :-1].ravel(), pieces[:, 1:].ravel()
+        top, bottom = pieces[:-1, :].ravel(), pieces[1:, :].ravel()
+        a = np.concatenate([left, top, right, bottom]).astype(np.int64)
+        b = np.concatenate([right, bottom, left, top]).astype(np.int64)
+        pairs = np.unique((a * count + b)[a != b])
+        piece, other = pairs // count, pairs % count
+        size = np.bincount(pieces.ravel(), minlength=count)
+        # A strict order, size then raster order, on which a piece joins only a
+        # greater one: merges never form a cycle.
+        rank = size.astype(np.int64) * (count + 1) + (count - np.arange(count))
+        small = size[piece] < min_size
+        piece, other = piece[small], other[small]
+        order = np.lexsort((rank[other], piece))
+        piece, other = piece[order], other[order]
+        last = np.r_[piece[1:] != piece[:-1], True] if piece.size else piece.astype(bool)
+        piece, target = piece[last], other[last]
+        joins = rank[target] > rank[piece]
+        if not joins.any():
+            return pieces
+        parent = np.arange(count)
+        parent[piece[joins]] = target[joins]
+        while True:  # follow chains of joins to their ends
+            grand = parent[parent]
+            if np.array_equal(grand, parent):
+                break
+            parent = grand
+        pieces = _raster_numbered(parent[pieces])
+
+
+def _raster_numbered(labels: np.ndarray) -> np.ndarray:
+    """`labels` renumbered 0, 1, ... in the raster order of each label's first pixel."""
+    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    renumber = np.empty(len(first), np.int32)
+    renumber[np.argsort(first, kind="stable")] = np.arange(len(first), dtype=np.int32)
+    return renumber[inverse].reshape(labels.shape)
 
 
 def region_parameters(labels, *, seed, params: WarpParams = WarpParams()):
@@ -312,13 +473,14 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     check_lattice_fits(rt, rows, cols, "the warp")
     _check_fits(rt, rows, cols, colour.shape[2], 1, np.float32)
     given_labels = labels is not None
-    if labels is None:
-        with warnings.catch_warnings():  # the image's checks warned above, once
-            warnings.filterwarnings("ignore", r".* holds floats that are whole numbers")
-            labels = segment(image, segment_size=settings.segment_size,
-                             compactness=settings.compactness)
-    else:
+    if given_labels:
         labels = _check_labels(labels, rows, cols)
+    # Premultiplied alpha, see docs/DESIGN.md; `bounds` is the straight colour's range.
+    bounds = premultiply(colour) if has_alpha(colour.shape[2]) else None
+    colour_buf = stages.to_device(rt, colour)
+    if not given_labels:
+        labels = segment_on_device(rt, colour_buf, colour, settings.segment_size,
+                                   settings.compactness)
     if settings.strength > 0 and labels.size and min(rows, cols) < 2:
         # A lattice needs 2 x 2 nodes to draw (as in upsample): the picture is kept.
         warnings.warn(f"warp: a {cols}x{rows} image is one pixel high or wide, so nothing "
@@ -336,9 +498,6 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
             advice = "the image is too small for two regions"
         warnings.warn(f"warp: the {cols}x{rows} image is one region, so nothing moves; {advice}",
                       UserWarning, stacklevel=2)
-    # Premultiplied alpha, see docs/DESIGN.md; `bounds` is the straight colour's range.
-    bounds = premultiply(colour) if has_alpha(colour.shape[2]) else None
-    colour_buf = stages.to_device(rt, colour)
     if picture is None:
         moved, moved_buf = colour, colour_buf
     else:
