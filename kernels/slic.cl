@@ -23,14 +23,12 @@
 // window's first row and column (small, so float keeps them exact), colours.
 #define PARTIAL (3 + COLOURS)
 
-inline int cell_of(const int index, const int cells, const int size)
-{
-    return (int)(((long)index * cells) / size);
-}
-
 // colour_weight = 255 (d_rgb on 0-255 from 0-1 colours); spatial_weight = m / S.
+// cell_index: the grid row of every image row, then the grid column of every
+// image column (a table: integer division does not vectorise on PoCL).
 __kernel void slic_assign(__global const float *colour,
                           __global const float *centres,
+                          __global const int *cell_index,
                           __global int *labels,
                           const int rows, const int cols,
                           const int cell_rows, const int cell_cols,
@@ -40,8 +38,8 @@ __kernel void slic_assign(__global const float *colour,
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
     const int pixel = row * cols + col;
-    const int home_r = cell_of(row, cell_rows, rows);
-    const int home_c = cell_of(col, cell_cols, cols);
+    const int home_r = cell_index[row];
+    const int home_c = cell_index[rows + col];
     // The pixel's colour in scalars: private arrays keep PoCL from vectorising.
     const float c0 = colour[pixel * CHANNELS];
 #if COLOURS == 3

@@ -100,6 +100,10 @@ def _add_lattice_options(parser):
     parser.add_argument("--segment-size", type=float, default=40.0,
                         help="superpixel diameter S in px of the picture warped "
                              "(default 40; thesis 20-80)")
+    parser.add_argument("--segmenter", choices=["opencl", "scikit-image"], default="opencl",
+                        help="SLIC on the OpenCL device (default), or scikit-image's, which "
+                             "pixmig used before 2026-12-13: a seed then gives the picture "
+                             "it gave then")
     parser.add_argument("--strength", type=float, default=2.0,
                         help="spring strength gamma, 0-100 (default 2; 0 = no warp; above "
                              "about 4 slower)")
@@ -113,6 +117,13 @@ def _add_lattice_options(parser):
                         help="rounds of the filter that removes the lattice's node-scale "
                              "buckling (default 2; 0 = the thesis's lattice, which shreds "
                              "fine texture where regions swell)")
+
+
+def _segment(image, args):
+    from .warping import segment
+
+    return segment(image, segment_size=args.segment_size, backend=args.segmenter,
+                   device=args.device)
 
 
 def _lattice_options(args) -> dict:
@@ -1048,7 +1059,7 @@ def _cmd_warp(args) -> int:
     from .checks import check_seed
     from .imagefile import read_image
     from .upsample import upsample
-    from .warping import new_seed, segment, warp
+    from .warping import new_seed, warp
 
     if not 1 <= args.variations <= MAX_VARIATIONS:
         raise UsageError(f"--variations must be from 1 to {MAX_VARIATIONS}, got {args.variations}")
@@ -1073,7 +1084,7 @@ def _cmd_warp(args) -> int:
                          progress=_Progress(args.input, args.quiet))
     seed = new_seed() if args.seed is None else args.seed
     labels = _while_showing_time(f"{args.input}: segments", args.quiet,
-                                 lambda: segment(image, segment_size=args.segment_size))
+                                 lambda: _segment(image, args))
     options = dict(_lattice_options(args), style=args.style,
                    watercolor_size=args.watercolor_size, labels=labels, device=args.device)
     seeds = [seed + k for k in range(args.variations)]
@@ -1143,14 +1154,14 @@ def _cmd_segments(args) -> int:
     from skimage.segmentation import find_boundaries
 
     from .imagefile import read_image
-    from .warping import segment, warp
+    from .warping import warp
 
     _check_paths(args.input, args.output)
     _check_output_size(args.input, args.output, 1, copies=2, limit=0,
                        sheet="the regions and the warp side by side")
     image = read_image(args.input)
     labels = _while_showing_time(f"{args.input}: segments", args.quiet,
-                                 lambda: segment(image, segment_size=args.segment_size))
+                                 lambda: _segment(image, args))
     marked = _as_rgb8(image)
     marked[find_boundaries(labels, mode="inner")] = (255, 0, 0)
     # The outlines moved exactly as the photo moves shows where the regions went.

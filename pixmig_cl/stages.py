@@ -262,13 +262,15 @@ def _slic_options(channels: int, colours: int, summed: bool = False) -> tuple[st
             + (("-DSLIC_SUM",) if summed else ()))
 
 
-def slic_assign(rt: Runtime, colour, centres, labels, rows: int, cols: int, channels: int,
+def slic_assign(rt: Runtime, colour, centres, cell_index, labels, rows: int, cols: int,
+                channels: int,
                 colours: int, cells: tuple[int, int], colour_weight: float,
                 spatial_weight: float, summed: bool = False):
-    """Label every pixel with its nearest centre (kernels/slic.cl); `summed` adds the
-    colour and spatial terms (Eq. 5.1) where the default adds them in quadrature."""
+    """Label every pixel with its nearest centre (kernels/slic.cl); `cell_index` holds
+    the grid row of each row, then the grid column of each column; `summed` adds
+    the colour and spatial terms (Eq. 5.1) where the default adds them in quadrature."""
     rt.kernel("slic.cl", "slic_assign", _slic_options(channels, colours, summed))(
-        rt.queue, *launch(rt, cols, rows), colour, centres, labels, np.int32(rows),
+        rt.queue, *launch(rt, cols, rows), colour, centres, cell_index, labels, np.int32(rows),
         np.int32(cols), np.int32(cells[0]), np.int32(cells[1]), np.float32(colour_weight),
         np.float32(spatial_weight))
     return labels

@@ -194,6 +194,12 @@ class SlicGrid:
                            axis=-1).reshape(-1, 4).astype(np.int32)
         return cls(cells, row_edges, col_edges, windows)
 
+    def cell_index(self) -> np.ndarray:
+        """The grid row of every image row, then the grid column of every column."""
+        return np.concatenate([np.repeat(np.arange(self.cells[0]), np.diff(self.row_edges)),
+                               np.repeat(np.arange(self.cells[1]), np.diff(self.col_edges))]
+                              ).astype(np.int32)
+
     def centres(self, colour: np.ndarray, colours: int) -> np.ndarray:
         """Starting centres (y, x, colours...): each cell's middle and its colour there."""
         y = (self.row_edges[:-1] + self.row_edges[1:] - 1) / 2.0
@@ -224,16 +230,17 @@ def segment_on_device(rt, colour_buf, colour: np.ndarray, segment_size: float,
     strips, strip = grid.strips(rows * cols)
     centres = stages.to_device(rt, grid.centres(colour, colours))
     windows = stages.to_device(rt, grid.windows)
+    cell_index = stages.to_device(rt, grid.cell_index())
     partials = stages.empty(rt, count * strips * (3 + colours) * 4)
     labels = stages.empty(rt, rows * cols * 4)
     weights = (255.0, float(compactness) / float(segment_size))
     for _ in range(int(iterations)):
-        stages.slic_assign(rt, colour_buf, centres, labels, rows, cols, channels, colours,
-                           grid.cells, *weights, summed)
+        stages.slic_assign(rt, colour_buf, centres, cell_index, labels, rows, cols, channels,
+                           colours, grid.cells, *weights, summed)
         stages.slic_update(rt, colour_buf, labels, windows, centres, partials, cols, channels,
                            colours, count, strips, strip)
-    stages.slic_assign(rt, colour_buf, centres, labels, rows, cols, channels, colours,
-                       grid.cells, *weights, summed)
+    stages.slic_assign(rt, colour_buf, centres, cell_index, labels, rows, cols, channels,
+                       colours, grid.cells, *weights, summed)
     labels = stages.from_device(rt, labels, (rows, cols), np.int32)
     return connected_regions(labels, MIN_REGION_SHARE * float(segment_size) ** 2)
 
@@ -249,14 +256,7 @@ def connected_regions(labels: np.ndarray, min_size: float) -> np.ndarray:
     pieces = _raster_numbered(connected(labels, background=-1, connectivity=1))
     while True:
         count = int(pieces.max()) + 1
-        # Touching pieces, both ways, as one int64 a * count + b (np.unique is
-        # many times faster on a 1-D array than on rows).
-        left, right = pieces[:, :-1].ravel(), pieces[:, 1:].ravel()
-        top, bottom = pieces[:-1, :].ravel(), pieces[1:, :].ravel()
-        a = np.concatenate([left, top, right, bottom]).astype(np.int64)
-        b = np.concatenate([right, bottom, left, top]).astype(np.int64)
-        pairs = np.unique((a * count + b)[a != b])
-        piece, other = pairs // count, pairs % count
+        piece, other = _touching(pieces, count)
         size = np.bincount(pieces.ravel(), minlength=count)
         # A strict order, size then raster order, on which a piece joins only a
         # greater one: merges never form a cycle.
@@ -280,12 +280,30 @@ def connected_regions(labels: np.ndarray, min_size: float) -> np.ndarray:
         pieces = _raster_numbered(parent[pieces])
 
 
+def _touching(pieces: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """(piece, other): every ordered pair of 4-neighbouring pieces, once."""
+    across = pieces[:, :-1] != pieces[:, 1:]
+    down = pieces[:-1, :] != pieces[1:, :]
+    a = np.concatenate([pieces[:, :-1][across], pieces[:-1, :][down]]).astype(np.int64)
+    b = np.concatenate([pieces[:, 1:][across], pieces[1:, :][down]]).astype(np.int64)
+    # One int64 a * count + b a pair: np.unique is many times faster on 1-D.
+    pairs = np.unique(np.concatenate([a * count + b, b * count + a]))
+    return pairs // count, pairs % count
+
+
 def _raster_numbered(labels: np.ndarray) -> np.ndarray:
-    """`labels` renumbered 0, 1, ... in the raster order of each label's first pixel."""
-    _, first, inverse = np.unique(labels, return_index=True, return_inverse=True)
-    renumber = np.empty(len(first), np.int32)
-    renumber[np.argsort(first, kind="stable")] = np.arange(len(first), dtype=np.int32)
-    return renumber[inverse].reshape(labels.shape)
+    """`labels` renumbered 0, 1, ... in the raster order of each label's first pixel.
+
+    A label's first pixel differs from its left and upper neighbours (both come
+    before it), so only such pixels are searched."""
+    first_candidate = np.ones(labels.shape, bool)
+    first_candidate[:, 1:] = labels[:, 1:] != labels[:, :-1]
+    first_candidate[1:, :] &= labels[1:, :] != labels[:-1, :]
+    at = np.flatnonzero(first_candidate)
+    values, first = np.unique(labels.ravel()[at], return_index=True)
+    renumber = np.zeros(int(values.max()) + 1 if values.size else 1, np.int32)
+    renumber[values[np.argsort(first, kind="stable")]] = np.arange(len(values), dtype=np.int32)
+    return renumber[labels]
 
 
 def region_parameters(labels, *, seed, params: WarpParams = WarpParams()):

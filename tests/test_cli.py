@@ -204,6 +204,30 @@ def test_warp_is_reproducible_from_the_printed_seed(tmp_path, blocks, capsys):
     assert read_image(tmp_path / "a.png").shape == image.shape
 
 
+def test_warp_segmenter_scikit_image_gives_the_old_regions(tmp_path, capsys):
+    """--segmenter scikit-image warps with scikit-image's SLIC, as pixmig did before;
+    the default is the OpenCL SLIC (the same as the API's)."""
+    from skimage.data import chelsea
+
+    import pixmig_cl
+
+    image = np.ascontiguousarray(chelsea()[100:160, 150:230])
+    path = tmp_path / "fur.png"
+    write_image(path, image)
+    assert not np.array_equal(pixmig_cl.segment(image, segment_size=20),
+                              pixmig_cl.segment(image, segment_size=20, backend="scikit-image"))
+    pictures = {}
+    for segmenter in ("opencl", "scikit-image"):
+        out = tmp_path / f"{segmenter}.png"
+        assert run(["warp", path, out, "--segment-size", "20", "--seed", "3", "--style", "none",
+                    "--segmenter", segmenter, "-q"], capsys)[0] == 0
+        pictures[segmenter] = read_image(out)
+        labels = pixmig_cl.segment(image, segment_size=20, backend=segmenter)
+        want = pixmig_cl.warp(image, seed=3, segment_size=20, style="none", labels=labels)
+        np.testing.assert_array_equal(pictures[segmenter], want)
+    assert not np.array_equal(pictures["opencl"], pictures["scikit-image"])
+
+
 def test_warp_variations_make_a_labelled_sheet(tmp_path, blocks, capsys):
     path, image = blocks
     out = tmp_path / "sheet.png"

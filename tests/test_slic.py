@@ -21,14 +21,14 @@ def _pictures(rng, rows, cols, channels):
         yield name, np.ascontiguousarray(grey, np.float32).reshape(rows, cols, channels)
 
 
-def _device_assign(rt, colour, centres, cells, spatial_weight, summed):
+def _device_assign(rt, colour, centres, grid, spatial_weight, summed):
     rows, cols, channels = colour.shape
     colours = centres.shape[1] - 2
     labels = stages.empty(rt, rows * cols * 4)
     stages.slic_assign(rt, stages.to_device(rt, colour),
-                       stages.to_device(rt, np.ascontiguousarray(centres, np.float32)), labels,
-                       rows, cols, channels, colours, cells, COLOUR_WEIGHT, spatial_weight,
-                       summed)
+                       stages.to_device(rt, np.ascontiguousarray(centres, np.float32)),
+                       stages.to_device(rt, grid.cell_index()), labels, rows, cols, channels,
+                       colours, grid.cells, COLOUR_WEIGHT, spatial_weight, summed)
     return stages.from_device(rt, labels, (rows, cols), np.int32)
 
 
@@ -59,7 +59,7 @@ def test_assign_matches_reference(rt, rng, channels, colours, summed):
         centres[:, :2] += rng.uniform(-3, 3, (len(centres), 2))
         centres[:, 2:] = rng.random((len(centres), colours))
         for spatial_weight in (150.0 / segment, 5.0):
-            got = _device_assign(rt, colour, centres, grid.cells, spatial_weight, summed)
+            got = _device_assign(rt, colour, centres, grid, spatial_weight, summed)
             want = ref.assign(colour, centres, grid.cells, COLOUR_WEIGHT, spatial_weight,
                               summed)
             assert np.mean(got == want) > 0.99, name
@@ -113,10 +113,14 @@ def test_windows_hold_every_candidate_member():
             for k in ref.candidates(row, col, rows, cols, grid.cells):
                 r0, r1, c0, c1 = grid.windows[k]
                 assert r0 <= row < r1 and c0 <= col < c1
-    # cells as the kernels compute them
+    # the kernels' table of cells against the reference's row * cells // rows
+    index = grid.cell_index()
     for row in range(rows):
         i = ref.cell_of(row, grid.cells[0], rows)
-        assert grid.row_edges[i] <= row < grid.row_edges[i + 1]
+        assert index[row] == i and grid.row_edges[i] <= row < grid.row_edges[i + 1]
+    for col in range(cols):
+        j = ref.cell_of(col, grid.cells[1], cols)
+        assert index[rows + col] == j and grid.col_edges[j] <= col < grid.col_edges[j + 1]
 
 
 @pytest.mark.parametrize("summed", [False, True], ids=["quadrature", "sum"])

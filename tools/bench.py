@@ -170,9 +170,11 @@ def warp_times(pixmig_cl, device, repeats):
     warping = importlib.import_module("pixmig_cl.warping")
     painterly = importlib.import_module("pixmig_cl.painterly")
     photo = np.rint(resize(data.chelsea(), (560, 896), anti_aliasing=True) * 255).astype(np.uint8)
-    labels = warping.segment(photo)
+    labels = warping.segment(photo, device=device)
     parts = [
-        ("segmentation (scikit-image SLIC)", lambda: warping.segment(photo)),
+        ("segmentation (pixmig's OpenCL SLIC)", lambda: warping.segment(photo, device=device)),
+        ("segmentation (scikit-image SLIC, the old default)",
+         lambda: warping.segment(photo, backend="scikit-image")),
         ("springs + relaxation + interpolation",
          lambda: warping.warp(photo, seed=1, style="none", labels=labels, device=device)),
         ("watercolor filter", lambda: painterly.watercolor(photo, device=device)),
