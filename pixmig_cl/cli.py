@@ -104,6 +104,10 @@ def _add_lattice_options(parser):
                         help="SLIC on the OpenCL device (default), or scikit-image's, which "
                              "pixmig used before 2026-12-13: a seed then gives the picture "
                              "it gave then")
+    parser.add_argument("--slic-distance", choices=["quadrature", "sum"], default="quadrature",
+                        help="how SLIC combines colour and place: in quadrature as Achanta "
+                             "et al. (default, compact regions), or added as the thesis's "
+                             "Eq. 5.1 (boundaries follow texture more; opencl only)")
     parser.add_argument("--strength", type=float, default=2.0,
                         help="spring strength gamma, 0-100 (default 2; 0 = no warp; above "
                              "about 4 slower)")
@@ -119,11 +123,17 @@ def _add_lattice_options(parser):
                              "fine texture where regions swell)")
 
 
+def _check_segmenter(args) -> None:
+    if args.segmenter == "scikit-image" and args.slic_distance != "quadrature":
+        raise UsageError(f"--slic-distance {args.slic_distance} needs --segmenter opencl "
+                         f"(scikit-image's SLIC adds the terms in quadrature only)")
+
+
 def _segment(image, args):
     from .warping import segment
 
-    return segment(image, segment_size=args.segment_size, backend=args.segmenter,
-                   device=args.device)
+    return segment(image, segment_size=args.segment_size, distance=args.slic_distance,
+                   backend=args.segmenter, device=args.device)
 
 
 def _lattice_options(args) -> dict:
@@ -1061,6 +1071,7 @@ def _cmd_warp(args) -> int:
     from .upsample import upsample
     from .warping import new_seed, warp
 
+    _check_segmenter(args)
     if not 1 <= args.variations <= MAX_VARIATIONS:
         raise UsageError(f"--variations must be from 1 to {MAX_VARIATIONS}, got {args.variations}")
     if args.seed is not None:
@@ -1156,6 +1167,7 @@ def _cmd_segments(args) -> int:
     from .imagefile import read_image
     from .warping import warp
 
+    _check_segmenter(args)
     _check_paths(args.input, args.output)
     _check_output_size(args.input, args.output, 1, copies=2, limit=0,
                        sheet="the regions and the warp side by side")

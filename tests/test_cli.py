@@ -226,6 +226,12 @@ def test_warp_segmenter_scikit_image_gives_the_old_regions(tmp_path, capsys):
         want = pixmig_cl.warp(image, seed=3, segment_size=20, style="none", labels=labels)
         np.testing.assert_array_equal(pictures[segmenter], want)
     assert not np.array_equal(pictures["opencl"], pictures["scikit-image"])
+    out = tmp_path / "sum.png"
+    assert run(["warp", path, out, "--segment-size", "20", "--seed", "3", "--style", "none",
+                "--slic-distance", "sum", "-q"], capsys)[0] == 0
+    labels = pixmig_cl.segment(image, segment_size=20, distance="sum")
+    np.testing.assert_array_equal(read_image(out), pixmig_cl.warp(
+        image, seed=3, segment_size=20, style="none", labels=labels))
 
 
 def test_warp_variations_make_a_labelled_sheet(tmp_path, blocks, capsys):
@@ -271,6 +277,10 @@ def test_warp_unknown_style_is_a_usage_error(tmp_path, blocks, capsys):
     (["warp", "{in}", "{out}", "--segment-size", "0"], "--segment-size must"),
     (["warp", "{in}", "{out}", "--seed", "-1"], "--seed must be an integer between 0"),
     (["warp", "{in}", "{out}", "--seed", str(2**32 - 1), "--variations", "2"], "--variations"),
+    (["warp", "{in}", "{out}", "--slic-distance", "sum", "--segmenter", "scikit-image"],
+     "--slic-distance sum needs --segmenter opencl"),
+    (["segments", "{in}", "{out}", "--slic-distance", "sum", "--segmenter", "scikit-image"],
+     "--slic-distance sum needs --segmenter opencl"),
 ])
 def test_warp_bad_values_exit_2(tmp_path, blocks, capsys, argv, needle):
     path, _ = blocks

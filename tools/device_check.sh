@@ -59,7 +59,8 @@ timeout -k 10 "$TESTS" "$PY" -m pytest -q -p no:cacheprovider --durations=15 \
     tests/test_sobel.py tests/test_springs.py tests/test_forces.py tests/test_interpolate.py \
     tests/test_resample.py tests/test_subpixel.py tests/test_freedom.py \
     tests/test_backproject.py tests/test_roundup.py tests/test_geodesic.py \
-    tests/test_watercolor.py tests/test_enrich.py tests/test_warp.py tests/test_tiling.py \
+    tests/test_watercolor.py tests/test_enrich.py tests/test_warp.py tests/test_slic.py \
+    tests/test_tiling.py \
     tests/test_end_to_end.py tests/test_quality_election.py tests/test_runtime.py \
     > "$OUT/tests-gpu.txt" 2>&1
 tests=$?
@@ -72,13 +73,13 @@ grep -E "^(FAILED|ERROR)" "$OUT/tests-gpu.txt" | head -20
 bench=0
 for device in "$DEVICE" cpu; do
     timeout -k 10 "$BENCH" "$PY" tools/bench.py --device "$device" --scales 8 \
-        --methods migrate bicubic --repeats 3 --no-stages --markdown \
+        --methods migrate bicubic --repeats 3 --no-stages --warp --markdown \
         > "$OUT/bench-$device.md" 2>&1
     status=$?
     echo "bench on $device: exit $status"
     [ "$status" = 0 ] || bench=$status
 done
-grep -h "^| migrate\|^| bicubic" "$OUT"/bench-*.md
+grep -h "^| migrate\|^| bicubic\|^| segmentation\|^| total" "$OUT"/bench-*.md
 # Non-zero when anything failed: the tests first, then the benchmarks.
 if [ "$tests" != 0 ]; then exit "$tests"; fi
 exit "$bench"

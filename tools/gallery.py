@@ -18,7 +18,10 @@ figure is exactly what the command shown in the README writes:
   (``chelsea``, ``warp(seed=7)``, default watercolor);
 * ``thesis``: ``thesis-vs-default-NAME.jpg`` -- the photo downsampled 4x, then
   ``pixmig compare small.png --scale 8 --methods bicubic,thesis,migrate``
-  (the thesis's method, ``--preset thesis``, beside the default).
+  (the thesis's method, ``--preset thesis``, beside the default);
+* ``segments``: ``slic-chelsea.jpg`` -- ``pixmig segments chelsea.png
+  --segment-size 30 --seed 7`` of ``chelsea()[40:240, 90:390]`` with ``--segmenter scikit-image``, the default
+  and ``--slic-distance sum``, one sheet a row.
 
     python tools/gallery.py                       # every figure into docs/images/
     python tools/gallery.py --only compare        # just the comparison sheets
@@ -50,6 +53,8 @@ SCALE = 8               # small input -> figure
 COMPARE_PHOTOS = ("astronaut", "chelsea", "coffee")
 THESIS_PHOTOS = ("astronaut", "chelsea")
 ENRICH_CROP = np.s_[20:276, 130:386]  # astronaut's face; 256x256 -> 64x64
+SEGMENT_SIZE = 30     # the segments figure's superpixel diameter
+SEGMENTS_CROP = np.s_[40:240, 90:390]  # chelsea's face, 300x200
 MAX_BYTES = 300_000
 
 
@@ -115,13 +120,33 @@ def make_warp(out_dir: Path, work: Path, device) -> list[Path]:
     return [target]
 
 
+def make_segments(out_dir: Path, work: Path, device) -> list[Path]:
+    from skimage import data
+
+    source = work / "chelsea.png"
+    write_image(source, data.chelsea()[SEGMENTS_CROP])
+    rows = []
+    for stem, options in (("scikit-image", ["--segmenter", "scikit-image"]),
+                          ("quadrature", []), ("sum", ["--slic-distance", "sum"])):
+        sheet = work / f"segments-{stem}.png"
+        pixmig("segments", source, sheet, "--segment-size", SEGMENT_SIZE, "--seed", 7, "-q",
+               *options, *device)
+        rows.append(read_image(sheet))
+    target = out_dir / "slic-chelsea.jpg"
+    write_image(target, contact_sheet(
+        rows, ["--segmenter scikit-image (before 2026-12-13)",
+               "--segmenter opencl (default): quadrature, as Achanta et al.",
+               "--slic-distance sum: Eq. 5.1 as written"], 1))
+    return [target]
+
+
 def make_thesis(out_dir: Path, work: Path, device) -> list[Path]:
     return _compare_sheets(out_dir, work, device, THESIS_PHOTOS, "thesis-vs-default",
                            ("--methods", "bicubic,thesis,migrate"))
 
 
 FIGURES = {"compare": make_compare, "enrich": make_enrich, "warp": make_warp,
-           "thesis": make_thesis}
+           "thesis": make_thesis, "segments": make_segments}
 
 
 def main(argv=None) -> int:
