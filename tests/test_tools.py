@@ -66,3 +66,32 @@ def test_migrate_plus_examples_pastes_ff_detail_onto_its_base(rng):
     other = rng.random((12, 13, 1))
     np.testing.assert_allclose(mff.ff_step_base(image, 12, 13, other, gain=0.5) - other,
                                0.5 * (plain - low), atol=1e-12)
+
+
+def test_prior_tradeoff_projects_exactly_onto_the_data_and_keeps_flat_flat(rng):
+    """tools/prior_tradeoff.py (issue 6's TV / hyper-Laplacian figures): its projection
+    makes any picture area-downsample to the source, grad and div are adjoint, and
+    neither prior invents anything on a flat input."""
+    import _scenes as sc
+    import prior_tradeoff as pt
+
+    source = rng.random((5, 6, 3))
+    x = rng.random((40, 48, 3))
+    np.testing.assert_allclose(sc.area_downsample(pt.project(x, source), 8), source, atol=1e-9)
+    np.testing.assert_allclose(pt.area_down(pt.null_part(x)), 0, atol=1e-12)
+    py, px = rng.random((2, 40, 48, 3))
+    gy, gx = pt.grad(x)
+    assert abs((gy * py + gx * px).sum() + (x * pt.div(py, px)).sum()) < 1e-9
+    tv = pt.tv_chambolle_pock(x, source, 50)[50]
+    np.testing.assert_allclose(sc.area_downsample(tv, 8), source, atol=1e-9)
+    assert pt.tv(tv) < pt.tv(pt.project(x, source))
+    hl = pt.hyper_laplacian(x, source, 0.5, outer=3, inner=10)[3]
+    np.testing.assert_allclose(sc.area_downsample(hl, 8), source, atol=1e-9)
+    assert pt.hl_energy(hl, 0.5) < pt.hl_energy(pt.project(x, source), 0.5)
+    flat = np.full((5, 6, 3), 0.3)
+    noisy = 0.3 + pt.null_part(0.01 * rng.standard_normal((40, 48, 3)))
+    for result in (pt.tv_chambolle_pock(np.full((40, 48, 3), 0.3), flat, 20)[20],
+                   pt.hyper_laplacian(np.full((40, 48, 3), 0.3), flat, 0.8, outer=2)[2],
+                   pt.gradient_profile(np.full((40, 48, 3), 0.3), flat, 1.0)):
+        np.testing.assert_allclose(result, 0.3, atol=1e-9)
+    assert np.abs(pt.tv_chambolle_pock(noisy, flat, 2000)[2000] - 0.3).max() < 1e-3
