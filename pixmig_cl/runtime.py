@@ -19,6 +19,7 @@ import stat
 import sys
 import tempfile
 import threading
+import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -319,6 +320,10 @@ def _keeping_sigterm_handler():
                 signal.signal(sig, handler)
 
 
+#: The longest sleep between two looks at the queue in `Runtime.finish`.
+FINISH_POLL_S = 0.01
+
+
 class Runtime:
     """One context and queue, with its program and kernel caches."""
 
@@ -389,6 +394,22 @@ class Runtime:
 
     def max_alloc(self) -> int:
         return int(self.device.max_mem_alloc_size)
+
+    def finish(self) -> None:
+        """Wait until the queue's work is done, as ``queue.finish()``, but stoppable.
+
+        A blocking OpenCL call holds the interpreter until it returns, so a
+        Ctrl-C or SIGTERM would wait for a whole tile (seconds).  Polling a
+        marker instead lets Python's signal handlers run every few ms.
+        """
+        cl = _cl()
+        marker = cl.enqueue_marker(self.queue)
+        self.queue.flush()
+        delay = 0.0002
+        # COMPLETE is 0; an error is negative, and the blocking call after this raises it.
+        while marker.command_execution_status > cl.command_execution_status.COMPLETE:
+            time.sleep(delay)
+            delay = min(2 * delay, FINISH_POLL_S)
 
 
 def kernel_source(filename: str) -> str:

@@ -54,6 +54,7 @@ def from_device(rt: Runtime, buffer, shape, dtype) -> np.ndarray:
     cl = _cl()
     host = np.empty(shape, dtype)
     if host.size:
+        rt.finish()  # stoppable: the copy below then waits for nothing but itself
         cl.enqueue_copy(rt.queue, host, buffer)
     return host
 
@@ -80,6 +81,7 @@ def finish_host_output(rt: Runtime, buffer, host: np.ndarray) -> np.ndarray:
     """Make the device's writes to a `host_output` buffer visible in `host`."""
     cl = _cl()
     if host.size:
+        rt.finish()  # stoppable, see Runtime.finish
         mapped, _ = cl.enqueue_map_buffer(rt.queue, buffer, cl.map_flags.READ, 0, host.shape,
                                           host.dtype, is_blocking=True)
         mapped.base.release()
@@ -360,7 +362,7 @@ def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: d
             step_kernel.set_arg(index, buffer)
         # Report progress as the device gets there, not as steps are queued.
         if progress is not None and ((step + 1) % 10 == 0 or step + 1 == iterations):
-            rt.queue.finish()
+            rt.finish()
             progress(step + 1, iterations)
     return position
 

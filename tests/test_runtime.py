@@ -463,3 +463,36 @@ def test_bands_are_for_gpus_only(rt):
                             lambda queue, grid, local, *args, **kwargs: launches.append(
                                 (grid, kwargs)), (64, 1 << 20), (64, 1), (), 1 << 20)
     assert launches == [((64, 1 << 20), {})]
+
+
+def test_finish_waits_for_the_queue_yet_a_signal_stops_it(rt):
+    """Runtime.finish polls the queue, so Python's signal handlers run while the
+    device works: Ctrl-C or `timeout` stop a one-tile job at once, not when the
+    tile ends.  The queue is held by a user event; SIGALRM's handler raises."""
+    import signal
+    import time
+
+    cl = runtime._cl()
+    gate = cl.UserEvent(rt.context)
+    cl.enqueue_marker(rt.queue, wait_for=[gate])
+    rt.queue.flush()
+    safety = threading.Timer(5.0, gate.set_status, (cl.command_execution_status.COMPLETE,))
+    safety.start()  # without polling the wait would last until this opens the gate
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGALRM, stop)
+    start = time.monotonic()
+    try:
+        signal.setitimer(signal.ITIMER_REAL, 0.2)
+        with pytest.raises(KeyboardInterrupt):
+            rt.finish()
+        assert time.monotonic() - start < 2.0
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+        safety.cancel()
+        if gate.command_execution_status != cl.command_execution_status.COMPLETE:
+            gate.set_status(cl.command_execution_status.COMPLETE)
+    rt.finish()  # the gate is open: the queue drains and finish returns
