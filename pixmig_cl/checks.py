@@ -65,9 +65,16 @@ def check_int(name: str, value, *, low: int | None = None, high: int | None = No
     return value
 
 
+#: The largest value any float parameter may take: the kernels compute in
+#: float32, where products of larger ones overflow (a time step of 1e30 gave
+#: streaks and no error).
+FLOAT_PARAMETER_LIMIT = 1e6
+
+
 def check_float(name: str, value, *, low: float | None = None, high: float | None = None,
                 above: float | None = None) -> float:
-    """`value` as a finite float within [low, high], and > `above` when that is given."""
+    """`value` as a finite float within [low, high], and > `above` when that is given;
+    never above FLOAT_PARAMETER_LIMIT."""
     if not _is_number(value) or not _finite(value):
         raise ParameterError(f"{name} must be a finite number{_range(low, high, above)}, "
                              f"got {_shown(value)}")
@@ -76,6 +83,9 @@ def check_float(name: str, value, *, low: float | None = None, high: float | Non
             or (above is not None and not value > above):
         raise ParameterError(f"{name} must be a finite number{_range(low, high, above)}, "
                              f"got {value:g}")
+    if value > FLOAT_PARAMETER_LIMIT:
+        raise ParameterError(f"{name} must be at most {FLOAT_PARAMETER_LIMIT:g} (the device "
+                             f"computes in float32), got {value:g}")
     return value
 
 

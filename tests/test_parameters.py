@@ -23,6 +23,9 @@ IMAGE = np.random.default_rng(3).integers(0, 256, (8, 9, 3), dtype=np.uint8)
     (dict(rank_top=0.9), "rank_top must not exceed rank_mid"),
     (dict(mass_from_springs="yes"), "mass_from_springs must be true or false"),
     (dict(nope=1), "unknown migrate parameter(s) nope"),
+    # Beyond float32's products: a time step of 1e30 drew streaks with no error.
+    (dict(time_step=1e30), "time_step must be at most 1e+06 (the device computes in float32)"),
+    (dict(home_pull=1e308), "home_pull must be at most 1e+06"),
 ])
 def test_migrate_parameters_are_checked(params, needle):
     with pytest.raises(ParameterError) as info:
@@ -53,6 +56,7 @@ def test_scale_is_checked(scale):
     (dict(labels=np.zeros((8, 9), np.float32)), "labels must be non-negative integers"),
     (dict(labels=np.zeros((3, 3), np.int32)), "labels must have shape (8, 9)"),
     (dict(damping_typo=1), "unknown warp parameter(s) damping_typo"),
+    (dict(time_step=1e20), "time_step must be at most 1e+06"),
 ])
 def test_warp_arguments_are_checked_before_any_work(kwargs, needle):
     def progress(done, total):
