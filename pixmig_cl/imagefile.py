@@ -742,7 +742,7 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
             raise ImageFileError(f"{path}: not enough memory to decode the image") from None
         except Exception as error:  # noqa: BLE001 - every decoder has its own exception types
             raise ImageFileError(f"{path}: cannot read image ({_reason(error, fmt)})") from None
-    image = _normalise(path, np.asarray(image))
+    image = _normalise(path, np.asarray(image), notes)
     from .progress import say  # above any progress bar
 
     for note in notes:
@@ -909,7 +909,7 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
     return _read_pillow(path, limit, notes)
 
 
-def _normalise(path, image: np.ndarray) -> np.ndarray:
+def _normalise(path, image: np.ndarray, notes=None) -> np.ndarray:
     if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
         raise ImageFileError(f"{path}: not a single 2-D image (shape {image.shape})")
     if image.size == 0:
@@ -932,6 +932,13 @@ def _normalise(path, image: np.ndarray) -> np.ndarray:
                                  f"float32); {_HOW_TO_FIX_FLOATS}")
     elif image.dtype not in (np.uint8, np.uint16):
         if image.dtype.kind in "iu" and image.min() >= 0 and image.max() <= 65535:
+            # 16-bit samples in a wider container (some scientific writers): read
+            # on the 16-bit scale, and said so, since 0-250 then reads nearly black.
+            if notes is not None:
+                notes.append(f"{image.dtype.itemsize * 8}-bit integer samples "
+                             f"({image.min()} to {image.max()}) read on the 16-bit scale "
+                             f"(0-65535 = black to white); convert the file to 8- or "
+                             f"16-bit if that is not its scale")
             image = image.astype(np.uint16)
         else:
             raise ImageFileError(f"{path}: unsupported sample type {image.dtype} (values "

@@ -779,3 +779,21 @@ def test_a_batch_output_that_links_to_another_input_is_refused(tmp_path, rng, ca
                         "--overwrite"], capsys)
     assert code == 2 and "is a link to the input" in err, err
     assert (inputs / "b.png").read_bytes() == before and not (out / "b.png").exists()
+
+
+def test_wide_integer_tiffs_say_they_are_read_on_the_16_bit_scale(tmp_path, rng, capsys):
+    """32-bit samples within 0-65535 are read as 16-bit, and a note says so (values
+    0-250 then read nearly black); negative or larger ones are refused."""
+    import tifffile
+
+    small = rng.integers(0, 251, (6, 7, 3)).astype(np.uint32)
+    tifffile.imwrite(tmp_path / "u32.tif", small, photometric="rgb")
+    image = read_image(tmp_path / "u32.tif")
+    assert image.dtype == np.uint16
+    np.testing.assert_array_equal(image, small)
+    err = capsys.readouterr().err
+    assert (f"32-bit integer samples ({small.min()} to {small.max()}) read on the 16-bit "
+            f"scale") in err, err
+    tifffile.imwrite(tmp_path / "i32.tif", small.astype(np.int32) - 5, photometric="rgb")
+    with pytest.raises(imagefile.ImageFileError, match="unsupported sample type int32"):
+        read_image(tmp_path / "i32.tif")
