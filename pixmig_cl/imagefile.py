@@ -9,6 +9,7 @@ import io
 import logging
 import os
 import re
+import stat
 import struct
 import tempfile
 import threading
@@ -1008,8 +1009,9 @@ def _atomic_write(path: Path, write) -> Path:
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
-        # mkstemp creates the file 0600; give it the mode a plain open() would.
-        os.chmod(temp_name, 0o666 & ~_umask())
+        # mkstemp creates the file 0600: give it the replaced file's mode, as cp
+        # keeps it (a private 0600 result stays private), else a plain open()'s.
+        os.chmod(temp_name, _kept_mode(path))
         os.replace(temp_name, path)
     except BaseException as error:
         try:
@@ -1020,6 +1022,16 @@ def _atomic_write(path: Path, write) -> Path:
             raise _write_error(path, error) from None
         raise
     return path
+
+
+def _kept_mode(path: Path) -> int:
+    """The permission bits of the file `path` replaces, or those a new file gets."""
+    try:
+        existing = os.stat(path)
+    except OSError:
+        return 0o666 & ~_umask()
+    return stat.S_IMODE(existing.st_mode) if stat.S_ISREG(existing.st_mode) \
+        else 0o666 & ~_umask()
 
 
 _NAME_MAX = 255  # bytes in a file name on the common file systems

@@ -318,6 +318,16 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     assert (out.stat().st_mode & 0o777) == (0o666 & ~mask)
 
 
+@pytest.mark.parametrize("mode", [0o600, 0o640, 0o755])
+def test_a_replaced_output_keeps_its_permissions(tmp_path, mode):
+    """As cp does: a private result stays private when it is written again."""
+    out = write_image(tmp_path / "p.png", np.zeros((3, 3), np.uint8))
+    out.chmod(mode)
+    write_image(out, np.full((3, 3), 9, np.uint8))
+    assert (out.stat().st_mode & 0o7777) == mode
+    assert read_image(out)[0, 0] == 9
+
+
 def test_enrich_command_and_option(tmp_path, photo, capsys):
     path, image = photo
     assert run(["enrich", path, tmp_path / "e.png", "--textures", "noise,canvas,paper",
