@@ -76,10 +76,14 @@ inline int tile_index(const int at, const int size, const int mirrored)
 }
 
 // row0: the image's first row in the whole picture (bands of one picture).
+// Colours are clamped to [low, high]: the picture's own range, widened to 0-1,
+// so the texture cannot push an in-range float image out of 0-1 (integer
+// outputs saturate there anyway).
 __kernel void enrich(__global const float *colour, __global float *output,
                      __global const float *tiles, __global const int4 *layout,
                      __global const float *means, const int rows, const int cols,
-                     const int m, const float range, const float scale, const int row0)
+                     const int m, const float range, const float scale, const int row0,
+                     const float low, const float high)
 {
     const int col = get_global_id(0);
     const int row = get_global_id(1);
@@ -114,7 +118,7 @@ __kernel void enrich(__global const float *colour, __global float *output,
     const int colours = CHANNELS;
 #endif
     for (int c = 0; c < colours; ++c)
-        output[base + c] = colour[base + c] + change;
+        output[base + c] = CLAMPF(colour[base + c] + change, low, high);
 }
 
 // ---- Generated textures --------------------------------------------------------

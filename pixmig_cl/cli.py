@@ -557,13 +557,16 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
         bands = job.bands(progress=_Progress(str(input_path), quiet),
                           tile_progress=_Progress(str(input_path), quiet, "tiles"))
         if args.textures:
-            from .enrichment import enrich
+            from .enrichment import colour_range, enrich
 
             names = _texture_list(args.textures)
             strength = 0.5 if args.enrich_strength is None else args.enrich_strength
             seed = 0 if args.enrich_seed is None else args.enrich_seed
+            # One clamp range for every band (the input's, widened to 0-1): no seams.
+            value_range = (colour_range(np.asarray(image, np.float32)) if image.dtype.kind == "f"
+                           else (0.0, 1.0))
             bands = ((row, enrich(band, textures=names, strength=strength, seed=seed,
-                                  device=device, row_offset=row))
+                                  device=device, row_offset=row, value_range=value_range))
                      for row, band in bands)
         dtype = job.dtype
         if args.depth:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_float, check_int, check_seed
+from .checks import FLOAT_PARAMETER_LIMIT, ParameterError, check_float, check_int, check_seed
 from .imagefile import read_image
 from .runtime import Runtime, _cl, get_runtime
 from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype
@@ -216,12 +216,12 @@ def texture_weights(rt: Runtime, colour_buffer, rows: int, cols: int, channels: 
 
 def enrich_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels: int, *,
                      textures=DEFAULT_TEXTURES, strength: float = 0.5, seed: int = 0,
-                     output=None, row_offset: int = 0):
+                     output=None, row_offset: int = 0, value_range=(0.0, 1.0)):
     """`enrich` on a float32 interleaved device buffer (0-1 scale); returns a new one.
 
     `colour_buffer` is only read.  `textures` may also be a `Textures` built
-    for this runtime (to reuse its tiles).  No clipping: the store to an
-    integer type saturates.
+    for this runtime (to reuse its tiles).  Colours are clamped to
+    `value_range` (low, high).
     """
     strength = check_float("strength", strength, low=0)
     if not isinstance(textures, Textures):
@@ -232,12 +232,13 @@ def enrich_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels:
     rt.kernel(_SOURCE, "enrich", stages._channel_options(channels))(
         rt.queue, *stages.launch(rt, cols, rows), colour_buffer, output, textures.tiles,
         textures.layout, textures.means, np.int32(rows), np.int32(cols), np.int32(m),
-        np.float32(effective_range(m)), np.float32(strength / 255.0), np.int32(row_offset))
+        np.float32(effective_range(m)), np.float32(strength / 255.0), np.int32(row_offset),
+        np.float32(value_range[0]), np.float32(value_range[1]))
     return output
 
 
 def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=None,
-           row_offset=0):
+           row_offset=0, value_range=None):
     """Add arbitrary fine texture to an image (thesis section 3.2.3).
 
     A post-filter for the output of any upsampler: each pixel borrows
@@ -271,6 +272,11 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     row_offset : int, optional
         Row of `image` in a larger picture enriched band by band: the
         textures continue across bands without a seam (default 0).
+    value_range : (float, float), optional
+        The range colours are clamped to, on the 0-1 scale.  Default: the
+        image's own colour range widened to 0-1, so an in-range float image
+        stays in 0-1 and values beyond it (HDR) are kept.  Bands of one
+        picture should pass the whole picture's, as the CLI does.
 
     Returns
     -------
@@ -278,8 +284,8 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
         Same shape and dtype as `image`; alpha is untouched, and fully
         transparent pixels get colour 0, no texture (at strength 0 the image
         comes back as it was).  Integer
-        outputs round half to even and saturate; floats are not clipped
-        (float64 is computed in float32 on the device).
+        outputs round half to even and saturate; floats are clamped to
+        `value_range` (float64 is computed in float32 on the device).
 
     Notes
     -----
@@ -310,11 +316,12 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     if strength == 0:  # exactly the input, float64 included (the device is float32)
         return np.array(image, copy=True)
     rows, cols, channels = colour.shape
+    value_range = colour_range(colour) if value_range is None else _check_range(value_range)
     rt = get_runtime(device)
     _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = enrich_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
                                   textures=Textures(rt, names, seed), strength=strength,
-                                  row_offset=row_offset)
+                                  row_offset=row_offset, value_range=value_range)
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
     if grey:
         result = result[:, :, 0]
@@ -324,6 +331,26 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     if channels in (2, 4):  # alpha bit-exact for float64 too, not rounded to float32
         result[..., -1] = np.asarray(image)[..., -1]
     return result
+
+
+def colour_range(colour: np.ndarray) -> tuple[float, float]:
+    """(low, high) of a float image's colour channels (alpha left out), widened to 0-1."""
+    channels = colour.shape[-1] if colour.ndim == 3 else 1
+    colours = colour[..., : channels - 1] if channels in (2, 4) else colour
+    if colours.size == 0:
+        return 0.0, 1.0
+    return min(0.0, float(colours.min())), max(1.0, float(colours.max()))
+
+
+def _check_range(value_range) -> tuple[float, float]:
+    try:
+        low, high = value_range
+    except (TypeError, ValueError):
+        raise ParameterError(f"value_range must be a pair (low, high), got {value_range!r}") \
+            from None
+    low = check_float("value_range's low", low, low=-FLOAT_PARAMETER_LIMIT)
+    high = check_float("value_range's high", high, low=low)
+    return low, high
 
 
 __all__ = ["enrich", "enrich_on_device", "load_textures", "texture_order", "texture_weights",

@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
+import pixmig_cl
 from pixmig_cl import enrichment as en
+from pixmig_cl.checks import ParameterError
 from pixmig_cl import stages
 from pixmig_cl.imagefile import write_image
 
@@ -28,10 +30,10 @@ def device_tiles(rt, names, seed):
     return textures, [textures.tile(slot) for slot in range(len(names))]
 
 
-def device_enrich(rt, colour, textures, strength):
+def device_enrich(rt, colour, textures, strength, value_range=(0.0, 1.0)):
     rows, cols, channels = colour.shape
     buf = en.enrich_on_device(rt, upload(rt, colour), rows, cols, channels,
-                              textures=textures, strength=strength)
+                              textures=textures, strength=strength, value_range=value_range)
     return stages.from_device(rt, buf, colour.shape, np.float32).astype(np.float64)
 
 
@@ -109,6 +111,38 @@ def test_enrich_matches_reference(rt, rng, tmp_path, channels):
                                    rtol=0, atol=TOL_ENRICH, err_msg=f"seed {seed}")
 
 
+@pytest.mark.parametrize("channels", [1, 4])
+def test_enrich_clamps_to_the_value_range(rt, rng, channels):
+    """Colours clamp to the range given: 0-1 for an in-range picture, a wider one
+    for HDR (the kernel against the reference, strength 8 so that many clamp)."""
+    textures, tiles = device_tiles(rt, ("noise", "canvas"), 3)
+    colour = random_image(rng, 30, 40, channels)
+    for value_range in ((0.0, 1.0), (-0.25, 1.5)):
+        hdr = colour.copy()
+        colours = channels - 1 if channels in (2, 4) else channels
+        hdr[..., :colours] = colour[..., :colours] * 1.6 - 0.2
+        want = ref.enrich(hdr, tiles, 8.0, 3, textures.mirrored, value_range)
+        got = device_enrich(rt, hdr, textures, 8.0, value_range)
+        np.testing.assert_allclose(got, want, rtol=0, atol=TOL_ENRICH)
+        assert got[..., :colours].min() >= value_range[0]
+        assert got[..., :colours].max() <= value_range[1]
+
+
+def test_public_enrich_keeps_a_float_picture_in_its_range(rng):
+    """Review finding: texture pushed an in-range float image to -0.16 .. 1.05.
+    Now a 0-1 picture stays in 0-1, and an HDR one keeps its own highs."""
+    image = rng.random((40, 50, 3)).astype(np.float32)
+    result = pixmig_cl.enrich(image, textures=("canvas", "paper"), strength=4.0)
+    assert result.min() >= 0.0 and result.max() <= 1.0
+    assert np.abs(result - image).max() > 0.01  # texture was added
+    bright = image * 2.0
+    result = pixmig_cl.enrich(bright, textures=("canvas", "paper"), strength=4.0)
+    assert result.min() >= 0.0 and result.max() <= bright.max() + 1e-6
+    assert result.max() > 1.5
+    with pytest.raises(ParameterError, match="value_range must be a pair"):
+        pixmig_cl.enrich(image, value_range=3)
+
+
 @pytest.mark.parametrize("channels", [1, 3, 4])
 def test_enrich_of_structured_images_matches_reference(rt, channels):
     """Steps, a disk, a checker and flat colour: the weights' jumps between
@@ -172,14 +206,17 @@ def test_dtype_channels_kept_and_alpha_untouched(rt, rng, dtype, channels):
         assert not np.array_equal(out[..., 0], image[..., 0])
 
 
-def test_integers_saturate_floats_are_not_clipped():
+def test_integers_saturate_floats_clamp_to_their_range():
     image = np.zeros((40, 40, 3), np.uint8)
     image[:, 20:] = 255
     out = en.enrich(image, strength=4)
     assert out[:, :20].min() == 0 and out[:, 20:].max() == 255
     assert out[:, :20].max() > 0 and out[:, 20:].min() < 255
     floats = en.enrich(image / 255.0, strength=4)
-    assert floats.min() < 0 and floats.max() > 1
+    assert floats.min() == 0 and floats.max() == 1
+    np.testing.assert_allclose(floats, out / 255.0, atol=0.5 / 255 + 1e-6)  # as 8-bit saturates
+    wide = en.enrich(image / 255.0, strength=4, value_range=(-1.0, 2.0))
+    assert wide.min() < 0 and wide.max() > 1
 
 
 def test_same_seed_same_output_other_seed_other_order(tmp_path, rng):

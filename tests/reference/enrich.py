@@ -139,9 +139,11 @@ def tiled(tile: np.ndarray, rows: int, cols: int, mirrored: bool = False) -> np.
     return np.asarray(tile, np.float64)[y % r, x % c]
 
 
-def enrich(image: np.ndarray, tiles, strength: float, seed: int, mirrored=None) -> np.ndarray:
+def enrich(image: np.ndarray, tiles, strength: float, seed: int, mirrored=None,
+           value_range=(0.0, 1.0)) -> np.ndarray:
     """Eq. 3.3 on a float (rows, cols, channels) image; `tiles` in list order,
-    `mirrored[k]` whether tile k repeats reflected (photographs and files)."""
+    `mirrored[k]` whether tile k repeats reflected (photographs and files);
+    colours clamped to `value_range`."""
     image = np.asarray(image, np.float64)
     rows, cols, channels = image.shape
     m = len(tiles)
@@ -155,6 +157,7 @@ def enrich(image: np.ndarray, tiles, strength: float, seed: int, mirrored=None) 
     out = image.copy()
     colours = channels - 1 if channels in (2, 4) else channels
     out[..., :colours] += strength * change[..., None] / 255.0
+    out[..., :colours] = np.clip(out[..., :colours], *value_range)
     if colours < channels:  # fully transparent pixels: colour 0, no texture
         out[..., :colours][image[..., -1] <= 0] = 0.0
     return out
