@@ -283,6 +283,40 @@ def _png_scan(path, wanted=(), until=b"IEND"):
                 handle.seek(length + 4, os.SEEK_CUR)
 
 
+def _png_damaged_chunk(path) -> str | None:
+    """The type of the first chunk whose CRC does not match its data, or None.
+
+    Decoders differ: Pillow refused a file for a damaged comment (tEXt) and
+    took damaged pixel data (IDAT) silently, as zlib's own check can pass.
+    A file cut short is left to the decoder, which says so.
+    """
+    with open(path, "rb") as handle:
+        handle.seek(8)
+        while True:
+            head = handle.read(8)
+            if len(head) < 8:
+                return None
+            length = int.from_bytes(head[:4], "big")
+            if length > 2**31 - 1:
+                return None
+            body = handle.read(length)
+            crc = handle.read(4)
+            if len(body) < length or len(crc) < 4:
+                return None
+            if zlib.crc32(body, zlib.crc32(head[4:])) != int.from_bytes(crc, "big"):
+                return head[4:].decode("latin-1")
+            if head[4:] == b"IEND":
+                return None
+
+
+def _check_png_chunks(path) -> None:
+    damaged = _png_damaged_chunk(path)
+    if damaged is not None:
+        what = "pixel data" if damaged == "IDAT" else "a chunk"
+        raise ImageFileError(f"{path}: damaged PNG: the CRC of {what} ({damaged}) does not "
+                             f"match; re-save it from a good copy")
+
+
 def _png_gamma_profile(path) -> tuple[bytes | None, float | None]:
     """(ICC profile equivalent to the PNG's gAMA and cHRM chunks, gAMA's gamma).
 
@@ -686,6 +720,7 @@ def _header(path: Path, fmt: str, limit: int) -> tuple[int, int]:
     if fmt == "PNG":
         width, height = _png_ihdr(path)[:2]
         _check_input_pixels(path, height, width, limit)
+        _check_png_chunks(path)
     image = _open_pillow(path, limit)
     with image:
         cols, rows = image.size
@@ -881,6 +916,7 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
     if fmt == "PNG":
         width, height, depth, colour = _png_ihdr(path)
         _check_input_pixels(path, height, width, limit)
+        _check_png_chunks(path)
         _note_png_gamma(path, notes)
         if depth == 16 and colour != 0:  # Pillow drops 16-bit colour PNGs to 8 bits
             if width == 0 or height == 0:

@@ -9,6 +9,7 @@ file right, is the reference.
 """
 
 import errno
+import re
 import io
 import os
 import struct
@@ -797,3 +798,35 @@ def test_wide_integer_tiffs_say_they_are_read_on_the_16_bit_scale(tmp_path, rng,
     tifffile.imwrite(tmp_path / "i32.tif", small.astype(np.int32) - 5, photometric="rgb")
     with pytest.raises(imagefile.ImageFileError, match="unsupported sample type int32"):
         read_image(tmp_path / "i32.tif")
+
+
+def _png_with_a_flipped_byte(path: Path, chunk: bytes, rng) -> Path:
+    """A good PNG (with a tEXt comment) whose `chunk` has one data byte flipped."""
+    from PIL import Image, PngImagePlugin
+
+    info = PngImagePlugin.PngInfo()
+    info.add_text("Comment", "hello")
+    buffer = io.BytesIO()
+    Image.fromarray(rng.integers(0, 256, (9, 11, 3), dtype=np.uint8)).save(
+        buffer, "PNG", pnginfo=info)
+    data, at = bytearray(buffer.getvalue()), 8
+    while data[at + 4:at + 8] != chunk:
+        at += 12 + int.from_bytes(data[at:at + 4], "big")
+    data[at + 8] ^= 1
+    path.write_bytes(bytes(data))
+    return path
+
+
+@pytest.mark.parametrize("chunk, what", [(b"IDAT", "pixel data (IDAT)"),
+                                         (b"tEXt", "a chunk (tEXt)")])
+def test_a_png_chunk_with_a_bad_crc_is_named(tmp_path, rng, capsys, chunk, what):
+    """Review finding: a damaged IDAT was read silently (zlib's check passed) and a
+    damaged comment gave 'not a valid PNG file'.  Both now name the chunk."""
+    path = _png_with_a_flipped_byte(tmp_path / "bad.png", chunk, rng)
+    for read in (read_image, image_size):
+        with pytest.raises(imagefile.ImageFileError, match=rf"damaged PNG: the CRC of "
+                                                          rf"{re.escape(what)} does not match"):
+            read(path)
+    code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2"], capsys)
+    assert code == 2 and "damaged PNG" in one_error_line(err)
+    assert not (tmp_path / "o.png").exists()
