@@ -245,6 +245,13 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
         from .checks import ParameterError
 
         raise ParameterError(f"device must be an index (int) or a name (str), got {spec!r}")
+    elif spec is not None and not spec.strip():
+        from .checks import ParameterError
+
+        # Not the default device: an empty --device is more likely a script's unset
+        # variable than a choice (an empty PIXMIG_DEVICE, though, counts as unset).
+        raise ParameterError("device must name a device (an index, gpu or cpu, or part of "
+                             "its name: see `pixmig devices`), got an empty string")
     for origin, candidate in (("device ", spec),
                               ("PIXMIG_DEVICE=", os.environ.get("PIXMIG_DEVICE"))):
         if candidate:

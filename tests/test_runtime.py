@@ -496,3 +496,11 @@ def test_finish_waits_for_the_queue_yet_a_signal_stops_it(rt):
         if gate.command_execution_status != cl.command_execution_status.COMPLETE:
             gate.set_status(cl.command_execution_status.COMPLETE)
     rt.finish()  # the gate is open: the queue drains and finish returns
+
+
+@pytest.mark.parametrize("spec", ["", "  "])
+def test_an_empty_device_name_is_refused_not_taken_as_the_default(spec):
+    from pixmig_cl.checks import ParameterError
+
+    with pytest.raises(ParameterError, match="device must name a device"):
+        runtime.choose_device(spec)
