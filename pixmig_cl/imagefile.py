@@ -1392,8 +1392,15 @@ def check_output_path(path) -> Path:
     if path.is_dir():
         raise ImageFileError(f"{path}: is a folder; give the output a file name, such as "
                              f"{path / 'result.png'}")
-    image_format(path)
-    parent = _written_path(path).parent
+    fmt = image_format(path)
+    target = _written_path(path)
+    if target != path and FORMATS.get(target.suffix.lower(), fmt) != fmt:
+        # Written through, as cp does, the link's name would put one format's
+        # bytes into a file whose name says another.
+        raise ImageFileError(f"{path}: is a link to {target}, a {FORMATS[target.suffix.lower()]} "
+                             f"name, and {fmt} would be written into it; give {target} or "
+                             f"another output")
+    parent = target.parent
     if not parent.is_dir():
         what = "is a file, not a folder" if parent.exists() else "does not exist"
         raise ImageFileError(f"{path}: {parent} {what}")

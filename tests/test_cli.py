@@ -1070,6 +1070,23 @@ def test_a_broken_link_is_named_as_one(tmp_path, capsys):
     _assert_usage_error(code, err, "broken symbolic link")
 
 
+def test_an_output_link_to_another_format_is_refused(tmp_path, rng, capsys):
+    """Review finding: out.jpg -> kept.png wrote JPEG bytes into kept.png."""
+    source = write_image(tmp_path / "in.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    kept = write_image(tmp_path / "kept.png", np.zeros((2, 2), np.uint8))
+    before = kept.read_bytes()
+    link = tmp_path / "out.jpg"
+    link.symlink_to(kept)
+    code, _, err = run(["upsample", source, link, "-s", "2"], capsys)
+    _assert_usage_error(code, err, "is a link to")
+    assert "a PNG name, and JPEG would be written into it" in err
+    assert kept.read_bytes() == before
+    same = tmp_path / "same.png"  # a link of the same format is written through
+    same.symlink_to(kept)
+    assert run(["upsample", source, same, "-s", "2", "-q"], capsys)[0] == 0
+    assert read_image(kept).shape == (8, 8, 3) and same.is_symlink()
+
+
 def test_a_bad_scale_in_a_batch_is_one_error_named_by_option(tmp_path, rng, capsys):
     for name in ("a.png", "b.png"):
         write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
