@@ -7,8 +7,8 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from . import stages
-from .checks import (ParameterError, check_bool, check_callback, check_float, check_int,
-                     warn_caller)
+from .checks import (FLOAT_PARAMETER_LIMIT, ParameterError, check_bool, check_callback,
+                     check_float, check_int, warn_caller)
 from .runtime import get_runtime
 
 METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
@@ -148,8 +148,10 @@ PRESETS = {
     # Thesis §4.2.3's parameters and Eq. 4.3 / 4.6 as written: no step limit,
     # tether or pinned rings, and none of issue 6's additions (edge election,
     # fidelity feedback, sub-pixel anchors, output-level back-projection, home pull).
-    "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=1e30, tether=0.0,
-                            pinned=0, edge_floor=0.0, edge_peak=0.0, fidelity=0,
+    # max_step at the largest a parameter may be: no step of a lattice clamped to
+    # MAX_OFFSET comes near it, so it limits nothing (it was 1e30).
+    "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=FLOAT_PARAMETER_LIMIT,
+                            tether=0.0, pinned=0, edge_floor=0.0, edge_peak=0.0, fidelity=0,
                             anchor=0.0, backproject=0, home_pull=0.0,
                             spring_magnitude=True, angular_along_gradient=True),
 }
