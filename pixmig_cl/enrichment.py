@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stages
-from .checks import FLOAT_PARAMETER_LIMIT, ParameterError, check_float, check_int, check_seed
+from .checks import ParameterError, check_float, check_int, check_seed
 from .imagefile import read_image
 from .runtime import Runtime, _cl, get_runtime
 from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype
@@ -343,13 +343,14 @@ def colour_range(colour: np.ndarray) -> tuple[float, float]:
 
 
 def _check_range(value_range) -> tuple[float, float]:
+    """(low, high) as finite floats in order; any size (an HDR picture's own range)."""
     try:
-        low, high = value_range
+        low, high = (float(v) for v in value_range)
     except (TypeError, ValueError):
-        raise ParameterError(f"value_range must be a pair (low, high), got {value_range!r}") \
-            from None
-    low = check_float("value_range's low", low, low=-FLOAT_PARAMETER_LIMIT)
-    high = check_float("value_range's high", high, low=low)
+        raise ParameterError(f"value_range must be a pair of numbers (low, high), got "
+                             f"{value_range!r}") from None
+    if not (np.isfinite(low) and np.isfinite(high) and low <= high):
+        raise ParameterError(f"value_range must be finite with low <= high, got {value_range!r}")
     return low, high
 
 

@@ -288,22 +288,31 @@ def _png_damaged_chunk(path) -> str | None:
 
     Decoders differ: Pillow refused a file for a damaged comment (tEXt) and
     took damaged pixel data (IDAT) silently, as zlib's own check can pass.
-    A file cut short is left to the decoder, which says so.
+    A file cut short, or a length beyond the file's end, is left to the
+    decoder, which says so.  Chunks are read in pieces: a 1 KB file may claim
+    a 2 GiB chunk.
     """
     with open(path, "rb") as handle:
+        size = os.fstat(handle.fileno()).st_size
         handle.seek(8)
         while True:
             head = handle.read(8)
             if len(head) < 8:
                 return None
             length = int.from_bytes(head[:4], "big")
-            if length > 2**31 - 1:
+            if length > 2**31 - 1 or handle.tell() + length + 4 > size:
                 return None
-            body = handle.read(length)
-            crc = handle.read(4)
-            if len(body) < length or len(crc) < 4:
+            crc = zlib.crc32(head[4:])
+            left = length
+            while left:
+                piece = handle.read(min(left, 1 << 20))
+                if not piece:
+                    return None
+                crc, left = zlib.crc32(piece, crc), left - len(piece)
+            stored = handle.read(4)
+            if len(stored) < 4:
                 return None
-            if zlib.crc32(body, zlib.crc32(head[4:])) != int.from_bytes(crc, "big"):
+            if crc != int.from_bytes(stored, "big"):
                 return head[4:].decode("latin-1")
             if head[4:] == b"IEND":
                 return None
@@ -972,10 +981,11 @@ def _normalise(path, image: np.ndarray, notes=None) -> np.ndarray:
             # 16-bit samples in a wider container (some scientific writers): read
             # on the 16-bit scale, and said so, since 0-250 then reads nearly black.
             if notes is not None:
-                notes.append(f"{image.dtype.itemsize * 8}-bit integer samples "
+                signed = "signed " if image.dtype.kind == "i" else ""
+                notes.append(f"{image.dtype.itemsize * 8}-bit {signed}integer samples "
                              f"({image.min()} to {image.max()}) read on the 16-bit scale "
-                             f"(0-65535 = black to white); convert the file to 8- or "
-                             f"16-bit if that is not its scale")
+                             f"(0-65535 = black to white); convert the file to unsigned "
+                             f"8- or 16-bit if that is not its scale")
             image = image.astype(np.uint16)
         else:
             raise ImageFileError(f"{path}: unsupported sample type {image.dtype} (values "
@@ -1066,8 +1076,8 @@ def _kept_mode(path: Path) -> int:
         existing = os.stat(path)
     except OSError:
         return 0o666 & ~_umask()
-    return stat.S_IMODE(existing.st_mode) if stat.S_ISREG(existing.st_mode) \
-        else 0o666 & ~_umask()
+    # The permission bits only: cp drops setuid, setgid and sticky on a write too.
+    return existing.st_mode & 0o777 if stat.S_ISREG(existing.st_mode) else 0o666 & ~_umask()
 
 
 _NAME_MAX = 255  # bytes in a file name on the common file systems

@@ -254,7 +254,7 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
                              "its name: see `pixmig devices`), got an empty string")
     for origin, candidate in (("device ", spec),
                               ("PIXMIG_DEVICE=", os.environ.get("PIXMIG_DEVICE"))):
-        if candidate:
+        if candidate and candidate.strip():  # an empty or blank variable counts as unset
             try:
                 if _PLATFORM_DEVICE.match(candidate.strip()):
                     return _match_pyopencl_ctx(candidate.strip(), entries, origin=origin)

@@ -85,8 +85,8 @@ def _colour_channels(colour: np.ndarray) -> np.ndarray:
 SEGMENT_BACKENDS = ("opencl", "scikit-image")
 SEGMENT_DISTANCES = ("quadrature", "sum")
 SLIC_ITERATIONS = 10
-#: Pieces of a region smaller than this share of S^2 join a neighbour
-#: (scikit-image's min_size_factor).
+#: Pieces of a region smaller than this share of a grid cell's area join a
+#: neighbour (scikit-image's min_size_factor).
 MIN_REGION_SHARE = 0.5
 
 
@@ -242,7 +242,9 @@ def segment_on_device(rt, colour_buf, colour: np.ndarray, segment_size: float,
     stages.slic_assign(rt, colour_buf, centres, cell_index, labels, rows, cols, channels,
                        colours, grid.cells, *weights, summed)
     labels = stages.from_device(rt, labels, (rows, cols), np.int32)
-    return connected_regions(labels, MIN_REGION_SHARE * float(segment_size) ** 2)
+    # Half a cell, as scikit-image: S^2 / 2 would make every cell of an image
+    # thinner than S / 2 "small", and ties then chain them all into one region.
+    return connected_regions(labels, MIN_REGION_SHARE * rows * cols / count)
 
 
 def connected_regions(labels: np.ndarray, min_size: float) -> np.ndarray:

@@ -318,13 +318,14 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     assert (out.stat().st_mode & 0o777) == (0o666 & ~mask)
 
 
-@pytest.mark.parametrize("mode", [0o600, 0o640, 0o755])
+@pytest.mark.parametrize("mode", [0o600, 0o640, 0o755, 0o4755, 0o2775, 0o1777])
 def test_a_replaced_output_keeps_its_permissions(tmp_path, mode):
-    """As cp does: a private result stays private when it is written again."""
+    """As cp does: a private result stays private when it is written again; the
+    setuid, setgid and sticky bits are dropped, as cp drops them."""
     out = write_image(tmp_path / "p.png", np.zeros((3, 3), np.uint8))
     out.chmod(mode)
     write_image(out, np.full((3, 3), 9, np.uint8))
-    assert (out.stat().st_mode & 0o7777) == mode
+    assert (out.stat().st_mode & 0o7777) == mode & 0o777
     assert read_image(out)[0, 0] == 9
 
 

@@ -141,6 +141,13 @@ def test_public_enrich_keeps_a_float_picture_in_its_range(rng):
     assert result.max() > 1.5
     with pytest.raises(ParameterError, match="value_range must be a pair"):
         pixmig_cl.enrich(image, value_range=3)
+    with pytest.raises(ParameterError, match="value_range must be finite with low <= high"):
+        pixmig_cl.enrich(image, value_range=(1.0, 0.0))
+    # Any finite range: an HDR picture's own (review finding: 3e6 was refused).
+    huge = image * 3e6
+    result = pixmig_cl.enrich(huge, textures=("canvas", "paper"),
+                              value_range=(0.0, float(huge.max())))
+    assert result.max() <= huge.max() and result.dtype == np.float32
 
 
 @pytest.mark.parametrize("channels", [1, 3, 4])

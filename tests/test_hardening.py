@@ -224,7 +224,7 @@ def _pillow_file(path, mode, rng, size=(7, 6), **save):
     ("CMYK", "tif", 3, np.uint8, "CMYK converted to RGB"),
     ("LA", "png", 2, np.uint8, None),
     ("I;16", "png", 1, np.uint16, None),
-    ("I", "tif", 1, np.uint16, "32-bit integer samples"),  # read on the 16-bit scale
+    ("I", "tif", 1, np.uint16, "32-bit signed integer samples"),  # on the 16-bit scale
 ])
 def test_modes_are_converted_with_a_note(tmp_path, rng, capsys, mode, ext, channels, dtype,
                                          note):

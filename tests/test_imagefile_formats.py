@@ -795,6 +795,7 @@ def test_wide_integer_tiffs_say_they_are_read_on_the_16_bit_scale(tmp_path, rng,
     err = capsys.readouterr().err
     assert (f"32-bit integer samples ({small.min()} to {small.max()}) read on the 16-bit "
             f"scale") in err, err
+    assert "convert the file to unsigned 8- or 16-bit" in err
     tifffile.imwrite(tmp_path / "i32.tif", small.astype(np.int32) - 5, photometric="rgb")
     with pytest.raises(imagefile.ImageFileError, match="unsupported sample type int32"):
         read_image(tmp_path / "i32.tif")
@@ -830,3 +831,25 @@ def test_a_png_chunk_with_a_bad_crc_is_named(tmp_path, rng, capsys, chunk, what)
     code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2"], capsys)
     assert code == 2 and "damaged PNG" in one_error_line(err)
     assert not (tmp_path / "o.png").exists()
+
+
+def test_a_png_chunk_longer_than_the_file_is_not_read_into_memory(tmp_path, rng):
+    """Review finding: the CRC check allocated a chunk's declared length (2 GiB for
+    a 1 KB file).  A length past the file's end is left to the decoder."""
+    import tracemalloc
+
+    from PIL import Image
+
+    buffer = io.BytesIO()
+    Image.fromarray(rng.integers(0, 256, (9, 11, 3), dtype=np.uint8)).save(buffer, "PNG")
+    good = buffer.getvalue()
+    at = good.index(b"IEND") - 4
+    path = tmp_path / "huge.png"
+    path.write_bytes(good[:at] + (2**31 - 2).to_bytes(4, "big") + b"zzZz" + good[at:])
+    tracemalloc.start()
+    try:
+        assert imagefile._png_damaged_chunk(path) is None
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 4 << 20

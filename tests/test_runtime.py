@@ -504,3 +504,9 @@ def test_an_empty_device_name_is_refused_not_taken_as_the_default(spec):
 
     with pytest.raises(ParameterError, match="device must name a device"):
         runtime.choose_device(spec)
+
+
+def test_a_blank_pixmig_device_counts_as_unset(monkeypatch):
+    monkeypatch.delenv("PYOPENCL_CTX", raising=False)
+    monkeypatch.setenv("PIXMIG_DEVICE", "  ")
+    assert runtime.choose_device() == max(runtime.list_devices(), key=runtime._score)

@@ -235,3 +235,17 @@ def test_segment_ignores_colour_under_alpha_0(rt, rng):
     other[:, 20:, :3] = rng.random((40, 20, 3))
     np.testing.assert_array_equal(pixmig_cl.segment(image, segment_size=10),
                                   pixmig_cl.segment(other, segment_size=10))
+
+
+@pytest.mark.parametrize("shape, segment_size", [((19, 1000, 3), 40.0), ((1, 400, 3), 4.0),
+                                                 ((4000, 19), 40.0)])
+def test_a_thin_image_keeps_its_regions(rt, shape, segment_size):
+    """Review finding: a picture thinner than S / 2 had every cell under S^2 / 2 px,
+    and ties chained them all into one region (the warp then moved nothing).
+    Small now means under half a cell's real area, as in scikit-image."""
+    rows, cols = shape[:2]
+    ramp = np.add.outer(np.linspace(0, 0.5, rows), np.linspace(0, 0.5, cols))
+    image = np.dstack([ramp] * shape[2]) if len(shape) == 3 else ramp
+    labels = pixmig_cl.segment(image, segment_size=segment_size)
+    cells = W.SlicGrid.over(rows, cols, segment_size).cells
+    assert labels.max() + 1 >= 0.8 * cells[0] * cells[1]
