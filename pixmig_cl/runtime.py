@@ -19,7 +19,6 @@ import stat
 import sys
 import tempfile
 import threading
-import time
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -327,8 +326,8 @@ def _keeping_sigterm_handler():
                 signal.signal(sig, handler)
 
 
-#: The longest sleep between two looks at the queue in `Runtime.finish`.
-FINISH_POLL_S = 0.01
+#: How often `Runtime.finish` looks at the queue itself, besides its callback.
+FINISH_POLL_S = 0.05
 
 
 class Runtime:
@@ -406,18 +405,23 @@ class Runtime:
         """Wait until the queue's work is done, as ``queue.finish()``, but stoppable.
 
         A blocking OpenCL call holds the interpreter until it returns, so a
-        Ctrl-C or SIGTERM would wait for a whole tile (seconds).  Polling a
-        marker instead lets Python's signal handlers run every few ms.
+        Ctrl-C or SIGTERM would wait for a whole tile (seconds).  Here the
+        device's completion callback sets an event that Python waits on, which
+        signals interrupt; its status is looked at every FINISH_POLL_S too, in
+        case a driver never calls back.
         """
         cl = _cl()
         marker = cl.enqueue_marker(self.queue)
         self.queue.flush()
-        delay = 0.0002
-        # COMPLETE is 0; an error is negative, and the blocking call after this raises it.
-        while marker.command_execution_status > cl.command_execution_status.COMPLETE:
-            time.sleep(delay)
-            delay = min(2 * delay, FINISH_POLL_S)
-
+        complete = cl.command_execution_status.COMPLETE
+        # COMPLETE is 0; an error is negative, and the next blocking call raises it.
+        if marker.command_execution_status <= complete:
+            return
+        done = threading.Event()
+        marker.set_callback(complete, lambda status: done.set())
+        while not done.wait(FINISH_POLL_S):
+            if marker.command_execution_status <= complete:
+                return
 
 def kernel_source(filename: str) -> str:
     """Source of a kernel file with its ``#include "name"`` lines expanded.
