@@ -1,7 +1,5 @@
 """``python -m pixmig_cl``: the `pixmig` command."""
 
-import sys
+from .cli import console_main
 
-from .cli import main
-
-sys.exit(main())
+console_main()

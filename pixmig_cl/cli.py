@@ -1292,5 +1292,25 @@ def main(argv=None) -> int:
             warnings.showwarning = previous_showwarning
 
 
+EXIT_STOPPED = (130, 128 + signal.SIGTERM)
+
+
+def console_main() -> None:
+    """The `pixmig` command: `main`, then the exit.
+
+    A stop (Ctrl-C, SIGTERM) returns while kernels may still run on the
+    device's threads (`Runtime.finish` does not wait them out).  A normal
+    interpreter shutdown then frees their buffers under them, which crashed
+    the process at exit (abort or segfault, exit 134 or 139).  After a stop the
+    temporary files are gone already, so the process ends at once instead.
+    """
+    code = main()
+    if code in EXIT_STOPPED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

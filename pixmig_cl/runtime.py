@@ -343,6 +343,8 @@ class Runtime:
         self.queue = cl.CommandQueue(self.context)
         self._programs: dict[tuple[str, str], object] = {}
         self._threads = threading.local()  # each thread's own kernel objects
+        self._held: list[tuple] = []  # see hold_until_finished
+        self._held_lock = threading.Lock()
         # OpenCL lets float division and sqrt be off by 2.5 and 3 ulp; the
         # roundup ranking, the hash noise and the weights then differ between
         # devices.  Ask for IEEE rounding where the device offers it.
@@ -411,17 +413,34 @@ class Runtime:
         case a driver never calls back.
         """
         cl = _cl()
+        with self._held_lock:
+            held = len(self._held)  # held before the marker: their work precedes it
         marker = cl.enqueue_marker(self.queue)
         self.queue.flush()
         complete = cl.command_execution_status.COMPLETE
         # COMPLETE is 0; an error is negative, and the next blocking call raises it.
-        if marker.command_execution_status <= complete:
-            return
-        done = threading.Event()
-        marker.set_callback(complete, lambda status: done.set())
-        while not done.wait(FINISH_POLL_S):
-            if marker.command_execution_status <= complete:
-                return
+        if marker.command_execution_status > complete:
+            done = threading.Event()
+            marker.set_callback(complete, lambda status: done.set())
+            while not done.wait(FINISH_POLL_S):
+                if marker.command_execution_status <= complete:
+                    break
+        # The work queued before the marker is done: its host memory may go.
+        with self._held_lock:
+            del self._held[:held]
+
+    def hold_until_finished(self, *objects) -> None:
+        """Keep `objects` (host memory the device writes into) alive until `finish`.
+
+        A stop interrupts `finish` while kernels still run; the exception then
+        unwinds the frames that own their output arrays, and freeing an
+        array a kernel writes into corrupted the heap (a segfault seconds
+        later).  Held here, they outlive the kernels: to the next `finish`,
+        or to the process's end, which `cli.console_main` makes immediate.
+        """
+        with self._held_lock:
+            self._held.append(objects)
+
 
 def kernel_source(filename: str) -> str:
     """Source of a kernel file with its ``#include "name"`` lines expanded.

@@ -73,8 +73,10 @@ def host_output(rt: Runtime, shape, dtype, host=None):
         raise ValueError("host must be a C-contiguous array of the given shape and dtype")
     if host.size == 0:
         return host, empty(rt, 1)
-    return host, cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY | cl.mem_flags.USE_HOST_PTR,
-                           hostbuf=host)
+    buffer = cl.Buffer(rt.context, cl.mem_flags.WRITE_ONLY | cl.mem_flags.USE_HOST_PTR,
+                       hostbuf=host)
+    rt.hold_until_finished(host, buffer)
+    return host, buffer
 
 
 def finish_host_output(rt: Runtime, buffer, host: np.ndarray) -> np.ndarray:

@@ -501,6 +501,21 @@ def test_sigterm_mid_write_leaves_nothing_behind(tmp_path, rng):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.png"]
 
 
+@pytest.mark.parametrize("code, hard", [(130, True), (143, True), (0, False), (2, False)])
+def test_the_command_ends_at_once_after_a_stop(monkeypatch, code, hard):
+    """After Ctrl-C or SIGTERM kernels may still run; an ordinary interpreter exit
+    then freed memory under them (exit 134 or 139 in a README walkthrough), so
+    `console_main` leaves with os._exit after a stop, and normally otherwise."""
+    exits = []
+    monkeypatch.setattr(cli, "main", lambda argv=None: code)
+    monkeypatch.setattr(cli.os, "_exit", lambda status: exits.append(("hard", status)))
+    try:
+        cli.console_main()
+    except SystemExit as stop:
+        exits.append(("normal", stop.code))
+    assert exits[0] == ("hard" if hard else "normal", code)
+
+
 def test_library_warnings_are_one_line(tmp_path, capsys):
     tiny = tmp_path / "tiny.png"
     write_image(tiny, np.zeros((5, 5, 3), np.uint8))

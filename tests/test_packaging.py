@@ -25,4 +25,4 @@ def test_wheel_ships_all_kernels(tmp_path):
     for name in sorted(loaded | shipped):
         assert f"pixmig_cl/kernels/{name}" in names, name
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
-    assert "pixmig = pixmig_cl.cli:main" in zipfile.ZipFile(wheel).read(entry_points).decode()
+    assert "pixmig = pixmig_cl.cli:console_main" in zipfile.ZipFile(wheel).read(entry_points).decode()

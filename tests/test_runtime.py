@@ -510,3 +510,23 @@ def test_a_blank_pixmig_device_counts_as_unset(monkeypatch):
     monkeypatch.delenv("PYOPENCL_CTX", raising=False)
     monkeypatch.setenv("PIXMIG_DEVICE", "  ")
     assert runtime.choose_device() == max(runtime.list_devices(), key=runtime._score)
+
+
+def test_host_memory_the_device_writes_is_held_until_finish(rt):
+    """A stop unwinds the frames owning a host_output array while its kernel may
+    still write into it; the runtime holds the array until the queue is done."""
+    import gc
+    import weakref
+
+    import numpy as np
+
+    from pixmig_cl import stages
+
+    host, buffer = stages.host_output(rt, (8, 8), np.float32)
+    watch = weakref.ref(host)
+    del host, buffer
+    gc.collect()
+    assert watch() is not None  # held: a kernel might still be writing into it
+    rt.finish()
+    gc.collect()
+    assert watch() is None      # the queue is done: released
