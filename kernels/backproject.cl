@@ -8,8 +8,10 @@
 //   block means of the bilinear upsample of R), first along rows, then along
 //   columns.
 // local_range: lo, hi = min, max of the 3x3 neighbourhood (edge
-//   replication), widened by slack (hi - lo) on both sides but not past the
-//   whole input's range per channel (bounds: CHANNELS minima, then maxima).
+//   replication), widened by slack (hi - lo) on both sides but not past
+//   `bounds` (CHANNELS minima, then maxima: per channel the nominal 0-1
+//   joined with the whole input's range, upsample.channel_range), so an
+//   output may pass the input's own minimum or maximum by the slack.
 //
 // residual_columns: the clamped residual column coordinate
 //   (x + 0.5)/U - 0.5 of every output column x, read by the interpolation.
