@@ -1302,10 +1302,15 @@ def console_main() -> None:
     device's threads (`Runtime.finish` does not wait them out).  A normal
     interpreter shutdown then frees their buffers under them, which crashed
     the process at exit (abort or segfault, exit 134 or 139).  After a stop the
-    temporary files are gone already, so the process ends at once instead.
+    temporary files are gone already, so the process ends at once instead,
+    if it made any kernel.
     """
+    from .runtime import kernels_used
+
     code = main()
-    if code in EXIT_STOPPED:
+    # Only where kernels ran here: a --jobs parent leaves normally, so that
+    # multiprocessing's resource tracker cleans up after its workers.
+    if code in EXIT_STOPPED and kernels_used():
         sys.stdout.flush()
         sys.stderr.flush()
         os._exit(code)

@@ -326,6 +326,16 @@ def _keeping_sigterm_handler():
                 signal.signal(sig, handler)
 
 
+#: Whether this process has asked for a kernel: after a stop, work may then
+#: still run on a device (see `kernels_used`).
+_KERNELS_USED = False
+
+
+def kernels_used() -> bool:
+    """Whether any kernel was made in this process (so work may still run)."""
+    return _KERNELS_USED
+
+
 #: How often `Runtime.finish` looks at the queue itself, besides its callback.
 FINISH_POLL_S = 0.05
 
@@ -367,6 +377,8 @@ class Runtime:
         thread's own, because setting a kernel's arguments and enqueueing it
         are two steps that another thread must not come between.
         """
+        global _KERNELS_USED
+        _KERNELS_USED = True
         opts = " ".join(self.base_options + tuple(options))
         key = (filename, opts, name)
         kernels = self._threads.__dict__.setdefault("kernels", {})

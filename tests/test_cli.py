@@ -501,12 +501,18 @@ def test_sigterm_mid_write_leaves_nothing_behind(tmp_path, rng):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.png"]
 
 
-@pytest.mark.parametrize("code, hard", [(130, True), (143, True), (0, False), (2, False)])
-def test_the_command_ends_at_once_after_a_stop(monkeypatch, code, hard):
+@pytest.mark.parametrize("code, used, hard", [(130, True, True), (143, True, True),
+                                             (143, False, False), (0, True, False),
+                                             (2, True, False)])
+def test_the_command_ends_at_once_after_a_stop(monkeypatch, code, used, hard):
     """After Ctrl-C or SIGTERM kernels may still run; an ordinary interpreter exit
     then freed memory under them (exit 134 or 139 in a README walkthrough), so
-    `console_main` leaves with os._exit after a stop, and normally otherwise."""
+    `console_main` leaves with os._exit after a stop where kernels were made, and
+    normally otherwise (a --jobs parent: multiprocessing then cleans up)."""
+    from pixmig_cl import runtime
+
     exits = []
+    monkeypatch.setattr(runtime, "_KERNELS_USED", used)
     monkeypatch.setattr(cli, "main", lambda argv=None: code)
     monkeypatch.setattr(cli.os, "_exit", lambda status: exits.append(("hard", status)))
     try:

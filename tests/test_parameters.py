@@ -205,7 +205,7 @@ def test_warp_substeps_are_bounded_and_progress_counts_iterations():
 
 @pytest.mark.parametrize("shape, kwargs, advice", [
     ((40, 50, 3), dict(segment_size=400), "use a segment size well below 40"),
-    ((6, 6, 3), dict(segment_size=4), "too small for two regions"),
+    ((3, 3, 3), dict(segment_size=4), "too small for two regions"),
     ((1, 24, 3), dict(segment_size=4), "one pixel high or wide, so nothing moves"),
 ])
 def test_one_region_advice_fits_the_case(shape, kwargs, advice):
