@@ -125,9 +125,9 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
     -----
     Centres start on a grid of about S px; 10 rounds assign every pixel to
     the nearest of the 9 centres of the grid cells around its own (gSLIC's
-    gather form) and move every centre to its members' centroid.  Pieces of a
-    region cut off from it, and regions smaller than S^2 / 2, then join their
-    largest neighbour.  See docs/DESIGN.md.
+    gather form) and move every centre to its members' centroid.  Then every
+    4-connected piece of a label is a region, and one smaller than half a grid
+    cell (about S^2 / 2) joins its largest neighbour.  See docs/DESIGN.md.
     """
     segment_size = check_float("segment_size", segment_size, low=4, high=400)
     compactness = check_float("compactness", compactness, above=0)
