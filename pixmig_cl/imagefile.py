@@ -1402,6 +1402,10 @@ def check_output_path(path) -> Path:
     if path.is_dir():
         raise ImageFileError(f"{path}: is a folder; give the output a file name, such as "
                              f"{path / 'result.png'}")
+    if path.exists() and not path.is_file():
+        # A pipe or device would be replaced by a regular file (the rename).
+        raise ImageFileError(f"{path}: is not a regular file (a pipe, socket or device); "
+                             f"give the output a file name")
     fmt = image_format(path)
     target = _written_path(path)
     if target != path and FORMATS.get(target.suffix.lower(), fmt) != fmt:

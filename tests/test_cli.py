@@ -1092,6 +1092,16 @@ def test_a_broken_link_is_named_as_one(tmp_path, capsys):
     _assert_usage_error(code, err, "broken symbolic link")
 
 
+def test_an_output_that_is_a_pipe_is_refused(tmp_path, rng, capsys):
+    """Review finding: a FIFO named out.png was replaced by a regular file."""
+    source = write_image(tmp_path / "in.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    fifo = tmp_path / "out.png"
+    os.mkfifo(fifo)
+    code, _, err = run(["upsample", source, fifo, "-s", "2"], capsys)
+    _assert_usage_error(code, err, "is not a regular file")
+    assert fifo.is_fifo()
+
+
 def test_an_output_link_to_another_format_is_refused(tmp_path, rng, capsys):
     """Review finding: out.jpg -> kept.png wrote JPEG bytes into kept.png."""
     source = write_image(tmp_path / "in.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
