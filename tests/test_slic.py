@@ -249,3 +249,20 @@ def test_a_thin_image_keeps_its_regions(rt, shape, segment_size):
     labels = pixmig_cl.segment(image, segment_size=segment_size)
     cells = W.SlicGrid.over(rows, cols, segment_size).cells
     assert labels.max() + 1 >= 0.8 * cells[0] * cells[1]
+
+
+def test_the_standard_function_spelling_gives_the_same_labels(rt, monkeypatch):
+    """GPUs build kernels/slic.cl without PIXMIG_POCL (standard sqrt, no unroll
+    pragma); on PoCL that spelling must compile and label alike, both
+    distances."""
+    from skimage.data import chelsea
+
+    image = np.ascontiguousarray(chelsea()[60:160, 100:240], np.float32) / 255.0
+    want = {summed: W.segment_on_device(rt, stages.to_device(rt, image), image, 16.0, 150.0,
+                                        summed=summed) for summed in (False, True)}
+    monkeypatch.setattr(rt, "base_options",
+                        tuple(o for o in rt.base_options if o != "-DPIXMIG_POCL"))
+    for summed, labels in want.items():
+        got = W.segment_on_device(rt, stages.to_device(rt, image), image, 16.0, 150.0,
+                                  summed=summed)
+        np.testing.assert_array_equal(got, labels)
