@@ -554,7 +554,14 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     def run(device):
         job = TiledUpsample(image, args.scale, method=args.method, preset=args.preset,
                             device=device, tile=args.tile, **params)
-        bands = job.bands(progress=_Progress(str(input_path), quiet),
+        # migrate reports its relaxation; roundup and geodesic their kernels in
+        # sixteenths of a pass (stages.PROGRESS_BANDS) where the job is one tile
+        # (with more, the tiles' bar says enough).
+        if args.method == "migrate":
+            progress = _Progress(str(input_path), quiet)
+        else:
+            progress = _Progress(str(input_path), quiet, "steps") if job.tiles == 1 else None
+        bands = job.bands(progress=progress,
                           tile_progress=_Progress(str(input_path), quiet, "tiles"))
         if args.textures:
             from .enrichment import colour_range, enrich

@@ -104,13 +104,14 @@ def _search_bounds(mask: int) -> tuple[float, int]:
 
 def roundup_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, centres,
                  scale: int, mask: int, region: int, alpha: float, edge_penalty: float = 0.0,
-                 out_dtype=np.float32, output=None):
+                 out_dtype=np.float32, output=None, progress=None):
     """One roundup pass on device buffers.
 
     `samples` is the (s_rows, s_cols) sample plane, `centres` the centre
     plane of (s_rows*scale, s_cols*scale) pixels (scale 1 and the same buffer
     for a plain, non-cross pass).  Returns the output buffer (centre-plane
     shape, `out_dtype`).  Arguments are not validated here; see `check_settings`.
+    `progress(done, total)` reports the kernel's bands (`stages.enqueue_in_bands`).
     """
     c_rows, c_cols = s_rows * scale, s_cols * scale
     if output is None:
@@ -147,15 +148,19 @@ def roundup_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, 
             np.float32(alpha * 255.0), distances, np.int32(phases), np.float32(lower),
             np.int32(block_half))
     stages.enqueue_in_bands(rt, kernel, *stages.launch(rt, c_cols, c_rows, LOCAL_SIZE), args,
-                            work_per_item=region * region)
+                            work_per_item=region * region, progress=progress)
     return output
 
 
 def roundup_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: int, *,
                       mask: int = 25, region: int | None = None, alpha: float = 0.15,
                       passes: int = 2, cross: bool = True, prefilter: bool = False,
-                      edge_penalty: float = 0.0, out_dtype=np.float32, output=None):
-    """The whole `roundup` pipeline on a float32 device buffer; returns the output buffer."""
+                      edge_penalty: float = 0.0, out_dtype=np.float32, output=None,
+                      progress=None):
+    """The whole `roundup` pipeline on a float32 device buffer; returns the output buffer.
+
+    `progress(done, total)` reports the passes' kernels as they are done (the
+    pre-filter, on the small original, is not counted)."""
     mask, region, alpha, passes, edge_penalty = check_settings(
         mask, region, alpha, passes, edge_penalty)
     if prefilter:
@@ -168,13 +173,14 @@ def roundup_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int, 
     for index in range(passes):
         last = index == passes - 1
         dtype, target = (out_dtype, output) if last else (np.float32, None)
+        part = stages.progress_part(progress, index, passes)
         if index == 0 and cross:
             current = roundup_pass(rt, colour, rows, cols, channels, big, scale, mask, region,
-                                   alpha, edge_penalty, dtype, target)
+                                   alpha, edge_penalty, dtype, target, part)
         else:
             source = big if index == 0 else current
             current = roundup_pass(rt, source, out_rows, out_cols, channels, source, 1, mask,
-                                   region, alpha, edge_penalty, dtype, target)
+                                   region, alpha, edge_penalty, dtype, target, part)
     return current
 
 

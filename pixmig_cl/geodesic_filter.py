@@ -103,13 +103,15 @@ def check_settings(mask, gamma) -> tuple[int, float]:
 
 
 def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, centres,
-                  scale: int, mask: int, gamma: float, out_dtype=np.float32, output=None):
+                  scale: int, mask: int, gamma: float, out_dtype=np.float32, output=None,
+                  progress=None):
     """One geodesic filter pass on device buffers.
 
     `samples` is the (s_rows, s_cols) plane the masks grow over, `centres` the
     centre plane of (s_rows*scale, s_cols*scale) pixels (scale 1 and the same
     buffer for a plain pass).  Returns the output buffer (centre-plane shape,
     `out_dtype`).  Arguments are not validated here; see `check_settings`.
+    `progress(done, total)` reports the kernel's bands (`stages.enqueue_in_bands`).
     """
     c_rows, c_cols = s_rows * scale, s_cols * scale
     if output is None:
@@ -134,24 +136,26 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
     grid = tuple(-(-n // l) * l for n, l in zip(work, local))
     args = (samples, edges, centres, output, np.int32(s_rows), np.int32(s_cols),
             np.int32(c_rows), np.int32(c_cols), np.int32(scale))
-    stages.enqueue_in_bands(rt, kernel, grid, local, args, work_per_item=item_work)
+    stages.enqueue_in_bands(rt, kernel, grid, local, args, work_per_item=item_work,
+                            progress=progress)
     return output
 
 
 def geodesic_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int, scale: int, *,
                        mask: int = 25, gamma: float = 1.0, cross: bool = True,
-                       out_dtype=np.float32, output=None):
+                       out_dtype=np.float32, output=None, progress=None):
     """Bicubic upsampling then the geodesic filter, on a float32 device buffer.
 
-    Returns the output buffer ((rows*scale, cols*scale, channels), `out_dtype`).
+    Returns the output buffer ((rows*scale, cols*scale, channels), `out_dtype`);
+    `progress(done, total)` reports the filter's kernel as it is done.
     """
     mask, gamma = check_settings(mask, gamma)
     big = stages.resample(rt, colour, rows, cols, channels, scale, "bicubic", np.float32)
     if cross:
         return geodesic_pass(rt, colour, rows, cols, channels, big, scale, mask, gamma,
-                             out_dtype, output)
+                             out_dtype, output, progress)
     return geodesic_pass(rt, big, rows * scale, cols * scale, channels, big, 1, mask, gamma,
-                         out_dtype, output)
+                         out_dtype, output, progress)
 
 
 def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=None):

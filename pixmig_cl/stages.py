@@ -155,24 +155,48 @@ def band_work(rt: Runtime) -> int | None:
     return BAND_WORK if rt.entry.kind == "GPU" else None
 
 
-def enqueue_in_bands(rt: Runtime, kernel, grid, local, args, work_per_item: int):
+#: Bands a launch is cut into when its progress is reported (`enqueue_in_bands`):
+#: 16 cost nothing measurable on PoCL (roundup 512^2 at 8x: 4.44-4.78 s against
+#: 4.58-5.00 s in one launch).
+PROGRESS_BANDS = 16
+
+
+def enqueue_in_bands(rt: Runtime, kernel, grid, local, args, work_per_item: int,
+                     progress=None):
     """Enqueue `kernel` over the 2-D `grid` in bands of rows of at most `band_work(rt)`.
 
     Bands are whole work-group rows (the kernels read their global ids, which
-    include the band's offset), so the result is the same as one launch.
+    include the band's offset), so the result is the same as one launch.  With
+    `progress`, the launch is cut into PROGRESS_BANDS bands at least, and
+    ``progress(done, total)`` is called as each band is done on the device.
     """
     budget = band_work(rt)
     cols, rows = int(grid[0]), int(grid[1])
-    if budget is None:
+    if budget is None and progress is None:
         kernel(rt.queue, (cols, rows), local, *args)
         return
     step = 1 if local is None else int(local[1])
-    per_row = max(1, int(work_per_item)) * cols
-    band = max(step, budget // per_row // step * step)
-    for first in range(0, rows, band):
+    band = rows
+    if budget is not None:
+        per_row = max(1, int(work_per_item)) * cols
+        band = max(step, budget // per_row // step * step)
+    if progress is not None:
+        band = min(band, max(step, -(-rows // PROGRESS_BANDS // step) * step))
+    total = -(-rows // band)
+    for index, first in enumerate(range(0, rows, band)):
         kernel(rt.queue, (cols, min(band, rows - first)), local, *args, global_offset=(0, first))
-        if band < rows:
+        if progress is not None:
+            rt.finish()
+            progress(index + 1, total)
+        elif band < rows:
             rt.queue.flush()  # each band reaches the device as it is queued
+
+
+def progress_part(progress, index: int, parts: int):
+    """`progress` for part `index` of `parts` equal parts of a job (None stays None)."""
+    if progress is None:
+        return None
+    return lambda done, total: progress(index * total + done, parts * total)
 
 
 def _channel_options(channels: int, out_dtype=None) -> tuple[str, ...]:

@@ -313,10 +313,12 @@ def _render_into(rt, run, output, out_dtype, shape, alpha_bounds):
 class _CropRenderer:
     """The method run on the tile's input crop plus its halo; the halo's output is cut."""
 
-    def __init__(self, rt, colour, scale, out_dtype, method, params, alpha_bounds=None):
+    def __init__(self, rt, colour, scale, out_dtype, method, params, alpha_bounds=None,
+                 progress=None):
         self.rt, self.colour, self.scale, self.out_dtype = rt, colour, scale, out_dtype
         self.method, self.params, self.alpha_bounds = method, params, alpha_bounds
         self.halo = halo(method, scale, params)
+        self.progress = progress  # the filters' kernels, tile by tile
 
     def _run(self, crop_buf, rows, cols, channels, out_dtype, output):
         rt, u = self.rt, self.scale
@@ -324,12 +326,12 @@ class _CropRenderer:
             from .filtering import roundup_on_device
 
             roundup_on_device(rt, crop_buf, rows, cols, channels, u, out_dtype=out_dtype,
-                              output=output, **self.params)
+                              output=output, progress=self.progress, **self.params)
         elif self.method == "geodesic":
             from .geodesic_filter import geodesic_on_device
 
             geodesic_on_device(rt, crop_buf, rows, cols, channels, u, out_dtype=out_dtype,
-                               output=output, **self.params)
+                               output=output, progress=self.progress, **self.params)
         else:
             stages.resample(rt, crop_buf, rows, cols, channels, u, self.method, out_dtype,
                             output=output)
@@ -477,7 +479,7 @@ class TiledUpsample:
         """The renderer of the strip of input rows row0:row1."""
         if self.method != "migrate":
             return _CropRenderer(self.rt, self.colour, self.scale, self.out_dtype, self.method,
-                                 self.params, self.alpha_bounds)
+                                 self.params, self.alpha_bounds, progress)
         rows = self.colour.shape[0]
         first, end = max(row0 - LATTICE_HALO, 0), min(row1 + LATTICE_HALO, rows)
         if self._bounds is None:
@@ -511,7 +513,8 @@ class TiledUpsample:
 
         A band is (band rows, cols*U[, channels]) in the input's dtype.  With
         `out` (an array of `out_shape`) the bands are views into it.
-        `progress(done, total)` reports the relaxation, `tile_progress(done,
+        `progress(done, total)` reports the relaxation (migrate), or the
+        filter's kernels of each tile (roundup, geodesic), `tile_progress(done,
         total)` the tiles.
         """
         done = 0

@@ -356,3 +356,23 @@ def test_a_halo_past_the_budget_does_not_shrink_tiles_to_nothing(rt, monkeypatch
         assert (side + 2 * reach) ** 2 * per_pixel <= 256 << 20
     else:
         assert side >= min(budgeted, 2 * reach) - 8 and side > tiling.MIN_TILE
+
+
+@pytest.mark.parametrize("method, params", [("roundup", {}),
+                                            ("roundup", dict(passes=3, prefilter=True)),
+                                            ("geodesic", {}), ("geodesic", dict(cross=False))])
+def test_filters_report_their_kernels_bit_for_bit(method, params):
+    """Review finding: a one-tile roundup (5 s) showed no progress.  The filter's
+    kernel now runs in PROGRESS_BANDS bands per pass when progress is asked for,
+    reported as each is done; the result is the one launch's, bit for bit."""
+    from pixmig_cl import stages
+
+    image = np.random.default_rng(5).integers(0, 256, (40, 52, 3), dtype=np.uint8)
+    seen = []
+    job = TiledUpsample(image, 4, method=method, **params)
+    result = job.run(progress=lambda done, total: seen.append((done, total)))
+    np.testing.assert_array_equal(result, pixmig_cl.upsample(image, 4, method=method, **params))
+    passes = params.get("passes", 2) if method == "roundup" else 1
+    total = seen[-1][1]  # bands are whole work-group rows: up to PROGRESS_BANDS a pass
+    assert seen == [(k, total) for k in range(1, total + 1)]
+    assert total % passes == 0 and 2 * passes <= total <= passes * stages.PROGRESS_BANDS
