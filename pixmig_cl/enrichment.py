@@ -17,7 +17,8 @@ from . import stages
 from .checks import ParameterError, check_float, check_int, check_seed
 from .imagefile import read_image
 from .runtime import Runtime, _cl, get_runtime
-from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype
+from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype,
+                       colour_channels)
 
 _SOURCE = "enrich.cl"
 RANGE_SEGMENTS = 2        # k of Eq. 3.5: each texture reaches k segments either side
@@ -335,8 +336,7 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
 
 def colour_range(colour: np.ndarray) -> tuple[float, float]:
     """(low, high) of a float image's colour channels (alpha left out), widened to 0-1."""
-    channels = colour.shape[-1] if colour.ndim == 3 else 1
-    colours = colour[..., : channels - 1] if channels in (2, 4) else colour
+    colours = colour_channels(colour) if colour.ndim == 3 else colour
     if colours.size == 0:
         return 0.0, 1.0
     return min(0.0, float(colours.min())), max(1.0, float(colours.max()))

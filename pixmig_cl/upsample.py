@@ -285,6 +285,11 @@ def has_alpha(channels: int) -> bool:
     return channels in (2, 4)
 
 
+def colour_channels(colour: np.ndarray) -> np.ndarray:
+    """The channels of a (rows, cols, channels) image that carry colour (alpha left out)."""
+    return colour[..., :-1] if has_alpha(colour.shape[2]) else colour
+
+
 def premultiply(colour: np.ndarray) -> np.ndarray:
     """Colour channels times alpha, in place on float32 (rows, cols, 2 or 4).
 

@@ -14,8 +14,8 @@ from .checks import (ParameterError, check_bool, check_callback, check_float, ch
                      check_seed)
 from .runtime import get_runtime
 from .tiling import check_lattice_fits
-from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype, has_alpha,
-                       premultiply)
+from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype,
+                       colour_channels, has_alpha, premultiply)
 
 STYLES = ("none", "watercolor", "watercolor-full")
 
@@ -74,12 +74,6 @@ class WarpParams:
             unbuckle=check_int("unbuckle", self.unbuckle, low=0, high=MAX_UNBUCKLE),
             smooth=check_bool("smooth", self.smooth))
         return params
-
-
-def _colour_channels(colour: np.ndarray) -> np.ndarray:
-    """The channels that carry colour (alpha, if any, is the last of 2 or 4)."""
-    channels = colour.shape[2]
-    return colour[..., : channels - 1] if channels in (2, 4) else colour
 
 
 SEGMENT_BACKENDS = ("opencl", "scikit-image")
@@ -156,7 +150,7 @@ def _segment_with_skimage(colour: np.ndarray, segment_size: float,
     from skimage.segmentation import slic
 
     rows, cols, _ = colour.shape
-    rgb = _colour_channels(colour).astype(np.float64) * 255.0
+    rgb = colour_channels(colour).astype(np.float64) * 255.0
     n_segments = max(int(round(rows * cols / float(segment_size) ** 2)), 1)
     # scikit-image rescales the image to 0-1 and divides colour distances by
     # its compactness, spatial ones by the grid step; this makes its ratio of
