@@ -4,6 +4,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import pixmig_cl
 
@@ -95,3 +96,40 @@ def test_prior_tradeoff_projects_exactly_onto_the_data_and_keeps_flat_flat(rng):
                    pt.gradient_profile(np.full((40, 48, 3), 0.3), flat, 1.0)):
         np.testing.assert_allclose(result, 0.3, atol=1e-9)
     assert np.abs(pt.tv_chambolle_pock(noisy, flat, 2000)[2000] - 0.3).max() < 1e-3
+
+
+def test_quality_runs_a_peer_upscaler_in_place_of_pixmig(rng):
+    """A row whose config holds an "upscaler" times that function (second call) and
+    measures its result, so a learned peer sits in the same tables as migrate."""
+    import quality
+
+    calls = []
+
+    def peer(image, scale):
+        calls.append(scale)
+        return np.kron(image, np.ones((scale, scale), image.dtype))
+
+    image = rng.random((6, 5)).astype(np.float32)
+    seconds, result, error = quality.run_method(image, 3, dict(upscaler=peer), None)
+    assert error is None and calls == [3, 3] and seconds >= 0
+    np.testing.assert_array_equal(result, np.kron(image, np.ones((3, 3), np.float32)))
+
+
+def test_learned_peer_says_what_to_install_when_pyanime4k_is_missing(monkeypatch):
+    import _scenes as sc
+
+    monkeypatch.setitem(sys.modules, "pyanime4k", None)      # import now fails
+    monkeypatch.setitem(sys.modules, "pyanime4k.pyac", None)
+    with pytest.raises(SystemExit, match=r"pip install -e '\.\[peers\]'"):
+        sc.learned_upscaler("arnet-hdn")
+
+
+def test_learned_peer_keeps_grey_float_and_scales_when_installed():
+    pytest.importorskip("pyanime4k")
+    import _scenes as sc
+
+    ramp = np.tile(np.linspace(0, 1, 12, dtype=np.float32), (10, 1))
+    out = sc.learned_upscaler("arnet-hdn")(ramp, 8)
+    assert out.shape == (80, 96) and out.dtype == np.float32
+    # A ramp stays a ramp: columns rise left to right.
+    assert np.all(np.diff(out.mean(axis=0)[8:-8]) > 0)

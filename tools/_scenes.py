@@ -40,6 +40,37 @@ def import_pixmig():
     return pixmig_cl
 
 
+LEARNED_MODELS = ("arnet-hdn", "acnet-gan", "acnet-hdn0")
+
+
+def learned_upscaler(model: str = "arnet-hdn", processor: str = "cpu"):
+    """`upscale(image, scale)` by Anime4KCPP's network `model` (pyanime4k), the
+    learned peer issue 6 compares with.  Not a dependency of pixmig_cl: the
+    `peers` extra installs it (``pip install -e .[peers]``).
+
+    The network takes uint8, uint16 or float32 grey, RGB or RGBA as they are;
+    other floats go in as float32.  8x is its 2x network three times."""
+    try:
+        from pyanime4k.pyac import pyac
+    except ImportError:
+        raise SystemExit("the learned peer needs pyanime4k: pip install -e '.[peers]'") from None
+    if model not in LEARNED_MODELS:
+        raise SystemExit(f"unknown learned model {model!r}; choose from "
+                         f"{', '.join(LEARNED_MODELS)}")
+    network = pyac.core.Processor(processor, 0, model)
+    if not network.ok():
+        raise SystemExit(f"Anime4KCPP could not start {model}: {network.error()}")
+
+    def upscale(image, scale):
+        image = np.asarray(image)
+        if image.dtype not in (np.uint8, np.uint16, np.float32):
+            image = image.astype(np.float32)
+        return network(np.ascontiguousarray(image), float(scale))
+
+    upscale.label = f"learned ({model})"
+    return upscale
+
+
 # ------------------------------------------------------------------- machine
 
 def cpu_model() -> str:

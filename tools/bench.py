@@ -50,6 +50,9 @@ def parse_args(argv=None):
                         help="skip the per-stage timing of migrate")
     parser.add_argument("--warp", action="store_true",
                         help="also time the painterly warp on a half-megapixel photo")
+    parser.add_argument("--learned", action="store_true",
+                        help="also time Anime4KCPP's ARNet-HDN (the learned peer of issue 6; "
+                             "needs the peers extra) on the same photo, beside migrate")
     parser.add_argument("--no-disk-cache", action="store_true",
                         help="disable PoCL's and pyopencl's on-disk kernel caches "
                              "(POCL_KERNEL_CACHE=0, PYOPENCL_NO_CACHE=1) so the cold call "
@@ -191,6 +194,18 @@ def warp_times(pixmig_cl, device, repeats):
     return photo.shape, rows, peer
 
 
+def learned_times(image, scales, results, repeats):
+    """Rows (U, learned median s, migrate warm median s or None) for the learned peer."""
+    upscale = sc.learned_upscaler("arnet-hdn")
+    rows = []
+    for scale in scales:
+        upscale(image, scale)                                 # warm-up
+        learned, _ = median_time(lambda: upscale(image, scale), repeats)
+        migrate = next((r[3] for r in results if r[0] == "migrate" and r[1] == scale), None)
+        rows.append((scale, learned, migrate))
+    return rows
+
+
 def main(argv=None):
     args = parse_args(argv)
     if args.no_disk_cache:
@@ -231,6 +246,8 @@ def main(argv=None):
                 stages_table.append((scale, f"{type(error).__name__}: {error}", None))
 
     warp_report = warp_times(pixmig_cl, args.device, args.repeats) if args.warp else None
+    learned_table = learned_times(image, args.scales, results, args.repeats) \
+        if args.learned else None
 
     # ---- report
     md = args.markdown
@@ -281,6 +298,16 @@ def main(argv=None):
                               + [["total", sc.fmt(total, 4), "100 %"]], md))
         print(("\n" if md else "") + "stage pipeline output equals upsample(): "
               + ("yes" if matches else "NO"))
+
+    if learned_table:
+        sc.print_title(f"learned peer: Anime4KCPP ARNet-HDN (pyanime4k "
+                       f"{__import__('importlib.metadata').metadata.version('pyanime4k')}, "
+                       f"CPU), same photo, median of {args.repeats}", md)
+        print(sc.format_table(
+            ["U", "output", "ARNet-HDN s", "migrate (default) s", "migrate / ARNet-HDN"],
+            [[str(u), f"{cols * u}x{rows * u}", sc.fmt(learned, 3), sc.fmt(migrate, 3),
+              "-" if migrate is None else f"{migrate / learned:.2f}x"]
+             for u, learned, migrate in learned_table], md))
 
     if warp_report:
         shape, rows_, peer = warp_report

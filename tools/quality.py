@@ -12,6 +12,7 @@ upsampled back.  One table per scene, one row per method; see
     python tools/quality.py --quick             # smaller scenes, smoke run
     python tools/quality.py --scales 4 8 --markdown
     python tools/quality.py --param rank_top=0.25 --param iterations=80
+    python tools/quality.py --learned            # + Anime4KCPP's ARNet-HDN (peers extra)
 """
 
 from __future__ import annotations
@@ -193,10 +194,14 @@ def run_method(image, scale, config, device):
 
     The method runs twice on the same image and the second call is timed: the
     first builds the programs and lets PoCL specialise the kernels for the
-    work sizes, which would otherwise dominate these small images' times."""
+    work sizes, which would otherwise dominate these small images' times.
+    A config with an "upscaler" runs that function (a peer) instead."""
+    upscale = config.get("upscaler")
+    if upscale is None:
+        upscale = lambda im, u: pixmig_cl.upsample(im, u, device=device, **config)  # noqa: E731
     try:
-        pixmig_cl.upsample(image, scale, device=device, **config)
-        seconds, result = sc.timed(pixmig_cl.upsample, image, scale, device=device, **config)
+        upscale(image, scale)
+        seconds, result = sc.timed(upscale, image, scale)
         return seconds, result, None
     except Exception as error:  # noqa: BLE001 - reported in the table
         return float("nan"), None, f"{type(error).__name__}: {error}"
@@ -398,6 +403,10 @@ def main(argv=None):
                              "(e.g. bicubic migrate)")
     parser.add_argument("--scenes", nargs="+", default=None, metavar="KIND",
                         help="only these synthetic scenes: disk square bright_line line smooth")
+    parser.add_argument("--learned", nargs="*", default=None, metavar="MODEL",
+                        choices=sc.LEARNED_MODELS,
+                        help="add rows for Anime4KCPP's learned networks (default arnet-hdn; "
+                             f"{', '.join(sc.LEARNED_MODELS)}); needs the peers extra")
     parser.add_argument("--markdown", action="store_true", help="markdown tables")
     args = parser.parse_args(argv)
 
@@ -411,6 +420,10 @@ def main(argv=None):
 
     start = time.perf_counter()
     rows = method_rows(args.preset, params)
+    if args.learned is not None:
+        for model in args.learned or ["arnet-hdn"]:
+            upscale = sc.learned_upscaler(model)
+            rows.append((upscale.label, dict(upscaler=upscale)))
     if args.methods:
         rows = [r for r in rows if any(r[0].startswith(m) for m in args.methods)]
     print("pixmig_cl quality report" if not args.markdown else "## pixmig_cl quality report\n")
