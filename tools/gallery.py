@@ -22,6 +22,12 @@ figure is exactly what the command shown in the README writes:
 * ``segments``: ``slic-chelsea.jpg`` -- ``pixmig segments chelsea.png
   --segment-size 30 --seed 7`` of ``chelsea()[40:240, 90:390]`` with ``--segmenter scikit-image``, the default
   and ``--slic-distance sum``, one sheet a row.
+* ``learned`` (not in the default set: it needs the ``peers`` extra):
+  ``learned-vs-migrate.jpg`` -- tools/quality.py's photo protocol (the photo
+  area-downsampled 8x, then 8x back) for astronaut, chelsea and coffee:
+  the original, ``pixmig upsample --method bicubic``, ``pixmig upsample``
+  (migrate, default) and Anime4KCPP's ARNet-HDN, a 160x160 crop of each at the
+  original's strongest edges, labelled with PSNR and the gradient p99 ratio.
 
     python tools/gallery.py                       # every figure into docs/images/
     python tools/gallery.py --only compare        # just the comparison sheets
@@ -56,6 +62,8 @@ ENRICH_CROP = np.s_[20:276, 130:386]  # astronaut's face; 256x256 -> 64x64
 SEGMENT_SIZE = 30     # the segments figure's superpixel diameter
 SEGMENTS_CROP = np.s_[40:240, 90:390]  # chelsea's face, 300x200
 MAX_BYTES = 300_000
+LEARNED_SCALE = 8     # the learned figure follows tools/quality.py's photo protocol
+LEARNED_CROP = 160
 
 
 def small_photo(photo: np.ndarray, factor: int = DOWNSAMPLE) -> np.ndarray:
@@ -140,21 +148,52 @@ def make_segments(out_dir: Path, work: Path, device) -> list[Path]:
     return [target]
 
 
+def make_learned(out_dir: Path, work: Path, device) -> list[Path]:
+    from pixmig_cl.compare import auto_crop
+
+    learned = sc.learned_upscaler("arnet-hdn")
+    pictures, labels = [], []
+    for name in COMPARE_PHOTOS:
+        original = sc.photo(name, LEARNED_SCALE)
+        source = sc.to_uint8(sc.area_downsample(original, LEARNED_SCALE))
+        write_image(work / f"{name}-8x-small.png", source)
+        results = {}
+        for label, options in (("bicubic", ["--method", "bicubic"]), ("migrate", [])):
+            path = work / f"{name}-{label}.png"
+            pixmig("upsample", work / f"{name}-8x-small.png", path, "--scale", LEARNED_SCALE,
+                   "-q", *options, *device)
+            results[label] = sc.as_unit_float(read_image(path))
+        results["ARNet-HDN"] = sc.as_unit_float(learned(source, LEARNED_SCALE))
+        row, col, height, width = auto_crop(sc.to_uint8(original), (LEARNED_CROP,) * 2)
+        window = np.s_[row:row + height, col:col + width]
+        pictures.append(original[window])
+        labels.append(f"{name} original")
+        for label, result in results.items():
+            pictures.append(result[window])
+            labels.append(f"{label} {sc.psnr(result, original):.2f} dB, grad "
+                          f"{sc.gradient_percentile_ratio(result, original, 99):.2f}")
+    target = out_dir / "learned-vs-migrate.jpg"
+    write_image(target, contact_sheet(pictures, labels, 4))
+    return [target]
+
+
 def make_thesis(out_dir: Path, work: Path, device) -> list[Path]:
     return _compare_sheets(out_dir, work, device, THESIS_PHOTOS, "thesis-vs-default",
                            ("--methods", "bicubic,thesis,migrate"))
 
 
 FIGURES = {"compare": make_compare, "enrich": make_enrich, "warp": make_warp,
-           "thesis": make_thesis, "segments": make_segments}
+           "thesis": make_thesis, "segments": make_segments, "learned": make_learned}
+DEFAULT_FIGURES = [name for name in FIGURES if name != "learned"]   # pixmig alone
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=sc.REPO_ROOT / "docs" / "images",
                         help="folder of the figures (default: docs/images of this checkout)")
-    parser.add_argument("--only", nargs="+", choices=sorted(FIGURES), default=list(FIGURES),
-                        help="figures to make (default: all)")
+    parser.add_argument("--only", nargs="+", choices=sorted(FIGURES), default=DEFAULT_FIGURES,
+                        help="figures to make (default: all but learned, which needs "
+                             "the peers extra)")
     parser.add_argument("--device", help="OpenCL device, as for pixmig --device")
     args = parser.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
