@@ -133,3 +133,14 @@ def test_learned_peer_keeps_grey_float_and_scales_when_installed():
     assert out.shape == (80, 96) and out.dtype == np.float32
     # A ramp stays a ramp: columns rise left to right.
     assert np.all(np.diff(out.mean(axis=0)[8:-8]) > 0)
+
+
+def test_quality_cascade_row_is_migrate_applied_in_steps(rng):
+    import quality
+
+    image = rng.random((9, 7)).astype(np.float32)
+    upscale = quality.cascade_upscaler(2, None)
+    twice = pixmig_cl.upsample(pixmig_cl.upsample(image, 2), 2)
+    np.testing.assert_array_equal(upscale(image, 4), twice)
+    with pytest.raises(ValueError, match="not a power of the 2x"):
+        upscale(image, 6)

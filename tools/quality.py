@@ -13,6 +13,7 @@ upsampled back.  One table per scene, one row per method; see
     python tools/quality.py --scales 4 8 --markdown
     python tools/quality.py --param rank_top=0.25 --param iterations=80
     python tools/quality.py --learned            # + Anime4KCPP's ARNet-HDN (peers extra)
+    python tools/quality.py --cascade 2          # + migrate in 2x steps (8x = 2x 2x 2x)
 """
 
 from __future__ import annotations
@@ -187,6 +188,20 @@ def method_rows(preset: str, params: dict) -> list[tuple[str, dict]]:
              ("roundup (cross, 2 passes)", dict(method="roundup", passes=2)),
              ("geodesic (cross)", dict(method="geodesic"))]
     return rows
+
+
+def cascade_upscaler(step: int, device):
+    """`upscale(image, scale)` by default migrate in `step`x stages (scale a power of step)."""
+    def upscale(image, scale):
+        stages = round(np.log(scale) / np.log(step))
+        if step ** stages != scale:
+            raise ValueError(f"{scale}x is not a power of the {step}x cascade step")
+        for _ in range(stages):
+            image = pixmig_cl.upsample(image, step, method="migrate", device=device)
+        return image
+
+    upscale.label = f"migrate ({step}x steps)"
+    return upscale
 
 
 def run_method(image, scale, config, device):
@@ -407,6 +422,8 @@ def main(argv=None):
                         choices=sc.LEARNED_MODELS,
                         help="add rows for Anime4KCPP's learned networks (default arnet-hdn; "
                              f"{', '.join(sc.LEARNED_MODELS)}); needs the peers extra")
+    parser.add_argument("--cascade", type=int, nargs="+", default=[], metavar="F",
+                        help="add a row of default migrate in F x stages (U a power of F)")
     parser.add_argument("--markdown", action="store_true", help="markdown tables")
     args = parser.parse_args(argv)
 
@@ -424,6 +441,11 @@ def main(argv=None):
         for model in args.learned or ["arnet-hdn"]:
             upscale = sc.learned_upscaler(model)
             rows.append((upscale.label, dict(upscaler=upscale)))
+    for step in args.cascade:
+        if step < 2:
+            parser.error("--cascade steps must be at least 2")
+        upscale = cascade_upscaler(step, args.device)
+        rows.append((upscale.label, dict(upscaler=upscale)))
     if args.methods:
         rows = [r for r in rows if any(r[0].startswith(m) for m in args.methods)]
     print("pixmig_cl quality report" if not args.markdown else "## pixmig_cl quality report\n")
