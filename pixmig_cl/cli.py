@@ -30,7 +30,21 @@ class UsageError(ValueError):
 class _Parser(argparse.ArgumentParser):
     """argparse, with its errors on one line (and subcommands parsed alike)."""
 
+    def parse_known_args(self, args=None, namespace=None):
+        self._arguments = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(args, namespace)
+
     def error(self, message):
+        # argparse reads "--crop -1,0,8,8" as a missing value followed by an option.
+        missing = re.match(r"argument (\S+): expected one argument$", message)
+        if missing:
+            names = missing.group(1).split("/")
+            given = getattr(self, "_arguments", [])
+            following = [given[i + 1] for i, word in enumerate(given[:-1]) if word in names]
+            if following and following[-1].startswith("-"):
+                long_name = next((n for n in names if n.startswith("--")), names[0])
+                message += (f"; a value that starts with '-' goes after '=': "
+                            f"{long_name}={following[-1]}")
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 

@@ -233,6 +233,20 @@ def test_cli_bad_crop_is_exit_2_with_one_line(tmp_path, photo_file, capsys, crop
     assert not out.exists()
 
 
+def test_cli_negative_crop_says_to_use_the_equals_form(tmp_path, photo_file, capsys):
+    """argparse takes "-1,0,8,8" for an option; the one line says how to pass it."""
+    out = tmp_path / "sheet.png"
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["compare", str(photo_file), "-s", "2", "-o", str(out), "--crop", "-1,0,8,8"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err.count("\n") == 1
+    assert "--crop=-1,0,8,8" in err and not out.exists()
+    with pytest.raises(SystemExit):            # no value at all: no '=' hint
+        cli.main(["compare", str(photo_file), "-s", "2", "--crop"])
+    err = capsys.readouterr().err
+    assert "expected one argument" in err and "'='" not in err
+
+
 def test_cli_unknown_method_and_same_file(tmp_path, photo_file, capsys):
     code, _, err = run(["compare", photo_file, "-s", "2", "-o", tmp_path / "s.png",
                         "--methods", "nearest,sinc"], capsys)
