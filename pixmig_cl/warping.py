@@ -497,7 +497,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                                    settings.compactness)
     if settings.strength > 0 and labels.size and min(rows, cols) < 2:
         # A lattice needs 2 x 2 nodes to draw (as in upsample): the picture is kept.
-        warnings.warn(f"warp: a {cols}x{rows} image is one pixel high or wide, so nothing "
+        warnings.warn(f"a {cols}x{rows} image is one pixel high or wide, so nothing "
                       f"moves", UserWarning, stacklevel=2)
     elif settings.strength > 0 and labels.size and labels.min() == labels.max():
         # One rest length everywhere: the lattice shrinks evenly and nothing moves.
@@ -510,7 +510,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
             advice = f"use a segment size well below {min(rows, cols)}"
         else:
             advice = "the image is too small for two regions"
-        warnings.warn(f"warp: the {cols}x{rows} image is one region, so nothing moves; {advice}",
+        warnings.warn(f"the {cols}x{rows} image is one region, so nothing moves; {advice}",
                       UserWarning, stacklevel=2)
     if picture is None:
         moved, moved_buf = colour, colour_buf

@@ -1272,3 +1272,13 @@ def test_a_second_stop_signal_inside_the_first_handler_does_not_hang():
     handler = cli._StopRequest(event)
     handler(signal.SIGTERM, None)
     assert handler.signals == [signal.SIGTERM, signal.SIGTERM] and event.sets == 1
+
+
+@pytest.mark.filterwarnings("default::UserWarning")
+def test_segments_warning_does_not_name_the_warp(tmp_path, capsys):
+    """`segments` on a one-region image says so without calling itself "warp"."""
+    src = tmp_path / "flat.png"
+    write_image(src, np.full((30, 30, 3), 90, np.uint8))
+    code, _, err = run(["segments", src, tmp_path / "s.png", "-q"], capsys)
+    assert code == 0 and "pixmig: warning: the 30x30 image is one region" in err, err
+    assert "warp:" not in err
