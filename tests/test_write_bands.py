@@ -216,12 +216,15 @@ def test_exif_follows_single_pictures_not_sheets(tmp_path, rng):
     source = tmp_path / "shot.jpg"
     _photo_with_exif(source, rng, orientation=1)
     commands = {"wash.jpg": ["watercolor"], "painted.jpg": ["warp", "--seed", "1"],
-                "sheet.png": ["compare", "-s", "2", "--methods", "nearest,bicubic"]}
+                "sheet.png": ["compare", "-s", "2", "--methods", "nearest,bicubic"],
+                "nodes.jpg": ["lattice", "-s", "2"], "regions.png": ["segments"]}
     for name, command in commands.items():
         assert cli.main([command[0], str(source), str(tmp_path / name), "-q", *command[1:]]) == 0
     assert Image.open(tmp_path / "wash.jpg").getexif().get(0x010F) == "Canon"
     assert Image.open(tmp_path / "painted.jpg").getexif().get(0x010F) == "Canon"
+    assert Image.open(tmp_path / "nodes.jpg").getexif().get(0x010F) == "Canon"  # one picture
     assert not Image.open(tmp_path / "sheet.png").getexif()
+    assert not Image.open(tmp_path / "regions.png").getexif()
 
 
 def test_a_tiffs_layout_tags_are_not_exif(tmp_path, rng):
