@@ -90,7 +90,7 @@ def test_upsample_keywords_raise_parameter_errors(kwargs, needle):
     assert needle in str(info.value)
 
 
-@pytest.mark.filterwarnings("ignore:warp. the 9x8 image is one region")  # 8 x 9 px: one region
+@pytest.mark.filterwarnings("ignore:the 9x8 image is one region")  # 8 x 9 px: one region
 def test_bool_parameters_take_true_false_1_and_0():
     for value in (True, 1, 0, np.bool_(True)):
         assert pixmig_cl.warp(IMAGE, seed=1, smooth=value, style="none").shape == IMAGE.shape
