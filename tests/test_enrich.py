@@ -38,15 +38,19 @@ def device_enrich(rt, colour, textures, strength, value_range=(0.0, 1.0)):
 
 
 @pytest.mark.parametrize("seed", [0, 2**32 - 1])
-def test_generated_tiles_match_reference(rt, seed):
-    # Crops at the corners, across the seam, of every generated texture.
+def test_generated_tiles_match_reference(rt, rng, seed):
+    # Crops at the corners, across the seam, of every generated texture; a
+    # block in the middle; and 4000 points anywhere in the tile.
     _, tiles = device_tiles(rt, ("noise", "canvas", "paper"), seed)
-    ys = np.r_[0:24, N - 16:N][:, None]
-    xs = np.r_[0:40, N - 24:N][None, :]
+    ys = np.r_[0:24, N - 16:N, N // 2 - 20:N // 2 + 20][:, None]
+    xs = np.r_[0:40, N - 24:N, N // 2 - 32:N // 2 + 32][None, :]
+    py, px = rng.integers(0, N, 4000), rng.integers(0, N, 4000)
     for slot, (name, tile) in enumerate(zip(("noise", "canvas", "paper"), tiles)):
         assert tile.shape == (N, N)
         want = ref.generated(name, seed, slot, xs, ys)
         np.testing.assert_allclose(tile[ys, xs], want, rtol=0, atol=TOL_TILE, err_msg=name)
+        np.testing.assert_allclose(tile[py, px], ref.generated(name, seed, slot, px, py),
+                                   rtol=0, atol=TOL_TILE, err_msg=name)
         assert 0 <= tile.min() and tile.max() < 255 and tile.std() > 10, name
 
 

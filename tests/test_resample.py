@@ -174,6 +174,23 @@ def test_store_image_kernel_reference(rt, rng, out_dtype, count):
         diff = np.abs(got.astype(np.int64) - want)
         assert diff[~ambiguous].max(initial=0) == 0, name
         assert diff.max(initial=0) <= 1, name
+        # The ambiguous ones exactly: the float32 product (one correctly rounded
+        # multiply), rounded half to even, with store.h's one kept quirk.
+        np.testing.assert_array_equal(got, float32_store_model(values, out_dtype),
+                                      err_msg=name)
+
+
+def float32_store_model(values, out_dtype):
+    """store.h's rounding in NumPy float32: saturate v * top, round half to even;
+    0.5 + 2^-24 (store.h's STORE_QUIRK) stores 0; NaN stores 0."""
+    top = np.float32(np.iinfo(out_dtype).max)
+    with np.errstate(invalid="ignore", over="ignore"):
+        product = np.asarray(values, np.float32) * top
+    product = np.where(np.isnan(product), np.float32(0), product)
+    product = np.clip(product, np.float32(0), top)
+    codes = np.rint(product).astype(np.int64)
+    codes[product == np.float32(0.5 + 2.0**-24)] = 0
+    return codes.astype(out_dtype)
 
 
 @pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16, np.float32])
