@@ -67,6 +67,27 @@ def test_assign_matches_reference(rt, rng, channels, colours, summed):
                                    summed, 1e-5)
 
 
+@pytest.mark.parametrize("summed", [False, True], ids=["quadrature", "sum"])
+def test_an_exact_tie_goes_to_the_first_centre_in_order(rt, summed):
+    """Two equal-colour centres exactly 2 px above and below pixel (6, 6): the
+    earlier of the kernel's 3 x 3 order wins (kernels/slic.cl, strict '<'),
+    whichever of the two sits above."""
+    rows = cols = 12
+    grid = W.SlicGrid.over(rows, cols, 4.0)
+    assert grid.cells == (3, 3)
+    colour = np.full((rows, cols, 1), 0.5, np.float32)
+    order = ref.candidates(6, 6, rows, cols, grid.cells)
+    first, later = order[1], order[7]                    # cells (0, 1) and (2, 1)
+    for above, below in ((first, later), (later, first)):
+        centres = np.tile([-1000.0, -1000.0, 0.5], (9, 1))
+        centres[above, :2] = (4.0, 6.0)
+        centres[below, :2] = (8.0, 6.0)
+        got = _device_assign(rt, colour, centres, grid, 150.0 / 4.0, summed)
+        assert got[6, 6] == first
+        np.testing.assert_array_equal(got, ref.assign(colour, centres, grid.cells,
+                                                      COLOUR_WEIGHT, 150.0 / 4.0, summed))
+
+
 @pytest.mark.parametrize("channels,colours", [(1, 1), (3, 3), (4, 3)])
 def test_update_moves_centres_to_the_reference_centroids(rt, rng, channels, colours):
     """Members from the reference assignment; centroids within 1e-4 px and 1e-5 in
