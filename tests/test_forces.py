@@ -171,9 +171,9 @@ def test_many_steps_from_rest(rt, rng, image, channels, shape, scale, iterations
     else:
         # The documented angle approximation (<= 1.6e-3 rad) perturbs every
         # step by up to 4 * angular * 1.6e-3 * dt^2 and the perturbation is
-        # carried through N coupled steps and the step limit (measured <= 0.03
-        # px with atan_unit; 1e-5 with an exact atan): 0.1 px, 2.5% of U = 4.
-        tol = 0.1
+        # carried through N coupled steps and the step limit (measured <= 7.2e-4
+        # px over these cases with atan_unit; 1e-5 with an exact atan): 3e-3 px.
+        tol = 3e-3
     np.testing.assert_allclose(got, want, rtol=0, atol=tol)
     if image != "checker":   # a 2x2-block checker makes every spring equally strong: no motion
         assert np.abs(want - ref.homes(rows, cols, scale)).max() > 0.05

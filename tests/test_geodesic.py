@@ -182,6 +182,7 @@ def test_dtype_and_shape_kept(rng):
     assert got.dtype == np.uint8 and got.shape == (14, 12, 3)
     err = np.abs(got - want * 255)
     assert np.mean(err.max(axis=2) > 0.5 + 1e-3) <= 0.01
+    assert err.max() <= 1.0                      # and never more than one code
 
 
 @pytest.mark.parametrize("kwargs,match", [

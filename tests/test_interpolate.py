@@ -329,10 +329,15 @@ def test_degenerate_triangles(rt, rng):
                                             np.float32, return_details=True)
     assert np.isfinite(got).all()
     compare(got, want, details, np.float32, "degenerate")
-    # All candidates degenerate is impossible here; the zero-area ones were really there.
+    # Precondition: the triangulation the device chose holds zero-area triangles.
     p = pos.astype(np.float64)
-    a, b, c = p[2, 4], p[2, 5], p[3, 5]                   # a quad's corners with a == b
-    assert np.cross(np.append(b - a, 0), np.append(c - a, 0))[2] == 0
+    flat = 0
+    for i in range(rows - 1):
+        for j in range(cols - 1):
+            for t in range(2):
+                a, b, c = (p[n] for n in ref.triangle_corners(diagonal, i, j, t))
+                flat += (b - a)[0] * (c - a)[1] - (b - a)[1] * (c - a)[0] == 0
+    assert flat >= 4
 
 
 def _scaled_to(code: float, top: int) -> np.float32:

@@ -112,6 +112,7 @@ def test_default_region_and_uint8(rng):
     # uint8 rounds half to even: within one code, mostly exact.
     err = np.abs(got - want * 255)
     assert np.mean(err.max(axis=2) > 0.5 + 1e-3) <= 0.01
+    assert err.max() <= 1.0                      # and never more than one code
 
 
 def test_dtype_and_shape_kept(rng):

@@ -99,6 +99,43 @@ def test_edge_anchors_reference_structured(rt, shape, channels):
     assert anchored >= 3          # the steps and the disk have anchored nodes
 
 
+def test_a_gradient_across_the_spring_falls_back_to_its_axis(rt):
+    """An elected spring whose gradient has no component along it (here every
+    tangent set along its own spring) takes the spring's axis as the edge
+    normal (kernels/subpixel.cl): compared with the reference, and the anchors
+    differ from the ones the real tangents give."""
+    params = PRESETS["default"]
+    # A diagonal edge: its real normals are at 45 degrees, the fallback's on the axes.
+    colour = np.ascontiguousarray(structured(12, 12, 1)["diagstep"] * 0.8 + 0.1, np.float32)
+    rows, cols, channels = colour.shape
+    buf = upload(rt, colour)
+    gradient = stages.sobel_gradient(rt, buf, rows, cols, channels)
+    springs = stages.spring_strength(rt, gradient, rows, cols)
+    stages.elect_springs(rt, buf, springs, rows, cols, channels, params.edge_floor,
+                         params.edge_peak, params.edge_reach)
+    real = stages.from_device(rt, stages.edge_anchors(rt, buf, springs, rows, cols, channels,
+                                                      8, params.anchor_gap, params.anchor,
+                                                      params.edge_floor),
+                              (rows, cols, 8), np.float32)
+    along_h = np.tile(np.float32([1, 0]), (rows, cols - 1, 1))      # along each spring
+    along_v = np.tile(np.float32([0, 1]), (rows - 1, cols, 1))
+    springs.tangent_h, springs.tangent_v = upload(rt, along_h), upload(rt, along_v)
+    got = stages.from_device(rt, stages.edge_anchors(rt, buf, springs, rows, cols, channels,
+                                                     8, params.anchor_gap, params.anchor,
+                                                     params.edge_floor),
+                             (rows, cols, 8), np.float32)
+    elected_h = stages.from_device(rt, springs.elected_h, (rows, cols - 1), np.uint8)
+    elected_v = stages.from_device(rt, springs.elected_v, (rows - 1, cols), np.uint8)
+    assert elected_h.any()
+    want, _ = ref.edge_anchors(colour, elected_h, elected_v, along_h, along_v, 8,
+                               params.anchor_gap, params.anchor, params.edge_floor)
+    np.testing.assert_allclose(got[..., :3], want[..., :3], rtol=0, atol=A_ATOL)
+    np.testing.assert_allclose(got[..., 3:5], want[..., 3:5], rtol=B_RTOL, atol=B_ATOL)
+    anchored = (got[..., 0] != 0) | (got[..., 2] != 0)
+    assert anchored.any() and np.all(got[anchored][:, 1] == 0)     # axis normals: A.xy = 0
+    assert np.any(real[anchored][:, 1] != 0)                        # the real ones are not
+
+
 def test_anchor_places_an_edge_inside_a_pixel(rt):
     """A vertical step whose true position is 0.3 of the way into pixel 6: the
     crossing is 6 - 0.5 + 0.3 = 5.8 in node units, x_e = (5.8 + 0.5) U - 0.5 in
