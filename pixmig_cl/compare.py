@@ -98,8 +98,11 @@ def crop_size(scale: int, shape, panel_px: int = PANEL_PX) -> tuple[int, int]:
 
 
 def gradient_magnitude(image) -> np.ndarray:
-    """|grad I| per pixel (float64, 0-1 scale), over all channels (alpha included)."""
+    """|grad I| per pixel (float64, 0-1 scale), over all channels; with alpha, of the
+    colour premultiplied by it (colour under transparent pixels is not seen) and of
+    alpha itself (a cutout's outline is an edge)."""
     from .imagefile import convert_depth
+    from .upsample import has_alpha
 
     data = np.asarray(image)
     if data.dtype == np.bool_:
@@ -107,6 +110,9 @@ def gradient_magnitude(image) -> np.ndarray:
     data = convert_depth(data, np.float64) if data.dtype != np.float64 else data
     if data.ndim == 2:
         data = data[:, :, None]
+    if has_alpha(data.shape[2]):
+        alpha = np.clip(data[..., -1:], 0, 1)
+        data = np.concatenate([data[..., :-1] * alpha, alpha], axis=2)
     total = np.zeros(data.shape[:2])
     for channel in np.moveaxis(data, 2, 0):
         for axis in (0, 1):

@@ -126,6 +126,22 @@ def test_auto_crop_finds_a_small_corner_blob_and_a_horizontal_edge():
     assert abs(row + 15 - 20) <= 1 and col == 10
 
 
+def test_auto_crop_ignores_colour_hidden_under_transparency(rng):
+    """Review finding: busy colour under alpha 0 drew the crop to nothing visible.
+    The crop follows premultiplied colour: here the one visible edge."""
+    image = np.zeros((60, 120, 4), np.uint8)
+    image[:, :60, :3] = rng.integers(0, 256, (60, 60, 3))   # noise, fully transparent
+    image[:, 60:, 3] = 255
+    image[:, 90:, :3] = 200                                  # a visible step at column 90
+    row, col, height, width = auto_crop(image, (20, 20))
+    assert col >= 60 and abs(col + width / 2 - 90) <= 1
+    # A cutout's outline is an edge too: opaque grey on transparent.
+    cutout = np.zeros((60, 120, 2), np.uint8)
+    cutout[20:40, 80:100] = (128, 255)
+    row, col, height, width = auto_crop(cutout, (10, 10))
+    assert 70 <= col and col + width <= 110 and 10 <= row and row + height <= 50
+
+
 def test_auto_crop_of_a_flat_image_is_centred():
     assert auto_crop(np.full((50, 70), 7, np.uint8), (20, 30)) == (15, 20, 20, 30)
 
