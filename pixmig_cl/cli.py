@@ -30,9 +30,32 @@ class UsageError(ValueError):
 class _Parser(argparse.ArgumentParser):
     """argparse, with its errors on one line (and subcommands parsed alike)."""
 
+    #: Positionals may sit among the options ("IN -s 4 OUT"), for commands whose
+    #: positionals take a variable count, which plain argparse cuts at the first option.
+    intermixed = False
+    _inside = False
+
     def parse_known_args(self, args=None, namespace=None):
+        if self._inside:   # parse_known_intermixed_args's own two passes
+            return super().parse_known_args(args, namespace)
         self._arguments = list(sys.argv[1:] if args is None else args)
-        return super().parse_known_args(args, namespace)
+        if not self.intermixed:
+            return super().parse_known_args(args, namespace)
+        self._inside = True
+        try:
+            return super().parse_known_intermixed_args(args, namespace)
+        finally:
+            self._inside = False
+
+    def parse_args(self, args=None, namespace=None):
+        namespace, extras = self.parse_known_args(args, namespace)
+        if extras:
+            # Say it in the command's name, whose --help lists what it takes.
+            commands = getattr(self, "commands", None)
+            command = getattr(namespace, "command", None)
+            owner = commands.choices.get(command, self) if commands else self
+            owner.error(f"unrecognized arguments: {' '.join(extras)}")
+        return namespace
 
     def error(self, message):
         # argparse reads "--crop -1,0,8,8" as a missing value followed by an option.
@@ -209,12 +232,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="pixmig", description="Edge-preserving upsampling by pixel migration, on OpenCL.")
     parser.add_argument("--version", action="version", version=f"pixmig-cl {__version__}")
-    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    commands = parser.commands = parser.add_subparsers(dest="command", metavar="COMMAND",
+                                                       required=True)
 
     up = commands.add_parser(
         "upsample", help="upsample an image, or a batch with -o DIR",
         description="Upsample IN by --scale and write OUT; or, with -o DIR, every file "
                     "and every image in every folder given, into DIR.")
+    up.intermixed = True
     up.add_argument("paths", metavar="PATH", nargs="+", help="IN OUT, or inputs with -o")
     up.add_argument("--output-dir", "-o", metavar="DIR",
                     help="batch mode: write each result to DIR/<input name>")
@@ -334,6 +359,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Upsample one crop of IN by --scale with each method (default: "
                     "nearest, bilinear, bicubic, migrate, roundup, geodesic) and write "
                     "the panels side by side, labelled, to OUT.")
+    compare.intermixed = True
     compare.add_argument("input", metavar="IN")
     compare.add_argument("sheet", metavar="OUT", nargs="?",
                          help="the sheet (PNG, JPEG, ...), right after IN or as -o OUT")

@@ -1282,3 +1282,28 @@ def test_segments_warning_does_not_name_the_warp(tmp_path, capsys):
     code, _, err = run(["segments", src, tmp_path / "s.png", "-q"], capsys)
     assert code == 0 and "pixmig: warning: the 30x30 image is one region" in err, err
     assert "warp:" not in err
+
+
+def test_paths_may_sit_among_the_options(tmp_path, capsys):
+    """Review finding: "upsample IN -s 4 OUT" was refused ("unrecognized arguments:
+    OUT"); warp always took it.  Batches and compare alike."""
+    src = tmp_path / "in.png"
+    write_image(src, np.full((6, 7, 3), 100, np.uint8))
+    code, _, err = run(["upsample", src, "-s", "2", tmp_path / "out.png", "-q"], capsys)
+    assert code == 0 and read_image(tmp_path / "out.png").shape == (12, 14, 3), err
+    code, _, err = run(["upsample", "-o", tmp_path / "big", src, "-s", "2", "-q"], capsys)
+    assert code == 0 and (tmp_path / "big" / "in.png").exists(), err
+    code, _, err = run(["compare", "-s", "2", src, "--methods", "nearest",
+                        tmp_path / "sheet.png", "-q"], capsys)
+    assert code == 0 and (tmp_path / "sheet.png").exists(), err
+
+
+def test_an_unknown_option_is_named_with_its_commands_help(tmp_path, capsys):
+    src = tmp_path / "in.png"
+    write_image(src, np.full((6, 7, 3), 100, np.uint8))
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["upsample", str(src), str(tmp_path / "o.png"), "-s", "2", "--bogus"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err == ("pixmig upsample: error: unrecognized arguments: "
+                                            "--bogus (see pixmig upsample --help)\n")
+    assert not (tmp_path / "o.png").exists()
