@@ -493,23 +493,26 @@ def _check_paths(input_path, output_path):
     check_output_path(output_path)  # a name that fits, a known type, not a folder, writable
 
 
-def _check_output_size(input_path, output_path, scale: int, copies: int = 1,
+def _check_output_size(input_path, output_path, scale: int, labels=None, columns=None,
                        sheet: str = "fewer --variations make it smaller", limit=None):
     """Refuse, from the input's header and before any work, an output over the limit.
 
-    `copies` > 1 is a sheet of that many pictures; `sheet` ends the message then.
-    `limit` is `check_output_size`'s (0: the output format's largest sides only)."""
+    With `labels`, the output is the `contact_sheet` of one picture per label
+    (the input's size times `scale`) in `columns`; `sheet` ends the message
+    then.  `limit` is `check_output_size`'s (0: the format's largest sides only)."""
     from .imagefile import check_output_size, image_size
 
     rows, cols = image_size(input_path)
-    if copies > 1:  # a contact sheet: about `copies` pictures in a square-ish grid
-        columns = int(np.ceil(np.sqrt(copies)))
-        rows, cols = rows * int(np.ceil(copies / columns)), cols * columns
+    if labels is not None:  # a contact sheet: its own size, label strips and gaps included
+        from .compare import sheet_shape
+
+        rows, cols = sheet_shape((rows * scale, cols * scale), labels, columns)
+        scale = 1
     try:
         check_output_size(rows, cols, scale, limit, path=output_path)
     except ValueError as error:
-        if copies > 1:  # fewer pictures is the likelier fix than a smaller scale
-            raise UsageError(f"{error} (a sheet of {copies} pictures: {sheet})") from None
+        if labels is not None:  # fewer pictures is the likelier fix than a smaller scale
+            raise UsageError(f"{error} (a sheet of {len(labels)} pictures: {sheet})") from None
         raise
 
 
@@ -1090,19 +1093,28 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    from .compare import compare_sheet, parse_crop, parse_methods
-    from .imagefile import read_image
+    from .compare import compare_sheet, parse_crop, parse_methods, sheet_layout
+    from .imagefile import check_output_size, read_image
 
     if (args.sheet is None) == (args.output is None):
         raise UsageError("give the sheet's file once: compare IN OUT, or compare IN -o OUT")
+    if args.columns is not None and args.columns < 1:
+        raise UsageError(f"--columns must be at least 1, got {args.columns}")
     args.output = args.output or args.sheet
     _check_paths(args.input, args.output)
     methods = parse_methods(args.methods) if args.methods is not None else None
     crop = parse_crop(args.crop) if args.crop else None
     image = read_image(args.input)
+    layout = sheet_layout(image, args.scale, methods=methods, crop=crop, columns=args.columns)
+    try:   # before any upsampling: the sheet's own size, labels and gaps included
+        check_output_size(*layout.shape, 1, 0, path=args.output)
+    except ValueError as error:
+        raise UsageError(f"{error} (a sheet of {len(layout.methods)} panels: fewer "
+                         f"--methods, a smaller --crop or --scale, or other --columns)") \
+            from None
     start = time.perf_counter()
-    sheet, used = compare_sheet(image, args.scale, methods=methods, crop=crop,
-                                columns=args.columns, device=args.device, return_crop=True)
+    sheet, used = compare_sheet(image, layout.scale, methods=layout.methods, crop=layout.crop,
+                                columns=layout.columns, device=args.device, return_crop=True)
     _write_output(args, sheet, sheet=True)
     if not args.quiet:
         print(f"wrote {args.output} ({sheet.shape[1]}x{sheet.shape[0]}; crop "
@@ -1128,7 +1140,11 @@ def _cmd_warp(args) -> int:
         check_seed(args.seed, "--seed")
         check_seed(args.seed + args.variations - 1, "--seed plus --variations - 1")
     _check_paths(args.input, args.output)
-    _check_output_size(args.input, args.output, args.scale, copies=args.variations)
+    seed = new_seed() if args.seed is None else args.seed
+    seeds = [seed + k for k in range(args.variations)]
+    sheet_labels = [f"seed {s}" for s in seeds]
+    _check_output_size(args.input, args.output, args.scale,
+                       labels=sheet_labels if args.variations > 1 else None)
     if args.scale > 1:  # the warp's lattice is the upsampled image's: refuse before upsampling
         from .imagefile import image_size
         from .runtime import get_runtime
@@ -1143,12 +1159,10 @@ def _cmd_warp(args) -> int:
     if args.scale > 1:
         image = upsample(image, args.scale, device=args.device,
                          progress=_Progress(args.input, args.quiet))
-    seed = new_seed() if args.seed is None else args.seed
     labels = _while_showing_time(f"{args.input}: segments", args.quiet,
                                  lambda: _segment(image, args))
     options = dict(_lattice_options(args), style=args.style,
                    watercolor_size=args.watercolor_size, labels=labels, device=args.device)
-    seeds = [seed + k for k in range(args.variations)]
     variations = _Progress("variations", args.quiet or len(seeds) < 2, "pictures")
     variations(0, len(seeds))  # the clock starts now
     pictures = []
@@ -1161,8 +1175,7 @@ def _cmd_warp(args) -> int:
                                  **options))
             variations(len(pictures), len(seeds))
     if args.variations > 1:
-        _write_output(args, contact_sheet(pictures, [f"seed {s}" for s in seeds]),
-                      sheet=True)
+        _write_output(args, contact_sheet(pictures, sheet_labels), sheet=True)
     else:
         _write_output(args, pictures[0])
     which = f"seeds {seeds[0]}-{seeds[-1]}" if len(seeds) > 1 else f"seed {seed}"
@@ -1219,7 +1232,8 @@ def _cmd_segments(args) -> int:
 
     _check_segmenter(args)
     _check_paths(args.input, args.output)
-    _check_output_size(args.input, args.output, 1, copies=2, limit=0,
+    sheet_labels = ["SLIC regions", f"warped (seed {args.seed})"]
+    _check_output_size(args.input, args.output, 1, labels=sheet_labels, columns=2, limit=0,
                        sheet="the regions and the warp side by side")
     image = read_image(args.input)
     labels = _while_showing_time(f"{args.input}: segments", args.quiet,
@@ -1229,9 +1243,7 @@ def _cmd_segments(args) -> int:
     # The outlines moved exactly as the photo moves shows where the regions went.
     warped = warp(image, picture=marked, seed=args.seed, style="none", labels=labels,
                   device=args.device, **_lattice_options(args))
-    _write_output(args, contact_sheet([marked, warped],
-                                      ["SLIC regions", f"warped (seed {args.seed})"], 2),
-                  sheet=True)
+    _write_output(args, contact_sheet([marked, warped], sheet_labels, 2), sheet=True)
     if not args.quiet:
         print(f"wrote {args.output}: {_count(labels.max() + 1, 'region')}", file=sys.stderr)
     return EXIT_OK

@@ -8,8 +8,11 @@ sheet maker of the package (``pixmig demo``, ``pixmig warp --variations`` and
 from __future__ import annotations
 
 import warnings
+from typing import NamedTuple
 
 import numpy as np
+
+from .checks import check_int
 
 #: The classic filters, shown first so the eye has a reference.
 CLASSIC = ("nearest", "bilinear", "bicubic")
@@ -220,17 +223,13 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     ValueError
         An unknown method, or a crop that reaches outside the image.
     """
-    from .upsample import _as_float_image, _check_scale
-
-    scale = _check_scale(scale)
-    _as_float_image(image)  # the same shape, dtype and NaN checks as upsample
-    image = np.asarray(image)
-    methods = default_methods() if methods is None else _check_methods(methods, panel_names())
-    if crop is None:
-        crop = auto_crop(image, crop_size(scale, image.shape, panel_px))
-    else:
-        crop = check_crop(crop, image.shape)
     from .tiling import _warn_if_mask_flattens, halo
+
+    image = np.asarray(image)
+    margin = check_int("margin", margin, low=0)
+    layout = sheet_layout(image, scale, methods=methods, crop=crop, columns=columns,
+                          panel_px=panel_px)
+    scale, methods, crop = layout.scale, layout.methods, layout.crop
 
     filters = list(dict.fromkeys(m for m in methods if m in ("roundup", "geodesic")))
     # With context as wide as the filters reach, a crop flattens only where the
@@ -243,15 +242,45 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
                                           device=device)) for method in methods]
     for method in filters if whole else ():
         _warn_if_mask_flattens(method, {}, *image.shape[:2], scale)
-    if columns is not None and (isinstance(columns, bool) or int(columns) != columns
-                                or columns < 1):
-        raise ValueError(f"columns must be a positive integer, got {columns!r}")
-    if columns is None:
-        columns = len(panels) if len(panels) <= 4 else -(-len(panels) // 2)
-    columns = min(int(columns), len(panels))  # no empty columns
-    labels = [f"{VARIANTS.get(method, (None, method))[1]} {scale}x" for method in methods]
-    sheet = contact_sheet(panels, labels, columns, font_size=LABEL_FONT_SIZE)
+    sheet = contact_sheet(panels, layout.labels, layout.columns, font_size=LABEL_FONT_SIZE)
     return (sheet, crop) if return_crop else sheet
+
+
+class SheetLayout(NamedTuple):
+    """What `compare_sheet` will draw, known before any upsampling."""
+    scale: int
+    methods: tuple
+    crop: tuple
+    columns: int
+    labels: list
+    shape: tuple    # the sheet's (rows, cols)
+
+
+def sheet_layout(image, scale, *, methods=None, crop=None, columns=None,
+                 panel_px=PANEL_PX) -> SheetLayout:
+    """`compare_sheet`'s checked arguments and the sheet's size, without the work:
+    callers refuse a sheet too large for its file first.  Parameters as there."""
+    from .upsample import _as_float_image, _check_scale
+
+    scale = _check_scale(scale)
+    _as_float_image(image)  # the same shape, dtype and NaN checks as upsample
+    image = np.asarray(image)
+    methods = tuple(default_methods() if methods is None
+                    else _check_methods(methods, panel_names()))
+    if columns is not None:
+        columns = check_int("columns", columns, low=1)
+    panel_px = check_int("panel_px", panel_px, low=1)
+    if crop is None:
+        crop = auto_crop(image, crop_size(scale, image.shape, panel_px))
+    else:
+        crop = check_crop(crop, image.shape)
+    if columns is None:
+        columns = len(methods) if len(methods) <= 4 else -(-len(methods) // 2)
+    columns = min(int(columns), len(methods))  # no empty columns
+    labels = [f"{VARIANTS.get(method, (None, method))[1]} {scale}x" for method in methods]
+    shape = sheet_shape((crop[2] * scale, crop[3] * scale), labels, columns,
+                        font_size=LABEL_FONT_SIZE)
+    return SheetLayout(scale, methods, tuple(crop), columns, labels, tuple(shape))
 
 
 def as_rgb8(image: np.ndarray) -> np.ndarray:
@@ -290,6 +319,28 @@ def _font(size: int):
         return ImageFont.load_default()  # older Pillow: the small bitmap font
 
 
+def _grid(picture_shape, labels, columns, font_size):
+    """(columns, cell width, sheet rows, sheet cols) of `contact_sheet`'s grid."""
+    from PIL import Image, ImageDraw
+
+    rows_px, cols_px = int(picture_shape[0]), int(picture_shape[1])
+    columns = columns or int(np.ceil(np.sqrt(len(labels))))
+    grid_rows = int(np.ceil(len(labels) / columns))
+    font = None if font_size is None else _font(font_size)
+    measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+    cell_px = max([cols_px] + [int(np.ceil(measure.textlength(label, font=font))) + 4
+                               for label in labels])
+    return (columns, cell_px, grid_rows * (rows_px + label_height(font_size) + GAP) + GAP,
+            columns * (cell_px + GAP) + GAP)
+
+
+def sheet_shape(picture_shape, labels, columns=None, *, font_size=None) -> tuple[int, int]:
+    """(rows, cols) of the `contact_sheet` of pictures of `picture_shape` under
+    `labels`, one picture each, without drawing it (to refuse a sheet too large
+    for its file before the work that makes the pictures)."""
+    return _grid(picture_shape, labels, columns, font_size)[2:]
+
+
 def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarray:
     """Pictures side by side in a grid, each under a text label (RGB uint8).
 
@@ -304,16 +355,12 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
     from PIL import Image, ImageDraw
 
     tiles = [as_rgb8(p) for p in pictures]
-    rows_px, cols_px = tiles[0].shape[:2]
-    columns = columns or int(np.ceil(np.sqrt(len(tiles))))
-    grid_rows = int(np.ceil(len(tiles) / columns))
+    rows_px = tiles[0].shape[0]
+    columns, cell_px, sheet_rows, sheet_cols = _grid(tiles[0].shape, labels, columns,
+                                                     font_size)
     label_px, gap = label_height(font_size), GAP
     font = None if font_size is None else _font(font_size)
-    measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
-    cell_px = max([cols_px] + [int(np.ceil(measure.textlength(label, font=font))) + 4
-                               for label in labels])
-    sheet = Image.new("RGB", (columns * (cell_px + gap) + gap,
-                              grid_rows * (rows_px + label_px + gap) + gap), "white")
+    sheet = Image.new("RGB", (sheet_cols, sheet_rows), "white")
     draw = ImageDraw.Draw(sheet)
     for index, (tile, label) in enumerate(zip(tiles, labels)):
         x = gap + (index % columns) * (cell_px + gap)

@@ -918,7 +918,8 @@ def test_scale_one_commands_check_only_the_formats_sides(tmp_path, monkeypatch):
     meant for upsampling, must not refuse them (their --max-pixels covers the input)."""
     monkeypatch.setattr("pixmig_cl.imagefile.image_size", lambda path: (50000, 50000))
     cli._check_output_size("in.png", tmp_path / "out.png", 1, limit=0)
-    cli._check_output_size("in.png", tmp_path / "out.png", 1, copies=2, limit=0)
+    cli._check_output_size("in.png", tmp_path / "out.png", 1, labels=["a", "b"], columns=2,
+                           limit=0)
     with pytest.raises(ValueError, match="over the limit"):
         cli._check_output_size("in.png", tmp_path / "out.png", 1)
     with pytest.raises(ValueError, match="WebP stores at most 16383"):
@@ -1307,3 +1308,21 @@ def test_an_unknown_option_is_named_with_its_commands_help(tmp_path, capsys):
     assert stop.value.code == 2 and err == ("pixmig upsample: error: unrecognized arguments: "
                                             "--bogus (see pixmig upsample --help)\n")
     assert not (tmp_path / "o.png").exists()
+
+
+@pytest.mark.parametrize("command", [["segments"], ["warp", "--variations", "2", "--seed", "1"]])
+def test_a_sheet_just_over_webps_side_is_refused_before_any_work(tmp_path, capsys,
+                                                                 monkeypatch, command):
+    """Review finding: two 8188-px pictures passed the early estimate (16376 px)
+    and failed after the work: the sheet's gaps make it 16394."""
+    src = tmp_path / "wide.png"
+    write_image(src, np.full((6, 8188, 3), 90, np.uint8))
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("segmented before refusing")
+
+    monkeypatch.setattr(cli, "_segment", no_work)
+    out = tmp_path / "sheet.webp"
+    code, _, err = run([command[0], src, out, "-q", *command[1:]], capsys)
+    assert code == 2 and "output would be 16394x" in err and "WebP" in err, err
+    assert not out.exists()

@@ -6,7 +6,7 @@ import pytest
 import pixmig_cl
 from pixmig_cl import cli, compare
 from pixmig_cl.compare import (GAP, LABEL_FONT_SIZE, auto_crop, compare_sheet, contact_sheet,
-                               crop_size, label_height)
+                               crop_size, label_height, sheet_layout, sheet_shape)
 from pixmig_cl.imagefile import read_image, write_image
 
 LABEL = label_height(LABEL_FONT_SIZE)
@@ -331,3 +331,51 @@ def test_a_narrow_margin_keeps_the_crops_own_flattening_warning():
         warnings.simplefilter("always")
         compare_sheet(image, 2, methods=["roundup"], crop=(30, 30, 4, 4), margin=0)
     assert any("a 4x4 image clips the" in str(w.message) for w in caught), caught
+
+
+@pytest.mark.parametrize("shape, labels, columns, font", [
+    ((5, 7), ["a", "b", "c"], None, None), ((40, 30), ["seed 1", "seed 2"], 2, None),
+    ((3, 4), ["a long label that is wider than the picture"] * 5, 2, LABEL_FONT_SIZE),
+    ((64, 80, 3), ["x"], 1, 12)])
+def test_sheet_shape_is_the_drawn_sheets(shape, labels, columns, font):
+    pictures = [np.zeros(shape, np.uint8)] * len(labels)
+    sheet = contact_sheet(pictures, labels, columns, font_size=font)
+    assert sheet.shape[:2] == sheet_shape(shape, labels, columns, font_size=font)
+
+
+@pytest.mark.parametrize("kwargs", [dict(), dict(methods=["nearest", "thesis"], columns=1),
+                                    dict(crop=(3, 4, 9, 30), columns=5)])
+def test_sheet_layout_knows_the_sheets_size_before_the_work(photo, kwargs):
+    layout = sheet_layout(photo, 2, **kwargs)
+    sheet, crop = compare_sheet(photo, 2, return_crop=True, **kwargs)
+    assert sheet.shape[:2] == layout.shape and crop == layout.crop
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    (dict(columns=0), "columns must be a whole number"), (dict(margin=-1), "margin"),
+    (dict(panel_px=0), "panel_px")])
+def test_compare_sheet_checks_its_keywords(photo, kwargs, needle):
+    from pixmig_cl.checks import ParameterError
+
+    with pytest.raises(ParameterError, match=needle):
+        compare_sheet(photo, 2, **kwargs)
+
+
+def test_cli_refuses_a_sheet_too_big_for_its_format_before_any_work(tmp_path, photo_file,
+                                                                    capsys, monkeypatch):
+    """Review finding: a sheet over WebP's 16383 px was refused after 9 s of
+    upsampling; now from its layout (labels and gaps included), before."""
+    from pixmig_cl import compare
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("upsampled before refusing")
+
+    monkeypatch.setattr(compare, "upsample_crop", no_work)
+    out = tmp_path / "sheet.webp"
+    code, _, err = run(["compare", photo_file, "-s", "32", "--crop", "0,0,10,100",
+                        "--columns", "6", "-o", out], capsys)   # 6 x 3200 px wide
+    assert code == 2 and "WebP stores at most 16383" in err and "6 panels" in err, err
+    assert err.count("\n") == 1 and not out.exists()
+    code, _, err = run(["compare", photo_file, "-s", "2", "--columns", "0", "-o", out],
+                       capsys)
+    assert code == 2 and "--columns must be at least 1" in err
