@@ -38,3 +38,20 @@ __kernel void store_unpremultiplied(__global const float *input, __global OUT_T 
     }
     output[base + CHANNELS - 1] = store_value(alpha);
 }
+
+// Straight colour with alpha last (CHANNELS 2 or 4) stored as it is, except that
+// colour is 0 where alpha is at most ALPHA_EPSILON: a pixel stored transparent
+// keeps no colour, as store_unpremultiplied's do (filters after the divide, the
+// warp's watercolor, or an alpha that only the output type rounds to 0).
+__kernel void store_with_alpha(__global const float *input, __global OUT_T *output,
+                               const int pixels)
+{
+    const int i = get_global_id(0);
+    if (i >= pixels) return;
+    const int base = i * CHANNELS;
+    const float alpha = input[base + CHANNELS - 1];
+    const int visible = alpha > ALPHA_EPSILON;
+    for (int ch = 0; ch < CHANNELS - 1; ++ch)
+        output[base + ch] = store_value(visible ? input[base + ch] : 0.0f);
+    output[base + CHANNELS - 1] = store_value(alpha);
+}

@@ -18,7 +18,7 @@ from .checks import ParameterError, check_float, check_int, check_seed
 from .imagefile import read_image
 from .runtime import Runtime, _cl, get_runtime
 from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype,
-                       colour_channels)
+                       colour_channels, has_alpha)
 
 _SOURCE = "enrich.cl"
 RANGE_SEGMENTS = 2        # k of Eq. 3.5: each texture reaches k segments either side
@@ -323,7 +323,8 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     result_buf = enrich_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
                                   textures=Textures(rt, names, seed), strength=strength,
                                   row_offset=row_offset, value_range=value_range)
-    result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
+    result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype),
+                                alpha=has_alpha(channels))
     if grey:
         result = result[:, :, 0]
     if result.dtype == dtype:

@@ -353,7 +353,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
                                       size=size, full=full, seed=seed, **strengths,
                                       erased_advice=("watercolor", "a smaller size keeps them"),
                                       value_range=float(np.ptp(colour)))
-    result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype))
+    result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype),
+                                alpha=has_alpha(channels))
     if grey:
         result = result[:, :, 0]
     return _as_input_dtype(result, dtype)

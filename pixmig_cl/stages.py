@@ -90,17 +90,23 @@ def finish_host_output(rt: Runtime, buffer, host: np.ndarray) -> np.ndarray:
     return host
 
 
-def read_result(rt: Runtime, buffer, shape, dtype) -> np.ndarray:
+def read_result(rt: Runtime, buffer, shape, dtype, alpha: bool = False) -> np.ndarray:
     """A float32 device image as a host array of `dtype` (uint8, uint16 or float32).
 
     Integers go through the quantising store of kernels/store.h on the device
-    (round half to even, saturate) straight into host memory.
+    (round half to even, saturate) straight into host memory.  With `alpha`
+    (straight colour, alpha last), colour is 0 wherever alpha stores as 0
+    (kernels/store.cl's store_with_alpha), floats included.
     """
-    if np.dtype(dtype) == np.float32:
+    if np.dtype(dtype) == np.float32 and not alpha:
         return from_device(rt, buffer, shape, np.float32)
     result, output = host_output(rt, shape, dtype)
     count = int(np.prod(shape))
-    if count:
+    if count and alpha:
+        pixels = count // int(shape[-1])
+        rt.kernel("store.cl", "store_with_alpha", _channel_options(shape[-1], dtype))(
+            rt.queue, *launch(rt, pixels), buffer, output, np.int32(pixels))
+    elif count:
         rt.kernel("store.cl", "store_image", _channel_options(1, dtype))(
             rt.queue, *launch(rt, count), buffer, output, np.int32(count))
     return finish_host_output(rt, output, result)

@@ -542,7 +542,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                                       erased_advice=("warp", "a smaller watercolor size, "
                                                              "or style none, keeps them"),
                                       value_range=float(np.ptp(moved)))
-    out = stages.read_result(rt, result, (rows, cols, channels), _device_dtype(dtype))
+    out = stages.read_result(rt, result, (rows, cols, channels), _device_dtype(dtype),
+                             alpha=has_alpha(channels))
     if grey:
         out = out[:, :, 0]
     return _as_input_dtype(out, dtype)

@@ -195,6 +195,38 @@ def float32_store_model(values, out_dtype):
 
 @pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16, np.float32])
 @pytest.mark.parametrize("channels", [2, 4])
+def test_store_with_alpha_kernel_reference(rt, rng, out_dtype, channels):
+    """kernels/store.cl's store_with_alpha (stages.read_result with alpha): every
+    channel as store_image stores it, except colour 0 where alpha is at most
+    `alpha_epsilon` of the output type, including alphas that round to 0 only
+    there (review finding: the warp kept colour under them).  Exact for floats;
+    integers as store_image's test (the float32 rounding model)."""
+    from .reference.interpolate import store as ref_store
+
+    images = {"random": rng.random((9, 11, channels), dtype=np.float32)}
+    images["random"][0, :6, -1] = (0.0, 0.1 / 65535, 0.3 / 65535, 0.4 / 255, 0.6 / 255, -0.1)
+    images.update(structured(9, 11, channels))
+    hidden_seen = 0
+    for name, floats in images.items():
+        floats = np.ascontiguousarray(floats, np.float32)
+        got = stages.read_result(rt, upload(rt, floats), floats.shape, out_dtype, alpha=True)
+        hidden = floats[..., -1] <= alpha_epsilon(out_dtype)
+        hidden_seen += int(hidden.sum())
+        want = floats.astype(np.float64)
+        want[..., :-1][hidden] = 0
+        if out_dtype == np.float32:
+            np.testing.assert_array_equal(got, want.astype(np.float32), err_msg=name)
+        else:
+            np.testing.assert_array_equal(got, float32_store_model(want.astype(np.float32),
+                                                                   out_dtype), err_msg=name)
+            assert np.abs(got.astype(np.int64) - ref_store(np.clip(want, 0, 1), out_dtype)
+                          .astype(np.int64)).max() <= 1, name
+        assert not got[..., :-1][got[..., -1] == 0].any(), name
+    assert hidden_seen >= 3
+
+
+@pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16, np.float32])
+@pytest.mark.parametrize("channels", [2, 4])
 def test_store_unpremultiplied_kernel_reference(rt, rng, out_dtype, channels):
     """kernels/store.cl's store_unpremultiplied against a float64 division and clamp
     (tests/patterns.unpremultiply_reference).

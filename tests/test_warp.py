@@ -337,3 +337,23 @@ def test_the_default_warp_does_not_fold_the_lattice(rt):
     assert raw_folded > 0.05  # the thesis's lattice as relaxed: the defect is real
     assert folded < 0.002
     assert move > 0.75 * raw_move and move > 1.0  # and the warp is still a warp
+
+
+@pytest.mark.parametrize("style", ["none", "watercolor"])
+@pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
+def test_warped_transparent_pixels_keep_no_colour(dtype, style):
+    """Review finding: alphas just above the float divide's threshold that the
+    output type rounds to 0 kept their colour (up to 226 of 255 in 8-bit)."""
+    from skimage.data import astronaut
+
+    rng = np.random.default_rng(3)
+    top = np.iinfo(dtype).max
+    rgb = astronaut()[100:196, 150:246].astype(np.float64) / 255
+    alpha = np.zeros((96, 96))
+    alpha[:, 30:] = 1
+    alpha[:, 28:34] = rng.integers(0, 3, (96, 6)) / 255      # codes 0-2 of 255
+    for image in (np.dstack([rgb, alpha]), np.dstack([rgb[..., 0], alpha])):
+        image = np.round(image * top).astype(dtype)
+        out = pixmig_cl.warp(image, seed=7, style=style, segment_size=12)
+        transparent = out[..., -1] == 0
+        assert transparent.any() and not out[..., :-1][transparent].any()
