@@ -368,7 +368,7 @@ class TiledUpsample:
     def __init__(self, image, scale, *, method="migrate", preset=None, device=None,
                  tile=None, band_budget=BAND_BUDGET, lattice_rows=None, **params):
         from .upsample import (METHODS, _as_float_image, _check_scale, _device_dtype,
-                               _params, has_alpha, premultiply)
+                               _params, fewer_channels, has_alpha, premultiply)
 
         if method not in METHODS:
             raise ParameterError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
@@ -386,7 +386,10 @@ class TiledUpsample:
             elif params:
                 raise ParameterError(f"method {method!r} takes no parameters; got {', '.join(params)}")
         self.params = params
-        self.colour, self.dtype, self.grey = _as_float_image(image)
+        colour, self.dtype, self.grey = _as_float_image(image)
+        out_channels = colour.shape[2]
+        # A grey picture saved as RGB, or an opaque alpha: the work is on fewer channels.
+        self.colour, self.channel_plan = fewer_channels(colour)
         if method in ("roundup", "geodesic"):
             _warn_if_mask_flattens(method, params, *self.colour.shape[:2], self.scale)
         self._bounds = None
@@ -422,7 +425,7 @@ class TiledUpsample:
                                               for t in band] for band in bands]))
         self.bands_plan = [band for _, _, bands in self.strips for band in bands]
         u = self.scale
-        self.out_shape = (rows * u, cols * u) + (() if self.grey else (channels,))
+        self.out_shape = (rows * u, cols * u) + (() if self.grey else (out_channels,))
 
     def _strip_rows(self, lattice_rows) -> int:
         """Input rows per migrate lattice: all of them if the lattice fits the device."""
@@ -527,16 +530,20 @@ class TiledUpsample:
 
     def _band(self, renderer, band, out, tile_progress, done):
         """Render one band of tiles and yield (output row, band)."""
+        from .upsample import restore_channels
+
         u, channels = self.scale, self.colour.shape[2]
         first = band[0]
         band_rows = (first.row1 - first.row0) * u
         shape = (band_rows, self.out_shape[1], channels)
+        out_shape = shape[:2] + (self.out_shape[2] if len(self.out_shape) == 3 else 1,)
         if out is not None:
             target = out[first.row0 * u:first.row0 * u + band_rows]
-            target = target.reshape(shape) if self.grey else target
+            target = target.reshape(out_shape) if self.grey else target
         else:
             target = None
-        host = target if target is not None and self.out_dtype == self.dtype else None
+        direct = self.out_dtype == self.dtype and self.channel_plan is None
+        host = target if target is not None and direct else None
         if host is None:
             host = np.empty(shape, self.out_dtype)
         if tile_progress is not None and done == 0:
@@ -548,7 +555,9 @@ class TiledUpsample:
             if tile_progress is not None:
                 tile_progress(done, self.tiles)
         band_out = _as_input_dtype(host, self.dtype)
-        if target is not None and band_out is not target:
+        if self.channel_plan is not None:
+            band_out = restore_channels(band_out, self.channel_plan, out=target)
+        elif target is not None and band_out is not target:
             target[...] = band_out
             band_out = target
         if self.grey:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass, replace
+from typing import NamedTuple
 
 import numpy as np
 
@@ -283,6 +284,54 @@ def _as_input_dtype(result: np.ndarray, dtype: np.dtype) -> np.ndarray:
 def has_alpha(channels: int) -> bool:
     """Grey+alpha and RGBA: the last channel is alpha."""
     return channels in (2, 4)
+
+
+class ChannelPlan(NamedTuple):
+    """How `fewer_channels` reduced an image: its own channel count, and what
+    `restore_channels` puts back."""
+    channels: int        # the image's
+    grey_colour: bool    # RGB(A) whose three colour channels are equal: done as grey
+    opaque: bool         # an alpha of 1 everywhere: left out, put back as the opaque value
+
+
+def fewer_channels(colour: np.ndarray) -> tuple[np.ndarray, ChannelPlan | None]:
+    """The channels a float32 (rows, cols, channels) image needs for the work.
+
+    A grey picture stored as RGB(A) is worked on as grey, and an alpha that is
+    1 everywhere is left out, so that the same picture gives the same result
+    whichever way it was saved (the colour gradient and distances of three
+    equal channels differ from one's; an opaque alpha adds rounding), and in a
+    third of the time.  Returns the reduced image and the plan for
+    `restore_channels`, or (colour, None) when every channel is needed."""
+    channels = colour.shape[2]
+    opaque = has_alpha(channels) and bool(np.all(colour[..., -1] == 1))
+    hues = colour[..., :3] if channels >= 3 else None
+    grey_colour = hues is not None and np.array_equal(hues[..., 0], hues[..., 1]) \
+        and np.array_equal(hues[..., 1], hues[..., 2])
+    if not (opaque or grey_colour):
+        return colour, None
+    keep = [0] if grey_colour else list(range(channels - has_alpha(channels)))
+    if has_alpha(channels) and not opaque:
+        keep.append(channels - 1)
+    return np.ascontiguousarray(colour[..., keep]), ChannelPlan(channels, grey_colour, opaque)
+
+
+def restore_channels(result: np.ndarray, plan: ChannelPlan, out=None) -> np.ndarray:
+    """A result of `fewer_channels`'s image with the image's own channels again
+    (into `out` if given): grey copied to R, G and B, the opaque alpha put back
+    as the dtype's 1 (255, 65535, 1.0 or True)."""
+    if out is None:
+        out = np.empty(result.shape[:2] + (plan.channels,), result.dtype)
+    colours = plan.channels - has_alpha(plan.channels)
+    done = result[..., :1] if plan.grey_colour else result[..., :colours]
+    out[..., :colours] = done
+    if has_alpha(plan.channels):
+        if plan.opaque:
+            kind = result.dtype
+            out[..., -1] = np.iinfo(kind).max if np.issubdtype(kind, np.integer) else 1
+        else:
+            out[..., -1] = result[..., -1]
+    return out
 
 
 def colour_channels(colour: np.ndarray) -> np.ndarray:

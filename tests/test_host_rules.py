@@ -170,10 +170,15 @@ def test_variations_stop_at_64(tmp_path, rng, capsys):
 def test_a_sheet_of_three_counts_two_rows(tmp_path, monkeypatch):
     """3 pictures: 2 columns, 2 rows; counted as 1 row the limit check was too lax."""
     monkeypatch.setattr("pixmig_cl.imagefile.image_size", lambda path: (100, 100))
-    cli._check_output_size("in.png", tmp_path / "o.png", 1, copies=3, limit=200 * 200)
+    from pixmig_cl.compare import sheet_shape
+
+    labels = ["seed 1", "seed 2", "seed 3"]
+    rows, cols = sheet_shape((100, 100), labels)
+    assert rows > 200 and cols > 200        # 2 x 2 cells, label strips and gaps
+    cli._check_output_size("in.png", tmp_path / "o.png", 1, labels=labels, limit=rows * cols)
     with pytest.raises(ValueError, match="a sheet of 3 pictures"):
-        cli._check_output_size("in.png", tmp_path / "o.png", 1, copies=3,
-                               limit=200 * 200 - 1)
+        cli._check_output_size("in.png", tmp_path / "o.png", 1, labels=labels,
+                               limit=rows * cols - 1)
 
 
 # ---- the warp ----

@@ -74,6 +74,7 @@ def test_tiles_stay_within_the_kernels_int_indices():
     """A 32x tile of 700000 input columns had 2.15e9 output samples: out-of-bounds
     writes and a crash.  User and automatic tiles are capped."""
     image = np.zeros((1, 700000, 3), np.uint8)
+    image[..., 0] = 1          # colour: all three channels are worked on
     job = TiledUpsample(image, 32, method="nearest", tile=700000)
     assert job.tile_side == tiling.max_tile_side(32, 3)
     assert (job.tile_side * 32) ** 2 * 4 <= tiling.INDEX_LIMIT
@@ -92,8 +93,9 @@ def test_a_roundup_tile_with_its_halo_and_padding_stays_within_int_indices(scale
     out_side = (side + 2 * reach) * scale
     pitch = out_side + 64  # row padding: up to ROW_BITS (32) and a rounding to 16
     assert (channels + 2) * pitch * out_side <= tiling.INDEX_LIMIT
-    job = TiledUpsample(np.zeros((1, 10**6, channels), np.uint8), scale, method="roundup",
-                        tile=10**6, **params)
+    image = np.zeros((1, 10**6, channels), np.uint8)
+    image[..., 0] = 1          # colour and a transparent alpha: every channel is worked on
+    job = TiledUpsample(image, scale, method="roundup", tile=10**6, **params)
     assert job.tile_side == side
 
 
