@@ -167,15 +167,36 @@ def _check_segmenter(args) -> None:
 
 
 def _segment(image, args):
+    """The regions of `warp` and `segments`.  One region is said here, in the
+    options' names; the library's own warning (about "the labels") is then
+    left out by `_one_region_said`."""
     from .warping import segment
 
-    return segment(image, segment_size=args.segment_size, distance=args.slic_distance,
-                   backend=args.segmenter, device=args.device)
+    labels = segment(image, segment_size=args.segment_size, distance=args.slic_distance,
+                     backend=args.segmenter, device=args.device)
+    rows, cols = labels.shape
+    if args.strength > 0 and min(rows, cols) >= 2 and labels.size and labels.max() == 0:
+        advice = (f"use a --segment-size well below {min(rows, cols)}" if min(rows, cols) > 8
+                  else "the image is too small for two regions")
+        say(f"pixmig: warning: the {cols}x{rows} image is one region, so nothing moves; "
+            f"{advice}")
+    return labels
+
+
+def _one_region_said():
+    """Leave out the library's one-region warning, which `_segment` gave already."""
+    warnings.filterwarnings("ignore", r"the \d+x\d+ image is one region", UserWarning)
 
 
 def _lattice_options(args) -> dict:
-    return dict(segment_size=args.segment_size, strength=args.strength, alpha=args.alpha,
-                iterations=args.iterations, smooth=not args.no_smooth, unbuckle=args.unbuckle)
+    """The warp's lattice options, checked (before any work: segmenting comes first)."""
+    from .warping import WarpParams
+
+    options = dict(segment_size=args.segment_size, strength=args.strength, alpha=args.alpha,
+                   iterations=args.iterations, smooth=not args.no_smooth,
+                   unbuckle=args.unbuckle)
+    WarpParams(**options).check()
+    return options
 
 
 def _add_output_options(parser):
@@ -1134,6 +1155,7 @@ def _cmd_warp(args) -> int:
     from .warping import new_seed, warp
 
     _check_segmenter(args)
+    lattice = _lattice_options(args)
     if not 1 <= args.variations <= MAX_VARIATIONS:
         raise UsageError(f"--variations must be from 1 to {MAX_VARIATIONS}, got {args.variations}")
     if args.seed is not None:
@@ -1161,7 +1183,7 @@ def _cmd_warp(args) -> int:
                          progress=_Progress(args.input, args.quiet))
     labels = _while_showing_time(f"{args.input}: segments", args.quiet,
                                  lambda: _segment(image, args))
-    options = dict(_lattice_options(args), style=args.style,
+    options = dict(lattice, style=args.style,
                    watercolor_size=args.watercolor_size, labels=labels, device=args.device)
     variations = _Progress("variations", args.quiet or len(seeds) < 2, "pictures")
     variations(0, len(seeds))  # the clock starts now
@@ -1169,6 +1191,7 @@ def _cmd_warp(args) -> int:
     with warnings.catch_warnings():
         # Every seed warns alike: each warning once, whatever its figures.
         warnings.simplefilter("always")
+        _one_region_said()
         warnings.showwarning = _once_per_text(warnings.showwarning)
         for s in seeds:  # each warp may be too short for its own bar; the sheet is not
             pictures.append(warp(image, seed=s, progress=_Progress(f"seed {s}", args.quiet),
@@ -1231,6 +1254,7 @@ def _cmd_segments(args) -> int:
     from .warping import warp
 
     _check_segmenter(args)
+    lattice = _lattice_options(args)
     _check_paths(args.input, args.output)
     sheet_labels = ["SLIC regions", f"warped (seed {args.seed})"]
     _check_output_size(args.input, args.output, 1, labels=sheet_labels, columns=2, limit=0,
@@ -1241,8 +1265,10 @@ def _cmd_segments(args) -> int:
     marked = _as_rgb8(image)
     marked[find_boundaries(labels, mode="inner")] = (255, 0, 0)
     # The outlines moved exactly as the photo moves shows where the regions went.
-    warped = warp(image, picture=marked, seed=args.seed, style="none", labels=labels,
-                  device=args.device, **_lattice_options(args))
+    with warnings.catch_warnings():
+        _one_region_said()
+        warped = warp(image, picture=marked, seed=args.seed, style="none", labels=labels,
+                      device=args.device, **lattice)
     _write_output(args, contact_sheet([marked, warped], sheet_labels, 2), sheet=True)
     if not args.quiet:
         print(f"wrote {args.output}: {_count(labels.max() + 1, 'region')}", file=sys.stderr)

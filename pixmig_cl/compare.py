@@ -241,7 +241,10 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
         panels = [as_rgb8(upsample_crop(image, scale, crop, method, margin=margin,
                                           device=device)) for method in methods]
     for method in filters if whole else ():
-        _warn_if_mask_flattens(method, {}, *image.shape[:2], scale)
+        # The sheet's panels take the default mask: the fix is an upsample of its own.
+        _warn_if_mask_flattens(method, {}, *image.shape[:2], scale,
+                               fix=f"upsampled alone with a mask of {{}} or less, {method} "
+                                   f"keeps its detail")
     sheet = contact_sheet(panels, layout.labels, layout.columns, font_size=LABEL_FONT_SIZE)
     return (sheet, crop) if return_crop else sheet
 

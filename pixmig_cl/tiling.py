@@ -262,7 +262,8 @@ class _MigrateRenderer:
             dest[...] = host
 
 
-def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int, scale: int = 1):
+def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int, scale: int = 1,
+                           fix: str = "a mask of {} or less keeps its detail"):
     """Warn when the image is so small that a pixel's mask takes most of what it sees.
 
     The first pass samples a plane in a square window (the roundup region,
@@ -292,8 +293,8 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int, scal
         plane = f"{cols}x{rows}{' upsampled' * upsampled}"  # width x height, as elsewhere
         warn_caller(f"{method}: a {plane} image clips the {side}x{side} sampling window "
                     f"to {seen} sample{'s' * (seen != 1)}, so the mask of {mask} averages "
-                    f"{min(mask, seen)} of them and flattens the picture; a mask of "
-                    f"{max(1, seen // 4)} or less keeps its detail")
+                    f"{min(mask, seen)} of them and flattens the picture; "
+                    + fix.format(max(1, seen // 4)))
 
 
 def _render_into(rt, run, output, out_dtype, shape, alpha_bounds):

@@ -1248,7 +1248,7 @@ def test_variations_show_each_warning_once(tmp_path, capsys):
     code, _, err = run(["warp", src, tmp_path / "v.png", "--variations", "4", "--seed", "3",
                         "-q"], capsys)
     assert code == 0 and err.count("is one region, so nothing moves") == 1, err
-    assert "a segment size well below 30 gives more" in err  # the CLI's own labels
+    assert "use a --segment-size well below 30" in err and "labels" not in err
 
 
 def test_a_second_stop_signal_inside_the_first_handler_does_not_hang():
