@@ -322,7 +322,7 @@ def test_the_flattening_warning_names_the_input_not_the_crop():
     assert len(texts) == 2 and all("a 256x2 image" in text for text in texts), texts
     assert all(w.filename == __file__ for w in caught if "clips the" in str(w.message))
     # The sheet has no mask to set: the advice is an upsample of its own.
-    assert "upsampled alone with a mask of 1 or less, roundup keeps its detail" in texts[0]
+    assert "upsampled alone with a mask of 7 or less, roundup keeps its detail" in texts[0]
 
 
 def test_a_narrow_margin_keeps_the_crops_own_flattening_warning():
