@@ -319,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
                       default="watercolor",
                       help="painterly filter after the warp (default watercolor; "
                            "watercolor-full adds paper, pigment and edge darkening)")
-    warp.add_argument("--watercolor-size", type=_integer, default=5,
+    warp.add_argument("--watercolor-size", type=_integer, default=None,
                       help="diameter in px of the watercolor filter's disc (default 5; "
                            "features narrower than it merge away; 1 keeps them)")
     warp.add_argument("--variations", type=_integer, default=1,
@@ -340,8 +340,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="diameter of the disc structuring element in px (default 5)")
     water.add_argument("--full", action="store_true",
                        help="add paper texture, pigment turbulence and edge darkening")
-    water.add_argument("--seed", type=int, default=0,
-                       help="seed of the paper and pigment noise (default 0)")
+    water.add_argument("--seed", type=int, default=None,
+                       help="with --full: seed of the paper and pigment noise (default 0)")
     _add_device(water)
     _add_output_options(water)
     water.add_argument("--quiet", "-q", action="store_true")
@@ -538,17 +538,27 @@ def _check_output_size(input_path, output_path, scale: int, labels=None, columns
 
 
 def _migrate_params(args) -> dict:
-    from .upsample import PRESETS, parse_migrate_param
+    from .upsample import PRESETS, check_migrate_field, parse_migrate_param
 
     base = PRESETS[args.preset or "default"]
-    params = {}
+    params, given = {}, {}
     for text in args.param:
         try:
             key, value = parse_migrate_param(text, base)
         except ValueError as error:
             raise UsageError(f"--param: {error}") from None
-        params[key] = value
+        if key in given and given[key] != text:
+            raise UsageError(f"--param {given[key]} and --param {text} set {key} twice; "
+                             f"give it once")
+        params[key], given[key] = value, text
+        try:  # the value's own range, named as the user typed it
+            check_migrate_field(key, value)
+        except ValueError as error:
+            raise UsageError(f"--param {text}: {error}") from None
     if args.iterations is not None:
+        if "iterations" in params:
+            raise UsageError(f"--iterations {args.iterations} and --param "
+                             f"{given['iterations']} set iterations twice; give it once")
         params["iterations"] = args.iterations
     return params
 
@@ -1156,6 +1166,10 @@ def _cmd_warp(args) -> int:
 
     _check_segmenter(args)
     lattice = _lattice_options(args)
+    if args.watercolor_size is not None and args.style == "none":
+        raise UsageError("--watercolor-size applies to --style watercolor and watercolor-full "
+                         "only; leave it out with --style none")
+    args.watercolor_size = 5 if args.watercolor_size is None else args.watercolor_size
     if not 1 <= args.variations <= MAX_VARIATIONS:
         raise UsageError(f"--variations must be from 1 to {MAX_VARIATIONS}, got {args.variations}")
     if args.seed is not None:
@@ -1224,10 +1238,12 @@ def _once_per_text(show):
 def _cmd_watercolor(args) -> int:
     from .painterly import watercolor
 
+    if args.seed is not None and not args.full:
+        raise UsageError("--seed applies to --full only: the plain filter has no noise")
     _check_paths(args.input, args.output)
     _check_output_size(args.input, args.output, 1, limit=0)  # the format's sides only
     result = watercolor(_read_input(args.input, args.output), size=args.size, full=args.full,
-                        seed=args.seed, device=args.device)
+                        seed=args.seed or 0, device=args.device)
     _write_output(args, result)
     if not args.quiet:
         print(f"wrote {args.output}", file=sys.stderr)

@@ -93,16 +93,8 @@ class MigrateParams:
 
     def check(self) -> "MigrateParams":
         """A copy with every field checked and typed; ParameterError names a bad one."""
-        values = {}
-        for name, (kind, low, high, above) in _FIELD_RANGES.items():
-            value = getattr(self, name)
-            if kind is bool:
-                values[name] = check_bool(name, value)
-            elif kind is int:
-                values[name] = check_int(name, value, low=low, high=high)
-            else:
-                values[name] = check_float(name, value, low=low, high=high, above=above)
-        params = replace(self, **values)
+        params = replace(self, **{name: check_migrate_field(name, getattr(self, name))
+                                  for name in _FIELD_RANGES})
         if params.rank_top > params.rank_mid:
             raise ParameterError(f"rank_top must not exceed rank_mid, got {params.rank_top:g} "
                                  f"and {params.rank_mid:g}")
@@ -115,6 +107,17 @@ class MigrateParams:
         # A node strays at most max_offset*U from home, so the quad holding a
         # pixel lies within ceil(max_offset) + 1 cells of its rest cell.
         return int(np.ceil(self.max_offset)) + 1
+
+
+def check_migrate_field(name: str, value):
+    """One `MigrateParams` field checked and typed alone (its own range; the
+    relations between fields are `MigrateParams.check`'s)."""
+    kind, low, high, above = _FIELD_RANGES[name]
+    if kind is bool:
+        return check_bool(name, value)
+    if kind is int:
+        return check_int(name, value, low=low, high=high)
+    return check_float(name, value, low=low, high=high, above=above)
 
 
 #: Input px a node may stray from home; the interpolation searches

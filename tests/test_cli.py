@@ -1326,3 +1326,33 @@ def test_a_sheet_just_over_webps_side_is_refused_before_any_work(tmp_path, capsy
     code, _, err = run([command[0], src, out, "-q", *command[1:]], capsys)
     assert code == 2 and "output would be 16394x" in err and "WebP" in err, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["upsample", "{src}", "{out}", "-s", "2", "--iterations", "5", "--param", "iterations=7"],
+     "--iterations 5 and --param iterations=7 set iterations twice; give it once"),
+    (["upsample", "{src}", "{out}", "-s", "2", "--param", "tether=0.1", "--param", "tether=0.2"],
+     "--param tether=0.1 and --param tether=0.2 set tether twice"),
+    (["upsample", "{src}", "{out}", "-s", "2", "--param", "iterations=-5"],
+     "--param iterations=-5: iterations must be a whole number >= 0"),
+    (["warp", "{src}", "{out}", "--style", "none", "--watercolor-size", "3"],
+     "--watercolor-size applies to --style watercolor and watercolor-full only"),
+    (["watercolor", "{src}", "{out}", "--seed", "4"], "--seed applies to --full only"),
+])
+def test_options_that_conflict_or_do_nothing_are_refused(tmp_path, capsys, argv, needle):
+    """Review findings: a second value was silently dropped, or an option had no
+    effect; an out-of-range --param was named as the option the user did not type."""
+    src, out = tmp_path / "in.png", tmp_path / "out.png"
+    write_image(src, np.full((12, 12, 3), 90, np.uint8))
+    code, _, err = run([a.format(src=src, out=out) for a in argv], capsys)
+    assert code == 2 and err.count("\n") == 1 and needle in err, err
+    assert not out.exists()
+
+
+def test_cooperating_params_are_checked_together(tmp_path, capsys):
+    """rank_top 0.7 alone exceeds the preset's rank_mid 0.6; with rank_mid 0.8 it is fine."""
+    src = tmp_path / "in.png"
+    write_image(src, np.full((6, 6, 3), 90, np.uint8))
+    code, _, err = run(["upsample", src, tmp_path / "o.png", "-s", "2", "--param",
+                        "rank_top=0.7", "--param", "rank_mid=0.8", "-q"], capsys)
+    assert code == 0, err
