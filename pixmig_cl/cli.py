@@ -283,18 +283,18 @@ def build_parser() -> argparse.ArgumentParser:
     _add_migrate_options(up)
     roundup = up.add_argument_group(
         "roundup and geodesic (thesis ch. 3; defaults: cross-filtered, roundup 2 passes)")
-    roundup.add_argument("--mask", type=_integer, help="samples averaged per pixel (25)")
+    roundup.add_argument("--mask", type=_integer, help="both: samples averaged per pixel (25)")
     roundup.add_argument("--gamma", type=float, help="geodesic: weight of the step term (1)")
     roundup.add_argument("--region", type=_integer,
                          help="roundup: side of the square sampling region (odd, at most 31; "
                               "default ~sqrt(9 mask))")
-    roundup.add_argument("--alpha", type=float, help="weight of colour distance (0.15)")
-    roundup.add_argument("--passes", type=_integer, help="roundup passes in all (2)")
+    roundup.add_argument("--alpha", type=float, help="roundup: weight of colour distance (0.15)")
+    roundup.add_argument("--passes", type=_integer, help="roundup: passes in all (2)")
     roundup.add_argument("--cross", action=argparse.BooleanOptionalAction, default=None,
-                         help="sample the original image in pass 1 (default: on)")
+                         help="both: sample the original image in pass 1 (default: on)")
     roundup.add_argument("--prefilter", action="store_true",
-                         help="roundup the original (n = 6) before upsampling")
-    roundup.add_argument("--edge-penalty", type=float, help="gamma of Eq. 3.6 (0)")
+                         help="roundup: filter the original (n = 6) before upsampling")
+    roundup.add_argument("--edge-penalty", type=float, help="roundup: gamma of Eq. 3.6, the edge penalty (0)")
     _add_enrich_options(up, "--enrich", "add fine texture after upsampling: two or more "
                         "comma-separated names (noise, canvas, paper, brick, grass, gravel) "
                         "or image paths")
@@ -495,7 +495,9 @@ def _read_input(input_path, output_path, depth=None):
     return image
 
 
-def _check_paths(input_path, output_path):
+def _check_paths(input_path, output_path, textures=None):
+    """Refuse, before any work, an output that would replace the input, or one of
+    the texture files (`textures`, a --textures/--enrich list) the command reads."""
     from .imagefile import check_output_path, image_format, same_file
 
     if not Path(input_path).exists() and not Path(input_path).is_symlink():  # before the output
@@ -511,6 +513,12 @@ def _check_paths(input_path, output_path):
         overwrites = False
     if overwrites:
         raise UsageError(f"{output_path}: output would overwrite the input; choose another name")
+    from .enrichment import KNOWN
+
+    for texture in _texture_list(textures) if textures else ():
+        if texture not in KNOWN and Path(texture).exists() and same_file(texture, output_path):
+            raise UsageError(f"{output_path}: output would overwrite the texture {texture}; "
+                             f"choose another name")
     check_output_path(output_path)  # a name that fits, a known type, not a folder, writable
 
 
@@ -617,7 +625,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     from .runtime import with_cpu_fallback
     from .tiling import TiledUpsample
 
-    _check_paths(input_path, output_path)
+    _check_paths(input_path, output_path, args.textures)
     _check_output_size(input_path, output_path, args.scale)
     image = _read_input(input_path, output_path, args.depth)
     check_format_holds(output_path, 1 if image.ndim == 2 else image.shape[2])
@@ -1253,7 +1261,7 @@ def _cmd_watercolor(args) -> int:
 def _cmd_enrich(args) -> int:
     from .enrichment import enrich
 
-    _check_paths(args.input, args.output)
+    _check_paths(args.input, args.output, args.textures)
     _check_output_size(args.input, args.output, 1, limit=0)  # the format's sides only
     result = enrich(_read_input(args.input, args.output), textures=_texture_list(args.textures),
                     strength=args.strength, seed=args.seed, device=args.device)

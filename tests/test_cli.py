@@ -1356,3 +1356,15 @@ def test_cooperating_params_are_checked_together(tmp_path, capsys):
     code, _, err = run(["upsample", src, tmp_path / "o.png", "-s", "2", "--param",
                         "rank_top=0.7", "--param", "rank_mid=0.8", "-q"], capsys)
     assert code == 0, err
+
+
+@pytest.mark.parametrize("command", [["enrich", "--textures"], ["upsample", "-s", "2", "--enrich"]])
+def test_an_output_never_replaces_a_texture_it_reads(tmp_path, capsys, command):
+    """Review finding: `enrich in.png tex.png --textures tex.png,noise` replaced tex.png."""
+    src, texture = tmp_path / "in.png", tmp_path / "tex.png"
+    write_image(src, np.full((6, 6, 3), 90, np.uint8))
+    write_image(texture, np.full((8, 8, 3), 200, np.uint8))
+    before = texture.read_bytes()
+    code, _, err = run([command[0], src, texture, *command[1:], f"{texture},noise"], capsys)
+    assert code == 2 and "output would overwrite the texture" in err, err
+    assert texture.read_bytes() == before
