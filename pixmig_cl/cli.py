@@ -1069,7 +1069,7 @@ def _cmd_devices(args) -> int:
 
     entries = list_devices()
     if not entries:
-        print(INSTALL_HINT, file=sys.stderr)
+        print(f"pixmig: error: {INSTALL_HINT}", file=sys.stderr)
         return EXIT_INTERNAL
     from .runtime import DeviceNotFound
 

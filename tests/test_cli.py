@@ -1368,3 +1368,11 @@ def test_an_output_never_replaces_a_texture_it_reads(tmp_path, capsys, command):
     code, _, err = run([command[0], src, texture, *command[1:], f"{texture},noise"], capsys)
     assert code == 2 and "output would overwrite the texture" in err, err
     assert texture.read_bytes() == before
+
+
+def test_devices_without_a_platform_is_an_error_line(capsys, monkeypatch):
+    monkeypatch.setattr("pixmig_cl.runtime.list_devices", lambda: [])
+    code, out, err = run(["devices"], capsys)
+    assert code == 1 and out == ""
+    assert err == ('pixmig: error: no OpenCL platform found: install one with pip install '
+                   '"pixmig-cl[pocl]"\n'), err
