@@ -40,9 +40,10 @@ __kernel void store_unpremultiplied(__global const float *input, __global OUT_T 
 }
 
 // Straight colour with alpha last (CHANNELS 2 or 4) stored as it is, except that
-// colour is 0 where alpha is at most ALPHA_EPSILON: a pixel stored transparent
-// keeps no colour, as store_unpremultiplied's do (filters after the divide, the
-// warp's watercolor, or an alpha that only the output type rounds to 0).
+// colour is 0 where the alpha stores as 0: at most ALPHA_EPSILON for integer
+// outputs (an alpha that only the output type rounds to 0), at most 0 for float
+// ones, which store alpha as it is.  So a pixel stored transparent keeps no
+// colour, as store_unpremultiplied's do (filters after the divide, the warp).
 __kernel void store_with_alpha(__global const float *input, __global OUT_T *output,
                                const int pixels)
 {
@@ -50,7 +51,11 @@ __kernel void store_with_alpha(__global const float *input, __global OUT_T *outp
     if (i >= pixels) return;
     const int base = i * CHANNELS;
     const float alpha = input[base + CHANNELS - 1];
+#if defined(OUT_UCHAR) || defined(OUT_USHORT)
     const int visible = alpha > ALPHA_EPSILON;
+#else
+    const int visible = alpha > 0.0f;
+#endif
     for (int ch = 0; ch < CHANNELS - 1; ++ch)
         output[base + ch] = store_value(visible ? input[base + ch] : 0.0f);
     output[base + CHANNELS - 1] = store_value(alpha);

@@ -39,8 +39,11 @@ class _Parser(argparse.ArgumentParser):
         if self._inside:   # parse_known_intermixed_args's own two passes
             return super().parse_known_args(args, namespace)
         self._arguments = list(sys.argv[1:] if args is None else args)
-        if not self.intermixed:
-            return super().parse_known_args(args, namespace)
+        parsed, extras = super().parse_known_args(args, namespace)
+        # Only paths left over after an option ("IN -s 4 OUT") take the second,
+        # intermixed parse: every other call, errors and "--" included, stays plain.
+        if not (self.intermixed and extras and not any(e.startswith("-") for e in extras)):
+            return parsed, extras
         self._inside = True
         try:
             return super().parse_known_intermixed_args(args, namespace)
@@ -50,10 +53,15 @@ class _Parser(argparse.ArgumentParser):
     def parse_args(self, args=None, namespace=None):
         namespace, extras = self.parse_known_args(args, namespace)
         if extras:
-            # Say it in the command's name, whose --help lists what it takes.
+            # Say it in the command's name, whose --help lists what it takes
+            # (the top level's where the word stands before the command).
             commands = getattr(self, "commands", None)
             command = getattr(namespace, "command", None)
-            owner = commands.choices.get(command, self) if commands else self
+            words = self._arguments
+            owner = self
+            if commands and command in words and extras[0] in words \
+                    and words.index(extras[0]) > words.index(command):
+                owner = commands.choices.get(command, self)
             owner.error(f"unrecognized arguments: {' '.join(extras)}")
         return namespace
 
@@ -63,11 +71,18 @@ class _Parser(argparse.ArgumentParser):
         if missing:
             names = missing.group(1).split("/")
             given = getattr(self, "_arguments", [])
-            following = [given[i + 1] for i, word in enumerate(given[:-1]) if word in names]
-            if following and following[-1].startswith("-"):
+            following = [given[i + 1] for i, word in enumerate(given[:-1])
+                         if word in names or (word.startswith("--") and len(word) > 2 and
+                                              any(n.startswith(word) for n in names))]
+            value = following[-1] if following else ""
+            # "--tile --scale 2": the value is missing, not a negative one.
+            is_option = any(o == value.split("=")[0] or (value.startswith("--") and
+                                                        o.startswith(value))
+                            for o in self._option_string_actions)
+            if value.startswith("-") and not is_option:
                 long_name = next((n for n in names if n.startswith("--")), names[0])
                 message += (f"; a value that starts with '-' goes after '=': "
-                            f"{long_name}={following[-1]}")
+                            f"{long_name}={value}")
         self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
@@ -1177,6 +1192,10 @@ def _cmd_warp(args) -> int:
     if args.watercolor_size is not None and args.style == "none":
         raise UsageError("--watercolor-size applies to --style watercolor and watercolor-full "
                          "only; leave it out with --style none")
+    if args.watercolor_size is not None:
+        from .painterly import check_size
+
+        check_size(args.watercolor_size, "--watercolor-size")  # before segmenting
     args.watercolor_size = 5 if args.watercolor_size is None else args.watercolor_size
     if not 1 <= args.variations <= MAX_VARIATIONS:
         raise UsageError(f"--variations must be from 1 to {MAX_VARIATIONS}, got {args.variations}")

@@ -413,8 +413,9 @@ class TiledUpsample:
             reach = halo(method, self.scale, params) if method != "migrate" else 0
             side = min(check_int("tile (input pixels)", tile, low=1),
                        max_tile_side(self.scale, channels, reach))
-        # Output bytes of one input row; a band holds at most band_budget of them.
-        input_row_bytes = cols * self.scale ** 2 * channels * itemsize
+        # Output bytes of one input row (in the image's own channels, which the
+        # bands come back in); a band holds at most band_budget of them.
+        input_row_bytes = cols * self.scale ** 2 * out_channels * itemsize
         band_rows = max(1, int(band_budget) // input_row_bytes)
         self.tile_side = side
         self.strip_rows = self._strip_rows(lattice_rows)

@@ -280,7 +280,10 @@ def _as_input_dtype(result: np.ndarray, dtype: np.dtype) -> np.ndarray:
     if result.dtype == dtype:
         return result
     if dtype == np.bool_:
-        return result >= 0.5
+        result = result >= 0.5
+        if result.ndim == 3 and has_alpha(result.shape[2]):
+            result[..., :-1] &= result[..., -1:]  # transparent (False) keeps no colour
+        return result
     return result.astype(dtype)
 
 
@@ -462,6 +465,7 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     check_callback("progress", progress)
     settings = _params(preset, params)
     colour, _, _ = _as_float_image(image)
+    colour, _ = fewer_channels(colour)  # the channels `upsample` works on
     rows, cols, channels = colour.shape
     if has_alpha(channels):
         premultiply(colour)  # the lattice `upsample` builds (bounds: not stored here)

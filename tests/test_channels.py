@@ -88,3 +88,32 @@ def test_restore_channels_puts_back_the_dtypes_opaque_value():
     assert out.shape == (3, 4, 4) and np.all(out[..., 3] == 65535)
     np.testing.assert_array_equal(out[..., 1], grey[..., 0])
     assert np.all(restore_channels(grey.astype(bool), plan)[..., 3])
+
+
+def test_migrate_lattice_is_upsamples_lattice_for_every_layout():
+    """Review finding: migrate_lattice kept every channel while upsample dropped
+    them: grey-as-RGB lattices 5 px apart."""
+    from pixmig_cl.upsample import _upsample
+
+    grey = _grey(np.uint8)[:24, :30]
+    for layout in (np.dstack([grey] * 3), np.dstack([grey] * 3 + [np.full_like(grey, 255)])):
+        positions = _upsample(layout, 4, "migrate", None, None, None, {}, True)[1]
+        np.testing.assert_array_equal(pixmig_cl.migrate_lattice(layout, 4),
+                                      pixmig_cl.migrate_lattice(grey, 4))
+        np.testing.assert_array_equal(pixmig_cl.migrate_lattice(layout, 4),
+                                      positions[..., ::-1])
+
+
+def test_bands_keep_their_budget_in_the_images_own_channels():
+    """Review finding: bands were sized by the reduced channels and came back with
+    all of them, 2.7x over the budget."""
+    grey = np.tile(_grey(np.uint8)[:8, :8], (8, 8))
+    rgba = np.dstack([grey] * 3 + [np.full_like(grey, 255)])
+    job = TiledUpsample(rgba, 4, method="nearest", band_budget=100_000)
+    assert max(band.nbytes for _, band in job.bands()) <= 100_000
+
+
+def test_bool_rgba_keeps_no_colour_where_it_is_transparent(rng):
+    image = rng.random((12, 14, 4)) > 0.5
+    for out in (pixmig_cl.upsample(image, 2), pixmig_cl.warp(image, seed=2, segment_size=5)):
+        assert out.dtype == np.bool_ and not out[..., :3][~out[..., 3]].any()

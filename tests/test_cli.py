@@ -1376,3 +1376,32 @@ def test_devices_without_a_platform_is_an_error_line(capsys, monkeypatch):
     assert code == 1 and out == ""
     assert err == ('pixmig: error: no OpenCL platform found: install one with pip install '
                    '"pixmig-cl[pocl]"\n'), err
+
+
+def test_a_double_dash_still_ends_the_options(tmp_path, capsys, monkeypatch):
+    """Review finding: with the intermixed parse, `upsample -s 2 -- -a.png out.png`
+    lost its first path; plain argparse is kept for everything but paths
+    left over after an option."""
+    monkeypatch.chdir(tmp_path)
+    write_image(tmp_path / "-a.png", np.full((5, 6, 3), 90, np.uint8))
+    code, _, err = run(["upsample", "-s", "2", "-q", "--", "-a.png", "out.png"], capsys)
+    assert code == 0 and read_image(tmp_path / "out.png").shape == (10, 12, 3), err
+    code, _, err = run(["compare", "-s", "2", "--methods", "nearest", "-q", "--", "-a.png",
+                        "sheet.png"], capsys)
+    assert code == 0 and (tmp_path / "sheet.png").exists(), err
+
+
+@pytest.mark.parametrize("argv, want", [
+    (["upsample", "in.png", "--tile", "--scale", "2", "o.png"],
+     "argument --tile: expected one argument (see"),                 # missing, not negative
+    (["compare", "in.png", "--cro", "-1,0,8,8", "-s", "2", "o.png"],
+     "'=': --crop=-1,0,8,8"),                                         # an abbreviation
+    (["upsample"], "required: PATH, --scale/-s"),                     # all of them at once
+    (["--bogus", "devices"], "pixmig: error: unrecognized arguments: --bogus (see pixmig "
+                             "--help)"),                              # before the command
+])
+def test_parse_errors_say_what_is_wrong(capsys, argv, want):
+    with pytest.raises(SystemExit) as stop:
+        cli.main(argv)
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and want in err and err.count("\n") == 1, err

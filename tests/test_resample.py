@@ -197,9 +197,10 @@ def float32_store_model(values, out_dtype):
 @pytest.mark.parametrize("channels", [2, 4])
 def test_store_with_alpha_kernel_reference(rt, rng, out_dtype, channels):
     """kernels/store.cl's store_with_alpha (stages.read_result with alpha): every
-    channel as store_image stores it, except colour 0 where alpha is at most
-    `alpha_epsilon` of the output type, including alphas that round to 0 only
-    there (review finding: the warp kept colour under them).  Exact for floats;
+    channel as store_image stores it, except colour 0 where the alpha stores as
+    0: at most `alpha_epsilon` for integer outputs, including alphas that round
+    to 0 only there (review finding: the warp kept colour under them), and at
+    most 0 for floats, whose tiny alphas keep their colour.  Exact for floats;
     integers as store_image's test (the float32 rounding model)."""
     from .reference.interpolate import store as ref_store
 
@@ -210,7 +211,8 @@ def test_store_with_alpha_kernel_reference(rt, rng, out_dtype, channels):
     for name, floats in images.items():
         floats = np.ascontiguousarray(floats, np.float32)
         got = stages.read_result(rt, upload(rt, floats), floats.shape, out_dtype, alpha=True)
-        hidden = floats[..., -1] <= alpha_epsilon(out_dtype)
+        # Where the alpha stores as 0: a float output stores alpha as it is.
+        hidden = floats[..., -1] <= (0 if out_dtype == np.float32 else alpha_epsilon(out_dtype))
         hidden_seen += int(hidden.sum())
         want = floats.astype(np.float64)
         want[..., :-1][hidden] = 0
