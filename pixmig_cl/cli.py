@@ -703,8 +703,8 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
         return None, f"{input_path}: not started: the batch was stopped"
     if in_worker:
         # Stoppable while it works: its temporary file is removed.
-        signal.signal(signal.SIGTERM, _raise_terminated)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, _stop)
+        signal.signal(signal.SIGINT, _stop)
         warnings.showwarning = _show_warning
     global _warning_prefix
     _warning_prefix = f"{input_path}: "  # which file of the batch a warning is about
@@ -1327,16 +1327,38 @@ class Terminated(BaseException):
     """SIGTERM (``kill``, ``timeout``), raised so that temporary files are removed."""
 
 
-def _raise_terminated(signum, frame):
-    raise Terminated()
+def _stop(signum, frame):
+    """SIGINT or SIGTERM: stop the command.
+
+    Once a kernel has been made, the process ends right here, its unfinished
+    outputs removed first: raising would unwind the stack, and that frees the
+    device buffers that kernels still running on the device's threads write
+    into (a crash at exit in half the stops of a roundup, exit 139).  Before
+    that, `KeyboardInterrupt` or `Terminated` is raised as usual."""
+    from .runtime import kernels_used
+
+    interrupted = signum == signal.SIGINT
+    if not kernels_used():
+        raise KeyboardInterrupt if interrupted else Terminated()
+    from .imagefile import remove_unfinished
+
+    remove_unfinished()
+    if _batch_stopped is None:  # a --jobs worker ends quietly; its parent speaks
+        tqdm = sys.modules.get("tqdm")
+        bars = tqdm is not None and getattr(tqdm.tqdm, "_instances", None)
+        sys.stderr.write(("\n" if bars else "")
+                         + ("pixmig: interrupted\n" if interrupted else "pixmig: terminated\n"))
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(130 if interrupted else 128 + signal.SIGTERM)
 
 
-def _on_sigterm_raise():
-    """Make SIGTERM raise `Terminated` in the main thread; returns the previous handler."""
-    previous = signal.getsignal(signal.SIGTERM)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _raise_terminated)
-    return previous
+def _on_stop_signals():
+    """Make SIGINT and SIGTERM call `_stop` in the main thread; returns the previous
+    handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {sig: signal.signal(sig, _stop) for sig in _STOP_SIGNALS}
 
 
 def _count(number: int, noun: str) -> str:
@@ -1353,9 +1375,10 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     say(f"pixmig: warning: {_warning_prefix}{message}", file)
 
 
-def _restore_sigterm(previous):
-    if threading.current_thread() is threading.main_thread() and previous is not None:
-        signal.signal(signal.SIGTERM, previous)
+def _restore_stop_signals(previous):
+    for sig, handler in previous.items():
+        if handler is not None:
+            signal.signal(sig, handler)
 
 
 def _as_option(message: str, args) -> str:
@@ -1384,7 +1407,7 @@ def main(argv=None) -> int:
 
     args = build_parser().parse_args(argv)
     main_thread = threading.current_thread() is threading.main_thread()
-    previous_sigterm = _on_sigterm_raise()
+    previous_stop = _on_stop_signals()
     previous_showwarning = warnings.showwarning
     if main_thread:  # process-wide, like the signal handler: not from other threads
         warnings.showwarning = _show_warning
@@ -1415,7 +1438,7 @@ def main(argv=None) -> int:
               f"(set PIXMIG_DEBUG=1 for the traceback)", file=sys.stderr)
         return EXIT_INTERNAL
     finally:
-        _restore_sigterm(previous_sigterm)
+        _restore_stop_signals(previous_stop)
         if main_thread:
             warnings.showwarning = previous_showwarning
 

@@ -1049,6 +1049,7 @@ def _atomic_write(path: Path, write) -> Path:
                                          dir=path.parent)
     except OSError as error:
         raise _write_error(path, error) from None
+    _WRITING.add(temp_name)
     try:
         os.close(fd)
         with open(temp_name, "wb") as handle:  # named: tifffile asks for the name
@@ -1067,7 +1068,24 @@ def _atomic_write(path: Path, write) -> Path:
         if isinstance(error, OSError) and not isinstance(error, ImageFileError):
             raise _write_error(path, error) from None
         raise
+    finally:
+        _WRITING.discard(temp_name)
     return path
+
+
+#: The temporary files `_atomic_write` is writing now, for `remove_unfinished`.
+_WRITING: set[str] = set()
+
+
+def remove_unfinished() -> None:
+    """Remove the temporary files of the writes in progress: for a process that
+    must end at once (`pixmig` stopped while kernels run), which cannot unwind
+    to `_atomic_write`'s own cleanup."""
+    for name in list(_WRITING):
+        try:
+            os.unlink(name)
+        except OSError:
+            pass
 
 
 def _kept_mode(path: Path) -> int:

@@ -501,6 +501,35 @@ def test_sigterm_mid_write_leaves_nothing_behind(tmp_path, rng):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.png"]
 
 
+def test_a_stop_while_kernels_run_never_crashes(tmp_path):
+    """A README walkthrough: SIGTERM or Ctrl-C in a one-tile roundup crashed at
+    exit (139) in half the stops, as unwinding freed buffers that running
+    kernels wrote into.  The stop handler now ends the process at once, its
+    unfinished output removed: 130 or 143 every time, nothing left behind."""
+    import signal
+    import time
+
+    from skimage.data import astronaut
+
+    write_image(tmp_path / "in.png", astronaut()[::4, ::4])   # about 2 s in all
+    for delay, sig in ((1.0, signal.SIGTERM), (1.2, signal.SIGINT), (1.4, signal.SIGTERM),
+                       (1.6, signal.SIGINT), (1.1, signal.SIGTERM), (1.3, signal.SIGTERM)):
+        proc = subprocess.Popen([sys.executable, "-m", "pixmig_cl", "upsample", "in.png",
+                                 "out.png", "-s", "8", "-m", "roundup", "--mask", "36",
+                                 "--passes", "3"], cwd=tmp_path, stderr=subprocess.PIPE,
+                                text=True,
+                                env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+        time.sleep(delay)
+        assert proc.poll() is None, "finished before the signal: make the job longer"
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        interrupted = sig == signal.SIGINT
+        assert proc.returncode == (130 if interrupted else 143), (delay, err)
+        assert err.strip().splitlines()[-1] == ("pixmig: interrupted" if interrupted
+                                                else "pixmig: terminated"), err
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["in.png"]
+
+
 @pytest.mark.parametrize("code, used, hard", [(130, True, True), (143, True, True),
                                              (143, False, False), (0, True, False),
                                              (2, True, False)])

@@ -7,6 +7,7 @@ the warp's premultiplied picture and its seeded watercolor noise.
 
 import importlib
 import struct
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -238,3 +239,24 @@ def test_geodesic_halo_rounds_the_sample_plane_reach_up():
     assert halo("geodesic", 3, dict(mask=12)) == reach + 3
     assert halo("geodesic", 3, dict(mask=12, cross=False)) == -(-reach // 3) + 3
     assert reach % 3 != 0  # so floor and ceiling differ
+
+
+def test_remove_unfinished_removes_the_writes_in_progress(tmp_path):
+    """What the stop handler calls before it ends the process: the temporary file
+    of a write in progress goes, and a finished write is no longer tracked."""
+    from pixmig_cl import imagefile
+
+    seen = []
+
+    def write(handle):
+        handle.write(b"partial")
+        seen.extend(imagefile._WRITING)
+        imagefile.remove_unfinished()
+        raise KeyboardInterrupt          # as a stop would, here os._exit follows
+
+    with pytest.raises(KeyboardInterrupt):
+        imagefile._atomic_write(tmp_path / "out.png", write)
+    assert len(seen) == 1 and not Path(seen[0]).exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    imagefile._atomic_write(tmp_path / "done.png", lambda handle: handle.write(b"x"))
+    assert not imagefile._WRITING and (tmp_path / "done.png").read_bytes() == b"x"
