@@ -1017,6 +1017,11 @@ def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
     return image
 
 
+def _native(image: np.ndarray) -> np.ndarray:
+    """`image` in the machine's byte order (a copy only where it is not)."""
+    return image if image.dtype.isnative else image.astype(image.dtype.newbyteorder("="))
+
+
 def convert_depth(image: np.ndarray, dtype) -> np.ndarray:
     """Convert between uint8, uint16 and float32 (0-1) sample types.
 
@@ -1024,10 +1029,13 @@ def convert_depth(image: np.ndarray, dtype) -> np.ndarray:
     integer type gets colour 0, as `upsample` stores it.
     """
     dtype = np.dtype(dtype)
+    image = np.asarray(image)
     if image.dtype == dtype:
         return image
+    # The scales by native type: a big-endian '>u2' is uint16 too (it saturated).
+    source, dtype = image.dtype.newbyteorder("="), dtype.newbyteorder("=")
     scale = {np.dtype(np.uint8): 255.0, np.dtype(np.uint16): 65535.0}
-    value = image.astype(np.float64) / scale.get(image.dtype, 1.0)
+    value = image.astype(np.float64) / scale.get(source, 1.0)
     if dtype in scale:
         out = np.clip(np.rint(value * scale[dtype]), 0, scale[dtype]).astype(dtype)
         if out.ndim == 3 and out.shape[2] in (2, 4):
@@ -1151,7 +1159,11 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     path = Path(path)
     fmt = image_format(path)
     check_output_path(path)
-    image = np.asarray(image)
+    image = _native(np.asarray(image))
+    if image.ndim == 3 and image.shape[2] == 1:
+        # One channel is grey: tifffile read (4, 9, 1) as 4 planes of 9 x 1, and
+        # Pillow refuses one channel for JPEG, BMP and WebP.
+        image = image[..., 0]
     if image.ndim >= 2:  # the encoders' own errors are cryptic, or two lines
         check_output_size(image.shape[0], image.shape[1], 1, 0, path=path)
     image = _fit_to_format(image, fmt, path)
@@ -1214,6 +1226,8 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
     fmt = image_format(path)
     check_output_path(path)
     shape = tuple(int(n) for n in shape)
+    dtype = np.dtype(dtype).newbyteorder("=")  # the encoders test native types
+    bands = (_native(np.asarray(band)) for band in bands)
     if fmt not in ("PNG", "TIFF"):
         whole = np.empty(shape, dtype)
         row = 0

@@ -23,7 +23,8 @@ import numpy as np
 import pytest
 
 from pixmig_cl import cli, imagefile
-from pixmig_cl.imagefile import ImageWriteError, image_size, read_image, write_image_bands
+from pixmig_cl.imagefile import (ImageWriteError, image_size, read_image, write_image,
+                                 write_image_bands)
 
 from .patterns import FullDisk as _FullDisk
 
@@ -853,3 +854,32 @@ def test_a_png_chunk_longer_than_the_file_is_not_read_into_memory(tmp_path, rng)
     finally:
         tracemalloc.stop()
     assert peak < 4 << 20
+
+
+@pytest.mark.parametrize("suffix", [".png", ".tif", ".jpg", ".webp", ".bmp"])
+def test_big_endian_samples_are_written_as_their_values(tmp_path, suffix):
+    """Review finding: '>u2' failed the encoders' uint16 tests: PNG got its low
+    bytes as 8-bit, and the conversion to 8-bit saturated to 255."""
+    from pixmig_cl.imagefile import convert_depth
+
+    image = np.full((4, 6, 3), 40000, ">u2")
+    path = write_image(tmp_path / f"a{suffix}", image)
+    got = read_image(path)
+    want = 40000 if got.dtype == np.uint16 else round(40000 / 257)
+    assert np.all(np.abs(got.astype(int) - want) <= (2 if suffix in (".jpg", ".webp") else 0))
+    np.testing.assert_array_equal(convert_depth(image, np.uint8), np.full((4, 6, 3), 156))
+    bands = write_image_bands(tmp_path / f"b{suffix}", image.shape, image.dtype,
+                              [image[:2], image[2:]])
+    np.testing.assert_array_equal(read_image(bands), got)
+
+
+@pytest.mark.parametrize("suffix", [".png", ".tif", ".jpg", ".bmp"])
+@pytest.mark.parametrize("shape", [(4, 9, 1), (3, 1, 1), (7, 5, 1)])
+def test_one_channel_arrays_are_written_as_grey(tmp_path, suffix, shape):
+    """Review finding: a (4, 9, 1) TIFF read back as (9, 1, 4); JPEG and BMP refused
+    one channel."""
+    image = (np.arange(np.prod(shape)) * 7 % 250).astype(np.uint8).reshape(shape)
+    got = read_image(write_image(tmp_path / f"g{suffix}", image))
+    assert got.shape == shape[:2]
+    if suffix != ".jpg":
+        np.testing.assert_array_equal(got, image[..., 0])
