@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .checks import check_int
+from .checks import check_bool, check_int
 
 #: The classic filters, shown first so the eye has a reference.
 CLASSIC = ("nearest", "bilinear", "bicubic")
@@ -225,8 +225,12 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     """
     from .tiling import _warn_if_mask_flattens, halo
 
+    from .runtime import check_device_spec
+
+    check_device_spec(device)
     image = np.asarray(image)
     margin = check_int("margin", margin, low=0)
+    return_crop = check_bool("return_crop", return_crop)
     layout = sheet_layout(image, scale, methods=methods, crop=crop, columns=columns,
                           panel_px=panel_px)
     scale, methods, crop = layout.scale, layout.methods, layout.crop
@@ -357,6 +361,14 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
     """
     from PIL import Image, ImageDraw
 
+    from .checks import ParameterError
+
+    pictures, labels = list(pictures), list(labels)
+    if not pictures or len(labels) != len(pictures):
+        raise ParameterError(f"contact_sheet needs one label per picture and at least one "
+                             f"picture, got {len(pictures)} pictures and {len(labels)} labels")
+    if columns is not None:
+        columns = check_int("columns", columns, low=1)
     tiles = [as_rgb8(p) for p in pictures]
     rows_px = tiles[0].shape[0]
     columns, cell_px, sheet_rows, sheet_cols = _grid(tiles[0].shape, labels, columns,

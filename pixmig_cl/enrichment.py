@@ -16,7 +16,7 @@ import numpy as np
 from . import stages
 from .checks import ParameterError, check_float, check_int, check_seed
 from .imagefile import read_image
-from .runtime import Runtime, _cl, get_runtime
+from .runtime import Runtime, _cl, check_device_spec, get_runtime
 from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype,
                        colour_channels, has_alpha)
 
@@ -313,6 +313,9 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     seed = check_seed(seed)
     names = _check_names(textures)
     row_offset = check_int("row_offset", row_offset, low=0, high=2**31 - 1)
+    check_device_spec(device)
+    if value_range is not None:
+        value_range = _check_range(value_range)
     colour, dtype, grey = _as_float_image(image)
     if strength == 0:  # exactly the input, float64 included (the device is float32)
         return np.array(image, copy=True)

@@ -1017,6 +1017,15 @@ def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
     return image
 
 
+def _check_encoding(quality, compression, lossless):
+    """The encoder options, checked: quality 1-100, compression 0-9, lossless a bool."""
+    from .checks import check_bool, check_int
+
+    return (check_int("quality", quality, low=1, high=100),
+            check_int("compression", compression, low=0, high=9),
+            check_bool("lossless", lossless))
+
+
 def _native(image: np.ndarray) -> np.ndarray:
     """`image` in the machine's byte order (a copy only where it is not)."""
     return image if image.dtype.isnative else image.astype(image.dtype.newbyteorder("="))
@@ -1156,6 +1165,7 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     warning where the format cannot hold one (BMP).  `exif` (from
     `read_exif`) goes into PNG, JPEG and WebP files.
     """
+    quality, compression, lossless = _check_encoding(quality, compression, lossless)
     path = Path(path)
     fmt = image_format(path)
     check_output_path(path)
@@ -1222,6 +1232,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
     the whole image is never in memory; the other formats are assembled
     first.  Depth conversion, the alpha rule and the options are `write_image`'s.
     """
+    quality, compression, lossless = _check_encoding(quality, compression, lossless)
     path = Path(path)
     fmt = image_format(path)
     check_output_path(path)

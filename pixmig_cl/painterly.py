@@ -11,7 +11,7 @@ import numpy as np
 
 from . import stages
 from .checks import check_bool, check_float, check_int, check_seed, warn_caller
-from .runtime import Runtime, _cl, get_runtime
+from .runtime import Runtime, _cl, check_device_spec, get_runtime
 from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype, has_alpha
 
 MAX_SIZE = 63
@@ -343,6 +343,7 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
                      edges=check_float("edges", edges, low=0))
     seed = check_seed(seed)
     full = check_bool("full", full)
+    check_device_spec(device)
     colour, dtype, grey = _as_float_image(image)
     rows, cols, channels = colour.shape
     if has_alpha(channels):  # what alpha 0 hides must not shape what shows

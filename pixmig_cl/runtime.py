@@ -209,6 +209,23 @@ def _score(entry: DeviceEntry):
     return (_KIND_SCORE.get(entry.kind, 0), entry.compute_units, -entry.index)
 
 
+def check_device_spec(spec):
+    """`spec` (a `device=` keyword) as None or a string, checked without OpenCL:
+    the public functions call it first, before any work."""
+    from .checks import ParameterError
+
+    if isinstance(spec, numbers.Integral) and not isinstance(spec, bool):
+        return str(int(spec))  # device=1 means index 1, as "1" does
+    if spec is not None and not isinstance(spec, str):
+        raise ParameterError(f"device must be an index (int) or a name (str), got {spec!r}")
+    if spec is not None and not spec.strip():
+        # Not the default device: an empty --device is more likely a script's unset
+        # variable than a choice (an empty PIXMIG_DEVICE, though, counts as unset).
+        raise ParameterError("device must name a device (an index, gpu or cpu, or part of "
+                             "its name: see `pixmig devices`), got an empty string")
+    return spec
+
+
 def choose_device(spec: str | None = None) -> DeviceEntry:
     """The device that would be used.
 
@@ -235,22 +252,10 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
     Order of precedence: `spec` (the ``--device`` option), ``PIXMIG_DEVICE``,
     ``PYOPENCL_CTX``, then the best device by kind (GPU first) and size.
     """
+    spec = check_device_spec(spec)
     entries = list_devices()
     if not entries:
         raise OpenCLUnavailable(INSTALL_HINT)
-    if isinstance(spec, numbers.Integral) and not isinstance(spec, bool):
-        spec = str(int(spec))  # device=1 means index 1, as "1" does
-    elif spec is not None and not isinstance(spec, str):
-        from .checks import ParameterError
-
-        raise ParameterError(f"device must be an index (int) or a name (str), got {spec!r}")
-    elif spec is not None and not spec.strip():
-        from .checks import ParameterError
-
-        # Not the default device: an empty --device is more likely a script's unset
-        # variable than a choice (an empty PIXMIG_DEVICE, though, counts as unset).
-        raise ParameterError("device must name a device (an index, gpu or cpu, or part of "
-                             "its name: see `pixmig devices`), got an empty string")
     for origin, candidate in (("device ", spec),
                               ("PIXMIG_DEVICE=", os.environ.get("PIXMIG_DEVICE"))):
         if candidate and candidate.strip():  # an empty or blank variable counts as unset

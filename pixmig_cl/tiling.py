@@ -36,7 +36,7 @@ import numpy as np
 
 from . import stages
 from .checks import ParameterError, check_bool, check_int, warn_caller
-from .runtime import get_runtime
+from .runtime import check_device_spec, get_runtime
 from .upsample import _as_input_dtype, channel_range
 
 # Device memory one tile may use (also capped at a quarter of the device's
@@ -387,6 +387,9 @@ class TiledUpsample:
             elif params:
                 raise ParameterError(f"method {method!r} takes no parameters; got {', '.join(params)}")
         self.params = params
+        check_device_spec(device)
+        if tile is not None:  # before the image is converted: a bad one fails at once
+            check_int("tile (input pixels)", tile, low=1)
         colour, self.dtype, self.grey = _as_float_image(image)
         out_channels = colour.shape[2]
         # A grey picture saved as RGB, or an opaque alpha: the work is on fewer channels.

@@ -10,7 +10,7 @@ import numpy as np
 from . import stages
 from .checks import (FLOAT_PARAMETER_LIMIT, ParameterError, check_bool, check_callback,
                      check_float, check_int, warn_caller)
-from .runtime import get_runtime
+from .runtime import check_device_spec, get_runtime
 
 METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
 MAX_SCALE = 32
@@ -464,6 +464,7 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     scale = _check_scale(scale)
     check_callback("progress", progress)
     settings = _params(preset, params)
+    check_device_spec(device)
     colour, _, _ = _as_float_image(image)
     colour, _ = fewer_channels(colour)  # the channels `upsample` works on
     rows, cols, channels = colour.shape

@@ -12,7 +12,7 @@ import numpy as np
 from . import stages
 from .checks import (ParameterError, check_bool, check_callback, check_float, check_int,
                      check_seed)
-from .runtime import get_runtime
+from .runtime import check_device_spec, get_runtime
 from .tiling import check_lattice_fits
 from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype,
                        colour_channels, has_alpha, premultiply)
@@ -134,6 +134,7 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
     if backend == "scikit-image" and distance != "quadrature":
         raise ParameterError("the scikit-image backend adds the terms in quadrature only; "
                              "use backend='opencl' for distance='sum'")
+    check_device_spec(device)
     colour, _, _ = _as_float_image(image)
     if has_alpha(colour.shape[2]):
         premultiply(colour)  # hidden colour under alpha 0 must not shape the regions
@@ -471,10 +472,11 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     if seed is not None:
         seed = check_seed(seed)
     check_callback("progress", progress)
-    if style != "none":
-        from .painterly import check_size
+    from .painterly import check_size
 
-        watercolor_size = check_size(watercolor_size, "watercolor_size")
+    # Checked whatever the style: a bad value is a mistake even where unused.
+    watercolor_size = check_size(watercolor_size, "watercolor_size")
+    check_device_spec(device)
     colour, dtype, grey = _as_float_image(image)
     rows, cols, _ = colour.shape
     if picture is not None:

@@ -381,3 +381,13 @@ def test_cli_refuses_a_sheet_too_big_for_its_format_before_any_work(tmp_path, ph
     code, _, err = run(["compare", photo_file, "-s", "2", "--columns", "0", "-o", out],
                        capsys)
     assert code == 2 and "--columns must be at least 1" in err
+
+
+@pytest.mark.parametrize("pictures, labels, columns, needle", [
+    (3, ["a"], None, "one label per picture"), (0, [], None, "at least one picture"),
+    (2, ["a", "b"], -1, "columns"), (2, ["a", "b"], 1.5, "columns")])
+def test_contact_sheet_checks_its_arguments(pictures, labels, columns, needle):
+    from pixmig_cl.checks import ParameterError
+
+    with pytest.raises(ParameterError, match=needle):
+        contact_sheet([np.zeros((4, 4), np.uint8)] * pictures, labels, columns)

@@ -883,3 +883,21 @@ def test_one_channel_arrays_are_written_as_grey(tmp_path, suffix, shape):
     assert got.shape == shape[:2]
     if suffix != ".jpg":
         np.testing.assert_array_equal(got, image[..., 0])
+
+
+@pytest.mark.parametrize("keywords, needle", [
+    (dict(quality=500), "quality"), (dict(quality=-3), "quality"),
+    (dict(quality=float("nan")), "quality"), (dict(compression=2.7), "compression"),
+    (dict(compression=15), "compression"), (dict(lossless="no"), "lossless")])
+def test_encoder_options_are_checked(tmp_path, keywords, needle):
+    """API review: quality=500 was accepted, lossless='no' wrote lossless,
+    compression=2.7 was cut to 2."""
+    from pixmig_cl.checks import ParameterError
+
+    for write in (lambda: write_image(tmp_path / "a.webp", np.zeros((4, 4, 3), np.uint8),
+                                      **keywords),
+                  lambda: write_image_bands(tmp_path / "b.png", (4, 4), np.uint8,
+                                            [np.zeros((4, 4), np.uint8)], **keywords)):
+        with pytest.raises(ParameterError, match=needle):
+            write()
+    assert list(tmp_path.iterdir()) == []

@@ -315,3 +315,32 @@ def test_bad_texture_lists_are_parameter_errors():
                              (("noise", 3), "a name or a path"), (("noise", "nope"), "unknown")):
         with pytest.raises(ParameterError, match=needle):
             pixmig_cl.enrich(image, textures=textures)
+
+
+@pytest.mark.parametrize("call, needle", [
+    (lambda: pixmig_cl.upsample(IMAGE, 2, device=2.5), "device must be an index"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, tile=-1), "tile (input pixels)"),
+    (lambda: pixmig_cl.migrate_lattice(IMAGE, 2, device=[0]), "device must be"),
+    (lambda: pixmig_cl.segment(IMAGE, backend="scikit-image", device=2.5), "device must be"),
+    (lambda: pixmig_cl.warp(IMAGE, device=""), "got an empty string"),
+    (lambda: pixmig_cl.warp(IMAGE, style="none", watercolor_size="abc"), "watercolor_size"),
+    (lambda: pixmig_cl.warp(IMAGE, style="none", watercolor_size=-5), "watercolor_size"),
+    (lambda: pixmig_cl.enrich(IMAGE, strength=0, value_range="bad"), "value_range"),
+    (lambda: pixmig_cl.enrich(IMAGE, strength=0, device=2.5), "device must be"),
+    (lambda: pixmig_cl.watercolor(IMAGE, device=2.5), "device must be"),
+])
+def test_keywords_are_checked_before_the_image_is_touched(monkeypatch, call, needle):
+    """API review: a bad device or tile was found only after converting the image
+    (15 s on 8000^2 RGBA); some keywords were never checked where unused."""
+    import importlib
+
+    def untouched(*args, **kwargs):
+        raise AssertionError("the image was converted before the keywords were checked")
+
+    for name in ("upsample", "tiling", "warping", "enrichment", "painterly"):
+        module = importlib.import_module(f"pixmig_cl.{name}")
+        if hasattr(module, "_as_float_image"):
+            monkeypatch.setattr(module, "_as_float_image", untouched)
+    with pytest.raises(ParameterError) as info:
+        call()
+    assert needle in str(info.value)
