@@ -82,10 +82,10 @@ def check_float(name: str, value, *, low: float | None = None, high: float | Non
     if (low is not None and value < low) or (high is not None and value > high) \
             or (above is not None and not value > above):
         raise ParameterError(f"{name} must be a finite number{_range(low, high, above)}, "
-                             f"got {value:g}")
+                             f"got {_shown(value)}")
     if value > FLOAT_PARAMETER_LIMIT:
         raise ParameterError(f"{name} must be at most {FLOAT_PARAMETER_LIMIT:g} (the device "
-                             f"computes in float32), got {value:g}")
+                             f"computes in float32), got {_shown(value)}")
     return value
 
 
@@ -114,16 +114,22 @@ def check_seed(seed, name: str = "seed") -> int:
     return int(seed)
 
 
+def _bound(value) -> str:
+    """A range's end for a message: whole numbers in full (2147483647, not 2.14748e+09)."""
+    return str(int(value)) if float(value).is_integer() and abs(value) < 10**15 \
+        else f"{value:g}"
+
+
 def _range(low, high, above=None) -> str:
     parts = []
     if above is not None:
-        parts.append(f"> {above:g}")
+        parts.append(f"> {_bound(above)}")
     if low is not None and high is not None:
-        return f" from {low:g} to {high:g}"
+        return f" from {_bound(low)} to {_bound(high)}"
     if low is not None:
-        parts.append(f">= {low:g}")
+        parts.append(f">= {_bound(low)}")
     if high is not None:
-        parts.append(f"<= {high:g}")
+        parts.append(f"<= {_bound(high)}")
     return (" " + " and ".join(parts)) if parts else ""
 
 

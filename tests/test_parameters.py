@@ -344,3 +344,16 @@ def test_keywords_are_checked_before_the_image_is_touched(monkeypatch, call, nee
     with pytest.raises(ParameterError) as info:
         call()
     assert needle in str(info.value)
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: pixmig_cl.upsample(IMAGE, 2, rank_top=1.0000001),
+     "rank_top must be a finite number from 0 to 1, got 1.0000001"),
+    (lambda: pixmig_cl.enrich(IMAGE, row_offset=2**31),
+     "row_offset must be a whole number from 0 to 2147483647, got 2147483648"),
+])
+def test_a_value_just_out_of_range_is_shown_as_given(call, message):
+    """API review: 1.0000001 was shown as "got 1" beside "from 0 to 1"."""
+    with pytest.raises(ParameterError) as info:
+        call()
+    assert str(info.value) == message
