@@ -234,6 +234,16 @@ def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=T
         fewer than twice the mask's samples (a 1 x N strip, an icon): the
         mean then flattens the picture, and the message names a mask that
         keeps the detail.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pixmig_cl import roundup
+    >>> image = np.zeros((24, 24), np.uint8)
+    >>> image[:, 12:] = 255                          # a step edge
+    >>> big = roundup(image, 2)
+    >>> big.shape, int(big[:, :20].max()), int(big[:, 28:].min())   # no halo either side
+    ((48, 48), 0, 255)
     """
     from .tiling import TiledUpsample
 

@@ -195,6 +195,16 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=
     UserWarning
         As `roundup`'s: an image too small for the mask's window (here the
         window the mask may grow in, `radius`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pixmig_cl import geodesic
+    >>> image = np.zeros((24, 24, 3), np.float32)
+    >>> image[12:] = (0.2, 0.4, 0.8)                 # a horizontal edge
+    >>> big = geodesic(image, 2)
+    >>> big.shape, big.dtype, float(big[:20].max()), round(float(big[28:, :, 2].min()), 6)
+    ((48, 48, 3), dtype('float32'), 0.0, 0.8)
     """
     from .tiling import TiledUpsample
 

@@ -460,6 +460,20 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     positions : ndarray of float32, shape (rows, cols, 2)
         (row, column) of every input pixel on the upsampled plane, in output
         pixels; pixel (i, j) starts at ((i + 0.5) U - 0.5, (j + 0.5) U - 0.5).
+
+    Raises
+    ------
+    ParameterError
+        A bad keyword, named, before any work.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pixmig_cl import migrate_lattice
+    >>> flat = np.full((4, 5), 0.5, np.float32)     # no edge: the lattice stays at rest
+    >>> positions = migrate_lattice(flat, 4)
+    >>> positions.shape, positions[0, 0].tolist(), positions[3, 4].tolist()
+    ((4, 5, 2), [1.5, 1.5], [13.5, 17.5])
     """
     scale = _check_scale(scale)
     check_callback("progress", progress)
@@ -522,11 +536,33 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         Shape (rows*U, cols*U[, channels]), the input's dtype.  Floats are not
         clipped; integer outputs saturate.
 
+    Raises
+    ------
+    ParameterError
+        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
+        and a TypeError), named, before any work.
+    ValueError
+        An image of an unsupported shape or dtype, or holding NaN or Inf.
+
     Warns
     -----
     UserWarning
         With ``method="roundup"`` or ``"geodesic"``, when the image is too
         small for their sampling window (see `roundup`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pixmig_cl import upsample
+    >>> image = np.zeros((16, 16, 3), np.uint8)
+    >>> image[:, 8:] = 200                          # a vertical edge
+    >>> big = upsample(image, 4)
+    >>> big.shape, big.dtype
+    ((64, 64, 3), dtype('uint8'))
+    >>> int(big[:, :28].max()), int(big[:, 36:].min())   # flat on both sides
+    (0, 200)
+    >>> upsample(image, 4, method="bicubic").shape
+    (64, 64, 3)
     """
     from .tiling import TiledUpsample
 

@@ -122,6 +122,15 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
     gather form) and move every centre to its members' centroid.  Then every
     4-connected piece of a label is a region, and one smaller than half a grid
     cell (about S^2 / 2) joins its largest neighbour.  See docs/DESIGN.md.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pixmig_cl import segment
+    >>> flat = np.full((40, 60, 3), 128, np.uint8)   # a flat picture: the grid cells
+    >>> labels = segment(flat, segment_size=20)
+    >>> labels.shape, int(labels.max()) + 1
+    ((40, 60), 6)
     """
     segment_size = check_float("segment_size", segment_size, low=4, high=400)
     compactness = check_float("compactness", compactness, above=0)
@@ -459,6 +468,18 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         When the image is one region or one pixel high or wide (nothing
         moves), and when the watercolor filter erases thin features such as
         line art or text (see `watercolor`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skimage.data import chelsea
+    >>> from pixmig_cl import warp
+    >>> cat = chelsea()[::4, ::4]
+    >>> painting = warp(cat, seed=7)
+    >>> painting.shape == cat.shape, painting.dtype
+    (True, dtype('uint8'))
+    >>> bool(np.array_equal(painting, warp(cat, seed=7)))   # a seed gives one picture
+    True
     """
     if style not in STYLES:
         raise ParameterError(f"unknown style {style!r}; choose one of {', '.join(STYLES)}")
