@@ -38,15 +38,22 @@ B_ATOL, B_RTOL = 2e-5, 1e-6
 GATE_MARGIN = 1e-5
 
 
-def device_anchors(rt, colour, scale, params):
-    """Device anchors plus the inputs the reference needs (flags, tangents)."""
-    colour = np.ascontiguousarray(colour, np.float32)
+def elected_springs(rt, colour, params):
+    """The device colour buffer and its springs, elected as migrate elects them."""
     rows, cols, channels = colour.shape
     buf = upload(rt, colour)
     gradient = stages.sobel_gradient(rt, buf, rows, cols, channels)
     springs = stages.spring_strength(rt, gradient, rows, cols)
     stages.elect_springs(rt, buf, springs, rows, cols, channels, params.edge_floor,
                          params.edge_peak, params.edge_reach)
+    return buf, springs
+
+
+def device_anchors(rt, colour, scale, params):
+    """Device anchors plus the inputs the reference needs (flags, tangents)."""
+    colour = np.ascontiguousarray(colour, np.float32)
+    rows, cols, channels = colour.shape
+    buf, springs = elected_springs(rt, colour, params)
     anchor = stages.edge_anchors(rt, buf, springs, rows, cols, channels, scale,
                                  params.anchor_gap, params.anchor, params.edge_floor)
     host = dict(
@@ -108,11 +115,7 @@ def test_a_gradient_across_the_spring_falls_back_to_its_axis(rt):
     # A diagonal edge: its real normals are at 45 degrees, the fallback's on the axes.
     colour = np.ascontiguousarray(structured(12, 12, 1)["diagstep"] * 0.8 + 0.1, np.float32)
     rows, cols, channels = colour.shape
-    buf = upload(rt, colour)
-    gradient = stages.sobel_gradient(rt, buf, rows, cols, channels)
-    springs = stages.spring_strength(rt, gradient, rows, cols)
-    stages.elect_springs(rt, buf, springs, rows, cols, channels, params.edge_floor,
-                         params.edge_peak, params.edge_reach)
+    buf, springs = elected_springs(rt, colour, params)
     real = stages.from_device(rt, stages.edge_anchors(rt, buf, springs, rows, cols, channels,
                                                       8, params.anchor_gap, params.anchor,
                                                       params.edge_floor),
