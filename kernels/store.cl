@@ -14,7 +14,7 @@ __kernel void store_image(__global const float *input, __global OUT_T *output, c
 // alpha is at most ALPHA_EPSILON: where an integer alpha stores as 0, else a
 // fifth of a 16-bit step) and clamped to bounds[ch] .. bounds[CHANNELS + ch],
 // the input's range joined with 0-1: ringing can leave a premultiplied colour
-// above a small alpha.
+// above a small alpha.  Alpha is clamped to its own range likewise.
 #if defined(OUT_UCHAR)
 #define ALPHA_EPSILON (0.5f / 255.0f)
 #elif defined(OUT_USHORT)
@@ -36,7 +36,9 @@ __kernel void store_unpremultiplied(__global const float *input, __global OUT_T 
         const float straight = visible ? input[base + ch] / divisor : 0.0f;
         output[base + ch] = store_value(FMIN(FMAX(straight, bounds[ch]), bounds[CHANNELS + ch]));
     }
-    output[base + CHANNELS - 1] = store_value(alpha);
+    // Alpha too stays in its range: interpolation can round it just past 1.
+    output[base + CHANNELS - 1] = store_value(FMIN(FMAX(alpha, bounds[CHANNELS - 1]),
+                                                   bounds[2 * CHANNELS - 1]));
 }
 
 // Straight colour with alpha last (CHANNELS 2 or 4) stored as it is, except that

@@ -1104,6 +1104,10 @@ def _cmd_devices(args) -> int:
     return EXIT_OK
 
 
+#: The file that marks a folder as the demo's own, whose pictures it may replace.
+DEMO_MARK = ".pixmig-demo"
+
+
 def _cmd_demo(args) -> int:
     from skimage import data
     from skimage.transform import downscale_local_mean
@@ -1116,7 +1120,22 @@ def _cmd_demo(args) -> int:
     out_dir = Path(args.output_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"{out_dir}: is a file; the demo writes its pictures into a folder")
+    names = ["input.png", f"migrate-{args.scale}x.png", f"bicubic-{args.scale}x.png",
+             "side-by-side.png", "warp-before-after.png"]
+    # Before any work: a folder in a picture's place, or a picture of the user's
+    # that the demo would replace (an earlier demo's folder holds DEMO_MARK).
+    for name in names:
+        if (out_dir / name).is_dir():
+            raise UsageError(f"{out_dir / name}: is a folder, where the demo writes a "
+                             f"picture; give the demo another folder")
+    if not (out_dir / DEMO_MARK).exists():
+        taken = [name for name in names if (out_dir / name).exists()]
+        if taken:
+            raise UsageError(f"{out_dir}: holds {', '.join(taken)}, which the demo would "
+                             f"replace; give the demo a new folder")
     out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / DEMO_MARK).write_text("pictures written by `pixmig demo`; it may replace "
+                                     "them\n")
     photo = data.astronaut()[0:400, 100:400]  # the face and the helmet's rim
     small = np.rint(downscale_local_mean(photo, (4, 4, 1))).astype(np.uint8)
     write_image(out_dir / "input.png", small)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import functools
 import numbers
+import os
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +42,9 @@ def _check_names(textures) -> tuple:
         if not isinstance(name, (str, Path)):
             raise ParameterError(f"a texture is a name or a path, got {name!r}")
         if isinstance(name, str) and name in KNOWN:
+            continue
+        if Path(name).exists():
+            _file_texture(name)  # damaged or not an image: said now, before any work
             continue
         if not Path(name).exists():
             if isinstance(name, Path) or Path(name).suffix or "/" in name or "\\" in name:
@@ -102,7 +106,17 @@ def _bundled(name: str) -> np.ndarray:
 
 
 def _file_texture(path) -> np.ndarray:
-    return _grey_0_255(read_image(path))   # ImageFileError (a ValueError) if unreadable
+    """The texture of an image file, read once while the file stays as it is
+    (`_check_names` reads it before any work, `Textures` uses it then)."""
+    info = os.stat(path)
+    return _read_texture(os.fspath(path), info.st_mtime_ns, info.st_size)
+
+
+@functools.lru_cache(maxsize=16)
+def _read_texture(path: str, mtime_ns: int, size: int) -> np.ndarray:
+    tile = _grey_0_255(read_image(path))   # ImageFileError (a ValueError) if unreadable
+    tile.setflags(write=False)
+    return tile
 
 
 def texture_key(seed: int, slot: int) -> int:

@@ -125,11 +125,13 @@ def check_output_size(rows: int, cols: int, scale: int, limit: int | None = None
     pixels = out_rows * out_cols
     where = f"{path}: " if path is not None else ""
     if limit and pixels > limit:
+        # At 1x (a filter, a sheet) there is no scale to blame or to lower.
+        source = f" ({cols}x{rows} at {scale}x)" if scale > 1 else ""
+        smaller = "use a smaller scale or " if scale > 1 else ""
         raise ImageFileError(
-            f"{where}output would be {out_cols}x{out_rows} = {_megapixels(pixels)} "
-            f"({cols}x{rows} at {scale}x), over the limit of {_megapixels(limit)}; use a "
-            f"smaller scale or raise the limit with --max-output-pixels N "
-            f"(max_output_pixels= in Python; 0 = no limit)")
+            f"{where}output would be {out_cols}x{out_rows} = {_megapixels(pixels)}{source}, "
+            f"over the limit of {_megapixels(limit)}; {smaller}raise the limit with "
+            f"--max-output-pixels N (max_output_pixels= in Python; 0 = no limit)")
     if path is not None:
         fmt = image_format(path)
         side = _MAX_SIDE[fmt]

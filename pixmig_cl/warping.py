@@ -518,11 +518,12 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     if not given_labels:
         labels = segment_on_device(rt, colour_buf, colour, settings.segment_size,
                                    settings.compactness)
+    one_region = bool(labels.size) and labels.min() == labels.max()
     if settings.strength > 0 and labels.size and min(rows, cols) < 2:
         # A lattice needs 2 x 2 nodes to draw (as in upsample): the picture is kept.
         warnings.warn(f"a {cols}x{rows} image is one pixel high or wide, so nothing "
                       f"moves", UserWarning, stacklevel=2)
-    elif settings.strength > 0 and labels.size and labels.min() == labels.max():
+    elif settings.strength > 0 and one_region:
         # One rest length everywhere: the lattice shrinks evenly and nothing moves.
         if given_labels and min(rows, cols) > 8:  # from `segment` too, as the CLI's are
             advice = (f"the labels name one region; a segment size well below "
@@ -542,7 +543,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         moved_buf = stages.to_device(rt, moved)
     channels = moved.shape[2]
     result = stages.empty(rt, moved.nbytes)
-    if rows >= 2 and cols >= 2:
+    # One region: one rest length everywhere, so nothing moves; not relaxed at all,
+    # since a squeezed lattice grows the smoothing's float rounding into motion.
+    if rows >= 2 and cols >= 2 and not one_region:
         position = warp_on_device(rt, colour_buf, colour, labels, seed, settings,
                                   progress)
         diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, colour.shape[2])

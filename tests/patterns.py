@@ -94,12 +94,14 @@ def alpha_epsilon(dtype) -> float:
 
 
 def unpremultiply_reference(result, bounds, dtype=np.float32):
-    """Colour over alpha (0 where alpha <= `alpha_epsilon(dtype)`), clamped to `bounds`."""
+    """Colour over alpha (0 where alpha <= `alpha_epsilon(dtype)`), clamped to `bounds`;
+    alpha clamped to its own bounds."""
     result = np.array(result, np.float64)
     alpha = result[..., -1:]
     visible = alpha > alpha_epsilon(dtype)
     straight = np.where(visible, result[..., :-1] / np.where(visible, alpha, 1), 0)
     result[..., :-1] = np.clip(straight, bounds[0, :-1], bounds[1, :-1])
+    result[..., -1] = np.clip(alpha[..., 0], bounds[0, -1], bounds[1, -1])
     return result
 
 

@@ -1434,3 +1434,57 @@ def test_parse_errors_say_what_is_wrong(capsys, argv, want):
         cli.main(argv)
     err = capsys.readouterr().err
     assert stop.value.code == 2 and want in err and err.count("\n") == 1, err
+
+
+def test_demo_never_replaces_the_users_pictures(tmp_path, capsys):
+    """Review finding: demo replaced a folder's own input.png and side-by-side.png
+    without a word, and found a folder in a picture's place only after the work."""
+    users = tmp_path / "mine"
+    users.mkdir()
+    (users / "input.png").write_bytes(b"my picture")
+    code, _, err = run(["demo", users, "-q"], capsys)
+    assert code == 2 and "holds input.png, which the demo would replace" in err, err
+    assert (users / "input.png").read_bytes() == b"my picture"
+    blocked = tmp_path / "blocked"
+    (blocked / "side-by-side.png").mkdir(parents=True)
+    code, _, err = run(["demo", blocked, "-q"], capsys)
+    assert code == 2 and "is a folder, where the demo writes a picture" in err, err
+    assert sorted(p.name for p in blocked.iterdir()) == ["side-by-side.png"]
+    # An earlier demo's folder is the demo's own: a second run replaces its pictures.
+    fresh = tmp_path / "fresh"
+    assert run(["demo", fresh, "-q", "-s", "2"], capsys)[0] == 0
+    assert run(["demo", fresh, "-q", "-s", "2"], capsys)[0] == 0
+    assert (fresh / cli.DEMO_MARK).exists() and (fresh / "migrate-2x.png").exists()
+
+
+def test_a_damaged_texture_is_refused_before_any_work(tmp_path, capsys, monkeypatch):
+    """Review finding: a truncated texture failed only after the upsample, and a
+    batch reported it once per file."""
+    from pixmig_cl import tiling
+
+    good = tmp_path / "good.png"
+    write_image(good, np.full((16, 16, 3), 90, np.uint8))
+    damaged = tmp_path / "trunc.png"
+    damaged.write_bytes(good.read_bytes()[:60])
+    folder = tmp_path / "in"
+    folder.mkdir()
+    for name in ("a.png", "b.png"):
+        write_image(folder / name, np.full((6, 6, 3), 90, np.uint8))
+
+    def no_work(*args, **kwargs):
+        raise AssertionError("upsampled before refusing")
+
+    monkeypatch.setattr(tiling.TiledUpsample, "__init__", no_work)
+    for argv in (["upsample", good, tmp_path / "o.png", "-s", "2"],
+                 ["upsample", folder, "-o", tmp_path / "out", "-s", "2"]):
+        code, _, err = run(argv + ["--enrich", f"noise,{damaged}"], capsys)
+        assert code == 2 and err.count("\n") == 1 and "trunc.png" in err, err
+
+
+def test_a_sheet_over_the_pixel_limit_blames_no_scale(tmp_path, capsys):
+    src = tmp_path / "in.png"
+    write_image(src, np.full((20, 20, 3), 90, np.uint8))
+    code, _, err = run(["warp", src, tmp_path / "o.png", "--variations", "4",
+                        "--max-output-pixels", "1000"], capsys)
+    assert code == 2 and "over the limit" in err and "scale" not in err, err
+    assert "at 1x" not in err and "fewer --variations" in err

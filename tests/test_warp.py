@@ -357,3 +357,26 @@ def test_warped_transparent_pixels_keep_no_colour(dtype, style):
         out = pixmig_cl.warp(image, seed=7, style=style, segment_size=12)
         transparent = out[..., -1] == 0
         assert transparent.any() and not out[..., :-1][transparent].any()
+
+
+def test_one_region_moves_nothing_as_the_warning_says():
+    """Review finding: "one region, so nothing moves" while 24 % of a line
+    drawing's pixels moved by up to 255: the squeezed lattice grew the
+    smoothing's float rounding of its one rest length into motion."""
+    lines = np.full((128, 128), 255, np.uint8)
+    lines[::8] = 0
+    lines[:, ::8] = 0
+    for seed in (4, 5, 7):
+        with pytest.warns(UserWarning, match="is one region, so nothing moves"):
+            out = pixmig_cl.warp(lines, seed=seed, style="none", segment_size=200)
+        np.testing.assert_array_equal(out, lines)
+
+
+def test_float_alpha_stays_within_its_range():
+    """Review finding: a float RGBA warp stored alpha 1.0000001."""
+    rng = np.random.default_rng(5)
+    image = rng.random((48, 64, 4)).astype(np.float32)
+    image[..., 3] = np.where(rng.random((48, 64)) < 0.5, 1.0, rng.random((48, 64)))
+    for seed in (2, 3, 5, 7):
+        out = pixmig_cl.warp(image, seed=seed, style="none", segment_size=10)
+        assert out[..., 3].min() >= 0 and out[..., 3].max() <= 1
