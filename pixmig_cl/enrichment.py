@@ -315,6 +315,15 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
     thesis adds T_i itself; each texture is centred at its mean here so the
     enrichment adds detail without brightening the image by ~half the range.
 
+    Raises
+    ------
+    ParameterError
+        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
+        and a TypeError), named, before any work.
+    ValueError
+        An image of an unsupported shape or dtype, or holding NaN or Inf; a texture file that
+        cannot be read.
+
     Examples
     --------
     >>> import numpy as np

@@ -227,6 +227,14 @@ def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=T
         Shape (rows*U, cols*U[, channels]) in the input's dtype; integer
         outputs saturate, floats are not clipped.
 
+    Raises
+    ------
+    ParameterError
+        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
+        and a TypeError), named, before any work.
+    ValueError
+        An image of an unsupported shape or dtype, or holding NaN or Inf.
+
     Warns
     -----
     UserWarning

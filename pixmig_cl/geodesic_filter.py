@@ -190,6 +190,14 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=
         Shape (rows*U, cols*U[, channels]) in the input's dtype; integer
         outputs saturate, floats are not clipped.
 
+    Raises
+    ------
+    ParameterError
+        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
+        and a TypeError), named, before any work.
+    ValueError
+        An image of an unsupported shape or dtype, or holding NaN or Inf.
+
     Warns
     -----
     UserWarning

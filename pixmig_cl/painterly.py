@@ -310,6 +310,14 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
         are not clipped; with ``full=True`` colours are clipped to [0, 1].
         Integer outputs round half to even and saturate (kernels/store.h).
 
+    Raises
+    ------
+    ParameterError
+        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
+        and a TypeError), named, before any work.
+    ValueError
+        An image of an unsupported shape or dtype, or holding NaN or Inf.
+
     Warns
     -----
     UserWarning

@@ -115,6 +115,14 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
         Region index of every pixel, from 0, numbered in the raster order of
         the regions' first pixels; every region is 4-connected.
 
+    Raises
+    ------
+    ParameterError
+        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
+        and a TypeError), named, before any work.
+    ValueError
+        An image of an unsupported shape or dtype, or holding NaN or Inf.
+
     Notes
     -----
     Centres start on a grid of about S px; 10 rounds assign every pixel to
@@ -461,6 +469,15 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     -------
     ndarray
         The warped, filtered image: same shape and dtype as the input.
+
+    Raises
+    ------
+    ParameterError
+        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
+        and a TypeError), named, before any work.
+    ValueError
+        An image of an unsupported shape or dtype, or holding NaN or Inf; labels or a picture
+        of another size.
 
     Warns
     -----
