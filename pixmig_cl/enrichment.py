@@ -317,12 +317,9 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
 
     Raises
     ------
-    ParameterError
-        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
-        and a TypeError), named, before any work.
-    ValueError
-        An image of an unsupported shape or dtype, or holding NaN or Inf; a texture file that
-        cannot be read.
+    ParameterError, ValueError
+        As `upsample`'s: a bad keyword, named, before any work; an unsupported
+        image; a texture file that cannot be read.
 
     Examples
     --------

@@ -229,11 +229,9 @@ def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=T
 
     Raises
     ------
-    ParameterError
-        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
-        and a TypeError), named, before any work.
-    ValueError
-        An image of an unsupported shape or dtype, or holding NaN or Inf.
+    ParameterError, ValueError
+        As `upsample`'s: a bad keyword, named, before any work; an unsupported
+        image.
 
     Warns
     -----

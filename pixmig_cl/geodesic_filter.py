@@ -192,11 +192,9 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=
 
     Raises
     ------
-    ParameterError
-        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
-        and a TypeError), named, before any work.
-    ValueError
-        An image of an unsupported shape or dtype, or holding NaN or Inf.
+    ParameterError, ValueError
+        As `upsample`'s: a bad keyword, named, before any work; an unsupported
+        image.
 
     Warns
     -----

@@ -312,11 +312,9 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
 
     Raises
     ------
-    ParameterError
-        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
-        and a TypeError), named, before any work.
-    ValueError
-        An image of an unsupported shape or dtype, or holding NaN or Inf.
+    ParameterError, ValueError
+        As `upsample`'s: a bad keyword, named, before any work; an unsupported
+        image.
 
     Warns
     -----

@@ -117,11 +117,9 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
 
     Raises
     ------
-    ParameterError
-        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
-        and a TypeError), named, before any work.
-    ValueError
-        An image of an unsupported shape or dtype, or holding NaN or Inf.
+    ParameterError, ValueError
+        As `upsample`'s: a bad keyword, named, before any work; an unsupported
+        image.
 
     Notes
     -----
@@ -472,12 +470,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
 
     Raises
     ------
-    ParameterError
-        A bad keyword (`pixmig_cl.checks.ParameterError`, both a ValueError
-        and a TypeError), named, before any work.
-    ValueError
-        An image of an unsupported shape or dtype, or holding NaN or Inf; labels or a picture
-        of another size.
+    ParameterError, ValueError
+        As `upsample`'s: a bad keyword, named, before any work; an unsupported
+        image; labels or a picture of another size.
 
     Warns
     -----
