@@ -703,8 +703,9 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
         return None, f"{input_path}: not started: the batch was stopped"
     if in_worker:
         # Stoppable while it works: its temporary file is removed.
-        signal.signal(signal.SIGTERM, _stop)
-        signal.signal(signal.SIGINT, _stop)
+        for sig in _STOP_SIGNALS:
+            if signal.getsignal(sig) is not signal.SIG_IGN:  # ignored stays ignored
+                signal.signal(sig, _stop)
         warnings.showwarning = _show_warning
     global _warning_prefix
     _warning_prefix = f"{input_path}: "  # which file of the batch a warning is about
@@ -1354,10 +1355,11 @@ def _stop(signum, frame):
     device buffers that kernels still running on the device's threads write
     into (a crash at exit in half the stops of a roundup, exit 139).  Before
     that, `KeyboardInterrupt` or `Terminated` is raised as usual."""
-    from .runtime import kernels_used
+    from .runtime import building, kernels_used
 
     interrupted = signum == signal.SIGINT
-    if not kernels_used():
+    # Unwinding too inside a program build: pyopencl's cache lock is released then.
+    if not kernels_used() or building():
         raise KeyboardInterrupt if interrupted else Terminated()
     from .imagefile import remove_unfinished
 
@@ -1377,7 +1379,10 @@ def _on_stop_signals():
     handlers."""
     if threading.current_thread() is not threading.main_thread():
         return {}
-    return {sig: signal.signal(sig, _stop) for sig in _STOP_SIGNALS}
+    # A signal ignored when the process started (bash's `cmd &` in a script
+    # ignores SIGINT) stays ignored.
+    return {sig: signal.signal(sig, _stop) for sig in _STOP_SIGNALS
+            if signal.getsignal(sig) is not signal.SIG_IGN}
 
 
 def _count(number: int, noun: str) -> str:

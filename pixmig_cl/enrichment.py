@@ -43,6 +43,9 @@ def _check_names(textures) -> tuple:
             raise ParameterError(f"a texture is a name or a path, got {name!r}")
         if isinstance(name, str) and name in KNOWN:
             continue
+        if not str(name).strip():
+            raise ParameterError(f"a texture name is empty; use one of {', '.join(KNOWN)} "
+                                 f"or the path of an existing image file")
         if Path(name).exists():
             _file_texture(name)  # damaged or not an image: said now, before any work
             continue
@@ -109,11 +112,14 @@ def _file_texture(path) -> np.ndarray:
     """The texture of an image file, read once while the file stays as it is
     (`_check_names` reads it before any work, `Textures` uses it then)."""
     info = os.stat(path)
-    return _read_texture(os.fspath(path), info.st_mtime_ns, info.st_size)
+    # The file as it is now: a file replaced under the same name and mtime (cp -p)
+    # has another inode or change time.
+    return _read_texture(os.path.abspath(path), info.st_dev, info.st_ino, info.st_size,
+                         info.st_mtime_ns, info.st_ctime_ns)
 
 
-@functools.lru_cache(maxsize=16)
-def _read_texture(path: str, mtime_ns: int, size: int) -> np.ndarray:
+@functools.lru_cache(maxsize=4)
+def _read_texture(path: str, *identity) -> np.ndarray:
     tile = _grey_0_255(read_image(path))   # ImageFileError (a ValueError) if unreadable
     tile.setflags(write=False)
     return tile

@@ -9,6 +9,7 @@ import io
 import logging
 import os
 import re
+import signal
 import stat
 import struct
 import tempfile
@@ -1063,12 +1064,20 @@ def _atomic_write(path: Path, write) -> Path:
     does: its target is replaced and the link stays.
     """
     path = _written_path(path)
+    # A stop between creating the file and registering it would leave it behind.
+    blocked = threading.current_thread() is threading.main_thread() \
+        and hasattr(signal, "pthread_sigmask")
+    if blocked:
+        previous = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
     try:
         fd, temp_name = tempfile.mkstemp(prefix=_temporary_prefix(path), suffix=path.suffix,
                                          dir=path.parent)
+        _WRITING.add(temp_name)
     except OSError as error:
         raise _write_error(path, error) from None
-    _WRITING.add(temp_name)
+    finally:
+        if blocked:
+            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
     try:
         os.close(fd)
         with open(temp_name, "wb") as handle:  # named: tifffile asks for the name
@@ -1094,6 +1103,7 @@ def _atomic_write(path: Path, write) -> Path:
 
 #: The temporary files `_atomic_write` is writing now, for `remove_unfinished`.
 _WRITING: set[str] = set()
+_STOPS = {signal.SIGINT, signal.SIGTERM}
 
 
 def remove_unfinished() -> None:

@@ -341,6 +341,17 @@ def kernels_used() -> bool:
     return _KERNELS_USED
 
 
+#: Program builds under way: pyopencl holds its cache's lock file meanwhile.
+_BUILDING = 0
+
+
+def building() -> bool:
+    """Whether a program build is under way in this process (`pixmig`'s stop
+    then unwinds, so that pyopencl's cache lock is released, rather than
+    ending the process at once)."""
+    return _BUILDING > 0
+
+
 #: How often `Runtime.finish` looks at the queue itself, besides its callback.
 FINISH_POLL_S = 0.05
 
@@ -408,12 +419,16 @@ class Runtime:
         key = (hashlib.sha256(source.encode()).hexdigest(), options)
         program = self._programs.get(key)
         if program is None:
+            global _BUILDING
+            _BUILDING += 1
             try:
                 program = cl.Program(self.context, source).build(options=options)
             except cl.RuntimeError as error:
                 raise KernelBuildError(
                     f"building kernels/{filename} with options {options!r} failed on "
                     f"{self.entry.label}:\n{error}") from error
+            finally:
+                _BUILDING -= 1
             self._programs[key] = program
         return program
 

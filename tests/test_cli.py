@@ -1488,3 +1488,24 @@ def test_a_sheet_over_the_pixel_limit_blames_no_scale(tmp_path, capsys):
                         "--max-output-pixels", "1000"], capsys)
     assert code == 2 and "over the limit" in err and "scale" not in err, err
     assert "at 1x" not in err and "fewer --variations" in err
+
+
+def test_an_ignored_sigint_stays_ignored(tmp_path):
+    """bash's `cmd &` in a script ignores SIGINT; pixmig must not take it back."""
+    import signal
+    import time
+
+    from skimage.data import astronaut
+
+    write_image(tmp_path / "in.png", astronaut()[::4, ::4])
+    proc = subprocess.Popen([sys.executable, "-m", "pixmig_cl", "upsample", "in.png", "out.png",
+                             "-s", "8", "-m", "roundup", "--mask", "36", "--passes", "3",
+                             "-q"], cwd=tmp_path, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN),
+                            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    time.sleep(1.0)
+    assert proc.poll() is None, "finished before the signal: make the job longer"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, err
+    assert read_image(tmp_path / "out.png").shape == (1024, 1024, 3)

@@ -381,3 +381,24 @@ def test_photograph_textures_repeat_without_a_seam():
     np.testing.assert_array_equal(brick[511], brick[512])
     np.testing.assert_array_equal(brick[:, 511], brick[:, 512])
     np.testing.assert_array_equal(noise[1024], noise[0])  # the generated tiles are periodic
+
+
+def test_a_texture_file_replaced_under_the_same_name_is_read_again(tmp_path, rng):
+    """API review: the read-once cache keyed on name, size and mtime kept a file
+    replaced by `cp -p` (same size and mtime)."""
+    import os
+
+    path = tmp_path / "tex.png"
+    write_image(path, rng.integers(0, 256, (16, 16), dtype=np.uint8))
+    first = en._file_texture(path).copy()
+    stamp = os.stat(path)
+    replacement = tmp_path / "new.png"
+    write_image(replacement, 255 - rng.integers(0, 256, (16, 16), dtype=np.uint8))
+    os.replace(replacement, path)
+    os.utime(path, ns=(stamp.st_atime_ns, stamp.st_mtime_ns))
+    assert not np.array_equal(en._file_texture(path), first)
+
+
+def test_an_empty_texture_name_is_a_parameter_error():
+    with pytest.raises(ParameterError, match="a texture name is empty"):
+        pixmig_cl.enrich(np.zeros((4, 4, 3), np.uint8), textures=["", "noise"])

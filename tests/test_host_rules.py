@@ -260,3 +260,54 @@ def test_remove_unfinished_removes_the_writes_in_progress(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == []
     imagefile._atomic_write(tmp_path / "done.png", lambda handle: handle.write(b"x"))
     assert not imagefile._WRITING and (tmp_path / "done.png").read_bytes() == b"x"
+
+
+def test_a_stop_inside_a_program_build_unwinds(monkeypatch):
+    """pyopencl holds its cache's lock file while it builds: a stop there unwinds
+    (its `finally` removes the lock) instead of ending the process at once."""
+    import signal
+
+    from pixmig_cl import runtime
+
+    exits = []
+    monkeypatch.setattr(cli.os, "_exit", lambda code: exits.append(code))
+    monkeypatch.setattr(runtime, "_KERNELS_USED", True)
+    monkeypatch.setattr(runtime, "_BUILDING", 1)
+    with pytest.raises(KeyboardInterrupt):
+        cli._stop(signal.SIGINT, None)
+    monkeypatch.setattr(runtime, "_BUILDING", 0)
+    cli._stop(signal.SIGTERM, None)
+    assert exits == [143]
+
+
+def test_a_stop_right_after_the_temporary_file_is_made_leaves_nothing(tmp_path,
+                                                                     monkeypatch):
+    """A signal as mkstemp returns waited until the file was registered, so the
+    stop handler finds it and removes it (it was left behind)."""
+    import os
+    import signal
+
+    from pixmig_cl import imagefile
+
+    real = imagefile.tempfile.mkstemp
+    seen = []
+
+    def mkstemp(*args, **kwargs):
+        made = real(*args, **kwargs)
+        os.kill(os.getpid(), signal.SIGINT)     # delivered once it is unblocked
+        return made
+
+    def handler(signum, frame):
+        seen.append(sorted(imagefile._WRITING))
+        imagefile.remove_unfinished()
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(imagefile.tempfile, "mkstemp", mkstemp)
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            imagefile.write_image(tmp_path / "out.png", np.zeros((4, 4), np.uint8))
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    assert len(seen) == 1 and len(seen[0]) == 1
+    assert list(tmp_path.iterdir()) == []
