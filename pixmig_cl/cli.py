@@ -185,16 +185,13 @@ def _segment(image, args):
     """The regions of `warp` and `segments`.  One region is said here, in the
     options' names; the library's own warning (about "the labels") is then
     left out by `_one_region_said`."""
-    from .warping import segment
+    from .warping import one_region_message, segment
 
     labels = segment(image, segment_size=args.segment_size, distance=args.slic_distance,
                      backend=args.segmenter, device=args.device)
     rows, cols = labels.shape
     if args.strength > 0 and min(rows, cols) >= 2 and labels.size and labels.max() == 0:
-        advice = (f"use a --segment-size well below {min(rows, cols)}" if min(rows, cols) > 8
-                  else "the image is too small for two regions")
-        say(f"pixmig: warning: the {cols}x{rows} image is one region, so nothing moves; "
-            f"{advice}")
+        say(f"pixmig: warning: {one_region_message(rows, cols, '--segment-size')}")
     return labels
 
 
@@ -702,10 +699,7 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
     if in_worker and _batch_stopped.is_set():
         return None, f"{input_path}: not started: the batch was stopped"
     if in_worker:
-        # Stoppable while it works: its temporary file is removed.
-        for sig in _STOP_SIGNALS:
-            if signal.getsignal(sig) is not signal.SIG_IGN:  # ignored stays ignored
-                signal.signal(sig, _stop)
+        _on_stop_signals()  # stoppable while it works: its temporary file is removed
         warnings.showwarning = _show_warning
     global _warning_prefix
     _warning_prefix = f"{input_path}: "  # which file of the batch a warning is about

@@ -49,11 +49,10 @@ def _check_names(textures) -> tuple:
         if Path(name).exists():
             _file_texture(name)  # damaged or not an image: said now, before any work
             continue
-        if not Path(name).exists():
-            if isinstance(name, Path) or Path(name).suffix or "/" in name or "\\" in name:
-                raise ParameterError(f"texture file {str(name)!r} does not exist; give an existing "
+        if isinstance(name, Path) or Path(name).suffix or "/" in name or "\\" in name:
+            raise ParameterError(f"texture file {str(name)!r} does not exist; give an existing "
                                  f"image file or one of {', '.join(KNOWN)}")
-            raise ParameterError(f"unknown texture {str(name)!r}: use one of "
+        raise ParameterError(f"unknown texture {str(name)!r}: use one of "
                              f"{', '.join(KNOWN)} or the path of an existing image file")
     if len(names) < 2:
         raise ParameterError(f"enrichment needs at least 2 textures, got {len(names)} "

@@ -389,7 +389,7 @@ class TiledUpsample:
         self.params = params
         check_device_spec(device)
         if tile is not None:  # before the image is converted: a bad one fails at once
-            check_int("tile (input pixels)", tile, low=1)
+            tile = check_int("tile (input pixels)", tile, low=1)
         colour, self.dtype, self.grey = _as_float_image(image)
         out_channels = colour.shape[2]
         # A grey picture saved as RGB, or an opaque alpha: the work is on fewer channels.
@@ -414,8 +414,7 @@ class TiledUpsample:
             # Any side gives the same picture; larger than the kernels' int indices can
             # reach (a 32x output tile of 1400^2 input px) would write out of bounds.
             reach = halo(method, self.scale, params) if method != "migrate" else 0
-            side = min(check_int("tile (input pixels)", tile, low=1),
-                       max_tile_side(self.scale, channels, reach))
+            side = min(tile, max_tile_side(self.scale, channels, reach))
         # Output bytes of one input row (in the image's own channels, which the
         # bands come back in); a band holds at most band_budget of them.
         input_row_bytes = cols * self.scale ** 2 * out_channels * itemsize
@@ -541,10 +540,9 @@ class TiledUpsample:
         first = band[0]
         band_rows = (first.row1 - first.row0) * u
         shape = (band_rows, self.out_shape[1], channels)
-        out_shape = shape[:2] + (self.out_shape[2] if len(self.out_shape) == 3 else 1,)
         if out is not None:
             target = out[first.row0 * u:first.row0 * u + band_rows]
-            target = target.reshape(out_shape) if self.grey else target
+            target = target.reshape(shape) if self.grey else target  # grey: one channel
         else:
             target = None
         direct = self.out_dtype == self.dtype and self.channel_plan is None

@@ -410,6 +410,14 @@ def _max_offset(params: WarpParams) -> float:
     return max(float(params.segment_size), 2.0)
 
 
+def one_region_message(rows: int, cols: int, size: str = "segment size") -> str:
+    """What the warp says of a picture that is one region: `size` names the segment
+    size as the caller knows it (the CLI: ``--segment-size``)."""
+    advice = (f"use a {size} well below {min(rows, cols)}" if min(rows, cols) > 8
+              else "the image is too small for two regions")
+    return f"the {cols}x{rows} image is one region, so nothing moves; {advice}"
+
+
 def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterations=50,
          style="watercolor", smooth=True, watercolor_size=5, labels=None, picture=None,
          device=None, progress=None, **params):
@@ -538,16 +546,15 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     elif settings.strength > 0 and one_region:
         # One rest length everywhere: the lattice shrinks evenly and nothing moves.
         if given_labels and min(rows, cols) > 8:  # from `segment` too, as the CLI's are
-            advice = (f"the labels name one region; a segment size well below "
-                      f"{min(rows, cols)} gives more")
+            message = (f"the {cols}x{rows} image is one region, so nothing moves; the labels "
+                       f"name one region; a segment size well below {min(rows, cols)} gives "
+                       f"more")
         elif given_labels:
-            advice = "the labels name one region"
-        elif min(rows, cols) > 8:
-            advice = f"use a segment size well below {min(rows, cols)}"
+            message = (f"the {cols}x{rows} image is one region, so nothing moves; the labels "
+                       f"name one region")
         else:
-            advice = "the image is too small for two regions"
-        warnings.warn(f"the {cols}x{rows} image is one region, so nothing moves; {advice}",
-                      UserWarning, stacklevel=2)
+            message = one_region_message(rows, cols)
+        warnings.warn(message, UserWarning, stacklevel=2)
     if picture is None:
         moved, moved_buf = colour, colour_buf
     else:
