@@ -358,6 +358,38 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
     the same font (Aileron, bundled with Pillow >= 10.1) at that size in pixels.
     Cells are widened where a label is wider than the pictures, so that no
     label is cut or runs into the next (small pictures, long labels).
+
+    Parameters
+    ----------
+    pictures : sequence of ndarray
+        Grey, grey+alpha, RGB or RGBA pictures, uint8, uint16 or float, all
+        the size of the first (alpha shown over a light grey checkerboard,
+        see `as_rgb8`).
+    labels : sequence of str
+        One label per picture.
+    columns : int, optional
+        Cells per row; default all in one row.
+    font_size : int, optional
+        Label text height in pixels; default Pillow's default font.
+
+    Returns
+    -------
+    sheet : ndarray of uint8, shape `sheet_shape(pictures[0].shape, labels, columns)` + (3,)
+
+    Raises
+    ------
+    ParameterError
+        No pictures, a label count that differs from the picture count,
+        pictures of different sizes, or columns below 1.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pixmig_cl.compare import contact_sheet, sheet_shape
+    >>> pictures = [np.zeros((30, 40), np.uint8), np.ones((30, 40, 3))]
+    >>> sheet = contact_sheet(pictures, ["black", "white"])
+    >>> sheet.shape[:2] == sheet_shape((30, 40), ["black", "white"]), sheet.dtype
+    (True, dtype('uint8'))
     """
     from PIL import Image, ImageDraw
 
@@ -371,6 +403,12 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
         columns = check_int("columns", columns, low=1)
     tiles = [as_rgb8(p) for p in pictures]
     rows_px = tiles[0].shape[0]
+    for index, tile in enumerate(tiles[1:], 1):
+        if tile.shape != tiles[0].shape:  # else cut or overlapping, without a word
+            raise ParameterError(f"contact_sheet needs pictures of one size, got "
+                                 f"{tiles[0].shape[0]}x{tiles[0].shape[1]} first and "
+                                 f"{tile.shape[0]}x{tile.shape[1]} at {index}; resize or "
+                                 f"crop them alike")
     columns, cell_px, sheet_rows, sheet_cols = _grid(tiles[0].shape, labels, columns,
                                                      font_size)
     label_px, gap = label_height(font_size), GAP

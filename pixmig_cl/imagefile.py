@@ -751,6 +751,33 @@ def image_size(path, *, max_pixels=None) -> tuple[int, int]:
     Checks what `read_image` checks before decoding (the file exists, can be
     read, is an image, within `max_pixels`); a damaged file may still fail in
     `read_image`.  Use it with `check_output_size` before any work.
+
+    Parameters
+    ----------
+    path : str or path-like
+        An image file with one of the extensions of `FORMATS`.
+    max_pixels : int, optional
+        Largest rows x cols accepted; default the module's limit
+        (`get_limits`), 0 = no limit.
+
+    Returns
+    -------
+    (rows, cols) : tuple of int
+        After the EXIF orientation is applied, as `read_image` returns it.
+
+    Raises
+    ------
+    ImageFileError
+        A missing, unreadable, oversized or non-image file (one line).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np
+    >>> from pixmig_cl.imagefile import image_size, write_image
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "wide.png"
+    >>> _ = write_image(path, np.zeros((20, 30, 3), np.uint8))
+    >>> image_size(path)
+    (20, 30)
     """
     path = Path(path)
     limit = _LIMITS["max_pixels"] if max_pixels is None else _limit_value("max_pixels", max_pixels)
@@ -769,13 +796,40 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
 
     The extension must be one of `FORMATS`, but the file's content decides
     how it is decoded (PNG, JPEG, TIFF, BMP or WebP).  EXIF orientation is
-    applied.  The size is
-    checked from the header against `max_pixels` (default: the module's
-    limit, 200 megapixels, see `set_limits`; 0 = none) before decoding.
-    Palette, 1-bit, CMYK and min-is-white images are converted to RGB(A) or
-    grey, with a note on stderr.  Raises `ImageFileError` with a one-line
-    message for a missing, unreadable, truncated, empty, oversized or
-    non-image file, an unsupported colour mode, or NaN/Inf samples.
+    applied.  Palette, 1-bit, CMYK and min-is-white images are converted to
+    RGB(A) or grey, with a note on stderr.
+
+    Parameters
+    ----------
+    path : str or path-like
+        An image file with one of the extensions of `FORMATS`.
+    max_pixels : int, optional
+        Largest rows x cols accepted, checked from the header before
+        decoding; default the module's limit (200 megapixels, see
+        `set_limits`), 0 = no limit.
+
+    Returns
+    -------
+    image : ndarray, shape (rows, cols) or (rows, cols, channels)
+        uint8, uint16 or float32 as stored; 2 channels are grey + alpha,
+        3 RGB, 4 RGBA.
+
+    Raises
+    ------
+    ImageFileError
+        With a one-line message, for a missing, unreadable, truncated, empty,
+        oversized or non-image file, an unsupported colour mode, or NaN/Inf
+        samples.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np
+    >>> from pixmig_cl.imagefile import read_image, write_image
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "deep.png"
+    >>> _ = write_image(path, np.full((4, 6, 4), 40000, np.uint16))   # 16-bit RGBA
+    >>> image = read_image(path)
+    >>> image.shape, image.dtype, int(image.max())
+    ((4, 6, 4), dtype('uint16'), 40000)
     """
     path = Path(path)
     limit = _LIMITS["max_pixels"] if max_pixels is None else _limit_value("max_pixels", max_pixels)
@@ -805,6 +859,17 @@ def read_icc_profile(path) -> bytes | None:
     equivalent profile (`iccprofile.profile_for_png`).  Only the header is
     read.  CMYK files give None: they are read as RGB, which their profile
     does not describe.
+
+    Parameters
+    ----------
+    path : str or path-like
+        An image file.
+
+    Returns
+    -------
+    profile : bytes or None
+        To pass to `write_image` as ``icc_profile``, so that the result
+        shows the colours the input shows.
     """
     path = Path(path)
     try:
@@ -849,7 +914,17 @@ def read_exif(path) -> bytes | None:
     Read through Pillow's header only, for JPEG, PNG, WebP and TIFF; only the
     tags that describe the photo are kept (`_EXIF_KEPT`): not the
     Orientation, which reading applies, nor the pixel dimensions.
-    Unreadable EXIF gives None, as for no EXIF.
+
+    Parameters
+    ----------
+    path : str or path-like
+        An image file.
+
+    Returns
+    -------
+    exif : bytes or None
+        To pass to `write_image` as ``exif``; None for no EXIF and for
+        unreadable EXIF.
     """
     path = Path(path)
     try:
@@ -1170,12 +1245,53 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
 
     A failure leaves no partial file behind.  Formats that cannot hold the
     image's depth get a converted copy (with a warning); alpha is never
-    dropped silently.  `compression` (0-9) applies to PNG, `quality` to JPEG
-    and WebP; `lossless` makes WebP lossless (every format but JPEG is).
-    `icc_profile` is embedded in PNG, JPEG, WebP and TIFF files when it
-    describes the image's colour space (RGB or grey); else dropped, with a
-    warning where the format cannot hold one (BMP).  `exif` (from
-    `read_exif`) goes into PNG, JPEG and WebP files.
+    dropped silently.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The output; its extension (one of `FORMATS`) chooses the format.
+    image : ndarray, shape (rows, cols) or (rows, cols, channels)
+        bool, uint8, uint16 or float (0-1); 1 channel is grey, 2 grey +
+        alpha, 3 RGB, 4 RGBA.
+    quality : int, optional
+        JPEG and lossy WebP quality, 1-100.
+    compression : int, optional
+        PNG compression level, 0-9.
+    icc_profile : bytes, optional
+        Embedded in PNG, JPEG, WebP and TIFF files when it describes the
+        image's colour space (RGB or grey); else dropped, with a warning
+        where the format cannot hold one (BMP).
+    lossless : bool, optional
+        Lossless WebP (every format but JPEG is lossless anyway).
+    exif : bytes, optional
+        From `read_exif`; goes into PNG, JPEG and WebP files.
+
+    Returns
+    -------
+    path : Path
+        The file written.
+
+    Raises
+    ------
+    ImageFileError
+        One line, before anything is written, for an unknown extension, a
+        missing or read-only folder, alpha in a format without it (JPEG,
+        BMP), a picture larger than the format holds, or a bad option.
+    ImageWriteError
+        Writing failed (disk full, permission...); nothing is left behind.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np
+    >>> from pixmig_cl.imagefile import write_image
+    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> write_image(folder / "ramp.png", np.tile(np.arange(8, dtype=np.uint8), (4, 1))).name
+    'ramp.png'
+    >>> write_image(folder / "ramp.jpg", np.zeros((4, 8, 4), np.uint8))
+    Traceback (most recent call last):
+    ...
+    pixmig_cl.imagefile.ImageFileError: .../ramp.jpg: JPEG cannot store alpha; write PNG, TIFF or WebP
     """
     quality, compression, lossless = _check_encoding(quality, compression, lossless)
     path = Path(path)
@@ -1239,10 +1355,42 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
                       lossless: bool = False, exif: bytes | None = None) -> Path:
     """Write an image that arrives as row bands, top to bottom, atomically.
 
-    `shape` and `dtype` are the whole image's; `bands` yields arrays of
-    ``(band rows,) + shape[1:]``.  PNG and TIFF are written band by band, so
-    the whole image is never in memory; the other formats are assembled
-    first.  Depth conversion, the alpha rule and the options are `write_image`'s.
+    PNG and TIFF are written band by band, so the whole image is never in
+    memory; the other formats are assembled first.
+
+    Parameters
+    ----------
+    path : str or path-like
+        The output; its extension chooses the format.
+    shape : tuple of int
+        The whole image's (rows, cols) or (rows, cols, channels).
+    dtype : dtype
+        The whole image's sample type.
+    bands : iterable of ndarray
+        Arrays of ``(band rows,) + shape[1:]``, top to bottom, rows adding
+        up to ``shape[0]``.
+    quality, compression, icc_profile, lossless, exif
+        As for `write_image`, as are the depth conversion and the alpha rule.
+
+    Returns
+    -------
+    path : Path
+        The file written.
+
+    Raises
+    ------
+    ImageFileError, ImageWriteError
+        As for `write_image`; also when the bands do not add up to `shape`.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib, numpy as np
+    >>> from pixmig_cl.imagefile import read_image, write_image_bands
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "bands.png"
+    >>> bands = (np.full((2, 5), 60 * k, np.uint8) for k in range(3))
+    >>> _ = write_image_bands(path, (6, 5), np.uint8, bands)
+    >>> read_image(path)[:, 0].tolist()
+    [0, 0, 60, 60, 120, 120]
     """
     quality, compression, lossless = _check_encoding(quality, compression, lossless)
     path = Path(path)
@@ -1250,7 +1398,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
     check_output_path(path)
     shape = tuple(int(n) for n in shape)
     dtype = np.dtype(dtype).newbyteorder("=")  # the encoders test native types
-    bands = (_native(np.asarray(band)) for band in bands)
+    bands = _checked_bands(bands, shape, path)
     if fmt not in ("PNG", "TIFF"):
         whole = np.empty(shape, dtype)
         row = 0
@@ -1272,6 +1420,28 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
             _write_tiff_rows(handle, shape, target, converted, profile)
 
     return _atomic_write(path, write)
+
+
+def _checked_bands(bands, shape, path):
+    """`bands` in native byte order, each checked against `shape` as it comes.
+
+    Without the check a PNG took bands adding up to too few or too many rows
+    without a word, and JPEG kept np.empty's garbage in the missing rows.
+    """
+    row = 0
+    for band in bands:
+        band = _native(np.asarray(band))
+        if band.ndim != len(shape) or band.shape[1:] != shape[1:]:
+            raise ImageFileError(f"{path}: a band of shape {band.shape} does not fit an image "
+                                 f"of shape {shape}; each band must be (rows,) + {shape[1:]}")
+        row += band.shape[0]
+        if row > shape[0]:
+            raise ImageFileError(f"{path}: the bands hold more than the image's {shape[0]} "
+                                 f"rows")
+        yield band
+    if row != shape[0]:
+        raise ImageFileError(f"{path}: the bands hold {row} rows, but the image has "
+                             f"{shape[0]}")
 
 
 _PNG_COLOUR_TYPES = {1: 0, 2: 4, 3: 2, 4: 6}  # channels -> PNG colour type

@@ -5,7 +5,8 @@ import importlib
 
 import pytest
 
-MODULES = ["upsample", "filtering", "geodesic_filter", "enrichment", "painterly", "warping"]
+MODULES = ["upsample", "filtering", "geodesic_filter", "enrichment", "painterly", "warping",
+           "imagefile", "compare"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -1,9 +1,11 @@
 """imagefile.write_image_bands: images written band by band, read back whole."""
 
+import re
+
 import numpy as np
 import pytest
 
-from pixmig_cl.imagefile import read_image, write_image, write_image_bands
+from pixmig_cl.imagefile import ImageFileError, read_image, write_image, write_image_bands
 
 
 def _bands(image, rows):
@@ -321,3 +323,17 @@ def test_machine_descriptions_and_empty_directories_are_not_carried(tmp_path, rn
     exif = Image.open(tmp_path / "out.png").getexif()
     assert exif.get(0x010E) == "Harbour at dawn" and exif.get(0x010F) == "Nikon"
     assert 0x8769 not in exif and 0x0131 not in exif  # no empty Exif directory, no Software
+
+
+@pytest.mark.parametrize("suffix", [".png", ".tif", ".jpg"])
+@pytest.mark.parametrize("band_shape,message", [
+    ((2, 5), "the bands hold 4 rows, but the image has 6"),
+    ((4, 5), "more than the image's 6 rows"),
+    ((3, 6), "does not fit an image of shape (6, 5)")])
+def test_bands_that_do_not_make_the_image_are_refused(tmp_path, suffix, band_shape, message):
+    # A PNG used to take too few or too many rows silently, and a JPEG kept
+    # uninitialised memory in the missing rows.
+    bands = (np.zeros(band_shape, np.uint8) for _ in range(2))
+    with pytest.raises(ImageFileError, match=re.escape(message)):
+        write_image_bands(tmp_path / f"out{suffix}", (6, 5), np.uint8, bands)
+    assert list(tmp_path.iterdir()) == []
