@@ -24,6 +24,43 @@ class ParameterError(TypeError, ValueError):
     """
 
 
+def unknown_names(kind: str, unknown, known, *, others=()) -> str:
+    """The message for unknown option names: each with the closest name of
+    `known` or `others` (the function's own keywords) where one is near
+    ("unknown roundup parameter(s) pases (did you mean passes?); known: ...")."""
+    import difflib
+
+    known = sorted(known)
+    pool = known + sorted(set(others) - set(known))
+    named = []
+    for name in sorted(unknown):
+        close = difflib.get_close_matches(str(name), pool, n=1, cutoff=0.7)
+        named.append(f"{name} (did you mean {close[0]}?)" if close else str(name))
+    return f"unknown {kind}(s) {', '.join(named)}; known: {', '.join(known)}"
+
+
+def keyword_checked(function):
+    """`function`, with an unknown keyword argument reported as a ParameterError
+    that names its keyword options and the closest one, instead of Python's
+    bare "got an unexpected keyword argument"."""
+    import functools
+    import inspect
+
+    parameters = inspect.signature(function).parameters
+    options = [name for name, parameter in parameters.items()
+               if parameter.kind == parameter.KEYWORD_ONLY]
+
+    @functools.wraps(function)
+    def checked(*args, **kwargs):
+        unknown = [name for name in kwargs if name not in parameters]
+        if unknown:
+            raise ParameterError(unknown_names(f"{function.__name__} option", unknown,
+                                               options or list(parameters)))
+        return function(*args, **kwargs)
+
+    return checked
+
+
 def _is_number(value) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 

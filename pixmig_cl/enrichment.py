@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_float, check_int, check_seed
+from .checks import ParameterError, check_float, check_int, check_seed, keyword_checked
 from .imagefile import read_image
 from .runtime import Runtime, _cl, check_device_spec, get_runtime
 from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype,
@@ -257,6 +257,7 @@ def enrich_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, channels:
     return output
 
 
+@keyword_checked
 def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=None,
            row_offset=0, value_range=None):
     """Add arbitrary fine texture to an image (thesis section 3.2.3).

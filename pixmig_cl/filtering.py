@@ -31,7 +31,7 @@ import math
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, _is_number, check_float, check_int
+from .checks import ParameterError, _is_number, check_float, check_int, keyword_checked
 from .runtime import Runtime
 
 MAX_REGION = 31
@@ -184,6 +184,7 @@ def roundup_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int, 
     return current
 
 
+@keyword_checked
 def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=True,
             prefilter=False, edge_penalty=0.0, device=None, tile=None):
     """Upsample by `scale` with bicubic interpolation and bilateral roundup filtering.

@@ -37,7 +37,7 @@ import math
 import numpy as np
 
 from . import stages
-from .checks import check_float, check_int
+from .checks import check_float, check_int, keyword_checked
 from .runtime import Runtime
 
 MAX_MASK = 256
@@ -158,6 +158,7 @@ def geodesic_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int,
                          out_dtype, output, progress)
 
 
+@keyword_checked
 def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=None):
     """Upsample by `scale` with bicubic interpolation and cumulative range geodesic filtering.
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import stages
-from .checks import check_bool, check_float, check_int, check_seed, warn_caller
+from .checks import check_bool, check_float, check_int, check_seed, keyword_checked, warn_caller
 from .runtime import Runtime, _cl, check_device_spec, get_runtime
 from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype, has_alpha
 
@@ -263,6 +263,7 @@ def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, chann
     return pigment_density(rt, filtered, rows, cols, channels, seed=seed, **strengths)
 
 
+@keyword_checked
 def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=0.6, seed=0,
                device=None):
     """Watercolor rendering of an image (thesis ch. 5, after Bousseau et al. 2006).

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from .checks import ParameterError
+from .checks import ParameterError, keyword_checked
 
 INSTALL_HINT = 'no OpenCL platform found: install one with pip install "pixmig-cl[pocl]"'
 _NVIDIA_LIBRARY = "libnvidia-opencl.so.1"
@@ -226,6 +226,7 @@ def check_device_spec(spec):
     return spec
 
 
+@keyword_checked
 def choose_device(spec: str | None = None) -> DeviceEntry:
     """The device that would be used.
 

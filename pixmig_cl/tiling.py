@@ -35,7 +35,7 @@ from typing import Callable, Iterator
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_bool, check_int, warn_caller
+from .checks import ParameterError, check_bool, check_int, unknown_names, warn_caller
 from .runtime import check_device_spec, get_runtime
 from .upsample import _as_input_dtype, channel_range
 
@@ -472,8 +472,10 @@ class TiledUpsample:
             check_settings(params.get("mask", 25), params.get("gamma", 1.0))
         unknown = sorted(set(params) - allowed)
         if unknown:
-            raise ParameterError(f"unknown {method} parameter(s) {', '.join(unknown)}; "
-                                 f"known: {', '.join(sorted(allowed))}")
+            from .upsample import UPSAMPLE_OPTIONS
+
+            raise ParameterError(unknown_names(f"{method} parameter", unknown, allowed,
+                                               others=UPSAMPLE_OPTIONS))
         for name in ("cross", "prefilter"):
             if name in params:
                 check_bool(name, params[name])

@@ -9,7 +9,7 @@ import numpy as np
 
 from . import stages
 from .checks import (FLOAT_PARAMETER_LIMIT, ParameterError, check_bool, check_callback,
-                     check_float, check_int, warn_caller)
+                     check_float, check_int, unknown_names, warn_caller)
 from .runtime import check_device_spec, get_runtime
 
 METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
@@ -169,7 +169,7 @@ def parse_migrate_param(text: str, base: MigrateParams | None = None) -> tuple[s
     if not sep or not key:
         raise ValueError(f"a migrate parameter is key=value, e.g. home_pull=0; got {text!r}")
     if not hasattr(base, key):
-        raise ValueError(f"unknown migrate parameter {key!r}; known: {', '.join(sorted(vars(base)))}")
+        raise ValueError(unknown_names("migrate parameter", [key], vars(base)))
     default = getattr(base, key)
     try:
         if isinstance(default, bool):
@@ -189,6 +189,10 @@ def parse_migrate_param(text: str, base: MigrateParams | None = None) -> tuple[s
     return key, value
 
 
+#: `upsample`'s own keywords, offered where a parameter name is close to one.
+UPSAMPLE_OPTIONS = ("method", "preset", "device", "progress", "tile")
+
+
 def _params(preset: str | None, overrides: dict) -> MigrateParams:
     if preset is None:
         preset = "default"
@@ -198,8 +202,8 @@ def _params(preset: str | None, overrides: dict) -> MigrateParams:
     known = set(asdict(base))
     unknown = sorted(set(overrides) - known)
     if unknown:
-        raise ParameterError(f"unknown migrate parameter(s) {', '.join(unknown)}; "
-                        f"known: {', '.join(sorted(known))}")
+        raise ParameterError(unknown_names("migrate parameter", unknown, known,
+                                           others=UPSAMPLE_OPTIONS))
     return replace(base, **{k: v for k, v in overrides.items() if v is not None}).check()
 
 

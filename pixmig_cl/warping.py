@@ -11,7 +11,7 @@ import numpy as np
 
 from . import stages
 from .checks import (ParameterError, check_bool, check_callback, check_float, check_int,
-                     check_seed)
+                     check_seed, keyword_checked, unknown_names)
 from .runtime import check_device_spec, get_runtime
 from .tiling import check_lattice_fits
 from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype,
@@ -84,6 +84,7 @@ SLIC_ITERATIONS = 10
 MIN_REGION_SHARE = 0.5
 
 
+@keyword_checked
 def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature",
             backend="opencl", device=None):
     """SLIC superpixels with the thesis's weights (Eq. 5.1).
@@ -418,6 +419,10 @@ def one_region_message(rows: int, cols: int, size: str = "segment size") -> str:
     return f"the {cols}x{rows} image is one region, so nothing moves; {advice}"
 
 
+#: `warp`'s own keywords, offered where a parameter name is close to one.
+WARP_OPTIONS = ("seed", "style", "watercolor_size", "labels", "picture", "device", "progress")
+
+
 def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterations=50,
          style="watercolor", smooth=True, watercolor_size=5, labels=None, picture=None,
          device=None, progress=None, **params):
@@ -506,8 +511,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     known = {f.name for f in fields(WarpParams)}
     unknown = sorted(set(params) - known)
     if unknown:
-        raise ParameterError(f"unknown warp parameter(s) {', '.join(unknown)}; "
-                             f"known: {', '.join(sorted(known))}")
+        raise ParameterError(unknown_names("warp parameter", unknown, known,
+                                           others=WARP_OPTIONS))
     settings = WarpParams(segment_size=segment_size, strength=strength, alpha=alpha,
                           iterations=iterations, smooth=smooth, **params).check()
     if seed is not None:

@@ -403,7 +403,7 @@ def test_param_overrides_one_migrate_parameter(tmp_path, photo, capsys):
 
 
 @pytest.mark.parametrize("args,needles", [
-    (["--param", "nope=1"], ["unknown migrate parameter 'nope'", "home_pull"]),
+    (["--param", "nope=1"], ["unknown migrate parameter(s) nope;", "home_pull"]),
     (["--param", "home_pull"], ["key=value"]),
     (["--param", "free_radius=two"], ["free_radius", "not an integer"]),
     (["--param", "home_pull=-1"], ["home_pull must be a finite number >= 0"]),

@@ -357,3 +357,39 @@ def test_a_value_just_out_of_range_is_shown_as_given(call, message):
     with pytest.raises(ParameterError) as info:
         call()
     assert str(info.value) == message
+
+
+@pytest.mark.parametrize("call, needle", [
+    (lambda: pixmig_cl.upsample(IMAGE, 2, home_pul=0), "home_pul (did you mean home_pull?)"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, devce="0"), "devce (did you mean device?)"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, method="roundup", pases=1),
+     "unknown roundup parameter(s) pases (did you mean passes?); known: alpha, cross"),
+    (lambda: pixmig_cl.migrate_lattice(IMAGE, 2, nope=1), "unknown migrate parameter(s) nope;"),
+    (lambda: pixmig_cl.warp(IMAGE, sead=1), "sead (did you mean seed?)"),
+    (lambda: pixmig_cl.roundup(IMAGE, 2, pases=1),
+     "unknown roundup option(s) pases (did you mean passes?); known: alpha, cross, device"),
+    (lambda: pixmig_cl.geodesic(IMAGE, 2, gama=1), "gama (did you mean gamma?)"),
+    (lambda: pixmig_cl.enrich(IMAGE, texture="noise"), "texture (did you mean textures?)"),
+    (lambda: pixmig_cl.watercolor(IMAGE, sise=3), "sise (did you mean size?)"),
+    (lambda: pixmig_cl.segment(IMAGE, segment_sise=20), "(did you mean segment_size?)"),
+    (lambda: pixmig_cl.choose_device(sepc="0"), "sepc (did you mean spec?); known: spec"),
+])
+def test_unknown_keywords_name_the_closest_option(call, needle):
+    # Python's own "got an unexpected keyword argument" named neither the
+    # options nor the one meant; a far name gets the list without a guess.
+    with pytest.raises(ParameterError) as info:
+        call()
+    assert needle in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_keyword_checked_functions_keep_their_signature_and_docs():
+    import inspect
+
+    for function in (pixmig_cl.roundup, pixmig_cl.geodesic, pixmig_cl.enrich,
+                     pixmig_cl.watercolor, pixmig_cl.segment, pixmig_cl.choose_device):
+        assert "*args" not in str(inspect.signature(function)), function.__name__
+        assert function.__doc__ and "Parameters" in function.__doc__, function.__name__
+    with pytest.raises(ParameterError, match="unknown geodesic option"
+                                             r"\(s\) zzz; known: cross, device, gamma, mask, tile$"):
+        pixmig_cl.geodesic(IMAGE, 2, zzz=1)
