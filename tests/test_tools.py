@@ -144,3 +144,20 @@ def test_quality_cascade_row_is_migrate_applied_in_steps(rng):
     np.testing.assert_array_equal(upscale(image, 4), twice)
     with pytest.raises(ValueError, match="not a power of the 2x"):
         upscale(image, 6)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.uint8])
+def test_quality_back_projection_pulls_the_result_to_the_input(rng, dtype):
+    import _scenes as sc
+    import quality
+
+    image = rng.random((6, 5))
+    image = (image * 255).round().astype(dtype) if dtype == np.uint8 else image.astype(dtype)
+    top = 255.0 if dtype == np.uint8 else 1.0
+    start = np.kron(np.asarray(image, np.float64), np.ones((4, 4))) * 0.5  # half as bright
+    start = start.astype(dtype) if dtype != np.uint8 else start.round().astype(dtype)
+    error = [np.abs(sc.area_downsample(r.astype(np.float64), 4) - image).max() / top
+             for r in (start, quality.back_project(start, image, 4, 10))]
+    assert error[0] > 0.1 and error[1] < 0.02, error
+    assert quality.back_project(start, image, 4, 10).dtype == dtype
+    assert quality.cascade_upscaler(2, None, 3).label == "migrate (2x steps, back-projected)"

@@ -14,6 +14,7 @@ upsampled back.  One table per scene, one row per method; see
     python tools/quality.py --param rank_top=0.25 --param iterations=80
     python tools/quality.py --learned            # + Anime4KCPP's ARNet-HDN (peers extra)
     python tools/quality.py --cascade 2          # + migrate in 2x steps (8x = 2x 2x 2x)
+    python tools/quality.py --cascade 2 --cascade-backproject 10   # + those pulled to the input
 """
 
 from __future__ import annotations
@@ -190,18 +191,43 @@ def method_rows(preset: str, params: dict) -> list[tuple[str, dict]]:
     return rows
 
 
-def cascade_upscaler(step: int, device):
-    """`upscale(image, scale)` by default migrate in `step`x stages (scale a power of step)."""
+def cascade_upscaler(step: int, device, backproject: int = 0):
+    """`upscale(image, scale)` by default migrate in `step`x stages (scale a power of step).
+
+    With `backproject` > 0, that many Irani-Peleg rounds then pull the result
+    towards the original input: the residual of its area-downsampling,
+    upsampled bilinearly, is added (what each stage's own back-projection does
+    against that stage's input only)."""
     def upscale(image, scale):
         stages = round(np.log(scale) / np.log(step))
         if step ** stages != scale:
             raise ValueError(f"{scale}x is not a power of the {step}x cascade step")
+        result = image
         for _ in range(stages):
-            image = pixmig_cl.upsample(image, step, method="migrate", device=device)
-        return image
+            result = pixmig_cl.upsample(result, step, method="migrate", device=device)
+        if backproject:
+            result = back_project(result, image, scale, backproject)
+        return result
 
-    upscale.label = f"migrate ({step}x steps)"
+    upscale.label = f"migrate ({step}x steps{', back-projected' if backproject else ''})"
     return upscale
+
+
+def back_project(result, image, scale: int, rounds: int):
+    """`result` corrected `rounds` times towards area_downsample(result) == image."""
+    from skimage.transform import resize
+
+    dtype = np.asarray(image).dtype
+    top = float(np.iinfo(dtype).max) if np.issubdtype(dtype, np.integer) else 1.0
+    target = np.asarray(image, np.float64) / top
+    corrected = np.asarray(result, np.float64) / top
+    for _ in range(rounds):
+        residual = target - sc.area_downsample(corrected, scale)
+        corrected = np.clip(corrected + resize(residual, corrected.shape, order=1,
+                                               mode="edge"), 0, 1)
+    if np.issubdtype(dtype, np.integer):
+        return np.round(corrected * top).astype(dtype)
+    return corrected.astype(dtype)
 
 
 def run_method(image, scale, config, device):
@@ -424,6 +450,9 @@ def main(argv=None):
                              f"{', '.join(sc.LEARNED_MODELS)}); needs the peers extra")
     parser.add_argument("--cascade", type=int, nargs="+", default=[], metavar="F",
                         help="add a row of default migrate in F x stages (U a power of F)")
+    parser.add_argument("--cascade-backproject", type=int, default=0, metavar="ROUNDS",
+                        help="with --cascade, also a row of it pulled towards the original "
+                             "input by ROUNDS back-projection rounds")
     parser.add_argument("--markdown", action="store_true", help="markdown tables")
     args = parser.parse_args(argv)
 
@@ -446,6 +475,9 @@ def main(argv=None):
             parser.error("--cascade steps must be at least 2")
         upscale = cascade_upscaler(step, args.device)
         rows.append((upscale.label, dict(upscaler=upscale)))
+        if args.cascade_backproject > 0:
+            upscale = cascade_upscaler(step, args.device, args.cascade_backproject)
+            rows.append((upscale.label, dict(upscaler=upscale)))
     if args.methods:
         rows = [r for r in rows if any(r[0].startswith(m) for m in args.methods)]
     print("pixmig_cl quality report" if not args.markdown else "## pixmig_cl quality report\n")
