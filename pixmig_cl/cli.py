@@ -862,18 +862,22 @@ def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
     """(input, out_dir / its relative name) for every distinct input of `batch_inputs`;
     UsageError if two share an output.
 
-    The same file named twice is done once.  Two different files with one name
-    (a/x.png and b/x.png) are refused before any work: one result would
-    silently replace the other.
+    The same file named twice is done once, under its own name rather than a
+    link's (a link sorted first took the name, and DIR/<the file's name> was
+    never written).  Two different files with one name (a/x.png and b/x.png)
+    are refused before any work: one result would silently replace the other.
     """
     from .imagefile import same_file
 
-    pairs, owner, seen = [], {}, set()
-    for input_path, name in inputs:
+    chosen = {}  # resolved file -> (position, path, name): the first, or its first non-link
+    for position, (input_path, name) in enumerate(inputs):
         source = os.path.normcase(str(input_path.resolve()))
-        if source in seen:  # named twice, or found through two folders given
-            continue
-        seen.add(source)
+        if source not in chosen or (chosen[source][1].is_symlink()
+                                    and not input_path.is_symlink()):
+            chosen[source] = (position, input_path, name)
+    seen = set(chosen)
+    pairs, owner = [], {}
+    for _, input_path, name in sorted(chosen.values(), key=lambda entry: entry[0]):
         output_path = out_dir / name
         if same_file(input_path, output_path):
             raise UsageError(f"{input_path}: its output {output_path} would be the input "

@@ -929,6 +929,13 @@ def read_exif(path) -> bytes | None:
     path = Path(path)
     try:
         with _quiet_decoders(), _open_pillow(path, 0) as image:
+            if image.format == "TIFF":  # the page read_image reads, not a preview's
+                import tifffile
+
+                with tifffile.TiffFile(path) as tif:
+                    page = _tiff_page_index(tif)
+                if page:
+                    image.seek(page)
             exif = image.getexif()
             if 0x8769 in exif:  # the Exif directory: where the dimensions are
                 details = exif.get_ifd(0x8769)
@@ -1010,9 +1017,12 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
                 raise ImageFileError(f"{path}: image has zero size ({width}x{height})")
             orientation = _png_orientation(path, limit=limit, notes=notes)  # pypng: no EXIF
             image = _read_png16(path)  # pypng applies tRNS itself
-            if colour == 2 and image.ndim == 3 and image.shape[2] == 4 \
-                    and np.all(image[..., 3] == 65535):
-                image = image[..., :3]  # a colour key no pixel has: nothing to keep
+            if colour == 2 and image.ndim == 3 and image.shape[2] == 4:
+                if np.all(image[..., 3] == 65535):
+                    image = image[..., :3]  # a colour key no pixel has: nothing to keep
+                else:  # as _png_colour_key says for the other depths
+                    notes.append("colour-key transparency (tRNS) read as an alpha channel "
+                                 "(RGBA)")
             return _orient(image, orientation)
         return _png_colour_key(path, _read_pillow(path, limit, notes), depth, colour, notes)
     if fmt == "TIFF":
@@ -1029,8 +1039,24 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
             with tifffile.TiffFile(path) as tif:
                 page = _tiff_page_index(tif)
                 _note_tiff_page(tif, page, notes)
+                if "imagecodecs" in str(error):
+                    _check_pillow_keeps_depth(path, tif.pages[page], error)
             return _read_pillow(path, limit, notes, formats=("TIFF",), page=page)
     return _read_pillow(path, limit, notes)
+
+
+def _check_pillow_keeps_depth(path, page, error):
+    """Refuse a TIFF whose compression only imagecodecs decodes where Pillow,
+    the fallback, would lose its depth: Pillow reads 16-bit colour as 8-bit
+    without a word, and float colour not at all."""
+    bits, samples = int(page.bitspersample), int(page.samplesperpixel)
+    floats = getattr(page.sampleformat, "name", "") == "IEEEFP"
+    if samples > 1 and (bits > 8 or floats):
+        compression = getattr(page.compression, "name", str(page.compression))
+        kind = "float" if floats else f"{bits}-bit"
+        raise ImageFileError(f"{path}: a {kind} colour TIFF with {compression} compression "
+                             f"needs the imagecodecs package to keep its depth: pip install "
+                             f"imagecodecs") from error
 
 
 def _normalise(path, image: np.ndarray, notes=None) -> np.ndarray:
@@ -1055,7 +1081,13 @@ def _normalise(path, image: np.ndarray, notes=None) -> np.ndarray:
             raise ImageFileError(f"{path}: float image has {what} {noun} (or values beyond "
                                  f"float32); {_HOW_TO_FIX_FLOATS}")
     elif image.dtype not in (np.uint8, np.uint16):
-        if image.dtype.kind in "iu" and image.min() >= 0 and image.max() <= 65535:
+        if image.dtype == np.int8 and image.min() >= 0:
+            # An 8-bit container is on the 8-bit scale: on the 16-bit one, 0-127 is black.
+            if notes is not None:
+                notes.append(f"8-bit signed integer samples ({image.min()} to {image.max()}) "
+                             f"read as unsigned 8-bit (0-255 = black to white)")
+            image = image.astype(np.uint8)
+        elif image.dtype.kind in "iu" and image.min() >= 0 and image.max() <= 65535:
             # 16-bit samples in a wider container (some scientific writers): read
             # on the 16-bit scale, and said so, since 0-250 then reads nearly black.
             if notes is not None:

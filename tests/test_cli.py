@@ -432,6 +432,31 @@ def test_batch_refuses_two_inputs_with_one_output_name(tmp_path, rng, capsys):
     assert code == 0 and "1 written, 0 skipped, 0 failed" in err, err
 
 
+def test_batch_names_a_linked_file_by_its_own_name(tmp_path, rng, capsys):
+    # a_link.png -> x.png sorted first and took the name: out/x.png was never
+    # written, and c/x.png then went to out/x.png without the collision check.
+    folder = tmp_path / "a"
+    folder.mkdir()
+    write_image(folder / "x.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    (folder / "a_link.png").symlink_to("x.png")
+    out = tmp_path / "out"
+    code, _, err = run(["upsample", folder, "-o", out, "-s", "2", "-q"], capsys)
+    assert code == 0 and "1 written, 0 skipped, 0 failed" in err, err
+    assert sorted(p.name for p in out.iterdir()) == ["x.png"]
+    other = tmp_path / "c"
+    other.mkdir()
+    write_image(other / "x.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    code, _, err = run(["upsample", folder, other, "-o", tmp_path / "out2", "-s", "2"],
+                       capsys)
+    _assert_usage_error(code, err, "would both be written to", "x.png")
+    # A link to a file outside the inputs keeps the link's name.
+    lone = tmp_path / "lone"
+    lone.mkdir()
+    (lone / "mine.png").symlink_to(folder / "x.png")
+    code, _, err = run(["upsample", lone, "-o", tmp_path / "out3", "-s", "2", "-q"], capsys)
+    assert code == 0 and [p.name for p in (tmp_path / "out3").iterdir()] == ["mine.png"]
+
+
 def test_batch_output_dir_that_is_a_file(tmp_path, photo, capsys):
     path, _ = photo
     code, _, err = run(["upsample", path, "-o", path, "-s", "2"], capsys)

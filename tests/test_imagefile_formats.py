@@ -239,8 +239,8 @@ def _png_with_key(path, rng, greyscale, bitdepth):
     return values, clear
 
 
-@pytest.mark.parametrize("greyscale, bitdepth", [(False, 8), (True, 8), (True, 16), (True, 1),
-                                                 (True, 2), (True, 4)])
+@pytest.mark.parametrize("greyscale, bitdepth", [(False, 8), (True, 8), (True, 16), (False, 16),
+                                                 (True, 1), (True, 2), (True, 4)])
 def test_png_colour_key_becomes_alpha(tmp_path, rng, capsys, greyscale, bitdepth):
     import png
     from PIL import Image
@@ -901,3 +901,72 @@ def test_encoder_options_are_checked(tmp_path, keywords, needle):
         with pytest.raises(ParameterError, match=needle):
             write()
     assert list(tmp_path.iterdir()) == []
+
+
+def _lzw_tiff(path, picture):
+    import tifffile
+
+    tifffile.imwrite(path, picture, compression="lzw",
+                     photometric="rgb" if picture.ndim == 3 else "minisblack")
+
+
+@pytest.mark.parametrize("dtype, channels", [(np.uint16, 3), (np.uint16, 4), (np.float32, 3),
+                                             (np.uint16, 1)])
+def test_an_lzw_tiff_keeps_its_depth(tmp_path, rng, dtype, channels):
+    # Lightroom's and Photoshop's usual 16-bit export: without imagecodecs, Pillow
+    # read 16-bit colour as 8-bit without a word, and called float colour damaged.
+    shape = (9, 11) if channels == 1 else (9, 11, channels)
+    picture = (rng.random(shape).astype(np.float32) if dtype == np.float32
+               else rng.integers(0, 65536, shape).astype(dtype))
+    _lzw_tiff(tmp_path / "lzw.tif", picture)
+    image = read_image(tmp_path / "lzw.tif")
+    assert image.dtype == dtype and np.array_equal(image, picture)
+
+
+@pytest.mark.parametrize("dtype, channels, kind", [(np.uint16, 3, "16-bit"),
+                                                   (np.uint16, 4, "16-bit"),
+                                                   (np.float32, 3, "float")])
+def test_without_imagecodecs_a_deep_colour_tiff_is_refused_not_cut(tmp_path, rng, monkeypatch,
+                                                                   dtype, channels, kind):
+    picture = (rng.random((6, 7, channels)).astype(np.float32) if dtype == np.float32
+               else rng.integers(0, 65536, (6, 7, channels)).astype(dtype))
+    _lzw_tiff(tmp_path / "lzw.tif", picture)
+
+    def no_imagecodecs(path, limit, notes):  # tifffile's words when it is missing
+        raise ValueError("<COMPRESSION.LZW: 5> requires the 'imagecodecs' package")
+
+    monkeypatch.setattr(imagefile, "_read_tiff", no_imagecodecs)
+    with pytest.raises(imagefile.ImageFileError) as info:
+        read_image(tmp_path / "lzw.tif")
+    assert str(info.value).endswith(f"lzw.tif: a {kind} colour TIFF with LZW compression needs "
+                                    f"the imagecodecs package to keep its depth: pip install "
+                                    f"imagecodecs")
+    # 8-bit colour and 16-bit grey lose nothing through Pillow: still read.
+    for picture in (rng.integers(0, 256, (6, 7, 3)).astype(np.uint8),
+                    rng.integers(0, 65536, (6, 7)).astype(np.uint16)):
+        _lzw_tiff(tmp_path / "ok.tif", picture)
+        assert np.array_equal(read_image(tmp_path / "ok.tif"), picture)
+
+
+def test_exif_comes_from_the_page_that_is_read(tmp_path, rng):
+    import tifffile
+    from PIL import Image
+
+    photo = rng.integers(0, 256, (20, 24, 3), dtype=np.uint8)
+    with tifffile.TiffWriter(tmp_path / "preview.tif") as tif:
+        tif.write(photo[::4, ::4], subfiletype=1, photometric="rgb",
+                  extratags=[(271, "s", 0, "PreviewCam", True)])
+        tif.write(photo, photometric="rgb", extratags=[(271, "s", 0, "RealCam", True)])
+    exif = Image.Exif()
+    exif.load(imagefile.read_exif(tmp_path / "preview.tif"))
+    assert exif.get(271) == "RealCam"
+
+
+def test_non_negative_int8_samples_are_read_on_the_8_bit_scale(tmp_path, capsys):
+    import tifffile
+
+    tifffile.imwrite(tmp_path / "i8.tif", np.array([[0, 50, 127]], np.int8))
+    image = read_image(tmp_path / "i8.tif")
+    assert image.dtype == np.uint8 and image.tolist() == [[0, 50, 127]]
+    assert "8-bit signed integer samples (0 to 127) read as unsigned 8-bit" in \
+        capsys.readouterr().err
