@@ -649,12 +649,13 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
         job = TiledUpsample(image, args.scale, method=args.method, preset=args.preset,
                             device=device, tile=args.tile, **params)
         # migrate reports its relaxation; roundup and geodesic their kernels in
-        # sixteenths of a pass (stages.PROGRESS_BANDS) where the job is one tile
-        # (with more, the tiles' bar says enough).
-        if args.method == "migrate":
-            progress = _Progress(str(input_path), quiet)
-        else:
-            progress = _Progress(str(input_path), quiet, "steps") if job.tiles == 1 else None
+        # sixteenths of a pass (stages.PROGRESS_BANDS), where the job is one run
+        # (with more strips or tiles, their counts are thousandths, and the
+        # tiles' bar says enough).
+        progress = None
+        if job.progress_parts == 1:
+            progress = _Progress(str(input_path), quiet,
+                                 "iterations" if args.method == "migrate" else "steps")
         bands = job.bands(progress=progress,
                           tile_progress=_Progress(str(input_path), quiet, "tiles"))
         if args.textures:

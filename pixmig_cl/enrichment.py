@@ -17,7 +17,7 @@ import numpy as np
 from . import stages
 from .checks import ParameterError, check_float, check_int, check_seed, keyword_checked
 from .imagefile import read_image
-from .runtime import Runtime, _cl, check_device_spec, get_runtime
+from .runtime import Runtime, _cl, check_device_spec, choose_device, get_runtime
 from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype,
                        colour_channels, has_alpha)
 
@@ -344,6 +344,8 @@ def enrich(image, *, textures=DEFAULT_TEXTURES, strength=0.5, seed=0, device=Non
         value_range = _check_range(value_range)
     colour, dtype, grey = _as_float_image(image)
     if strength == 0:  # exactly the input, float64 included (the device is float32)
+        if device is not None:  # a device that does not exist is an error here too
+            choose_device(device)
         return np.array(image, copy=True)
     rows, cols, channels = colour.shape
     value_range = colour_range(colour) if value_range is None else _check_range(value_range)
@@ -375,6 +377,8 @@ def colour_range(colour: np.ndarray) -> tuple[float, float]:
 def _check_range(value_range) -> tuple[float, float]:
     """(low, high) as finite floats in order; any size (an HDR picture's own range)."""
     try:
+        if isinstance(value_range, (str, bytes)):  # "01" is two characters, not a range
+            raise TypeError(value_range)
         low, high = (float(v) for v in value_range)
     except (TypeError, ValueError):
         raise ParameterError(f"value_range must be a pair of numbers (low, high), got "

@@ -311,6 +311,33 @@ def _render_into(rt, run, output, out_dtype, shape, alpha_bounds):
     stages.store_unpremultiplied(rt, floats, output, shape, out_dtype, alpha_bounds)
 
 
+class _PartsProgress:
+    """One `progress(done, total)` over runs that each count from the start.
+
+    With one run its counts pass through unchanged; with n, run k's
+    (done, total) is reported as k * 1000 + 1000 * done // total out of
+    n * 1000, and only when that rises (a tiled roundup restarted its count on
+    every tile, and reached done == total many times).
+    """
+
+    UNITS = 1000
+
+    def __init__(self, progress, parts: int):
+        self.progress, self.parts, self.reported = progress, parts, -1
+
+    def part(self, index: int):
+        if self.progress is None or self.parts <= 1:
+            return self.progress
+
+        def report(done, total):
+            value = index * self.UNITS + min(done, total) * self.UNITS // max(total, 1)
+            if value > self.reported:
+                self.reported = value
+                self.progress(value, self.parts * self.UNITS)
+
+        return report
+
+
 class _CropRenderer:
     """The method run on the tile's input crop plus its halo; the halo's output is cut."""
 
@@ -371,7 +398,7 @@ class TiledUpsample:
         from .upsample import (METHODS, _as_float_image, _check_scale, _device_dtype,
                                _params, fewer_channels, has_alpha, premultiply)
 
-        if method not in METHODS:
+        if not isinstance(method, str) or method not in METHODS:
             raise ParameterError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
         self.scale = _check_scale(scale)
         self.method = method
@@ -390,6 +417,12 @@ class TiledUpsample:
         check_device_spec(device)
         if tile is not None:  # before the image is converted: a bad one fails at once
             tile = check_int("tile (input pixels)", tile, low=1)
+        band_budget = check_int("band_budget (bytes)", band_budget, low=1)
+        if lattice_rows is not None:
+            if method != "migrate":
+                raise ParameterError(f"lattice_rows applies to method 'migrate' only, not "
+                                     f"{method!r}")
+            lattice_rows = check_int("lattice_rows", lattice_rows, low=1)
         colour, self.dtype, self.grey = _as_float_image(image)
         out_channels = colour.shape[2]
         # A grey picture saved as RGB, or an opaque alpha: the work is on fewer channels.
@@ -418,7 +451,7 @@ class TiledUpsample:
         # Output bytes of one input row (in the image's own channels, which the
         # bands come back in); a band holds at most band_budget of them.
         input_row_bytes = cols * self.scale ** 2 * out_channels * itemsize
-        band_rows = max(1, int(band_budget) // input_row_bytes)
+        band_rows = max(1, band_budget // input_row_bytes)
         self.tile_side = side
         self.strip_rows = self._strip_rows(lattice_rows)
         self.strips = []  # (first row, end row, bands) per lattice strip
@@ -435,10 +468,7 @@ class TiledUpsample:
         """Input rows per migrate lattice: all of them if the lattice fits the device."""
         rows, cols, _ = self.colour.shape
         if lattice_rows is not None:
-            if isinstance(lattice_rows, bool) or int(lattice_rows) != lattice_rows \
-                    or int(lattice_rows) < 1:
-                raise ParameterError(f"lattice_rows must be a positive integer, got {lattice_rows!r}")
-            return int(lattice_rows)
+            return lattice_rows
         if self.method != "migrate":
             return rows  # the filters' tiles carry their own halos
         budget = lattice_budget(self.rt)
@@ -484,6 +514,12 @@ class TiledUpsample:
     def tiles(self) -> int:
         return sum(len(band) for band in self.bands_plan)
 
+    @property
+    def progress_parts(self) -> int:
+        """Runs that each count `progress` from the start: lattice strips (migrate)
+        or tiles (the filters); 1 for most pictures."""
+        return len(self.strips) if self.method == "migrate" else self.tiles
+
     def _renderer(self, progress, row0, row1):
         """The renderer of the strip of input rows row0:row1."""
         if self.method != "migrate":
@@ -522,19 +558,22 @@ class TiledUpsample:
 
         A band is (band rows, cols*U[, channels]) in the input's dtype.  With
         `out` (an array of `out_shape`) the bands are views into it.
-        `progress(done, total)` reports the relaxation (migrate), or the
-        filter's kernels of each tile (roundup, geodesic), `tile_progress(done,
-        total)` the tiles.
+        `progress(done, total)` reports the relaxation (migrate) or the
+        filter's kernels (roundup, geodesic); where those run more than once
+        (`progress_parts` strips or tiles), in thousandths of one, so that
+        `done` only rises and reaches `total` once.  `tile_progress(done,
+        total)` reports the tiles.
         """
+        overall = _PartsProgress(progress, self.progress_parts)
         done = 0
-        for strip_row0, strip_row1, strip_bands in self.strips:
-            renderer = self._renderer(progress, strip_row0, strip_row1)
+        for strip, (strip_row0, strip_row1, strip_bands) in enumerate(self.strips):
+            renderer = self._renderer(overall.part(strip), strip_row0, strip_row1)
             for band in strip_bands:
-                yield from self._band(renderer, band, out, tile_progress, done)
+                yield from self._band(renderer, band, out, tile_progress, done, overall)
                 done += len(band)
             renderer = None  # free this strip's lattice before the next one is built
 
-    def _band(self, renderer, band, out, tile_progress, done):
+    def _band(self, renderer, band, out, tile_progress, done, overall):
         """Render one band of tiles and yield (output row, band)."""
         from .upsample import restore_channels
 
@@ -553,7 +592,9 @@ class TiledUpsample:
             host = np.empty(shape, self.out_dtype)
         if tile_progress is not None and done == 0:
             tile_progress(0, self.tiles)  # the clock starts: one long tile shows its time
-        for tile in band:
+        for index, tile in enumerate(band, done):
+            if self.method != "migrate":
+                renderer.progress = overall.part(index)
             width = (tile.col1 - tile.col0) * u
             renderer.render(tile, host[:, tile.col0 * u:tile.col0 * u + width])
             done += 1

@@ -524,7 +524,11 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
     device : str, optional
         Device index or name substring; see `pixmig devices`.
     progress : callable, optional
-        ``progress(done, total)`` every 10 relaxation steps and after the last.
+        ``progress(done, total)`` as the work proceeds: migrate every 10
+        relaxation steps and after the last, roundup and geodesic in
+        sixteenths of a pass.  Where a large picture is relaxed in strips or
+        filtered in tiles, in thousandths of one strip or tile; ``done`` only
+        rises and reaches ``total`` once.
     tile : int, optional
         Tile side in input pixels; by default it follows the device's memory
         (`pixmig_cl.tiling.tile_side`).  Tiles give the untiled result bit

@@ -12,7 +12,7 @@ import numpy as np
 from . import stages
 from .checks import (ParameterError, check_bool, check_callback, check_float, check_int,
                      check_seed, keyword_checked, unknown_names)
-from .runtime import check_device_spec, get_runtime
+from .runtime import check_device_spec, choose_device, get_runtime
 from .tiling import check_lattice_fits
 from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dtype,
                        colour_channels, has_alpha, premultiply)
@@ -141,10 +141,10 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
     """
     segment_size = check_float("segment_size", segment_size, low=4, high=400)
     compactness = check_float("compactness", compactness, above=0)
-    if backend not in SEGMENT_BACKENDS:
+    if not isinstance(backend, str) or backend not in SEGMENT_BACKENDS:
         raise ParameterError(f"backend must be one of {', '.join(SEGMENT_BACKENDS)}, "
                              f"got {backend!r}")
-    if distance not in SEGMENT_DISTANCES:
+    if not isinstance(distance, str) or distance not in SEGMENT_DISTANCES:
         raise ParameterError(f"distance must be one of {', '.join(SEGMENT_DISTANCES)}, "
                              f"got {distance!r}")
     if backend == "scikit-image" and distance != "quadrature":
@@ -155,6 +155,8 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
     if has_alpha(colour.shape[2]):
         premultiply(colour)  # hidden colour under alpha 0 must not shape the regions
     if backend == "scikit-image":
+        if device is not None:  # unused, but one that does not exist is an error here too
+            choose_device(device)
         return _segment_with_skimage(colour, segment_size, compactness)
     rt = get_runtime(device)
     _check_fits(rt, *colour.shape[:2], colour.shape[2], 1, np.float32)
@@ -506,7 +508,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     >>> bool(np.array_equal(painting, warp(cat, seed=7)))   # a seed gives one picture
     True
     """
-    if style not in STYLES:
+    if not isinstance(style, str) or style not in STYLES:
         raise ParameterError(f"unknown style {style!r}; choose one of {', '.join(STYLES)}")
     known = {f.name for f in fields(WarpParams)}
     unknown = sorted(set(params) - known)

@@ -393,3 +393,33 @@ def test_keyword_checked_functions_keep_their_signature_and_docs():
     with pytest.raises(ParameterError, match="unknown geodesic option"
                                              r"\(s\) zzz; known: cross, device, gamma, mask, tile$"):
         pixmig_cl.geodesic(IMAGE, 2, zzz=1)
+
+
+@pytest.mark.parametrize("call, needle", [
+    (lambda: pixmig_cl.upsample(IMAGE, 2, lattice_rows="x"), "lattice_rows must be a whole"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, lattice_rows=[8]), "lattice_rows must be a whole"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, band_budget=None), "band_budget (bytes) must be"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, method="bicubic", lattice_rows=8),
+     "lattice_rows applies to method 'migrate' only"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, method=np.array(["bicubic", "x"])), "unknown method"),
+    (lambda: pixmig_cl.warp(IMAGE, style=np.array(["none", "x"])), "unknown style"),
+    (lambda: pixmig_cl.segment(IMAGE, backend=np.array(["opencl", "x"])), "backend must be"),
+    (lambda: pixmig_cl.segment(IMAGE, distance=np.array(["sum", "x"])), "distance must be"),
+    (lambda: pixmig_cl.enrich(IMAGE, value_range="01"), "value_range must be a pair"),
+])
+def test_odd_values_of_the_less_used_keywords_are_named(call, needle):
+    # Each gave a bare int() error, numpy's "truth value of an array is
+    # ambiguous", or (value_range "01") was taken as (0, 1).
+    with pytest.raises(ParameterError) as info:
+        call()
+    assert needle in str(info.value)
+
+
+@pytest.mark.parametrize("call", [
+    lambda: pixmig_cl.enrich(IMAGE, strength=0, device="no such device"),
+    lambda: pixmig_cl.segment(IMAGE, backend="scikit-image", device="no such device")])
+def test_a_device_that_does_not_exist_is_an_error_where_it_goes_unused(call):
+    from pixmig_cl.runtime import DeviceNotFound
+
+    with pytest.raises(DeviceNotFound, match="no OpenCL device matches 'no such device'"):
+        call()

@@ -148,6 +148,27 @@ def test_tile_progress_counts_every_tile(rng):
     assert seen == [(i, 9) for i in range(0, 10)]  # 0 first: the clock starts
 
 
+@pytest.mark.parametrize("method, kwargs, parts", [
+    ("roundup", dict(tile=8), 9), ("geodesic", dict(tile=8), 9),
+    ("migrate", dict(lattice_rows=8, tile=8), 3), ("migrate", {}, 1), ("roundup", {}, 1)])
+def test_progress_only_rises_over_tiles_and_strips(rng, method, kwargs, parts):
+    # A tiled roundup restarted its count on every tile: done fell back to 1
+    # and reached total nine times; strips of a lattice did the same.
+    image = _image(rng, (24, 24, 3))
+    job = TiledUpsample(image, 2, method=method, **kwargs)
+    assert job.progress_parts == parts
+    seen = []
+    job.run(progress=lambda done, total: seen.append((done, total)))
+    done = [d for d, _ in seen]
+    assert len(seen) > parts and all(b > a for a, b in zip(done, done[1:]))
+    assert len({t for _, t in seen}) == 1 and seen[-1][0] == seen[-1][1]
+    assert sum(d == t for d, t in seen) == 1
+    if parts > 1:
+        assert seen[-1][1] == 1000 * parts
+        # Every part is reported as it ends: k thousandths, k = 1..parts.
+        assert {1000 * k for k in range(1, parts + 1)} <= set(done)
+
+
 def test_plan_covers_the_image_once():
     bands = plan_bands(37, 42, 16, 10)
     covered = np.zeros((37, 42), int)
