@@ -20,7 +20,7 @@ from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dt
 STYLES = ("none", "watercolor", "watercolor-full")
 
 
-#: Beyond it the stable steps (`_substeps`) would take too long: 100 needs 6 a step.
+#: Beyond it the stable steps (`_substeps`) would take too long: 100 needs 7 a step.
 MAX_STRENGTH = 100.0
 MAX_SUBSTEPS = 16
 MAX_UNBUCKLE = 64  # rounds of the unbuckling filter
@@ -362,7 +362,8 @@ def warp_on_device(rt, colour_buf, colour: np.ndarray, labels: np.ndarray, seed,
             stride=max(int(params.segment_size) // 8, 1))
     springs = stages.region_springs(rt, region_map, rows, cols, params.damping)
     settings = _relax_settings(params, _max_offset(params))
-    steps = _substeps(float(stiffness.max()) if stiffness.size else 0.0, params.time_step)
+    steps = _substeps(float(stiffness.max()) if stiffness.size else 0.0, params.time_step,
+                      params.damping)
     settings.update(time_step=params.time_step / steps, max_step=params.max_step / steps)
     if progress is not None and steps > 1:  # counted in the caller's iterations
         report = progress
@@ -372,22 +373,30 @@ def warp_on_device(rt, colour_buf, colour: np.ndarray, labels: np.ndarray, seed,
     return stages.smooth_displacement(rt, position, rows, cols, 1.0, params.unbuckle)
 
 
-def _substeps(max_stiffness: float, time_step: float) -> int:
+def _substeps(max_stiffness: float, time_step: float, damping: float) -> int:
     """Steps each of `time_step` is cut into so that the explicit relaxation stays stable.
 
-    A node of unit mass on four springs of stiffness k oscillates at
-    w = sqrt(4k); the symplectic Euler step is stable for dt w < 2.  Past that
-    (gamma above about 4) the nodes overshot more with every step and the
-    max_step clamp left them jittering about home, so a stronger warp moved
-    less (chelsea, seed 7: mean move 1.79 px at gamma 3, 0.70 px at 10).  Cut into n steps of
+    The stiffest mode of the lattice is the node-scale checkerboard: stretched
+    springs (a shrinking region's) resist sideways motion too, so a node of
+    unit mass on four springs of stiffness k oscillates at up to w = sqrt(8k).
+    The damped symplectic Euler step (v += dt (F - mu v), x += dt v) is stable
+    for dt^2 w^2 < 4 - 2 mu dt.  Past it the nodes overshot and the max_step
+    clamp left them jittering, so a stronger warp moved less: with the limit
+    taken as dt sqrt(4k) < 2, from gamma 2.3 to 3.6 (what the thesis
+    recommends, 3 or 4), chelsea moved 2.06 px at gamma 3 and 1.87 at 3.5
+    against 2.16 at 2.5 (2.45 and 2.70 converged).  Cut into n steps of
     dt / n, with n times the iterations and max_step / n, the lattice covers
-    the same time at the same top speed.  1 at the default gamma 2, where
-    nothing changes.
+    the same time at the same top speed.  1 at the default gamma 2 (k at most
+    1.8: 3.6 < 3.7), where nothing changes.
     """
-    rate = time_step * math.sqrt(4.0 * max(max_stiffness, 0.0))
-    # 90 % of the stability limit; at most MAX_SUBSTEPS, whatever time_step and
-    # rest_spread (unbounded WarpParams fields) ask for: cost stays bounded.
-    return min(max(1, math.ceil(rate / 1.8)), MAX_SUBSTEPS)
+    stiffness = max(max_stiffness, 0.0)
+    steps = 1
+    # At most MAX_SUBSTEPS, whatever time_step and rest_spread (unbounded
+    # WarpParams fields) ask for: the cost stays bounded.
+    while steps < MAX_SUBSTEPS and \
+            (time_step / steps) ** 2 * 8.0 * stiffness >= 4.0 - 2.0 * damping * time_step / steps:
+        steps += 1
+    return steps
 
 
 def _check_labels(labels, rows: int, cols: int) -> np.ndarray:

@@ -195,7 +195,7 @@ def test_messages_show_numbers_plainly_and_counts_are_bounded():
 def test_warp_substeps_are_bounded_and_progress_counts_iterations():
     from pixmig_cl import warping
 
-    assert warping._substeps(1e12, 2000.0) == warping.MAX_SUBSTEPS
+    assert warping._substeps(1e12, 2000.0, 0.3) == warping.MAX_SUBSTEPS
     image = np.random.default_rng(0).integers(0, 256, (30, 30, 3), dtype=np.uint8)
     seen = []
     pixmig_cl.warp(image, seed=1, strength=100, iterations=10, segment_size=8,

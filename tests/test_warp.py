@@ -243,10 +243,36 @@ def test_a_stronger_warp_moves_further():
         moves.append(np.hypot((moved[..., 0] - where[..., 0]) * 60,
                               (moved[..., 1] - where[..., 1]) * 90)[5:-5, 5:-5].mean())
     assert all(a < b for a, b in zip(moves, moves[1:])), moves
-    assert warping._substeps(1.8, 0.5) == 1  # the default gamma 2: unchanged
-    assert warping._substeps(90.0, 0.5) == 6
+    assert warping._substeps(1.8, 0.5, 0.3) == 1  # the default gamma 2: unchanged
+    assert warping._substeps(90.0, 0.5, 0.3) == 7
     with pytest.raises(ValueError, match="strength must be a finite number from 0 to 100"):
         pixmig_cl.warp(image, seed=1, strength=101)
+
+
+def test_the_thesis_strengths_move_as_far_as_a_converged_relaxation():
+    """gamma 3-4 is what the thesis recommends; the stability limit taken as
+    dt sqrt(4k) < 2 let it run unstable from 2.3 to 3.6, and it moved less than
+    gamma 2.5 (chelsea, seed 11: 2.14 px at 3, 1.92 at 3.5; converged 2.49, 2.73)."""
+    from skimage import data, transform
+
+    image = np.rint(transform.resize(data.chelsea(), (100, 150), anti_aliasing=True) * 255)
+    image = image.astype(np.uint8)
+    rows, cols = np.mgrid[0:100, 0:150]
+    where = np.dstack([rows / 100.0, cols / 150.0, np.zeros((100, 150))]).astype(np.float32)
+    labels = pixmig_cl.segment(image, segment_size=25)
+
+    def mean_move(strength, **relaxation):
+        moved = pixmig_cl.warp(image, seed=11, strength=strength, style="none", picture=where,
+                               labels=labels, segment_size=25, **relaxation)
+        return np.hypot((moved[..., 0] - where[..., 0]) * 100,
+                        (moved[..., 1] - where[..., 1]) * 150)[5:-5, 5:-5].mean()
+
+    moves = []
+    for strength in (2, 2.5, 3, 3.5):
+        moves.append(mean_move(strength))
+        converged = mean_move(strength, time_step=0.1, iterations=250)  # the same time
+        assert abs(moves[-1] - converged) < 0.03 * converged, (strength, moves[-1], converged)
+    assert all(a < b for a, b in zip(moves, moves[1:])), moves
 
 
 def test_one_region_warns_that_nothing_moves():
