@@ -385,9 +385,8 @@ def _substeps(max_stiffness: float, time_step: float, damping: float) -> int:
     taken as dt sqrt(4k) < 2, from gamma 2.1 to 3.6 (what the thesis
     recommends, 3 or 4), chelsea (100 x 150, S 25, seed 11) moved 2.14 px at
     gamma 3 and 1.92 at 3.5 against 2.17 at 2.5 (2.49 and 2.73 converged).
-    Cut into n steps of
-    dt / n, with n times the iterations and max_step / n, the lattice covers
-    the same time at the same top speed.  1 at the default gamma 2 (k at most
+    Cut into n steps of dt / n, with n times the iterations and max_step / n,
+    the lattice covers the same time at the same top speed.  1 at the default gamma 2 (k at most
     1.8: 3.6 < 3.7), where nothing changes.
     """
     stiffness = max(max_stiffness, 0.0)
