@@ -28,15 +28,22 @@ def unknown_names(kind: str, unknown, known, *, others=()) -> str:
     """The message for unknown option names: each with the closest name of
     `known` or `others` (the function's own keywords) where one is near
     ("unknown roundup parameter(s) pases (did you mean passes?); known: ...")."""
+    known = sorted(known)
+    return (f"unknown {kind}(s) {with_hints(unknown, known + sorted(set(others) - set(known)))}"
+            f"; known: {', '.join(known)}")
+
+
+def with_hints(unknown, names) -> str:
+    """`unknown`, sorted and comma-joined, each with the closest of `names`
+    (other than itself) where one is near: "pases (did you mean passes?)"."""
     import difflib
 
-    known = sorted(known)
-    pool = known + sorted(set(others) - set(known))
-    named = []
+    shown = []
     for name in sorted(unknown):
-        close = difflib.get_close_matches(str(name), pool, n=1, cutoff=0.7)
-        named.append(f"{name} (did you mean {close[0]}?)" if close else str(name))
-    return f"unknown {kind}(s) {', '.join(named)}; known: {', '.join(known)}"
+        close = difflib.get_close_matches(str(name), [n for n in names if n != name], n=1,
+                                          cutoff=0.7)
+        shown.append(f"{name} (did you mean {close[0]}?)" if close else str(name))
+    return ", ".join(shown)
 
 
 def keyword_checked(function):
@@ -53,9 +60,13 @@ def keyword_checked(function):
     @functools.wraps(function)
     def checked(*args, **kwargs):
         unknown = [name for name in kwargs if name not in parameters]
+        if unknown and not parameters:
+            raise ParameterError(f"{function.__name__} takes no options; got "
+                                 f"{', '.join(sorted(unknown))}")
         if unknown:
             raise ParameterError(unknown_names(f"{function.__name__} option", unknown,
-                                               options or list(parameters)))
+                                               options or list(parameters),
+                                               others=list(parameters)))
         return function(*args, **kwargs)
 
     return checked

@@ -724,7 +724,7 @@ def _header(path: Path, fmt: str, limit: int) -> tuple[int, int]:
         except ImageFileError:
             raise
         except Exception as error:  # noqa: BLE001 - a damaged header of any kind
-            if "imagecodecs" not in str(error):
+            if "imagecodecs" not in str(error) and not isinstance(error, ImportError):
                 raise
         else:
             _check_input_pixels(path, rows, cols, limit)
@@ -774,10 +774,12 @@ def image_size(path, *, max_pixels=None) -> tuple[int, int]:
     --------
     >>> import tempfile, pathlib, numpy as np
     >>> from pixmig_cl.imagefile import image_size, write_image
-    >>> path = pathlib.Path(tempfile.mkdtemp()) / "wide.png"
+    >>> scratch = tempfile.TemporaryDirectory()
+    >>> path = pathlib.Path(scratch.name) / "wide.png"
     >>> _ = write_image(path, np.zeros((20, 30, 3), np.uint8))
     >>> image_size(path)
     (20, 30)
+    >>> scratch.cleanup()
     """
     path = Path(path)
     limit = _LIMITS["max_pixels"] if max_pixels is None else _limit_value("max_pixels", max_pixels)
@@ -825,11 +827,13 @@ def read_image(path, *, max_pixels=None) -> np.ndarray:
     --------
     >>> import tempfile, pathlib, numpy as np
     >>> from pixmig_cl.imagefile import read_image, write_image
-    >>> path = pathlib.Path(tempfile.mkdtemp()) / "deep.png"
+    >>> scratch = tempfile.TemporaryDirectory()
+    >>> path = pathlib.Path(scratch.name) / "deep.png"
     >>> _ = write_image(path, np.full((4, 6, 4), 40000, np.uint16))   # 16-bit RGBA
     >>> image = read_image(path)
     >>> image.shape, image.dtype, int(image.max())
     ((4, 6, 4), dtype('uint16'), 40000)
+    >>> scratch.cleanup()
     """
     path = Path(path)
     limit = _LIMITS["max_pixels"] if max_pixels is None else _limit_value("max_pixels", max_pixels)
@@ -911,9 +915,10 @@ _EXIF_STALE = (0xA002, 0xA003)
 def read_exif(path) -> bytes | None:
     """The file's EXIF block for the result (camera, date, exposure...), or None.
 
-    Read through Pillow's header only, for JPEG, PNG, WebP and TIFF; only the
-    tags that describe the photo are kept (`_EXIF_KEPT`): not the
-    Orientation, which reading applies, nor the pixel dimensions.
+    Read through Pillow's header only, for JPEG, PNG, WebP and TIFF (from
+    the page `read_image` reads where that page has such tags, else the
+    first); only the tags that describe the photo are kept (`_EXIF_KEPT`):
+    not the Orientation, which reading applies, nor the pixel dimensions.
 
     Parameters
     ----------
@@ -929,14 +934,9 @@ def read_exif(path) -> bytes | None:
     path = Path(path)
     try:
         with _quiet_decoders(), _open_pillow(path, 0) as image:
-            if image.format == "TIFF":  # the page read_image reads, not a preview's
-                import tifffile
-
-                with tifffile.TiffFile(path) as tif:
-                    page = _tiff_page_index(tif)
-                if page:
-                    image.seek(page)
             exif = image.getexif()
+            if image.format == "TIFF":
+                exif = _tiff_page_exif(path, image, exif)
             if 0x8769 in exif:  # the Exif directory: where the dimensions are
                 details = exif.get_ifd(0x8769)
                 for tag in _EXIF_STALE:
@@ -954,6 +954,38 @@ def read_exif(path) -> bytes | None:
     except Exception:  # noqa: BLE001 - no EXIF is the safe answer; read_image reports errors
         return None
     return data if len(data) > 8 else None
+
+
+def _tiff_page_exif(path, image, first):
+    """The EXIF of the TIFF page `read_image` reads, where it is not the first
+    and has tags of its own that describe the photo; else `first` (the first
+    page's: a camera may describe the photo in IFD0, its preview)."""
+    try:
+        import tifffile
+
+        with tifffile.TiffFile(path) as tif:
+            page = _tiff_page_index(tif)
+    except Exception:  # noqa: BLE001 - Pillow opened it: its first page, as before
+        return first
+    if not page:
+        return first
+    first = {tag: first[tag] for tag in _describing(first) if tag != 0x8769}
+    image.seek(page)
+    exif = image.getexif()
+    if not _describing(exif):
+        for tag, value in first.items():  # the preview's description, not its layout
+            exif[tag] = value
+    return exif
+
+
+def _describing(exif) -> list:
+    """The tags of `exif` that describe the photo: `_EXIF_KEPT`, less an
+    ImageDescription that a program wrote (tifffile's shape, OME-XML...)."""
+    tags = [tag for tag in _EXIF_KEPT if tag in exif]
+    description = exif.get(0x010E)
+    if isinstance(description, str) and description.lstrip().startswith(_MACHINE_DESCRIPTIONS):
+        tags.remove(0x010E)
+    return tags
 
 
 _EXIF_BULKY = (0x927C, 0x9286)  # MakerNote, UserComment: the usual bulk, the least wanted
@@ -1031,7 +1063,8 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
         except ImageFileError:
             raise
         except Exception as error:  # noqa: BLE001
-            if not isinstance(error, _UsePillow) and "imagecodecs" not in str(error):
+            missing_codec = "imagecodecs" in str(error) or isinstance(error, ImportError)
+            if not isinstance(error, _UsePillow) and not missing_codec:
                 raise
             notes.clear()  # a compression tifffile cannot decode alone: Pillow's libtiff can
             import tifffile
@@ -1039,7 +1072,7 @@ def _decode(path: Path, fmt: str, limit: int, notes: list) -> np.ndarray:
             with tifffile.TiffFile(path) as tif:
                 page = _tiff_page_index(tif)
                 _note_tiff_page(tif, page, notes)
-                if "imagecodecs" in str(error):
+                if missing_codec:
                     _check_pillow_keeps_depth(path, tif.pages[page], error)
             return _read_pillow(path, limit, notes, formats=("TIFF",), page=page)
     return _read_pillow(path, limit, notes)
@@ -1049,12 +1082,15 @@ def _check_pillow_keeps_depth(path, page, error):
     """Refuse a TIFF whose compression only imagecodecs decodes where Pillow,
     the fallback, would lose its depth: Pillow reads 16-bit colour as 8-bit
     without a word, and float colour not at all."""
+    if not hasattr(page, "bitspersample"):  # a TiffFrame: as its page
+        page = page.aspage()
     bits, samples = int(page.bitspersample), int(page.samplesperpixel)
     floats = getattr(page.sampleformat, "name", "") == "IEEEFP"
     if samples > 1 and (bits > 8 or floats):
         compression = getattr(page.compression, "name", str(page.compression))
         kind = "float" if floats else f"{bits}-bit"
-        raise ImageFileError(f"{path}: a {kind} colour TIFF with {compression} compression "
+        layout = "grey+alpha" if samples == 2 else "colour"
+        raise ImageFileError(f"{path}: a {kind} {layout} TIFF with {compression} compression "
                              f"needs the imagecodecs package to keep its depth: pip install "
                              f"imagecodecs") from error
 
@@ -1309,7 +1345,9 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     ImageFileError
         One line, before anything is written, for an unknown extension, a
         missing or read-only folder, alpha in a format without it (JPEG,
-        BMP), a picture larger than the format holds, or a bad option.
+        BMP), or a picture larger than the format holds.
+    ParameterError
+        A bad `quality`, `compression` or `lossless`.
     ImageWriteError
         Writing failed (disk full, permission...); nothing is left behind.
 
@@ -1317,13 +1355,15 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     --------
     >>> import tempfile, pathlib, numpy as np
     >>> from pixmig_cl.imagefile import write_image
-    >>> folder = pathlib.Path(tempfile.mkdtemp())
+    >>> scratch = tempfile.TemporaryDirectory()
+    >>> folder = pathlib.Path(scratch.name)
     >>> write_image(folder / "ramp.png", np.tile(np.arange(8, dtype=np.uint8), (4, 1))).name
     'ramp.png'
     >>> write_image(folder / "ramp.jpg", np.zeros((4, 8, 4), np.uint8))
     Traceback (most recent call last):
     ...
     pixmig_cl.imagefile.ImageFileError: .../ramp.jpg: JPEG cannot store alpha; write PNG, TIFF or WebP
+    >>> scratch.cleanup()
     """
     quality, compression, lossless = _check_encoding(quality, compression, lossless)
     path = Path(path)
@@ -1411,18 +1451,21 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
 
     Raises
     ------
-    ImageFileError, ImageWriteError
-        As for `write_image`; also when the bands do not add up to `shape`.
+    ImageFileError, ImageWriteError, ParameterError
+        As for `write_image`; ImageFileError also when the bands do not make
+        an image of `shape`.
 
     Examples
     --------
     >>> import tempfile, pathlib, numpy as np
     >>> from pixmig_cl.imagefile import read_image, write_image_bands
-    >>> path = pathlib.Path(tempfile.mkdtemp()) / "bands.png"
+    >>> scratch = tempfile.TemporaryDirectory()
+    >>> path = pathlib.Path(scratch.name) / "bands.png"
     >>> bands = (np.full((2, 5), 60 * k, np.uint8) for k in range(3))
     >>> _ = write_image_bands(path, (6, 5), np.uint8, bands)
     >>> read_image(path)[:, 0].tolist()
     [0, 0, 60, 60, 120, 120]
+    >>> scratch.cleanup()
     """
     quality, compression, lossless = _check_encoding(quality, compression, lossless)
     path = Path(path)

@@ -169,6 +169,7 @@ def _all_devices():
     return found
 
 
+@keyword_checked
 def list_devices() -> list[DeviceEntry]:
     """Every OpenCL device of every platform, in the order of their flat indices.
 

@@ -35,7 +35,8 @@ from typing import Callable, Iterator
 import numpy as np
 
 from . import stages
-from .checks import ParameterError, check_bool, check_int, unknown_names, warn_caller
+from .checks import (ParameterError, check_bool, check_int, unknown_names, warn_caller,
+                     with_hints)
 from .runtime import check_device_spec, get_runtime
 from .upsample import _as_input_dtype, channel_range
 
@@ -412,7 +413,10 @@ class TiledUpsample:
             if method in ("roundup", "geodesic"):
                 self._check_filter(method, params)
             elif params:
-                raise ParameterError(f"method {method!r} takes no parameters; got {', '.join(params)}")
+                from .upsample import UPSAMPLE_OPTIONS
+
+                raise ParameterError(f"method {method!r} takes no parameters; got "
+                                     f"{with_hints(params, UPSAMPLE_OPTIONS)}")
         self.params = params
         check_device_spec(device)
         if tile is not None:  # before the image is converted: a bad one fails at once
@@ -565,6 +569,10 @@ class TiledUpsample:
         total)` reports the tiles.
         """
         overall = _PartsProgress(progress, self.progress_parts)
+        if tile_progress is not None:
+            # The clock starts before the first lattice relaxes: a large picture's
+            # first strip is most of a long wait, and the bar then counts it.
+            tile_progress(0, self.tiles)
         done = 0
         for strip, (strip_row0, strip_row1, strip_bands) in enumerate(self.strips):
             renderer = self._renderer(overall.part(strip), strip_row0, strip_row1)
@@ -590,8 +598,6 @@ class TiledUpsample:
         host = target if target is not None and direct else None
         if host is None:
             host = np.empty(shape, self.out_dtype)
-        if tile_progress is not None and done == 0:
-            tile_progress(0, self.tiles)  # the clock starts: one long tile shows its time
         for index, tile in enumerate(band, done):
             if self.method != "migrate":
                 renderer.progress = overall.part(index)

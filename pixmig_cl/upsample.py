@@ -193,7 +193,7 @@ def parse_migrate_param(text: str, base: MigrateParams | None = None) -> tuple[s
 UPSAMPLE_OPTIONS = ("method", "preset", "device", "progress", "tile")
 
 
-def _params(preset: str | None, overrides: dict) -> MigrateParams:
+def _params(preset: str | None, overrides: dict, others=UPSAMPLE_OPTIONS) -> MigrateParams:
     if preset is None:
         preset = "default"
     if not isinstance(preset, str) or preset not in PRESETS:
@@ -203,7 +203,7 @@ def _params(preset: str | None, overrides: dict) -> MigrateParams:
     unknown = sorted(set(overrides) - known)
     if unknown:
         raise ParameterError(unknown_names("migrate parameter", unknown, known,
-                                           others=UPSAMPLE_OPTIONS))
+                                           others=others))
     return replace(base, **{k: v for k, v in overrides.items() if v is not None}).check()
 
 
@@ -481,7 +481,7 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     """
     scale = _check_scale(scale)
     check_callback("progress", progress)
-    settings = _params(preset, params)
+    settings = _params(preset, params, others=("preset", "device", "progress"))
     check_device_spec(device)
     colour, _, _ = _as_float_image(image)
     colour, _ = fewer_channels(colour)  # the channels `upsample` works on

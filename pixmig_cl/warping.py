@@ -3,7 +3,6 @@ mass-spring relaxation on the original plane, then a painterly filter."""
 
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass, fields, replace
 

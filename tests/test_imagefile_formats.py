@@ -915,6 +915,7 @@ def _lzw_tiff(path, picture):
 def test_an_lzw_tiff_keeps_its_depth(tmp_path, rng, dtype, channels):
     # Lightroom's and Photoshop's usual 16-bit export: without imagecodecs, Pillow
     # read 16-bit colour as 8-bit without a word, and called float colour damaged.
+    # This guards the dependency (pyproject.toml); the refusal below guards the code.
     shape = (9, 11) if channels == 1 else (9, 11, channels)
     picture = (rng.random(shape).astype(np.float32) if dtype == np.float32
                else rng.integers(0, 65536, shape).astype(dtype))
@@ -926,14 +927,18 @@ def test_an_lzw_tiff_keeps_its_depth(tmp_path, rng, dtype, channels):
 @pytest.mark.parametrize("dtype, channels, kind", [(np.uint16, 3, "16-bit"),
                                                    (np.uint16, 4, "16-bit"),
                                                    (np.float32, 3, "float")])
+@pytest.mark.parametrize("missing", [
+    ValueError("<COMPRESSION.LZW: 5> requires the 'imagecodecs' package"),  # tifffile's words
+    ModuleNotFoundError("No module named 'compression'")])  # a codec of its own, missing
 def test_without_imagecodecs_a_deep_colour_tiff_is_refused_not_cut(tmp_path, rng, monkeypatch,
-                                                                   dtype, channels, kind):
+                                                                   dtype, channels, kind,
+                                                                   missing):
     picture = (rng.random((6, 7, channels)).astype(np.float32) if dtype == np.float32
                else rng.integers(0, 65536, (6, 7, channels)).astype(dtype))
     _lzw_tiff(tmp_path / "lzw.tif", picture)
 
-    def no_imagecodecs(path, limit, notes):  # tifffile's words when it is missing
-        raise ValueError("<COMPRESSION.LZW: 5> requires the 'imagecodecs' package")
+    def no_imagecodecs(path, limit, notes):
+        raise missing
 
     monkeypatch.setattr(imagefile, "_read_tiff", no_imagecodecs)
     with pytest.raises(imagefile.ImageFileError) as info:
@@ -960,6 +965,14 @@ def test_exif_comes_from_the_page_that_is_read(tmp_path, rng):
     exif = Image.Exif()
     exif.load(imagefile.read_exif(tmp_path / "preview.tif"))
     assert exif.get(271) == "RealCam"
+    # A camera that describes the photo in IFD0 (the preview) only: that is kept.
+    with tifffile.TiffWriter(tmp_path / "ifd0.tif") as tif:
+        tif.write(photo[::4, ::4], subfiletype=1, photometric="rgb",
+                  extratags=[(271, "s", 0, "Nikon", True), (272, "s", 0, "D850", True)])
+        tif.write(photo, photometric="rgb")
+    exif = Image.Exif()
+    exif.load(imagefile.read_exif(tmp_path / "ifd0.tif"))
+    assert (exif.get(271), exif.get(272)) == ("Nikon", "D850")
 
 
 def test_non_negative_int8_samples_are_read_on_the_8_bit_scale(tmp_path, capsys):

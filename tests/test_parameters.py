@@ -373,6 +373,14 @@ def test_a_value_just_out_of_range_is_shown_as_given(call, message):
     (lambda: pixmig_cl.watercolor(IMAGE, sise=3), "sise (did you mean size?)"),
     (lambda: pixmig_cl.segment(IMAGE, segment_sise=20), "(did you mean segment_size?)"),
     (lambda: pixmig_cl.choose_device(sepc="0"), "sepc (did you mean spec?); known: spec"),
+    (lambda: pixmig_cl.list_devices(foo=1), "list_devices takes no options; got foo"),
+    (lambda: pixmig_cl.roundup(IMAGE, scael=2), "scael (did you mean scale?)"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, method="bicubic", devic="0"),
+     "method 'bicubic' takes no parameters; got devic (did you mean device?)"),
+    # migrate_lattice has no tile or method: nothing to suggest, least of all themselves.
+    (lambda: pixmig_cl.migrate_lattice(IMAGE, 2, tile=4), "unknown migrate parameter(s) tile;"),
+    (lambda: pixmig_cl.migrate_lattice(IMAGE, 2, method="migrate"),
+     "unknown migrate parameter(s) method;"),
 ])
 def test_unknown_keywords_name_the_closest_option(call, needle):
     # Python's own "got an unexpected keyword argument" named neither the

@@ -169,6 +169,17 @@ def test_progress_only_rises_over_tiles_and_strips(rng, method, kwargs, parts):
         assert {1000 * k for k in range(1, parts + 1)} <= set(done)
 
 
+def test_the_tiles_clock_starts_before_the_first_strip_relaxes(rng):
+    # The CLI shows only the tiles' bar for a picture in strips: started after
+    # the first strip had relaxed, it left that wait out (and showed nothing).
+    events = []
+    job = TiledUpsample(_image(rng, (24, 24, 3)), 2, lattice_rows=8, tile=8)
+    job.run(progress=lambda done, total: events.append("relax"),
+            tile_progress=lambda done, total: events.append(("tiles", done)))
+    assert events[0] == ("tiles", 0) and events.count(("tiles", 0)) == 1
+    assert events.index("relax") == 1
+
+
 def test_plan_covers_the_image_once():
     bands = plan_bands(37, 42, 16, 10)
     covered = np.zeros((37, 42), int)

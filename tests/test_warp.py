@@ -251,7 +251,7 @@ def test_a_stronger_warp_moves_further():
 
 def test_the_thesis_strengths_move_as_far_as_a_converged_relaxation():
     """gamma 3-4 is what the thesis recommends; the stability limit taken as
-    dt sqrt(4k) < 2 let it run unstable from 2.3 to 3.6, and it moved less than
+    dt sqrt(4k) < 2 let it run unstable from 2.1 to 3.6, and it moved less than
     gamma 2.5 (chelsea, seed 11: 2.14 px at 3, 1.92 at 3.5; converged 2.49, 2.73)."""
     from skimage import data, transform
 

@@ -494,8 +494,39 @@ def make_scenes(input_size: int, scale: int) -> list[Scene]:
 
 # ----------------------------------------------------- per-scene metrics
 
+def normal_widths(image, centre, radius: float, reach: float, count: int = 1024,
+                  step: float = 0.05) -> np.ndarray:
+    """10-90 % width of each of `count` profiles along the disk's normals.
+
+    Each profile is sampled every `step` px from radius - reach to radius +
+    reach, bilinearly between pixel centres, and normalised from FOREGROUND
+    (0) to BACKGROUND (1); NaN where a crossing is missing.  Unlike the pooled
+    radial profile, a stretch of the edge that is soft shows here, and the
+    truth reads as the issue's "1.4" (1.36 px: a one-pixel box-filtered step,
+    sampled bilinearly), not 0.84.
+    """
+    from scipy.ndimage import map_coordinates
+
+    cy, cx = centre
+    angles = (np.arange(count) + 0.5) * 2 * np.pi / count
+    offsets = np.arange(-reach, reach + step / 2, step)
+    r = radius + offsets
+    y = cy + np.sin(angles)[:, None] * r[None, :] - 0.5   # pixel i's centre is at i + 0.5
+    x = cx + np.cos(angles)[:, None] * r[None, :] - 0.5
+    values = map_coordinates(np.asarray(image, np.float64), [y.ravel(), x.ravel()], order=1,
+                             mode="nearest").reshape(count, len(r))
+    profiles = (values - FOREGROUND) / (BACKGROUND - FOREGROUND)
+    widths = np.empty(count)
+    for k, profile in enumerate(profiles):
+        r10, _, r90 = edge_crossings(r, profile, radius)
+        widths[k] = r90 - r10
+    return widths
+
+
 def disk_metrics(image, scene: Scene) -> dict:
-    """Radial 10-90 % width, r50 - R, and the 50 % contour's radial RMS error."""
+    """Radial 10-90 % width (pooled over the whole circle, and the median and
+    90th percentile of per-normal widths), r50 - R, and the 50 % contour's
+    radial RMS error."""
     image = np.asarray(image, np.float64)
     cy, cx = scene.geometry["centre"]
     radius, scale = scene.geometry["radius"], scene.scale
@@ -511,7 +542,14 @@ def disk_metrics(image, scene: Scene) -> dict:
         radial = radial[np.abs(radial) < 4 * scale]       # the disk's own contour
         if radial.size:
             contour_rms = float(np.sqrt(np.mean(radial ** 2)))
-    return dict(width=r90 - r10, displacement=r50 - radius, contour_rms=contour_rms)
+    widths = normal_widths(image, (cy, cx), radius, 4 * scale)
+    finite = widths[np.isfinite(widths)]
+    missing = widths.size - finite.size
+    median = float(np.median(finite)) if finite.size and not missing else float("nan")
+    # A missing crossing is an edge that never reaches 10 or 90 %: the widest.
+    p90 = float(np.percentile(np.where(np.isfinite(widths), widths, np.inf), 90))
+    return dict(width=r90 - r10, displacement=r50 - radius, contour_rms=contour_rms,
+                width_median=median, width_p90=p90)
 
 
 def square_metrics(image, scene: Scene, corner_keep: float = 0.75) -> dict:

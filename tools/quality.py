@@ -148,7 +148,7 @@ def make_scenes(input_size: int, scale: int) -> list:
 # (key, description, target text, test(value, figures) -> bool or None)
 def _goal_rows(scale):
     rows = [
-        (f"disk width {scale}x", f"disk edge width 10-90 % at {scale}x, px",
+        (f"disk width {scale}x", f"disk edge width 10-90 % at {scale}x, median of normals, px",
          "<= 1.6" if scale == 8 else "<= 1.8" if scale == 16 else "-",
          (lambda v, f: v <= 1.6) if scale == 8 else (lambda v, f: v <= 1.8) if scale == 16
          else None),
@@ -251,7 +251,8 @@ def run_method(image, scale, config, device):
 # ----------------------------------------------------------------- tables
 
 SCENE_COLUMNS = {
-    "disk": ["width 10-90 px", "r50-R px", "contour RMS px"],
+    "disk": ["width pooled px", "width median px", "width p90 px", "r50-R px",
+             "contour RMS px"],
     "square": ["width 10-90 px", "d50 px", "disp RMS px", "side RMS px (4 sides)",
                "crooked px (4 sides)"],
     "line": ["contrast", "FWHM px", "offset px"],
@@ -261,7 +262,10 @@ SCENE_COLUMNS = {
 }
 
 SCENE_LEGEND = {
-    "disk": "width: 10-90 % rise of the radial profile (0.25 px bins); r50-R: 50 % crossing "
+    "disk": "width pooled: 10-90 % rise of the radial profile of the whole circle (0.25 px "
+            "bins); width median / p90: of the 10-90 % widths along 1024 normals, sampled "
+            "bilinearly (the issue's scale: the truth reads 1.36, as its '1.4'); r50-R: 50 % "
+            "crossing "
             "minus true radius (>0: disk grew); contour RMS: radial RMS error of the 50 % "
             "iso-contour; overshoot: pixels outside the input's [min, max] (+-1e-3)",
     "square": "profile over signed distance to the nearest side (>0 outside), corners "
@@ -284,7 +288,8 @@ SCENE_LEGEND = {
 
 def scene_cells(kind, metrics):
     if kind == "disk":
-        return [sc.fmt(metrics["width"], 2), sc.fmt(metrics["displacement"], 2),
+        return [sc.fmt(metrics["width"], 2), sc.fmt(metrics["width_median"], 2),
+                sc.fmt(metrics["width_p90"], 2), sc.fmt(metrics["displacement"], 2),
                 sc.fmt(metrics["contour_rms"], 2)]
     if kind == "square":
         return [sc.fmt(metrics["width"], 2), sc.fmt(metrics["displacement"], 2),
@@ -321,7 +326,8 @@ def goal_figures(scene, metrics) -> dict:
     """The issue-6 figures one scene gives, keyed as in `_goal_rows`."""
     u = scene.scale
     if scene.kind == "disk":
-        return {f"disk width {u}x": metrics["width"], "disk disp": metrics["contour_rms"]}
+        return {f"disk width {u}x": metrics["width_median"],
+                "disk disp": metrics["contour_rms"]}
     if scene.kind == "square":
         return {"square disp": metrics["disp_rms"],
                 "square crooked": float(np.nanmax(metrics["crooked"]))}
@@ -470,6 +476,10 @@ def main(argv=None):
         for model in args.learned or ["arnet-hdn"]:
             upscale = sc.learned_upscaler(model)
             rows.append((upscale.label, dict(upscaler=upscale)))
+    if args.cascade_backproject < 0:
+        parser.error("--cascade-backproject takes rounds >= 0")
+    if args.cascade_backproject and not args.cascade:
+        parser.error("--cascade-backproject needs --cascade F")
     for step in args.cascade:
         if step < 2:
             parser.error("--cascade steps must be at least 2")
