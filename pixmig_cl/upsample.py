@@ -70,7 +70,7 @@ class MigrateParams:
     # elected spring are pulled, with stiffness `anchor`, onto the edge line
     # through the crossing its input pixels' fractions imply, `anchor_gap` output
     # px either side.  0 = off.  Needs the election (edge_floor or edge_peak > 0).
-    anchor: float = 1.0
+    anchor: float = 3.0
     anchor_gap: float = 0.05
     # Output-level back-projection (issue 6, kernels/backproject.cl): a residual
     # solved in `backproject` Jacobi steps from the output's block means
@@ -78,7 +78,7 @@ class MigrateParams:
     # upsampled bilinearly onto the output, clamped to each pixel's 3x3 input
     # range widened by `backproject_slack` of its width.  0 = off.
     backproject: int = 6
-    backproject_scale: int = 2
+    backproject_scale: int = 4
     backproject_slack: float = 0.1
     # Home pull (issue 6, kernels/freedom.cl): every node is pulled towards home
     # with stiffness home_pull * (1 - freedom), freedom = min(1, range /

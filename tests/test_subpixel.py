@@ -243,9 +243,24 @@ def test_disk_keeps_its_radius(scenes):
     assert off["displacement"] < -0.4
 
 
+def test_disk_edge_width_at_8x_on_the_issues_scale(scenes):
+    """Median 10-90 % width over the disk's normals at most 1.6 px at 8x, the
+    scale on which the truth reads the issue's "1.4" (1.36): measured 1.14
+    (1.54 with the anchor at 1 and the back-projection's estimate at scale 2),
+    with no long soft stretches: the 90th percentile 1.54 px (4.25 then)."""
+    import _scenes as sc
+
+    s = scenes[("disk", 8)]
+    metrics = sc.disk_metrics(pixmig_cl.upsample(s.input, 8).astype(np.float64), s)
+    assert metrics["width_median"] <= 1.6 and metrics["width_p90"] <= 2.0
+
+
 def test_disk_edge_width_at_16x(scenes):
-    """10-90 % edge width of the disk at most 1.8 px at 16x (measured 1.69)."""
+    """Median 10-90 % width over the disk's normals at most 1.8 px at 16x:
+    measured 1.51 (2.09 with the anchor at 1 and the back-projection's
+    estimate at scale 2; ARNet-HDN 1.84)."""
     import _scenes as sc
 
     s = scenes[("disk", 16)]
-    assert sc.disk_metrics(pixmig_cl.upsample(s.input, 16).astype(np.float64), s)["width"] <= 1.8
+    metrics = sc.disk_metrics(pixmig_cl.upsample(s.input, 16).astype(np.float64), s)
+    assert metrics["width_median"] <= 1.8 and metrics["width_p90"] <= 2.2

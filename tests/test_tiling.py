@@ -110,11 +110,11 @@ def test_whole_image_buffers_stay_within_int_indices(rt):
 def test_lattice_strips_leave_room_for_the_back_projection_render(rt, rng, monkeypatch):
     """The back-projection renders the lattice at min(backproject_scale, U) per node."""
     image = rng.integers(0, 256, (300, 200, 3), dtype=np.uint8)
-    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 200 * 300 * 400)
-    assert len(TiledUpsample(image, 8).strips) == 1
+    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 200 * 300 * 600)
+    assert len(TiledUpsample(image, 8).strips) == 1  # the default 4 * 4 * 3 floats a node
     job = TiledUpsample(image, 8, backproject_scale=8)  # 8 * 8 * 3 floats a node
     assert len(job.strips) > 1
-    assert job.strip_rows * 200 * (tiling.LATTICE_BYTES_PER_NODE + 4 * 64 * 3) <= 200 * 300 * 400
+    assert job.strip_rows * 200 * (tiling.LATTICE_BYTES_PER_NODE + 4 * 64 * 3) <= 200 * 300 * 600
 
 
 @pytest.mark.parametrize("shape,dtype", [((30, 33), np.uint16), ((30, 33, 4), np.uint8),

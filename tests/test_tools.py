@@ -161,3 +161,24 @@ def test_quality_back_projection_pulls_the_result_to_the_input(rng, dtype):
     assert error[0] > 0.1 and error[1] < 0.02, error
     assert quality.back_project(start, image, 4, 10).dtype == dtype
     assert quality.cascade_upscaler(2, None, 3).label == "migrate (2x steps, back-projected)"
+
+
+def test_per_normal_disk_width_reads_the_issue_scale():
+    # Issue 6 puts the ground truth's 10-90 % width at 1.4 px; the pooled radial
+    # profile reads 0.84 for it, the median of per-normal profiles 1.36.
+    import _scenes as sc
+
+    scene = sc.disk_scene(32, 8)
+    truth = sc.disk_metrics(scene.truth, scene)
+    assert abs(truth["width_median"] - 1.36) < 0.05 and abs(truth["width"] - 0.84) < 0.05
+    assert truth["width_p90"] < 1.7
+    bicubic = sc.disk_metrics(pixmig_cl.upsample(scene.input, 8, method="bicubic"), scene)
+    assert 7.5 < bicubic["width_median"] < 9.5
+    # A stretch of soft edge shows in the 90th percentile, not in the pooled profile.
+    soft = scene.truth.astype(np.float64).copy()
+    cy, cx = scene.geometry["centre"]
+    top = slice(int(cy - scene.geometry["radius"]) - 20, int(cy - scene.geometry["radius"]) + 20)
+    from scipy.ndimage import gaussian_filter
+    soft[top] = gaussian_filter(scene.truth.astype(np.float64), 3)[top]
+    blurred = sc.disk_metrics(soft, scene)
+    assert blurred["width_p90"] > 3 and blurred["width_median"] < 1.6
