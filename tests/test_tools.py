@@ -182,3 +182,23 @@ def test_per_normal_disk_width_reads_the_issue_scale():
     soft[top] = gaussian_filter(scene.truth.astype(np.float64), 3)[top]
     blurred = sc.disk_metrics(soft, scene)
     assert blurred["width_p90"] > 3 and blurred["width_median"] < 1.6
+
+
+def test_quality_scenes_can_be_quantised_like_the_photos(capsys):
+    # The issue's smooth-field reference ("bicubic about 1.3") is nearer an
+    # 8-bit input's; --uint8-scenes rounds the synthetic inputs as the photos'
+    # are, and reads the 8-bit results as 0-1.
+    import quality
+
+    scene = quality.make_scenes(16, 4)[-1]   # the smooth field
+    seen = []
+    peer = dict(upscaler=lambda image, scale: seen.append(image.dtype) or
+                np.kron(image, np.ones((scale, scale), image.dtype)))
+    quality.scene_table(scene, [("peer", peer)], None, False, {}, quantise=True)
+    quality.scene_table(scene, [("peer", peer)], None, False, {})
+    assert seen == [np.uint8, np.uint8, np.float32, np.float32]  # twice each: run_method
+    tables = capsys.readouterr().out.split("smooth field")
+    assert len(tables) == 3
+    # Nearest-neighbour blocks, read as 0-1 either way: PSNRs within 0.1 dB.
+    psnr = [float(t.split("peer")[1].split()[1]) for t in tables[1:]]
+    assert 30 < psnr[0] < 40 and abs(psnr[0] - psnr[1]) < 0.1, psnr

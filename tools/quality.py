@@ -338,9 +338,12 @@ def goal_figures(scene, metrics) -> dict:
     return {}
 
 
-def scene_table(scene, rows, device, markdown, figures=None):
-    source = scene.input
-    low, high = float(source.min()), float(source.max())
+def scene_table(scene, rows, device, markdown, figures=None, quantise=False):
+    """One scene's table.  With `quantise` the input is rounded to uint8, as
+    the photos' (and users' pictures) are, and the results are read as 0-1."""
+    source = sc.to_uint8(scene.input) if quantise else scene.input
+    low, high = (float(v) for v in sc.as_unit_float(np.array([source.min(), source.max()],
+                                                              source.dtype)))
     headers = ["method", "time s", "PSNR dB", "non-finite", "overshoot %"] \
         + SCENE_COLUMNS[scene.kind]
     table = [["truth", "-", "inf", "0", sc.fmt(100 * sc.overshoot_fraction(scene.truth, low,
@@ -353,7 +356,7 @@ def scene_table(scene, rows, device, markdown, figures=None):
             errors.append(f"{label}: {error}")
             table.append([label, "error"] + ["-"] * (len(headers) - 2))
             continue
-        result = np.asarray(result, np.float64)
+        result = sc.as_unit_float(result)
         if result.shape != scene.truth.shape:
             errors.append(f"{label}: output shape {result.shape}, expected {scene.truth.shape}")
             table.append([label, sc.fmt(seconds, 3)] + ["shape!"] * (len(headers) - 2))
@@ -438,6 +441,9 @@ def main(argv=None):
                         help="migrate parameter override, repeatable; adds a row "
                              "'migrate (preset; overrides)' next to the untouched preset")
     parser.add_argument("--device", default=None, help="OpenCL device index or name part")
+    parser.add_argument("--uint8-scenes", action="store_true",
+                        help="round the synthetic scenes' inputs to uint8, as the photos' are "
+                             "(default: float32, unquantised)")
     parser.add_argument("--quick", action="store_true",
                         help=f"smoke run: {QUICK_INPUT}x{QUICK_INPUT} synthetic inputs "
                              f"(else {FULL_INPUT}x{FULL_INPUT}), photos cropped to "
@@ -495,7 +501,7 @@ def main(argv=None):
     print(("- " if args.markdown else "") +
           f"scales: {' '.join(map(str, args.scales))}; synthetic input "
           f"{QUICK_INPUT if args.quick else FULL_INPUT} px, truth 8x8 supersampled "
-          f"(smooth field 2x2), float32; photos uint8 RGB; "
+          f"(smooth field 2x2), {'uint8' if args.uint8_scenes else 'float32'}; photos uint8 RGB; "
           f"migrate {args.preset}: {pixmig_cl.PRESETS[args.preset]}"
           + ("" if args.preset == "thesis" else f"; thesis: {pixmig_cl.PRESETS['thesis']}"))
 
@@ -505,7 +511,7 @@ def main(argv=None):
         for scene in make_scenes(input_size, scale):
             if args.scenes and scene.kind not in args.scenes:
                 continue
-            scene_table(scene, rows, args.device, args.markdown, figures)
+            scene_table(scene, rows, args.device, args.markdown, figures, args.uint8_scenes)
         if not args.no_photos and scale in args.photo_scales:
             for name in sc.PHOTOS:
                 photo_table(name, scale, rows, args.device, args.markdown,
