@@ -335,15 +335,51 @@ def rest_positions(rows: int, cols: int, spacing: float) -> np.ndarray:
     return grid
 
 
+#: The most steps one relaxation step is cut into (`stable_substeps`): the cost stays bounded.
+MAX_SUBSTEPS = 16
+
+
+def stable_substeps(stiffness: float, time_step: float, damping: float) -> int:
+    """Steps each of `time_step` is cut into so that the explicit relaxation stays stable.
+
+    The stiffest mode of a lattice is the node-scale checkerboard: stretched
+    springs resist sideways motion too, so a node of unit mass on four
+    springs of stiffness k oscillates at up to w = sqrt(8k) (a pull of
+    stiffness a on one axis, as the edge anchors are, counts as k = a / 8).
+    The damped symplectic Euler step of `relax_step` (v += dt (F - mu v),
+    x += dt v) is stable for dt^2 w^2 < 4 - 2 mu dt.  Past it nodes overshoot
+    and the max_step clamp leaves them jittering.  The smallest n with
+    (dt / n)^2 8k < 4 - 2 mu dt / n, at most MAX_SUBSTEPS; `relax` then runs
+    n steps of dt / n with max_step / n for each one asked: the same time at
+    the same top speed.
+    """
+    stiffness = max(stiffness, 0.0)
+    steps = 1
+    while steps < MAX_SUBSTEPS and \
+            (time_step / steps) ** 2 * 8.0 * stiffness >= 4.0 - 2.0 * damping * time_step / steps:
+        steps += 1
+    return steps
+
+
 def relax(rt: Runtime, springs: SpringBuffers, rows: int, cols: int, settings: dict,
-          iterations: int, position=None, progress=None, anchor=None, home_pull=None):
+          iterations: int, position=None, progress=None, anchor=None, home_pull=None,
+          substeps: int = 1):
     """Run `iterations` relaxation steps from rest (or from `position`); returns positions.
 
     A given `position` buffer is used as one of the ping-pong buffers, so its
     contents are overwritten.  `anchor` (float8 per node, `edge_anchors`) adds
     the sub-pixel edge anchors to every step, `home_pull` (float per node,
-    `home_pull`) a pull of that stiffness towards each node's home.
+    `home_pull`) a pull of that stiffness towards each node's home.  With
+    `substeps` n (`stable_substeps`), each step is n of time_step / n and
+    max_step / n; `progress` still counts the `iterations` asked for.
     """
+    if substeps > 1:
+        settings = dict(settings, time_step=settings["time_step"] / substeps,
+                        max_step=settings["max_step"] / substeps)
+        iterations = int(iterations) * substeps
+        if progress is not None:
+            report = progress
+            progress = lambda done, total: report(done // substeps, total // substeps)  # noqa: E731
     cl = _cl()
     if rows < 2 or cols < 2:  # spring_forces loads a node's right and down springs
         raise ValueError(f"a lattice to relax needs 2x2 nodes or more, got {cols}x{rows}")

@@ -432,8 +432,13 @@ def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, prog
         pull = stages.home_pull(rt, colour_buf, rows, cols, channels, params.home_pull,
                                 params.free_radius, params.free_contrast,
                                 params.free_coherence_low, params.free_coherence_high)
+    # The stiffest springs' nodes are damped by `damping`; an anchor pulls on one axis.
+    substeps = stages.stable_substeps(max(params.stiffness, params.stiffness_weak)
+                                      + (params.anchor / 8.0 if anchor is not None else 0.0),
+                                      params.time_step, max(params.damping, params.damping_weak))
     position = stages.relax(rt, springs, rows, cols, _relax_settings(params, scale),
-                            params.iterations, progress=progress, anchor=anchor, home_pull=pull)
+                            params.iterations, progress=progress, anchor=anchor, home_pull=pull,
+                            substeps=substeps)
     del anchor, pull  # 36 bytes a node, not needed by the fidelity feedback
     if params.fidelity > 0:
         # The renderer interpolates from colour_buf: the corrected colours go there.

@@ -363,39 +363,21 @@ def warp_on_device(rt, colour_buf, colour: np.ndarray, labels: np.ndarray, seed,
     settings = _relax_settings(params, _max_offset(params))
     steps = _substeps(float(stiffness.max()) if stiffness.size else 0.0, params.time_step,
                       params.damping)
-    settings.update(time_step=params.time_step / steps, max_step=params.max_step / steps)
-    if progress is not None and steps > 1:  # counted in the caller's iterations
-        report = progress
-        progress = lambda done, total: report(done // steps, total // steps)  # noqa: E731
-    position = stages.relax(rt, springs, rows, cols, settings, int(params.iterations) * steps,
-                            progress=progress)
+    position = stages.relax(rt, springs, rows, cols, settings, int(params.iterations),
+                            progress=progress, substeps=steps)
     return stages.smooth_displacement(rt, position, rows, cols, 1.0, params.unbuckle)
 
 
 def _substeps(max_stiffness: float, time_step: float, damping: float) -> int:
-    """Steps each of `time_step` is cut into so that the explicit relaxation stays stable.
+    """`stages.stable_substeps` for the region springs, at most MAX_SUBSTEPS.
 
-    The stiffest mode of the lattice is the node-scale checkerboard: stretched
-    springs (a shrinking region's) resist sideways motion too, so a node of
-    unit mass on four springs of stiffness k oscillates at up to w = sqrt(8k).
-    The damped symplectic Euler step (v += dt (F - mu v), x += dt v) is stable
-    for dt^2 w^2 < 4 - 2 mu dt.  Past it the nodes overshot and the max_step
-    clamp left them jittering, so a stronger warp moved less: with the limit
-    taken as dt sqrt(4k) < 2, from gamma 2.1 to 3.6 (what the thesis
-    recommends, 3 or 4), chelsea (100 x 150, S 25, seed 11) moved 2.14 px at
-    gamma 3 and 1.92 at 3.5 against 2.17 at 2.5 (2.49 and 2.73 converged).
-    Cut into n steps of dt / n, with n times the iterations and max_step / n,
-    the lattice covers the same time at the same top speed.  1 at the default gamma 2 (k at most
-    1.8: 3.6 < 3.7), where nothing changes.
+    With the limit taken as dt sqrt(4k) < 2, the warp ran unstable from
+    gamma 2.1 to 3.6 (what the thesis recommends, 3 or 4): chelsea (100 x 150,
+    S 25, seed 11) moved 2.14 px at gamma 3 and 1.92 at 3.5 against 2.17 at
+    2.5 (2.49 and 2.73 converged).  1 at the default gamma 2 (k at most 1.8:
+    3.6 < 3.7), where nothing changes.
     """
-    stiffness = max(max_stiffness, 0.0)
-    steps = 1
-    # At most MAX_SUBSTEPS, whatever time_step and rest_spread (unbounded
-    # WarpParams fields) ask for: the cost stays bounded.
-    while steps < MAX_SUBSTEPS and \
-            (time_step / steps) ** 2 * 8.0 * stiffness >= 4.0 - 2.0 * damping * time_step / steps:
-        steps += 1
-    return steps
+    return min(stages.stable_substeps(max_stiffness, time_step, damping), MAX_SUBSTEPS)
 
 
 def _check_labels(labels, rows: int, cols: int) -> np.ndarray:

@@ -264,3 +264,21 @@ def test_disk_edge_width_at_16x(scenes):
     s = scenes[("disk", 16)]
     metrics = sc.disk_metrics(pixmig_cl.upsample(s.input, 16).astype(np.float64), s)
     assert metrics["width_median"] <= 1.8 and metrics["width_p90"] <= 2.2
+
+def test_a_longer_time_step_is_cut_into_stable_steps(scenes):
+    """With the anchors at 3, time_step 0.6 left 23 % of the nodes jumping by
+    the whole max_step every step (the square's crookedness 0.28 px); the step
+    is now cut where dt^2 (8k + anchor) reaches 4 - 2 mu dt, and the default
+    (0.25 * 11 = 2.75 < 3) is one step as before."""
+    import quality
+    from pixmig_cl import stages
+
+    assert stages.stable_substeps(1.0 + 3.0 / 8, 0.5, 1.0) == 1
+    assert stages.stable_substeps(1.0 + 3.0 / 8, 0.6, 1.0) == 2
+    s = scenes[("square", 8)]
+    for time_step in (0.6, 0.8):
+        settled = pixmig_cl.migrate_lattice(s.input, 8, time_step=time_step)
+        later = pixmig_cl.migrate_lattice(s.input, 8, time_step=time_step, iterations=51)
+        assert np.abs(later - settled).max() < 0.05
+        result = pixmig_cl.upsample(s.input, 8, time_step=time_step).astype(np.float64)
+        assert max(quality.square_extra(result, s)["crooked"]) <= 0.2

@@ -202,3 +202,21 @@ def test_quality_scenes_can_be_quantised_like_the_photos(capsys):
     # Nearest-neighbour blocks, read as 0-1 either way: PSNRs within 0.1 dB.
     psnr = [float(t.split("peer")[1].split()[1]) for t in tables[1:]]
     assert 30 < psnr[0] < 40 and abs(psnr[0] - psnr[1]) < 0.1, psnr
+
+
+def test_per_normal_width_counts_a_missing_crossing_as_the_widest():
+    # The median was NaN when one normal of 1024 had no crossing, and the 90th
+    # percentile NaN (inf * 0 in the interpolation) past 10 % of them.
+    import _scenes as sc
+
+    scene = sc.disk_scene(32, 8)
+    faint = scene.truth.astype(np.float64).copy()
+    cy, cx = scene.geometry["centre"]
+    y, x = np.mgrid[0:scene.size, 0:scene.size] + 0.5
+    angle = np.arctan2(y - cy, x - cx)
+    # 15 % of the circle at 85 % contrast: those normals never reach 90 %.
+    wedge = (angle > 0) & (angle < 0.3 * np.pi)
+    faint[wedge] = sc.BACKGROUND + 0.85 * (faint[wedge] - sc.BACKGROUND)
+    metrics = sc.disk_metrics(faint, scene)
+    assert np.isfinite(metrics["width_median"]) and metrics["width_median"] < 1.6
+    assert metrics["width_p90"] == np.inf

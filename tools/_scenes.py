@@ -542,12 +542,13 @@ def disk_metrics(image, scene: Scene) -> dict:
         radial = radial[np.abs(radial) < 4 * scale]       # the disk's own contour
         if radial.size:
             contour_rms = float(np.sqrt(np.mean(radial ** 2)))
+    # A missing crossing is an edge that never reaches 10 or 90 % within 4 U:
+    # the widest of all, for the median as for the 90th percentile ("higher":
+    # a sample, not an interpolation, which inf would make NaN).
     widths = normal_widths(image, (cy, cx), radius, 4 * scale)
-    finite = widths[np.isfinite(widths)]
-    missing = widths.size - finite.size
-    median = float(np.median(finite)) if finite.size and not missing else float("nan")
-    # A missing crossing is an edge that never reaches 10 or 90 %: the widest.
-    p90 = float(np.percentile(np.where(np.isfinite(widths), widths, np.inf), 90))
+    widths = np.where(np.isfinite(widths), widths, np.inf)
+    median = float(np.percentile(widths, 50, method="higher"))
+    p90 = float(np.percentile(widths, 90, method="higher"))
     return dict(width=r90 - r10, displacement=r50 - radius, contour_rms=contour_rms,
                 width_median=median, width_p90=p90)
 
