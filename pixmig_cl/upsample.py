@@ -67,7 +67,8 @@ class MigrateParams:
     fidelity_scale: int = 2
     fidelity_gain: float = 1.0
     # Sub-pixel edge placement (issue 6, kernels/subpixel.cl): the ends of every
-    # elected spring are pulled, with stiffness `anchor`, onto the edge line
+    # elected spring are pulled, with stiffness `anchor` (times U / 8 above 8x:
+    # the springs' forces grow with U, the pull's distance does not), onto the edge line
     # through the crossing its input pixels' fractions imply, `anchor_gap` output
     # px either side.  0 = off.  Needs the election (edge_floor or edge_peak > 0).
     anchor: float = 3.0
@@ -415,6 +416,18 @@ def _relax_settings(params: MigrateParams, scale: int) -> dict:
                 angular_along_gradient=params.angular_along_gradient)
 
 
+def anchor_at(anchor: float, scale: int) -> float:
+    """The anchors' stiffness at `scale`: `anchor` up to 8x, anchor * U / 8 above.
+
+    A lattice's spring forces grow with U (their lengths do), while an
+    anchor pulls over a sub-pixel distance, so a fixed stiffness lost hold at
+    the largest factors: at 32x the 20-degree square's displacement was 0.60
+    px with 3, 0.27 with 12 (docs/DESIGN.md).  The relaxation cuts its steps
+    to stay stable (`stages.stable_substeps`): two at 16x and 32x.
+    """
+    return anchor * max(1.0, scale / 8.0)
+
+
 def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, progress):
     gradient = stages.sobel_gradient(rt, colour_buf, rows, cols, channels)
     springs = stages.spring_strength(rt, gradient, rows, cols, params.spring_magnitude)
@@ -422,10 +435,10 @@ def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, prog
         stages.elect_springs(rt, colour_buf, springs, rows, cols, channels,
                              params.edge_floor, params.edge_peak, params.edge_reach)
     stages.assign_springs(rt, springs, rows, cols, _spring_table(params, scale))
-    anchor = None
-    if params.anchor > 0 and springs.elected_h is not None:
+    anchor, anchor_stiffness = None, anchor_at(params.anchor, scale)
+    if anchor_stiffness > 0 and springs.elected_h is not None:
         anchor = stages.edge_anchors(rt, colour_buf, springs, rows, cols, channels, scale,
-                                     params.anchor_gap, params.anchor,
+                                     params.anchor_gap, anchor_stiffness,
                                      max(params.edge_floor, 1e-6))
     pull = None
     if params.home_pull > 0:
@@ -434,7 +447,7 @@ def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, prog
                                 params.free_coherence_low, params.free_coherence_high)
     # The stiffest springs' nodes are damped by `damping`; an anchor pulls on one axis.
     substeps = stages.stable_substeps(max(params.stiffness, params.stiffness_weak)
-                                      + (params.anchor / 8.0 if anchor is not None else 0.0),
+                                      + (anchor_stiffness / 8.0 if anchor is not None else 0.0),
                                       params.time_step, max(params.damping, params.damping_weak))
     position = stages.relax(rt, springs, rows, cols, _relax_settings(params, scale),
                             params.iterations, progress=progress, anchor=anchor, home_pull=pull,

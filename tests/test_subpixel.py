@@ -257,13 +257,14 @@ def test_disk_edge_width_at_8x_on_the_issues_scale(scenes):
 
 def test_disk_edge_width_at_16x(scenes):
     """Median 10-90 % width over the disk's normals at most 1.8 px at 16x:
-    measured 1.51 (2.09 with the anchor at 1 and the back-projection's
+    measured 1.27 (2.09 with the anchor at 1 and the back-projection's
     estimate at scale 2; ARNet-HDN 1.84)."""
     import _scenes as sc
 
     s = scenes[("disk", 16)]
     metrics = sc.disk_metrics(pixmig_cl.upsample(s.input, 16).astype(np.float64), s)
-    assert metrics["width_median"] <= 1.8 and metrics["width_p90"] <= 2.2
+    assert metrics["width_median"] <= 1.4 and metrics["width_p90"] <= 1.9
+
 
 def test_a_longer_time_step_is_cut_into_stable_steps(scenes):
     """With the anchors at 3, time_step 0.6 left 23 % of the nodes jumping by
@@ -282,3 +283,17 @@ def test_a_longer_time_step_is_cut_into_stable_steps(scenes):
         assert np.abs(later - settled).max() < 0.05
         result = pixmig_cl.upsample(s.input, 8, time_step=time_step).astype(np.float64)
         assert max(quality.square_extra(result, s)["crooked"]) <= 0.2
+
+
+def test_the_anchors_hold_at_32x():
+    """The anchors' stiffness grows with U above 8x (`upsample.anchor_at`): at
+    a fixed 3 the 20-degree square's 50 % contour lay 0.60 px from its sides
+    at 32x and was as crooked; now 0.27 / 0.26 px."""
+    import _scenes as sc
+    import quality
+    from pixmig_cl.upsample import anchor_at
+
+    assert anchor_at(3.0, 2) == anchor_at(3.0, 8) == 3.0 and anchor_at(3.0, 32) == 12.0
+    s = sc.square_scene(32, 32)
+    metrics = quality.square_extra(pixmig_cl.upsample(s.input, 32).astype(np.float64), s)
+    assert metrics["disp_rms"] <= 0.3 and max(metrics["crooked"]) <= 0.3
