@@ -220,3 +220,15 @@ def test_per_normal_width_counts_a_missing_crossing_as_the_widest():
     metrics = sc.disk_metrics(faint, scene)
     assert np.isfinite(metrics["width_median"]) and metrics["width_median"] < 1.6
     assert metrics["width_p90"] == np.inf
+
+
+def test_gradient_where_reads_the_gap_at_the_originals_strongest_pixels(monkeypatch, capsys):
+    import _scenes as sc
+    import gradient_where
+
+    monkeypatch.setattr(sc, "PHOTOS", ("coffee",))
+    gradient_where.main(["--scale", "8"])
+    row = capsys.readouterr().out.splitlines()[1].split()
+    assert row[:2] == ["coffee", "migrate"]
+    original_p99, ours_p99, near = float(row[2]), float(row[3]), float(row[-1])
+    assert 0 < ours_p99 < original_p99 and 0.1 < near < 0.6
