@@ -67,7 +67,7 @@ class MigrateParams:
     fidelity_scale: int = 2
     fidelity_gain: float = 1.0
     # Sub-pixel edge placement (issue 6, kernels/subpixel.cl): the ends of every
-    # elected spring are pulled, with stiffness `anchor` (times U / 8 above 8x:
+    # elected spring are pulled, with stiffness `anchor` at 8x (times U / 8:
     # the springs' forces grow with U, the pull's distance does not), onto the edge line
     # through the crossing its input pixels' fractions imply, `anchor_gap` output
     # px either side.  0 = off.  Needs the election (edge_floor or edge_peak > 0).
@@ -417,15 +417,25 @@ def _relax_settings(params: MigrateParams, scale: int) -> dict:
 
 
 def anchor_at(anchor: float, scale: int) -> float:
-    """The anchors' stiffness at `scale`: `anchor` up to 8x, anchor * U / 8 above.
+    """The anchors' stiffness at `scale`: `anchor` at 8x, in proportion to U.
 
     A lattice's spring forces grow with U (their lengths do), while an
-    anchor pulls over a sub-pixel distance, so a fixed stiffness lost hold at
-    the largest factors: at 32x the 20-degree square's displacement was 0.60
-    px with 3, 0.27 with 12 (docs/DESIGN.md).  The relaxation cuts its steps
-    to stay stable (`stages.stable_substeps`): two at 16x and 32x.
+    anchor pulls over a sub-pixel distance: a fixed stiffness lost hold at
+    the largest factors (at 32x the 20-degree square's displacement was 0.60
+    px with 3, 0.27 with 12) and held too hard at the smallest (2x: 0.19
+    against 0.17 px with 0.75; docs/DESIGN.md).  The relaxation cuts its
+    steps to stay stable (`stages.stable_substeps`): two at 16x and 32x.
     """
-    return anchor * max(1.0, scale / 8.0)
+    return anchor * scale / 8.0
+
+
+def relax_substeps(params: MigrateParams, anchor_stiffness: float) -> int:
+    """Steps each relaxation step is cut into (`stages.stable_substeps`): the
+    stiffest springs' nodes are damped by `damping`, and an anchor pulls on
+    one axis (k = anchor / 8)."""
+    return stages.stable_substeps(max(params.stiffness, params.stiffness_weak)
+                                  + anchor_stiffness / 8.0, params.time_step,
+                                  max(params.damping, params.damping_weak))
 
 
 def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, progress):
@@ -445,10 +455,7 @@ def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, prog
         pull = stages.home_pull(rt, colour_buf, rows, cols, channels, params.home_pull,
                                 params.free_radius, params.free_contrast,
                                 params.free_coherence_low, params.free_coherence_high)
-    # The stiffest springs' nodes are damped by `damping`; an anchor pulls on one axis.
-    substeps = stages.stable_substeps(max(params.stiffness, params.stiffness_weak)
-                                      + (anchor_stiffness / 8.0 if anchor is not None else 0.0),
-                                      params.time_step, max(params.damping, params.damping_weak))
+    substeps = relax_substeps(params, anchor_stiffness if anchor is not None else 0.0)
     position = stages.relax(rt, springs, rows, cols, _relax_settings(params, scale),
                             params.iterations, progress=progress, anchor=anchor, home_pull=pull,
                             substeps=substeps)

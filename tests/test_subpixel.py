@@ -286,14 +286,25 @@ def test_a_longer_time_step_is_cut_into_stable_steps(scenes):
 
 
 def test_the_anchors_hold_at_32x():
-    """The anchors' stiffness grows with U above 8x (`upsample.anchor_at`): at
-    a fixed 3 the 20-degree square's 50 % contour lay 0.60 px from its sides
-    at 32x and was as crooked; now 0.27 / 0.26 px."""
+    """The anchors' stiffness grows with U (`upsample.anchor_at`): at a fixed
+    3 the 20-degree square's 50 % contour lay 0.60 px from its sides at 32x
+    and was as crooked; now 0.27 / 0.26 px."""
     import _scenes as sc
     import quality
     from pixmig_cl.upsample import anchor_at
 
-    assert anchor_at(3.0, 2) == anchor_at(3.0, 8) == 3.0 and anchor_at(3.0, 32) == 12.0
+    assert (anchor_at(3.0, 2), anchor_at(3.0, 8), anchor_at(3.0, 32)) == (0.75, 3.0, 12.0)
     s = sc.square_scene(32, 32)
     metrics = quality.square_extra(pixmig_cl.upsample(s.input, 32).astype(np.float64), s)
     assert metrics["disp_rms"] <= 0.3 and max(metrics["crooked"]) <= 0.3
+
+
+def test_the_anchors_do_not_hold_too_hard_at_2x():
+    """At 2x a stiffness of 3 bent the square's sides towards the pixel grid
+    (0.19 / 0.20 px); in proportion to U it is 0.75 there (0.17 / 0.18 px)."""
+    import _scenes as sc
+    import quality
+
+    s = sc.square_scene(64, 2)
+    metrics = quality.square_extra(pixmig_cl.upsample(s.input, 2).astype(np.float64), s)
+    assert metrics["disp_rms"] <= 0.18 and max(metrics["crooked"]) <= 0.185

@@ -13,9 +13,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tools"))
 import bench  # noqa: E402
 
 
-def test_bench_stage_pipeline_equals_upsample(rng):
+@pytest.mark.parametrize("scale", [2, 16])  # 16x: the anchor at 6, the steps cut in two
+def test_bench_stage_pipeline_equals_upsample(rng, scale):
     image = rng.integers(0, 256, (12, 10, 3), dtype=np.uint8)
-    table, identical = bench.stage_times(pixmig_cl, image, 2, None, 2)
+    table, identical = bench.stage_times(pixmig_cl, image, scale, None, 2)
     assert identical
     names = [name for name, _ in table]
     assert any(name.startswith("relax") for name in names) and "download" in names

@@ -114,19 +114,20 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
                  channels, params.edge_floor, params.edge_peak, params.edge_reach)
         step("rank + assign springs", stages.assign_springs, rt, springs, rows, cols,
              api._spring_table(params, scale))
-        anchor = None
-        if params.anchor > 0 and springs.elected_h is not None:
+        anchor, anchor_stiffness = None, api.anchor_at(params.anchor, scale)
+        if anchor_stiffness > 0 and springs.elected_h is not None:
             anchor = step("sub-pixel anchors", stages.edge_anchors, rt, colour_buf, springs,
-                          rows, cols, channels, scale, params.anchor_gap, params.anchor,
+                          rows, cols, channels, scale, params.anchor_gap, anchor_stiffness,
                           max(params.edge_floor, 1e-6))
         pull = None
         if params.home_pull > 0:
             pull = step("home pull", stages.home_pull, rt, colour_buf, rows, cols, channels,
                         params.home_pull, params.free_radius, params.free_contrast,
                         params.free_coherence_low, params.free_coherence_high)
-        position = step(f"relax ({params.iterations} steps)", stages.relax, rt, springs, rows,
-                        cols, api._relax_settings(params, scale), params.iterations, None,
-                        None, anchor, pull)
+        substeps = api.relax_substeps(params, anchor_stiffness if anchor is not None else 0.0)
+        position = step(f"relax ({params.iterations} steps x {substeps})", stages.relax, rt,
+                        springs, rows, cols, api._relax_settings(params, scale),
+                        params.iterations, None, None, anchor, pull, substeps)
         if params.fidelity > 0:
             step(f"fidelity feedback ({params.fidelity} rounds)", stages.fidelity_colours, rt,
                  colour_buf, position, rows, cols, channels, scale, params.fidelity,
