@@ -21,7 +21,7 @@ STYLES = ("none", "watercolor", "watercolor-full")
 
 #: Beyond it the stable steps (`_substeps`) would take too long: 100 needs 7 a step.
 MAX_STRENGTH = 100.0
-MAX_SUBSTEPS = 16
+MAX_SUBSTEPS = stages.MAX_SUBSTEPS
 MAX_UNBUCKLE = 64  # rounds of the unbuckling filter
 
 
@@ -369,7 +369,7 @@ def warp_on_device(rt, colour_buf, colour: np.ndarray, labels: np.ndarray, seed,
 
 
 def _substeps(max_stiffness: float, time_step: float, damping: float) -> int:
-    """`stages.stable_substeps` for the region springs, at most MAX_SUBSTEPS.
+    """`stages.stable_substeps` for the region springs (at most MAX_SUBSTEPS).
 
     With the limit taken as dt sqrt(4k) < 2, the warp ran unstable from
     gamma 2.1 to 3.6 (what the thesis recommends, 3 or 4): chelsea (100 x 150,
@@ -377,7 +377,7 @@ def _substeps(max_stiffness: float, time_step: float, damping: float) -> int:
     2.5 (2.49 and 2.73 converged).  1 at the default gamma 2 (k at most 1.8:
     3.6 < 3.7), where nothing changes.
     """
-    return min(stages.stable_substeps(max_stiffness, time_step, damping), MAX_SUBSTEPS)
+    return stages.stable_substeps(max_stiffness, time_step, damping)
 
 
 def _check_labels(labels, rows: int, cols: int) -> np.ndarray:
