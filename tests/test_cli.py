@@ -1531,6 +1531,7 @@ def test_an_ignored_sigint_stays_ignored(tmp_path):
     time.sleep(1.0)
     assert proc.poll() is None, "finished before the signal: make the job longer"
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    # The whole job must finish: a generous limit, as a loaded 2-core runner can take minutes.
+    _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert read_image(tmp_path / "out.png").shape == (1024, 1024, 3)
