@@ -9,10 +9,9 @@ import io
 import logging
 import os
 import re
-import signal
+import secrets
 import stat
 import struct
-import tempfile
 import threading
 import warnings
 import zlib
@@ -166,6 +165,12 @@ def image_format(path) -> str:
 _SIGNATURES = ((b"\x89PNG\r\n\x1a\n", "PNG"), (b"\xff\xd8\xff", "JPEG"), (b"II*\x00", "TIFF"),
                (b"MM\x00*", "TIFF"), (b"II+\x00", "TIFF"), (b"MM\x00+", "TIFF"),
                (b"BM", "BMP"))
+#: Formats pixmig does not read, named when a file holds one under another name.
+_OTHER_SIGNATURES = ((b"GIF87a", "a GIF image"), (b"GIF89a", "a GIF image"),
+                     (b"8BPS", "a Photoshop document"), (b"%PDF", "a PDF document"),
+                     (b"\x00\x00\x00\x0cjP  ", "a JPEG 2000 image"),
+                     (b"\xff\x4f\xff\x51", "a JPEG 2000 image"))
+_HEIF_BRANDS = (b"heic", b"heix", b"mif1", b"msf1", b"avif")
 #: The Pillow decoders pixmig lets run (no EPS, no Ghostscript, no fonts...).
 _PILLOW_FORMATS = ("PNG", "JPEG", "BMP", "DIB", "WEBP", "TIFF")  # JPEG covers MPO
 _HOW_TO_FIX_FLOATS = ("replace them with finite values first, e.g. numpy.nan_to_num(image, "
@@ -192,8 +197,15 @@ def _reason(error: Exception, fmt: str) -> str:
 def _sniff(path: Path) -> str:
     """The file's real format from its first bytes, after checking it can be read at all."""
     if not path.exists():
-        raise ImageFileError(f"{path}: no such file" if not path.is_symlink()
-                             else f"{path}: broken symbolic link")
+        if not path.is_symlink():
+            raise ImageFileError(f"{path}: no such file")
+        try:
+            os.stat(path)
+        except OSError as error:
+            if error.errno == errno.ELOOP:
+                raise ImageFileError(f"{path}: is a link that loops (it leads back to "
+                                     f"itself); give the file it should point to") from None
+        raise ImageFileError(f"{path}: broken symbolic link")
     if path.is_dir():
         raise ImageFileError(f"{path}: is a folder, not an image file")
     if not path.is_file():
@@ -213,6 +225,12 @@ def _sniff(path: Path) -> str:
             return fmt
     if head[:4] == b"RIFF" and head[8:12] == b"WEBP":
         return "WebP"
+    other = next((name for signature, name in _OTHER_SIGNATURES if head.startswith(signature)),
+                 "a HEIF or AVIF image" if head[4:8] == b"ftyp" and head[8:12] in _HEIF_BRANDS
+                 else None)
+    if other:
+        raise ImageFileError(f"{path}: holds {other}, whatever its name says, and pixmig "
+                             f"does not read those; convert it to PNG or TIFF first")
     shown = head[:8].decode("latin-1")
     shown = shown if shown.isprintable() else head[:8].hex(" ")
     raise ImageFileError(f"{path}: cannot read image (not an image file: its content is not "
@@ -1207,46 +1225,52 @@ def _atomic_write(path: Path, write) -> Path:
     does: its target is replaced and the link stays.
     """
     path = _written_path(path)
-    # A stop between creating the file and registering it would leave it behind.
-    blocked = threading.current_thread() is threading.main_thread() \
-        and hasattr(signal, "pthread_sigmask")
-    if blocked:
-        previous = signal.pthread_sigmask(signal.SIG_BLOCK, _STOPS)
+    prefix = _temporary_prefix(path)
+    temp_name = None
     try:
-        fd, temp_name = tempfile.mkstemp(prefix=_temporary_prefix(path), suffix=path.suffix,
-                                         dir=path.parent)
-        _WRITING.add(temp_name)
-    except OSError as error:
-        raise _write_error(path, error) from None
-    finally:
-        if blocked:
-            signal.pthread_sigmask(signal.SIG_SETMASK, previous)
-    try:
-        os.close(fd)
+        while temp_name is None:
+            # Registered before it exists, so that a stop at any moment finds it:
+            # masking this thread's signals would not hold them off, as they may
+            # reach another thread (OpenBLAS's, PoCL's) and run here anyway.
+            temp_name = str(path.parent / f"{prefix}{secrets.token_hex(_RANDOM_PART // 2)}"
+                                          f"{path.suffix}")
+            _WRITING.add(temp_name)
+            try:
+                os.close(_create_exclusive(temp_name))
+            except FileExistsError:  # another's file: not ours to remove
+                _WRITING.discard(temp_name)
+                temp_name = None
         with open(temp_name, "wb") as handle:  # named: tifffile asks for the name
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
-        # mkstemp creates the file 0600: give it the replaced file's mode, as cp
-        # keeps it (a private 0600 result stays private), else a plain open()'s.
+        # The file was made 0600: give it the replaced file's mode, as cp keeps
+        # it (a private 0600 result stays private), else a plain open()'s.
         os.chmod(temp_name, _kept_mode(path))
         os.replace(temp_name, path)
     except BaseException as error:
-        try:
-            os.unlink(temp_name)
-        except OSError:
-            pass
+        if temp_name is not None:
+            try:
+                os.unlink(temp_name)
+            except OSError:
+                pass
         if isinstance(error, OSError) and not isinstance(error, ImageFileError):
             raise _write_error(path, error) from None
         raise
     finally:
-        _WRITING.discard(temp_name)
+        if temp_name is not None:
+            _WRITING.discard(temp_name)
     return path
+
+
+def _create_exclusive(name: str) -> int:
+    """A new file `name`, private (0600), as a descriptor; FileExistsError if it exists."""
+    return os.open(name, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0),
+                   0o600)
 
 
 #: The temporary files `_atomic_write` is writing now, for `remove_unfinished`.
 _WRITING: set[str] = set()
-_STOPS = {signal.SIGINT, signal.SIGTERM}
 
 
 def remove_unfinished() -> None:
@@ -1271,7 +1295,7 @@ def _kept_mode(path: Path) -> int:
 
 
 _NAME_MAX = 255  # bytes in a file name on the common file systems
-_RANDOM_PART = 8  # characters mkstemp puts between the prefix and the suffix
+_RANDOM_PART = 8  # characters between a temporary name's prefix and its suffix
 
 
 def _name_bytes(name: str) -> int:
@@ -1718,14 +1742,21 @@ def check_output_path(path) -> Path:
     if not parent.is_dir():
         what = "is a file, not a folder" if parent.exists() else "does not exist"
         raise ImageFileError(f"{path}: {parent} {what}")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        try:
-            read_only = bool(os.statvfs(parent).f_flag & os.ST_RDONLY)
-        except (OSError, AttributeError):
-            read_only = False
-        why = "a read-only file system" if read_only else "permission denied"
+    why = folder_write_problem(parent)
+    if why:
         raise ImageFileError(f"{path}: cannot write in folder {parent} ({why})")
     return path
+
+
+def folder_write_problem(folder) -> str | None:
+    """Why no file can be made in the existing `folder`, or None if one can."""
+    if os.access(folder, os.W_OK | os.X_OK):
+        return None
+    try:
+        read_only = bool(os.statvfs(folder).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):
+        read_only = False
+    return "a read-only file system" if read_only else "permission denied"
 
 
 def _written_path(path: Path) -> Path:

@@ -147,7 +147,7 @@ def test_truncated_16bit_colour_png(work, capsys, rng):
 
 @pytest.mark.parametrize("content, needle", [
     (b"hello, I am a text file\n", "not an image file"),
-    (b"GIF89a\x01\x00\x01\x00", "not an image file"),
+    (b"GIF89a\x01\x00\x01\x00", "holds a GIF image"),
     (b"%!PS-Adobe-3.0 EPSF-3.0\n", "not an image file"),  # never handed to Ghostscript
     (b"", "empty file"),
     (b"\x89PNG\r\n\x1a\n", "cannot read image"),
@@ -372,13 +372,14 @@ def test_output_folder_not_writable(work, capsys, monkeypatch):
 
 
 def test_permission_denied_while_writing_is_one_line(work, capsys, monkeypatch):
-    """The folder turns read-only between the check and the write (mkstemp fails)."""
+    """The folder turns read-only between the check and the write (the temporary
+    file cannot be made)."""
     folder, path, _ = work
 
     def refused(*args, **kwargs):
         raise PermissionError(errno.EACCES, "Permission denied", str(folder))
 
-    monkeypatch.setattr(imagefile.tempfile, "mkstemp", refused)
+    monkeypatch.setattr(imagefile, "_create_exclusive", refused)
     check_refused(folder, ["upsample", path, folder / "o.png", "-s", "2", "-m", "nearest"],
                   capsys, "o.png: cannot write (Permission denied); nothing was written")
 

@@ -282,19 +282,24 @@ def test_a_stop_inside_a_program_build_unwinds(monkeypatch):
 
 def test_a_stop_right_after_the_temporary_file_is_made_leaves_nothing(tmp_path,
                                                                      monkeypatch):
-    """A signal as mkstemp returns waited until the file was registered, so the
-    stop handler finds it and removes it (it was left behind)."""
+    """A signal the moment the temporary file exists: it is registered already, so
+    the stop handler finds it and removes it.  (Masking the signals in this
+    thread did not hold them off: they reached OpenBLAS's thread instead.)"""
     import os
     import signal
+    import threading
 
     from pixmig_cl import imagefile
 
-    real = imagefile.tempfile.mkstemp
+    real = imagefile._create_exclusive
     seen = []
 
-    def mkstemp(*args, **kwargs):
-        made = real(*args, **kwargs)
-        os.kill(os.getpid(), signal.SIGINT)     # delivered once it is unblocked
+    def create(name):
+        made = real(name)
+        # From another thread, as the kernel delivers to any thread that takes it.
+        sender = threading.Thread(target=os.kill, args=(os.getpid(), signal.SIGINT))
+        sender.start()
+        sender.join()
         return made
 
     def handler(signum, frame):
@@ -302,7 +307,7 @@ def test_a_stop_right_after_the_temporary_file_is_made_leaves_nothing(tmp_path,
         imagefile.remove_unfinished()
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(imagefile.tempfile, "mkstemp", mkstemp)
+    monkeypatch.setattr(imagefile, "_create_exclusive", create)
     previous = signal.signal(signal.SIGINT, handler)
     try:
         with pytest.raises(KeyboardInterrupt):
@@ -311,3 +316,18 @@ def test_a_stop_right_after_the_temporary_file_is_made_leaves_nothing(tmp_path,
         signal.signal(signal.SIGINT, previous)
     assert len(seen) == 1 and len(seen[0]) == 1
     assert list(tmp_path.iterdir()) == []
+    assert imagefile._WRITING == set()
+
+
+def test_a_temporary_name_taken_by_another_file_is_left_alone(tmp_path, monkeypatch):
+    """A name collision (another writer's temporary file): that file stays, and the
+    write takes another name."""
+    from pixmig_cl import imagefile
+
+    taken = tmp_path / ".out.00000000.png"
+    taken.write_bytes(b"someone else's")
+    names = iter(["00000000", "11111111"])
+    monkeypatch.setattr(imagefile.secrets, "token_hex", lambda n: next(names))
+    imagefile.write_image(tmp_path / "out.png", np.zeros((4, 4), np.uint8))
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.00000000.png", "out.png"]
+    assert taken.read_bytes() == b"someone else's"
