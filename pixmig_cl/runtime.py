@@ -152,14 +152,34 @@ def _device_kind(device) -> str:
     return "OTHER"
 
 
-def _all_devices():
+def _platforms():
     cl = _cl()
     try:
-        platforms = cl.get_platforms()
+        return cl.get_platforms()
     except cl.Error:  # the ICD loader reports "no platform" as an error
-        platforms = []
+        return []
+
+
+def no_device_message() -> str:
+    """Why `list_devices` is empty, and what to do: no platform, or platforms
+    with no device (a driver's settings, such as PoCL's POCL_DEVICES)."""
+    names = [platform.name.strip() for platform in _platforms()]
+    if not names:
+        return INSTALL_HINT
+    which = (f"the OpenCL platform {names[0]} offers" if len(names) == 1
+             else f"the OpenCL platforms {', '.join(names)} offer")
+    setting = os.environ.get("POCL_DEVICES")
+    hint = (f"POCL_DEVICES={setting!r} in the environment may rule its devices out "
+            "(unset it, or name a kind such as cpu)" if setting is not None
+            else "check " + ("its driver's" if len(names) == 1 else "their drivers'")
+            + " installation and settings")
+    return f"{which} no device: {hint}"
+
+
+def _all_devices():
+    cl = _cl()
     found = []
-    for platform in platforms:
+    for platform in _platforms():
         try:
             devices = platform.get_devices()
         except cl.Error:
@@ -257,7 +277,7 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
     spec = check_device_spec(spec)
     entries = list_devices()
     if not entries:
-        raise OpenCLUnavailable(INSTALL_HINT)
+        raise OpenCLUnavailable(no_device_message())
     for origin, candidate in (("device ", spec),
                               ("PIXMIG_DEVICE=", os.environ.get("PIXMIG_DEVICE"))):
         if candidate and candidate.strip():  # an empty or blank variable counts as unset
@@ -299,6 +319,9 @@ def _match_pyopencl_ctx(spec: str, entries: list[DeviceEntry],
                                     f"available: {', '.join(platforms)}")
         platform = matching[0]
     on_platform = [e for e in entries if e.platform == platform]
+    if ":" in device_spec:
+        raise DeviceNotFound(f"{origin}{spec!r} has too many fields: the form is "
+                             "platform:device, e.g. 0:0 (`pixmig devices` lists them)")
     if not device_spec:
         return on_platform[0]
     if device_spec.isdigit():

@@ -53,9 +53,29 @@ def test_precedence_option_env_pyopencl_ctx(monkeypatch):
 
 def test_no_platform_says_what_to_install(monkeypatch):
     monkeypatch.setattr(runtime, "list_devices", lambda: [])
+    monkeypatch.setattr(runtime, "_platforms", lambda: [])
     with pytest.raises(runtime.OpenCLUnavailable) as info:
         runtime.choose_device()
     assert 'pip install "pixmig-cl[pocl]"' in str(info.value)
+
+
+def test_a_platform_without_devices_is_not_told_to_install_one(monkeypatch):
+    """PoCL with POCL_DEVICES=nonexist: a platform is there, its devices are not."""
+    monkeypatch.setattr(runtime, "list_devices", lambda: [])
+    monkeypatch.setattr(runtime, "_platforms",
+                        lambda: [SimpleNamespace(name="Portable Computing Language ")])
+    monkeypatch.setenv("POCL_DEVICES", "nonexist")
+    with pytest.raises(runtime.OpenCLUnavailable) as info:
+        runtime.choose_device()
+    assert str(info.value) == (
+        "the OpenCL platform Portable Computing Language offers no device: "
+        "POCL_DEVICES='nonexist' in the environment may rule its devices out "
+        "(unset it, or name a kind such as cpu)")
+    monkeypatch.delenv("POCL_DEVICES")
+    monkeypatch.setattr(runtime, "_platforms",
+                        lambda: [SimpleNamespace(name="A"), SimpleNamespace(name="B")])
+    assert runtime.no_device_message() == ("the OpenCL platforms A, B offer no device: check "
+                                           "their drivers' installation and settings")
 
 
 def test_nvidia_icd_registered_in_private_folder(monkeypatch, tmp_path):
@@ -193,6 +213,11 @@ def test_platform_device_spec_and_mismatch_kind(monkeypatch):
     monkeypatch.delenv("PIXMIG_DEVICE", raising=False)
     with pytest.raises(runtime.DeviceNotFound, match="PYOPENCL_CTX='9'"):
         runtime.choose_device()
+    # Three fields: said so, not "no device matches '0:0'", which one does.
+    monkeypatch.setenv("PYOPENCL_CTX", "0:0:0")
+    with pytest.raises(runtime.DeviceNotFound) as info:
+        runtime.choose_device()
+    assert str(info.value).startswith("PYOPENCL_CTX='0:0:0' has too many fields")
 
 
 def test_device_is_chosen_afresh_on_every_call(monkeypatch):
@@ -530,3 +555,14 @@ def test_host_memory_the_device_writes_is_held_until_finish(rt):
     rt.finish()
     gc.collect()
     assert watch() is None      # the queue is done: released
+
+
+def test_a_platform_whose_device_query_fails_offers_none(monkeypatch):
+    import pyopencl as cl
+
+    def refuse():
+        raise cl.Error("clGetDeviceIDs failed: DEVICE_NOT_FOUND")
+
+    monkeypatch.setattr(runtime, "_platforms",
+                        lambda: [SimpleNamespace(name="Broken", get_devices=refuse)])
+    assert runtime.list_devices() == []
