@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import _Terminated
 from .compare import as_rgb8 as _as_rgb8, contact_sheet  # one sheet maker
 from .progress import say
 
@@ -213,13 +214,54 @@ def _lattice_options(args) -> dict:
 
 def _add_output_options(parser):
     """How the output file is encoded: every command that writes one takes these."""
-    parser.add_argument("--png-compression", type=_compression, default=3, metavar="0-9",
+    parser.add_argument("--png-compression", type=_compression, metavar="0-9",
                         help="zlib level of PNG outputs (default 3: fast, near level 6's "
                              "size)")
-    parser.add_argument("--jpeg-quality", type=_quality, default=95, metavar="1-100",
+    parser.add_argument("--jpeg-quality", type=_quality, metavar="1-100",
                         help="quality of JPEG and WebP outputs (default 95)")
     parser.add_argument("--webp-lossless", action="store_true",
                         help="write WebP outputs lossless (default: lossy at --jpeg-quality)")
+
+
+#: Each encoding option, its default, and the output formats it acts on.
+_ENCODING_OPTIONS = {"png_compression": (3, ("PNG",)), "jpeg_quality": (95, ("JPEG", "WebP")),
+                     "webp_lossless": (False, ("WebP",))}
+
+
+def _settle_encoding_options(args):
+    """Note which encoding options were given (`args.encoding_given`), then fill
+    in the defaults of the others."""
+    args.encoding_given = [name for name in _ENCODING_OPTIONS
+                           if getattr(args, name, None) not in (None, False)]
+    for name, (default, _) in _ENCODING_OPTIONS.items():
+        if getattr(args, name, None) is None and hasattr(args, name):
+            setattr(args, name, default)
+
+
+def _check_encoding_options(args, outputs, batch: bool = False):
+    """Refuse an encoding option that no output's format uses (it would do nothing)."""
+    from .imagefile import ImageFileError, image_format
+
+    formats = set()
+    for output in outputs:
+        try:
+            formats.add(image_format(output))
+        except ImageFileError:  # an unknown type has its own error
+            pass
+    for name in getattr(args, "encoding_given", ()):
+        wanted = _ENCODING_OPTIONS[name][1]
+        lossless = name == "jpeg_quality" and args.webp_lossless
+        if lossless:
+            wanted = ("JPEG",)  # a lossless WebP has no quality
+        if formats and not formats & set(wanted):
+            option = "--" + name.replace("_", "-")
+            if lossless and formats == {"WebP"}:
+                raise UsageError("--jpeg-quality does nothing with --webp-lossless (a lossless "
+                                 "WebP has no quality): drop one of them")
+            where = ("this batch writes none" if batch
+                     else f"{outputs[0]} is a {sorted(formats)[0]}")
+            raise UsageError(f"{option} applies to {' and '.join(wanted)} outputs, and "
+                             f"{where}: drop it")
 
 
 def _add_device(parser):
@@ -507,9 +549,10 @@ def _read_input(input_path, output_path, depth=None):
     return image
 
 
-def _check_paths(input_path, output_path, textures=None):
+def _check_paths(input_path, output_path, textures=None, args=None):
     """Refuse, before any work, an output that would replace the input, or one of
-    the texture files (`textures`, a --textures/--enrich list) the command reads."""
+    the texture files (`textures`, a --textures/--enrich list) the command reads;
+    with the command's `args`, an encoding option the output's format ignores."""
     from .imagefile import check_output_path, image_format, same_file
 
     if not Path(input_path).exists() and not Path(input_path).is_symlink():  # before the output
@@ -532,6 +575,8 @@ def _check_paths(input_path, output_path, textures=None):
             raise UsageError(f"{output_path}: output would overwrite the texture {texture}; "
                              f"choose another name")
     check_output_path(output_path)  # a name that fits, a known type, not a folder, writable
+    if args is not None:
+        _check_encoding_options(args, [output_path])
 
 
 def _check_output_size(input_path, output_path, scale: int, labels=None, columns=None,
@@ -637,7 +682,9 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     from .runtime import with_cpu_fallback
     from .tiling import TiledUpsample
 
-    _check_paths(input_path, output_path, args.textures)
+    # A batch checks its encoding options once, against all its outputs.
+    _check_paths(input_path, output_path, args.textures,
+                 args=args if args.output_dir is None else None)
     _check_output_size(input_path, output_path, args.scale)
     image = _read_input(input_path, output_path, args.depth)
     check_format_holds(output_path, 1 if image.ndim == 2 else image.shape[2])
@@ -698,7 +745,7 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
 
     in_worker = _batch_stopped is not None  # set by `_worker_setup` only
     if in_worker and _batch_stopped.is_set():
-        return None, f"{input_path}: not started: the batch was stopped"
+        return None, NOT_STARTED
     if in_worker:
         _on_stop_signals()  # stoppable while it works: its temporary file is removed
         warnings.showwarning = _show_warning
@@ -727,6 +774,24 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
 #: In a --jobs worker, the parent's "stop" event: files queued to the worker
 #: before the batch was stopped are then skipped (the executor cannot cancel them).
 _batch_stopped = None
+
+#: `_upsample_job`'s error for such a file: the batch's stop line names it.
+NOT_STARTED = "not started: the batch was stopped"
+
+#: While a batch runs: a callable giving its "stopped: ... not done: ..." line,
+#: which `_stop` prints before it ends the process.
+_batch_stop_line = None
+
+
+def _stopped_batch_line(written: int, not_done: list, overwrite: bool) -> str:
+    """'pixmig: stopped: 2 written, 6 not done: a.png, ...' and how to finish them."""
+    shown = ", ".join(map(str, not_done[:20]))
+    if len(not_done) > 20:
+        shown += f" and {len(not_done) - 20} more"
+    again = "" if overwrite or not not_done else (
+        "; the same command again does them (it skips the outputs already there)")
+    return (f"pixmig: stopped: {written} written, {len(not_done)} not done"
+            + (f": {shown}" if not_done else "") + again)
 
 _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
 
@@ -992,11 +1057,17 @@ def _cmd_upsample(args) -> int:
     out_dir = Path(args.output_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: is a file; -o takes the folder the results go to")
+    from .imagefile import folder_write_problem
+
+    why = folder_write_problem(out_dir) if out_dir.is_dir() else None
+    if why:  # one error, not one per file
+        raise UsageError(f"-o {out_dir}: cannot write in this folder ({why})")
     inputs = batch_inputs(args.paths, recursive=args.recursive, skip=out_dir)
     if not inputs:
         raise UsageError(f"no image files in {' '.join(args.paths)}"
                          + ("" if args.recursive else " (-r looks into subfolders)"))
     pairs = batch_outputs(inputs, out_dir)
+    _check_encoding_options(args, [output for _, output in pairs], batch=True)
     _check_output_folder_inside_inputs(args, out_dir, pairs)
     written = skipped = 0
     failed = []
@@ -1017,34 +1088,49 @@ def _cmd_upsample(args) -> int:
                 continue
             todo.append((input_path, output_path))
     files = _Progress("batch", args.quiet or len(todo) < 2, "files")
-    if args.jobs > 1 and len(todo) > 1:
-        done = []
+    done = set()
 
-        def report(input_path, line, error):
-            nonlocal written
-            if error is None:
-                written += 1
-                if not args.quiet:
-                    say(line)
-            else:
-                say(f"pixmig: error: {error}")
-                failed.append(input_path)
-            done.append(input_path)
-            files(len(done), len(todo))
+    def stop_line():
+        return _stopped_batch_line(written, [i for i, _ in todo if i not in done],
+                                   args.overwrite)
 
-        _run_in_workers(args, params, todo, report)
-        order = [input_path for input_path, _ in pairs]
-        failed.sort(key=order.index)
-    else:
-        for done, (input_path, output_path) in enumerate(todo, 1):
-            # One bad file must not stop the batch: report it and go on.
-            line, error = _upsample_job(args, params, input_path, output_path, bars=True)
-            if error is None:
-                written += 1
-            else:
-                say(f"pixmig: error: {error}")
-                failed.append(input_path)
-            files(done, len(todo))
+    global _batch_stop_line
+    _batch_stop_line = stop_line
+    try:
+        if args.jobs > 1 and len(todo) > 1:
+            def report(input_path, line, error):
+                nonlocal written
+                if error == NOT_STARTED:  # named by the stop line
+                    return
+                if error is None:
+                    written += 1
+                    if not args.quiet:
+                        say(line)
+                else:
+                    say(f"pixmig: error: {error}")
+                    failed.append(input_path)
+                done.add(input_path)
+                files(len(done), len(todo))
+
+            _run_in_workers(args, params, todo, report)
+            order = [input_path for input_path, _ in pairs]
+            failed.sort(key=order.index)
+        else:
+            for input_path, output_path in todo:
+                # One bad file must not stop the batch: report it and go on.
+                line, error = _upsample_job(args, params, input_path, output_path, bars=True)
+                if error is None:
+                    written += 1
+                else:
+                    say(f"pixmig: error: {error}")
+                    failed.append(input_path)
+                done.add(input_path)
+                files(len(done), len(todo))
+    except (KeyboardInterrupt, Terminated):
+        say(stop_line())
+        raise
+    finally:
+        _batch_stop_line = None
     hint = " (already there; --overwrite redoes them)" if skipped else ""
     say(f"{written} written, {skipped} skipped{hint}, "
         f"{len(failed)} failed" + (f": {', '.join(map(str, failed))}" if failed else ""))
@@ -1065,7 +1151,7 @@ def _cmd_lattice(args) -> int:
     from .imagefile import read_image
     from .upsample import _upsample
 
-    _check_paths(args.input, args.output)
+    _check_paths(args.input, args.output, args=args)
     _check_output_size(args.input, args.output, args.scale)
     image = read_image(args.input)
     result, xy = _upsample(image, args.scale, "migrate", args.preset, args.device,
@@ -1080,11 +1166,11 @@ def _cmd_lattice(args) -> int:
 
 
 def _cmd_devices(args) -> int:
-    from .runtime import INSTALL_HINT, choose_device, list_devices
+    from .runtime import choose_device, list_devices, no_device_message
 
     entries = list_devices()
     if not entries:
-        print(f"pixmig: error: {INSTALL_HINT}", file=sys.stderr)
+        print(f"pixmig: error: {no_device_message()}", file=sys.stderr)
         return EXIT_INTERNAL
     from .runtime import DeviceNotFound
 
@@ -1174,7 +1260,7 @@ def _cmd_compare(args) -> int:
     if args.columns is not None and args.columns < 1:
         raise UsageError(f"--columns must be at least 1, got {args.columns}")
     args.output = args.output or args.sheet
-    _check_paths(args.input, args.output)
+    _check_paths(args.input, args.output, args=args)
     methods = parse_methods(args.methods) if args.methods is not None else None
     crop = parse_crop(args.crop) if args.crop else None
     image = read_image(args.input)
@@ -1221,7 +1307,7 @@ def _cmd_warp(args) -> int:
     if args.seed is not None:
         check_seed(args.seed, "--seed")
         check_seed(args.seed + args.variations - 1, "--seed plus --variations - 1")
-    _check_paths(args.input, args.output)
+    _check_paths(args.input, args.output, args=args)
     seed = new_seed() if args.seed is None else args.seed
     seeds = [seed + k for k in range(args.variations)]
     sheet_labels = [f"seed {s}" for s in seeds]
@@ -1286,7 +1372,7 @@ def _cmd_watercolor(args) -> int:
 
     if args.seed is not None and not args.full:
         raise UsageError("--seed applies to --full only: the plain filter has no noise")
-    _check_paths(args.input, args.output)
+    _check_paths(args.input, args.output, args=args)
     _check_output_size(args.input, args.output, 1, limit=0)  # the format's sides only
     result = watercolor(_read_input(args.input, args.output), size=args.size, full=args.full,
                         seed=args.seed or 0, device=args.device)
@@ -1299,7 +1385,7 @@ def _cmd_watercolor(args) -> int:
 def _cmd_enrich(args) -> int:
     from .enrichment import enrich
 
-    _check_paths(args.input, args.output, args.textures)
+    _check_paths(args.input, args.output, args.textures, args=args)
     _check_output_size(args.input, args.output, 1, limit=0)  # the format's sides only
     result = enrich(_read_input(args.input, args.output), textures=_texture_list(args.textures),
                     strength=args.strength, seed=args.seed, device=args.device)
@@ -1317,7 +1403,7 @@ def _cmd_segments(args) -> int:
 
     _check_segmenter(args)
     lattice = _lattice_options(args)
-    _check_paths(args.input, args.output)
+    _check_paths(args.input, args.output, args=args)
     sheet_labels = ["SLIC regions", f"warped (seed {args.seed})"]
     _check_output_size(args.input, args.output, 1, labels=sheet_labels, columns=2, limit=0,
                        sheet="the regions and the warp side by side")
@@ -1342,8 +1428,9 @@ COMMANDS = {"upsample": _cmd_upsample, "lattice": _cmd_lattice, "devices": _cmd_
             "segments": _cmd_segments, "enrich": _cmd_enrich, "compare": _cmd_compare}
 
 
-class Terminated(BaseException):
-    """SIGTERM (``kill``, ``timeout``), raised so that temporary files are removed."""
+#: SIGTERM (``kill``, ``timeout``), raised so that temporary files are removed;
+#: the package's, whose handler is in place while the command loads.
+Terminated = _Terminated
 
 
 def _stop(signum, frame):
@@ -1358,7 +1445,9 @@ def _stop(signum, frame):
 
     interrupted = signum == signal.SIGINT
     # Unwinding too inside a program build: pyopencl's cache lock is released then.
-    if not kernels_used() or building():
+    # Never into pyopencl's import: an exception in its native module's set-up
+    # aborts the process ("Critical nanobind error").
+    if (not kernels_used() or building()) and not _loading("pyopencl"):
         raise KeyboardInterrupt if interrupted else Terminated()
     from .imagefile import remove_unfinished
 
@@ -1366,11 +1455,19 @@ def _stop(signum, frame):
     if _batch_stopped is None:  # a --jobs worker ends quietly; its parent speaks
         tqdm = sys.modules.get("tqdm")
         bars = tqdm is not None and getattr(tqdm.tqdm, "_instances", None)
-        sys.stderr.write(("\n" if bars else "")
+        batch = _batch_stop_line() + "\n" if _batch_stop_line is not None else ""
+        sys.stderr.write(("\n" if bars else "") + batch
                          + ("pixmig: interrupted\n" if interrupted else "pixmig: terminated\n"))
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(130 if interrupted else 128 + signal.SIGTERM)
+
+
+def _loading(package: str) -> bool:
+    """Whether `package` or one of its modules is being imported right now."""
+    return any(getattr(getattr(module, "__spec__", None), "_initializing", False)
+               for name, module in list(sys.modules.items())
+               if name == package or name.startswith(package + "."))
 
 
 def _on_stop_signals():
@@ -1429,6 +1526,7 @@ def main(argv=None) -> int:
     from .runtime import DeviceNotFound, KernelBuildError, OpenCLUnavailable
 
     args = build_parser().parse_args(argv)
+    _settle_encoding_options(args)
     main_thread = threading.current_thread() is threading.main_thread()
     previous_stop = _on_stop_signals()
     previous_showwarning = warnings.showwarning
@@ -1481,7 +1579,14 @@ def console_main() -> None:
     """
     from .runtime import kernels_used
 
-    code = main()
+    try:
+        code = main()
+    except KeyboardInterrupt:  # before `main`'s own handlers (its arguments' parse)
+        print("pixmig: interrupted", file=sys.stderr)
+        code = 130
+    except Terminated:
+        print("pixmig: terminated", file=sys.stderr)
+        code = 128 + signal.SIGTERM
     # Only where kernels ran here: a --jobs parent leaves normally, so that
     # multiprocessing's resource tracker cleans up after its workers.
     if code in EXIT_STOPPED and kernels_used():

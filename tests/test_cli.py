@@ -537,8 +537,15 @@ def test_a_stop_while_kernels_run_never_crashes(tmp_path):
     from skimage.data import astronaut
 
     write_image(tmp_path / "in.png", astronaut()[::4, ::4])   # about 2 s in all
-    for delay, sig in ((1.0, signal.SIGTERM), (1.2, signal.SIGINT), (1.4, signal.SIGTERM),
-                       (1.6, signal.SIGINT), (1.1, signal.SIGTERM), (1.3, signal.SIGTERM)):
+    # After the imports, which a loaded runner makes slow: a SIGTERM before the
+    # command's handler exists ends it as the signal's default does (-15).
+    start = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import pixmig_cl"], check=True,
+                   env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    loaded = time.perf_counter() - start
+    for after, sig in ((0.1, signal.SIGTERM), (0.3, signal.SIGINT), (0.5, signal.SIGTERM),
+                       (0.7, signal.SIGINT), (0.2, signal.SIGTERM), (0.4, signal.SIGTERM)):
+        delay = loaded + after
         proc = subprocess.Popen([sys.executable, "-m", "pixmig_cl", "upsample", "in.png",
                                  "out.png", "-s", "8", "-m", "roundup", "--mask", "36",
                                  "--passes", "3"], cwd=tmp_path, stderr=subprocess.PIPE,
@@ -574,6 +581,27 @@ def test_the_command_ends_at_once_after_a_stop(monkeypatch, code, used, hard):
     except SystemExit as stop:
         exits.append(("normal", stop.code))
     assert exits[0] == ("hard" if hard else "normal", code)
+
+
+def test_a_stop_during_pyopencls_import_ends_the_process(monkeypatch):
+    """SIGTERM while pyopencl loaded: the raised `Terminated` went into its native
+    module's set-up, which aborted ("Critical nanobind error").  It ends at once."""
+    import signal
+    import types
+
+    from pixmig_cl import runtime
+
+    monkeypatch.setattr(runtime, "_KERNELS_USED", False)
+    loading = types.ModuleType("pyopencl._fake")
+    loading.__spec__ = types.SimpleNamespace(_initializing=True)
+    exits = []
+    monkeypatch.setattr(cli.os, "_exit", lambda status: exits.append(status))
+    monkeypatch.setitem(sys.modules, "pyopencl._fake", loading)
+    cli._stop(signal.SIGTERM, None)
+    assert exits == [143]
+    monkeypatch.delitem(sys.modules, "pyopencl._fake")
+    with pytest.raises(cli.Terminated):  # once loaded, it unwinds as before
+        cli._stop(signal.SIGTERM, None)
 
 
 def test_library_warnings_are_one_line(tmp_path, capsys):
@@ -701,6 +729,45 @@ def test_stopping_a_parallel_batch(tmp_path, rng, group):
     for name in names:  # and said so: the files running at the signal ended whole
         assert f"wrote {out / name}" in err, (name, err)
     assert _session_gone(proc.pid) == ""  # workers and the resource tracker follow it
+    _assert_stop_line_names_the_rest(err, out, names, files=4)
+
+
+def _assert_stop_line_names_the_rest(err, out, written, files):
+    """The batch's last words before "terminated": what was written, and every input
+    that was not, so the user knows what to redo."""
+    lines = [line for line in err.splitlines() if line.startswith("pixmig: stopped: ")]
+    assert len(lines) == 1, err
+    not_done = [f"p{k}.png" for k in range(files) if f"p{k}.png" not in written]
+    assert lines[0].startswith(f"pixmig: stopped: {len(written)} written, "
+                               f"{len(not_done)} not done: "), lines[0]
+    named = lines[0].split(" not done: ")[1].split(";")[0].split(", ")
+    assert [Path(n).name for n in named] == not_done, (lines[0], not_done)
+    assert "the same command again does them" in lines[0]
+    assert "not started" not in err, err
+
+
+def test_stopping_a_batch_file_by_file_names_the_files_not_done(tmp_path, rng):
+    """Ctrl-C in a --jobs 1 batch: the file in work leaves no trace, and one line says
+    which files are left."""
+    import signal
+
+    proc, out = _start_batch(tmp_path, rng, jobs=1, files=3)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=90)
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "pixmig: interrupted", err
+    names = sorted(p.name for p in out.iterdir())
+    assert not [n for n in names if n.startswith(".")], names
+    _assert_stop_line_names_the_rest(err, out, names, files=3)
+
+
+def test_the_stop_line_shortens_a_long_list():
+    from pixmig_cl.cli import _stopped_batch_line
+
+    line = _stopped_batch_line(3, [f"f{k}.png" for k in range(25)], overwrite=True)
+    assert line == ("pixmig: stopped: 3 written, 25 not done: "
+                    + ", ".join(f"f{k}.png" for k in range(20)) + " and 5 more")
+    assert _stopped_batch_line(2, [], overwrite=False) == "pixmig: stopped: 2 written, 0 not done"
 
 
 def test_batch_refuses_writing_over_its_inputs_and_dedupes(tmp_path, rng, capsys):
@@ -1426,6 +1493,7 @@ def test_an_output_never_replaces_a_texture_it_reads(tmp_path, capsys, command):
 
 def test_devices_without_a_platform_is_an_error_line(capsys, monkeypatch):
     monkeypatch.setattr("pixmig_cl.runtime.list_devices", lambda: [])
+    monkeypatch.setattr("pixmig_cl.runtime._platforms", lambda: [])
     code, out, err = run(["devices"], capsys)
     assert code == 1 and out == ""
     assert err == ('pixmig: error: no OpenCL platform found: install one with pip install '
@@ -1515,6 +1583,36 @@ def test_a_sheet_over_the_pixel_limit_blames_no_scale(tmp_path, capsys):
     assert "at 1x" not in err and "fewer --variations" in err
 
 
+@pytest.mark.parametrize("signal_name", ["SIGINT", "SIGTERM"])
+@pytest.mark.parametrize("argv0, command", [("/home/me/.venv/bin/pixmig", True), ("-m", True),
+                                            ("my_script.py", False)])
+def test_a_stop_while_the_package_loads(argv0, command, signal_name):
+    """Ctrl-C or SIGTERM before the command's handlers exist (numpy and the rest
+    still loading): the command's line and exit code, no traceback; a user's
+    program that imports pixmig_cl keeps Python's own behaviour."""
+    code = ("import os, signal, sys\n"
+            f"sys.argv[0] = {argv0!r}\n"
+            "class Stop:\n"
+            "    def find_spec(self, name, path=None, target=None):\n"
+            "        if name == 'pixmig_cl.runtime':\n"
+            f"            os.kill(os.getpid(), signal.{signal_name})\n"
+            "sys.meta_path.insert(0, Stop())\n"
+            "import pixmig_cl\n"
+            "print('imported')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60,
+                          env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+    interrupted = signal_name == "SIGINT"
+    if command:
+        assert (proc.returncode, proc.stdout, proc.stderr) == (
+            130 if interrupted else 143, "",
+            "pixmig: interrupted\n" if interrupted else "pixmig: terminated\n")
+    elif interrupted:
+        assert proc.returncode == -2 and proc.stderr.rstrip().endswith("KeyboardInterrupt")
+    else:
+        assert proc.returncode == -15 and proc.stdout == ""
+
+
 def test_an_ignored_sigint_stays_ignored(tmp_path):
     """bash's `cmd &` in a script ignores SIGINT; pixmig must not take it back."""
     import signal
@@ -1535,3 +1633,88 @@ def test_an_ignored_sigint_stays_ignored(tmp_path):
     _, err = proc.communicate(timeout=300)
     assert proc.returncode == 0, err
     assert read_image(tmp_path / "out.png").shape == (1024, 1024, 3)
+
+
+@pytest.mark.parametrize("command, output, option, message", [
+    (["upsample", "-s", "2"], "o.png", ["--webp-lossless"],
+     "--webp-lossless applies to WebP outputs, and {out} is a PNG: drop it"),
+    (["upsample", "-s", "2"], "o.tif", ["--jpeg-quality", "50"],
+     "--jpeg-quality applies to JPEG and WebP outputs, and {out} is a TIFF: drop it"),
+    (["upsample", "-s", "2"], "o.webp", ["--jpeg-quality", "50", "--webp-lossless"],
+     "--jpeg-quality does nothing with --webp-lossless"),
+    (["warp", "--seed", "1"], "o.jpg", ["--png-compression", "9"],
+     "--png-compression applies to PNG outputs, and {out} is a JPEG: drop it"),
+    (["watercolor"], "o.bmp", ["--jpeg-quality", "80"], "--jpeg-quality applies to JPEG"),
+])
+def test_an_encoding_option_the_output_ignores_is_refused(tmp_path, photo, capsys, command,
+                                                         output, option, message):
+    path, _ = photo
+    out = tmp_path / output
+    code, _, err = run([command[0], path, out] + command[1:] + option, capsys)
+    _assert_usage_error(code, err, message.format(out=out))
+    assert not out.exists()
+
+
+def test_encoding_options_the_outputs_use_are_taken(tmp_path, photo, capsys):
+    path, _ = photo
+    for output, option in (("o.png", ["--png-compression", "9"]),
+                           ("o.jpg", ["--jpeg-quality", "50"]),
+                           ("o.webp", ["--jpeg-quality", "50"]), ("l.webp", ["--webp-lossless"])):
+        code, _, err = run(["upsample", path, tmp_path / output, "-s", "2", "-q"] + option,
+                           capsys)
+        assert code == 0, err
+    assert read_image(tmp_path / "l.webp").shape == read_image(tmp_path / "o.png").shape
+
+
+def test_a_batch_refuses_an_encoding_option_none_of_its_outputs_uses(tmp_path, rng, capsys):
+    for name in ("a.jpg", "b.png"):
+        write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    code, _, err = run(["upsample", tmp_path / "a.jpg", "-o", tmp_path / "o1", "-s", "2",
+                        "--png-compression", "9"], capsys)
+    _assert_usage_error(code, err, "--png-compression applies to PNG outputs, and this batch "
+                                   "writes none: drop it")
+    # One PNG among them: the option is used there, and the batch goes on.
+    code, _, err = run(["upsample", tmp_path / "a.jpg", tmp_path / "b.png", "-o",
+                        tmp_path / "o2", "-s", "2", "--png-compression", "9", "-q"], capsys)
+    assert code == 0 and "2 written" in err, err
+
+
+def test_a_batch_into_a_folder_it_cannot_write_is_one_error(tmp_path, rng, capsys, monkeypatch):
+    from pixmig_cl import imagefile
+
+    for name in ("a.png", "b.png", "c.png"):
+        write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    out = tmp_path / "out"
+    out.mkdir()
+    real = imagefile.folder_write_problem
+    monkeypatch.setattr(imagefile, "folder_write_problem",
+                        lambda folder: "a read-only file system" if Path(folder) == out
+                        else real(folder))
+    code, _, err = run(["upsample", tmp_path / "a.png", tmp_path / "b.png", tmp_path / "c.png",
+                        "-o", out, "-s", "2"], capsys)
+    _assert_usage_error(code, err, f"-o {out}: cannot write in this folder "
+                                   "(a read-only file system)")
+    assert not list(out.iterdir())
+
+
+@pytest.mark.parametrize("content, named", [
+    (b"GIF89a\x01\x00\x01\x00", "holds a GIF image, whatever its name says"),
+    (b"%PDF-1.7\n", "holds a PDF document"),
+    (b"\x00\x00\x00\x18ftypheic\x00\x00\x00\x00", "holds a HEIF or AVIF image"),
+    (b"8BPS\x00\x01", "holds a Photoshop document"),
+])
+def test_a_known_format_under_another_name_is_named(tmp_path, capsys, content, named):
+    path = tmp_path / "in.png"
+    path.write_bytes(content + bytes(32))
+    code, _, err = run(["upsample", path, tmp_path / "o.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, named, "convert it to PNG or TIFF first")
+
+
+def test_an_input_link_that_loops_is_called_so(tmp_path, capsys):
+    (tmp_path / "one.png").symlink_to(tmp_path / "two.png")
+    (tmp_path / "two.png").symlink_to(tmp_path / "one.png")
+    (tmp_path / "gone.png").symlink_to(tmp_path / "nothing.png")
+    code, _, err = run(["upsample", tmp_path / "one.png", tmp_path / "o.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "one.png: is a link that loops")
+    code, _, err = run(["upsample", tmp_path / "gone.png", tmp_path / "o.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "gone.png: broken symbolic link")

@@ -169,10 +169,10 @@ def test_webp_lossless_keeps_every_pixel(tmp_path, rng, capsys):
     drawing[..., 3] |= 1  # colour under alpha 0 is made 0 (premultiplied), even at scale 1
     source = tmp_path / "in.png"
     write_image(source, drawing)
-    for flags, exact in (([], False), (["--webp-lossless"], True)):
+    for flags, exact in ((["--jpeg-quality", "100"], False), (["--webp-lossless"], True)):
         out = tmp_path / f"out{len(flags)}.webp"
         assert cli.main(["upsample", str(source), str(out), "-s", "1", "-m", "nearest", "-q",
-                         "--jpeg-quality", "100", *flags]) == 0
+                         *flags]) == 0
         assert np.array_equal(read_image(out), drawing) == exact  # quality 100 is still lossy
 
 
