@@ -12,7 +12,8 @@ edges left soft.
     python tools/gradient_where.py [--scale 8] [--reach 4] [--learned]
 
 With --learned (the peers extra), Anime4KCPP's ARNet-HDN's row follows each
-photo's.
+photo's. With --nearest, nearest-neighbour's row too: a perfect step at every
+block boundary, i.e. what steps between the input's own block means can give.
 """
 
 import argparse
@@ -32,10 +33,15 @@ def main(argv=None):
     parser.add_argument("--scale", type=int, default=8, help="upsampling factor U (default 8)")
     parser.add_argument("--reach", type=int, default=4, help="search radius in output px")
     parser.add_argument("--learned", action="store_true", help="also ARNet-HDN (peers extra)")
+    parser.add_argument("--nearest", action="store_true",
+                        help="also nearest-neighbour: a step at every block boundary")
     args = parser.parse_args(argv)
     methods = [("migrate", lambda image, scale: pixmig_cl.upsample(image, scale))]
     if args.learned:
         methods.append(("ARNet-HDN", sc.learned_upscaler("arnet-hdn")))
+    if args.nearest:
+        methods.append(("nearest", lambda image, scale: pixmig_cl.upsample(
+            image, scale, method="nearest")))
     from scipy.ndimage import maximum_filter
 
     print("photo      method     orig p99  its p99  its >= orig p99  its near orig top 1 % / orig")
