@@ -141,6 +141,16 @@ def test_alpha_grey_and_depth_are_kept(rng):
     grey = (rng.random((24, 30)) * 65535).astype(np.uint16)
     out = pixmig_cl.warp(grey, seed=1, segment_size=10, style="none")
     assert out.shape == grey.shape and out.dtype == np.uint16
+    # On the 16-bit scale (not 0-1 values), the picture's own tones moved about.
+    assert abs(out.mean() / grey.mean() - 1) < 0.05 and out.max() > 50000
+    opaque = rgba.copy()
+    opaque[..., 3] = 255
+    out = pixmig_cl.warp(opaque, seed=1, segment_size=10)
+    assert np.all(out[..., 3] == 255)  # an opaque picture stays opaque
+    half = opaque.copy()
+    half[..., 3] = rng.integers(100, 201, half.shape[:2])
+    alpha = pixmig_cl.warp(half, seed=1, segment_size=10, style="none")[..., 3]
+    assert 100 <= alpha.min() and alpha.max() <= 200 and alpha.std() > 5
 
 
 def test_bad_arguments_say_how_to_fix():
