@@ -277,43 +277,68 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
     if (phases > 0 && c_lo == nc - HALF && r_lo == nr - HALF && px < phases && py < phases)
         table = distances + (py * phases + px) * (REGION * ROW_BITS);
 
-    // Weight bits, 0xffffffff outside the clipped region: never counted
-    // (every bisection bound is below w_max <= 0xffffffff) nor taken.
+    // Weight bits of the region's rows i0..i1 (rows outside them are never
+    // read).  Every W is at least its position distance, so at least |dy|
+    // (less float rounding: the 1e-5 margin); where the block bounds the
+    // n-th smallest W from above (on the image, n < m), rows with |dy| beyond
+    // the block's largest W hold no weight at or below the threshold and are
+    // neither computed nor counted: the block's rows come first, then the rows
+    // next to them while they may hold one.  The same samples are chosen.
+    const int n = IMIN(mask, m);
+    const int bounded = block_on_image && n < m;
     uintV w[REGION][NV];
     uintV vmin = (uintV)0xffffffffu, vmax = (uintV)0u, bmax = (uintV)0u;
-    for (int i = 0; i < REGION; ++i) {
-        const int row_in = i < height;
-        const int r = row_in ? r_lo + i : r_lo;
-        const int row_in_block = r >= nr - block_half && r <= nr + block_half;
-        const float dy = (float)r - cy;
-        const floatV dy2 = (floatV)(dy * dy);
-        for (int v = 0; v < NV; ++v) {
-            const int at = r * pitch + c_lo + v * VW;
-            floatV d2 = (floatV)0.0f;
-            _Pragma("unroll")
-            for (int ch = 0; ch < CHANNELS; ++ch) {
-                const floatV d = LOADV(planes + ch * plane + at) - (floatV)centre[ch];
-                d2 += d * d;
-            }
-            const floatV position = table ? LOADV(table + i * ROW_BITS + v * VW)
-                                          : vsqrt(dx2[v] + dy2);
-            floatV weight = (floatV)alpha255 * vsqrt(d2) + position;
+#define WEIGHT_ROW(i_)                                                              \
+    {                                                                               \
+        const int ri = (i_);                                                         \
+        const int r = r_lo + ri;                                                     \
+        const int row_in_block = r >= nr - block_half && r <= nr + block_half;      \
+        const float dy = (float)r - cy;                                             \
+        const floatV dy2 = (floatV)(dy * dy);                                       \
+        for (int v = 0; v < NV; ++v) {                                              \
+            const int at = r * pitch + c_lo + v * VW;                               \
+            floatV d2 = (floatV)0.0f;                                               \
+            _Pragma("unroll")                                                       \
+            for (int ch = 0; ch < CHANNELS; ++ch) {                                 \
+                const floatV d = LOADV(planes + ch * plane + at) - (floatV)centre[ch]; \
+                d2 += d * d;                                                        \
+            }                                                                       \
+            const floatV position = table ? LOADV(table + ri * ROW_BITS + v * VW)    \
+                                          : vsqrt(dx2[v] + dy2);                    \
+            floatV weight = (floatV)alpha255 * vsqrt(d2) + position;                \
+            WEIGHT_EDGE                                                             \
+            const uintV bits = AS_UINTV(weight);                                    \
+            const uintV keep = AS_UINTV(valid[v]);                                  \
+            w[ri][v] = bits | ~keep;                                                 \
+            vmin = IMIN(vmin, w[ri][v]);                                             \
+            vmax = IMAX(vmax, bits & keep);                                         \
+            const intV block = row_in_block ? in_block[v] : (intV)0;                \
+            bmax = IMAX(bmax, bits & AS_UINTV(block));                              \
+        }                                                                           \
+    }
 #ifdef EDGE_PENALTY
-            weight += LOADV(planes + CHANNELS * plane + at);
+#define WEIGHT_EDGE weight += LOADV(planes + CHANNELS * plane + at);
+#else
+#define WEIGHT_EDGE
 #endif
-            const uintV bits = AS_UINTV(weight);
-            const intV in = row_in ? valid[v] : (intV)0;
-            const uintV keep = AS_UINTV(in);
-            w[i][v] = bits | ~keep;
-            vmin = IMIN(vmin, w[i][v]);
-            vmax = IMAX(vmax, bits & keep);
-            const intV block = row_in_block ? in_block[v] : (intV)0;
-            bmax = IMAX(bmax, bits & AS_UINTV(block));
+    int i0 = bounded ? nr - block_half - r_lo : 0;
+    int i1 = bounded ? nr + block_half - r_lo : height - 1;
+    for (int i = i0; i <= i1; ++i) WEIGHT_ROW(i);
+    if (bounded) {
+        const float reach = as_float(hmax(bmax));  // the block's largest W
+        while (i0 > 0 && FABS((float)(r_lo + i0 - 1) - cy) * 0.99999f <= reach) {
+            --i0;
+            WEIGHT_ROW(i0);
+        }
+        while (i1 < height - 1 && FABS((float)(r_lo + i1 + 1) - cy) * 0.99999f <= reach) {
+            ++i1;
+            WEIGHT_ROW(i1);
         }
     }
+#undef WEIGHT_ROW
+#undef WEIGHT_EDGE
     const uint w_min = hmin(vmin), w_max = hmax(vmax);
     const uint w_block = block_on_image ? hmax(bmax) : 0xffffffffu;
-    const int n = IMIN(mask, m);
 
     // Smallest t with #{w <= t} >= n.  `inclusive` short-cuts the search when
     // some t has exactly n weights at or below it: then those are the mask.
@@ -332,11 +357,11 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
         probe = 0;
 #ifdef KMASK
         int count = 0;
-        for (int i = 0; i < REGION; ++i)
+        for (int i = i0; i <= i1; ++i)
             for (int v = 0; v < NV; ++v) count += POPCOUNT(LE_BITS(w[i][v], mid));
 #else
         intV counts = (intV)0;
-        for (int i = 0; i < REGION; ++i)
+        for (int i = i0; i <= i1; ++i)
             for (int v = 0; v < NV; ++v) counts -= w[i][v] <= (uintV)mid;
         const int count = hsum(counts);
 #endif
@@ -349,7 +374,7 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
     int ties = 0;  // ties at the threshold still to take, in index order
     if (!inclusive) {
         intV below = (intV)0;
-        for (int i = 0; i < REGION; ++i)
+        for (int i = i0; i <= i1; ++i)
             for (int v = 0; v < NV; ++v) below -= w[i][v] < (uintV)threshold;
         ties = n - hsum(below);
     }
@@ -360,6 +385,7 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
     for (int q = 0; q < WORDS; ++q) chosen[q] = 0ul;
     POCL_UNROLL  // the chosen-row loop (REGION rows)
     for (int i = 0; i < REGION; ++i) {
+        if (i < i0 || i > i1) continue;  // not computed: above the threshold
         ulong row = 0ul;
         for (int v = 0; v < NV; ++v) {
             const uint valid_bits = lane_bits(valid[v]);
@@ -376,7 +402,6 @@ __kernel void roundup(__global const float *samples,   // s_rows x s_cols x CHAN
             }
             row |= (ulong)bits << (v * VW);
         }
-        row = i < height ? row : 0ul;
         chosen[i / ROWS_PER_WORD] |= row << ((i % ROWS_PER_WORD) * ROW_BITS);
     }
 
