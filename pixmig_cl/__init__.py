@@ -5,10 +5,12 @@ import sys as _sys
 
 
 def _is_the_command() -> bool:
-    """True in the `pixmig` script and in ``python -m pixmig_cl`` (whose argv[0] is
-    "-m" while the package loads), not where a program of the user's imports us."""
-    name = _os.path.basename(_sys.argv[0]) if _sys.argv and _sys.argv[0] else ""
-    return name == "-m" or _os.path.splitext(name)[0] == "pixmig"
+    """True in the `pixmig` script and in ``python -m pixmig_cl``, not where a
+    program of the user's imports the package."""
+    if _os.path.basename(_sys.argv[0] if _sys.argv else "") in ("pixmig", "pixmig.exe"):
+        return True
+    given = getattr(_sys, "orig_argv", [])
+    return any(flag == "-m" and module == "pixmig_cl" for flag, module in zip(given, given[1:]))
 
 
 class _Terminated(BaseException):

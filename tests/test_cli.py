@@ -1584,14 +1584,19 @@ def test_a_sheet_over_the_pixel_limit_blames_no_scale(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("signal_name", ["SIGINT", "SIGTERM"])
-@pytest.mark.parametrize("argv0, command", [("/home/me/.venv/bin/pixmig", True), ("-m", True),
-                                            ("my_script.py", False)])
+@pytest.mark.parametrize("argv0, command", [("/home/me/.venv/bin/pixmig", True),
+                                            ("-m pixmig_cl", True), ("my_script.py", False),
+                                            ("pixmig.py", False), ("-m other", False)])
 def test_a_stop_while_the_package_loads(argv0, command, signal_name):
     """Ctrl-C or SIGTERM before the command's handlers exist (numpy and the rest
     still loading): the command's line and exit code, no traceback; a user's
     program that imports pixmig_cl keeps Python's own behaviour."""
+    if argv0.startswith("-m "):  # as `python -m MODULE` records it
+        argv0 = f"sys.orig_argv[1:1] = {argv0.split()!r}; sys.argv[0] = '-m'"
+    else:
+        argv0 = f"sys.argv[0] = {argv0!r}"
     code = ("import os, signal, sys\n"
-            f"sys.argv[0] = {argv0!r}\n"
+            f"{argv0}\n"
             "class Stop:\n"
             "    def find_spec(self, name, path=None, target=None):\n"
             "        if name == 'pixmig_cl.runtime':\n"
