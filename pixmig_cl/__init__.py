@@ -13,38 +13,33 @@ def _is_the_command() -> bool:
     return any(flag == "-m" and module == "pixmig_cl" for flag, module in zip(given, given[1:]))
 
 
-class _Terminated(BaseException):
-    """SIGTERM (``kill``, ``timeout``) in the `pixmig` command, raised so that its
-    temporary files are removed (`pixmig_cl.cli.Terminated`)."""
+def _exit_while_loading(signum, frame):
+    """Ctrl-C or SIGTERM while the command loads: nothing is written yet, so it
+    ends at once with its one line (raising could be swallowed or re-wrapped
+    by an import under way, and the command then went on or printed a traceback)."""
+    interrupted = signum == _signal.SIGINT
+    _os.write(2, b"pixmig: interrupted\n" if interrupted else b"pixmig: terminated\n")
+    _os._exit(130 if interrupted else 143)
 
 
-def _terminated(signum, frame):
-    raise _Terminated
-
-
-# Ctrl-C or SIGTERM while numpy and the rest load, before the command's own
-# handlers exist: its one line and exit code, as later, not a traceback or a
-# death by the signal.  Only in the command: a library leaves signals alone.
-_loading_the_command = _is_the_command()
-if _loading_the_command:
+# In the command only (a library leaves signals alone), until `cli.main`
+# puts its own handlers in their place; a signal ignored at the start
+# (``nohup``, ``cmd &`` in a script) stays ignored.
+if _is_the_command():
     import signal as _signal
 
-    if _signal.getsignal(_signal.SIGTERM) is _signal.SIG_DFL:
-        _signal.signal(_signal.SIGTERM, _terminated)  # until `cli.main` sets its own
-try:
-    from .runtime import choose_device, list_devices
-    from .upsample import METHODS, PRESETS, MigrateParams, migrate_lattice, upsample
-    from .filtering import roundup
-    from .geodesic_filter import geodesic
-    from .enrichment import enrich
-    from .painterly import watercolor
-    from .warping import WarpParams, segment, warp
-except (KeyboardInterrupt, _Terminated) as stop:
-    if not _loading_the_command:
-        raise
-    interrupted = isinstance(stop, KeyboardInterrupt)
-    _sys.stderr.write("pixmig: interrupted\n" if interrupted else "pixmig: terminated\n")
-    raise SystemExit(130 if interrupted else 143) from None
+    for _sig, _default in ((_signal.SIGINT, _signal.default_int_handler),
+                           (_signal.SIGTERM, _signal.SIG_DFL)):
+        if _signal.getsignal(_sig) is _default:
+            _signal.signal(_sig, _exit_while_loading)
+
+from .runtime import choose_device, list_devices
+from .upsample import METHODS, PRESETS, MigrateParams, migrate_lattice, upsample
+from .filtering import roundup
+from .geodesic_filter import geodesic
+from .enrichment import enrich
+from .painterly import watercolor
+from .warping import WarpParams, segment, warp
 
 __version__ = "0.1.0"
 __all__ = ["upsample", "migrate_lattice", "MigrateParams", "PRESETS", "METHODS",

@@ -14,7 +14,6 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _Terminated
 from .compare import as_rgb8 as _as_rgb8, contact_sheet  # one sheet maker
 from .progress import say
 
@@ -231,8 +230,9 @@ _ENCODING_OPTIONS = {"png_compression": (3, ("PNG",)), "jpeg_quality": (95, ("JP
 def _settle_encoding_options(args):
     """Note which encoding options were given (`args.encoding_given`), then fill
     in the defaults of the others."""
-    args.encoding_given = [name for name in _ENCODING_OPTIONS
-                           if getattr(args, name, None) not in (None, False)]
+    args.encoding_given = [name for name in _ENCODING_OPTIONS  # 0 is a level given
+                           if getattr(args, name, None) is not None
+                           and getattr(args, name) is not False]
     for name, (default, _) in _ENCODING_OPTIONS.items():
         if getattr(args, name, None) is None and hasattr(args, name):
             setattr(args, name, default)
@@ -937,7 +937,10 @@ def batch_outputs(inputs, out_dir: Path) -> list[tuple[Path, Path]]:
 
     chosen = {}  # resolved file -> (position, path, name): the first, or its first non-link
     for position, (input_path, name) in enumerate(inputs):
-        source = os.path.normcase(str(input_path.resolve()))
+        try:
+            source = os.path.normcase(str(input_path.resolve()))
+        except (RuntimeError, OSError):  # a link that loops: its own job says so
+            source = os.path.normcase(str(input_path.absolute()))
         if source not in chosen or (chosen[source][1].is_symlink()
                                     and not input_path.is_symlink()):
             chosen[source] = (position, input_path, name)
@@ -1057,11 +1060,6 @@ def _cmd_upsample(args) -> int:
     out_dir = Path(args.output_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: is a file; -o takes the folder the results go to")
-    from .imagefile import folder_write_problem
-
-    why = folder_write_problem(out_dir) if out_dir.is_dir() else None
-    if why:  # one error, not one per file
-        raise UsageError(f"-o {out_dir}: cannot write in this folder ({why})")
     inputs = batch_inputs(args.paths, recursive=args.recursive, skip=out_dir)
     if not inputs:
         raise UsageError(f"no image files in {' '.join(args.paths)}"
@@ -1069,6 +1067,12 @@ def _cmd_upsample(args) -> int:
     pairs = batch_outputs(inputs, out_dir)
     _check_encoding_options(args, [output for _, output in pairs], batch=True)
     _check_output_folder_inside_inputs(args, out_dir, pairs)
+    if not out_dir.exists():
+        try:  # once, before any file: a bad -o is one error, not one per file
+            out_dir.mkdir(parents=True)
+        except OSError as error:
+            raise UsageError(f"-o {out_dir}: cannot create this folder "
+                             f"({error.strerror or error})") from None
     written = skipped = 0
     failed = []
     todo = []
@@ -1087,6 +1091,11 @@ def _cmd_upsample(args) -> int:
                 failed.append(input_path)
                 continue
             todo.append((input_path, output_path))
+    from .imagefile import folder_write_problem
+
+    why = folder_write_problem(out_dir) if todo and out_dir.is_dir() else None
+    if why:  # one error, not one per file; with nothing to do, the skips are the answer
+        raise UsageError(f"-o {out_dir}: cannot write in this folder ({why})")
     files = _Progress("batch", args.quiet or len(todo) < 2, "files")
     done = set()
 
@@ -1428,9 +1437,8 @@ COMMANDS = {"upsample": _cmd_upsample, "lattice": _cmd_lattice, "devices": _cmd_
             "segments": _cmd_segments, "enrich": _cmd_enrich, "compare": _cmd_compare}
 
 
-#: SIGTERM (``kill``, ``timeout``), raised so that temporary files are removed;
-#: the package's, whose handler is in place while the command loads.
-Terminated = _Terminated
+class Terminated(BaseException):
+    """SIGTERM (``kill``, ``timeout``), raised so that temporary files are removed."""
 
 
 def _stop(signum, frame):
@@ -1579,14 +1587,7 @@ def console_main() -> None:
     """
     from .runtime import kernels_used
 
-    try:
-        code = main()
-    except KeyboardInterrupt:  # before `main`'s own handlers (its arguments' parse)
-        print("pixmig: interrupted", file=sys.stderr)
-        code = 130
-    except Terminated:
-        print("pixmig: terminated", file=sys.stderr)
-        code = 128 + signal.SIGTERM
+    code = main()
     # Only where kernels ran here: a --jobs parent leaves normally, so that
     # multiprocessing's resource tracker cleans up after its workers.
     if code in EXIT_STOPPED and kernels_used():

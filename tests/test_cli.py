@@ -1075,8 +1075,8 @@ def test_an_output_folder_that_cannot_be_made_fails_the_batch_clearly(tmp_path, 
 
     monkeypatch.setattr(Path, "mkdir", refused)
     code, _, err = run(["upsample", source, "-o", tmp_path / "ro" / "sub", "-s", "2"], capsys)
-    assert code == 2 and "cannot create folder" in err and "(Read-only file system)" in err
-    assert "0 written, 0 skipped, 1 failed" in err, err
+    _assert_usage_error(code, err, f"-o {tmp_path / 'ro' / 'sub'}: cannot create this folder "
+                                   "(Read-only file system)")
 
 
 def test_a_subfolder_that_cannot_be_made_fails_its_files_only(tmp_path, rng, capsys):
@@ -1723,3 +1723,44 @@ def test_an_input_link_that_loops_is_called_so(tmp_path, capsys):
     _assert_usage_error(code, err, "one.png: is a link that loops")
     code, _, err = run(["upsample", tmp_path / "gone.png", tmp_path / "o.png", "-s", "2"], capsys)
     _assert_usage_error(code, err, "gone.png: broken symbolic link")
+
+
+def test_png_compression_0_counts_as_given(tmp_path, photo, capsys):
+    """Level 0 is a level: refused with a JPEG output like any other."""
+    path, _ = photo
+    code, _, err = run(["upsample", path, tmp_path / "o.jpg", "-s", "2",
+                        "--png-compression", "0"], capsys)
+    _assert_usage_error(code, err, "--png-compression applies to PNG outputs")
+
+
+def test_a_done_batch_into_a_folder_it_cannot_write_just_skips(tmp_path, rng, capsys,
+                                                                monkeypatch):
+    from pixmig_cl import imagefile
+
+    write_image(tmp_path / "a.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    out = tmp_path / "out"
+    code, _, err = run(["upsample", tmp_path / "a.png", "-o", out, "-s", "2", "-q"], capsys)
+    assert code == 0, err
+    monkeypatch.setattr(imagefile, "folder_write_problem", lambda folder: "permission denied")
+    code, _, err = run(["upsample", tmp_path / "a.png", "-o", out, "-s", "2", "-q"], capsys)
+    assert code == 0 and "0 written, 1 skipped" in err, err
+
+
+def test_a_batch_output_folder_that_cannot_be_made_is_one_error(tmp_path, rng, capsys):
+    for name in ("a.png", "b.png"):
+        write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    (tmp_path / "afile").write_text("not a folder")
+    code, _, err = run(["upsample", tmp_path / "a.png", tmp_path / "b.png", "-o",
+                        tmp_path / "afile" / "sub", "-s", "2"], capsys)
+    _assert_usage_error(code, err, f"-o {tmp_path / 'afile' / 'sub'}: cannot create this folder")
+
+
+def test_a_looping_link_in_a_batch_fails_that_file_only(tmp_path, rng, capsys):
+    (tmp_path / "one.png").symlink_to(tmp_path / "two.png")
+    (tmp_path / "two.png").symlink_to(tmp_path / "one.png")
+    write_image(tmp_path / "good.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
+    code, _, err = run(["upsample", tmp_path / "one.png", tmp_path / "good.png", "-o",
+                        tmp_path / "out", "-s", "2", "-q"], capsys)
+    assert code == 2, err
+    assert "one.png: is a link that loops" in err and "1 written, 0 skipped, 1 failed" in err
+    assert "internal error" not in err
