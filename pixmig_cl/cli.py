@@ -230,12 +230,15 @@ _ENCODING_OPTIONS = {"png_compression": (3, ("PNG",)), "jpeg_quality": (95, ("JP
 def _settle_encoding_options(args):
     """Note which encoding options were given (`args.encoding_given`), then fill
     in the defaults of the others."""
-    args.encoding_given = [name for name in _ENCODING_OPTIONS  # 0 is a level given
-                           if getattr(args, name, None) is not None
-                           and getattr(args, name) is not False]
+    args.encoding_given = []
     for name, (default, _) in _ENCODING_OPTIONS.items():
-        if getattr(args, name, None) is None and hasattr(args, name):
+        if not hasattr(args, name):  # a command that writes no file
+            continue
+        value = getattr(args, name)
+        if value is None:
             setattr(args, name, default)
+        elif value is not False:  # 0 is a level given; False, a flag left off
+            args.encoding_given.append(name)
 
 
 def _check_encoding_options(args, outputs, batch: bool = False):
@@ -1105,36 +1108,32 @@ def _cmd_upsample(args) -> int:
 
     global _batch_stop_line
     _batch_stop_line = stop_line
+    def record(input_path, line, error, echo):
+        """One file ended: counted, and a bad one reported (the batch goes on)."""
+        nonlocal written
+        if error is None:
+            written += 1
+            if echo:
+                say(line)
+        else:
+            say(f"pixmig: error: {error}")
+            failed.append(input_path)
+        done.add(input_path)
+        files(len(done), len(todo))
+
     try:
         if args.jobs > 1 and len(todo) > 1:
             def report(input_path, line, error):
-                nonlocal written
-                if error == NOT_STARTED:  # named by the stop line
-                    return
-                if error is None:
-                    written += 1
-                    if not args.quiet:
-                        say(line)
-                else:
-                    say(f"pixmig: error: {error}")
-                    failed.append(input_path)
-                done.add(input_path)
-                files(len(done), len(todo))
+                if error != NOT_STARTED:  # those are named by the stop line
+                    record(input_path, line, error, echo=not args.quiet)
 
             _run_in_workers(args, params, todo, report)
             order = [input_path for input_path, _ in pairs]
             failed.sort(key=order.index)
         else:
-            for input_path, output_path in todo:
-                # One bad file must not stop the batch: report it and go on.
-                line, error = _upsample_job(args, params, input_path, output_path, bars=True)
-                if error is None:
-                    written += 1
-                else:
-                    say(f"pixmig: error: {error}")
-                    failed.append(input_path)
-                done.add(input_path)
-                files(len(done), len(todo))
+            for input_path, output_path in todo:  # the file's own bars say its line
+                record(input_path, *_upsample_job(args, params, input_path, output_path,
+                                                  bars=True), echo=False)
     except (KeyboardInterrupt, Terminated):
         say(stop_line())
         raise
