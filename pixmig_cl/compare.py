@@ -379,8 +379,12 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
     Raises
     ------
     ParameterError
-        No pictures, a label count that differs from the picture count,
-        pictures of different sizes, or columns below 1.
+        No pictures, a label count that differs from the picture count, a
+        label that is not a string, pictures of different sizes, or columns
+        or a font size below 1.
+    ValueError
+        A picture of an unsupported shape or dtype, or holding NaN or Inf
+        (as `pixmig_cl.upsample` refuses them).
 
     Examples
     --------
@@ -395,12 +399,29 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
 
     from .checks import ParameterError
 
+    from .upsample import _as_float_image
+
+    if isinstance(pictures, np.ndarray):  # list() would make its rows the pictures
+        raise ParameterError(f"pictures must be a sequence of images, got one array of shape "
+                             f"{pictures.shape}; pass [picture] for a sheet of one")
     pictures, labels = list(pictures), list(labels)
     if not pictures or len(labels) != len(pictures):
         raise ParameterError(f"contact_sheet needs one label per picture and at least one "
                              f"picture, got {len(pictures)} pictures and {len(labels)} labels")
+    for index, label in enumerate(labels):
+        if not isinstance(label, str):
+            raise ParameterError(f"labels must be strings, got {label!r} at {index}")
+    with warnings.catch_warnings():
+        # Its 0-255 floats warning is the caller's upsample's or warp's to give.
+        warnings.filterwarnings("ignore", r".* holds floats that are whole numbers")
+        for index, picture in enumerate(pictures):
+            # upsample's shape, dtype and NaN checks: else a 5-channel or channels-first
+            # array lost channels, NaN drew noise and int32 saturated, without a word.
+            _as_float_image(picture, f"pictures[{index}]")
     if columns is not None:
         columns = check_int("columns", columns, low=1)
+    if font_size is not None:
+        font_size = check_int("font_size", font_size, low=1)
     tiles = [as_rgb8(p) for p in pictures]
     rows_px = tiles[0].shape[0]
     for index, tile in enumerate(tiles[1:], 1):
