@@ -1123,17 +1123,7 @@ def _normalise(path, image: np.ndarray, notes=None) -> np.ndarray:
     if image.dtype == np.bool_:
         image = image.astype(np.uint8) * 255
     elif image.dtype.kind == "f":
-        with np.errstate(over="ignore"):  # float64 beyond float32 -> inf, reported below
-            image = image.astype(np.float32)
-        finite = np.isfinite(image)
-        if not finite.all():
-            nan = int(np.isnan(image).sum())
-            inf = int(image.size - finite.sum()) - nan
-            what = " and ".join(part for part in (f"{nan} NaN" if nan else "",
-                                                  f"{inf} infinite" if inf else "") if part)
-            noun = "sample" if nan + inf == 1 else "samples"
-            raise ImageFileError(f"{path}: float image has {what} {noun} (or values beyond "
-                                 f"float32); {_HOW_TO_FIX_FLOATS}")
+        image = _finite_floats(path, image)
     elif image.dtype not in (np.uint8, np.uint16):
         if image.dtype == np.int8 and image.min() >= 0:
             # An 8-bit container is on the 8-bit scale: on the 16-bit one, 0-127 is black.
@@ -1156,6 +1146,42 @@ def _normalise(path, image: np.ndarray, notes=None) -> np.ndarray:
                                  f"{image.min()} to {image.max()}); pixmig reads unsigned 8- "
                                  f"and 16-bit integers and floats")
     return np.ascontiguousarray(image)
+
+
+def _finite_floats(path, image: np.ndarray) -> np.ndarray:
+    """A float `image` as float32, or ImageFileError if it holds NaN or Inf (or
+    values beyond float32), which no file may hold: reading refuses them."""
+    with np.errstate(over="ignore"):  # float64 beyond float32 -> inf, reported below
+        image = image.astype(np.float32)
+    finite = np.isfinite(image)
+    if not finite.all():
+        nan = int(np.isnan(image).sum())
+        inf = int(image.size - finite.sum()) - nan
+        what = " and ".join(part for part in (f"{nan} NaN" if nan else "",
+                                              f"{inf} infinite" if inf else "") if part)
+        noun = "sample" if nan + inf == 1 else "samples"
+        raise ImageFileError(f"{path}: float image has {what} {noun} (or values beyond "
+                             f"float32); {_HOW_TO_FIX_FLOATS}")
+    return image
+
+
+def _check_writable(path, image: np.ndarray, fmt: str):
+    """Refuse, before anything is written, an array that is no image `write_image`
+    can store: the encoders wrote a channels-first or 5-channel array as a
+    picture of other rows (TIFF) or failed with a KeyError (PNG), NaN became
+    noise in integer samples and int32 saturated.  A float TIFF keeps NaN and
+    Inf as they are."""
+    if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
+        raise ImageFileError(f"{path}: an image is (rows, cols) or (rows, cols, 1-4 "
+                             f"channels), got shape {image.shape}")
+    if image.size == 0:
+        raise ImageFileError(f"{path}: image has zero size (shape {image.shape})")
+    if image.dtype.kind == "f":
+        if np.float32 not in _DEPTHS[fmt]:  # converted to integers: NaN has no value
+            _finite_floats(path, image)
+    elif image.dtype.type not in (np.bool_, np.uint8, np.uint16):
+        raise ImageFileError(f"{path}: cannot write {image.dtype} samples; give bool, uint8, "
+                             f"uint16 or float (0-1) samples, e.g. image.astype(numpy.uint16)")
 
 
 def formats_storing(dtype) -> tuple[str, ...]:
@@ -1374,7 +1400,10 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     ImageFileError
         One line, before anything is written, for an unknown extension, a
         missing or read-only folder, alpha in a format without it (JPEG,
-        BMP), or a picture larger than the format holds.
+        BMP), a picture larger than the format holds, or an array that is no
+        picture: not (rows, cols[, 1-4 channels]), samples other than bool,
+        uint8, uint16 or float, or NaN or Inf where the format stores
+        integers (a float TIFF keeps them).
     ParameterError
         A bad `quality`, `compression` or `lossless`.
     ImageWriteError
@@ -1399,6 +1428,7 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     fmt = image_format(path)
     check_output_path(path)
     image = _native(np.asarray(image))
+    _check_writable(path, image, fmt)
     if image.ndim == 3 and image.shape[2] == 1:
         # One channel is grey: tifffile read (4, 9, 1) as 4 planes of 9 x 1, and
         # Pillow refuses one channel for JPEG, BMP and WebP.
