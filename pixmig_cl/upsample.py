@@ -220,8 +220,12 @@ def _as_float_image(image, name: str = "image") -> tuple[np.ndarray, np.dtype, b
                          f"the file first, e.g. pixmig_cl.imagefile.read_image(path)")
     image = np.asarray(image)
     if image.ndim not in (2, 3) or (image.ndim == 3 and not 1 <= image.shape[2] <= 4):
+        # (3, rows, cols), as torch and some readers give it: say how to turn it.
+        first = image.ndim == 3 and 1 <= image.shape[0] <= 4 < image.shape[2]
         raise ValueError(f"{name} must have shape (rows, cols) or (rows, cols, 1-4 channels); "
-                         f"got {image.shape}")
+                         f"got {image.shape}"
+                         + ("; for channels first, pass numpy.moveaxis(image, 0, -1)"
+                            if first else ""))
     if image.shape[0] < 1 or image.shape[1] < 1:
         raise ValueError(f"{name} is empty: shape {image.shape}")
     dtype = image.dtype  # the result's; the work is on native byte order
