@@ -297,6 +297,10 @@ def _as_input_dtype(result: np.ndarray, dtype: np.dtype) -> np.ndarray:
         if result.ndim == 3 and has_alpha(result.shape[2]):
             result[..., :-1] &= result[..., -1:]  # transparent (False) keeps no colour
         return result
+    if dtype.kind == "f" and np.finfo(dtype).max < np.finfo(result.dtype).max:
+        # float16: a bicubic overshoot of a finite 65504 was inf; it saturates instead.
+        top = np.finfo(dtype).max
+        result = np.clip(result, -top, top)
     return result.astype(dtype)
 
 
@@ -588,7 +592,8 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
     -------
     ndarray
         Shape (rows*U, cols*U[, channels]), the input's dtype.  Floats are not
-        clipped; integer outputs saturate.
+        clipped (but float16 saturates at its largest value, not inf); integer
+        outputs saturate.
 
     Raises
     ------
