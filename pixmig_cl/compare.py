@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .checks import check_bool, check_int
+from .checks import check_bool, check_int, keyword_checked
 
 #: The classic filters, shown first so the eye has a reference.
 CLASSIC = ("nearest", "bilinear", "bicubic")
@@ -179,6 +179,7 @@ def upsample_crop(image, scale, crop, method, *, margin=MARGIN, device=None) -> 
     return big[r0:r0 + height * scale, c0:c0 + width * scale]
 
 
+@keyword_checked
 def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device=None,
                   margin=MARGIN, panel_px=PANEL_PX, return_crop=False):
     """A labelled sheet of one crop of `image` upsampled by each method.

@@ -36,3 +36,10 @@ def test_contact_sheet_still_takes_every_supported_picture():
                 np.zeros((6, 7, 3), ">f4"), np.zeros((6, 7, 1), np.float16)]
     sheet = contact_sheet(pictures, list("abcde"))
     assert sheet.dtype == np.uint8 and sheet.ndim == 3
+
+
+def test_compare_sheet_names_the_keyword_meant():
+    from pixmig_cl.compare import compare_sheet
+
+    with pytest.raises(ParameterError, match=r"method \(did you mean methods\?\)"):
+        compare_sheet(np.zeros((8, 8), np.uint8), 2, method="nearest")
