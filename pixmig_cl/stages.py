@@ -198,6 +198,25 @@ def enqueue_in_bands(rt: Runtime, kernel, grid, local, args, work_per_item: int,
             rt.queue.flush()  # each band reaches the device as it is queued
 
 
+class ProgressToEnd:
+    """`progress(done, total)` that a job ends with `finish`, so that ``done``
+    reaches ``total`` even where nothing was counted (bicubic, ``iterations=0``,
+    a one-region warp): a caller's bar then always completes."""
+
+    def __init__(self, progress):
+        self.progress, self.done, self.total = progress, 0, None
+
+    def __call__(self, done: int, total: int):
+        self.done, self.total = done, total
+        self.progress(done, total)
+
+    def finish(self):
+        if self.total is None:
+            self.progress(1, 1)
+        elif self.done < self.total:
+            self.progress(self.total, self.total)
+
+
 def progress_part(progress, index: int, parts: int):
     """`progress` for part `index` of `parts` equal parts of a job (None stays None)."""
     if progress is None:

@@ -617,7 +617,8 @@ class TiledUpsample:
         `done` only rises and reaches `total` once.  `tile_progress(done,
         total)` reports the tiles.
         """
-        overall = _PartsProgress(progress, self.progress_parts)
+        ending = None if progress is None else stages.ProgressToEnd(progress)
+        overall = _PartsProgress(ending, self.progress_parts)
         if tile_progress is not None:
             # The clock starts before the first lattice relaxes: a large picture's
             # first strip is most of a long wait, and the bar then counts it.
@@ -629,6 +630,8 @@ class TiledUpsample:
                 yield from self._band(renderer, band, out, tile_progress, done, overall)
                 done += len(band)
             renderer = None  # free this strip's lattice before the next one is built
+        if ending is not None:
+            ending.finish()
 
     def _band(self, renderer, band, out, tile_progress, done, overall):
         """Render one band of tiles and yield (output row, band)."""

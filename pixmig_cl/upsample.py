@@ -493,7 +493,8 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     device : str or int, optional
         Device index or name substring (see `pixmig devices`).
     progress : callable, optional
-        Called as ``progress(done, total)`` every 10 relaxation steps and after the last.
+        Called as ``progress(done, total)`` every 10 relaxation steps and after
+        the last; ``done`` reaches ``total`` once, also where nothing relaxes.
     **params
         Overrides of `MigrateParams` fields, e.g. ``iterations=30``; None keeps
         a field's default.
@@ -539,12 +540,15 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     check_lattice_fits(rt, rows, cols, "migrate_lattice",
                        "downsample the image or use a device with more memory",
                        lattice_render_samples(settings, scale, channels, backproject=False))
+    ending = None if progress is None else stages.ProgressToEnd(progress)
     if rows < 2 or cols < 2:
         xy = stages.rest_positions(rows, cols, scale)
     else:
         position = _migrate_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
-                                      scale, settings, progress)
+                                      scale, settings, ending)
         xy = stages.from_device(rt, position, (rows, cols, 2), np.float32)
+    if ending is not None:
+        ending.finish()
     return np.ascontiguousarray(xy[..., ::-1])
 
 
@@ -578,7 +582,8 @@ def upsample(image, scale, *, method="migrate", preset=None, device=None, progre
         relaxation steps and after the last, roundup and geodesic in
         sixteenths of a pass.  Where a large picture is relaxed in strips or
         filtered in tiles, in thousandths of one strip or tile; ``done`` only
-        rises and reaches ``total`` once.
+        rises and reaches ``total`` once, for every method (bicubic: one
+        call, ``progress(1, 1)``).
     tile : int, optional
         Tile side in input pixels; by default it follows the device's memory
         (`pixmig_cl.tiling.tile_side`).  Tiles give the untiled result bit

@@ -467,7 +467,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     device : str or int, optional
         Device index or name substring; see `pixmig devices`.
     progress : callable, optional
-        ``progress(done, total)`` during the relaxation.
+        ``progress(done, total)`` during the relaxation; ``done`` reaches
+        ``total`` once, also where nothing relaxes (one region).
     **params
         Other `WarpParams` fields.
 
@@ -564,15 +565,18 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     result = stages.empty(rt, moved.nbytes)
     # One region: one rest length everywhere, so nothing moves; not relaxed at all,
     # since a squeezed lattice grows the smoothing's float rounding into motion.
+    ending = None if progress is None else stages.ProgressToEnd(progress)
     if rows >= 2 and cols >= 2 and not one_region:
         position = warp_on_device(rt, colour_buf, colour, labels, seed, settings,
-                                  progress)
+                                  ending)
         diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, colour.shape[2])
         stages.interpolate_lattice(rt, position, moved_buf, diagonal, rows, cols, channels, 1,
                                    np.float32, int(np.ceil(_max_offset(settings))) + 1,
                                    output=result)
     else:
         result = moved_buf
+    if ending is not None:
+        ending.finish()
     if bounds is not None:
         # Straight colour again for the painterly filter and the store.
         result = stages.store_unpremultiplied(rt, result, stages.empty(rt, moved.nbytes),

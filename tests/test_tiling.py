@@ -6,6 +6,7 @@ other scales, differ in at most 0.1 % of the samples, by at most 16/255.
 """
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -201,6 +202,31 @@ def test_progress_only_rises_over_tiles_and_strips(rng, method, kwargs, parts):
         assert seen[-1][1] == 1000 * parts
         # Every part is reported as it ends: k thousandths, k = 1..parts.
         assert {1000 * k for k in range(1, parts + 1)} <= set(done)
+
+
+@pytest.mark.parametrize("call", [
+    lambda image, progress: pixmig_cl.upsample(image, 2, method="bicubic", progress=progress),
+    lambda image, progress: pixmig_cl.upsample(image, 2, method="nearest", progress=progress),
+    lambda image, progress: pixmig_cl.upsample(image, 2, iterations=0, progress=progress),
+    lambda image, progress: pixmig_cl.upsample(image[:1], 2, progress=progress),
+    lambda image, progress: pixmig_cl.migrate_lattice(image, 2, iterations=0,
+                                                      progress=progress),
+    lambda image, progress: pixmig_cl.migrate_lattice(image[:, :1], 2, progress=progress),
+    lambda image, progress: pixmig_cl.warp(image, seed=1, style="none", progress=progress,
+                                           labels=np.zeros(image.shape[:2], np.int32)),
+    lambda image, progress: pixmig_cl.upsample(image, 2, progress=progress),
+], ids=["bicubic", "nearest", "no-iterations", "one-row", "lattice-no-iterations",
+        "lattice-one-column", "warp-one-region", "migrate"])
+def test_progress_reaches_its_total_once_where_nothing_is_counted(rng, call):
+    # A caller's bar waited forever where nothing relaxed (bicubic, 0 steps, 1 x N,
+    # one region): done now reaches total once, and only rises.
+    seen = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # one region, one pixel high
+        call(_image(rng, (12, 12, 3)), lambda done, total: seen.append((done, total)))
+    assert seen and seen[-1][0] == seen[-1][1]
+    assert sum(d >= t for d, t in seen) == 1
+    assert all(b[0] > a[0] for a, b in zip(seen, seen[1:]))
 
 
 def test_the_tiles_clock_starts_before_the_first_strip_relaxes(rng):
