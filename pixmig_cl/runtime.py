@@ -236,6 +236,9 @@ def check_device_spec(spec):
     from .checks import ParameterError
 
     if isinstance(spec, numbers.Integral) and not isinstance(spec, bool):
+        if spec < 0:
+            raise ParameterError(f"device index must be 0 or more (see `pixmig devices`), "
+                                 f"got {int(spec)}")
         return str(int(spec))  # device=1 means index 1, as "1" does
     if spec is not None and not isinstance(spec, str):
         raise ParameterError(f"device must be an index (int) or a name (str), got {spec!r}")

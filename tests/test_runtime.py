@@ -531,6 +531,15 @@ def test_an_empty_device_name_is_refused_not_taken_as_the_default(spec):
         runtime.choose_device(spec)
 
 
+def test_a_negative_device_index_is_refused_as_an_index():
+    # It said "no OpenCL device matches '-1'", as if -1 were a name.
+    import pixmig_cl
+    from pixmig_cl.checks import ParameterError
+
+    with pytest.raises(ParameterError, match="device index must be 0 or more .*got -1"):
+        pixmig_cl.upsample([[0.0, 1.0], [1.0, 0.0]], 2, device=-1)
+
+
 def test_a_blank_pixmig_device_counts_as_unset(monkeypatch):
     monkeypatch.delenv("PYOPENCL_CTX", raising=False)
     monkeypatch.setenv("PIXMIG_DEVICE", "  ")
