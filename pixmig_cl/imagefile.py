@@ -264,7 +264,13 @@ def _png_ihdr(path) -> tuple[int, int, int, int]:
 def _read_png16(path) -> np.ndarray:
     import png
 
-    width, height, rows, info = png.Reader(filename=str(path)).asDirect()
+    reader = png.Reader(filename=str(path))
+    reader.preamble()
+    # asDirect would shift the samples down to an sBIT chunk's significant bits
+    # (12 of 16: 16 times darker) and keep them in uint16; the sBIT only says how
+    # many bits the writer trusted, as Pillow and libpng read it.
+    reader.sbit = None
+    width, height, rows, info = reader.asDirect()
     planes = info["planes"]
     image = np.vstack([np.asarray(row, np.uint16) for row in rows])
     return image.reshape(height, width, planes) if planes > 1 else image.reshape(height, width)

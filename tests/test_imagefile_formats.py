@@ -983,3 +983,22 @@ def test_non_negative_int8_samples_are_read_on_the_8_bit_scale(tmp_path, capsys)
     assert image.dtype == np.uint8 and image.tolist() == [[0, 50, 127]]
     assert "8-bit signed integer samples (0 to 127) read as unsigned 8-bit" in \
         capsys.readouterr().err
+
+
+@pytest.mark.parametrize("channels", [2, 3, 4])
+def test_png16_sbit_chunk_keeps_the_16_bit_scale(tmp_path, rng, channels):
+    """An sBIT chunk (12 significant bits, as scanners write) does not shift the samples:
+    pypng's asDirect did, reading the picture 16 times darker as uint16."""
+    import png
+
+    values = (rng.integers(0, 4096, (6, 7, channels)) << 4).astype(np.uint16)
+    buffer = io.BytesIO()
+    png.Writer(7, 6, greyscale=channels < 3, alpha=channels in (2, 4), bitdepth=16).write(
+        buffer, values.reshape(6, -1))
+    data = buffer.getvalue()
+    body = b"sBIT" + bytes([12] * channels)
+    chunk = struct.pack(">I", channels) + body + struct.pack(">I", zlib.crc32(body))
+    path = tmp_path / "sbit.png"
+    path.write_bytes(data[:33] + chunk + data[33:])  # after IHDR
+    result = read_image(path)
+    assert result.dtype == np.uint16 and np.array_equal(result, values)
