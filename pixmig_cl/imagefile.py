@@ -622,6 +622,8 @@ def _read_tiff(path, limit, notes) -> np.ndarray:
             data, axes = np.moveaxis(data, 0, -1), "YXS"
         if axes not in ("YX", "YXS"):
             raise ImageFileError(f"{path}: TIFF page has axes {axes}; expected a 2-D image")
+        if photometric != "PALETTE":  # palette indices are no intensities
+            data = _full_scale(data, int(page.bitspersample), notes)
         extras = tuple(int(kind) for kind in (page.extrasamples or ()))
         colours = int(page.samplesperpixel) - len(extras)
         if extras and data.ndim == 3 and data.shape[2] == colours + len(extras):
@@ -651,6 +653,27 @@ def _read_tiff(path, limit, notes) -> np.ndarray:
         elif data.dtype == np.bool_:
             notes.append("1-bit image read as 8-bit grey (0 and 255)")
         return _orient(data, _tiff_orientation(page))
+
+
+def _full_scale(data: np.ndarray, bits: int, notes) -> np.ndarray:
+    """Samples of `bits` bits (2, 4, 12, 14...) in a wider container, scaled to its range.
+
+    tifffile unpacks a 4-bit TIFF into uint8 and a 12-bit one into uint16 as
+    they are stored, 0-15 and 0-4095: read on the container's scale, white
+    came out nearly black (Pillow scales 2- and 4-bit grey to 0-255 too).
+    """
+    container = data.dtype.itemsize * 8
+    if data.dtype.kind != "u" or container > 16 or not 1 < bits < container:
+        return data  # wider integers: `_normalise` reads them on the 16-bit scale
+    top = float(np.iinfo(data.dtype).max)
+    scaled = np.empty_like(data)
+    step = max(1, (1 << 20) // max(1, data[0].size))
+    for start in range(0, len(data), step):  # float64 in pieces of rows
+        piece = data[start:start + step].astype(np.float64)
+        scaled[start:start + step] = np.rint(np.minimum(piece * (top / ((1 << bits) - 1)), top))
+    notes.append(f"{bits}-bit samples scaled to {container}-bit "
+                 f"(0-{(1 << bits) - 1} = black to white)")
+    return scaled
 
 
 class _UsePillow(Exception):

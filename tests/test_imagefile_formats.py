@@ -1002,3 +1002,29 @@ def test_png16_sbit_chunk_keeps_the_16_bit_scale(tmp_path, rng, channels):
     path.write_bytes(data[:33] + chunk + data[33:])  # after IHDR
     result = read_image(path)
     assert result.dtype == np.uint16 and np.array_equal(result, values)
+
+
+@pytest.mark.parametrize("bits, photometric", [(2, "minisblack"), (4, "minisblack"),
+                                               (4, "miniswhite"), (12, "minisblack"),
+                                               (12, "rgb"), (14, "minisblack")])
+def test_tiff_of_fewer_bits_is_read_on_its_own_scale(tmp_path, rng, capsys, bits, photometric):
+    """2-, 4-, 12- and 14-bit TIFF samples fill their container's range: tifffile
+    unpacks them as stored (0-15 in uint8, 0-4095 in uint16), which read as black."""
+    import tifffile
+
+    top = (1 << bits) - 1
+    container = np.uint8 if bits < 8 else np.uint16
+    values = rng.integers(0, top + 1, (6, 7, 3) if photometric == "rgb" else (6, 7))
+    values[0, 0] = top
+    path = tmp_path / "few-bits.tif"
+    tifffile.imwrite(path, values.astype(container), bitspersample=bits, photometric=photometric)
+    result = read_image(path)
+    full = np.iinfo(container).max
+    stored = top - values if photometric == "miniswhite" else values
+    assert result.dtype == container
+    assert np.array_equal(result, np.rint(stored * (full / top)).astype(container))
+    assert f"{bits}-bit samples scaled to" in capsys.readouterr().err
+    if bits < 8 and photometric == "minisblack":  # as Pillow reads them
+        from PIL import Image
+
+        assert np.array_equal(result, np.asarray(Image.open(path)))
