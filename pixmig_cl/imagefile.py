@@ -1078,6 +1078,16 @@ def _output_profile(path, fmt: str, icc_profile: bytes | None, stored: int) -> b
         if profile is None:
             say(f"pixmig: note: {path}: the input's grey colour profile cannot be turned into "
                 f"one for this RGB result, so it is left out")
+    elif profile is None:
+        # A grey JPEG with an sRGB profile (some editors embed one), a Lab or CMYK
+        # profile: it describes no result of these channels, so it is left out, and
+        # said so (it had gone without a word).
+        space = icc_profile[16:20].decode("latin-1").strip() if len(icc_profile) >= 128 else ""
+        kind = "grey" if stored <= 2 else "RGB"
+        say(f"pixmig: note: {path}: the input's colour profile "
+            + (f"is for {space} images, not for this {kind} result" if space.isprintable()
+               and space else "is damaged")
+            + ", so it is left out")
     if profile is not None and fmt == "BMP":
         say(f"pixmig: warning: {path}: BMP cannot hold the input's colour profile (ICC, or "
             f"a PNG's gAMA/cHRM), so it is left out; write PNG, TIFF, JPEG or WebP to keep it")

@@ -337,3 +337,20 @@ def test_bands_that_do_not_make_the_image_are_refused(tmp_path, suffix, band_sha
     with pytest.raises(ImageFileError, match=re.escape(message)):
         write_image_bands(tmp_path / f"out{suffix}", (6, 5), np.uint8, bands)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_profile_left_out_for_its_colour_space_is_named(tmp_path, rng, capsys):
+    """A grey JPEG carrying an sRGB profile: its result cannot keep the profile,
+    and says so rather than dropping it without a word."""
+    from PIL import Image
+
+    from pixmig_cl import cli
+
+    source = tmp_path / "grey.jpg"
+    Image.fromarray(rng.integers(0, 256, (10, 12), dtype=np.uint8)).save(
+        source, icc_profile=_profile(b"RGB "))
+    out = tmp_path / "out.png"
+    assert cli.main(["upsample", str(source), str(out), "-s", "2", "-m", "nearest"]) == 0
+    err = capsys.readouterr().err
+    assert "the input's colour profile is for RGB images, not for this grey result" in err
+    assert Image.open(out).info.get("icc_profile") is None
