@@ -1227,9 +1227,11 @@ def _cmd_demo(args) -> int:
 
     from .checks import check_int
     from .imagefile import write_image
+    from .runtime import choose_device
     from .upsample import MAX_SCALE, upsample
 
     check_int("--scale", args.scale, low=1, high=MAX_SCALE)  # before anything is written
+    choose_device(args.device)  # and a bad --device, or no OpenCL at all
     out_dir = Path(args.output_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"{out_dir}: is a file; the demo writes its pictures into a folder")

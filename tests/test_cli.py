@@ -639,6 +639,14 @@ def test_demo_checks_its_scale_before_writing(tmp_path, capsys):
     assert not (tmp_path / "d").exists()
 
 
+def test_demo_checks_its_device_before_writing(tmp_path, capsys):
+    """Review finding: a bad --device failed after the folder, its mark and
+    input.png were written."""
+    code, _, err = run(["demo", tmp_path / "d", "--device", "nosuchdevice"], capsys)
+    _assert_usage_error(code, err, "no OpenCL device matches 'nosuchdevice'")
+    assert not (tmp_path / "d").exists()
+
+
 def test_one_texture_is_refused_with_the_way_out(tmp_path, photo, capsys):
     path, _ = photo
     code, _, err = run(["enrich", path, tmp_path / "e.png", "--textures", "nosuch"], capsys)
