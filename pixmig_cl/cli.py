@@ -279,9 +279,9 @@ def _check_encoding_options(args, outputs, batch: bool = False):
 
 
 def _add_device(parser):
-    parser.add_argument("--device", help="OpenCL device: index or part of its name "
-                        "(see `pixmig devices`); default: PIXMIG_DEVICE, PYOPENCL_CTX, "
-                        "else the best GPU, else the CPU")
+    parser.add_argument("--device", help="OpenCL device: its index in `pixmig devices`, "
+                        "pyopencl's P:D, gpu, cpu or part of its name; default: "
+                        "PIXMIG_DEVICE, PYOPENCL_CTX, else the best GPU, else the CPU")
 
 
 def _add_migrate_options(parser):
@@ -296,7 +296,9 @@ def _add_migrate_options(parser):
                         help="override one migrate parameter of the preset, repeatable, "
                              "e.g. --param home_pull=0 (names: pixmig_cl.MigrateParams)")
     _add_device(parser)
-    parser.add_argument("--quiet", "-q", action="store_true", help="no progress output")
+    parser.add_argument("--quiet", "-q", action="store_true",
+                        help="no progress or report (errors, warnings and a batch's "
+                             "summary stay)")
 
 
 def _add_enrich_options(parser, flag, help_text):
@@ -412,7 +414,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="with --full: seed of the paper and pigment noise (default 0)")
     _add_device(water)
     _add_output_options(water)
-    water.add_argument("--quiet", "-q", action="store_true")
+    water.add_argument("--quiet", "-q", action="store_true",
+                       help="no progress or report (errors and warnings stay)")
 
     enrich = commands.add_parser("enrich", help="add fine texture to an image",
                                  description="Texture enrichment on its own (thesis 3.2.3).")
@@ -427,7 +430,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="seed of the texture order and the generated textures (default 0)")
     _add_device(enrich)
     _add_output_options(enrich)
-    enrich.add_argument("--quiet", "-q", action="store_true")
+    enrich.add_argument("--quiet", "-q", action="store_true",
+                        help="no progress or report (errors and warnings stay)")
 
     segments = commands.add_parser(
         "segments", help="draw the SLIC regions before and after the warp",
@@ -438,9 +442,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_lattice_options(segments)
     _add_device(segments)
     _add_output_options(segments)
-    segments.add_argument("--quiet", "-q", action="store_true")
+    segments.add_argument("--quiet", "-q", action="store_true",
+                          help="no progress or report (errors and warnings stay)")
 
-    devices = commands.add_parser("devices", help="list OpenCL devices")
+    devices = commands.add_parser(
+        "devices", help="list OpenCL devices",
+        description="List the OpenCL devices and mark with * the one the other commands "
+                    "would use (with --device, the one it names).")
     _add_device(devices)
 
     compare = commands.add_parser(
@@ -465,7 +473,8 @@ def build_parser() -> argparse.ArgumentParser:
                          help="panels per row (default: one row up to 4, else two rows)")
     _add_device(compare)
     _add_output_options(compare)
-    compare.add_argument("--quiet", "-q", action="store_true")
+    compare.add_argument("--quiet", "-q", action="store_true",
+                         help="no progress or report (errors and warnings stay)")
 
     demo = commands.add_parser(
         "demo", help="upsample a bundled photo 8x and write a side-by-side sheet",
@@ -477,7 +486,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--scale", "-s", type=_integer, default=8,
                       help="upsampling factor (default 8)")
     _add_device(demo)
-    demo.add_argument("--quiet", "-q", action="store_true")
+    demo.add_argument("--quiet", "-q", action="store_true",
+                      help="no progress or report (errors and warnings stay)")
     for name, command in commands.choices.items():
         if name not in ("devices", "demo"):  # every command that reads images
             _add_limits(command, name)

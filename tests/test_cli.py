@@ -647,6 +647,14 @@ def test_demo_checks_its_device_before_writing(tmp_path, capsys):
     assert not (tmp_path / "d").exists()
 
 
+def test_every_option_of_every_command_says_what_it_does():
+    """Review finding: --quiet of five commands had no help text."""
+    for name, command in cli.build_parser().commands.choices.items():
+        for action in command._actions:
+            if action.option_strings:
+                assert action.help, (name, action.option_strings)
+
+
 def test_one_texture_is_refused_with_the_way_out(tmp_path, photo, capsys):
     path, _ = photo
     code, _, err = run(["enrich", path, tmp_path / "e.png", "--textures", "nosuch"], capsys)
