@@ -26,3 +26,30 @@ def test_wheel_ships_all_kernels(tmp_path):
         assert f"pixmig_cl/kernels/{name}" in names, name
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     assert "pixmig = pixmig_cl.cli:console_main" in zipfile.ZipFile(wheel).read(entry_points).decode()
+
+
+def test_every_package_the_code_imports_is_a_dependency():
+    """Review finding: pixmig_cl imports PIL, which only imageio's own
+    requirements brought in."""
+    tomllib = pytest.importorskip("tomllib")
+    import ast
+    from importlib.metadata import packages_distributions
+
+    def name(requirement):
+        return re.split(r"[<>=!~\[; ]", requirement, maxsplit=1)[0].lower().replace("_", "-")
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    declared = {name(r) for r in project["dependencies"]}
+    owners = packages_distributions()
+    imported = set()
+    for source in (ROOT / "pixmig_cl").glob("*.py"):
+        for node in ast.walk(ast.parse(source.read_text())):
+            if isinstance(node, ast.Import):
+                imported |= {alias.name.split(".")[0] for alias in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0:
+                imported.add(node.module.split(".")[0])
+    third_party = imported - set(sys.stdlib_module_names) - {"pixmig_cl", "__future__"}
+    assert third_party
+    for module in sorted(third_party):
+        assert module in owners, f"{module} is not installed"
+        assert {name(d) for d in owners[module]} & declared, (module, owners[module])
