@@ -24,6 +24,9 @@ def test_wheel_ships_all_kernels(tmp_path):
     shipped = {p.name for p in (ROOT / "kernels").iterdir() if p.suffix in (".cl", ".h")}
     for name in sorted(loaded | shipped):
         assert f"pixmig_cl/kernels/{name}" in names, name
+    # MIT asks for its text and the copyright notice in every copy.
+    assert any(n.endswith(".dist-info/licenses/LICENSE") or n.endswith(".dist-info/LICENSE")
+               for n in names), sorted(n for n in names if "dist-info" in n)
     entry_points = next(n for n in names if n.endswith("entry_points.txt"))
     assert "pixmig = pixmig_cl.cli:console_main" in zipfile.ZipFile(wheel).read(entry_points).decode()
 
