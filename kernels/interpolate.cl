@@ -19,7 +19,24 @@
 #endif
 #include "store.h"
 
-// 0: split along (i,j)-(i+1,j+1); 1: along (i,j+1)-(i+1,j).
+// Where the quad's colours lie along d = (c00 + c11) - (c01 + c10), twice the
+// gap between its two diagonals' mean colours, seen from their midpoint.
+inline float pair_side(__global const float *colour, const int node, const float *mid,
+                       const float *d)
+{
+    float side = 0.0f;
+    for (int c = 0; c < CHANNELS; ++c)
+        side += (4.0f * colour[node * CHANNELS + c] - mid[c]) * d[c];
+    return side;
+}
+
+// 0: split along (i,j)-(i+1,j+1); 1: along (i,j+1)-(i+1,j).  The diagonal
+// whose ends differ less is kept whole.  A saddle (both ends of each diagonal
+// on its own side of the midpoint: a thin line crossing a thin line, or a
+// 1-px line on a 45-degree step) is split along the diagonal of the colour
+// that is rarer in the 4 x 4 pixels around the quad (Kopf and Lischinski's
+// "sparse pixels"): the thin feature, which the other choice cut into dots
+// on lines running one way only.  Equal counts keep the first rule.
 __kernel void choose_diagonals(__global const float *colour,
                                __global uchar *diagonal,
                                const int rows, const int cols)
@@ -27,13 +44,30 @@ __kernel void choose_diagonals(__global const float *colour,
     const int col = get_global_id(0);
     const int row = get_global_id(1);
     if (row >= rows - 1 || col >= cols - 1) return;
-    const int n00 = row * cols + col;
+    const int n00 = row * cols + col, n01 = n00 + 1, n10 = n00 + cols, n11 = n10 + 1;
     float main_diff = 0.0f, anti_diff = 0.0f;
+    float mid[CHANNELS], d[CHANNELS];
     for (int c = 0; c < CHANNELS; ++c) {
-        main_diff += FABS(colour[n00 * CHANNELS + c] - colour[(n00 + cols + 1) * CHANNELS + c]);
-        anti_diff += FABS(colour[(n00 + 1) * CHANNELS + c] - colour[(n00 + cols) * CHANNELS + c]);
+        const float a = colour[n00 * CHANNELS + c], b = colour[n11 * CHANNELS + c];
+        const float p = colour[n01 * CHANNELS + c], q = colour[n10 * CHANNELS + c];
+        main_diff += FABS(a - b);
+        anti_diff += FABS(p - q);
+        mid[c] = (a + b) + (p + q);
+        d[c] = (a + b) - (p + q);
     }
-    diagonal[row * (cols - 1) + col] = anti_diff < main_diff ? 1 : 0;
+    int anti = anti_diff < main_diff ? 1 : 0;
+    if (pair_side(colour, n00, mid, d) > 0.0f && pair_side(colour, n11, mid, d) > 0.0f
+        && pair_side(colour, n01, mid, d) < 0.0f && pair_side(colour, n10, mid, d) < 0.0f) {
+        int main_like = 0, anti_like = 0;
+        for (int y = IMAX(row - 1, 0); y <= IMIN(row + 2, rows - 1); ++y)
+            for (int x = IMAX(col - 1, 0); x <= IMIN(col + 2, cols - 1); ++x) {
+                const float side = pair_side(colour, y * cols + x, mid, d);
+                main_like += side > 0.0f;
+                anti_like += side < 0.0f;
+            }
+        if (main_like != anti_like) anti = anti_like < main_like ? 1 : 0;
+    }
+    diagonal[row * (cols - 1) + col] = (uchar)anti;
 }
 
 inline float cross2(const float2 a, const float2 b) { return a.x * b.y - a.y * b.x; }

@@ -41,6 +41,30 @@ def test_migrate_edge_far_sharper_than_bicubic():
     assert migrated.dtype == np.uint8 and migrated.shape == (320, 320)
 
 
+@pytest.mark.parametrize("preset", [None, "thesis"])
+@pytest.mark.parametrize("ink, paper", [(0, 255), (255, 0)])
+def test_a_one_pixel_diagonal_line_stays_whole_both_ways_at_8x(preset, ink, paper):
+    # A "/" line came out as a row of dots (its lightest point 52 of 255 for
+    # default, 191 for thesis) while a "\\" line stayed at 0: the triangulation
+    # cut every saddle quad the same way (kernels/interpolate.cl).
+    from scipy.ndimage import maximum_filter, minimum_filter
+
+    n, u = 24, 8
+    image = np.full((n, n), paper, np.uint8)
+    for r in range(n):
+        image[r, n - 1 - r] = ink
+    for picture in (image, image[:, ::-1]):
+        out = pixmig_cl.upsample(picture, u, preset=preset).astype(float)
+        darkest = (minimum_filter if ink < paper else maximum_filter)(out, size=3)
+        along = np.linspace(3, n - 4, 300)
+        rows = np.rint((along + 0.5) * u - 0.5).astype(int)
+        cols = np.rint((n - 1 - along + 0.5) * u - 0.5).astype(int)
+        if picture is not image:
+            cols = out.shape[1] - 1 - cols
+        weakest = np.abs(darkest[rows, cols] - ink).max()
+        assert weakest <= 26, (preset, ink, weakest)  # a tenth of the contrast
+
+
 @pytest.mark.parametrize("scale", range(2, 33))
 def test_every_scale_is_finite_and_in_range(scale, rng):
     image = rng.random((9, 11, 3)).astype(np.float32)

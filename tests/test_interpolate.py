@@ -36,13 +36,11 @@ def run_interpolate(rt, position, colour, diagonal, scale, out_dtype=np.float32,
 @pytest.mark.parametrize("shape", SHAPES + [(24, 24)])
 def test_diagonals_random(rt, rng, shape, channels):
     colour = random_image(rng, *shape, channels)
-    got, want = run_diagonals(rt, colour), ref.choose_diagonals(colour)
-    # Exact, except quads whose two diagonal differences are within float32
-    # rounding of each other (1e-5), which may go either way.
-    c = colour.astype(np.float64)
-    main = np.abs(c[:-1, :-1] - c[1:, 1:]).sum(axis=2)
-    anti = np.abs(c[:-1, 1:] - c[1:, :-1]).sum(axis=2)
-    keep = np.abs(main - anti) > 1e-5
+    got = run_diagonals(rt, colour)
+    want, keep = ref.choose_diagonals(colour, return_reliable=True)
+    # Exact, except quads with a decision within float32 rounding of going the
+    # other way; random colours make a third of the quads saddles.
+    assert keep.mean() > 0.9
     np.testing.assert_array_equal(got[keep], want[keep])
 
 
@@ -61,6 +59,34 @@ def test_diagonal_follows_the_edge(rt):
     assert run_diagonals(rt, colour)[0, 0] == 0                       # main n00-n11 joins the 0s
     colour = np.array([[1, 0], [0, 0]], np.float32)[:, :, None]      # n00 differs
     assert run_diagonals(rt, colour)[0, 0] == 1                       # anti n01-n10 joins the 0s
+
+
+@pytest.mark.parametrize("ink, paper", [(0.0, 1.0), (1.0, 0.0), (0.2, 0.7)])
+@pytest.mark.parametrize("channels", [1, 3])
+def test_a_one_pixel_line_is_kept_whole_in_both_directions(rt, ink, paper, channels):
+    # Every quad on a 1-px 45-degree line is a saddle (ink on one diagonal,
+    # paper on the other): the tie went to the main diagonal, so a "/" line was
+    # cut into dots and only a "\\" line kept.  The rarer colour is the line.
+    n = 9
+    slash = np.full((n, n, channels), paper, np.float32)
+    for r in range(n):
+        slash[r, n - 1 - r] = ink
+    backslash = slash[:, ::-1].copy()
+    for colour, along in ((slash, 1), (backslash, 0)):
+        got = run_diagonals(rt, colour)
+        np.testing.assert_array_equal(got, ref.choose_diagonals(colour))
+        # The quads the line crosses diagonally: their corner pair on the line is joined.
+        on_line = [(r, n - 2 - r) if along else (r, r) for r in range(n - 1)]
+        assert [int(got[q]) for q in on_line] == [along] * (n - 1)
+
+
+def test_a_checkerboard_keeps_the_first_rule(rt):
+    # Both colours equally common in the 4 x 4 window of every inner quad: no
+    # side is rarer.  (At the border the window is clipped, and one is.)
+    colour = (np.indices((8, 8)).sum(axis=0) % 2).astype(np.float32)[:, :, None]
+    got = run_diagonals(rt, colour)
+    np.testing.assert_array_equal(got, ref.choose_diagonals(colour))
+    np.testing.assert_array_equal(got[1:-1, 1:-1], np.zeros((5, 5), np.uint8))
 
 
 # ---------------------------------------------------------------- interpolation

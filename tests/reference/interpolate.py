@@ -3,7 +3,14 @@
 choose_diagonals: quad (i, j) has corners n00 = (i, j), n01 = (i, j+1),
 n10 = (i+1, j), n11 = (i+1, j+1).  It is split along the anti-diagonal
 n01-n10 (value 1) when sum_c |c01 - c10| < sum_c |c00 - c11|, else along the
-main diagonal n00-n11 (value 0).  Triangles, in order:
+main diagonal n00-n11 (value 0), except at a saddle.  With
+d = (c00 + c11) - (c01 + c10) and mid = c00 + c11 + c01 + c10, a colour p
+lies on the main side when (4 p - mid) . d > 0 and on the anti side when it
+is < 0.  The quad is a saddle when c00 and c11 lie on the main side and c01
+and c10 on the anti side; then the pixels of the 4 x 4 window rows i-1..i+2,
+cols j-1..j+2 (clipped to the image) on each side are counted, and the
+diagonal of the side with fewer pixels is kept whole (equal counts: the
+first rule).  Triangles, in order:
   main (0): t0 = (n00, n01, n11), t1 = (n00, n11, n10);
   anti (1): t0 = (n00, n01, n10), t1 = (n01, n11, n10).
 
@@ -44,18 +51,44 @@ FOUND_EPS = 1e-5
 NOISE = 1e-4
 
 
-def choose_diagonals(colour: np.ndarray) -> np.ndarray:
+def choose_diagonals(colour: np.ndarray, return_reliable: bool = False):
+    """The diagonal of every quad; with `return_reliable`, also a mask of the
+    quads none of whose decisions is within float32 rounding (1e-5 of the
+    colour differences, 1e-4 of the sides) of going the other way."""
     colour = np.asarray(colour, np.float64)
     if colour.ndim == 2:
         colour = colour[:, :, None]
     rows, cols, _ = colour.shape
     out = np.zeros((rows - 1, cols - 1), np.uint8)
+    reliable = np.ones((rows - 1, cols - 1), bool)
     for i in range(rows - 1):
         for j in range(cols - 1):
-            main = np.abs(colour[i, j] - colour[i + 1, j + 1]).sum()
-            anti = np.abs(colour[i, j + 1] - colour[i + 1, j]).sum()
+            c00, c01 = colour[i, j], colour[i, j + 1]
+            c10, c11 = colour[i + 1, j], colour[i + 1, j + 1]
+            main = np.abs(c00 - c11).sum()
+            anti = np.abs(c01 - c10).sum()
             out[i, j] = 1 if anti < main else 0
-    return out
+            first_rule_close = abs(anti - main) <= 1e-5
+            d = (c00 + c11) - (c01 + c10)
+            mid = c00 + c11 + c01 + c10
+
+            def side(p):
+                return ((4 * p - mid) * d).sum()
+
+            corners = [side(c00), side(c11), -side(c01), -side(c10)]
+            saddle = all(value > 0 for value in corners)
+            close = min(abs(value) for value in corners) <= 1e-4
+            if saddle:
+                window = colour[max(i - 1, 0):i + 3, max(j - 1, 0):j + 3].reshape(-1, len(d))
+                sides = [side(p) for p in window]
+                main_like = sum(value > 0 for value in sides)
+                anti_like = sum(value < 0 for value in sides)
+                close = close or min(abs(value) for value in sides) <= 1e-4
+                if main_like != anti_like:
+                    out[i, j] = 1 if anti_like < main_like else 0
+                    first_rule_close = False
+            reliable[i, j] = not (close or first_rule_close)
+    return (out, reliable) if return_reliable else out
 
 
 def quad_triangles(diagonal: int):
