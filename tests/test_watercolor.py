@@ -500,3 +500,24 @@ def test_a_transparent_margin_does_not_change_the_erased_fraction():
     # Within a point: only the rectangle's corners differ, whose alpha the opening
     # rounds off (the alpha goes through the morphology too).
     assert abs(framed[0] - alone[0]) < 1.0, (framed, alone)
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_the_edge_term_saturates_at_one(rt, channels):
+    """edge = min(|Sobel(luminance)| / 4, 1): at a mid-grey pixel on the inner corner of
+    a bright quadrant the Sobel response is (3, 3), |G| / 4 = 3 sqrt(2) / 4 ~ 1.06, so
+    the edge term is clipped to 1 and, with edge strength 1 alone, v = 0.5 becomes
+    0.5 - (0.5 - 0.25) * 1 = 0.25 (1.06 unclipped would give ~0.235).  Bright and dark
+    pixels (v = 0 or 1) never change, whatever the excess."""
+    rows, cols, k = 8, 9, 4
+    grey = np.zeros((rows, cols), np.float32)
+    grey[k:, k:] = 1.0
+    grey[k, k] = 0.5          # the Sobel stencil does not read the centre pixel
+    colour = np.repeat(grey[..., None], channels, axis=2)   # grey: luminance = value
+    got = device_density(rt, colour, paper=0.0, turbulence=0.0, edges=1.0, seed=0)
+    want = ref.density(colour, 0.0, 0.0, 1.0, 0)
+    assert ref.edge(colour)[k, k] == 1.0            # the reference clips it
+    np.testing.assert_allclose(got, want, rtol=0, atol=TOL_DENSITY)
+    np.testing.assert_allclose(got[k, k], 0.25, rtol=0, atol=TOL_DENSITY)
+    binary = grey != 0.5
+    np.testing.assert_array_equal(got[binary], colour[binary])
