@@ -287,3 +287,34 @@ def test_the_standard_function_spelling_gives_the_same_labels(rt, monkeypatch):
         got = W.segment_on_device(rt, stages.to_device(rt, image), image, 16.0, 150.0,
                                   summed=summed)
         np.testing.assert_array_equal(got, labels)
+
+
+def test_update_a_centre_with_one_member_moves_onto_it(rt):
+    """A centre whose only member is pixel (r, c) moves exactly there and takes its
+    colour (one member: the sums are the pixel itself, count 1); one with none stays."""
+    rows, cols, segment, colours = 24, 18, 6.0, 3
+    grid = W.SlicGrid.over(rows, cols, segment)
+    y, x = np.mgrid[0:rows, 0:cols]
+    colour = np.dstack([y / 32, x / 32, (y + x) / 64]).astype(np.float32)
+    centres = grid.centres(colour, colours).astype(np.float64)
+    labels = ref.assign(colour, centres, grid.cells, COLOUR_WEIGHT, 150.0 / segment)
+    k = 4
+    members = np.argwhere(labels == k)
+    r, c = members[len(members) // 2]
+    other = 3 if k != 3 else 5
+    labels[labels == k] = other
+    labels[r, c] = k                       # centre k keeps a single member
+    want = ref.update(colour, labels, centres)
+    np.testing.assert_allclose(want[k], [r, c, *colour[r, c]], rtol=0, atol=1e-12)
+    count = len(grid.windows)
+    strips, strip = grid.strips(rows * cols)
+    centres_buf = stages.to_device(rt, centres.astype(np.float32))
+    stages.slic_update(rt, stages.to_device(rt, colour),
+                       stages.to_device(rt, labels.astype(np.int32)),
+                       stages.to_device(rt, grid.windows), centres_buf,
+                       stages.empty(rt, count * strips * (3 + colours) * 4), cols,
+                       3, colours, count, strips, strip)
+    got = stages.from_device(rt, centres_buf, centres.shape, np.float32)
+    # One member: integer offsets and a colour divided by 1, exact in float32.
+    np.testing.assert_array_equal(got[k], np.array([r, c, *colour[r, c]], np.float32))
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-4)
