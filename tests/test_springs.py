@@ -252,3 +252,19 @@ def test_contrast_floor(rt):
     # Without the floor the 1.0 spring ranks near the top: 1/40 others is stronger.
     ph0, _ = run_assign(rt, sh, sv, _spring_table(MigrateParams(), 4))
     np.testing.assert_allclose(ph0[3, 3, 3], 1 / 40, rtol=1e-6)
+
+
+@pytest.mark.parametrize("shape", [(1, 2), (2, 1)])
+def test_a_lone_spring_has_rank_one(rt, shape):
+    """A 1x2 (2x1) lattice has one spring and no others in its window: its rank is
+    1.0 by definition (nothing to be stronger than), so it is weak: rest U, weak
+    stiffness and damping (Table 4.1), however strong it is."""
+    rows, cols = shape
+    table = TABLES["default-U4"]
+    sh = np.full((rows, cols - 1), 3.0)
+    sv = np.full((rows - 1, cols), 3.0)
+    check_assign(rt, sh, sv, table, f"lone spring {shape}")
+    ph, pv = run_assign(rt, sh, sv, table)
+    params = (ph if cols == 2 else pv).reshape(4)
+    np.testing.assert_array_equal(params, np.float32([table["spacing"], table["stiffness_weak"],
+                                                      table["damping_weak"], 1.0]))
