@@ -259,3 +259,20 @@ def test_elect_ramp_is_no_peak(rt):
     assert not got_h.any() and not got_v.any()
     got_h, got_v, _, _ = check_flags(rt, colour, 0.01, 1.0, "ramp peak 1")
     assert got_h.all() and not got_v.any()
+
+
+def test_a_step_exactly_at_the_floor_is_elected(rt):
+    """The floor test is D >= floor.  A grey step of 0.5 between columns 4 and 5 gives
+    D = (0.5 + 2 * 0.5 + 0.5) / 4 = 0.5 exactly (dyadic: exact in float32 too), so a
+    floor of 0.5 elects column 4 and the next float above 0.5 elects nothing."""
+    rows, cols = 6, 10
+    colour = np.zeros((rows, cols, 1), np.float32)
+    colour[:, 5:] = 0.5
+    column = np.zeros((rows, cols - 1), bool)
+    column[:, 4] = True
+    got_h, got_v = device_flags(rt, colour, 0.5, 1.5)
+    np.testing.assert_array_equal(got_h, column)
+    assert not got_v.any()
+    above = float(np.nextafter(np.float32(0.5), np.float32(1)))
+    got_h, got_v = device_flags(rt, colour, above, 1.5)
+    assert not got_h.any() and not got_v.any()
