@@ -266,3 +266,18 @@ def test_store_unpremultiplied_kernel_reference(rt, rng, out_dtype, channels):
             assert diff[~near_half].max(initial=0) == 0 and diff.max(initial=0) <= 1, name
             invisible = floats[..., -1] <= alpha_epsilon(out_dtype)
             assert np.all(got[..., :-1][invisible] == 0), name
+
+
+def test_store_unpremultiplied_clamps_alpha_to_its_lower_bound(rt):
+    """Alpha is clamped to its own bounds as well: an alpha rung below 0 (-0.25, -0.75)
+    is kept at -0.25 and raised to the lower bound -0.5 on a float output, and is
+    transparent (colour 0) since it is below alpha_epsilon; 0.5 stays 0.5."""
+    floats = np.array([[[0.1, -0.25], [0.2, -0.75], [0.25, 0.5]]], np.float32)
+    bounds = np.array([[-0.5, -0.5], [1.25, 1.25]])
+    out = stages.empty(rt, floats.nbytes)
+    stages.store_unpremultiplied(rt, upload(rt, floats), out, floats.shape, np.float32,
+                                 upload(rt, bounds.astype(np.float32)))
+    got = stages.from_device(rt, out, floats.shape, np.float32)
+    np.testing.assert_array_equal(got, unpremultiply_reference(floats, bounds, np.float32))
+    np.testing.assert_array_equal(got[0, :, 1], [-0.25, -0.5, 0.5])
+    np.testing.assert_array_equal(got[0, :, 0], [0.0, 0.0, 0.5])
