@@ -89,6 +89,47 @@ def test_a_checkerboard_keeps_the_first_rule(rt):
     np.testing.assert_array_equal(got[1:-1, 1:-1], np.zeros((5, 5), np.uint8))
 
 
+@pytest.mark.parametrize("scale", [1, 3, 4])
+def test_claim_gives_every_pixel_of_a_rest_lattice_one_owner(rt, rng, scale):
+    # At odd U the rest lattice's nodes, edges and diagonals pass through pixel
+    # centres: the watertight rule (an edge's pixels belong to one side) must
+    # give each exactly one triangle, the one that holds it, never none (which
+    # left them to the search) and never two (contested).
+    import pyopencl as cl
+
+    rows, cols = 6, 7
+    position = stages.rest_positions(rows, cols, scale).astype(np.float32)
+    diagonal = rng.integers(0, 2, (rows - 1, cols - 1)).astype(np.uint8)
+    out_rows, out_cols = rows * scale, cols * scale
+    owner = stages.empty(rt, out_rows * out_cols * 4)
+    cl.enqueue_fill_buffer(rt.queue, owner, np.int32(-1), 0, out_rows * out_cols * 4)
+    claim = rt.kernel("interpolate.cl", "claim_pixels", ("-DCHANNELS=1",))
+    for verify in (0, 1):
+        claim(rt.queue, (cols - 1, rows - 1), None, upload(rt, position), upload(rt, diagonal),
+              owner, np.int32(rows), np.int32(cols), np.int32(0), np.int32(0),
+              np.int32(out_rows), np.int32(out_cols), np.int32(0), np.int32(0),
+              np.int32(verify))
+    got = stages.from_device(rt, owner, (out_rows, out_cols), np.int32)
+    # Strictly inside the frame: a centre on its outer edge has no triangle
+    # beyond it, and the rule may give it to that side (the search's pixels).
+    ys, xs = np.mgrid[0:out_rows, 0:out_cols]
+    lo = 0.5 * scale - 0.5
+    inside = ((ys > lo) & (ys < (rows - 0.5) * scale - 0.5)
+              & (xs > lo) & (xs < (cols - 0.5) * scale - 0.5))
+    assert inside.sum() >= (rows - 1) * (cols - 1) * (scale - 1) ** 2
+    assert (got[inside] >= 0).all(), np.argwhere(inside & (got < 0))[:5]
+    for y, x in np.argwhere(inside):
+        quad, t = divmod(int(got[y, x]), 2)
+        i, j = divmod(quad, cols - 1)
+        corners = np.array([position[r, c] for r, c in ref.triangle_corners(diagonal, i, j, t)],
+                           np.float64)
+        (ax, ay), (bx, by), (cx, cy) = corners
+        area = (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+        w1 = ((x - ax) * (cy - ay) - (y - ay) * (cx - ax)) / area
+        w2 = ((bx - ax) * (y - ay) - (by - ay) * (x - ax)) / area
+        assert min(w1, w2, 1 - w1 - w2) >= -1e-9, (y, x, quad, t)
+
+
 # ---------------------------------------------------------------- interpolation
 
 def deformed(rng, rows, cols, scale, amount):
