@@ -197,24 +197,75 @@ inline bool within(const float e, const int side)
 // is computed on the whole plane, so a window holds exactly the pixels the
 // whole output holds there.
 
+// The farthest any node strays from home, in whole cells (rounded up): an
+// integer maximum, the same whatever the order of the atomics.
+__kernel void max_displacement(__global const float2 *position, __global int *farthest,
+                               const int rows, const int cols, const float spacing)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows || col >= cols) return;
+    const float2 p = position[row * cols + col];
+    const float origin = 0.5f * spacing - 0.5f;
+    const float dx = FABS(p.x - (origin + (float)col * spacing));
+    const float dy = FABS(p.y - (origin + (float)row * spacing));
+    // NaN positions (none are made) would count as far as the lattice is wide.
+    const float cells = FMAX(dx, dy) / spacing;
+    const int whole = cells <= (float)(rows + cols) ? (int)CEIL(cells) : rows + cols;
+    if (whole > 0) atomic_max(farthest, whole);
+}
+
+// Which quads the verify pass must visit.  Where every triangle keeps its rest
+// orientation the lattice is an embedding: the signed count of triangles
+// over a point is 1 inside the frame (the frame's border nodes keep their
+// order, or a border triangle flips), so a point covered twice is covered by
+// a flipped triangle too.  Only triangles that can reach a flipped or nearly
+// degenerate one (area below 0.01 px^2; at rest U^2 / 2) can claim a pixel
+// another one claims: the quads within `reach` of it are flagged (2 d + 2,
+// d = max_displacement: two triangles that share a point lie within that
+// many cells).  All writes store 1, so the result does not depend on timing.
+__kernel void fold_flags(__global const float2 *position,
+                         __global const uchar *diagonal,
+                         __global uchar *flags,
+                         const int rows, const int cols, const int reach)
+{
+    const int col = get_global_id(0);
+    const int row = get_global_id(1);
+    if (row >= rows - 1 || col >= cols - 1) return;
+    const int quad = row * (cols - 1) + col;
+    bool folded = false;
+    for (int t = 0; t < 2; ++t) {
+        const int3 n = triangle_nodes(row * cols + col, cols, diagonal[quad], t);
+        const float2 a = position[n.x];
+        folded |= !(cross2(position[n.y] - a, position[n.z] - a) >= 0.01f);
+    }
+    if (!folded) return;
+    for (int r = IMAX(row - reach, 0); r <= IMIN(row + reach, rows - 2); ++r)
+        for (int c = IMAX(col - reach, 0); c <= IMIN(col + reach, cols - 2); ++c)
+            flags[r * (cols - 1) + c] = 1;
+}
+
 // Rasterise both triangles of a quad over the window's pixel centres they
 // cover; the launch covers quads q_row0.. and q_col0.. only (the host
 // passes those that can reach the window).  verify == 0: write the triangle id into owner (racy only where triangles
-// overlap).  verify == 1: every triangle re-reads the pixels it claims and
-// marks those it does not own CONTESTED; all such writes store the same
-// value, so the result does not depend on timing.
+// overlap).  verify == 1: every triangle of a quad that fold_flags flagged
+// re-reads the pixels it claims and marks those it does not own CONTESTED;
+// all such writes store the same value, so the result does not depend on
+// timing (and unflagged quads own their pixels alone: nothing to mark).
 __kernel void claim_pixels(__global const float2 *position,
                            __global const uchar *diagonal,
                            __global int *owner,
                            const int rows, const int cols,
                            const int win_row0, const int win_col0,
                            const int win_rows, const int win_cols,
-                           const int q_row0, const int q_col0, const int verify)
+                           const int q_row0, const int q_col0, const int verify,
+                           __global const uchar *flags)
 {
     const int col = q_col0 + get_global_id(0);
     const int row = q_row0 + get_global_id(1);
     if (row >= rows - 1 || col >= cols - 1) return;
     const int quad = row * (cols - 1) + col;
+    if (verify && !flags[quad]) return;
     for (int t = 0; t < 2; ++t) {
         const int3 n = triangle_nodes(row * cols + col, cols, diagonal[quad], t);
         const float2 a = position[n.x], b = position[n.y], c = position[n.z];
@@ -273,9 +324,21 @@ inline float4 node_colour(__global const float *colour, const int node)
 // of the whole plane, backproject.cl's residual_columns): a load instead of a
 // division per pixel.
 #ifdef BACKPROJECT
+// -DBP_FOCUS (the focused back-projection, backproject.cl): R's sample is
+// weighted by m, the bilinear sample of the focus weights, a plane of bp_sub
+// x bp_sub per input pixel, at ((y + 0.5) bp_sub / U - 0.5, ...); its column
+// coordinates come from bp_focus_table as R's from bp_table.
+#ifdef BP_FOCUS
+#define BP_FOCUS_PARAMS , __global const float *bp_focus, const int bp_sub, \
+    __global const float *bp_focus_table
+#define BP_FOCUS_ARGS , bp_focus, bp_sub, bp_focus_table
+#else
+#define BP_FOCUS_PARAMS
+#define BP_FOCUS_ARGS
+#endif
 #define BP_PARAMS , __global const float *residual, __global const float *bp_lo, \
     __global const float *bp_hi, const int bp_rows, const int bp_cols, const int bp_spacing, \
-    __global const float *bp_table
+    __global const float *bp_table BP_FOCUS_PARAMS
 
 // The row part of a pixel's sample: rows i0, i1 and weight wy of output row y.
 inline void bp_row(const int y, const int bp_rows, const int bp_spacing,
@@ -302,16 +365,53 @@ inline float4 bp_column(__global const float *residual, const int bp_cols, const
 }
 
 inline float4 bp_apply(const float4 value, const float4 left, const float4 right,
-                       const float wx, const float4 lo, const float4 hi)
+                       const float wx, const float4 lo, const float4 hi, const float focus)
 {
-    return fmin4(fmax4(value + (left + wx * (right - left)), lo), hi);
+    return fmin4(fmax4(value + focus * (left + wx * (right - left)), lo), hi);
 }
+
+#ifdef BP_FOCUS
+// The focus plane's rows i0, i1 and weight of output row y.
+inline void focus_row(const int y, const int bp_rows, const int bp_spacing, const int bp_sub,
+                      int *i0, int *i1, float *wy)
+{
+    const int s_rows = bp_rows * bp_sub;
+    const float fy = CLAMPF(((float)y + 0.5f) * (float)bp_sub / (float)bp_spacing - 0.5f,
+                            0.0f, (float)(s_rows - 1));
+    *i0 = (int)fy; *i1 = IMIN(*i0 + 1, s_rows - 1); *wy = fy - (float)*i0;
+}
+
+// The focus plane at column j blended down rows i0, i1.
+inline float focus_column(__global const float *bp_focus, const int s_cols, const int i0,
+                          const int i1, const float wy, const int j)
+{
+    const float top = bp_focus[i0 * s_cols + j];
+    return top + wy * (bp_focus[i1 * s_cols + j] - top);
+}
+
+inline float bp_focus_at(__global const float *bp_focus, const int x, const int y,
+                         const int bp_rows, const int bp_cols, const int bp_spacing,
+                         const int bp_sub, __global const float *bp_focus_table)
+{
+    int i0, i1, j0, j1;
+    float wy, wx;
+    const int s_cols = bp_cols * bp_sub;
+    focus_row(y, bp_rows, bp_spacing, bp_sub, &i0, &i1, &wy);
+    bp_col(bp_focus_table[x], s_cols, &j0, &j1, &wx);
+    const float left = focus_column(bp_focus, s_cols, i0, i1, wy, j0);
+    return left + wx * (focus_column(bp_focus, s_cols, i0, i1, wy, j1) - left);
+}
+#define BP_FOCUS_AT(x, y) bp_focus_at(bp_focus, x, y, bp_rows, bp_cols, bp_spacing, bp_sub, \
+                                      bp_focus_table)
+#else
+#define BP_FOCUS_AT(x, y) 1.0f  // a product by 1 is exact: the unfocused output as it was
+#endif
 
 // bp_apply at the plane's pixel (x, y), everything reloaded.
 inline float4 bp_pixel(const float4 value, const int x, const int y,
                        __global const float *residual, __global const float *bp_lo,
                        __global const float *bp_hi, const int bp_rows, const int bp_cols,
-                       const int bp_spacing, __global const float *bp_table)
+                       const int bp_spacing, __global const float *bp_table BP_FOCUS_PARAMS)
 {
     int i0, i1, j0, j1;
     float row_w, col_w;
@@ -320,9 +420,9 @@ inline float4 bp_pixel(const float4 value, const int x, const int y,
     const int home = (y / bp_spacing) * bp_cols + x / bp_spacing;
     return bp_apply(value, bp_column(residual, bp_cols, i0, i1, row_w, j0),
                     bp_column(residual, bp_cols, i0, i1, row_w, j1), col_w,
-                    node_colour(bp_lo, home), node_colour(bp_hi, home));
+                    node_colour(bp_lo, home), node_colour(bp_hi, home), BP_FOCUS_AT(x, y));
 }
-#define BP_ARGS , residual, bp_lo, bp_hi, bp_rows, bp_cols, bp_spacing, bp_table
+#define BP_ARGS , residual, bp_lo, bp_hi, bp_rows, bp_cols, bp_spacing, bp_table BP_FOCUS_ARGS
 #else
 #define BP_PARAMS
 #endif
@@ -393,6 +493,13 @@ __kernel void interpolate_owned(__global const float8 *maps,
     bp_row(y, bp_rows, bp_spacing, &i0, &i1, &row_w);
     const int home_row = y / bp_spacing;
     float4 left = (float4)(0.0f), right = left, lo = left, hi = left;
+#ifdef BP_FOCUS
+    // The focus's row part is the run's too; its columns are reloaded as R's are.
+    int fi0, fi1, fj0, fj1, cached_fj = -1;
+    float focus_row_w, focus_col_w, focus_left = 0.0f, focus_right = 0.0f;
+    const int focus_cols = bp_cols * bp_sub;
+    focus_row(y, bp_rows, bp_spacing, bp_sub, &fi0, &fi1, &focus_row_w);
+#endif
 #endif
     for (int x = x_first; x < x_stop; ++x) {
         const int pixel = wy * win_cols + (x - win_col0);
@@ -418,7 +525,18 @@ __kernel void interpolate_owned(__global const float8 *maps,
             lo = node_colour(bp_lo, home); hi = node_colour(bp_hi, home);
             cached_home = home;
         }
-        value = bp_apply(value, left, right, col_w, lo, hi);
+#ifdef BP_FOCUS
+        bp_col(bp_focus_table[x], focus_cols, &fj0, &fj1, &focus_col_w);
+        if (fj0 != cached_fj) {
+            focus_left = focus_column(bp_focus, focus_cols, fi0, fi1, focus_row_w, fj0);
+            focus_right = focus_column(bp_focus, focus_cols, fi0, fi1, focus_row_w, fj1);
+            cached_fj = fj0;
+        }
+        const float focus = focus_left + focus_col_w * (focus_right - focus_left);
+#else
+        const float focus = 1.0f;
+#endif
+        value = bp_apply(value, left, right, col_w, lo, hi, focus);
 #endif
         store_pixel(output, pixel, value);
     }

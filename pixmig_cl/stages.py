@@ -484,6 +484,28 @@ def choose_diagonals(rt: Runtime, colour, rows: int, cols: int, channels: int):
     return diagonal
 
 
+def fold_flags(rt: Runtime, position, diagonal, rows: int, cols: int, channels: int,
+               spacing: float):
+    """Per quad (uchar), 1 where the claim's verify pass must look: within
+    2 d + 2 quads of a flipped or nearly degenerate triangle, d the farthest
+    any node strays from home in cells (kernels/interpolate.cl)."""
+    cl = _cl()
+    options = _channel_options(channels)
+    farthest = np.zeros(1, np.int32)
+    farthest_buf = to_device(rt, farthest)
+    rt.kernel("interpolate.cl", "max_displacement", options)(
+        rt.queue, *launch(rt, cols, rows), position, farthest_buf, np.int32(rows),
+        np.int32(cols), np.float32(spacing))
+    cl.enqueue_copy(rt.queue, farthest, farthest_buf)  # blocking: the reach is an argument
+    quads = (rows - 1) * (cols - 1)
+    flags = empty(rt, quads)
+    cl.enqueue_fill_buffer(rt.queue, flags, np.uint8(0), 0, quads)
+    rt.kernel("interpolate.cl", "fold_flags", options)(
+        rt.queue, *launch(rt, cols - 1, rows - 1), position, diagonal, flags, np.int32(rows),
+        np.int32(cols), np.int32(2 * int(farthest[0]) + 2))
+    return flags
+
+
 def triangle_maps(rt: Runtime, position, diagonal, rows: int, cols: int, channels: int):
     """Per-triangle barycentric maps of the deformed lattice (float8 per triangle)."""
     maps = empty(rt, (rows - 1) * (cols - 1) * 2 * 32)
@@ -495,7 +517,7 @@ def triangle_maps(rt: Runtime, position, diagonal, rows: int, cols: int, channel
 
 def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int, cols: int,
                        channels: int, spacing: int, out_dtype, search_rings: int, window,
-                       output=None, backproject=None):
+                       output=None, backproject=None, flags=None):
     """Barycentric interpolation of the deformed lattice onto one output window.
 
     `window` is (row0, col0, win_rows, win_cols) in output pixels, inside the
@@ -504,7 +526,10 @@ def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int,
     `backproject` = (residual, lo, hi) input-sized buffers
     (`backprojection_residual`, `backprojection_range`) adds the bilinear
     residual to every pixel, clamped to [lo, hi] of its input pixel; a fourth
-    buffer, `backprojection_columns` of the lattice, saves making it per window.
+    buffer, `backprojection_columns` of the lattice, saves making it per window,
+    and a fifth item, the focus of `backprojection_residual` (None: off),
+    weights each pixel's residual.  `flags`: the lattice's `fold_flags`, made
+    here where not given.
     """
     cl = _cl()
     row0, col0, win_rows, win_cols = (int(v) for v in window)
@@ -521,18 +546,18 @@ def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int,
     q_row1 = min((row0 + win_rows - 1) // spacing + margin, rows - 2)
     q_col1 = min((col0 + win_cols - 1) // spacing + margin, cols - 2)
     window_args = (np.int32(row0), np.int32(col0), np.int32(win_rows), np.int32(win_cols))
+    if flags is None:
+        flags = fold_flags(rt, position, diagonal, rows, cols, channels, spacing)
     claim = rt.kernel("interpolate.cl", "claim_pixels", _channel_options(channels))
     quads = launch(rt, q_col1 - q_col0 + 1, q_row1 - q_row0 + 1)
     for verify in (0, 1):
         claim(rt.queue, *quads, position, diagonal, owner, np.int32(rows), np.int32(cols),
-              *window_args, np.int32(q_row0), np.int32(q_col0), np.int32(verify))
+              *window_args, np.int32(q_row0), np.int32(q_col0), np.int32(verify), flags)
     options = _channel_options(channels, out_dtype)
     extra = ()
     if backproject is not None:
-        options += ("-DBACKPROJECT",)
-        residual, lo, hi, *columns = backproject
-        columns = columns[0] if columns else backprojection_columns(rt, cols, channels, spacing)
-        extra = (residual, lo, hi, np.int32(rows), np.int32(cols), np.int32(spacing), columns)
+        bp_options, extra = _backproject_args(rt, backproject, rows, cols, channels, spacing)
+        options += bp_options
     rt.kernel("interpolate.cl", "interpolate_owned", options + (f"-DRUN={_RUN}",))(
         rt.queue, *launch(rt, -(-win_cols // _RUN), win_rows), maps, diagonal, owner, colour,
         output, np.int32(cols), *window_args, *extra)
@@ -541,6 +566,24 @@ def interpolate_window(rt: Runtime, position, colour, diagonal, maps, rows: int,
         np.int32(rows), np.int32(cols), *window_args, np.float32(spacing),
         np.int32(search_rings), *extra)
     return output
+
+
+def _backproject_args(rt: Runtime, backproject, rows: int, cols: int, channels: int,
+                      spacing: int):
+    """(build options, arguments) of the interpolation kernels' BP_PARAMS for
+    `backproject` = (residual, lo, hi[, columns[, focus]]), focus None or the
+    (weights, sub[, columns]) of `backprojection_residual`."""
+    residual, lo, hi, *more = backproject
+    columns = more[0] if more and more[0] is not None else \
+        backprojection_columns(rt, cols, channels, spacing)
+    focus = more[1] if len(more) > 1 else None
+    args = (residual, lo, hi, np.int32(rows), np.int32(cols), np.int32(spacing), columns)
+    if focus is None:
+        return ("-DBACKPROJECT",), args
+    weights, sub, *focus_columns = focus
+    focus_columns = focus_columns[0] if focus_columns else \
+        backprojection_columns(rt, cols, channels, spacing, sub)
+    return ("-DBACKPROJECT", "-DBP_FOCUS"), args + (weights, np.int32(sub), focus_columns)
 
 
 def interpolate_lattice(rt: Runtime, position, colour, diagonal, rows: int, cols: int,
@@ -701,24 +744,50 @@ def side_weight(spacing: int) -> float:
 
 def backprojection_residual(rt: Runtime, position, colour, source, rows: int, cols: int,
                             channels: int, spacing: int, sub: int, rounds: int,
-                            search_rings: int):
-    """(R, render): the input-sized residual R (float per node and channel) of
-    the output-level back-projection (kernels/backproject.cl), and the render
-    it was estimated on where that is the output plane itself, else None.
+                            search_rings: int, focus_floor: float | None = None):
+    """(R, render, focus): the input-sized residual R (float per node and
+    channel) of the output-level back-projection (kernels/backproject.cl), the
+    render it was estimated on where that is the output plane itself, else
+    None, and with `focus_floor` (per input pixel) the focus (weights, S), else None.
 
     The output's block means E are estimated on the lattice (`position`, node
-    colours `colour`) interpolated at scale min(sub, U), and `rounds` Jacobi
-    steps solve K R = source - E, K the block means of the bilinear upsample
-    (eigenvalues in [(1 - 4w)^2, 1], >= 1/4: the steps converge).  Where sub
-    >= U the render is the plain output, float: `backproject_window` then
-    makes the output from it instead of interpolating again."""
+    colours `colour`) interpolated at scale S = min(sub, U), and `rounds`
+    Jacobi steps solve K R = source - E, K the block means of the bilinear
+    upsample (eigenvalues in [(1 - 4w)^2, 1], >= 1/4: the steps converge).
+    Focused, each output pixel's share of R is weighted by m = (g + floor /
+    S) / (bilinear G + floor / S) on the S-plane, g the render's |gradient|,
+    G its block means, and the steps solve A R = source - E, A the block
+    means of that weighted upsample (`focus_stencil`).  Where S = U the
+    render is the plain output, float: `backproject_window` then makes the
+    output from it instead of interpolating again."""
     sub, scaled = _scaled_lattice(rt, position, rows, cols, spacing, sub)
     render = _render_lattice(rt, scaled, colour, rows, cols, channels, sub, search_rings,
                              empty(rt, rows * sub * cols * sub * channels * 4))
     del scaled
     target = residual_target(rt, source, render, rows, cols, channels, sub)
-    residual = residual_steps(rt, target, rows, cols, channels, spacing, rounds)
-    return residual, (render if sub == spacing else None)
+    kept = render if sub == spacing else None
+    if focus_floor is None:
+        return residual_steps(rt, target, rows, cols, channels, spacing, rounds), kept, None
+    weights, stencil = focus_stencil(rt, render, rows, cols, channels, sub, focus_floor)
+    residual = residual_steps(rt, target, rows, cols, channels, spacing, rounds, stencil)
+    return residual, kept, (weights, sub)
+
+
+def focus_stencil(rt: Runtime, render, rows: int, cols: int, channels: int, sub: int,
+                  floor: float):
+    """(m, A's stencil): the focus weights on the (rows*sub, cols*sub) plane of
+    `render` and 9 floats per input pixel (`floor` per input pixel);
+    kernels/backproject.cl."""
+    options = _channel_options(channels) + (f"-DSUB={int(sub)}",)
+    weights, blocks = empty(rt, rows * sub * cols * sub * 4), empty(rt, rows * cols * 4)
+    rt.kernel("backproject.cl", "focus_blocks", options)(
+        rt.queue, *launch(rt, cols, rows), render, weights, blocks, np.int32(rows),
+        np.int32(cols))
+    stencil = empty(rt, rows * cols * 9 * 4)
+    rt.kernel("backproject.cl", "focus_stencil", options)(
+        rt.queue, *launch(rt, cols, rows), weights, blocks, stencil, np.int32(rows),
+        np.int32(cols), np.float32(floor / sub))
+    return weights, stencil
 
 
 def backproject_window(rt: Runtime, render, rows: int, cols: int, channels: int,
@@ -730,13 +799,11 @@ def backproject_window(rt: Runtime, render, rows: int, cols: int, channels: int,
     row0, col0, win_rows, win_cols = (int(v) for v in window)
     if output is None:
         output = empty(rt, win_rows * win_cols * channels * np.dtype(out_dtype).itemsize)
-    residual, lo, hi, *columns = backproject
-    columns = columns[0] if columns else backprojection_columns(rt, cols, channels, spacing)
+    bp_options, extra = _backproject_args(rt, backproject, rows, cols, channels, spacing)
     rt.kernel("interpolate.cl", "backproject_window",
-              _channel_options(channels, out_dtype) + ("-DBACKPROJECT",))(
+              _channel_options(channels, out_dtype) + bp_options)(
         rt.queue, *launch(rt, win_cols, win_rows), render, output, np.int32(cols * spacing),
-        np.int32(row0), np.int32(col0), np.int32(win_rows), np.int32(win_cols),
-        residual, lo, hi, np.int32(rows), np.int32(cols), np.int32(spacing), columns)
+        np.int32(row0), np.int32(col0), np.int32(win_rows), np.int32(win_cols), *extra)
     return output
 
 
@@ -751,28 +818,37 @@ def residual_target(rt: Runtime, source, render, rows: int, cols: int, channels:
 
 
 def residual_steps(rt: Runtime, target, rows: int, cols: int, channels: int, spacing: int,
-                   rounds: int):
-    """R after `rounds` Jacobi steps R <- R + target - K R from R = 0 (kernels/backproject.cl)."""
+                   rounds: int, stencil=None):
+    """R after `rounds` Jacobi steps R <- R + target - K R from R = 0, or with
+    `stencil` (`focus_stencil`) R <- R + target - A R (kernels/backproject.cl)."""
     nbytes = rows * cols * channels * 4
     current, spare = empty(rt, nbytes), empty(rt, nbytes)
     _cl().enqueue_fill_buffer(rt.queue, current, np.float32(0), 0, nbytes)
-    step = rt.kernel("backproject.cl", "residual_step", _channel_options(channels))
-    w = np.float32(side_weight(spacing))
+    if stencil is None:
+        step = rt.kernel("backproject.cl", "residual_step", _channel_options(channels))
+        operator = (np.int32(rows), np.int32(cols), np.float32(side_weight(spacing)))
+    else:
+        step = rt.kernel("backproject.cl", "focus_step", _channel_options(channels))
+        operator = (np.int32(rows), np.int32(cols))
     for _ in range(int(rounds)):
-        step(rt.queue, *launch(rt, cols, rows), target, current, spare, np.int32(rows),
-             np.int32(cols), w)
+        if stencil is None:
+            step(rt.queue, *launch(rt, cols, rows), target, current, spare, *operator)
+        else:
+            step(rt.queue, *launch(rt, cols, rows), target, stencil, current, spare, *operator)
         current, spare = spare, current
     return current
 
 
-def backprojection_columns(rt: Runtime, cols: int, channels: int, spacing: int):
-    """The residual's clamped column coordinate (x + 0.5)/U - 0.5 of every output
-    column x of the (cols * U)-wide plane (float each; kernels/backproject.cl)."""
+def backprojection_columns(rt: Runtime, cols: int, channels: int, spacing: int,
+                           sub: int = 1):
+    """The residual plane's clamped column coordinate (x + 0.5) sub/U - 0.5 of
+    every output column x of the (cols * U)-wide plane, the plane `sub`
+    columns per input pixel (float each; kernels/backproject.cl)."""
     out_cols = int(cols) * int(spacing)
     table = empty(rt, out_cols * 4)
     rt.kernel("backproject.cl", "residual_columns", _channel_options(channels))(
         rt.queue, *launch(rt, out_cols), table, np.int32(out_cols), np.int32(cols),
-        np.int32(spacing))
+        np.int32(spacing), np.int32(sub))
     return table
 
 

@@ -48,7 +48,8 @@ TILE_BUDGET_CPU = 1 << 30
 BAND_BUDGET = 512 << 20
 MIN_TILE = 16
 # Device bytes per lattice node of migrate (positions, velocities, forces, the
-# packed springs and their parameters, maps; measured buffers rounded up).
+# packed springs and their parameters, maps, fold flags; measured buffers
+# rounded up).
 LATTICE_BYTES_PER_NODE = 320
 # The kernels index buffers with (32-bit) int: no buffer may hold more samples.
 INDEX_LIMIT = 2**31 - 1
@@ -102,12 +103,14 @@ def lattice_render_samples(settings, scale: int, channels: int,
                            backproject: bool = True) -> int:
     """float32 samples per node of the largest render made with a migrate lattice:
     the fidelity feedback's and (with `backproject`) the back-projection's, each
-    at min(its scale, U); 0 when neither runs."""
-    renders = [(settings.fidelity, settings.fidelity_scale)]
-    if backproject:
-        renders.append((settings.backproject, settings.backproject_scale))
-    return max([min(sub, scale) ** 2 * channels for rounds, sub in renders if rounds > 0],
-               default=0)
+    at min(its scale, U) = S, the latter with its focus's planes (its weights,
+    S^2, and 10 floats a node); 0 when neither runs."""
+    samples = [min(settings.fidelity_scale, scale) ** 2 * channels] if settings.fidelity else []
+    if backproject and settings.backproject:
+        sub = min(settings.backproject_scale, scale)
+        focus = sub ** 2 + 10 if settings.backproject_focus else 0
+        samples.append(sub ** 2 * channels + focus)
+    return max(samples, default=0)
 
 
 def check_lattice_fits(rt, rows: int, cols: int, what: str,
@@ -243,6 +246,8 @@ class _MigrateRenderer:
             self.diagonal = stages.choose_diagonals(rt, self.colour_buf, rows, cols, channels)
             self.maps = stages.triangle_maps(rt, self.position, self.diagonal, rows, cols,
                                              channels)
+            self.flags = stages.fold_flags(rt, self.position, self.diagonal, rows, cols,
+                                           channels, scale)
             self.residual = self.render_buf = None
             if settings.backproject > 0:
                 # Output-level back-projection (kernels/backproject.cl): an input-sized
@@ -250,17 +255,21 @@ class _MigrateRenderer:
                 self.source_buf = stages.to_device(rt, colour)
                 # Where its estimate is rendered at U (U <= backproject_scale), that
                 # render is the plain output: kept, the tiles are made from it.
-                residual, self.render_buf = stages.backprojection_residual(
+                residual, self.render_buf, focus = stages.backprojection_residual(
                     rt, self.position, self.colour_buf, self.source_buf, rows, cols, channels,
-                    scale, settings.backproject_scale, settings.backproject, self.rings)
+                    scale, settings.backproject_scale, settings.backproject, self.rings,
+                    settings.backproject_focus_floor if settings.backproject_focus else None)
                 if bounds is None:  # the whole image's range (a strip gets it passed)
                     bounds = channel_range(colour)
                 lo, hi = stages.backprojection_range(rt, self.source_buf, rows, cols, channels,
                                                      settings.backproject_slack, bounds)
+                if focus is not None:  # its column table, made once like R's
+                    focus = focus + (stages.backprojection_columns(rt, cols, channels, scale,
+                                                                   focus[1]),)
                 self.residual = (residual, lo, hi,
-                                 stages.backprojection_columns(rt, cols, channels, scale))
+                                 stages.backprojection_columns(rt, cols, channels, scale), focus)
                 if self.render_buf is not None:  # tiles need no triangles any more
-                    self.maps = self.diagonal = None
+                    self.maps = self.diagonal = self.flags = None
         else:
             self.position = None  # a lattice needs 2x2 nodes: piecewise linear instead
             self.fallback = _CropRenderer(rt, colour, scale, out_dtype, "bilinear", {},
@@ -286,7 +295,8 @@ class _MigrateRenderer:
                 return
             stages.interpolate_window(self.rt, self.position, self.colour_buf, self.diagonal,
                                       self.maps, rows, cols, channels, u, dtype, self.rings,
-                                      window, output=output, backproject=self.residual)
+                                      window, output=output, backproject=self.residual,
+                                      flags=self.flags)
 
         _render_into(self.rt, interpolate, buffer, self.out_dtype, host.shape,
                      self.alpha_bounds)

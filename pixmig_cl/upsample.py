@@ -78,10 +78,17 @@ class MigrateParams:
     # solved in `backproject` Jacobi steps from the output's block means
     # (estimated on the lattice at scale min(U, backproject_scale)) is
     # upsampled bilinearly onto the output, clamped to each pixel's 3x3 input
-    # range widened by `backproject_slack` of its width.  0 = off.
+    # range widened by `backproject_slack` of its width.  0 = off.  With
+    # `backproject_focus`, each pixel's share of the residual is weighted by the
+    # plain output's gradient there, (g + floor) / (its blocks' mean g + floor),
+    # `backproject_focus_floor` per input pixel, and the residual solved for
+    # that weighting: the correction lands on the edges, not in blobs on their
+    # flat side.
     backproject: int = 6
     backproject_scale: int = 4
     backproject_slack: float = 0.1
+    backproject_focus: bool = True
+    backproject_focus_floor: float = 0.012
     # Home pull (issue 6, kernels/freedom.cl): every node is pulled towards home
     # with stiffness home_pull * (1 - freedom), freedom = min(1, range /
     # free_contrast) * ramp(coherence; free_coherence_low, free_coherence_high)
@@ -143,7 +150,8 @@ _FIELD_RANGES = dict(
     fidelity_gain=(float, 0, None, None),
     anchor=(float, 0, None, None), anchor_gap=(float, 0, None, None),
     backproject=(int, 0, None, None), backproject_scale=(int, 1, MAX_SCALE, None),
-    backproject_slack=(float, 0, None, None),
+    backproject_slack=(float, 0, None, None), backproject_focus=(bool, None, None, None),
+    backproject_focus_floor=(float, None, None, 0),
     home_pull=(float, 0, None, None), free_radius=(int, 0, 8, None),
     free_contrast=(float, None, None, 0),
     free_coherence_low=(float, 0, 1, None), free_coherence_high=(float, 0, 1, None),

@@ -156,23 +156,27 @@ def test_fused_store_reference(rt, rng, scale, channels):
     np.testing.assert_array_equal(given, part)
 
 
+@pytest.mark.parametrize("focused", [False, True])
 @pytest.mark.parametrize("out_dtype", [np.uint8, np.uint16, np.float32])
 @pytest.mark.parametrize("scale, channels", [(2, 4), (3, 1), (4, 3)])
 def test_window_from_the_estimates_render_equals_the_fused_interpolation(rt, rng, scale,
-                                                                         channels, out_dtype):
+                                                                         channels, out_dtype,
+                                                                         focused):
     """Where the estimate is rendered at U, the output is made from that render
     (`backproject_window`): bit for bit the fused interpolation's pixels, on the
-    whole plane and on a window, in every output type."""
+    whole plane and on a window, in every output type, focused or not."""
     rows, cols = 9, 12
     colour, colour_buf, position, params = _relaxed_disk(rt, rng, rows, cols, channels, scale)
     rings = params.search_rings()
-    residual, render = stages.backprojection_residual(rt, position, colour_buf, colour_buf,
-                                                      rows, cols, channels, scale, 4, 3, rings)
+    residual, render, focus = stages.backprojection_residual(
+        rt, position, colour_buf, colour_buf, rows, cols, channels, scale, 4, 3, rings,
+        0.012 if focused else None)
     assert render is not None  # 4 >= U: the render is the output plane
+    assert (focus is not None) == focused and (not focused or focus[1] == scale)
     flat = colour.reshape(-1, channels)
     lo, hi = stages.backprojection_range(rt, colour_buf, rows, cols, channels, 0.1,
                                          np.stack([flat.min(0), flat.max(0)]))
-    backproject = (residual, lo, hi)
+    backproject = (residual, lo, hi, None, focus)
     diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
     maps = stages.triangle_maps(rt, position, diagonal, rows, cols, channels)
     plain = stages.from_device(rt, render, (rows * scale, cols * scale, channels), np.float32)
@@ -181,9 +185,12 @@ def test_window_from_the_estimates_render_equals_the_fused_interpolation(rt, rng
             rt, render, rows, cols, channels, scale, np.float32,
             (0, 0, rows * scale, cols * scale), backproject), plain.shape, np.float32)
         shape = (rows, cols, channels)
+        weights = None if focus is None else (stages.from_device(
+            rt, focus[0], (rows * scale, cols * scale), np.float32), scale)
         want = ref.back_project(plain, stages.from_device(rt, residual, shape, np.float32),
                                 stages.from_device(rt, lo, shape, np.float32),
-                                stages.from_device(rt, hi, shape, np.float32), scale)
+                                stages.from_device(rt, hi, shape, np.float32), scale,
+                                focus=weights)
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-5)
     want_plain = stages.from_device(rt, stages.interpolate_window(
         rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
@@ -258,3 +265,148 @@ def test_back_projection_tiles_bit_for_bit(rng):
     whole = pixmig_cl.upsample(image, 8, tile=10**6)
     tiled = TiledUpsample(image, 8, tile=7).run()
     np.testing.assert_array_equal(tiled, whole)
+
+
+# ------------------------------------------------------------ the focus
+
+def _device_focus(rt, render, rows, cols, channels, sub, floor):
+    weights, stencil = stages.focus_stencil(rt, upload(rt, render), rows, cols, channels, sub,
+                                            floor)
+    return weights, stencil, stages.from_device(rt, weights, (rows * sub, cols * sub),
+                                                np.float32)
+
+
+@pytest.mark.parametrize("sub", [1, 2, 3, 4])
+@pytest.mark.parametrize("channels", [1, 3, 4])
+@pytest.mark.parametrize("shape", [(7, 9), (1, 5), (4, 1)])
+def test_focus_weights_reference(rt, rng, sub, channels, shape):
+    """m = (g + floor/S) / (bilinear G + floor/S) against the float64 reference,
+    on a random render and on one with a sharp step (2e-5 relative: a float32
+    gradient, block sum and division)."""
+    rows, cols = shape
+    noise = rng.random((rows * sub, cols * sub, channels)).astype(np.float32)
+    step = np.zeros_like(noise)
+    step[:, step.shape[1] // 2:] = 1.0
+    for render in (noise, step):
+        _, _, got = _device_focus(rt, render, rows, cols, channels, sub, 0.012)
+        want = ref.focus_weights(render, rows, cols, sub, 0.012)
+        np.testing.assert_allclose(got, want, rtol=2e-5, atol=1e-6)
+
+
+def test_focus_weights_are_one_on_a_flat_render_and_gather_on_an_edge(rt):
+    """Analytic: no gradient anywhere gives m = 1 exactly; a vertical step puts
+    the weight on the two sub-plane columns beside it, and the flat sides get
+    floor / (G + floor) < 1."""
+    rows, cols, sub = 4, 6, 4
+    flat = np.full((rows * sub, cols * sub, 3), 0.3, np.float32)
+    _, _, weights = _device_focus(rt, flat, rows, cols, 3, sub, 0.012)
+    np.testing.assert_array_equal(weights, np.ones_like(weights))
+    step = flat.copy()
+    step[:, 12:] = 0.9
+    _, _, weights = _device_focus(rt, step, rows, cols, 3, sub, 0.012)
+    # Beside the step g = 0.6 / 2; each of its blocks holds one such column, G =
+    # 0.3 / 4, and the floor is 0.012 / 4 a sub-plane pixel.
+    np.testing.assert_allclose(weights[:, 11:13], (0.3 + 0.003) / (0.075 + 0.003), rtol=1e-5)
+    assert (weights[:, 9] < 0.1).all() and (weights[:, 0] == 1).all()
+
+
+@pytest.mark.parametrize("sub, rounds", [(4, 1), (4, 2), (4, 6), (2, 6), (3, 4), (1, 3)])
+@pytest.mark.parametrize("shape", [(7, 10, 3), (1, 5, 1), (6, 1, 2), (9, 9, 4)])
+def test_focus_steps_reference(rt, rng, sub, rounds, shape):
+    """The focused Jacobi steps (A's stencil, focus_step) against the reference
+    operator applied directly, 2e-5 absolute (float32 over 6 steps of a
+    9-tap stencil whose weights sum to the block's mean m, about 1)."""
+    rows, cols, channels = shape
+    render = rng.random((rows * sub, cols * sub, channels)).astype(np.float32)
+    target = (rng.random((rows, cols, channels)) - 0.5).astype(np.float32)
+    _, stencil, weights = _device_focus(rt, render, rows, cols, channels, sub, 0.012)
+    got = stages.from_device(rt, stages.residual_steps(
+        rt, upload(rt, target), rows, cols, channels, 8, rounds, stencil), shape, np.float32)
+    want = ref.focus_steps(target, weights, sub, rounds)
+    np.testing.assert_allclose(got, want, rtol=0, atol=2e-5)
+
+
+def test_focus_on_a_flat_render_is_the_unfocused_operator(rt, rng):
+    """With m = 1 the stencil is K's: the focused steps give R of the unfocused
+    ones (to float32 rounding), S = U = 4 as at 4x."""
+    rows, cols, channels, sub = 8, 11, 3, 4
+    flat = np.full((rows * sub, cols * sub, channels), 0.5, np.float32)
+    target = upload(rt, (rng.random((rows, cols, channels)) - 0.5).astype(np.float32))
+    _, stencil, _ = _device_focus(rt, flat, rows, cols, channels, sub, 0.012)
+    shape = (rows, cols, channels)
+    focused = stages.from_device(rt, stages.residual_steps(rt, target, rows, cols, channels, sub,
+                                                           6, stencil), shape, np.float32)
+    plain = stages.from_device(rt, stages.residual_steps(rt, target, rows, cols, channels, sub, 6),
+                               shape, np.float32)
+    np.testing.assert_allclose(focused, plain, rtol=0, atol=2e-6)
+
+
+@pytest.mark.parametrize("scale, sub", [(8, 4), (3, 3), (16, 4)])
+@pytest.mark.parametrize("channels", [1, 3])
+def test_focused_store_reference(rt, rng, scale, sub, channels):
+    """interpolate_window with the focus adds m R: the reference applied to the
+    plain render, 1e-5 absolute; a window equals the whole plane's pixels, and
+    the lattice's own focus column table gives the same pixels."""
+    rows, cols = 9, 12
+    colour, colour_buf, position, params = _relaxed_disk(rt, rng, rows, cols, channels, scale)
+    diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
+    maps = stages.triangle_maps(rt, position, diagonal, rows, cols, channels)
+    residual = (0.2 * (rng.random((rows, cols, channels)) - 0.5)).astype(np.float32)
+    weights = (rng.random((rows * sub, cols * sub)) * 3).astype(np.float32)
+    flat = colour.reshape(-1, channels)
+    bounds = np.stack([flat.min(0), flat.max(0)])
+    lo, hi = stages.backprojection_range(rt, colour_buf, rows, cols, channels, 0.1, bounds)
+    rings = params.search_rings()
+    whole = (0, 0, rows * scale, cols * scale)
+    out_shape = (rows * scale, cols * scale, channels)
+    backproject = (upload(rt, residual), lo, hi, None, (upload(rt, weights), sub))
+    plain = stages.from_device(rt, stages.interpolate_window(
+        rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
+        rings, whole), out_shape, np.float32)
+    fused = stages.from_device(rt, stages.interpolate_window(
+        rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
+        rings, whole, backproject=backproject), out_shape, np.float32)
+    want_lo, want_hi = ref.local_range(colour, 0.1, bounds)
+    want = ref.back_project(plain, residual, want_lo, want_hi, scale, focus=(weights, sub))
+    np.testing.assert_allclose(fused, want, rtol=0, atol=1e-5)
+    assert np.abs(fused - ref.back_project(plain, residual, want_lo, want_hi, scale)).max() > 1e-3
+    window = (2 * scale, 3 * scale, 4 * scale, 5 * scale)
+    table = stages.backprojection_columns(rt, cols, channels, scale, sub)
+    for focus in ((upload(rt, weights), sub), (upload(rt, weights), sub, table)):
+        part = stages.from_device(rt, stages.interpolate_window(
+            rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
+            rings, window, backproject=(upload(rt, residual), lo, hi, None, focus)),
+            (4 * scale, 5 * scale, channels), np.float32)
+        np.testing.assert_array_equal(part, fused[2 * scale:6 * scale, 3 * scale:8 * scale])
+
+
+def _lines(size=64):
+    """Aliased 1-px black lines at several angles on white (line art)."""
+    from skimage.draw import line
+
+    image = np.full((size, size), 255, np.uint8)
+    for r0, c0, r1, c1 in ((2, 5, 60, 30), (10, 60, 50, 3), (30, 2, 33, 61), (3, 40, 61, 44),
+                           (45, 8, 62, 58)):
+        image[line(r0, c0, r1, c1)] = 0
+    return image
+
+
+def test_focus_leaves_no_blobs_beside_sharp_strokes():
+    """The bilinear spread of the residual put grey blobs, one per input pixel,
+    on the flat side of sharp edges (line art at 8x: specks down to 207 of 255
+    more than 5 px from any line); focused, the flat ground stays flat."""
+    from scipy.ndimage import binary_dilation
+
+    image = _lines()
+    u = 8
+    ink = np.kron(image < 128, np.ones((u, u), bool))
+    far = ~binary_dilation(ink, iterations=u + 4)  # more than an input pixel + 4 px away
+    paper = 255
+
+    def specks(**params):
+        out = pixmig_cl.upsample(image, u, **params).astype(np.float64)
+        return int((np.abs(out - paper)[far] > 6).sum())
+
+    unfocused, focused = specks(backproject_focus=False), specks()
+    assert unfocused > 300, unfocused
+    assert focused <= unfocused // 10, (focused, unfocused)

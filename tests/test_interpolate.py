@@ -95,21 +95,12 @@ def test_claim_gives_every_pixel_of_a_rest_lattice_one_owner(rt, rng, scale):
     # centres: the watertight rule (an edge's pixels belong to one side) must
     # give each exactly one triangle, the one that holds it, never none (which
     # left them to the search) and never two (contested).
-    import pyopencl as cl
-
     rows, cols = 6, 7
     position = stages.rest_positions(rows, cols, scale).astype(np.float32)
     diagonal = rng.integers(0, 2, (rows - 1, cols - 1)).astype(np.uint8)
     out_rows, out_cols = rows * scale, cols * scale
-    owner = stages.empty(rt, out_rows * out_cols * 4)
-    cl.enqueue_fill_buffer(rt.queue, owner, np.int32(-1), 0, out_rows * out_cols * 4)
-    claim = rt.kernel("interpolate.cl", "claim_pixels", ("-DCHANNELS=1",))
-    for verify in (0, 1):
-        claim(rt.queue, (cols - 1, rows - 1), None, upload(rt, position), upload(rt, diagonal),
-              owner, np.int32(rows), np.int32(cols), np.int32(0), np.int32(0),
-              np.int32(out_rows), np.int32(out_cols), np.int32(0), np.int32(0),
-              np.int32(verify))
-    got = stages.from_device(rt, owner, (out_rows, out_cols), np.int32)
+    got = _owners(rt, position, diagonal, scale,
+                  upload(rt, np.ones((rows - 1, cols - 1), np.uint8)))  # verify every quad
     # Strictly inside the frame: a centre on its outer edge has no triangle
     # beyond it, and the rule may give it to that side (the search's pixels).
     ys, xs = np.mgrid[0:out_rows, 0:out_cols]
@@ -130,6 +121,61 @@ def test_claim_gives_every_pixel_of_a_rest_lattice_one_owner(rt, rng, scale):
         assert min(w1, w2, 1 - w1 - w2) >= -1e-9, (y, x, quad, t)
 
 
+def _owners(rt, position, diagonal, scale, flags):
+    import pyopencl as cl
+
+    rows, cols = position.shape[:2]
+    out_rows, out_cols = rows * scale, cols * scale
+    owner = stages.empty(rt, out_rows * out_cols * 4)
+    cl.enqueue_fill_buffer(rt.queue, owner, np.int32(-1), 0, out_rows * out_cols * 4)
+    claim = rt.kernel("interpolate.cl", "claim_pixels", ("-DCHANNELS=1",))
+    for verify in (0, 1):
+        claim(rt.queue, (cols - 1, rows - 1), None, upload(rt, position), upload(rt, diagonal),
+              owner, np.int32(rows), np.int32(cols), np.int32(0), np.int32(0),
+              np.int32(out_rows), np.int32(out_cols), np.int32(0), np.int32(0),
+              np.int32(verify), flags)
+    return stages.from_device(rt, owner, (out_rows, out_cols), np.int32)
+
+
+@pytest.mark.parametrize("amount", [0.0, 0.3, 1.5, 3.0])
+@pytest.mark.parametrize("shape, scale", [((9, 11), 4), ((16, 20), 2), ((6, 7), 1)])
+def test_fold_flags_reference(rt, rng, amount, shape, scale):
+    """fold_flags against the float64 reference, exactly (random positions put
+    no area within float32 rounding of 0.01 px^2 nor a displacement within it
+    of a whole cell)."""
+    rows, cols = shape
+    position = deformed(rng, rows, cols, scale, amount)
+    diagonal = rng.integers(0, 2, (rows - 1, cols - 1)).astype(np.uint8)
+    got = stages.from_device(rt, stages.fold_flags(rt, upload(rt, position), upload(rt, diagonal),
+                                                   rows, cols, 1, scale),
+                             (rows - 1, cols - 1), np.uint8)
+    want = ref.fold_flags(position, diagonal, scale)
+    np.testing.assert_array_equal(got, want)
+    if amount == 0.0:
+        assert not got.any()  # a lattice at rest has no fold: the verify pass is skipped
+
+
+@pytest.mark.parametrize("amount", [0.6, 1.5, 3.0])
+@pytest.mark.parametrize("scale", [1, 3, 4])
+def test_verifying_only_near_folds_finds_every_contested_pixel(rt, rng, amount, scale):
+    """The claim's verify pass skips quads far from any flipped triangle (where
+    no two triangles can claim one pixel): its owner map equals that of the
+    verify pass over every quad, contested pixels included, on folded lattices."""
+    rows, cols = 14, 13
+    contested = 0
+    for _ in range(4):
+        position = deformed(rng, rows, cols, scale, amount)
+        diagonal = rng.integers(0, 2, (rows - 1, cols - 1)).astype(np.uint8)
+        flags = stages.fold_flags(rt, upload(rt, position), upload(rt, diagonal), rows, cols, 1,
+                                  scale)
+        every = upload(rt, np.ones((rows - 1, cols - 1), np.uint8))
+        near = _owners(rt, position, diagonal, scale, flags)
+        np.testing.assert_array_equal(near, _owners(rt, position, diagonal, scale, every))
+        contested += int((near == -2).sum())
+    assert contested > 0 or scale == 1  # overlaps were there to find (U = 1 has few centres)
+
+
+# ---------------------------------------------------------------- interpolation
 # ---------------------------------------------------------------- interpolation
 
 def deformed(rng, rows, cols, scale, amount):

@@ -109,13 +109,20 @@ def test_whole_image_buffers_stay_within_int_indices(rt):
 
 
 def test_lattice_strips_leave_room_for_the_back_projection_render(rt, rng, monkeypatch):
-    """The back-projection renders the lattice at min(backproject_scale, U) per node."""
+    """The back-projection renders the lattice at S = min(backproject_scale, U)
+    per node, and its focus keeps S^2 weights and 10 floats a node."""
     image = rng.integers(0, 256, (300, 200, 3), dtype=np.uint8)
-    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 200 * 300 * 600)
-    assert len(TiledUpsample(image, 8).strips) == 1  # the default 4 * 4 * 3 floats a node
-    job = TiledUpsample(image, 8, backproject_scale=8)  # 8 * 8 * 3 floats a node
+    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 200 * 300 * 700)
+    # The default: 4 * 4 * 3 floats a node, and 4 * 4 + 10 for the focus.
+    assert len(TiledUpsample(image, 8).strips) == 1
+    job = TiledUpsample(image, 8, backproject_scale=8)  # 8 * 8 * 3 + 8 * 8 + 10
     assert len(job.strips) > 1
-    assert job.strip_rows * 200 * (tiling.LATTICE_BYTES_PER_NODE + 4 * 64 * 3) <= 200 * 300 * 600
+    need = tiling.LATTICE_BYTES_PER_NODE + 4 * (64 * 3 + 64 + 10)
+    assert job.strip_rows * 200 * need <= 200 * 300 * 700
+    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 200 * 300 * 600)
+    # 320 + 4 * 48 bytes fit 600 a node; with the focus's 4 * 26 more they do not.
+    assert len(TiledUpsample(image, 8, backproject_focus=False).strips) == 1
+    assert len(TiledUpsample(image, 8).strips) > 1
 
 
 def test_migrate_lattice_refuses_a_lattice_the_device_cannot_hold(rng, monkeypatch):

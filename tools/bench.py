@@ -139,15 +139,16 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
             from pixmig_cl.upsample import channel_range
 
             source_buf = stages.to_device(rt, colour)
-            residual, render = step(f"back-projection residual ({params.backproject} steps)",
-                                    stages.backprojection_residual, rt, position, colour_buf,
-                                    source_buf, rows, cols, channels, scale,
-                                    params.backproject_scale, params.backproject,
-                                    params.search_rings())
+            residual, render, focus = step(
+                f"back-projection residual ({params.backproject} steps)",
+                stages.backprojection_residual, rt, position, colour_buf, source_buf, rows, cols,
+                channels, scale, params.backproject_scale, params.backproject,
+                params.search_rings(),
+                params.backproject_focus_floor if params.backproject_focus else None)
             lo, hi = step("back-projection ranges", stages.backprojection_range, rt,
                           source_buf, rows, cols, channels, params.backproject_slack,
                           channel_range(colour))
-            backproject = (residual, lo, hi)
+            backproject = (residual, lo, hi, None, focus)
         if backproject and render is not None:  # the estimate's render is the output plane
             output = step("back-projection onto the estimate's render",
                           stages.backproject_window, rt, render, rows, cols, channels, scale,

@@ -10,7 +10,18 @@
   (per channel the image's minimum and maximum).
 * back_project: out(Y, X) = clip(plain(Y, X) + bilinear(R)(y, x), lo, hi of
   input pixel (Y // U, X // U)), (y, x) = ((Y + 0.5)/U - 0.5, (X + 0.5)/U -
-  0.5) clamped to [0, rows - 1] x [0, cols - 1].
+  0.5) clamped to [0, rows - 1] x [0, cols - 1]; focused, plus times
+  m(Y, X), the bilinear sample of the focus weights (a plane of S x S per
+  input pixel) at ((Y + 0.5) S/U - 0.5, (X + 0.5) S/U - 0.5), clamped.
+
+The focus (S = sub pixels per input pixel of the render):
+* focus_weights: v = the render's channel mean; g = |(v(x+1) - v(x-1)) / 2,
+  (v(y+1) - v(y-1)) / 2| (edge replication); G = g's S x S block means;
+  m = (g + floor / S) / (bilinear(G) + floor / S), bilinear(G) sampled at
+  ((y + 0.5)/S - 0.5, (x + 0.5)/S - 0.5) clamped to the input.
+* focus_operator: (A R)_i = mean over block i's sub-pixels s of m(s)
+  bilinear(R)(s), bilinear(R) sampled as G is.
+* focus_steps: R = 0, then `rounds` times R <- R + t - A R.
 """
 
 from __future__ import annotations
@@ -62,7 +73,53 @@ def local_range(source, slack, bounds):
     return np.maximum(lo - widen, bounds[0]), np.minimum(hi + widen, bounds[1])
 
 
-def back_project(plain, residual, lo, hi, spacing):
+def bilinear(values, fy, fx):
+    """`values` (rows, cols[, channels]) sampled at the clamped coordinates fy x fx."""
+    values = np.asarray(values, np.float64)
+    rows, cols = values.shape[:2]
+    fy, fx = np.clip(fy, 0, rows - 1), np.clip(fx, 0, cols - 1)
+    i0, j0 = fy.astype(int), fx.astype(int)
+    i1, j1 = np.minimum(i0 + 1, rows - 1), np.minimum(j0 + 1, cols - 1)
+    extra = (None,) * (values.ndim - 2)
+    wy, wx = (fy - i0)[(slice(None), None) + extra], (fx - j0)[(None, slice(None)) + extra]
+    top = values[i0][:, j0] * (1 - wx) + values[i0][:, j1] * wx
+    bottom = values[i1][:, j0] * (1 - wx) + values[i1][:, j1] * wx
+    return top * (1 - wy) + bottom * wy
+
+
+def plane_coordinates(n, per_input):
+    """Input coordinates of the n pixels of a plane of `per_input` per input pixel."""
+    return (np.arange(n) + 0.5) / per_input - 0.5
+
+
+def focus_weights(render, rows, cols, sub, floor):
+    v = np.asarray(render, np.float64).mean(axis=2)
+    padded = np.pad(v, 1, mode="edge")
+    gx = (padded[1:-1, 2:] - padded[1:-1, :-2]) / 2
+    gy = (padded[2:, 1:-1] - padded[:-2, 1:-1]) / 2
+    g = np.hypot(gx, gy)
+    blocks = g.reshape(rows, sub, cols, sub).mean(axis=(1, 3))
+    mean = bilinear(blocks, plane_coordinates(rows * sub, sub), plane_coordinates(cols * sub, sub))
+    return (g + floor / sub) / (mean + floor / sub)
+
+
+def focus_operator(values, weights, sub):
+    values = np.asarray(values, np.float64)
+    rows, cols, channels = values.shape
+    spread = bilinear(values, plane_coordinates(rows * sub, sub),
+                      plane_coordinates(cols * sub, sub)) * np.asarray(weights)[:, :, None]
+    return spread.reshape(rows, sub, cols, sub, channels).mean(axis=(1, 3))
+
+
+def focus_steps(target, weights, sub, rounds):
+    target = np.asarray(target, np.float64)
+    r = np.zeros_like(target)
+    for _ in range(rounds):
+        r = r + (target - focus_operator(r, weights, sub))
+    return r
+
+
+def back_project(plain, residual, lo, hi, spacing, focus=None):
     plain = np.asarray(plain, np.float64)
     residual = np.asarray(residual, np.float64)
     rows, cols = residual.shape[:2]
@@ -75,6 +132,10 @@ def back_project(plain, residual, lo, hi, spacing):
     top = residual[i0][:, j0] * (1 - wx) + residual[i0][:, j1] * wx
     bottom = residual[i1][:, j0] * (1 - wx) + residual[i1][:, j1] * wx
     r = top * (1 - wy) + bottom * wy
+    if focus is not None:  # (weights, S)
+        weights, sub = focus
+        r = r * bilinear(weights, plane_coordinates(out_rows, spacing / sub),
+                         plane_coordinates(out_cols, spacing / sub))[:, :, None]
     home_r, home_c = np.arange(out_rows) // spacing, np.arange(out_cols) // spacing
     low = np.asarray(lo, np.float64)[home_r][:, home_c]
     high = np.asarray(hi, np.float64)[home_r][:, home_c]

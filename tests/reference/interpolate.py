@@ -91,6 +91,28 @@ def choose_diagonals(colour: np.ndarray, return_reliable: bool = False):
     return (out, reliable) if return_reliable else out
 
 
+def fold_flags(position, diagonal, spacing):
+    """Per quad, 1 within 2 d + 2 quads of a triangle whose signed area is below
+    0.01 px^2 (flipped or nearly degenerate), d the farthest a node strays from
+    home in cells, ceil(max(|dx|, |dy|) / spacing) (kernels/interpolate.cl)."""
+    position = np.asarray(position, np.float64)
+    rows, cols = position.shape[:2]
+    home = np.stack(np.meshgrid((np.arange(cols) + 0.5) * spacing - 0.5,
+                                (np.arange(rows) + 0.5) * spacing - 0.5), axis=-1)
+    farthest = int(np.ceil(np.abs(position - home).max() / spacing))
+    reach = 2 * farthest + 2
+    flags = np.zeros((rows - 1, cols - 1), np.uint8)
+    for i in range(rows - 1):
+        for j in range(cols - 1):
+            for t in (0, 1):
+                (ar, ac), (br, bc), (cr, cc) = triangle_corners(diagonal, i, j, t)
+                a, b, c = position[ar, ac], position[br, bc], position[cr, cc]
+                area = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+                if area < 0.01:
+                    flags[max(i - reach, 0):i + reach + 1, max(j - reach, 0):j + reach + 1] = 1
+    return flags
+
+
 def quad_triangles(diagonal: int):
     """Corner offsets ((di, dj) x 3) of triangles 0 and 1 of a quad."""
     if diagonal:
