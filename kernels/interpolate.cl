@@ -197,8 +197,12 @@ inline bool within(const float e, const int side)
 // is computed on the whole plane, so a window holds exactly the pixels the
 // whole output holds there.
 
-// The farthest any node strays from home, in whole cells (rounded up): an
-// integer maximum, the same whatever the order of the atomics.
+// The farthest any node strays from home, in whole cells (rounded up), into
+// farthest[0]: an integer maximum, the same whatever the order of the atomics.
+// farthest[1] becomes 1 where the lattice leaves its frame, which fold_flags'
+// argument needs: a border node off the line through its side's corner nodes,
+// or any node outside the rectangle they span (or NaN).  relax_step keeps
+// both exactly, and so does a lattice scaled to a sub-plane.
 __kernel void max_displacement(__global const float2 *position, __global int *farthest,
                                const int rows, const int cols, const float spacing)
 {
@@ -206,6 +210,11 @@ __kernel void max_displacement(__global const float2 *position, __global int *fa
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
     const float2 p = position[row * cols + col];
+    const float2 first = position[0], last = position[rows * cols - 1];
+    const bool framed = p.x >= first.x && p.x <= last.x && p.y >= first.y && p.y <= last.y
+        && (col != 0 || p.x == first.x) && (col != cols - 1 || p.x == last.x)
+        && (row != 0 || p.y == first.y) && (row != rows - 1 || p.y == last.y);
+    if (!framed) atomic_max(farthest + 1, 1);
     const float origin = 0.5f * spacing - 0.5f;
     const float dx = FABS(p.x - (origin + (float)col * spacing));
     const float dy = FABS(p.y - (origin + (float)row * spacing));
@@ -218,8 +227,9 @@ __kernel void max_displacement(__global const float2 *position, __global int *fa
 // Which quads the verify pass must visit.  Where every triangle keeps its rest
 // orientation the lattice is an embedding: the signed count of triangles
 // over a point is 1 inside the frame (the frame's border nodes keep their
-// order, or a border triangle flips), so a point covered twice is covered by
-// a flipped triangle too.  Only triangles that can reach a flipped or nearly
+// order, or a border triangle flips; max_displacement checks that they stay
+// on the frame, and the host flags every quad where they do not), so a point
+// covered twice is covered by a flipped triangle too.  Only triangles that can reach a flipped or nearly
 // degenerate one (area below 0.01 px^2; at rest U^2 / 2) can claim a pixel
 // another one claims: the quads within `reach` of it are flagged (2 d + 2,
 // d = max_displacement: two triangles that share a point lie within that

@@ -488,10 +488,11 @@ def fold_flags(rt: Runtime, position, diagonal, rows: int, cols: int, channels: 
                spacing: float):
     """Per quad (uchar), 1 where the claim's verify pass must look: within
     2 d + 2 quads of a flipped or nearly degenerate triangle, d the farthest
-    any node strays from home in cells (kernels/interpolate.cl)."""
+    any node strays from home in cells; every quad where the lattice leaves
+    its frame, which the argument needs (kernels/interpolate.cl)."""
     cl = _cl()
     options = _channel_options(channels)
-    farthest = np.zeros(1, np.int32)
+    farthest = np.zeros(2, np.int32)  # the reach's d, and 1 if off the frame
     farthest_buf = to_device(rt, farthest)
     rt.kernel("interpolate.cl", "max_displacement", options)(
         rt.queue, *launch(rt, cols, rows), position, farthest_buf, np.int32(rows),
@@ -499,7 +500,9 @@ def fold_flags(rt: Runtime, position, diagonal, rows: int, cols: int, channels: 
     cl.enqueue_copy(rt.queue, farthest, farthest_buf)  # blocking: the reach is an argument
     quads = (rows - 1) * (cols - 1)
     flags = empty(rt, quads)
-    cl.enqueue_fill_buffer(rt.queue, flags, np.uint8(0), 0, quads)
+    cl.enqueue_fill_buffer(rt.queue, flags, np.uint8(1 if farthest[1] else 0), 0, quads)
+    if farthest[1]:
+        return flags  # off the frame: the verify pass over every quad, as before
     rt.kernel("interpolate.cl", "fold_flags", options)(
         rt.queue, *launch(rt, cols - 1, rows - 1), position, diagonal, flags, np.int32(rows),
         np.int32(cols), np.int32(2 * int(farthest[0]) + 2))

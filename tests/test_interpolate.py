@@ -175,6 +175,31 @@ def test_verifying_only_near_folds_finds_every_contested_pixel(rt, rng, amount, 
     assert contested > 0 or scale == 1  # overlaps were there to find (U = 1 has few centres)
 
 
+def test_a_lattice_off_its_frame_is_verified_everywhere(rt):
+    """The embedding argument of fold_flags holds for a lattice whose border
+    nodes stay on the frame (relax_step keeps them there).  A strip wound 1.25
+    turns round a point keeps every triangle's orientation, yet its ends
+    overlap: with no fold to flag, pass 0's racing writes decided those pixels
+    (35 here, which the full verify marks contested).  Off the frame, every
+    quad is verified."""
+    rows, cols, scale = 2, 16, 8
+    position = np.zeros((rows, cols, 2), np.float32)
+    for j in range(cols):
+        angle = 2 * np.pi * 1.25 * j / (cols - 1)
+        for i, radius in enumerate((7.5, 3.0)):
+            position[i, j] = (64 + radius * np.cos(angle), 8 + radius * np.sin(angle))
+    diagonal = np.zeros((rows - 1, cols - 1), np.uint8)
+    flags = stages.fold_flags(rt, upload(rt, position), upload(rt, diagonal), rows, cols, 1,
+                              scale)
+    every = _owners(rt, position, diagonal, scale,
+                    upload(rt, np.ones((rows - 1, cols - 1), np.uint8)))
+    assert (every == -2).sum() > 20  # the overlap is there
+    np.testing.assert_array_equal(_owners(rt, position, diagonal, scale, flags), every)
+    np.testing.assert_array_equal(
+        stages.from_device(rt, flags, (rows - 1, cols - 1), np.uint8),
+        ref.fold_flags(position, diagonal, scale))
+
+
 # ---------------------------------------------------------------- interpolation
 # ---------------------------------------------------------------- interpolation
 

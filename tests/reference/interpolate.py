@@ -94,13 +94,21 @@ def choose_diagonals(colour: np.ndarray, return_reliable: bool = False):
 def fold_flags(position, diagonal, spacing):
     """Per quad, 1 within 2 d + 2 quads of a triangle whose signed area is below
     0.01 px^2 (flipped or nearly degenerate), d the farthest a node strays from
-    home in cells, ceil(max(|dx|, |dy|) / spacing) (kernels/interpolate.cl)."""
+    home in cells, ceil(max(|dx|, |dy|) / spacing); all of them where a node
+    leaves the frame (kernels/interpolate.cl)."""
     position = np.asarray(position, np.float64)
     rows, cols = position.shape[:2]
     home = np.stack(np.meshgrid((np.arange(cols) + 0.5) * spacing - 0.5,
                                 (np.arange(rows) + 0.5) * spacing - 0.5), axis=-1)
     farthest = int(np.ceil(np.abs(position - home).max() / spacing))
     reach = 2 * farthest + 2
+    (x0, y0), (x1, y1) = position[0, 0], position[-1, -1]
+    x, y = position[..., 0], position[..., 1]
+    framed = ((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)).all() and \
+        (x[:, 0] == x0).all() and (x[:, -1] == x1).all() and \
+        (y[0] == y0).all() and (y[-1] == y1).all()
+    if not framed:  # off the frame (or NaN): every quad
+        return np.ones((rows - 1, cols - 1), np.uint8)
     flags = np.zeros((rows - 1, cols - 1), np.uint8)
     for i in range(rows - 1):
         for j in range(cols - 1):
