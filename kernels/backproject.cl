@@ -187,7 +187,10 @@ __kernel void focus_stencil(__global float *gradient, __global const float *bloc
                              + wy1 * (wx0 * near[3] + wx1 * near[4] + wx2 * near[5])
                              + wy2 * (wx0 * near[6] + wx1 * near[7] + wx2 * near[8]);
             const int at = (row * SUB + ky) * s_cols + col * SUB + kx;
-            const float m = (gradient[at] + floor_) / (mean + floor_);
+            // floor_ > 0, but it may round to 0 (or a device may flush it):
+            // then g = G = 0 here, and m is 1 as with any other floor.
+            const float below = mean + floor_;
+            const float m = below > 0.0f ? (gradient[at] + floor_) / below : 1.0f;
             gradient[at] = m;
             row_sum[0] += m * wx0; row_sum[1] += m * wx1; row_sum[2] += m * wx2;
         }

@@ -310,6 +310,22 @@ def test_focus_weights_are_one_on_a_flat_render_and_gather_on_an_edge(rt):
     assert (weights[:, 9] < 0.1).all() and (weights[:, 0] == 1).all()
 
 
+def test_focus_weights_stay_finite_where_the_floor_underflows(rt):
+    """Any floor > 0 is accepted, but floor / S can round to 0 in float32 (or
+    be flushed, where a device flushes denormals): a flat area then gave m =
+    0 / 0 = NaN, which spread through R, and the clamp turned it into lo
+    (255 levels off on 9 % of an astronaut's pixels at floor 1e-45).  g = G =
+    0 there: m = 1, as with any other floor."""
+    rows, cols, sub = 4, 6, 4
+    render = np.full((rows * sub, cols * sub, 3), 0.3, np.float32)
+    render[:, 12:] = 0.9
+    _, stencil, weights = _device_focus(rt, render, rows, cols, 3, sub, 1e-46)
+    assert np.isfinite(weights).all()
+    np.testing.assert_array_equal(weights[:, 0], 1.0)
+    a = stages.from_device(rt, stencil, (rows, cols, 9), np.float32)
+    assert np.isfinite(a).all()
+
+
 @pytest.mark.parametrize("sub, rounds", [(4, 1), (4, 2), (4, 6), (2, 6), (3, 4), (1, 3)])
 @pytest.mark.parametrize("shape", [(7, 10, 3), (1, 5, 1), (6, 1, 2), (9, 9, 4)])
 def test_focus_steps_reference(rt, rng, sub, rounds, shape):
