@@ -246,8 +246,6 @@ class _MigrateRenderer:
             self.diagonal = stages.choose_diagonals(rt, self.colour_buf, rows, cols, channels)
             self.maps = stages.triangle_maps(rt, self.position, self.diagonal, rows, cols,
                                              channels)
-            self.flags = stages.fold_flags(rt, self.position, self.diagonal, rows, cols,
-                                           channels, scale)
             self.residual = self.render_buf = None
             if settings.backproject > 0:
                 # Output-level back-projection (kernels/backproject.cl): an input-sized
@@ -269,7 +267,10 @@ class _MigrateRenderer:
                 self.residual = (residual, lo, hi,
                                  stages.backprojection_columns(rt, cols, channels, scale), focus)
                 if self.render_buf is not None:  # tiles need no triangles any more
-                    self.maps = self.diagonal = self.flags = None
+                    self.maps = self.diagonal = None
+            if self.maps is not None:  # made once for all the tiles' claims
+                self.flags = stages.fold_flags(rt, self.position, self.diagonal, rows, cols,
+                                               channels, scale)
         else:
             self.position = None  # a lattice needs 2x2 nodes: piecewise linear instead
             self.fallback = _CropRenderer(rt, colour, scale, out_dtype, "bilinear", {},
