@@ -116,12 +116,8 @@ def _relaxed_disk(rt, rng, rows, cols, channels, scale):
     return colour, colour_buf, position, params
 
 
-@pytest.mark.parametrize("scale", [3, 8])
-@pytest.mark.parametrize("channels", [1, 3])
-def test_fused_store_reference(rt, rng, scale, channels):
-    """interpolate_window(backproject=...) equals the reference applied to the plain render,
-    on a whole plane and on a window of it."""
-    rows, cols = 9, 12
+def _store_case(rt, rng, rows, cols, channels, scale):
+    """A relaxed disk's lattice, a random residual, the ranges and the plain render."""
     colour, colour_buf, position, params = _relaxed_disk(rt, rng, rows, cols, channels, scale)
     diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
     maps = stages.triangle_maps(rt, position, diagonal, rows, cols, channels)
@@ -135,6 +131,18 @@ def test_fused_store_reference(rt, rng, scale, channels):
     plain = stages.from_device(rt, stages.interpolate_window(
         rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
         rings, whole), out_shape, np.float32)
+    return (colour, colour_buf, position, diagonal, maps, residual, bounds, lo, hi, rings,
+            whole, out_shape, plain)
+
+
+@pytest.mark.parametrize("scale", [3, 8])
+@pytest.mark.parametrize("channels", [1, 3])
+def test_fused_store_reference(rt, rng, scale, channels):
+    """interpolate_window(backproject=...) equals the reference applied to the plain render,
+    on a whole plane and on a window of it."""
+    rows, cols = 9, 12
+    (colour, colour_buf, position, diagonal, maps, residual, bounds, lo, hi, rings, whole,
+     out_shape, plain) = _store_case(rt, rng, rows, cols, channels, scale)
     fused = stages.from_device(rt, stages.interpolate_window(
         rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
         rings, whole, backproject=(upload(rt, residual), lo, hi)), out_shape, np.float32)
@@ -364,21 +372,10 @@ def test_focused_store_reference(rt, rng, scale, sub, channels):
     plain render, 1e-5 absolute; a window equals the whole plane's pixels, and
     the lattice's own focus column table gives the same pixels."""
     rows, cols = 9, 12
-    colour, colour_buf, position, params = _relaxed_disk(rt, rng, rows, cols, channels, scale)
-    diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, channels)
-    maps = stages.triangle_maps(rt, position, diagonal, rows, cols, channels)
-    residual = (0.2 * (rng.random((rows, cols, channels)) - 0.5)).astype(np.float32)
+    (colour, colour_buf, position, diagonal, maps, residual, bounds, lo, hi, rings, whole,
+     out_shape, plain) = _store_case(rt, rng, rows, cols, channels, scale)
     weights = (rng.random((rows * sub, cols * sub)) * 3).astype(np.float32)
-    flat = colour.reshape(-1, channels)
-    bounds = np.stack([flat.min(0), flat.max(0)])
-    lo, hi = stages.backprojection_range(rt, colour_buf, rows, cols, channels, 0.1, bounds)
-    rings = params.search_rings()
-    whole = (0, 0, rows * scale, cols * scale)
-    out_shape = (rows * scale, cols * scale, channels)
     backproject = (upload(rt, residual), lo, hi, None, (upload(rt, weights), sub))
-    plain = stages.from_device(rt, stages.interpolate_window(
-        rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
-        rings, whole), out_shape, np.float32)
     fused = stages.from_device(rt, stages.interpolate_window(
         rt, position, colour_buf, diagonal, maps, rows, cols, channels, scale, np.float32,
         rings, whole, backproject=backproject), out_shape, np.float32)
