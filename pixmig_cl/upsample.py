@@ -80,8 +80,9 @@ class MigrateParams:
     # upsampled bilinearly onto the output, clamped to each pixel's 3x3 input
     # range widened by `backproject_slack` of its width.  0 = off.  With
     # `backproject_focus`, each pixel's share of the residual is weighted by the
-    # plain output's gradient there, (g + floor) / (its blocks' mean g + floor),
-    # `backproject_focus_floor` per input pixel, and the residual solved for
+    # plain output's gradient there, (g + floor) / (G + floor), G the bilinear
+    # sample of g's block means (both on the estimate's plane, floor
+    # `backproject_focus_floor` per input pixel), and the residual solved for
     # that weighting: the correction lands on the edges, not in blobs on their
     # flat side.
     backproject: int = 6
