@@ -233,3 +233,17 @@ def test_gradient_where_reads_the_gap_at_the_originals_strongest_pixels(monkeypa
     assert row[:2] == ["coffee", "migrate"]
     original_p99, ours_p99, near = float(row[2]), float(row[3]), float(row[-1])
     assert 0 < ours_p99 < original_p99 and 0.1 < near < 0.6
+
+
+def test_core_ratio_times_every_variant_and_turns_the_additions_off(rng):
+    import core_ratio
+    from pixmig_cl.upsample import MigrateParams
+
+    image = (rng.random((12, 14, 3)) * 255).astype(np.uint8)
+    times = core_ratio.measure(image, 2, 2)
+    assert list(times) == list(core_ratio.VARIANTS)
+    assert all(len(values) == 2 and min(values) > 0 for values in times.values())
+    # Every field it sets exists, and the core really differs from the default.
+    assert set(core_ratio.CORE) <= set(vars(MigrateParams()))
+    core = pixmig_cl.upsample(image, 2, **core_ratio.CORE)
+    assert (core != pixmig_cl.upsample(image, 2)).any()
