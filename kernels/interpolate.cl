@@ -228,7 +228,7 @@ __kernel void max_displacement(__global const float2 *position, __global int *fa
 // orientation the lattice is an embedding: the signed count of triangles
 // over a point is 1 inside the frame (the frame's border nodes keep their
 // order, or a border triangle flips; max_displacement checks that they stay
-// on the frame, and the host flags every quad where they do not), so a point
+// on the frame, and every quad is flagged where they do not), so a point
 // covered twice is covered by a flipped triangle too.  Only triangles that can reach a flipped or nearly
 // degenerate one (area below 0.01 px^2; at rest U^2 / 2) can claim a pixel
 // another one claims: the quads within `reach` of it are flagged (2 d + 2,
@@ -236,13 +236,20 @@ __kernel void max_displacement(__global const float2 *position, __global int *fa
 // many cells).  All writes store 1, so the result does not depend on timing.
 __kernel void fold_flags(__global const float2 *position,
                          __global const uchar *diagonal,
+                         __global const int *farthest,
                          __global uchar *flags,
-                         const int rows, const int cols, const int reach)
+                         const int rows, const int cols)
 {
     const int col = get_global_id(0);
     const int row = get_global_id(1);
     if (row >= rows - 1 || col >= cols - 1) return;
     const int quad = row * (cols - 1) + col;
+    if (farthest[1]) {  // off the frame: the verify pass over every quad, as before
+        flags[quad] = 1;
+        return;
+    }
+    // Read here, not by the host: no round trip between the two kernels.
+    const int reach = 2 * farthest[0] + 2;
     bool folded = false;
     for (int t = 0; t < 2; ++t) {
         const int3 n = triangle_nodes(row * cols + col, cols, diagonal[quad], t);
@@ -350,13 +357,15 @@ inline float4 node_colour(__global const float *colour, const int node)
     __global const float *bp_hi, const int bp_rows, const int bp_cols, const int bp_spacing, \
     __global const float *bp_table BP_FOCUS_PARAMS
 
-// The row part of a pixel's sample: rows i0, i1 and weight wy of output row y.
-inline void bp_row(const int y, const int bp_rows, const int bp_spacing,
+// The row part of a pixel's sample on a plane of `sub` rows per input pixel
+// (1: R; the focus weights' S): plane rows i0, i1 and weight wy of output row
+// y.  (A product by 1 is exact: R's rows are those of (y + 0.5) / U - 0.5.)
+inline void bp_row(const int y, const int plane_rows, const int bp_spacing, const int sub,
                    int *i0, int *i1, float *wy)
 {
-    const float fy = CLAMPF(((float)y + 0.5f) / (float)bp_spacing - 0.5f, 0.0f,
-                            (float)(bp_rows - 1));
-    *i0 = (int)fy; *i1 = IMIN(*i0 + 1, bp_rows - 1); *wy = fy - (float)*i0;
+    const float fy = CLAMPF(((float)y + 0.5f) * (float)sub / (float)bp_spacing - 0.5f, 0.0f,
+                            (float)(plane_rows - 1));
+    *i0 = (int)fy; *i1 = IMIN(*i0 + 1, plane_rows - 1); *wy = fy - (float)*i0;
 }
 
 // The column part of output column x, from its coordinate fx = bp_table[x].
@@ -381,16 +390,6 @@ inline float4 bp_apply(const float4 value, const float4 left, const float4 right
 }
 
 #ifdef BP_FOCUS
-// The focus plane's rows i0, i1 and weight of output row y.
-inline void focus_row(const int y, const int bp_rows, const int bp_spacing, const int bp_sub,
-                      int *i0, int *i1, float *wy)
-{
-    const int s_rows = bp_rows * bp_sub;
-    const float fy = CLAMPF(((float)y + 0.5f) * (float)bp_sub / (float)bp_spacing - 0.5f,
-                            0.0f, (float)(s_rows - 1));
-    *i0 = (int)fy; *i1 = IMIN(*i0 + 1, s_rows - 1); *wy = fy - (float)*i0;
-}
-
 // The focus plane at column j blended down rows i0, i1.
 inline float focus_column(__global const float *bp_focus, const int s_cols, const int i0,
                           const int i1, const float wy, const int j)
@@ -406,7 +405,7 @@ inline float bp_focus_at(__global const float *bp_focus, const int x, const int 
     int i0, i1, j0, j1;
     float wy, wx;
     const int s_cols = bp_cols * bp_sub;
-    focus_row(y, bp_rows, bp_spacing, bp_sub, &i0, &i1, &wy);
+    bp_row(y, bp_rows * bp_sub, bp_spacing, bp_sub, &i0, &i1, &wy);
     bp_col(bp_focus_table[x], s_cols, &j0, &j1, &wx);
     const float left = focus_column(bp_focus, s_cols, i0, i1, wy, j0);
     return left + wx * (focus_column(bp_focus, s_cols, i0, i1, wy, j1) - left);
@@ -425,7 +424,7 @@ inline float4 bp_pixel(const float4 value, const int x, const int y,
 {
     int i0, i1, j0, j1;
     float row_w, col_w;
-    bp_row(y, bp_rows, bp_spacing, &i0, &i1, &row_w);
+    bp_row(y, bp_rows, bp_spacing, 1, &i0, &i1, &row_w);
     bp_col(bp_table[x], bp_cols, &j0, &j1, &col_w);
     const int home = (y / bp_spacing) * bp_cols + x / bp_spacing;
     return bp_apply(value, bp_column(residual, bp_cols, i0, i1, row_w, j0),
@@ -500,7 +499,7 @@ __kernel void interpolate_owned(__global const float8 *maps,
     // The row part is the run's; columns and ranges are reloaded when they change.
     int i0, i1, j0, j1, cached_j = -1, cached_home = -1;
     float row_w, col_w;
-    bp_row(y, bp_rows, bp_spacing, &i0, &i1, &row_w);
+    bp_row(y, bp_rows, bp_spacing, 1, &i0, &i1, &row_w);
     const int home_row = y / bp_spacing;
     float4 left = (float4)(0.0f), right = left, lo = left, hi = left;
 #ifdef BP_FOCUS
@@ -508,7 +507,7 @@ __kernel void interpolate_owned(__global const float8 *maps,
     int fi0, fi1, fj0, fj1, cached_fj = -1;
     float focus_row_w, focus_col_w, focus_left = 0.0f, focus_right = 0.0f;
     const int focus_cols = bp_cols * bp_sub;
-    focus_row(y, bp_rows, bp_spacing, bp_sub, &fi0, &fi1, &focus_row_w);
+    bp_row(y, bp_rows * bp_sub, bp_spacing, bp_sub, &fi0, &fi1, &focus_row_w);
 #endif
 #endif
     for (int x = x_first; x < x_stop; ++x) {

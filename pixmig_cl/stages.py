@@ -490,22 +490,17 @@ def fold_flags(rt: Runtime, position, diagonal, rows: int, cols: int, channels: 
     2 d + 2 quads of a flipped or nearly degenerate triangle, d the farthest
     any node strays from home in cells; every quad where the lattice leaves
     its frame, which the argument needs (kernels/interpolate.cl)."""
-    cl = _cl()
     options = _channel_options(channels)
-    farthest = np.zeros(2, np.int32)  # the reach's d, and 1 if off the frame
-    farthest_buf = to_device(rt, farthest)
+    farthest = to_device(rt, np.zeros(2, np.int32))  # the reach's d, and 1 if off the frame
     rt.kernel("interpolate.cl", "max_displacement", options)(
-        rt.queue, *launch(rt, cols, rows), position, farthest_buf, np.int32(rows),
+        rt.queue, *launch(rt, cols, rows), position, farthest, np.int32(rows),
         np.int32(cols), np.float32(spacing))
-    cl.enqueue_copy(rt.queue, farthest, farthest_buf)  # blocking: the reach is an argument
     quads = (rows - 1) * (cols - 1)
     flags = empty(rt, quads)
-    cl.enqueue_fill_buffer(rt.queue, flags, np.uint8(1 if farthest[1] else 0), 0, quads)
-    if farthest[1]:
-        return flags  # off the frame: the verify pass over every quad, as before
+    _cl().enqueue_fill_buffer(rt.queue, flags, np.uint8(0), 0, quads)
     rt.kernel("interpolate.cl", "fold_flags", options)(
-        rt.queue, *launch(rt, cols - 1, rows - 1), position, diagonal, flags, np.int32(rows),
-        np.int32(cols), np.int32(2 * int(farthest[0]) + 2))
+        rt.queue, *launch(rt, cols - 1, rows - 1), position, diagonal, farthest, flags,
+        np.int32(rows), np.int32(cols))
     return flags
 
 
@@ -827,17 +822,15 @@ def residual_steps(rt: Runtime, target, rows: int, cols: int, channels: int, spa
     nbytes = rows * cols * channels * 4
     current, spare = empty(rt, nbytes), empty(rt, nbytes)
     _cl().enqueue_fill_buffer(rt.queue, current, np.float32(0), 0, nbytes)
-    if stencil is None:
+    if stencil is None:  # K: the separable 3-tap filter
         step = rt.kernel("backproject.cl", "residual_step", _channel_options(channels))
-        operator = (np.int32(rows), np.int32(cols), np.float32(side_weight(spacing)))
-    else:
+        inputs, sizes = (target,), (np.int32(rows), np.int32(cols),
+                                    np.float32(side_weight(spacing)))
+    else:  # A: its 3x3 stencil per input pixel
         step = rt.kernel("backproject.cl", "focus_step", _channel_options(channels))
-        operator = (np.int32(rows), np.int32(cols))
+        inputs, sizes = (target, stencil), (np.int32(rows), np.int32(cols))
     for _ in range(int(rounds)):
-        if stencil is None:
-            step(rt.queue, *launch(rt, cols, rows), target, current, spare, *operator)
-        else:
-            step(rt.queue, *launch(rt, cols, rows), target, stencil, current, spare, *operator)
+        step(rt.queue, *launch(rt, cols, rows), *inputs, current, spare, *sizes)
         current, spare = spare, current
     return current
 

@@ -147,8 +147,9 @@ def _bytes_per_output_pixel(method: str, channels: int, itemsize: int, params: d
     u2, plane = float(scale * scale), 4.0 * channels
     out = channels * itemsize
     if method == "migrate":
-        # The owner map, unless the tile comes from the back-projection's render
-        # (the lattice, and that render, have a budget of their own).
+        # The owner map: counted also where the tile comes from the back-projection's
+        # render and needs none (a loose bound; the lattice and that render have a
+        # budget of their own).
         return out + 4.0
     crop = plane / u2
     if method == "nearest":
