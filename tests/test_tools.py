@@ -247,3 +247,42 @@ def test_core_ratio_times_every_variant_and_turns_the_additions_off(rng):
     assert set(core_ratio.CORE) <= set(vars(MigrateParams()))
     core = pixmig_cl.upsample(image, 2, **core_ratio.CORE)
     assert (core != pixmig_cl.upsample(image, 2)).any()
+
+
+def test_quality_noisy_scenes_are_seeded_have_their_sigma_and_bicubic_is_the_reference(capsys):
+    """The noisy scenes (robustness, not issue 6): the same seed gives the same input,
+    the noise before clipping has the stated sigma, the truth stays clean, and the
+    false texture of bicubic against itself is exactly 1."""
+    import _scenes as sc
+    import quality
+
+    scenes = quality.make_noisy_scenes(32, 4)
+    again = quality.make_noisy_scenes(32, 4)
+    assert [(s.kind, s.levels) for s in scenes] == [("noisy_smooth", 2), ("noisy_smooth", 5),
+                                                    ("noisy_disk", 5)]
+    clean = {"noisy_smooth": sc.smooth_scene(32, 4), "noisy_disk": sc.disk_scene(32, 4)}
+    for scene, same in zip(scenes, again):
+        np.testing.assert_array_equal(scene.input, same.input)
+        assert scene.input.dtype == np.float32 and scene.input.shape == (32, 32)
+        assert abs(scene.noise.std() / (scene.levels / 255) - 1) < 0.1
+        np.testing.assert_array_equal(scene.truth, clean[scene.kind].truth)
+        np.testing.assert_allclose(scene.input, np.clip(clean[scene.kind].input + scene.noise,
+                                                        0, 1), atol=1e-6)
+    assert not np.allclose(scenes[0].noise / 2, scenes[1].noise / 5)   # a seed per sigma
+
+    scene = scenes[1]
+    bicubic = pixmig_cl.upsample(scene.input, 4, method="bicubic")
+    metrics = quality.measure_scene(bicubic, scene, bicubic)
+    assert metrics["false_texture"] == 1.0 and metrics["rmse_ratio"] == 1.0
+    assert 2 < metrics["rmse"] < 6                  # levels: about the noise's 5, smoothed
+    figures = {}
+    peer = dict(upscaler=lambda image, scale: np.kron(image, np.ones((scale, scale),
+                                                                     image.dtype)))
+    quality.scene_table(scene, [("bicubic", dict(method="bicubic")), ("blocks", peer)], None,
+                        False, figures)
+    out = capsys.readouterr().out
+    assert "smooth field + noise sigma 5 levels: U=4" in out
+    row = next(line for line in out.splitlines() if line.startswith("bicubic"))
+    assert row.split()[-2:] == ["1.000", "1.000"]             # RMSE and texture / bicubic's
+    assert figures[("bicubic", "noise 5 texture")] == 1.0
+    assert figures[("blocks", "noise 5 texture")] > 1         # blocks: steps, more texture

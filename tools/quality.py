@@ -4,8 +4,10 @@ and on photographs.
 
 Synthetic scenes are rendered at the output size with 8x8 supersampling (the
 ground truth), area-downsampled by U (block mean) to make the input, and
-upsampled back by each method.  Photographs are area-downsampled by U and
-upsampled back.  One table per scene, one row per method; see
+upsampled back by each method.  Noisy scenes add Gaussian noise of a fixed seed
+to the smooth field's and the disk's inputs (the truth stays clean), to see
+whether a method turns input noise into false texture.  Photographs are
+area-downsampled by U and upsampled back.  One table per scene, one row per method; see
 `python tools/quality.py --help` and the legend printed under each table.
 
     python tools/quality.py                     # U = 8, full size (~1 min)
@@ -22,6 +24,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +39,8 @@ FULL_INPUT, QUICK_INPUT = 64, 32          # synthetic input side, input pixels
 QUICK_PHOTO_SIDE = 256                    # --quick crops photos to this side
 SMOOTH_SIGMA = 1.5                        # blur before the smooth field's gradient (issue 6)
 LINE_LOW, LINE_HIGH = 0.2, 0.8            # bright line on a dark ground (issue 6)
+# Noisy scenes (not from issue 6): (kind, noise sigma in 0-255 levels, seed of default_rng)
+NOISY_SCENES = (("noisy_smooth", 2, 6002), ("noisy_smooth", 5, 6005), ("noisy_disk", 5, 7005))
 
 
 # ------------------------------------------------ scenes and metrics of issue 6
@@ -145,6 +150,54 @@ def make_scenes(input_size: int, scale: int) -> list:
             sc.smooth_scene(input_size, scale)]
 
 
+# ---------------------------------------------- noisy scenes (robustness, not issue 6)
+
+@dataclass
+class NoisyScene(sc.Scene):
+    """A clean scene whose input carries additive Gaussian `noise` (input-sized,
+    before clipping): input = clip(area-downsampled truth + noise, 0, 1)."""
+    levels: float = 0.0                # noise sigma in 0-255 levels
+    seed: int = 0
+    noise: np.ndarray | None = None    # float64, input-sized, unclipped
+
+    @property
+    def input(self) -> np.ndarray:
+        clean = sc.area_downsample(self.truth, self.scale)
+        return np.clip(clean + self.noise, 0, 1).astype(np.float32)
+
+
+def add_noise(scene: sc.Scene, kind: str, levels: float, seed: int) -> NoisyScene:
+    """`scene` with Gaussian noise of sigma `levels` / 255 from default_rng(`seed`)
+    on its input; the same truth, geometry and size."""
+    side = scene.size // scene.scale
+    noise = np.random.default_rng(seed).normal(0.0, levels / 255, (side, side))
+    base = "smooth field" if scene.kind == "smooth" else scene.kind
+    return NoisyScene(f"{base} + noise sigma {levels:g} levels", kind, scene.scale, scene.size,
+                      scene.truth, scene.geometry, levels=levels, seed=seed, noise=noise)
+
+
+def make_noisy_scenes(input_size: int, scale: int) -> list:
+    clean = {}
+    scenes = []
+    for kind, levels, seed in NOISY_SCENES:
+        if kind not in clean:
+            clean[kind] = (sc.smooth_scene if kind == "noisy_smooth" else sc.disk_scene)(
+                input_size, scale)
+        scenes.append(add_noise(clean[kind], kind, levels, seed))
+    return scenes
+
+
+def noisy_smooth_metrics(result, scene, bicubic) -> dict:
+    """RMSE against the clean truth in 0-255 levels, and over bicubic's on the same
+    noisy input; false texture: the blurred (sigma SMOOTH_SIGMA) |gradient| p99.9
+    over bicubic's."""
+    rmse = lambda im: 255 * float(np.sqrt(np.mean(  # noqa: E731
+        (np.asarray(im, np.float64) - scene.truth) ** 2)))
+    ours, theirs = rmse(result), rmse(bicubic)
+    return dict(rmse=ours, rmse_ratio=ours / theirs if theirs > 0 else float("nan"),
+                false_texture=blurred_gradient_ratio(result, bicubic))
+
+
 # (key, description, target text, test(value, figures) -> bool or None)
 def _goal_rows(scale):
     rows = [
@@ -174,6 +227,22 @@ def _goal_rows(scale):
         (f"{name} bp", f"{name}: back-projection PSNR dB", ">= 34", lambda v, f: v >= 34),
         (f"{name} grad", f"{name}: grad p99 / original's", ">= 0.8", lambda v, f: v >= 0.8),
     )]
+
+
+# Extra robustness goals: noisy inputs, NOT from issue 6; for methods other than bicubic.
+def _robustness_goal_rows(scale):
+    if scale != 8:
+        return []
+    return [item for levels in (5, 2) for item in (
+        (f"noise {levels} texture",
+         f"smooth field + noise sigma {levels}: false texture / bicubic's", "<= 1.1",
+         lambda v, f: v <= 1.1),
+        (f"noise {levels} rmse", f"smooth field + noise sigma {levels}: RMSE / bicubic's",
+         "<= 1", lambda v, f: v <= 1 + 1e-9),
+    )] + [
+        ("noisy disk width", "disk + noise sigma 5: edge width 10-90 %, median of normals, px",
+         "<= 1.6", lambda v, f: v <= 1.6),
+    ]
 
 
 def method_rows(preset: str, params: dict) -> list[tuple[str, dict]]:
@@ -259,6 +328,8 @@ SCENE_COLUMNS = {
     "bright_line": ["contrast", "contrast / truth", "FWHM px", "offset px",
                     "centreline crooked px"],
     "smooth": ["grad p99.9 ratio", f"blurred (sigma {SMOOTH_SIGMA:g}) p99.9 ratio"],
+    "noisy_smooth": ["RMSE levels", "RMSE / bicubic's", "false texture / bicubic's"],
+    "noisy_disk": ["width median px", "width p90 px", "r50-R px", "contour RMS px"],
 }
 
 SCENE_LEGEND = {
@@ -283,6 +354,16 @@ SCENE_LEGEND = {
     "smooth": "grad p99.9 ratio: 99.9th percentile of |gradient| over the truth's "
               "(>1: spurious edges or steps); blurred: the same after a Gaussian of "
               f"sigma {SMOOTH_SIGMA:g} px on both",
+    "noisy_smooth": "input: the smooth field's plus Gaussian noise (sigma in 0-255 levels, "
+                    "fixed seed), clipped to 0-1; truth: the clean field; RMSE: against the "
+                    "clean truth, in levels; RMSE / bicubic's and false texture / bicubic's: "
+                    "over bicubic's on the same noisy input (false texture: 99.9th percentile "
+                    f"of |gradient| after a Gaussian of sigma {SMOOTH_SIGMA:g} px; >1: the "
+                    "noise grown into more texture than bicubic makes of it)",
+    "noisy_disk": "input: the disk's plus Gaussian noise (sigma in 0-255 levels, fixed seed), "
+                  "clipped to 0-1; measured against the clean disk: width median / p90 of "
+                  "the 10-90 % widths along 1024 normals; r50-R: 50 % crossing minus true "
+                  "radius; contour RMS: radial RMS error of the 50 % iso-contour",
 }
 
 
@@ -303,12 +384,22 @@ def scene_cells(kind, metrics):
         return [sc.fmt(metrics["contrast"], 3), sc.fmt(metrics["contrast_ratio"], 3),
                 sc.fmt(metrics["fwhm"], 2), sc.fmt(metrics["offset"], 2),
                 sc.fmt(metrics["crooked"], 2)]
+    if kind == "noisy_smooth":
+        return [sc.fmt(metrics["rmse"], 2), sc.fmt(metrics["rmse_ratio"], 3),
+                sc.fmt(metrics["false_texture"], 3)]
+    if kind == "noisy_disk":
+        return [sc.fmt(metrics["width_median"], 2), sc.fmt(metrics["width_p90"], 2),
+                sc.fmt(metrics["displacement"], 2), sc.fmt(metrics["contour_rms"], 2)]
     return [sc.fmt(metrics["grad_ratio"], 2), sc.fmt(metrics["blurred_ratio"], 2)]
 
 
-def measure_scene(image, scene):
-    if scene.kind == "disk":
+def measure_scene(image, scene, bicubic=None):
+    """`scene`'s metrics of `image`; a noisy smooth field's need `bicubic`, the
+    bicubic upsampling of the same (noisy) input."""
+    if scene.kind in ("disk", "noisy_disk"):
         return sc.disk_metrics(image, scene)
+    if scene.kind == "noisy_smooth":
+        return noisy_smooth_metrics(image, scene, bicubic)
     if scene.kind == "square":
         return {**sc.square_metrics(image, scene), **square_extra(image, scene)}
     if scene.kind == "line":
@@ -335,6 +426,11 @@ def goal_figures(scene, metrics) -> dict:
         return {"line contrast": metrics["contrast_ratio"], "line crooked": metrics["crooked"]}
     if scene.kind == "smooth":
         return {"smooth ratio": metrics["blurred_ratio"]}
+    if scene.kind == "noisy_smooth":
+        return {f"noise {scene.levels:g} texture": metrics["false_texture"],
+                f"noise {scene.levels:g} rmse": metrics["rmse_ratio"]}
+    if scene.kind == "noisy_disk":
+        return {"noisy disk width": metrics["width_median"]}
     return {}
 
 
@@ -342,13 +438,17 @@ def scene_table(scene, rows, device, markdown, figures=None, quantise=False):
     """One scene's table.  With `quantise` the input is rounded to uint8, as
     the photos' (and users' pictures) are, and the results are read as 0-1."""
     source = sc.to_uint8(scene.input) if quantise else scene.input
+    # The noisy smooth field's reference: bicubic on the same input, whatever --methods says.
+    bicubic = (sc.as_unit_float(pixmig_cl.upsample(source, scene.scale, method="bicubic",
+                                                   device=device))
+               if scene.kind == "noisy_smooth" else None)
     low, high = (float(v) for v in sc.as_unit_float(np.array([source.min(), source.max()],
                                                               source.dtype)))
     headers = ["method", "time s", "PSNR dB", "non-finite", "overshoot %"] \
         + SCENE_COLUMNS[scene.kind]
     table = [["truth", "-", "inf", "0", sc.fmt(100 * sc.overshoot_fraction(scene.truth, low,
                                                                            high), 2)]
-             + scene_cells(scene.kind, measure_scene(scene.truth, scene))]
+             + scene_cells(scene.kind, measure_scene(scene.truth, scene, bicubic))]
     errors = []
     for label, config in rows:
         seconds, result, error = run_method(source, scene.scale, config, device)
@@ -361,7 +461,7 @@ def scene_table(scene, rows, device, markdown, figures=None, quantise=False):
             errors.append(f"{label}: output shape {result.shape}, expected {scene.truth.shape}")
             table.append([label, sc.fmt(seconds, 3)] + ["shape!"] * (len(headers) - 2))
             continue
-        metrics = measure_scene(result, scene)
+        metrics = measure_scene(result, scene, bicubic)
         if figures is not None:
             for key, value in goal_figures(scene, metrics).items():
                 figures[(label, key)] = value
@@ -407,10 +507,20 @@ def photo_table(name, scale, rows, device, markdown, max_side, figures=None):
 
 
 def goal_table(scale, labels, figures, markdown):
-    """Issue 6's goal figures at `scale`, one column per method row, '*' where met."""
+    """Issue 6's goal figures at `scale`, one column per method row, '*' where met;
+    then the extra robustness goals (noisy inputs, not from issue 6), bicubic left out."""
+    _print_goals(f"issue 6 goals at U={scale} (* = met)", _goal_rows(scale), labels, figures,
+                 markdown)
+    _print_goals(f"extra robustness goals at U={scale}: noisy inputs, NOT from issue 6 "
+                 "(* = met)", _robustness_goal_rows(scale),
+                 [label for label in labels if not label.startswith("bicubic")], figures,
+                 markdown)
+
+
+def _print_goals(title, goal_rows, labels, figures, markdown):
     headers = ["goal", "target"] + list(labels)
     table = []
-    for key, text, target, test in _goal_rows(scale):
+    for key, text, target, test in goal_rows:
         if not any((label, key) in figures for label in labels):
             continue
         cells = [text, target]
@@ -423,9 +533,9 @@ def goal_table(scale, labels, figures, markdown):
             cells.append(sc.fmt(value, 3 if "contrast" in key or "/" in text else 2)
                          + (" *" if met else ""))
         table.append(cells)
-    if not table:
+    if not table or not labels:
         return
-    sc.print_title(f"issue 6 goals at U={scale} (* = met)", markdown)
+    sc.print_title(title, markdown)
     print(sc.format_table(headers, table, markdown))
 
 
@@ -455,7 +565,8 @@ def main(argv=None):
                         help="only the method rows whose label starts with one of these "
                              "(e.g. bicubic migrate)")
     parser.add_argument("--scenes", nargs="+", default=None, metavar="KIND",
-                        help="only these synthetic scenes: disk square bright_line line smooth")
+                        help="only these synthetic scenes: disk square bright_line line smooth "
+                             "noisy_smooth noisy_disk ('noisy': both noisy ones)")
     parser.add_argument("--learned", nargs="*", default=None, metavar="MODEL",
                         choices=sc.LEARNED_MODELS,
                         help="add rows for Anime4KCPP's learned networks (default arnet-hdn; "
@@ -501,7 +612,9 @@ def main(argv=None):
     print(("- " if args.markdown else "") +
           f"scales: {' '.join(map(str, args.scales))}; synthetic input "
           f"{QUICK_INPUT if args.quick else FULL_INPUT} px, truth 8x8 supersampled "
-          f"(smooth field 2x2), {'uint8' if args.uint8_scenes else 'float32'}; photos uint8 RGB; "
+          f"(smooth field 2x2), {'uint8' if args.uint8_scenes else 'float32'}; noisy scenes: "
+          + ", ".join(f"{k.split('_')[1]} sigma {n} levels seed {s}" for k, n, s in NOISY_SCENES)
+          + "; photos uint8 RGB; "
           f"migrate {args.preset}: {pixmig_cl.PRESETS[args.preset]}"
           + ("" if args.preset == "thesis" else f"; thesis: {pixmig_cl.PRESETS['thesis']}"))
 
@@ -512,6 +625,12 @@ def main(argv=None):
             if args.scenes and scene.kind not in args.scenes:
                 continue
             scene_table(scene, rows, args.device, args.markdown, figures, args.uint8_scenes)
+        if not args.scenes or {"noisy", "noisy_smooth", "noisy_disk"} & set(args.scenes):
+            for scene in make_noisy_scenes(input_size, scale):
+                if args.scenes and not {"noisy", scene.kind} & set(args.scenes):
+                    continue
+                scene_table(scene, rows, args.device, args.markdown, figures,
+                            args.uint8_scenes)
         if not args.no_photos and scale in args.photo_scales:
             for name in sc.PHOTOS:
                 photo_table(name, scale, rows, args.device, args.markdown,
