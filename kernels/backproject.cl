@@ -2,7 +2,9 @@
 // Float colours 0-1, CHANNELS per pixel, all on the input grid:
 //
 // residual_target: t = x - E, with E the mean of the node's sub x sub block
-//   of `render` (the lattice interpolated at the reduced scale sub).
+//   of `render` (the lattice interpolated at the reduced scale sub), shrunk
+//   towards 0 by `shrink` (soft threshold) in the first `shrunk` channels:
+//   a difference within the input's noise is left alone (alpha is not shrunk).
 // residual_step: one Jacobi step on K R = t, next = R + t - K R, where K is
 //   the separable 3-tap filter (w, 1 - 2w, w) with edge replication (the
 //   block means of the bilinear upsample of R), first along rows, then along
@@ -30,14 +32,17 @@
 __kernel void residual_target(__global const float *source,
                               __global const float *render,
                               __global float *target,
-                              const int rows, const int cols, const int sub)
+                              const int rows, const int cols, const int sub,
+                              const float shrink, const int shrunk)
 {
     const int col = get_global_id(0);
     const int row = get_global_id(1);
     if (row >= rows || col >= cols) return;
     for (int c = 0; c < CHANNELS; ++c) {
         const int i = (row * cols + col) * CHANNELS + c;
-        target[i] = source[i] - block_mean(render, row, col, cols, sub, c);
+        const float t = source[i] - block_mean(render, row, col, cols, sub, c);
+        target[i] = c >= shrunk ? t
+                    : t > 0.0f ? FMAX(t - shrink, 0.0f) : FMIN(t + shrink, 0.0f);
     }
 }
 

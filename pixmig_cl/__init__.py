@@ -35,6 +35,7 @@ if _is_the_command():
 
 from .runtime import choose_device, list_devices
 from .upsample import METHODS, PRESETS, MigrateParams, migrate_lattice, upsample
+from .noise import estimate_noise
 from .filtering import roundup
 from .geodesic_filter import geodesic
 from .enrichment import enrich
@@ -42,6 +43,6 @@ from .painterly import watercolor
 from .warping import WarpParams, segment, warp
 
 __version__ = "0.1.0"
-__all__ = ["upsample", "migrate_lattice", "MigrateParams", "PRESETS", "METHODS",
+__all__ = ["upsample", "migrate_lattice", "MigrateParams", "PRESETS", "METHODS", "estimate_noise",
            "warp", "segment", "WarpParams", "watercolor", "roundup", "geodesic", "enrich",
            "list_devices", "choose_device", "__version__"]

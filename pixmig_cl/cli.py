@@ -292,6 +292,11 @@ def _add_migrate_options(parser):
     parser.add_argument("--preset", choices=["default", "thesis"],
                         help="parameter set (default: default); thesis = thesis §4.2.3's "
                              "parameters and equations, without the additions beyond it")
+    parser.add_argument("--noise", metavar="auto|SIGMA",
+                        help="the input's noise, so grain is not sharpened into blotches: "
+                             "auto (default) reads it from the picture; or its standard "
+                             "deviation in 0-1 units (2 levels of 255 = 0.008); 0 keeps every "
+                             "input pixel exactly")
     parser.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                         help="override one migrate parameter of the preset, repeatable, "
                              "e.g. --param home_pull=0 (names: pixmig_cl.MigrateParams)")
@@ -644,11 +649,17 @@ def _migrate_params(args) -> dict:
             check_migrate_field(key, value)
         except ValueError as error:
             raise UsageError(f"--param {text}: {error}") from None
-    if args.iterations is not None:
-        if "iterations" in params:
-            raise UsageError(f"--iterations {args.iterations} and --param "
-                             f"{given['iterations']} set iterations twice; give it once")
-        params["iterations"] = args.iterations
+    for name in ("iterations", "noise"):
+        value = getattr(args, name, None)
+        if value is None:
+            continue
+        if name in params:
+            raise UsageError(f"--{name} {value} and --param {given[name]} set {name} twice; "
+                             f"give it once")
+        try:
+            params[name] = check_migrate_field(name, value)
+        except ValueError as error:
+            raise UsageError(f"--{name}: {error}") from None
     return params
 
 
@@ -668,8 +679,10 @@ def _upsample_params(args) -> dict:
         if name not in accepted:
             owners = " or ".join(m for m, names in FILTER_OPTIONS.items() if name in names)
             raise UsageError(f"--{name.replace('_', '-')} applies to --method {owners} only")
-    if args.method != "migrate" and (args.iterations is not None or args.preset or args.param):
-        raise UsageError("--iterations, --preset and --param apply to --method migrate only")
+    if args.method != "migrate" and (args.iterations is not None or args.preset or args.param
+                                     or args.noise is not None):
+        raise UsageError("--iterations, --noise, --preset and --param apply to --method "
+                         "migrate only")
     if not args.textures and (args.enrich_strength is not None or args.enrich_seed is not None):
         raise UsageError("--strength and --enrich-seed apply to --enrich only")
     if (args.method == "roundup" and (args.edge_penalty or 0) > 0 and args.passes == 1
@@ -761,8 +774,11 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     job = with_cpu_fallback(run, args.device)
     elapsed = time.perf_counter() - start
     tiles = f", {job.tiles} tiles" if job.tiles > 1 else ""
+    # The noise level migrate worked to: read ("auto") or given.
+    noise = (f", noise {job.settings.noise * 255:.1f}/255"
+             if job.settings is not None and job.settings.noise > 0 else "")
     line = (f"wrote {output_path} ({job.out_shape[1]}x{job.out_shape[0]}, {args.method}, "
-            f"{args.scale}x{tiles}, {elapsed:.2f} s)")
+            f"{args.scale}x{tiles}{noise}, {elapsed:.2f} s)")
     if not args.quiet and bars:
         say(line)
     return line

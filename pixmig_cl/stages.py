@@ -742,11 +742,13 @@ def side_weight(spacing: int) -> float:
 
 def backprojection_residual(rt: Runtime, position, colour, source, rows: int, cols: int,
                             channels: int, spacing: int, sub: int, rounds: int,
-                            search_rings: int, focus_floor: float | None = None):
+                            search_rings: int, focus_floor: float | None = None,
+                            shrink: float = 0.0):
     """(R, render, focus): the input-sized residual R (float per node and
     channel) of the output-level back-projection (kernels/backproject.cl), the
     render it was estimated on where that is the output plane itself, else
     None, and with `focus_floor` (per input pixel) the focus (weights, S), else None.
+    A block-mean difference within `shrink` (the input's noise) is left alone.
 
     The output's block means E are estimated on the lattice (`position`, node
     colours `colour`) interpolated at scale S = min(sub, U), and `rounds`
@@ -762,7 +764,7 @@ def backprojection_residual(rt: Runtime, position, colour, source, rows: int, co
     render = _render_lattice(rt, scaled, colour, rows, cols, channels, sub, search_rings,
                              empty(rt, rows * sub * cols * sub * channels * 4))
     del scaled
-    target = residual_target(rt, source, render, rows, cols, channels, sub)
+    target = residual_target(rt, source, render, rows, cols, channels, sub, shrink)
     kept = render if sub == spacing else None
     if focus_floor is None:
         return residual_steps(rt, target, rows, cols, channels, spacing, rounds), kept, None
@@ -806,12 +808,14 @@ def backproject_window(rt: Runtime, render, rows: int, cols: int, channels: int,
 
 
 def residual_target(rt: Runtime, source, render, rows: int, cols: int, channels: int,
-                    sub: int):
-    """source - (mean of each node's sub x sub block of `render`); kernels/backproject.cl."""
+                    sub: int, shrink: float = 0.0):
+    """source - (mean of each node's sub x sub block of `render`), soft-thresholded by
+    `shrink` in the colour channels (not alpha); kernels/backproject.cl."""
     target = empty(rt, rows * cols * channels * 4)
+    shrunk = channels - 1 if channels in (2, 4) else channels
     rt.kernel("backproject.cl", "residual_target", _channel_options(channels))(
         rt.queue, *launch(rt, cols, rows), source, render, target, np.int32(rows),
-        np.int32(cols), np.int32(sub))
+        np.int32(cols), np.int32(sub), np.float32(shrink), np.int32(shrunk))
     return target
 
 

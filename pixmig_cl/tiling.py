@@ -240,7 +240,10 @@ class _MigrateRenderer:
         self.shape, self.rings = colour.shape, settings.search_rings()
         self.colour_buf = stages.to_device(rt, colour)
         if rows >= 2 and cols >= 2:
-            from .upsample import _migrate_on_device
+            from .upsample import _migrate_on_device, resolve_noise
+
+            # TiledUpsample reads the whole picture's; alone, a renderer reads its own.
+            settings = resolve_noise(settings, colour)
 
             self.position = _migrate_on_device(rt, self.colour_buf, rows, cols, channels,
                                                scale, settings, progress)
@@ -257,7 +260,8 @@ class _MigrateRenderer:
                 residual, self.render_buf, focus = stages.backprojection_residual(
                     rt, self.position, self.colour_buf, self.source_buf, rows, cols, channels,
                     scale, settings.backproject_scale, settings.backproject, self.rings,
-                    settings.backproject_focus_floor if settings.backproject_focus else None)
+                    settings.backproject_focus_floor if settings.backproject_focus else None,
+                    settings.noise_shrink * float(settings.noise))
                 if bounds is None:  # the whole image's range (a strip gets it passed)
                     bounds = channel_range(colour)
                 lo, hi = stages.backprojection_range(rt, self.source_buf, rows, cols, channels,
@@ -460,7 +464,7 @@ class TiledUpsample:
     def __init__(self, image, scale, *, method="migrate", preset=None, device=None,
                  tile=None, band_budget=BAND_BUDGET, lattice_rows=None, **params):
         from .upsample import (METHODS, _as_float_image, _check_scale, _device_dtype,
-                               _params, fewer_channels, has_alpha, premultiply)
+                               _params, fewer_channels, has_alpha, premultiply, resolve_noise)
 
         if not isinstance(method, str) or method not in METHODS:
             raise ParameterError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")
@@ -505,6 +509,8 @@ class TiledUpsample:
         self.alpha_bounds = None
         if has_alpha(channels):
             self.alpha_bounds = stages.to_device(self.rt, premultiply(self.colour))
+        if self.settings is not None:  # read once from the whole image, for every strip
+            self.settings = resolve_noise(self.settings, self.colour)
         itemsize = np.dtype(self.out_dtype).itemsize
         if tile is None:
             # A premultiplied tile is rendered as float32 before it is stored.

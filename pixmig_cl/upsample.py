@@ -100,6 +100,15 @@ class MigrateParams:
     free_contrast: float = 0.5
     free_coherence_low: float = 0.3
     free_coherence_high: float = 0.7
+    # The input's noise (docs/DESIGN.md, "Noise"): its standard deviation in
+    # 0-1 units, or "auto" to read it from the image (`estimate_noise`).  The
+    # election's floor is at least `noise_floor` times it, and the
+    # back-projection leaves alone a block-mean difference within
+    # `noise_shrink` times it (soft threshold), so grain is neither elected
+    # as edges nor sharpened into blotches.  0 = the input is exact.
+    noise: float | str = "auto"
+    noise_floor: float = 4.0
+    noise_shrink: float = 1.0
 
     def check(self) -> "MigrateParams":
         """A copy with every field checked and typed; ParameterError names a bad one."""
@@ -122,12 +131,49 @@ class MigrateParams:
 def check_migrate_field(name: str, value):
     """One `MigrateParams` field checked and typed alone (its own range; the
     relations between fields are `MigrateParams.check`'s)."""
+    if name == "noise":
+        return check_noise(value)
     kind, low, high, above = _FIELD_RANGES[name]
     if kind is bool:
         return check_bool(name, value)
     if kind is int:
         return check_int(name, value, low=low, high=high)
     return check_float(name, value, low=low, high=high, above=above)
+
+
+def check_noise(value):
+    """"auto", or a standard deviation in 0-1 units (a number, or its text as
+    `--param noise=0.01` gives it)."""
+    if isinstance(value, str):
+        if value.strip().lower() == "auto":
+            return "auto"
+        try:
+            value = float(value)
+        except ValueError:
+            raise ParameterError(f"noise must be 'auto' or a standard deviation in 0-1 units "
+                                 f"(2 levels of 255 = 0.008), got {value!r}") from None
+    return check_float("noise (a standard deviation in 0-1 units)", value, low=0, high=1)
+
+
+def resolve_noise(settings: MigrateParams, colour: np.ndarray) -> MigrateParams:
+    """`settings` with noise="auto" replaced by the level read from `colour`
+    (float (rows, cols, channels), alpha last with 2 or 4 channels): the
+    whole image's, so strips and tiles of one picture share it."""
+    if settings.noise != "auto":
+        return settings
+    from .noise import noise_sigma
+
+    reads = settings.noise_floor > 0 or settings.noise_shrink > 0
+    return replace(settings, noise=noise_sigma(colour, has_alpha(colour.shape[2]))
+                   if reads else 0.0)
+
+
+def effective_edge_floor(settings: MigrateParams) -> float:
+    """The election's colour-step floor: `edge_floor`, raised to `noise_floor`
+    times the input's noise (`settings.noise` resolved)."""
+    if settings.noise == "auto":
+        raise ValueError("noise='auto' is read from the host image: resolve_noise first")
+    return max(settings.edge_floor, settings.noise_floor * float(settings.noise))
 
 
 #: Input px a node may stray from home; the interpolation searches
@@ -156,6 +202,8 @@ _FIELD_RANGES = dict(
     home_pull=(float, 0, None, None), free_radius=(int, 0, 8, None),
     free_contrast=(float, None, None, 0),
     free_coherence_low=(float, 0, 1, None), free_coherence_high=(float, 0, 1, None),
+    noise=(str, None, None, None), noise_floor=(float, 0, None, None),
+    noise_shrink=(float, 0, None, None),
 )
 
 PRESETS = {
@@ -167,7 +215,7 @@ PRESETS = {
     # MAX_OFFSET comes near it, so it limits nothing (it was 1e30).
     "thesis": MigrateParams(rank_top=0.2, rank_mid=0.5, max_step=FLOAT_PARAMETER_LIMIT,
                             tether=0.0, pinned=0, edge_floor=0.0, edge_peak=0.0, fidelity=0,
-                            anchor=0.0, backproject=0, home_pull=0.0,
+                            anchor=0.0, backproject=0, home_pull=0.0, noise=0.0,
                             spring_magnitude=True, angular_along_gradient=True),
 }
 
@@ -461,15 +509,16 @@ def relax_substeps(params: MigrateParams, anchor_stiffness: float) -> int:
 def _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, progress):
     gradient = stages.sobel_gradient(rt, colour_buf, rows, cols, channels)
     springs = stages.spring_strength(rt, gradient, rows, cols, params.spring_magnitude)
+    edge_floor = effective_edge_floor(params)
     if params.edge_floor > 0 or params.edge_peak > 0:
         stages.elect_springs(rt, colour_buf, springs, rows, cols, channels,
-                             params.edge_floor, params.edge_peak, params.edge_reach)
+                             edge_floor, params.edge_peak, params.edge_reach)
     stages.assign_springs(rt, springs, rows, cols, _spring_table(params, scale))
     anchor, anchor_stiffness = None, anchor_at(params.anchor, scale)
     if anchor_stiffness > 0 and springs.elected_h is not None:
         anchor = stages.edge_anchors(rt, colour_buf, springs, rows, cols, channels, scale,
                                      params.anchor_gap, anchor_stiffness,
-                                     max(params.edge_floor, 1e-6))
+                                     max(edge_floor, 1e-6))
     pull = None
     if params.home_pull > 0:
         pull = stages.home_pull(rt, colour_buf, rows, cols, channels, params.home_pull,
@@ -541,6 +590,7 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     rows, cols, channels = colour.shape
     if has_alpha(channels):
         premultiply(colour)  # the lattice `upsample` builds (bounds: not stored here)
+    settings = resolve_noise(settings, colour)
     rt = get_runtime(device)
     from .tiling import check_lattice_fits, lattice_render_samples
 

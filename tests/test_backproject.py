@@ -110,7 +110,7 @@ def _relaxed_disk(rt, rng, rows, cols, channels, scale):
     """A noisy disk, on the device, and its lattice relaxed without back-projection."""
     colour = structured(rows, cols, channels)["disk"].astype(np.float32)
     colour = np.clip(colour + 0.05 * rng.random(colour.shape), 0, 1).astype(np.float32)
-    params = MigrateParams(backproject=0)
+    params = MigrateParams(backproject=0, noise=0.0)
     colour_buf = upload(rt, colour)
     position = _migrate_on_device(rt, colour_buf, rows, cols, channels, scale, params, None)
     return colour, colour_buf, position, params

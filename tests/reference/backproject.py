@@ -1,7 +1,8 @@
 """Float64 references of kernels/backproject.cl and of interpolate.cl's
 -DBACKPROJECT store (the output-level back-projection, issue 6).
 
-* residual_target: t = source - mean of the node's sub x sub block of `render`.
+* residual_target: t = source - mean of the node's sub x sub block of `render`,
+  soft-thresholded by `shrink` in the first `shrunk` channels.
 * residual_steps: R = 0, then `rounds` times R <- R + t - K R, K the separable
   3-tap filter (w, 1 - 2w, w) with edge replication, along rows then columns,
   w = mean over k = 0..U-1 of max(0, 1/2 - (k + 1/2)/U).
@@ -34,11 +35,16 @@ def side_weight(spacing: int) -> float:
     return float(np.mean(np.maximum(0.0, -t)))
 
 
-def residual_target(source, render, sub):
+def residual_target(source, render, sub, shrink=0.0, shrunk=None):
     source = np.asarray(source, np.float64)
     rows, cols, channels = source.shape
     blocks = np.asarray(render, np.float64).reshape(rows, sub, cols, sub, channels)
-    return source - blocks.mean(axis=(1, 3))
+    target = source - blocks.mean(axis=(1, 3))
+    shrunk = channels if shrunk is None else shrunk
+    for c in range(shrunk):
+        t = target[..., c]
+        target[..., c] = np.sign(t) * np.maximum(np.abs(t) - shrink, 0.0)
+    return target
 
 
 def block_operator(values, spacing):

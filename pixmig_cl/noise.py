@@ -1,0 +1,110 @@
+"""The input's noise level, which migrate's election and back-projection respect.
+
+An upsampler that keeps every input pixel exactly (migrate's back-projection)
+keeps its noise exactly too, and sharpens it: grain became crisp blotches at
+8x.  `noise_sigma` reads the noise's standard deviation from the image
+itself, and `MigrateParams.noise = "auto"` uses it (docs/DESIGN.md, "Noise").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: Side of the blocks whose mean squared second difference is one sample.
+BLOCK = 5
+#: The percentile of those samples read: the flattest blocks, which hold noise only.
+PERCENTILE = 2.0
+#: A channel with fewer usable blocks reads 0 (too small to tell noise from detail).
+MIN_BLOCKS = 16
+#: sigma / sqrt(that percentile) for white Gaussian noise (calibrated on 4 x 1024^2
+#: samples; tests/test_noise.py checks it on fresh noise).
+CORRECTION = 1.7906
+#: Pixels examined at most; larger images are read on evenly spaced bands of blocks.
+MAX_PIXELS = 1 << 22
+
+
+def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
+    """Standard deviation of white noise in `colour`, float (rows, cols,
+    channels) in 0-1 units: the median over the colour channels (alpha, the
+    last channel where `alpha`, is not read).
+
+    Per channel, the 3x3 second difference r = (1 -2 1; -2 4 -2; 1 -2 1) / 6
+    (variance sigma^2 for white noise, 0 on any linear ramp; float32) is averaged as r^2
+    over 5x5 blocks; the 2nd percentile of those means is the flattest part of
+    the picture, where only noise is left, and its root times CORRECTION is the
+    estimate.  Blocks touching a clipped pixel (at or beyond 0 or 1, where the
+    noise is clipped too) or, with alpha, a pixel not fully opaque are left out.
+    """
+    colour = np.asarray(colour, np.float32)
+    rows, cols, channels = colour.shape
+    block_rows, block_cols = (rows - 2) // BLOCK, (cols - 2) // BLOCK
+    if block_rows < 1 or block_cols < 1:
+        return 0.0
+    # Bands of BLOCK + 2 input rows, each giving one row of blocks.
+    stride = max(1, int(np.ceil(rows * cols / MAX_PIXELS)))
+    starts = np.arange(0, block_rows, stride) * BLOCK
+    band = starts[:, None] + np.arange(BLOCK + 2)[None, :]
+    width = block_cols * BLOCK + 2
+    pixels = colour[band, :width]                     # (bands, BLOCK + 2, width, channels)
+    colour_channels = channels - 1 if alpha else channels
+    unusable = ((pixels[..., :colour_channels] <= 0)
+                | (pixels[..., :colour_channels] >= 1)).any(axis=-1)
+    if alpha:
+        unusable |= pixels[..., -1] < 1
+    bad = np.zeros((len(starts), block_cols), bool)
+    if unusable.any():
+        # A block is unusable if any pixel of its (BLOCK + 2)^2 window is: the
+        # 3x3 ORs of its second differences, taken along rows, then columns.
+        rows_or = unusable[:, :-2] | unusable[:, 1:-1] | unusable[:, 2:]
+        near = rows_or[..., :-2] | rows_or[..., 1:-1] | rows_or[..., 2:]
+        bad = near.reshape(len(starts), BLOCK, block_cols, BLOCK).any(axis=(1, 3))
+    sigmas = []
+    for c in range(colour_channels):
+        v = pixels[..., c]
+        # Separable: (1 -2 1) along the rows of (1 -2 1) down the columns.
+        down = v[:, :-2] - 2 * v[:, 1:-1] + v[:, 2:]
+        r = (down[..., :-2] - 2 * down[..., 1:-1] + down[..., 2:]) / np.float32(6)
+        means = (r * r).reshape(len(starts), BLOCK, block_cols, BLOCK).mean(axis=(1, 3))
+        usable = means[~bad]
+        if usable.size < MIN_BLOCKS:
+            sigmas.append(0.0)
+            continue
+        sigmas.append(float(np.sqrt(np.percentile(usable, PERCENTILE))) * CORRECTION)
+    return float(np.median(sigmas)) if sigmas else 0.0
+
+
+def estimate_noise(image) -> float:
+    """Standard deviation of the image's noise, as migrate's ``noise="auto"`` reads it.
+
+    Parameters
+    ----------
+    image : ndarray, shape (rows, cols) or (rows, cols, channels)
+        uint8, uint16, bool or float (taken as 0-1); with 2 or 4 channels the
+        last is alpha, and only fully opaque pixels are read.
+
+    Returns
+    -------
+    sigma : float
+        In 0-1 units (times 255 for 8-bit levels); 0 for a noiseless picture,
+        and for one too small (under about 25x25 usable pixels) to tell noise
+        from detail.
+
+    Notes
+    -----
+    The flattest 2 % of the picture's 5x5 blocks are read (`noise_sigma`):
+    fine texture covering the whole picture reads as noise, and noise that is
+    weaker in the shadows reads as the shadows' level.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pixmig_cl import estimate_noise
+    >>> rng = np.random.default_rng(0)
+    >>> grain = np.clip(0.5 + rng.normal(0, 3 / 255, (200, 200)), 0, 1)
+    >>> round(estimate_noise(grain) * 255)
+    3
+    """
+    from .upsample import _as_float_image, has_alpha
+
+    colour, _, _ = _as_float_image(image)
+    return noise_sigma(colour, has_alpha(colour.shape[2]))

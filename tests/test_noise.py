@@ -1,0 +1,239 @@
+"""The input's noise level (pixmig_cl/noise.py) and what migrate does with it:
+the election's floor and the back-projection's soft threshold
+(kernels/backproject.cl residual_target, MigrateParams.noise).
+
+Stated tolerances: noise_sigma against the plain per-block float64 reference
+tests/reference/noise.py 1e-5 relative (its second differences are float32); the estimate of white noise within 10 % of its sigma on 256x256 (the
+2nd percentile of 2500 block means); residual_target with a threshold 2e-6
+absolute, as without (tests/test_backproject.py).
+"""
+
+import re
+
+import numpy as np
+import pytest
+
+import pixmig_cl
+from pixmig_cl import noise, stages
+from pixmig_cl.upsample import (MigrateParams, check_noise, effective_edge_floor,
+                                parse_migrate_param, resolve_noise)
+
+from .patterns import structured, upload
+from .reference import backproject as bp_ref
+from .reference import noise as ref
+
+
+def grain(rng, shape, sigma, level=0.5):
+    return (level + rng.normal(0, sigma, shape)).astype(np.float32)
+
+
+# ------------------------------------------------------------------ estimator
+
+@pytest.mark.parametrize("channels,alpha", [(1, False), (3, False), (2, True), (4, True)])
+def test_noise_sigma_matches_the_plain_reference(rng, channels, alpha):
+    colour = grain(rng, (43, 57, channels), 0.02)
+    colour[5:20, 10:30] += np.linspace(0, 0.3, 20)[None, :, None]  # shading, detail
+    colour[30:, :12] = 1.0                                          # clipped: left out
+    if alpha:
+        colour[..., -1] = 1.0
+        colour[:9, 40:, -1] = 0.5                                   # not opaque: left out
+    got = noise.noise_sigma(colour, alpha)
+    want = ref.noise_sigma(colour, alpha)
+    assert want > 0
+    assert got == pytest.approx(want, rel=1e-5)
+
+
+@pytest.mark.parametrize("sigma", [1 / 255, 2 / 255, 5 / 255, 0.05])
+def test_white_noise_reads_its_sigma(rng, sigma):
+    assert noise.noise_sigma(grain(rng, (256, 256, 1), sigma)) == pytest.approx(sigma, rel=0.1)
+
+
+def test_ramps_constants_and_tiny_images_read_no_noise(rng):
+    r, c = np.mgrid[0:80, 0:90].astype(np.float32)
+    ramp = (0.1 + 0.004 * r + 0.003 * c)[..., None]
+    assert noise.noise_sigma(ramp) == pytest.approx(0.0, abs=1e-7)   # linear: no 2nd difference
+    assert noise.noise_sigma(np.full((80, 90, 3), 0.4, np.float32)) == 0.0
+    tiny = grain(rng, (20, 20, 1), 0.05)                              # 9 blocks < MIN_BLOCKS
+    assert noise.noise_sigma(tiny) == 0.0
+    assert noise.noise_sigma(grain(rng, (2, 500, 1), 0.05)) == 0.0
+
+
+def test_the_flattest_blocks_are_read_not_the_detail(rng):
+    """Noise of 2/255 everywhere, strong texture on half the picture: the estimate
+    is the noise's (the flattest 2 % of blocks are 4 % of the noise-only ones: a
+    little high), while the mean of the second difference is the texture's."""
+    image = grain(rng, (200, 200, 1), 2 / 255)
+    image[:100] += 0.1 * np.sign(rng.normal(size=(100, 200, 1)))
+    assert noise.noise_sigma(image) == pytest.approx(2 / 255, rel=0.15)
+    assert noise.noise_sigma(image[:95]) > 10 / 255     # texture alone reads as noise
+
+
+def test_clipped_and_transparent_pixels_are_left_out(rng):
+    sigma = 3 / 255
+    image = grain(rng, (120, 120, 2), sigma)
+    image[..., 1] = 1.0
+    # A quarter black (clipped noise reads low), a quarter transparent with loud colour.
+    image[:60, :60, 0] = 0.0
+    image[60:, 60:, 0] = grain(rng, (60, 60), 0.2)
+    image[60:, 60:, 1] = 0.0
+    assert noise.noise_sigma(image, alpha=True) == pytest.approx(sigma, rel=0.15)
+    opaque_none = image.copy()
+    opaque_none[..., 1] = 0.5
+    assert noise.noise_sigma(opaque_none, alpha=True) == 0.0
+
+
+def test_large_images_are_read_on_bands_of_blocks(rng, monkeypatch):
+    image = grain(rng, (300, 200, 1), 4 / 255)
+    full = noise.noise_sigma(image)
+    monkeypatch.setattr(noise, "MAX_PIXELS", 300 * 200 // 3)   # every 3rd row of blocks
+    banded = noise.noise_sigma(image)
+    assert banded != full
+    assert banded == pytest.approx(ref.noise_sigma(image, stride=3), rel=1e-5)
+    assert banded == pytest.approx(4 / 255, rel=0.15)
+
+
+def test_estimate_noise_takes_any_image_type(rng):
+    values = np.clip(0.5 + rng.normal(0, 3 / 255, (120, 130, 3)), 0, 1)
+    as_uint8 = np.round(values * 255).astype(np.uint8)
+    as_uint16 = np.round(values * 65535).astype(np.uint16)
+    read8, read16 = pixmig_cl.estimate_noise(as_uint8), pixmig_cl.estimate_noise(as_uint16)
+    assert read8 == pytest.approx(3 / 255, rel=0.15)
+    assert read16 == pytest.approx(read8, rel=0.05)
+    assert pixmig_cl.estimate_noise(values[..., 0]) == pytest.approx(3 / 255, rel=0.15)
+    with pytest.raises(ValueError, match="shape"):
+        pixmig_cl.estimate_noise(np.zeros((3, 4, 5, 6)))
+
+
+# ---------------------------------------------------------- the soft threshold
+
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+@pytest.mark.parametrize("sub", [1, 4])
+def test_residual_target_threshold_reference(rt, rng, channels, sub):
+    rows, cols, shrink = 6, 9, 0.15
+    source = rng.random((rows, cols, channels), dtype=np.float32)
+    render = rng.random((rows * sub, cols * sub, channels), dtype=np.float32)
+    out = stages.residual_target(rt, upload(rt, source), upload(rt, render), rows, cols,
+                                 channels, sub, shrink)
+    got = stages.from_device(rt, out, (rows, cols, channels), np.float32)
+    colour = channels - 1 if channels in (2, 4) else channels   # alpha is not shrunk
+    want = bp_ref.residual_target(source, render, sub, shrink, colour)
+    np.testing.assert_allclose(got, want, rtol=0, atol=2e-6)
+    plain = bp_ref.residual_target(source, render, sub)
+    inside = np.abs(plain[..., :colour]) < shrink - 1e-5
+    assert inside.any() and (got[..., :colour][inside] == 0).all()
+    if colour < channels:
+        np.testing.assert_allclose(got[..., -1], plain[..., -1], rtol=0, atol=2e-6)
+
+
+def test_residual_target_threshold_structured(rt):
+    rows, cols, channels, sub = 6, 9, 3, 3
+    fine, coarse = structured(rows * sub, cols * sub, channels), structured(rows, cols, channels)
+    for name, render in fine.items():
+        source = coarse[name][::-1].copy()
+        out = stages.residual_target(rt, upload(rt, source), upload(rt, render), rows, cols,
+                                     channels, sub, 0.25)
+        got = stages.from_device(rt, out, (rows, cols, channels), np.float32)
+        np.testing.assert_allclose(got, bp_ref.residual_target(source, render, sub, 0.25),
+                                   rtol=0, atol=2e-6, err_msg=name)
+
+
+# ---------------------------------------------------------------- parameters
+
+def test_noise_parameter_values():
+    assert check_noise("auto") == check_noise(" AUTO ") == "auto"
+    assert check_noise("0.01") == 0.01 and check_noise(0) == 0.0
+    for bad in ("loud", -0.1, 2.0, float("nan"), None):
+        with pytest.raises(ValueError, match="noise"):
+            check_noise(bad)
+    assert parse_migrate_param("noise=0.02") == ("noise", "0.02")
+    assert MigrateParams(noise="0.02").check().noise == 0.02
+    assert pixmig_cl.PRESETS["default"].noise == "auto"
+    assert pixmig_cl.PRESETS["thesis"].noise == 0.0
+
+
+def test_resolve_noise_reads_the_image_once(rng):
+    image = grain(rng, (100, 100, 3), 5 / 255)
+    settings = resolve_noise(MigrateParams().check(), image)
+    assert settings.noise == pytest.approx(noise.noise_sigma(image))
+    assert resolve_noise(MigrateParams(noise=0.01).check(), image).noise == 0.01
+    assert resolve_noise(MigrateParams(noise_floor=0, noise_shrink=0).check(), image).noise == 0
+    assert effective_edge_floor(settings) == pytest.approx(4.0 * settings.noise)
+    assert effective_edge_floor(replace_noise(settings, 0.0)) == settings.edge_floor
+
+
+def replace_noise(settings, value):
+    from dataclasses import replace
+
+    return replace(settings, noise=value)
+
+
+def test_cli_noise_option(tmp_path, capsys):
+    from pixmig_cl import cli
+    from pixmig_cl.imagefile import write_image
+
+    rng = np.random.default_rng(3)
+    source = tmp_path / "grain.png"
+    write_image(source, np.round(np.clip(0.5 + rng.normal(0, 4 / 255, (40, 40)), 0, 1)
+                                 * 255).astype(np.uint8))
+    out = tmp_path / "out.png"
+    assert cli.main(["upsample", str(source), str(out), "--scale", "2"]) == 0
+    read = re.search(r", noise (\d+\.\d)/255, ", capsys.readouterr().err)
+    assert read and 3.0 <= float(read.group(1)) <= 5.0
+    for args, message in ((["--noise", "loud"], "--noise: noise must be 'auto'"),
+                          (["--noise", "0.01", "--param", "noise=0.02"], "set noise twice"),
+                          (["--noise", "0.01", "--method", "bicubic"], "migrate only")):
+        code = cli.main(["upsample", str(source), str(tmp_path / "x.png"), "--scale", "2"] + args)
+        error = capsys.readouterr().err
+        assert code == 2 and message in error and error.count("\n") == 1, error
+    assert not (tmp_path / "x.png").exists()
+    assert cli.main(["upsample", str(source), str(tmp_path / "y.png"), "--scale", "2",
+                     "--noise", "0"]) == 0
+    assert ", noise " not in capsys.readouterr().err
+
+
+# ------------------------------------------------------------ focused guards
+
+def noisy_field(size=32, scale=8, sigma=5 / 255, seed=11):
+    """A smooth field (truth, at output size) and its block means plus white noise."""
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:size * scale, 0:size * scale] / scale
+    truth = 0.5 + 0.25 * np.sin(x / 7.0) * np.cos(y / 9.0)
+    small = truth.reshape(size, scale, size, scale).mean(axis=(1, 3))
+    return truth, np.clip(small + rng.normal(0, sigma, small.shape), 0, 1).astype(np.float32)
+
+
+def false_texture(image):
+    from scipy import ndimage
+
+    blurred = ndimage.gaussian_filter(np.asarray(image, np.float64), 1.5)
+    gy, gx = np.gradient(blurred)
+    return np.percentile(np.hypot(gx, gy), 99.9)
+
+
+def test_noise_is_not_sharpened_into_texture():
+    """5/255 grain on a smooth field at 8x: with the noise read, migrate makes no
+    more texture of it than bicubic (within 10 %) and is closer to the clean field;
+    trusting every pixel (noise=0) made 1.7x bicubic's texture."""
+    truth, noisy = noisy_field()
+    bicubic = pixmig_cl.upsample(noisy, 8, method="bicubic")
+    read = pixmig_cl.upsample(noisy, 8)
+    exact = pixmig_cl.upsample(noisy, 8, noise=0)
+
+    def rmse(image):
+        return np.sqrt(np.mean((np.asarray(image, np.float64) - truth) ** 2))
+
+    assert false_texture(read) <= 1.1 * false_texture(bicubic)
+    assert rmse(read) <= rmse(bicubic)
+    assert false_texture(exact) > 1.3 * false_texture(bicubic)   # what the guard is against
+    assert rmse(exact) > rmse(bicubic)
+
+
+def test_clean_pictures_are_unchanged_by_the_noise_reading():
+    """A noiseless anti-aliased disk reads 0: the default is noise=0 bit for bit."""
+    size, scale = 40, 4
+    y, x = np.mgrid[0:size * 8, 0:size * 8] / 8.0
+    disk = (np.hypot(y - 19.7, x - 20.2) < 12.3).reshape(size, 8, size, 8).mean(axis=(1, 3))
+    image = (0.2 + 0.6 * disk).astype(np.float32)
+    assert pixmig_cl.estimate_noise(image) == 0.0
+    np.testing.assert_array_equal(pixmig_cl.upsample(image, scale),
+                                  pixmig_cl.upsample(image, scale, noise=0))
