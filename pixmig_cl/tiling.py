@@ -243,7 +243,7 @@ class _MigrateRenderer:
             from .upsample import _migrate_on_device, resolve_noise
 
             # TiledUpsample reads the whole picture's; alone, a renderer reads its own.
-            settings = resolve_noise(settings, colour)
+            settings = resolve_noise(settings, colour, scale)
 
             self.position = _migrate_on_device(rt, self.colour_buf, rows, cols, channels,
                                                scale, settings, progress)
@@ -510,7 +510,7 @@ class TiledUpsample:
         if has_alpha(channels):
             self.alpha_bounds = stages.to_device(self.rt, premultiply(self.colour))
         if self.settings is not None:  # read once from the whole image, for every strip
-            self.settings = resolve_noise(self.settings, self.colour)
+            self.settings = resolve_noise(self.settings, self.colour, self.scale)
         itemsize = np.dtype(self.out_dtype).itemsize
         if tile is None:
             # A premultiplied tile is rendered as float32 before it is stored.

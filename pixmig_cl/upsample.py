@@ -155,15 +155,16 @@ def check_noise(value):
     return check_float("noise (a standard deviation in 0-1 units)", value, low=0, high=1)
 
 
-def resolve_noise(settings: MigrateParams, colour: np.ndarray) -> MigrateParams:
+def resolve_noise(settings: MigrateParams, colour: np.ndarray, scale: int) -> MigrateParams:
     """`settings` with noise="auto" replaced by the level read from `colour`
     (float (rows, cols, channels), alpha last with 2 or 4 channels): the
-    whole image's, so strips and tiles of one picture share it."""
+    whole image's, so strips and tiles of one picture share it.  At U = 1 it
+    is 0: no new pixel can sharpen the grain, and the output is the input."""
     if settings.noise != "auto":
         return settings
     from .noise import noise_sigma
 
-    reads = settings.noise_floor > 0 or settings.noise_shrink > 0
+    reads = scale > 1 and (settings.noise_floor > 0 or settings.noise_shrink > 0)
     return replace(settings, noise=noise_sigma(colour, has_alpha(colour.shape[2]))
                    if reads else 0.0)
 
@@ -590,7 +591,7 @@ def migrate_lattice(image, scale, *, preset=None, device=None, progress=None, **
     rows, cols, channels = colour.shape
     if has_alpha(channels):
         premultiply(colour)  # the lattice `upsample` builds (bounds: not stored here)
-    settings = resolve_noise(settings, colour)
+    settings = resolve_noise(settings, colour, scale)
     rt = get_runtime(device)
     from .tiling import check_lattice_fits, lattice_render_samples
 

@@ -153,10 +153,13 @@ def test_noise_parameter_values():
 
 def test_resolve_noise_reads_the_image_once(rng):
     image = grain(rng, (100, 100, 3), 5 / 255)
-    settings = resolve_noise(MigrateParams().check(), image)
+    settings = resolve_noise(MigrateParams().check(), image, 4)
     assert settings.noise == pytest.approx(noise.noise_sigma(image))
-    assert resolve_noise(MigrateParams(noise=0.01).check(), image).noise == 0.01
-    assert resolve_noise(MigrateParams(noise_floor=0, noise_shrink=0).check(), image).noise == 0
+    assert resolve_noise(MigrateParams(noise=0.01).check(), image, 4).noise == 0.01
+    assert resolve_noise(MigrateParams(noise_floor=0, noise_shrink=0).check(), image,
+                         4).noise == 0
+    assert resolve_noise(MigrateParams().check(), image, 1).noise == 0   # U = 1: the input
+    assert resolve_noise(MigrateParams(noise=0.01).check(), image, 1).noise == 0.01
     assert effective_edge_floor(settings) == pytest.approx(4.0 * settings.noise)
     assert effective_edge_floor(replace_noise(settings, 0.0)) == settings.edge_floor
 
@@ -226,6 +229,12 @@ def test_noise_is_not_sharpened_into_texture():
     assert rmse(read) <= rmse(bicubic)
     assert false_texture(exact) > 1.3 * false_texture(bicubic)   # what the guard is against
     assert rmse(exact) > rmse(bicubic)
+
+
+def test_at_scale_1_a_grainy_picture_is_returned_as_it_is():
+    _, noisy = noisy_field(size=24)
+    image = np.round(noisy * 255).astype(np.uint8)
+    np.testing.assert_array_equal(pixmig_cl.upsample(image, 1), image)
 
 
 def test_clean_pictures_are_unchanged_by_the_noise_reading():
