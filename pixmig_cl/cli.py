@@ -295,8 +295,8 @@ def _add_migrate_options(parser):
     parser.add_argument("--noise", metavar="auto|SIGMA",
                         help="the input's noise, so grain is not sharpened into blotches: "
                              "auto (default) reads it from the picture; or its standard "
-                             "deviation in 0-1 units (2 levels of 255 = 0.008); 0 keeps every "
-                             "input pixel exactly")
+                             "deviation in 0-1 units (2 levels of 255 = 0.008); 0 trusts every "
+                             "input pixel")
     parser.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
                         help="override one migrate parameter of the preset, repeatable, "
                              "e.g. --param home_pull=0 (names: pixmig_cl.MigrateParams)")
@@ -775,8 +775,10 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     elapsed = time.perf_counter() - start
     tiles = f", {job.tiles} tiles" if job.tiles > 1 else ""
     # The noise level migrate worked to: read ("auto") or given.
-    noise = (f", noise {job.settings.noise * 255:.1f}/255"
-             if job.settings is not None and job.settings.noise > 0 else "")
+    noise = ""
+    if job.settings is not None and job.settings.noise > 0:
+        levels = job.settings.noise * 255
+        noise = f", noise {levels:.1f}/255" if levels >= 0.1 else f", noise {levels:.2g}/255"
     line = (f"wrote {output_path} ({job.out_shape[1]}x{job.out_shape[0]}, {args.method}, "
             f"{args.scale}x{tiles}{noise}, {elapsed:.2f} s)")
     if not args.quiet and bars:

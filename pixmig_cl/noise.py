@@ -14,8 +14,17 @@ import numpy as np
 BLOCK = 5
 #: The percentile of those samples read: the flattest blocks, which hold noise only.
 PERCENTILE = 2.0
-#: A channel with fewer usable blocks reads 0 (too small to tell noise from detail).
-MIN_BLOCKS = 16
+#: A channel with fewer usable blocks reads 0: too few to tell noise from detail
+#: (with 16, white noise read 16 % high; with 36, 32x32 px, 4 %).
+MIN_BLOCKS = 36
+#: A block with more than half its second differences below this (0-1 units:
+#: under one 16-bit level, i.e. exactly 0 in any integer picture) holds no
+#: information, not "no noise": a constant or linear patch (padding, a letterbox,
+#: a picture drawn flat) or its edge.  Quantised grain of 1/255 is 0 at 7 % of
+#: pixels, a clean photo's smooth sky at most: it reads 0.1/255 higher for it.
+ZERO_DIFFERENCE = 2.0 ** -16 / 6
+#: A level below one 16-bit step is no noise worth respecting: it reads 0.
+NOISE_QUANTUM = 1 / 65535
 #: sigma / sqrt(that percentile) for white Gaussian noise (calibrated on 4 x 1024^2
 #: samples; tests/test_noise.py checks it on fresh noise).
 CORRECTION = 1.7906
@@ -32,8 +41,11 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     (variance sigma^2 for white noise, 0 on any linear ramp; float32) is averaged as r^2
     over 5x5 blocks; the 2nd percentile of those means is the flattest part of
     the picture, where only noise is left, and its root times CORRECTION is the
-    estimate.  Blocks touching a clipped pixel (at or beyond 0 or 1, where the
-    noise is clipped too) or, with alpha, a pixel not fully opaque are left out.
+    estimate.  Left out: blocks touching a clipped pixel (at or beyond 0 or 1,
+    or the picture's own extremes beyond them, where the noise is clipped too),
+    with alpha one not fully opaque, and blocks where more than half the second
+    differences are 0 (constant or linear: padding, letterboxes).  Fewer than MIN_BLOCKS
+    blocks left read 0, as does a level under one 16-bit step.
     """
     colour = np.asarray(colour, np.float32)
     rows, cols, channels = colour.shape
@@ -47,8 +59,13 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     width = block_cols * BLOCK + 2
     pixels = colour[band, :width]                     # (bands, BLOCK + 2, width, channels)
     colour_channels = channels - 1 if alpha else channels
-    unusable = ((pixels[..., :colour_channels] <= 0)
-                | (pixels[..., :colour_channels] >= 1)).any(axis=-1)
+    # Clipped: at the nominal 0 or 1, or at the picture's own minimum or maximum
+    # where a float picture passes them (its noise is clipped there too).
+    flat = colour[..., :colour_channels].reshape(-1, colour_channels)
+    low = np.minimum(flat.min(axis=0), 0)
+    high = np.maximum(flat.max(axis=0), 1)
+    unusable = ((pixels[..., :colour_channels] <= low)
+                | (pixels[..., :colour_channels] >= high)).any(axis=-1)
     if alpha:
         unusable |= pixels[..., -1] < 1
     bad = np.zeros((len(starts), block_cols), bool)
@@ -65,12 +82,15 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
         down = v[:, :-2] - 2 * v[:, 1:-1] + v[:, 2:]
         r = (down[..., :-2] - 2 * down[..., 1:-1] + down[..., 2:]) / np.float32(6)
         means = (r * r).reshape(len(starts), BLOCK, block_cols, BLOCK).mean(axis=(1, 3))
-        usable = means[~bad]
+        zeros = (np.abs(r) < ZERO_DIFFERENCE).reshape(len(starts), BLOCK, block_cols,
+                                                      BLOCK).sum(axis=(1, 3))
+        usable = means[~bad & (2 * zeros <= BLOCK * BLOCK)]
         if usable.size < MIN_BLOCKS:
             sigmas.append(0.0)
             continue
         sigmas.append(float(np.sqrt(np.percentile(usable, PERCENTILE))) * CORRECTION)
-    return float(np.median(sigmas)) if sigmas else 0.0
+    sigma = float(np.median(sigmas)) if sigmas else 0.0
+    return sigma if sigma >= NOISE_QUANTUM else 0.0
 
 
 def estimate_noise(image) -> float:
@@ -86,14 +106,15 @@ def estimate_noise(image) -> float:
     -------
     sigma : float
         In 0-1 units (times 255 for 8-bit levels); 0 for a noiseless picture,
-        and for one too small (under about 25x25 usable pixels) to tell noise
-        from detail.
+        and for one too small (fewer than 36 usable 5x5 blocks, 32x32 px) to
+        tell noise from detail.
 
     Notes
     -----
     The flattest 2 % of the picture's 5x5 blocks are read (`noise_sigma`):
-    fine texture covering the whole picture reads as noise, and noise that is
-    weaker in the shadows reads as the shadows' level.
+    fine texture covering the whole picture reads as noise, noise that is
+    weaker in the shadows reads as the shadows' level, and a JPEG whose
+    compression smoothed its flat areas reads the little grain left there.
 
     Examples
     --------

@@ -117,6 +117,10 @@ class MigrateParams:
         if params.rank_top > params.rank_mid:
             raise ParameterError(f"rank_top must not exceed rank_mid, got {params.rank_top:g} "
                                  f"and {params.rank_mid:g}")
+        if params.noise not in ("auto", 0.0) and not noise_used(params):
+            raise ParameterError("noise acts on the edge election and the back-projection, "
+                                 "and these settings (the thesis preset, or edge_floor, "
+                                 "edge_peak and backproject at 0) use neither: leave noise out")
         if params.free_coherence_low >= params.free_coherence_high:
             raise ParameterError("free_coherence_low must be below free_coherence_high, got "
                                  f"{params.free_coherence_low:g} and {params.free_coherence_high:g}")
@@ -144,15 +148,29 @@ def check_migrate_field(name: str, value):
 def check_noise(value):
     """"auto", or a standard deviation in 0-1 units (a number, or its text as
     `--param noise=0.01` gives it)."""
+    shown = value
     if isinstance(value, str):
         if value.strip().lower() == "auto":
             return "auto"
         try:
             value = float(value)
         except ValueError:
-            raise ParameterError(f"noise must be 'auto' or a standard deviation in 0-1 units "
-                                 f"(2 levels of 255 = 0.008), got {value!r}") from None
-    return check_float("noise (a standard deviation in 0-1 units)", value, low=0, high=1)
+            value = None
+    if not _is_plain_number(value) or not 0 <= value <= 1:
+        raise ParameterError(f"noise must be 'auto' or a standard deviation in 0-1 units "
+                             f"(2 levels of 255 = 0.008), got {shown!r}")
+    return abs(float(value))  # -0.0 is 0
+
+
+def _is_plain_number(value) -> bool:
+    return (isinstance(value, (int, float, np.integer, np.floating))
+            and not isinstance(value, (bool, np.bool_)) and bool(np.isfinite(value)))
+
+
+def noise_used(settings: MigrateParams) -> bool:
+    """Whether anything reads the noise level: the election or the back-projection."""
+    return ((settings.edge_floor > 0 or settings.edge_peak > 0) and settings.noise_floor > 0
+            or settings.backproject > 0 and settings.noise_shrink > 0)
 
 
 def resolve_noise(settings: MigrateParams, colour: np.ndarray, scale: int) -> MigrateParams:
@@ -164,9 +182,9 @@ def resolve_noise(settings: MigrateParams, colour: np.ndarray, scale: int) -> Mi
         return settings
     from .noise import noise_sigma
 
-    reads = scale > 1 and (settings.noise_floor > 0 or settings.noise_shrink > 0)
+    read = scale > 1 and noise_used(settings)
     return replace(settings, noise=noise_sigma(colour, has_alpha(colour.shape[2]))
-                   if reads else 0.0)
+                   if read else 0.0)
 
 
 def effective_edge_floor(settings: MigrateParams) -> float:
@@ -180,7 +198,8 @@ def effective_edge_floor(settings: MigrateParams) -> float:
 #: Input px a node may stray from home; the interpolation searches
 #: (ceil(max_offset) + 1)^2 cells around each pixel, so it bounds the cost.
 MAX_OFFSET = 16.0
-# field: (type, low, high, strictly above); None = unbounded.
+# field: (type, low, high, strictly above); None = unbounded.  noise is
+# check_noise's ("auto" or a number), listed so that check() checks it.
 _FIELD_RANGES = dict(
     iterations=(int, 0, None, None), min_strength=(float, 0, None, None),
     rank_top=(float, 0, 1, None), rank_mid=(float, 0, 1, None),
@@ -231,6 +250,8 @@ def parse_migrate_param(text: str, base: MigrateParams | None = None) -> tuple[s
     if not hasattr(base, key):
         raise ValueError(unknown_names("migrate parameter", [key], vars(base)))
     default = getattr(base, key)
+    if key == "noise":  # "auto" or a number, whatever the preset holds
+        return key, raw
     try:
         if isinstance(default, bool):
             if raw.lower() not in ("1", "0", "true", "false", "yes", "no", "on", "off"):

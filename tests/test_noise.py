@@ -53,8 +53,9 @@ def test_ramps_constants_and_tiny_images_read_no_noise(rng):
     ramp = (0.1 + 0.004 * r + 0.003 * c)[..., None]
     assert noise.noise_sigma(ramp) == pytest.approx(0.0, abs=1e-7)   # linear: no 2nd difference
     assert noise.noise_sigma(np.full((80, 90, 3), 0.4, np.float32)) == 0.0
-    tiny = grain(rng, (20, 20, 1), 0.05)                              # 9 blocks < MIN_BLOCKS
+    tiny = grain(rng, (31, 40, 1), 0.05)                              # 35 blocks < MIN_BLOCKS
     assert noise.noise_sigma(tiny) == 0.0
+    assert noise.noise_sigma(grain(rng, (32, 40, 1), 0.05)) > 0.04     # 42 blocks
     assert noise.noise_sigma(grain(rng, (2, 500, 1), 0.05)) == 0.0
 
 
@@ -66,6 +67,28 @@ def test_the_flattest_blocks_are_read_not_the_detail(rng):
     image[:100] += 0.1 * np.sign(rng.normal(size=(100, 200, 1)))
     assert noise.noise_sigma(image) == pytest.approx(2 / 255, rel=0.15)
     assert noise.noise_sigma(image[:95]) > 10 / 255     # texture alone reads as noise
+
+
+def test_flat_padding_is_no_information_not_no_noise(rng):
+    """A letterbox (constant rows) or a linear ramp beside grain: those blocks are left
+    out, so the grain's level is read (it read 0 with 6 % of the picture flat)."""
+    image = grain(rng, (256, 256, 1), 5 / 255)
+    image[:40] = 0.3
+    image[-30:] = np.linspace(0.2, 0.7, 256)[None, :, None]
+    assert noise.noise_sigma(image) == pytest.approx(5 / 255, rel=0.1)
+    assert noise.noise_sigma(image) == pytest.approx(ref.noise_sigma(image), rel=1e-5)
+
+
+@pytest.mark.parametrize("base", [2.0, -0.5, 3.99])
+def test_floats_beyond_0_1_are_read_not_taken_as_clipped(rng, base):
+    """An HDR or offset float picture: only its own extremes count as clipped."""
+    image = grain(rng, (128, 128, 3), 3 / 255, level=base)
+    assert noise.noise_sigma(image) == pytest.approx(3 / 255, rel=0.1)
+
+
+def test_a_level_under_one_16_bit_step_reads_0(rng):
+    assert noise.noise_sigma(grain(rng, (128, 128, 1), 0.4 / 65535)) == 0.0
+    assert noise.noise_sigma(grain(rng, (128, 128, 1), 3 / 65535)) > 0
 
 
 def test_clipped_and_transparent_pixels_are_left_out(rng):
@@ -146,9 +169,30 @@ def test_noise_parameter_values():
         with pytest.raises(ValueError, match="noise"):
             check_noise(bad)
     assert parse_migrate_param("noise=0.02") == ("noise", "0.02")
+    thesis = pixmig_cl.PRESETS["thesis"]
+    assert parse_migrate_param("noise=auto", thesis) == ("noise", "auto")  # not typed as 0.0
+    assert check_noise("-0") == 0.0 and str(check_noise(-0.0)) == "0.0"
+    for bad in (True, b"auto", "1e3", "nan"):
+        with pytest.raises(ValueError, match="noise must be 'auto' or a standard deviation"):
+            check_noise(bad)
     assert MigrateParams(noise="0.02").check().noise == 0.02
     assert pixmig_cl.PRESETS["default"].noise == "auto"
     assert pixmig_cl.PRESETS["thesis"].noise == 0.0
+
+
+def test_a_noise_nothing_reads_is_refused():
+    """The thesis preset elects no edges and back-projects nothing: a noise level
+    given there would do nothing, so it is an error ("auto" reads 0 there)."""
+    with pytest.raises(ValueError, match="noise acts on the edge election"):
+        MigrateParams(noise=0.01, edge_floor=0, edge_peak=0, backproject=0).check()
+    image = np.full((8, 8), 0.5, np.float32)
+    with pytest.raises(ValueError, match="leave noise out"):
+        pixmig_cl.upsample(image, 2, preset="thesis", noise=0.01)
+    pixmig_cl.upsample(image, 2, preset="thesis", noise="auto")
+    MigrateParams(noise=0.01, edge_floor=0, edge_peak=0).check()      # the back-projection
+    MigrateParams(noise=0.01, backproject=0).check()                  # the election
+    assert resolve_noise(pixmig_cl.PRESETS["thesis"].__class__(
+        **{**pixmig_cl.PRESETS["thesis"].__dict__, "noise": "auto"}), image, 2).noise == 0
 
 
 def test_resolve_noise_reads_the_image_once(rng):
@@ -184,7 +228,9 @@ def test_cli_noise_option(tmp_path, capsys):
     assert read and 3.0 <= float(read.group(1)) <= 5.0
     for args, message in ((["--noise", "loud"], "--noise: noise must be 'auto'"),
                           (["--noise", "0.01", "--param", "noise=0.02"], "set noise twice"),
-                          (["--noise", "0.01", "--method", "bicubic"], "migrate only")):
+                          (["--noise", "0.01", "--method", "bicubic"], "migrate only"),
+                          (["--noise", "0.01", "--preset", "thesis"], "leave noise out"),
+                          (["--noise", "2"], "2 levels of 255 = 0.008), got '2'")):
         code = cli.main(["upsample", str(source), str(tmp_path / "x.png"), "--scale", "2"] + args)
         error = capsys.readouterr().err
         assert code == 2 and message in error and error.count("\n") == 1, error

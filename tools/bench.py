@@ -91,7 +91,6 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
     get_runtime = importlib.import_module("pixmig_cl.runtime").get_runtime
 
     rt = get_runtime(device)
-    params = api._params(None, {})
     colour, dtype, _ = api._as_float_image(image)
     rows, cols, channels = colour.shape
     out_dtype = api._device_dtype(dtype)
@@ -106,19 +105,22 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
         return value
 
     for _ in range(repeats + 1):                      # the first pass is a warm-up
+        params = step("noise level (host)", api.resolve_noise, api._params(None, {}), colour,
+                      scale)
+        edge_floor = api.effective_edge_floor(params)
         colour_buf = step("upload", stages.to_device, rt, colour)
         gradient = step("sobel", stages.sobel_gradient, rt, colour_buf, rows, cols, channels)
         springs = step("spring strength", stages.spring_strength, rt, gradient, rows, cols)
         if params.edge_floor > 0 or params.edge_peak > 0:
             step("edge election", stages.elect_springs, rt, colour_buf, springs, rows, cols,
-                 channels, params.edge_floor, params.edge_peak, params.edge_reach)
+                 channels, edge_floor, params.edge_peak, params.edge_reach)
         step("rank + assign springs", stages.assign_springs, rt, springs, rows, cols,
              api._spring_table(params, scale))
         anchor, anchor_stiffness = None, api.anchor_at(params.anchor, scale)
         if anchor_stiffness > 0 and springs.elected_h is not None:
             anchor = step("sub-pixel anchors", stages.edge_anchors, rt, colour_buf, springs,
                           rows, cols, channels, scale, params.anchor_gap, anchor_stiffness,
-                          max(params.edge_floor, 1e-6))
+                          max(edge_floor, 1e-6))
         pull = None
         if params.home_pull > 0:
             pull = step("home pull", stages.home_pull, rt, colour_buf, rows, cols, channels,
@@ -144,7 +146,8 @@ def stage_times(pixmig_cl, image, scale, device, repeats):
                 stages.backprojection_residual, rt, position, colour_buf, source_buf, rows, cols,
                 channels, scale, params.backproject_scale, params.backproject,
                 params.search_rings(),
-                params.backproject_focus_floor if params.backproject_focus else None)
+                params.backproject_focus_floor if params.backproject_focus else None,
+                params.noise_shrink * params.noise)
             lo, hi = step("back-projection ranges", stages.backprojection_range, rt,
                           source_buf, rows, cols, channels, params.backproject_slack,
                           channel_range(colour))

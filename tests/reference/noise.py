@@ -6,11 +6,14 @@ import numpy as np
 SECOND_DIFFERENCE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], float) / 6.0
 
 
-def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=16,
-                correction=1.7906, stride=1):
+def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=36,
+                correction=1.7906, stride=1, empty=2.0 ** -16 / 6, quantum=1 / 65535):
     colour = np.asarray(colour, np.float64)
     rows, cols, channels = colour.shape
     colour_channels = channels - 1 if alpha else channels
+    # Clipped: at or beyond 0 / 1, or at the picture's own extremes beyond them.
+    low = [min(0.0, colour[..., k].min()) for k in range(colour_channels)]
+    high = [max(1.0, colour[..., k].max()) for k in range(colour_channels)]
     sigmas = []
     for c in range(colour_channels):
         means = []
@@ -20,17 +23,20 @@ def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=16,
                 window = colour[r0:r0 + block + 2, c0:c0 + block + 2]
                 if alpha and (window[..., -1] < 1).any():
                     continue
-                if ((window[..., :colour_channels] <= 0)
-                        | (window[..., :colour_channels] >= 1)).any():
+                if any(((window[..., k] <= low[k]) | (window[..., k] >= high[k])).any()
+                       for k in range(colour_channels)):
                     continue
-                total = 0.0
+                total, zeros = 0.0, 0
                 for i in range(block):
                     for j in range(block):
                         r = np.sum(window[i:i + 3, j:j + 3, c] * SECOND_DIFFERENCE)
                         total += r * r
-                means.append(total / block ** 2)
+                        zeros += abs(r) < empty
+                if 2 * zeros <= block * block:   # mostly constant or linear: no information
+                    means.append(total / block ** 2)
         if len(means) < min_blocks:
             sigmas.append(0.0)
         else:
             sigmas.append(np.sqrt(np.percentile(means, percentile)) * correction)
-    return float(np.median(sigmas)) if sigmas else 0.0
+    sigma = float(np.median(sigmas)) if sigmas else 0.0
+    return sigma if sigma >= quantum else 0.0
