@@ -289,3 +289,44 @@ def test_quality_noisy_scenes_are_seeded_have_their_sigma_and_bicubic_is_the_ref
     assert row.split()[-2:] == ["1.000", "1.000"]             # RMSE and texture / bicubic's
     assert figures[("bicubic", "noise 5 texture")] == 1.0
     assert figures[("blocks", "noise 5 texture")] > 1         # blocks: steps, more texture
+
+
+def test_robustness_metrics_read_seams_and_out_of_band_grain_and_quick_runs():
+    """tools/robustness.py: B_px is 1 on a ramp and > 1 with steps on the 8-input-px
+    JPEG grid, oob is 0 for identical outputs and only counts what lies above the
+    input's Nyquist, the grain is seeded and grey, and --quick runs end to end."""
+    import subprocess
+
+    import robustness as rb
+
+    x = np.arange(64.0)
+    ramp = 0.5 * x                                   # 2x output of a 32 px input
+    stepped = ramp + 10 * (x // 16)                  # + a step every 8 input px
+    for row, expected in ((ramp, 1.0), (stepped, 21.0)):   # (0.5 + 10) / 0.5
+        image = np.repeat((row[None, :] + row[:, None])[..., None], 3, axis=2)
+        assert rb.seam_ratio(image, 2) == pytest.approx(expected)
+    blocks = np.kron(np.arange(16.0).reshape(4, 4), np.ones((8, 8))) + x[:32] / 100
+    assert rb.seam_ratio(blocks, 1) > 50             # U=1: steps only on the grid
+
+    out = np.random.default_rng(3).random((64, 48)) * 255
+    assert rb.out_of_band_rms(out - out, 4) == 0
+    assert rb.out_of_band_rms(np.full((64, 48), 7.0), 4) == 0
+    assert rb.out_of_band_rms(np.sin(2 * np.pi * x / 32)[None, :] * np.ones((64, 1)), 4) < 1e-9
+    checker = (-1.0) ** (x[:, None] + x[None, :48])  # at Nyquist of the output, RMS 1
+    assert rb.out_of_band_rms(checker, 4) == pytest.approx(1.0)
+    mask = np.ones((64, 48), bool)
+    assert rb.flat_out_of_band_rms(out - out, 2, mask) == (0.0, 12)
+    assert np.isnan(rb.flat_out_of_band_rms(out, 2, ~mask)[0])
+
+    grey = np.full((40, 40, 3), 120.0)
+    noisy = rb.add_luma_grain(grey, 6, seed=1)
+    np.testing.assert_array_equal(noisy, rb.add_luma_grain(grey, 6, seed=1))
+    assert (noisy[..., 0] == noisy[..., 2]).all() and 5 < noisy[..., 0].std() < 7
+
+    tools = Path(__file__).resolve().parent.parent / "tools"
+    done = subprocess.run([sys.executable, str(tools / "robustness.py"), "--quick"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    for title in ("JPEG inputs", "JPEG seams at 4x: B_px", "grain inputs", "grain at 4x: oob"):
+        assert title in done.stdout, done.stdout
+    assert "migrate, noise=4/255" in done.stdout and "estimate_noise x255" in done.stdout
