@@ -294,7 +294,8 @@ def _add_migrate_options(parser):
                              "parameters and equations, without the additions beyond it")
     parser.add_argument("--noise", metavar="auto|SIGMA",
                         help="the input's noise, so grain is not sharpened into blotches: "
-                             "auto (default) reads it from the picture; or its standard "
+                             "auto (default; 0 under --preset thesis) reads it from the "
+                             "picture; or its standard "
                              "deviation in 0-1 units (2 levels of 255 = 0.008); 0 trusts every "
                              "input pixel")
     parser.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",

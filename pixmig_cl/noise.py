@@ -61,9 +61,9 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     colour_channels = channels - 1 if alpha else channels
     # Clipped: at the nominal 0 or 1, or at the picture's own minimum or maximum
     # where a float picture passes them (its noise is clipped there too).
-    flat = colour[..., :colour_channels].reshape(-1, colour_channels)
-    low = np.minimum(flat.min(axis=0), 0)
-    high = np.maximum(flat.max(axis=0), 1)
+    # Per channel, so that no copy of a large picture is made.
+    low = np.array([min(0.0, colour[..., c].min()) for c in range(colour_channels)], np.float32)
+    high = np.array([max(1.0, colour[..., c].max()) for c in range(colour_channels)], np.float32)
     unusable = ((pixels[..., :colour_channels] <= low)
                 | (pixels[..., :colour_channels] >= high)).any(axis=-1)
     if alpha:

@@ -118,9 +118,10 @@ class MigrateParams:
             raise ParameterError(f"rank_top must not exceed rank_mid, got {params.rank_top:g} "
                                  f"and {params.rank_mid:g}")
         if params.noise not in ("auto", 0.0) and not noise_used(params):
-            raise ParameterError("noise acts on the edge election and the back-projection, "
-                                 "and these settings (the thesis preset, or edge_floor, "
-                                 "edge_peak and backproject at 0) use neither: leave noise out")
+            raise ParameterError("noise acts on the edge election (with noise_floor > 0) and "
+                                 "the back-projection (with noise_shrink > 0), and these "
+                                 "settings use neither (the thesis preset, or those at 0): "
+                                 "leave noise out")
         if params.free_coherence_low >= params.free_coherence_high:
             raise ParameterError("free_coherence_low must be below free_coherence_high, got "
                                  f"{params.free_coherence_low:g} and {params.free_coherence_high:g}")
