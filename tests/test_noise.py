@@ -292,3 +292,18 @@ def test_clean_pictures_are_unchanged_by_the_noise_reading():
     assert pixmig_cl.estimate_noise(image) == 0.0
     np.testing.assert_array_equal(pixmig_cl.upsample(image, scale),
                                   pixmig_cl.upsample(image, scale, noise=0))
+
+
+def test_strips_of_one_picture_share_its_noise_level(rng):
+    """A lattice relaxed in strips reads one sigma, the whole picture's: grain only in the
+    top half would otherwise give the strips different floors and thresholds."""
+    from pixmig_cl.tiling import TiledUpsample
+
+    image = np.full((120, 60, 3), 0.5, np.float32)
+    image[:60] += rng.normal(0, 6 / 255, (60, 60, 3)).astype(np.float32)
+    job = TiledUpsample(image, 2, lattice_rows=40)
+    assert len(job.strips) == 3
+    assert job.settings.noise == pytest.approx(pixmig_cl.estimate_noise(image))
+    whole = pixmig_cl.upsample(image, 2)
+    np.testing.assert_allclose(np.concatenate([band for _, band in job.bands()]), whole,
+                               atol=2 / 255)
