@@ -29,7 +29,7 @@ NOISE_QUANTUM = 1 / 65535
 #: samples; tests/test_noise.py checks it on fresh noise).
 CORRECTION = 1.7906
 #: Pixels examined at most; larger images are read on evenly spaced bands of blocks.
-MAX_PIXELS = 1 << 22
+MAX_PIXELS = 1 << 20
 
 
 def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
@@ -57,17 +57,19 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     starts = np.arange(0, block_rows, stride) * BLOCK
     band = starts[:, None] + np.arange(BLOCK + 2)[None, :]
     width = block_cols * BLOCK + 2
-    pixels = colour[band, :width]                     # (bands, BLOCK + 2, width, channels)
+    # Channel planes of the bands, contiguous: (channels, bands, BLOCK + 2, width).
+    planes = np.ascontiguousarray(np.moveaxis(colour[band, :width], -1, 0))
     colour_channels = channels - 1 if alpha else channels
     # Clipped: at the nominal 0 or 1, or at the picture's own minimum or maximum
-    # where a float picture passes them (its noise is clipped there too).
-    # Per channel, so that no copy of a large picture is made.
-    low = np.array([min(0.0, colour[..., c].min()) for c in range(colour_channels)], np.float32)
-    high = np.array([max(1.0, colour[..., c].max()) for c in range(colour_channels)], np.float32)
-    unusable = ((pixels[..., :colour_channels] <= low)
-                | (pixels[..., :colour_channels] >= high)).any(axis=-1)
+    # (over its colour channels) where a float picture passes them: its noise
+    # is clipped there too.
+    colours = colour[..., :colour_channels]
+    low, high = min(0.0, float(colours.min())), max(1.0, float(colours.max()))
+    unusable = np.zeros(planes.shape[1:], bool)
+    for c in range(colour_channels):
+        unusable |= (planes[c] <= low) | (planes[c] >= high)
     if alpha:
-        unusable |= pixels[..., -1] < 1
+        unusable |= planes[-1] < 1
     bad = np.zeros((len(starts), block_cols), bool)
     if unusable.any():
         # A block is unusable if any pixel of its (BLOCK + 2)^2 window is: the
@@ -75,16 +77,17 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
         rows_or = unusable[:, :-2] | unusable[:, 1:-1] | unusable[:, 2:]
         near = rows_or[..., :-2] | rows_or[..., 1:-1] | rows_or[..., 2:]
         bad = near.reshape(len(starts), BLOCK, block_cols, BLOCK).any(axis=(1, 3))
+    # Separable: (1 -2 1) along the rows of (1 -2 1) down the columns, every channel.
+    v = planes[:colour_channels]
+    down = v[:, :, :-2] - 2 * v[:, :, 1:-1] + v[:, :, 2:]
+    r = (down[..., :-2] - 2 * down[..., 1:-1] + down[..., 2:]) / np.float32(6)
+    shape = (colour_channels, len(starts), BLOCK, block_cols, BLOCK)
+    squares = (r * r).reshape(shape)
+    means = squares.mean(axis=(2, 4))
+    zeros = (squares < np.float32(ZERO_DIFFERENCE ** 2)).sum(axis=(2, 4))
     sigmas = []
     for c in range(colour_channels):
-        v = pixels[..., c]
-        # Separable: (1 -2 1) along the rows of (1 -2 1) down the columns.
-        down = v[:, :-2] - 2 * v[:, 1:-1] + v[:, 2:]
-        r = (down[..., :-2] - 2 * down[..., 1:-1] + down[..., 2:]) / np.float32(6)
-        means = (r * r).reshape(len(starts), BLOCK, block_cols, BLOCK).mean(axis=(1, 3))
-        zeros = (np.abs(r) < ZERO_DIFFERENCE).reshape(len(starts), BLOCK, block_cols,
-                                                      BLOCK).sum(axis=(1, 3))
-        usable = means[~bad & (2 * zeros <= BLOCK * BLOCK)]
+        usable = means[c][~bad & (2 * zeros[c] <= BLOCK * BLOCK)]
         if usable.size < MIN_BLOCKS:
             sigmas.append(0.0)
             continue

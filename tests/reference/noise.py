@@ -11,9 +11,10 @@ def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=36,
     colour = np.asarray(colour, np.float64)
     rows, cols, channels = colour.shape
     colour_channels = channels - 1 if alpha else channels
-    # Clipped: at or beyond 0 / 1, or at the picture's own extremes beyond them.
-    low = [min(0.0, colour[..., k].min()) for k in range(colour_channels)]
-    high = [max(1.0, colour[..., k].max()) for k in range(colour_channels)]
+    # Clipped: at or beyond 0 / 1, or at the picture's own extremes (over its colour
+    # channels) beyond them.
+    low = [min(0.0, colour[..., :colour_channels].min())] * colour_channels
+    high = [max(1.0, colour[..., :colour_channels].max())] * colour_channels
     sigmas = []
     for c in range(colour_channels):
         means = []
