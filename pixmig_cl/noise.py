@@ -17,12 +17,6 @@ PERCENTILE = 2.0
 #: A channel with fewer usable blocks reads 0: too few to tell noise from detail
 #: (with 16, white noise read 16 % high; with 36, 32x32 px, 4 %).
 MIN_BLOCKS = 36
-#: A block with more than half its second differences below this (0-1 units:
-#: under one 16-bit level, i.e. exactly 0 in any integer picture) holds no
-#: information, not "no noise": a constant or linear patch (padding, a letterbox,
-#: a picture drawn flat) or its edge.  Quantised grain of 1/255 is 0 at 7 % of
-#: pixels, a clean photo's smooth sky at most: it reads 0.1/255 higher for it.
-ZERO_DIFFERENCE = 2.0 ** -16 / 6
 #: A level below one 16-bit step is no noise worth respecting: it reads 0.
 NOISE_QUANTUM = 1 / 65535
 #: sigma / sqrt(that percentile) for white Gaussian noise (calibrated on 4 x 1024^2
@@ -41,13 +35,17 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     (variance sigma^2 for white noise, 0 on any linear ramp; float32) is averaged as r^2
     over 5x5 blocks; the 2nd percentile of those means is the flattest part of
     the picture, where only noise is left, and its root times CORRECTION is the
-    estimate.  Left out: blocks touching a clipped pixel (at or beyond 0 or 1,
-    or the picture's own extremes beyond them, where the noise is clipped too),
-    with alpha one not fully opaque, and blocks where more than half the second
-    differences are 0 (constant or linear: padding, letterboxes).  Fewer than MIN_BLOCKS
-    blocks left read 0, as does a level under one 16-bit step.
+    estimate.  Left out: constant rows and columns at the borders (letterboxes,
+    padding: no information, not no noise), blocks touching a clipped pixel (at
+    or beyond 0 or 1, or the picture's own extremes beyond them, where the noise
+    is clipped too) and, with alpha, one not fully opaque.  A flat area inside
+    the picture is read: drawn graphics and text on a plain ground read 0.
+    Fewer than MIN_BLOCKS blocks left read 0, as does a level under one
+    16-bit step.
     """
-    colour = np.asarray(colour, np.float32)
+    colour = _without_constant_borders(np.asarray(colour, np.float32))
+    if colour.size == 0:
+        return 0.0
     rows, cols, channels = colour.shape
     block_rows, block_cols = (rows - 2) // BLOCK, (cols - 2) // BLOCK
     if block_rows < 1 or block_cols < 1:
@@ -63,13 +61,13 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     # Clipped: at the nominal 0 or 1, or at the picture's own minimum or maximum
     # (over its colour channels) where a float picture passes them: its noise
     # is clipped there too.
-    colours = colour[..., :colour_channels]
-    low, high = min(0.0, float(colours.min())), max(1.0, float(colours.max()))
-    unusable = np.zeros(planes.shape[1:], bool)
+    unusable = planes[-1] < 1 if alpha else np.zeros(planes.shape[1:], bool)
+    read = planes[:colour_channels, ~unusable] if alpha else planes[:colour_channels]
+    if read.size == 0:  # the opaque pixels read: none
+        return 0.0
+    low, high = min(0.0, float(read.min())), max(1.0, float(read.max()))
     for c in range(colour_channels):
         unusable |= (planes[c] <= low) | (planes[c] >= high)
-    if alpha:
-        unusable |= planes[-1] < 1
     bad = np.zeros((len(starts), block_cols), bool)
     if unusable.any():
         # A block is unusable if any pixel of its (BLOCK + 2)^2 window is: the
@@ -82,18 +80,38 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     down = v[:, :, :-2] - 2 * v[:, :, 1:-1] + v[:, :, 2:]
     r = (down[..., :-2] - 2 * down[..., 1:-1] + down[..., 2:]) / np.float32(6)
     shape = (colour_channels, len(starts), BLOCK, block_cols, BLOCK)
-    squares = (r * r).reshape(shape)
-    means = squares.mean(axis=(2, 4))
-    zeros = (squares < np.float32(ZERO_DIFFERENCE ** 2)).sum(axis=(2, 4))
+    means = (r * r).reshape(shape).mean(axis=(2, 4))
     sigmas = []
     for c in range(colour_channels):
-        usable = means[c][~bad & (2 * zeros[c] <= BLOCK * BLOCK)]
+        usable = means[c][~bad]
         if usable.size < MIN_BLOCKS:
             sigmas.append(0.0)
             continue
         sigmas.append(float(np.sqrt(np.percentile(usable, PERCENTILE))) * CORRECTION)
     sigma = float(np.median(sigmas)) if sigmas else 0.0
     return sigma if sigma >= NOISE_QUANTUM else 0.0
+
+
+def _without_constant_borders(colour: np.ndarray) -> np.ndarray:
+    """`colour` without the rows and columns at its borders that are one
+    colour throughout (a view; each border line is looked at once)."""
+    top, bottom, left, right = 0, colour.shape[0], 0, colour.shape[1]
+
+    def constant(line):
+        return bool((line == line[0]).all())
+
+    changed = True
+    while changed and top < bottom and left < right:  # bars of two colours: two rounds
+        changed = False
+        while top < bottom and constant(colour[top, left:right]):
+            top, changed = top + 1, True
+        while top < bottom and constant(colour[bottom - 1, left:right]):
+            bottom, changed = bottom - 1, True
+        while left < right and top < bottom and constant(colour[top:bottom, left]):
+            left, changed = left + 1, True
+        while left < right and top < bottom and constant(colour[top:bottom, right - 1]):
+            right, changed = right - 1, True
+    return colour[top:bottom, left:right]
 
 
 def estimate_noise(image) -> float:
@@ -116,8 +134,9 @@ def estimate_noise(image) -> float:
     -----
     The flattest 2 % of the picture's 5x5 blocks are read (`noise_sigma`):
     fine texture covering the whole picture reads as noise, noise that is
-    weaker in the shadows reads as the shadows' level, and a JPEG whose
-    compression smoothed its flat areas reads the little grain left there.
+    weaker in the shadows reads as the shadows' level, a JPEG whose
+    compression smoothed its flat areas reads the little grain left there, and
+    a grainy photo with a plain area inside it (a flat logo) reads 0.
 
     Examples
     --------

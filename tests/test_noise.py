@@ -69,14 +69,28 @@ def test_the_flattest_blocks_are_read_not_the_detail(rng):
     assert noise.noise_sigma(image[:95]) > 10 / 255     # texture alone reads as noise
 
 
-def test_flat_padding_is_no_information_not_no_noise(rng):
-    """A letterbox (constant rows) or a linear ramp beside grain: those blocks are left
-    out, so the grain's level is read (it read 0 with 6 % of the picture flat)."""
-    image = grain(rng, (256, 256, 1), 5 / 255)
-    image[:40] = 0.3
-    image[-30:] = np.linspace(0.2, 0.7, 256)[None, :, None]
+def test_a_letterbox_is_no_information_not_no_noise(rng):
+    """Constant rows and columns at the borders (a letterbox, a pillarbox) are dropped,
+    so the grain's level is read (it read 0 with 6 % of the picture letterboxed)."""
+    image = grain(rng, (256, 256, 3), 5 / 255)
+    image[:40] = 0.0                                   # black bars, clipped too
+    image[-30:] = (0.3, 0.2, 0.1)
+    image[:, :25] = 0.6
     assert noise.noise_sigma(image) == pytest.approx(5 / 255, rel=0.1)
     assert noise.noise_sigma(image) == pytest.approx(ref.noise_sigma(image), rel=1e-5)
+
+
+def test_drawn_graphics_and_text_read_no_noise():
+    """Plain grounds inside the picture are read: text and flat shapes read 0 (with
+    the flat blocks left out, the text's own edges had read 21/255)."""
+    from PIL import Image, ImageDraw
+
+    picture = Image.new("RGB", (200, 120), (240, 240, 235))
+    draw = ImageDraw.Draw(picture)
+    for line in range(6):
+        draw.text((5, 5 + 18 * line), "The quick brown fox jumps over", fill=(20, 20, 30))
+    draw.ellipse((120, 60, 180, 110), fill=(230, 200, 40), outline=(20, 20, 20))
+    assert pixmig_cl.estimate_noise(np.asarray(picture)) == 0.0
 
 
 @pytest.mark.parametrize("base", [2.0, -0.5, 3.99])

@@ -1,5 +1,6 @@
-"""Plain float64 reference of pixmig_cl.noise.noise_sigma: every 5x5 block
-visited one by one (rows of blocks from the top, every `stride`-th)."""
+"""Plain float64 reference of pixmig_cl.noise.noise_sigma: constant border rows
+and columns dropped, then every 5x5 block visited one by one (rows of blocks
+from the top, every `stride`-th)."""
 
 import numpy as np
 
@@ -7,14 +8,34 @@ SECOND_DIFFERENCE = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], float) / 6.0
 
 
 def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=36,
-                correction=1.7906, stride=1, empty=2.0 ** -16 / 6, quantum=1 / 65535):
+                correction=1.7906, stride=1, quantum=1 / 65535):
     colour = np.asarray(colour, np.float64)
+    # Rows and columns of one colour at the borders are dropped, until none is left.
+    changed = True
+    while changed and min(colour.shape[:2]) > 0:
+        changed = False
+        for side in ("top", "bottom", "left", "right"):
+            while min(colour.shape[:2]) > 0:
+                line = {"top": colour[0], "bottom": colour[-1],
+                        "left": colour[:, 0], "right": colour[:, -1]}[side]
+                if not (line == line[0]).all():
+                    break
+                colour = {"top": colour[1:], "bottom": colour[:-1],
+                          "left": colour[:, 1:], "right": colour[:, :-1]}[side]
+                changed = True
     rows, cols, channels = colour.shape
+    if rows < 3 or cols < 3:
+        return 0.0
     colour_channels = channels - 1 if alpha else channels
     # Clipped: at or beyond 0 / 1, or at the picture's own extremes (over its colour
     # channels) beyond them.
-    low = [min(0.0, colour[..., :colour_channels].min())] * colour_channels
-    high = [max(1.0, colour[..., :colour_channels].max())] * colour_channels
+    # Clip levels from the opaque pixels the blocks cover.
+    covered = colour[:(rows - 2) // block * block + 2, :(cols - 2) // block * block + 2]
+    opaque = covered[..., -1] >= 1 if alpha else np.ones(covered.shape[:2], bool)
+    if not opaque.any():
+        return 0.0
+    low = [min(0.0, covered[opaque][:, :colour_channels].min())] * colour_channels
+    high = [max(1.0, covered[opaque][:, :colour_channels].max())] * colour_channels
     sigmas = []
     for c in range(colour_channels):
         means = []
@@ -27,14 +48,12 @@ def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=36,
                 if any(((window[..., k] <= low[k]) | (window[..., k] >= high[k])).any()
                        for k in range(colour_channels)):
                     continue
-                total, zeros = 0.0, 0
+                total = 0.0
                 for i in range(block):
                     for j in range(block):
                         r = np.sum(window[i:i + 3, j:j + 3, c] * SECOND_DIFFERENCE)
                         total += r * r
-                        zeros += abs(r) < empty
-                if 2 * zeros <= block * block:   # mostly constant or linear: no information
-                    means.append(total / block ** 2)
+                means.append(total / block ** 2)
         if len(means) < min_blocks:
             sigmas.append(0.0)
         else:
