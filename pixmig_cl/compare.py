@@ -161,14 +161,18 @@ def auto_crop(image, size) -> tuple[int, int, int, int]:
     return int(row), int(col), height, width
 
 
-def upsample_crop(image, scale, crop, method, *, margin=MARGIN, device=None) -> np.ndarray:
+def upsample_crop(image, scale, crop, method, *, margin=MARGIN, device=None,
+                  noise=None) -> np.ndarray:
     """`method`'s upsampling (a name of `panel_names`) of the `crop` of `image`,
     computed on the crop plus `margin` input pixels of context on each side
     (less at the image border), then cut to the crop: shape (height*scale,
-    width*scale[, channels])."""
+    width*scale[, channels]).  `noise` (the whole image's level) is given to
+    the default migrate, so that it reads what upsampling the whole image reads."""
     from .upsample import upsample
 
     method, _, settings = VARIANTS.get(method, (method, method, {}))
+    if method == "migrate" and noise is not None and not settings:
+        settings = {"noise": noise}
     rows, cols = image.shape[:2]
     row, col, height, width = crop
     top, left = max(row - margin, 0), max(col - margin, 0)
@@ -243,8 +247,14 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     with warnings.catch_warnings():
         if whole:
             warnings.filterwarnings("ignore", r".* image clips the \d+x\d+ sampling window")
+        # The whole image's noise level (upsample reads it so): not the crop's.
+        noise = None
+        if "migrate" in methods:
+            from .noise import estimate_noise
+
+            noise = estimate_noise(image) if scale > 1 else 0.0
         panels = [as_rgb8(upsample_crop(image, scale, crop, method, margin=margin,
-                                          device=device)) for method in methods]
+                                          device=device, noise=noise)) for method in methods]
     for method in filters if whole else ():
         # The sheet's panels take the default mask: the fix is an upsample of its own.
         _warn_if_mask_flattens(method, {}, *image.shape[:2], scale,

@@ -17,6 +17,12 @@ PERCENTILE = 2.0
 #: A channel with fewer usable blocks reads 0: too few to tell noise from detail
 #: (with 16, white noise read 16 % high; with 36, 32x32 px, 4 %).
 MIN_BLOCKS = 36
+#: A picture of at most this many colours, sparse in their range, is drawn (pixel
+#: art, a dithered or posterised picture, a chart): its detail is not noise, and
+#: it reads 0.
+MAX_DRAWN_COLOURS = 64
+#: Pixels whose colours are counted at most (evenly spaced).
+COUNTED_PIXELS = 1 << 18
 #: A level below one 16-bit step is no noise worth respecting: it reads 0.
 NOISE_QUANTUM = 1 / 65535
 #: sigma / sqrt(that percentile) for white Gaussian noise (calibrated on 4 x 1024^2
@@ -39,12 +45,14 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     padding: no information, not no noise), blocks touching a clipped pixel (at
     or beyond 0 or 1, or the picture's own extremes beyond them, where the noise
     is clipped too) and, with alpha, one not fully opaque.  A flat area inside
-    the picture is read: drawn graphics and text on a plain ground read 0.
+    the picture is read: drawn graphics and text on a plain ground read 0,
+    and so does a picture of at most MAX_DRAWN_COLOURS colours that leave most
+    levels of their range unused (pixel art, dithering: detail, not noise).
     Fewer than MIN_BLOCKS blocks left read 0, as does a level under one
     16-bit step.
     """
     colour = _without_constant_borders(np.asarray(colour, np.float32))
-    if colour.size == 0:
+    if colour.size == 0 or _drawn(colour, channels=colour.shape[2] - alpha):
         return 0.0
     rows, cols, channels = colour.shape
     block_rows, block_cols = (rows - 2) // BLOCK, (cols - 2) // BLOCK
@@ -92,6 +100,23 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     return sigma if sigma >= NOISE_QUANTUM else 0.0
 
 
+def _drawn(colour: np.ndarray, channels: int) -> bool:
+    """Whether the first `channels` of `colour` hold few colours, sparse in the
+    range they span: at most MAX_DRAWN_COLOURS, and fewer than half the 8-bit
+    levels of the widest channel's span (counted on up to COUNTED_PIXELS
+    pixels, exactly as stored).  Grain on a plain grey also has few colours,
+    but every level of its span."""
+    flat = colour.reshape(-1, colour.shape[2])
+    sample = np.ascontiguousarray(flat[::max(1, flat.shape[0] // COUNTED_PIXELS), :channels])
+    bits = sample.view(np.int32).astype(np.int64)
+    packed = bits[:, 0]
+    for c in range(1, channels):  # a hash of the float32 bit patterns (wraps, by design)
+        packed = packed * np.int64(1000003) + bits[:, c]
+    count = np.unique(packed).size
+    span = float((sample.max(axis=0) - sample.min(axis=0)).max()) * 255
+    return count <= MAX_DRAWN_COLOURS and count < span / 2
+
+
 def _without_constant_borders(colour: np.ndarray) -> np.ndarray:
     """`colour` without the rows and columns at its borders that are one
     colour throughout (a view; each border line is looked at once)."""
@@ -135,8 +160,9 @@ def estimate_noise(image) -> float:
     The flattest 2 % of the picture's 5x5 blocks are read (`noise_sigma`):
     fine texture covering the whole picture reads as noise, noise that is
     weaker in the shadows reads as the shadows' level, a JPEG whose
-    compression smoothed its flat areas reads the little grain left there, and
-    a grainy photo with a plain area inside it (a flat logo) reads 0.
+    compression smoothed its flat areas reads the little grain left there, a
+    grainy photo with a plain area inside it (a caption box of 2 % of it)
+    reads 0, and a picture of at most 64 colours reads 0.
 
     Examples
     --------
@@ -147,7 +173,10 @@ def estimate_noise(image) -> float:
     >>> round(estimate_noise(grain) * 255)
     3
     """
-    from .upsample import _as_float_image, has_alpha
+    from .upsample import _as_float_image, fewer_channels, has_alpha, premultiply
 
-    colour, _, _ = _as_float_image(image)
+    # The colour migrate reads: its channels, premultiplied where there is alpha.
+    colour, _ = fewer_channels(_as_float_image(image)[0])
+    if has_alpha(colour.shape[2]):
+        premultiply(colour)
     return noise_sigma(colour, has_alpha(colour.shape[2]))

@@ -64,6 +64,9 @@ def test_sheet_layout_and_panels_equal_the_method_outputs(photo):
         elif method in ("bilinear", "bicubic"):
             # Local filters: the crop with its margin gives the full image's result.
             expected = pixmig_cl.upsample(photo, scale, method=method)[cut]
+        elif method == "migrate":  # the whole photo's noise level, not the context's
+            expected = pixmig_cl.upsample(context, scale, method=method,
+                                          noise=pixmig_cl.estimate_noise(photo))[inner]
         else:
             expected = pixmig_cl.upsample(context, scale, method=method)[inner]
         assert np.array_equal(shown, expected), method
@@ -178,7 +181,8 @@ def test_a_thesis_panel_is_migrate_with_the_thesis_preset(photo, monkeypatch):
     assert sheet.shape[1] == 2 * (shape[1] + GAP) + GAP
     thesis = pixmig_cl.upsample(context, scale, preset="thesis")[inner]
     assert np.array_equal(panel(sheet, 1, 2, shape), thesis)
-    assert np.array_equal(panel(sheet, 0, 2, shape), pixmig_cl.upsample(context, scale)[inner])
+    default = pixmig_cl.upsample(context, scale, noise=pixmig_cl.estimate_noise(photo))[inner]
+    assert np.array_equal(panel(sheet, 0, 2, shape), default)
     assert not np.array_equal(panel(sheet, 0, 2, shape), thesis)
 
 

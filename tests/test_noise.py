@@ -321,3 +321,50 @@ def test_strips_of_one_picture_share_its_noise_level(rng):
     whole = pixmig_cl.upsample(image, 2)
     np.testing.assert_allclose(np.concatenate([band for _, band in job.bands()]), whole,
                                atol=2 / 255)
+
+
+def test_drawn_pictures_of_few_colours_read_no_noise(rng):
+    """Pixel art, dithering and a checkerboard are all detail: at most 64 colours
+    read 0 (an ordered-dithered 4-level picture had read 26/255 and come out soft)."""
+    levels = np.array([40, 100, 160, 220], np.uint8)
+    bayer = np.array([[0, 2], [3, 1]])
+    ramp = np.linspace(0, 3.99, 96)[None, :] + np.zeros((96, 1))
+    dithered = levels[np.clip((ramp + bayer[np.arange(96) % 2][:, np.arange(96) % 2] / 4
+                               ).astype(int), 0, 3)]
+    checker = np.where((np.add.outer(np.arange(64), np.arange(64)) % 2) == 0, 30, 220)
+    palette = rng.integers(0, 256, (64, 3)).astype(np.uint8)
+    sprite = palette[rng.integers(0, 64, (80, 80))]
+    for picture in (dithered, checker.astype(np.uint8), sprite):
+        assert pixmig_cl.estimate_noise(picture) == 0.0
+    many = rng.integers(0, 256, (65, 3)).astype(np.uint8)[rng.integers(0, 65, (80, 80))]
+    assert pixmig_cl.estimate_noise(many) > 0.1          # 65 colours: read as it is
+
+
+def test_estimate_noise_is_the_level_auto_uses_for_cut_outs(rng):
+    """A cut-out is read premultiplied, as migrate reads it: the colour hidden under
+    its transparent pixels does not count."""
+    image = grain(rng, (90, 90, 4), 5 / 255)
+    image[..., 3] = 1.0
+    image[:20, :, 3] = 0.0                                 # transparent rows on top
+    image[:20, :, :3] = rng.random((20, 90, 3))            # with loud hidden colour
+    sigma = pixmig_cl.estimate_noise(image)
+    assert sigma == pytest.approx(5 / 255, rel=0.15)
+    np.testing.assert_array_equal(pixmig_cl.upsample(image, 2),
+                                  pixmig_cl.upsample(image, 2, noise=sigma))
+
+
+def test_a_compare_sheet_reads_the_whole_pictures_noise():
+    """The sheet's migrate panel is what upsampling the whole picture gives, not the
+    crop's own reading (a 16x crop is too small to read and had come out crisper)."""
+    from pixmig_cl import compare
+
+    _, noisy = noisy_field(size=128, sigma=8 / 255)
+    image = np.round(noisy * 255).astype(np.uint8)
+    _, crop = compare.compare_sheet(image, 8, methods=["migrate"], return_crop=True)
+    row, col, height, width = crop
+    panel = compare.upsample_crop(image, 8, crop, "migrate",
+                                  noise=pixmig_cl.estimate_noise(image))
+    whole = pixmig_cl.upsample(image, 8)[row * 8:(row + height) * 8, col * 8:(col + width) * 8]
+    assert np.abs(panel.astype(int) - whole.astype(int)).max() <= 1
+    alone = compare.upsample_crop(image, 8, crop, "migrate")   # the crop's own reading
+    assert np.abs(alone.astype(int) - whole.astype(int)).max() > 1
