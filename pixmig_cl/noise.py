@@ -107,12 +107,18 @@ def _drawn(colour: np.ndarray, channels: int) -> bool:
     pixels, exactly as stored).  Grain on a plain grey also has few colours,
     but every level of its span."""
     flat = colour.reshape(-1, colour.shape[2])
-    sample = np.ascontiguousarray(flat[::max(1, flat.shape[0] // COUNTED_PIXELS), :channels])
-    bits = sample.view(np.int32).astype(np.int64)
-    packed = bits[:, 0]
-    for c in range(1, channels):  # a hash of the float32 bit patterns (wraps, by design)
-        packed = packed * np.int64(1000003) + bits[:, c]
-    count = np.unique(packed).size
+
+    def colours(pixels: int):
+        sample = np.ascontiguousarray(flat[::max(1, flat.shape[0] // pixels), :channels])
+        bits = sample.view(np.int32).astype(np.int64)
+        packed = bits[:, 0]
+        for c in range(1, channels):  # a hash of the float32 bit patterns (wraps, by design)
+            packed = packed * np.int64(1000003) + bits[:, c]
+        return np.unique(packed).size, sample
+
+    if colours(4096)[0] > MAX_DRAWN_COLOURS:  # a photo: told apart on a few pixels
+        return False
+    count, sample = colours(COUNTED_PIXELS)
     span = float((sample.max(axis=0) - sample.min(axis=0)).max()) * 255
     return count <= MAX_DRAWN_COLOURS and count < span / 2
 
@@ -162,7 +168,8 @@ def estimate_noise(image) -> float:
     weaker in the shadows reads as the shadows' level, a JPEG whose
     compression smoothed its flat areas reads the little grain left there, a
     grainy photo with a plain area inside it (a caption box of 2 % of it)
-    reads 0, and a picture of at most 64 colours reads 0.
+    reads 0, and so does a drawn picture: at most 64 colours that leave most
+    levels of their range unused (pixel art, dithering).
 
     Examples
     --------
