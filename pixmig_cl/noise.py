@@ -23,6 +23,13 @@ MIN_BLOCKS = 36
 MAX_DRAWN_COLOURS = 64
 #: Pixels whose colours are counted at most (evenly spaced).
 COUNTED_PIXELS = 1 << 18
+#: A colour covering more than this share of the picture is a plain ground (text,
+#: a drawing): its constant blocks are read, and read 0.  Under it, constant
+#: blocks are patches in a photo (a caption box): they and the blocks beside them
+#: are left out, if at least half the blocks are left.
+PLAIN_GROUND = 0.25
+#: Second differences (RMS, 0-1 units) under this are none: a constant or linear block.
+NO_DIFFERENCE = 2.0 ** -16 / 6
 #: A level below one 16-bit step is no noise worth respecting: it reads 0.
 NOISE_QUANTUM = 1 / 65535
 #: sigma / sqrt(that percentile) for white Gaussian noise (calibrated on 4 x 1024^2
@@ -44,10 +51,13 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     estimate.  Left out: constant rows and columns at the borders (letterboxes,
     padding: no information, not no noise), blocks touching a clipped pixel (at
     or beyond 0 or 1, or the picture's own extremes beyond them, where the noise
-    is clipped too) and, with alpha, one not fully opaque.  A flat area inside
-    the picture is read: drawn graphics and text on a plain ground read 0,
-    and so does a picture of at most MAX_DRAWN_COLOURS colours that leave most
-    levels of their range unused (pixel art, dithering: detail, not noise).
+    is clipped too) and, with alpha, one not fully opaque.  Constant blocks
+    inside the picture are read where one colour covers more than PLAIN_GROUND
+    of it (text and drawings on a plain ground read 0); otherwise they are
+    patches in a photo (a caption box) and are left out with the blocks
+    beside them, if half the blocks are left.  A picture of at most
+    MAX_DRAWN_COLOURS colours that leave most levels of their range unused
+    reads 0 (pixel art, dithering: detail, not noise).
     Fewer than MIN_BLOCKS blocks left read 0, as does a level under one
     16-bit step.
     """
@@ -89,6 +99,11 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     r = (down[..., :-2] - 2 * down[..., 1:-1] + down[..., 2:]) / np.float32(6)
     shape = (colour_channels, len(starts), BLOCK, block_cols, BLOCK)
     means = (r * r).reshape(shape).mean(axis=(2, 4))
+    constant = (means < NO_DIFFERENCE ** 2).all(axis=0) & ~bad
+    if constant.any() and not _plain_ground(colour, colour_channels):
+        near_patch = _dilated(constant)
+        if (~bad & ~near_patch).sum() * 2 >= (~bad).sum():
+            bad = bad | near_patch
     sigmas = []
     for c in range(colour_channels):
         usable = means[c][~bad]
@@ -100,27 +115,45 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     return sigma if sigma >= NOISE_QUANTUM else 0.0
 
 
+def _colour_counts(colour: np.ndarray, channels: int, pixels: int):
+    """(How often each colour of the first `channels` occurs, the pixels
+    counted): up to `pixels` evenly spaced pixels, colours exactly as stored."""
+    flat = colour.reshape(-1, colour.shape[2])
+    sample = np.ascontiguousarray(flat[::max(1, flat.shape[0] // pixels), :channels])
+    bits = sample.view(np.int32).astype(np.int64)
+    packed = bits[:, 0]
+    for c in range(1, channels):  # a hash of the float32 bit patterns (wraps, by design)
+        packed = packed * np.int64(1000003) + bits[:, c]
+    return np.unique(packed, return_counts=True)[1], sample
+
+
 def _drawn(colour: np.ndarray, channels: int) -> bool:
     """Whether the first `channels` of `colour` hold few colours, sparse in the
     range they span: at most MAX_DRAWN_COLOURS, and fewer than half the 8-bit
     levels of the widest channel's span (counted on up to COUNTED_PIXELS
-    pixels, exactly as stored).  Grain on a plain grey also has few colours,
-    but every level of its span."""
-    flat = colour.reshape(-1, colour.shape[2])
-
-    def colours(pixels: int):
-        sample = np.ascontiguousarray(flat[::max(1, flat.shape[0] // pixels), :channels])
-        bits = sample.view(np.int32).astype(np.int64)
-        packed = bits[:, 0]
-        for c in range(1, channels):  # a hash of the float32 bit patterns (wraps, by design)
-            packed = packed * np.int64(1000003) + bits[:, c]
-        return np.unique(packed).size, sample
-
-    if colours(4096)[0] > MAX_DRAWN_COLOURS:  # a photo: told apart on a few pixels
-        return False
-    count, sample = colours(COUNTED_PIXELS)
+    pixels).  Grain on a plain grey also has few colours, but every level of
+    its span."""
+    if _colour_counts(colour, channels, 4096)[0].size > MAX_DRAWN_COLOURS:
+        return False  # a photo: told apart on a few pixels
+    counts, sample = _colour_counts(colour, channels, COUNTED_PIXELS)
     span = float((sample.max(axis=0) - sample.min(axis=0)).max()) * 255
-    return count <= MAX_DRAWN_COLOURS and count < span / 2
+    return counts.size <= MAX_DRAWN_COLOURS and counts.size < span / 2
+
+
+def _plain_ground(colour: np.ndarray, channels: int) -> bool:
+    """Whether one colour covers more than PLAIN_GROUND of the picture."""
+    counts, sample = _colour_counts(colour, channels, COUNTED_PIXELS)
+    return counts.max() > PLAIN_GROUND * len(sample)
+
+
+def _dilated(mask: np.ndarray) -> np.ndarray:
+    """`mask` grown by one block in all eight directions."""
+    padded = np.pad(mask, 1)
+    grown = np.zeros_like(mask)
+    for dr in range(3):
+        for dc in range(3):
+            grown |= padded[dr:dr + mask.shape[0], dc:dc + mask.shape[1]]
+    return grown
 
 
 def _without_constant_borders(colour: np.ndarray) -> np.ndarray:
@@ -167,9 +200,9 @@ def estimate_noise(image) -> float:
     fine texture covering the whole picture reads as noise, noise that is
     weaker in the shadows reads as the shadows' level, a JPEG whose
     compression smoothed its flat areas reads the little grain left there, a
-    grainy photo with a plain area inside it (a caption box of 2 % of it)
-    reads 0, and so does a drawn picture: at most 64 colours that leave most
-    levels of their range unused (pixel art, dithering).
+    grainy photo whose plain patches cover more than a quarter of it reads 0,
+    and so does a drawn picture: at most 64 colours that leave most levels of
+    their range unused (pixel art, dithering), or text on a plain ground.
 
     Examples
     --------

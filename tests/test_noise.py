@@ -368,3 +368,44 @@ def test_a_compare_sheet_reads_the_whole_pictures_noise():
     assert np.abs(panel.astype(int) - whole.astype(int)).max() <= 1
     alone = compare.upsample_crop(image, 8, crop, "migrate")   # the crop's own reading
     assert np.abs(alone.astype(int) - whole.astype(int)).max() > 1
+
+
+@pytest.mark.parametrize("share", [0.02, 0.1, 0.2])
+def test_a_plain_patch_inside_a_grainy_photo_is_left_out(rng, share):
+    """A caption box: its constant blocks and those beside them are left out, since
+    no colour is the picture's ground (it had read 0 from a patch of 2 %)."""
+    image = grain(rng, (160, 160, 3), 5 / 255)
+    image += np.linspace(-0.2, 0.2, 160)[None, :, None].astype(np.float32)   # not one colour
+    side = int(round(np.sqrt(share) * 160))
+    image[30:30 + side, 40:40 + side] = (0.2, 0.3, 0.8)
+    assert noise.noise_sigma(image) == pytest.approx(5 / 255, rel=0.1)
+    assert noise.noise_sigma(image) == pytest.approx(ref.noise_sigma(image), rel=1e-5)
+
+
+def test_large_plain_patches_and_plain_grounds_are_read(rng):
+    """Patches of 30 % of the picture (under half the blocks left), or one colour over
+    a quarter of it (a ground): the constant blocks count, and the picture reads 0."""
+    image = grain(rng, (160, 160, 3), 5 / 255)
+    image[:88, :88] = 0.5                                   # 30 %, not at a border
+    image[:88, :1] += 0.01
+    assert noise.noise_sigma(image) == 0.0 == ref.noise_sigma(image)
+    ground = np.full((160, 160, 3), 0.9, np.float32)        # shapes on a plain ground
+    ground[20:60, 30:140] = grain(rng, (40, 110, 3), 5 / 255)
+    ground[100:150, 10:80] = grain(rng, (50, 70, 3), 5 / 255, level=0.3)
+    assert noise.noise_sigma(ground) == 0.0
+
+
+def test_a_flat_colour_illustration_reads_next_to_nothing():
+    """Many flat regions with anti-aliased edges (thousands of colours, no ground):
+    what is left beside the patches is edges and reads under 0.5/255."""
+    from PIL import Image, ImageDraw
+
+    rng = np.random.default_rng(11)
+    picture = Image.new("RGB", (800, 800), (120, 90, 200))
+    draw = ImageDraw.Draw(picture)
+    for _ in range(40):
+        x, y = (int(v) for v in rng.integers(0, 700, 2))
+        w, h = (int(v) for v in rng.integers(60, 300, 2))
+        draw.ellipse((x, y, x + w, y + h), fill=tuple(int(v) for v in rng.integers(0, 256, 3)))
+    small = np.asarray(picture.resize((200, 200), Image.LANCZOS))
+    assert pixmig_cl.estimate_noise(small) < 0.5 / 255
