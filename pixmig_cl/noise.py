@@ -14,9 +14,10 @@ import numpy as np
 BLOCK = 5
 #: The percentile of those samples read: the flattest blocks, which hold noise only.
 PERCENTILE = 2.0
-#: A channel with fewer usable blocks reads 0: too few to tell noise from detail
-#: (with 16, white noise read 16 % high; with 36, 32x32 px, 4 %).
-MIN_BLOCKS = 36
+#: A channel with fewer usable blocks reads 0: too few to tell noise from detail.
+#: With 16, white noise read 16 % high; with 36 (32x32 px), thumbnails read their
+#: texture (a 37x48 photo of coins 10/255); 100 is about 52x52 px.
+MIN_BLOCKS = 100
 #: A picture of at most this many colours, sparse in their range, is drawn (pixel
 #: art, a dithered or posterised picture, a chart): its detail is not noise, and
 #: it reads 0.
@@ -41,25 +42,26 @@ MAX_PIXELS = 1 << 20
 
 def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     """Standard deviation of white noise in `colour`, float (rows, cols,
-    channels) in 0-1 units: the median over the colour channels (alpha, the
-    last channel where `alpha`, is not read).
+    channels) in 0-1 units: the median over the colour channels read (alpha,
+    the last channel where `alpha`, is not read).
 
     Per channel, the 3x3 second difference r = (1 -2 1; -2 4 -2; 1 -2 1) / 6
     (variance sigma^2 for white noise, 0 on any linear ramp; float32) is averaged as r^2
     over 5x5 blocks; the 2nd percentile of those means is the flattest part of
     the picture, where only noise is left, and its root times CORRECTION is the
     estimate.  Left out: constant rows and columns at the borders (letterboxes,
-    padding: no information, not no noise), blocks touching a clipped pixel (at
-    or beyond 0 or 1, or the picture's own extremes beyond them, where the noise
-    is clipped too) and, with alpha, one not fully opaque.  Constant blocks
+    padding: no information, not no noise), in each channel the blocks touching
+    a pixel clipped in it (at or beyond 0 or 1, or the picture's own extremes
+    beyond them, where the noise is clipped too) and, with alpha, those
+    touching a pixel not fully opaque.  Constant blocks
     inside the picture are read where one colour covers more than PLAIN_GROUND
     of it (text and drawings on a plain ground read 0); otherwise they are
     patches in a photo (a caption box) and are left out with the blocks
     beside them, if half the blocks are left.  A picture of at most
     MAX_DRAWN_COLOURS colours that leave most levels of their range unused
     reads 0 (pixel art, dithering: detail, not noise).
-    Fewer than MIN_BLOCKS blocks left read 0, as does a level under one
-    16-bit step.
+    A channel with fewer than MIN_BLOCKS blocks left is not read (none read:
+    0), and a level under one 16-bit step is 0.
     """
     colour = _without_constant_borders(np.asarray(colour, np.float32))
     if colour.size == 0 or _drawn(colour, channels=colour.shape[2] - alpha):
@@ -77,40 +79,41 @@ def noise_sigma(colour: np.ndarray, alpha: bool = False) -> float:
     planes = np.ascontiguousarray(np.moveaxis(colour[band, :width], -1, 0))
     colour_channels = channels - 1 if alpha else channels
     # Clipped: at the nominal 0 or 1, or at the picture's own minimum or maximum
-    # (over its colour channels) where a float picture passes them: its noise
-    # is clipped there too.
-    unusable = planes[-1] < 1 if alpha else np.zeros(planes.shape[1:], bool)
-    read = planes[:colour_channels, ~unusable] if alpha else planes[:colour_channels]
+    # (over its opaque colour) where a float picture passes them: the noise is
+    # clipped there too, in that channel (a saturated red leaves green readable).
+    transparent = planes[-1] < 1 if alpha else np.zeros(planes.shape[1:], bool)
+    read = planes[:colour_channels, ~transparent] if alpha else planes[:colour_channels]
     if read.size == 0:  # the opaque pixels read: none
         return 0.0
     low, high = min(0.0, float(read.min())), max(1.0, float(read.max()))
-    for c in range(colour_channels):
-        unusable |= (planes[c] <= low) | (planes[c] >= high)
-    bad = np.zeros((len(starts), block_cols), bool)
-    if unusable.any():
-        # A block is unusable if any pixel of its (BLOCK + 2)^2 window is: the
-        # 3x3 ORs of its second differences, taken along rows, then columns.
-        rows_or = unusable[:, :-2] | unusable[:, 1:-1] | unusable[:, 2:]
+
+    def blocks_touching(pixels):
+        # A block touches a pixel of its (BLOCK + 2)^2 window: the 3x3 ORs of
+        # its second differences, taken along rows, then columns.
+        if not pixels.any():
+            return np.zeros((len(starts), block_cols), bool)
+        rows_or = pixels[:, :-2] | pixels[:, 1:-1] | pixels[:, 2:]
         near = rows_or[..., :-2] | rows_or[..., 1:-1] | rows_or[..., 2:]
-        bad = near.reshape(len(starts), BLOCK, block_cols, BLOCK).any(axis=(1, 3))
+        return near.reshape(len(starts), BLOCK, block_cols, BLOCK).any(axis=(1, 3))
+
+    bad = np.stack([blocks_touching(transparent | (planes[c] <= low) | (planes[c] >= high))
+                    for c in range(colour_channels)])
     # Separable: (1 -2 1) along the rows of (1 -2 1) down the columns, every channel.
     v = planes[:colour_channels]
     down = v[:, :, :-2] - 2 * v[:, :, 1:-1] + v[:, :, 2:]
     r = (down[..., :-2] - 2 * down[..., 1:-1] + down[..., 2:]) / np.float32(6)
     shape = (colour_channels, len(starts), BLOCK, block_cols, BLOCK)
     means = (r * r).reshape(shape).mean(axis=(2, 4))
-    constant = (means < NO_DIFFERENCE ** 2).all(axis=0) & ~bad
+    constant = (means < NO_DIFFERENCE ** 2).all(axis=0) & ~bad.all(axis=0)
     if constant.any() and not _plain_ground(colour, colour_channels):
         near_patch = _dilated(constant)
         if (~bad & ~near_patch).sum() * 2 >= (~bad).sum():
             bad = bad | near_patch
     sigmas = []
     for c in range(colour_channels):
-        usable = means[c][~bad]
-        if usable.size < MIN_BLOCKS:
-            sigmas.append(0.0)
-            continue
-        sigmas.append(float(np.sqrt(np.percentile(usable, PERCENTILE))) * CORRECTION)
+        usable = means[c][~bad[c]]
+        if usable.size >= MIN_BLOCKS:  # a channel clipped nearly everywhere is not read
+            sigmas.append(float(np.sqrt(np.percentile(usable, PERCENTILE))) * CORRECTION)
     sigma = float(np.median(sigmas)) if sigmas else 0.0
     return sigma if sigma >= NOISE_QUANTUM else 0.0
 
@@ -191,8 +194,8 @@ def estimate_noise(image) -> float:
     -------
     sigma : float
         In 0-1 units (times 255 for 8-bit levels); 0 for a noiseless picture,
-        and for one too small (fewer than 36 usable 5x5 blocks, 32x32 px) to
-        tell noise from detail.
+        and for one too small (fewer than 100 usable 5x5 blocks, about 52x52
+        px) to tell noise from detail.
 
     Notes
     -----
@@ -213,10 +216,10 @@ def estimate_noise(image) -> float:
     >>> round(estimate_noise(grain) * 255)
     3
     """
-    from .upsample import _as_float_image, fewer_channels, has_alpha, premultiply
+    from .upsample import _as_float_image, fewer_channels, has_alpha, multiply_alpha
 
     # The colour migrate reads: its channels, premultiplied where there is alpha.
     colour, _ = fewer_channels(_as_float_image(image)[0])
     if has_alpha(colour.shape[2]):
-        premultiply(colour)
+        multiply_alpha(colour)
     return noise_sigma(colour, has_alpha(colour.shape[2]))

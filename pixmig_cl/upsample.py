@@ -454,11 +454,16 @@ def premultiply(colour: np.ndarray) -> np.ndarray:
     small alpha would divide out to a glaring fringe.
     """
     bounds = channel_range(colour)
+    multiply_alpha(colour)
+    return bounds
+
+
+def multiply_alpha(colour: np.ndarray) -> None:
+    """Colour channels times alpha, in place (`premultiply` without the range)."""
     # Negative alpha (a float input's) is taken as 0: it must weigh nothing, in
     # the colour and in the alpha the colour is divided by.
     np.maximum(colour[..., -1:], 0, out=colour[..., -1:])
     colour[..., :-1] *= colour[..., -1:]
-    return bounds
 
 
 def channel_range(colour: np.ndarray) -> np.ndarray:

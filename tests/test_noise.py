@@ -31,7 +31,7 @@ def grain(rng, shape, sigma, level=0.5):
 
 @pytest.mark.parametrize("channels,alpha", [(1, False), (3, False), (2, True), (4, True)])
 def test_noise_sigma_matches_the_plain_reference(rng, channels, alpha):
-    colour = grain(rng, (43, 57, channels), 0.02)
+    colour = grain(rng, (63, 67, channels), 0.02)
     colour[5:20, 10:30] += np.linspace(0, 0.3, 20)[None, :, None]  # shading, detail
     colour[30:, :12] = 1.0                                          # clipped: left out
     if alpha:
@@ -53,9 +53,9 @@ def test_ramps_constants_and_tiny_images_read_no_noise(rng):
     ramp = (0.1 + 0.004 * r + 0.003 * c)[..., None]
     assert noise.noise_sigma(ramp) == pytest.approx(0.0, abs=1e-7)   # linear: no 2nd difference
     assert noise.noise_sigma(np.full((80, 90, 3), 0.4, np.float32)) == 0.0
-    tiny = grain(rng, (31, 40, 1), 0.05)                              # 35 blocks < MIN_BLOCKS
+    tiny = grain(rng, (51, 52, 1), 0.05)                              # 99 blocks < MIN_BLOCKS
     assert noise.noise_sigma(tiny) == 0.0
-    assert noise.noise_sigma(grain(rng, (32, 40, 1), 0.05)) > 0.04     # 42 blocks
+    assert noise.noise_sigma(grain(rng, (52, 52, 1), 0.05)) > 0.04     # 100 blocks
     assert noise.noise_sigma(grain(rng, (2, 500, 1), 0.05)) == 0.0
 
 
@@ -234,7 +234,7 @@ def test_cli_noise_option(tmp_path, capsys):
 
     rng = np.random.default_rng(3)
     source = tmp_path / "grain.png"
-    write_image(source, np.round(np.clip(0.5 + rng.normal(0, 4 / 255, (40, 40)), 0, 1)
+    write_image(source, np.round(np.clip(0.5 + rng.normal(0, 4 / 255, (60, 60)), 0, 1)
                                  * 255).astype(np.uint8))
     out = tmp_path / "out.png"
     assert cli.main(["upsample", str(source), str(out), "--scale", "2"]) == 0
@@ -256,7 +256,7 @@ def test_cli_noise_option(tmp_path, capsys):
 
 # ------------------------------------------------------------ focused guards
 
-def noisy_field(size=32, scale=8, sigma=5 / 255, seed=11):
+def noisy_field(size=64, scale=8, sigma=5 / 255, seed=11):
     """A smooth field (truth, at output size) and its block means plus white noise."""
     rng = np.random.default_rng(seed)
     y, x = np.mgrid[0:size * scale, 0:size * scale] / scale
@@ -409,3 +409,14 @@ def test_a_flat_colour_illustration_reads_next_to_nothing():
         draw.ellipse((x, y, x + w, y + h), fill=tuple(int(v) for v in rng.integers(0, 256, 3)))
     small = np.asarray(picture.resize((200, 200), Image.LANCZOS))
     assert pixmig_cl.estimate_noise(small) < 0.5 / 255
+
+
+def test_a_channel_clipped_alone_leaves_the_others_readable(rng):
+    """A saturated colour (red at 1, blue at 0) with grain: green is read, blocks are
+    left out only in the channels they clip in (it had read 0)."""
+    image = grain(rng, (128, 128, 3), 4 / 255)
+    image[..., 0] = np.minimum(image[..., 0] + 0.6, 1.0)    # red clips in places
+    image[..., 2] = np.maximum(image[..., 2] - 0.6, 0.0)    # blue clips in places
+    image[::7, :, 0], image[:, ::7, 2] = 1.0, 0.0           # in every block
+    assert noise.noise_sigma(image) == pytest.approx(4 / 255, rel=0.15)
+    assert noise.noise_sigma(image) == pytest.approx(ref.noise_sigma(image), rel=1e-5)

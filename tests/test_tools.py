@@ -15,8 +15,8 @@ import bench  # noqa: E402
 
 @pytest.mark.parametrize("scale", [2, 16])  # 16x: the anchor at 6, the steps cut in two
 def test_bench_stage_pipeline_equals_upsample(rng, scale):
-    # Grain on a ramp, large enough to be read (36 blocks): noise="auto" takes part.
-    ramp = np.linspace(60, 190, 34)[None, :, None] + rng.normal(0, 5, (36, 34, 3))
+    # Grain on a ramp, large enough to be read (100 blocks): noise="auto" takes part.
+    ramp = np.linspace(60, 190, 52)[None, :, None] + rng.normal(0, 5, (52, 52, 3))
     image = np.clip(np.round(ramp), 0, 255).astype(np.uint8)
     assert pixmig_cl.estimate_noise(image) > 3 / 255
     table, identical = bench.stage_times(pixmig_cl, image, scale, None, 2)

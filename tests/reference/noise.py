@@ -1,7 +1,8 @@
 """Plain float64 reference of pixmig_cl.noise.noise_sigma, rule by rule:
 constant border rows and columns dropped; a drawn picture (few colours, sparse
 in their range) reads 0; every 5x5 block visited one by one (rows of blocks
-from the top, every `stride`-th); clipped and non-opaque blocks left out;
+from the top, every `stride`-th); per channel, blocks clipped in it and
+non-opaque ones left out;
 constant blocks and the blocks beside them left out where no colour is a
 plain ground and half the blocks are left; the 2nd percentile, per channel."""
 
@@ -17,7 +18,7 @@ def _sample(colour, channels, pixels):
     return flat[::max(1, flat.shape[0] // pixels), :channels]
 
 
-def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=36,
+def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=100,
                 correction=1.7906, stride=1, quantum=1 / 65535, drawn_colours=64,
                 counted=1 << 18, plain_ground=0.25, no_difference=2.0 ** -16 / 6):
     colour = np.asarray(colour, np.float32).astype(np.float64)
@@ -59,25 +60,25 @@ def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=36,
         return 0.0
     low = min(0.0, pixels[opaque][:, :colour_channels].min())
     high = max(1.0, pixels[opaque][:, :colour_channels].max())
-    # Per block: usable, and the mean of r^2 per colour channel.
-    usable = np.zeros((len(read_rows), block_cols), bool)
+    # Per block and colour channel: usable (no pixel clipped in that channel, none
+    # transparent), and the mean of r^2.
+    usable = np.zeros((colour_channels, len(read_rows), block_cols), bool)
     means = np.zeros((colour_channels, len(read_rows), block_cols))
     for n, block_row in enumerate(read_rows):
         for block_col in range(block_cols):
             r0, c0 = block_row * block, block_col * block
             window = colour[r0:r0 + block + 2, c0:c0 + block + 2]
-            usable[n, block_col] = not (
-                (alpha and (window[..., -1] < 1).any())
-                or ((window[..., :colour_channels] <= low)
-                    | (window[..., :colour_channels] >= high)).any())
             for c in range(colour_channels):
+                usable[c, n, block_col] = not (
+                    (alpha and (window[..., -1] < 1).any())
+                    or ((window[..., c] <= low) | (window[..., c] >= high)).any())
                 total = 0.0
                 for i in range(block):
                     for j in range(block):
                         r = np.sum(window[i:i + 3, j:j + 3, c] * SECOND_DIFFERENCE)
                         total += r * r
                 means[c, n, block_col] = total / block ** 2
-    constant = (means < no_difference ** 2).all(axis=0) & usable
+    constant = (means < no_difference ** 2).all(axis=0) & usable.any(axis=0)
     counts = Counter(map(tuple, _sample(colour, colour_channels, counted)))
     ground = max(counts.values()) > plain_ground * sum(counts.values())
     if constant.any() and not ground:
@@ -89,10 +90,8 @@ def noise_sigma(colour, alpha=False, block=5, percentile=2.0, min_blocks=36,
             usable &= ~beside
     sigmas = []
     for c in range(colour_channels):
-        values = means[c][usable]
-        if len(values) < min_blocks:
-            sigmas.append(0.0)
-        else:
+        values = means[c][usable[c]]
+        if len(values) >= min_blocks:   # too few: the channel is not read
             sigmas.append(np.sqrt(np.percentile(values, percentile)) * correction)
     sigma = float(np.median(sigmas)) if sigmas else 0.0
     return sigma if sigma >= quantum else 0.0
