@@ -14,6 +14,9 @@ figure is exactly what the command shown in the README writes:
   downsampled 4x to 64x64, then ``pixmig upsample --scale 8`` with
   ``--method bicubic``, ``--method roundup`` and ``--method roundup --enrich
   gravel,grass,brick --strength 0.25``, on one contact sheet;
+* ``grain``: ``grain-coffee.jpg`` -- ``coffee()`` downsampled 2x with luma
+  noise of 6 levels (seed 6), then ``pixmig upsample --scale 4`` with
+  ``--method bicubic``, ``--noise 0`` and the default, a crop of each;
 * ``warp``: ``warp-before-after.png`` -- the one ``pixmig demo`` writes
   (``chelsea``, ``warp(seed=7)``, default watercolor);
 * ``thesis``: ``thesis-vs-default-NAME.jpg`` -- the photo downsampled 4x, then
@@ -62,6 +65,9 @@ ENRICH_CROP = np.s_[20:276, 130:386]  # astronaut's face; 256x256 -> 64x64
 SEGMENT_SIZE = 30     # the segments figure's superpixel diameter
 SEGMENTS_CROP = np.s_[40:240, 90:390]  # chelsea's face, 300x200
 MAX_BYTES = 300_000
+GRAIN_DOWNSAMPLE, GRAIN_SCALE = 2, 4      # the grain figure: coffee 200x300, at 4x
+GRAIN_SIGMA, GRAIN_SEED = 6.0, 6         # luma grain of 6 levels, the same on R, G, B
+GRAIN_CROP = (slice(85, 145), slice(95, 165))  # the cup's rim and the dark coffee
 LEARNED_SCALE = 8     # the learned figure follows tools/quality.py's photo protocol
 LEARNED_CROP = 160
 
@@ -116,6 +122,31 @@ def make_enrich(out_dir: Path, work: Path, device) -> list[Path]:
         pictures.append(read_image(result))
         labels.append(label)
     target = out_dir / "enrich-sheet.jpg"
+    write_image(target, contact_sheet(pictures, labels, len(pictures)))
+    return [target]
+
+
+def make_grain(out_dir: Path, work: Path, device) -> list[Path]:
+    """A grainy photo at 4x: bicubic, migrate trusting every pixel (`--noise 0`,
+    the behaviour before the noise reading) and migrate's default (`auto`)."""
+    from skimage import data
+
+    photo = data.coffee()
+    small = small_photo(photo, GRAIN_DOWNSAMPLE).astype(np.float64)
+    grain = np.random.default_rng(GRAIN_SEED).normal(0, GRAIN_SIGMA, small.shape[:2])
+    source = work / "coffee-grain.png"
+    write_image(source, np.clip(np.round(small + grain[..., None]), 0, 255).astype(np.uint8))
+    variants = [("bicubic", ["--method", "bicubic"], f"bicubic {GRAIN_SCALE}x"),
+                ("exact", ["--noise", "0"], f"migrate {GRAIN_SCALE}x, --noise 0"),
+                ("auto", [], f"migrate {GRAIN_SCALE}x (noise auto)")]
+    pictures, labels = [], []
+    rows, cols = (slice(r.start * GRAIN_SCALE, r.stop * GRAIN_SCALE) for r in GRAIN_CROP)
+    for stem, options, label in variants:
+        result = work / f"grain-{stem}.png"
+        pixmig("upsample", source, result, "--scale", GRAIN_SCALE, "-q", *options, *device)
+        pictures.append(read_image(result)[rows, cols])
+        labels.append(label)
+    target = out_dir / "grain-coffee.jpg"
     write_image(target, contact_sheet(pictures, labels, len(pictures)))
     return [target]
 
@@ -182,7 +213,8 @@ def make_thesis(out_dir: Path, work: Path, device) -> list[Path]:
                            ("--methods", "bicubic,thesis,migrate"))
 
 
-FIGURES = {"compare": make_compare, "enrich": make_enrich, "warp": make_warp,
+FIGURES = {"compare": make_compare, "enrich": make_enrich, "grain": make_grain,
+           "warp": make_warp,
            "thesis": make_thesis, "segments": make_segments, "learned": make_learned}
 DEFAULT_FIGURES = [name for name in FIGURES if name != "learned"]   # pixmig alone
 
