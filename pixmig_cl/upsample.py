@@ -9,8 +9,8 @@ from typing import NamedTuple
 import numpy as np
 
 from . import stages
-from .checks import (FLOAT_PARAMETER_LIMIT, ParameterError, check_bool, check_callback,
-                     check_float, check_int, unknown_names, warn_caller)
+from .checks import (FLOAT_PARAMETER_LIMIT, ParameterError, _finite, _is_number, check_bool,
+                     check_callback, check_float, check_int, unknown_names, warn_caller)
 from .runtime import check_device_spec, get_runtime
 
 METHODS = ("migrate", "roundup", "geodesic", "bicubic", "bilinear", "nearest")
@@ -157,15 +157,10 @@ def check_noise(value):
             value = float(value)
         except ValueError:
             value = None
-    if not _is_plain_number(value) or not 0 <= value <= 1:
+    if not (_is_number(value) and _finite(value)) or not 0 <= value <= 1:
         raise ParameterError(f"noise must be 'auto' or a standard deviation in 0-1 units "
                              f"(2 levels of 255 = 0.008), got {shown!r}")
     return abs(float(value))  # -0.0 is 0
-
-
-def _is_plain_number(value) -> bool:
-    return (isinstance(value, (int, float, np.integer, np.floating))
-            and not isinstance(value, (bool, np.bool_)) and bool(np.isfinite(value)))
 
 
 def noise_used(settings: MigrateParams) -> bool:
