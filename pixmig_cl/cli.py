@@ -474,7 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
                               "side at the strongest edges)")
     compare.add_argument("--methods", metavar="LIST",
                          help=f"comma-separated subset of {','.join(METHODS)}, or "
-                              f"thesis (migrate with --preset thesis)")
+                              f"thesis (migrate with --preset thesis) or exact (migrate "
+                              f"with --noise 0)")
     compare.add_argument("--columns", type=_integer,
                          help="panels per row (default: one row up to 4, else two rows)")
     _add_device(compare)

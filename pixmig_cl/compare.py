@@ -17,7 +17,8 @@ from .checks import check_bool, check_int, keyword_checked
 #: The classic filters, shown first so the eye has a reference.
 CLASSIC = ("nearest", "bilinear", "bicubic")
 #: Panels that are a method with other settings: name -> (method, label, keywords).
-VARIANTS = {"thesis": ("migrate", "migrate (thesis)", {"preset": "thesis"})}
+VARIANTS = {"thesis": ("migrate", "migrate (thesis)", {"preset": "thesis"}),
+            "exact": ("migrate", "migrate (noise 0)", {"noise": 0.0})}
 #: Panel side aimed at, in output pixels: the crop is about PANEL_PX / scale input pixels.
 PANEL_PX = 320
 #: Input pixels of context upsampled around the crop and then cut away, so that
@@ -38,7 +39,8 @@ def default_methods() -> tuple[str, ...]:
 
 def panel_names() -> tuple[str, ...]:
     """What a sheet can show: `pixmig_cl.METHODS`, then `VARIANTS` (``thesis``:
-    migrate with ``preset="thesis"``)."""
+    migrate with ``preset="thesis"``; ``exact``: migrate with ``noise=0``,
+    every input pixel trusted)."""
     from .upsample import METHODS
 
     return tuple(METHODS) + tuple(VARIANTS)

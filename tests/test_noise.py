@@ -420,3 +420,25 @@ def test_a_channel_clipped_alone_leaves_the_others_readable(rng):
     image[::7, :, 0], image[:, ::7, 2] = 1.0, 0.0           # in every block
     assert noise.noise_sigma(image) == pytest.approx(4 / 255, rel=0.15)
     assert noise.noise_sigma(image) == pytest.approx(ref.noise_sigma(image), rel=1e-5)
+
+
+def test_a_compare_sheet_shows_migrate_trusting_every_pixel_beside_the_default():
+    """``exact`` is migrate with noise=0, labelled so; ``migrate`` reads the grain."""
+    from pixmig_cl import compare
+
+    _, noisy = noisy_field(size=64, sigma=6 / 255)
+    image = np.round(noisy * 255).astype(np.uint8)
+    assert compare.parse_methods("bicubic,exact,migrate") == ("bicubic", "exact", "migrate")
+    layout = compare.sheet_layout(image, 4, methods=["exact", "migrate"])
+    assert list(layout.labels) == ["migrate (noise 0) 4x", "migrate 4x"]
+    crop = layout.crop
+    exact = compare.upsample_crop(image, 4, crop, "exact",
+                                  noise=pixmig_cl.estimate_noise(image))
+    row, col, height, width = crop
+    top, left = max(row - 16, 0), max(col - 16, 0)
+    context = image[top:row + height + 16, left:col + width + 16]
+    want = pixmig_cl.upsample(context, 4, noise=0)[(row - top) * 4:(row - top + height) * 4,
+                                                  (col - left) * 4:(col - left + width) * 4]
+    np.testing.assert_array_equal(exact, want)
+    read = compare.upsample_crop(image, 4, crop, "migrate", noise=pixmig_cl.estimate_noise(image))
+    assert not np.array_equal(exact, read)
