@@ -811,8 +811,10 @@ def residual_target(rt: Runtime, source, render, rows: int, cols: int, channels:
                     sub: int, shrink: float = 0.0):
     """source - (mean of each node's sub x sub block of `render`), soft-thresholded by
     `shrink` in the colour channels (not alpha); kernels/backproject.cl."""
+    from .upsample import has_alpha
+
     target = empty(rt, rows * cols * channels * 4)
-    shrunk = channels - 1 if channels in (2, 4) else channels
+    shrunk = channels - has_alpha(channels)
     rt.kernel("backproject.cl", "residual_target", _channel_options(channels))(
         rt.queue, *launch(rt, cols, rows), source, render, target, np.int32(rows),
         np.int32(cols), np.int32(sub), np.float32(shrink), np.int32(shrunk))
