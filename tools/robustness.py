@@ -73,13 +73,6 @@ def load_photo(name: str, max_side: int | None = None) -> np.ndarray:
     return image[top:top + keep_r, left:left + keep_c]
 
 
-def block_mean(image, k: int) -> np.ndarray:
-    """k x k block mean, float64 (sides cropped to multiples of k)."""
-    image = np.asarray(image, np.float64)
-    r, c = image.shape[0] // k, image.shape[1] // k
-    return image[:r * k, :c * k].reshape(r, k, c, k, -1).mean(axis=(1, 3))
-
-
 def to_u8(levels) -> np.ndarray:
     """Float 0-255 levels -> uint8, rounded and clipped."""
     return np.clip(np.round(levels), 0, 255).astype(np.uint8)
@@ -205,7 +198,7 @@ def upsample(image, scale, config, device=None) -> np.ndarray:
 def jpeg_section(photos, qualities, scales, rows, device, markdown, max_side):
     inputs = {}
     for name in photos:
-        clean = to_u8(block_mean(load_photo(name, max_side), DOWNSAMPLE))
+        clean = to_u8(sc.area_downsample(load_photo(name, max_side), DOWNSAMPLE))
         for q in qualities:
             inputs[name, q] = jpeg_roundtrip(clean, q)
     sc.print_title(f"JPEG inputs: block mean {DOWNSAMPLE} of the photo, Pillow JPEG (4:2:0), "
@@ -245,7 +238,7 @@ def pair_cells(pairs) -> list[str]:
 def grain_section(photos, sigmas, scales, rows, device, markdown, max_side):
     cases = []        # (name, sigma, clean uint8, noisy uint8)
     for p, name in enumerate(photos):
-        levels = block_mean(load_photo(name, max_side), DOWNSAMPLE)
+        levels = sc.area_downsample(load_photo(name, max_side), DOWNSAMPLE)
         clean = to_u8(levels)
         for sigma in sigmas:
             cases.append((name, sigma, clean,
