@@ -330,3 +330,80 @@ def test_robustness_metrics_read_seams_and_out_of_band_grain_and_quick_runs():
     for title in ("JPEG inputs", "JPEG seams at 4x: B_px", "grain inputs", "grain at 4x: oob"):
         assert title in done.stdout, done.stdout
     assert "migrate, noise=4/255" in done.stdout and "estimate_noise x255" in done.stdout
+
+
+def test_corner_cut_reads_zero_for_a_sharp_corner_and_0_41_r_for_a_rounded_one():
+    # A corner rounded with radius r has its boundary r (sqrt 2 - 1) inside the
+    # vertex along the bisector; the true square's anti-aliasing alone reads little.
+    import _scenes as sc
+    import quality
+
+    scene = sc.square_scene(32, 8)
+    sharp = quality.corner_cuts(scene.truth, scene)
+    assert np.all(np.abs(sharp) < 0.7), sharp
+    geometry, radius = scene.geometry, 12.0
+
+    def rounded(y, x):
+        signed, _ = sc.square_distances(y, x, geometry)
+        inner = np.clip(signed + radius, 0, None)          # beyond the inset square's sides
+        outside = np.hypot(*np.sort(inner, axis=0)[-2:]) > radius
+        return np.where(outside, sc.BACKGROUND, sc.FOREGROUND)
+
+    cuts = quality.corner_cuts(sc.render(rounded, scene.size), scene)
+    assert np.allclose(cuts, radius * (np.sqrt(2) - 1), atol=0.35), cuts
+    flat = np.full_like(scene.truth, sc.BACKGROUND)         # no square: never crossed
+    assert np.all(np.isnan(quality.corner_cuts(flat, scene)))
+
+
+def test_contour_distance_of_two_concentric_circles_is_their_gap():
+    import _scenes as sc
+    import quality
+
+    size, centre = 160, (80.3, 79.6)
+
+    def disk(radius):
+        return sc.render(lambda y, x: np.where(np.hypot(y - centre[0], x - centre[1]) < radius,
+                                               0.2, 0.8), size)
+
+    distances = quality.contour_distances(disk(50), disk(51.5), 0.5)
+    assert abs(np.sqrt(np.mean(distances ** 2)) - 1.5) < 0.1
+    assert np.all(np.abs(distances - 1.5) < 0.25)
+    assert np.all(quality.contour_distances(disk(50), disk(50), 0.5) < 1e-9)
+    # A picture with no contour at all is infinitely far from the truth's.
+    assert np.isinf(quality.contour_distances(np.full((size, size), 0.8), disk(50), 0.5)).all()
+
+
+def test_text_scene_is_ink_on_paper_and_its_own_truth_reads_exact(monkeypatch):
+    import quality
+    from PIL import ImageFont
+
+    scene = quality.text_scene(4)
+    if scene is None:
+        pytest.skip("Pillow cannot scale its built-in font here")
+    truth = scene.truth
+    assert truth.shape[0] % 4 == 0 and truth.shape[1] % 4 == 0
+    assert truth.min() < quality.TEXT_INK + 0.05 and truth.max() == pytest.approx(
+        quality.TEXT_PAPER, abs=1e-6)
+    assert 0.05 < np.mean(truth < 0.5) < 0.4                 # ink covers part of it
+    exact = quality.text_metrics(truth, scene)
+    assert exact["contour_rms"] == 0 and exact["psnr"] == np.inf
+    blurred = quality.text_metrics(np.kron(scene.input, np.ones((4, 4), np.float32)), scene)
+    assert 0.5 < blurred["contour_rms"] < 4 and 10 < blurred["psnr"] < 30
+    # Pillow < 10.1 takes no size: the scene is left out, not drawn in a bitmap font.
+    def old_load_default():
+        raise AssertionError("not reached")
+    monkeypatch.setattr(ImageFont, "load_default", lambda: old_load_default())
+    assert quality.text_scene(4) is None
+
+
+def test_quality_prints_the_corner_and_text_figures(capsys):
+    import quality
+
+    quality.main(["--quick", "--scales", "4", "--scenes", "square", "text", "--no-photos",
+                  "--methods", "bicubic", "migrate"])
+    out = capsys.readouterr().out
+    assert "corner cut px (4 corners)" in out
+    shapes = out.split("extra shape figures at U=4")[1]
+    for row in ("corner cut, mean of 4 corners", "50 % contour distance RMS", "PSNR dB"):
+        line = next(line for line in shapes.splitlines() if row in line)
+        assert line.count("*") >= 1, line                    # bicubic is its own reference

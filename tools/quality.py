@@ -41,6 +41,10 @@ SMOOTH_SIGMA = 1.5                        # blur before the smooth field's gradi
 LINE_LOW, LINE_HIGH = 0.2, 0.8            # bright line on a dark ground (issue 6)
 # Noisy scenes (not from issue 6): (kind, noise sigma in 0-255 levels, seed of default_rng)
 NOISY_SCENES = (("noisy_smooth", 2, 6002), ("noisy_smooth", 5, 6005), ("noisy_disk", 5, 7005))
+# Text (not an issue-6 goal; its "Why" says the thesis's method warps text):
+# two lines in Pillow's built-in Aileron, dark on light, font size in input px.
+TEXT_LINES = ("Hamburgefonstiv", "quick brown fox 0123")
+TEXT_SIZE, TEXT_INK, TEXT_PAPER = 10, 30 / 255, 230 / 255
 
 
 # ------------------------------------------------ scenes and metrics of issue 6
@@ -132,7 +136,97 @@ def square_extra(image, scene, corner_keep: float = 0.75) -> dict:
         fit = np.polyval(np.polyfit(t, d, 1), t)
         crooked.append(float(np.sqrt(np.mean((d - fit) ** 2))))
     disp = float(np.sqrt(np.mean(d_p[keep] ** 2))) if keep.any() else nan
-    return dict(crooked=crooked, disp_rms=disp)
+    return dict(crooked=crooked, disp_rms=disp, corner_cut=corner_cuts(image, scene))
+
+
+def corner_cuts(image, scene) -> list:
+    """Per corner of the square, how far inside its true vertex the 50 % level
+    is first crossed along the inward bisector (sampled bilinearly every 0.05
+    px from 3 U outside), in output px: 0 for a sharp corner, r (sqrt 2 - 1)
+    for one rounded with radius r; nan if never crossed."""
+    from scipy.ndimage import map_coordinates
+
+    geometry, scale = scene.geometry, scene.scale
+    cy, cx = geometry["centre"]
+    normals, _ = sc._square_frame(geometry["angle"])
+    level = (sc.FOREGROUND + sc.BACKGROUND) / 2
+    steps = np.arange(-3 * scale, 6 * scale, 0.05)
+    cuts = []
+    for k in range(4):
+        outward = normals[k] + normals[(k + 1) % 4]          # vertex = centre + half * this
+        inward = -outward / np.linalg.norm(outward)
+        ys = cy + geometry["half_side"] * outward[0] + steps * inward[0]
+        xs = cx + geometry["half_side"] * outward[1] + steps * inward[1]
+        # pixel centres sit at +0.5 (sc.pixel_centres)
+        profile = map_coordinates(np.asarray(image, np.float64), [ys - 0.5, xs - 0.5],
+                                  order=1, mode="nearest")
+        inside = (profile - level) * np.sign(sc.FOREGROUND - sc.BACKGROUND) > 0
+        first = int(np.argmax(inside))
+        if not inside[first] or first == 0:
+            cuts.append(float("nan"))
+            continue
+        a, b = profile[first - 1], profile[first]
+        cuts.append(float(steps[first - 1] + (level - a) / (b - a) * 0.05))
+    return cuts
+
+
+# ------------------------------------------- text (not an issue-6 goal)
+
+def text_scene(scale: int, size: int = TEXT_SIZE) -> sc.Scene | None:
+    """TEXT_LINES set in Pillow's built-in Aileron at `size` input px, rendered
+    at U with 4x4 supersampling (2x2 from 16x), as a Scene of kind "text"
+    (rectangular: `size` is its width); None where Pillow cannot scale its
+    built-in font (no FreeType, or Pillow < 10.1)."""
+    from PIL import Image, ImageDraw, ImageFont
+
+    supersample = 4 if scale < 16 else 2
+    fine = scale * supersample
+    try:
+        font = ImageFont.load_default(size=size * fine)
+    except TypeError:                       # Pillow < 10.1: no size
+        return None
+    if not isinstance(font, ImageFont.FreeTypeFont):
+        return None
+    width = max(font.getbbox(line)[2] for line in TEXT_LINES) // fine + 2 * size
+    rows, cols = (2 * len(TEXT_LINES) + 1) * size, width
+    canvas = Image.new("F", (cols * fine, rows * fine), TEXT_PAPER)
+    draw = ImageDraw.Draw(canvas)
+    for k, line in enumerate(TEXT_LINES):
+        draw.text((size * fine, (size // 2 + 2 * k * size) * fine), line, fill=TEXT_INK,
+                  font=font)
+    truth = sc.area_downsample(np.asarray(canvas, np.float64), supersample)
+    return sc.Scene(f"text {size} px", "text", scale, cols * scale, truth.astype(np.float32),
+                    dict(size=size))
+
+
+def contour_distances(image, truth, level: float, step: float = 0.1) -> np.ndarray:
+    """Distances, in px, from every point of `image`'s `level` contour to the
+    truth's and from every point of the truth's to `image`'s (both polylines
+    resampled every `step` px): a missing stroke counts as much as a spurious one."""
+    from scipy.spatial import cKDTree
+    from skimage import measure
+
+    def points(picture):
+        lines = measure.find_contours(np.asarray(picture, np.float64), level)
+        dense = []
+        for line in lines:
+            for a, b in zip(line[:-1], line[1:]):
+                n = max(1, int(np.ceil(np.hypot(*(b - a)) / step)))
+                dense.append(a + (b - a) * (np.arange(n)[:, None] / n))
+            dense.append(line[-1:])
+        return np.concatenate(dense) if dense else np.zeros((0, 2))
+
+    ours, theirs = points(image), points(truth)
+    if not len(ours) or not len(theirs):
+        return np.array([np.inf])
+    return np.concatenate([cKDTree(theirs).query(ours)[0], cKDTree(ours).query(theirs)[0]])
+
+
+def text_metrics(image, scene) -> dict:
+    distances = contour_distances(image, scene.truth, (TEXT_INK + TEXT_PAPER) / 2)
+    rms = float(np.sqrt(np.mean(distances ** 2)))
+    return dict(contour_rms=rms, contour_p95=float(np.percentile(distances, 95)),
+                contour_rms_input=rms / scene.scale, psnr=sc.psnr(image, scene.truth))
 
 
 def blurred_gradient_ratio(result, truth, percentile: float = 99.9,
@@ -229,6 +323,20 @@ def _goal_rows(scale):
     )]
 
 
+# Corners and text, which issue 6's "Why" names among the thesis's weaknesses but
+# its goals do not measure: "* " here means no worse than bicubic.
+def _shape_rows(scale):
+    def no_worse(key, sign):
+        return lambda v, f: sign * (v - f.get(("bicubic", key), np.nan)) <= 1e-9
+    return [
+        ("square corner", "square 20 deg: corner cut, mean of 4 corners, px", "<= bicubic",
+         no_worse("square corner", 1)),
+        ("text contour", f"text {TEXT_SIZE} px: 50 % contour distance RMS, px",
+         "<= bicubic", no_worse("text contour", 1)),
+        ("text psnr", f"text {TEXT_SIZE} px: PSNR dB", ">= bicubic", no_worse("text psnr", -1)),
+    ]
+
+
 # Extra robustness goals: noisy inputs, NOT from issue 6; for methods other than bicubic.
 def _robustness_goal_rows(scale):
     if scale != 8:
@@ -323,7 +431,8 @@ SCENE_COLUMNS = {
     "disk": ["width pooled px", "width median px", "width p90 px", "r50-R px",
              "contour RMS px"],
     "square": ["width 10-90 px", "d50 px", "disp RMS px", "side RMS px (4 sides)",
-               "crooked px (4 sides)"],
+               "crooked px (4 sides)", "corner cut px (4 corners)"],
+    "text": ["contour RMS px", "contour p95 px", "contour RMS input px"],
     "line": ["contrast", "FWHM px", "offset px"],
     "bright_line": ["contrast", "contrast / truth", "FWHM px", "offset px",
                     "centreline crooked px"],
@@ -343,7 +452,13 @@ SCENE_LEGEND = {
               "excluded; d50: 50 % crossing (>0: square grew); side RMS: RMS distance of the "
               "50 % iso-contour from each true side line; disp RMS: the same over all four "
               "sides; crooked: per side, the RMS "
-              "about its best-fit line (offset and tilt removed)",
+              "about its best-fit line (offset and tilt removed); corner cut: per corner, how "
+              "far inside the true vertex the 50 % level is first crossed along the bisector "
+              "(0 = sharp; radius r rounding reads 0.41 r)",
+    "text": "dark text on a light ground (Pillow's built-in Aileron, font size in input "
+            "px, 4x4 supersampled, 2x2 from 16x); contour RMS / p95: distances between the result's 50 % "
+            "contour and the truth's, both ways (a lost stroke counts like a spurious one); "
+            "input px: the RMS over U",
     "line": "cross-line profile (0.25 px bins), 1 = line level, 0 = background; contrast: "
             "peak minus local background (truth ~1); FWHM at half contrast (true width = U); "
             "offset: FWHM centre minus true centre",
@@ -376,7 +491,11 @@ def scene_cells(kind, metrics):
         return [sc.fmt(metrics["width"], 2), sc.fmt(metrics["displacement"], 2),
                 sc.fmt(metrics["disp_rms"], 2),
                 "/".join(sc.fmt(v, 2) for v in metrics["straight_sides"]),
-                "/".join(sc.fmt(v, 2) for v in metrics["crooked"])]
+                "/".join(sc.fmt(v, 2) for v in metrics["crooked"]),
+                "/".join(sc.fmt(v, 2) for v in metrics["corner_cut"])]
+    if kind == "text":
+        return [sc.fmt(metrics["contour_rms"], 2), sc.fmt(metrics["contour_p95"], 2),
+                sc.fmt(metrics["contour_rms_input"], 3)]
     if kind == "line":
         return [sc.fmt(metrics["contrast"], 3), sc.fmt(metrics["fwhm"], 2),
                 sc.fmt(metrics["offset"], 2)]
@@ -404,6 +523,8 @@ def measure_scene(image, scene, bicubic=None):
         return {**sc.square_metrics(image, scene), **square_extra(image, scene)}
     if scene.kind == "line":
         return sc.line_metrics(image, scene)
+    if scene.kind == "text":
+        return text_metrics(image, scene)
     if scene.kind == "bright_line":
         metrics = bright_line_metrics(image, scene)
         truth = bright_line_metrics(scene.truth, scene)["contrast"]
@@ -421,7 +542,10 @@ def goal_figures(scene, metrics) -> dict:
                 "disk disp": metrics["contour_rms"]}
     if scene.kind == "square":
         return {"square disp": metrics["disp_rms"],
-                "square crooked": float(np.nanmax(metrics["crooked"]))}
+                "square crooked": float(np.nanmax(metrics["crooked"])),
+                "square corner": float(np.mean(metrics["corner_cut"]))}
+    if scene.kind == "text":
+        return {"text contour": metrics["contour_rms"], "text psnr": metrics["psnr"]}
     if scene.kind == "bright_line":
         return {"line contrast": metrics["contrast_ratio"], "line crooked": metrics["crooked"]}
     if scene.kind == "smooth":
@@ -469,9 +593,9 @@ def scene_table(scene, rows, device, markdown, figures=None, quantise=False):
                       str(int(np.sum(~np.isfinite(result)))),
                       sc.fmt(100 * sc.overshoot_fraction(result, low, high), 2)]
                      + scene_cells(scene.kind, metrics))
-    n = source.shape[0]
-    sc.print_title(f"{scene.name}: U={scene.scale}, input {n}x{n} -> {scene.size}x{scene.size}",
-                   markdown)
+    (rows_in, cols_in), (rows_out, cols_out) = source.shape[:2], scene.truth.shape[:2]
+    sc.print_title(f"{scene.name}: U={scene.scale}, input {cols_in}x{rows_in} -> "
+                   f"{cols_out}x{rows_out}", markdown)
     print(sc.format_table(headers, table, markdown))
     print(("\n" if markdown else "") + SCENE_LEGEND[scene.kind])
     for line in errors:
@@ -511,6 +635,9 @@ def goal_table(scale, labels, figures, markdown):
     then the extra robustness goals (noisy inputs, not from issue 6), bicubic left out."""
     _print_goals(f"issue 6 goals at U={scale} (* = met)", _goal_rows(scale), labels, figures,
                  markdown)
+    _print_goals(f"extra shape figures at U={scale}: corners and text, which issue 6's "
+                 "'Why' names but its goals do not measure (* = no worse than bicubic)",
+                 _shape_rows(scale), labels, figures, markdown)
     _print_goals(f"extra robustness goals at U={scale}: noisy inputs, NOT from issue 6 "
                  "(* = met)", _robustness_goal_rows(scale),
                  [label for label in labels if not label.startswith("bicubic")], figures,
@@ -566,7 +693,7 @@ def main(argv=None):
                              "(e.g. bicubic migrate)")
     parser.add_argument("--scenes", nargs="+", default=None, metavar="KIND",
                         help="only these synthetic scenes: disk square bright_line line smooth "
-                             "noisy_smooth noisy_disk ('noisy': both noisy ones)")
+                             "text noisy_smooth noisy_disk ('noisy': both noisy ones)")
     parser.add_argument("--learned", nargs="*", default=None, metavar="MODEL",
                         choices=sc.LEARNED_MODELS,
                         help="add rows for Anime4KCPP's learned networks (default arnet-hdn; "
@@ -625,6 +752,14 @@ def main(argv=None):
             if args.scenes and scene.kind not in args.scenes:
                 continue
             scene_table(scene, rows, args.device, args.markdown, figures, args.uint8_scenes)
+        if not args.scenes or "text" in args.scenes:
+            scene = text_scene(scale)
+            if scene is None:
+                print("text scene skipped: Pillow cannot scale its built-in font here "
+                      "(needs Pillow >= 10.1 with FreeType)")
+            else:
+                scene_table(scene, rows, args.device, args.markdown, figures,
+                            args.uint8_scenes)
         if not args.scenes or {"noisy", "noisy_smooth", "noisy_disk"} & set(args.scenes):
             for scene in make_noisy_scenes(input_size, scale):
                 if args.scenes and not {"noisy", scene.kind} & set(args.scenes):
