@@ -407,3 +407,24 @@ def test_quality_prints_the_corner_and_text_figures(capsys):
     for row in ("corner cut, mean of 4 corners", "50 % contour distance RMS", "PSNR dB"):
         line = next(line for line in shapes.splitlines() if row in line)
         assert line.count("*") >= 1, line                    # bicubic is its own reference
+
+
+def test_twocolour_snap_is_identity_at_k_1_keeps_flat_flat_and_back_projects(rng):
+    import _scenes as sc
+    import twocolour_tradeoff as tc
+
+    image = rng.random((12, 10)).astype(np.float32)
+    result = sc.as_unit_float(pixmig_cl.upsample(image, 4, method="bicubic"))
+    result = np.clip(result, 0, 1)
+    assert np.allclose(tc.snap(result, image, 4, k=1.0, rounds=0), result, atol=1e-6)
+    flat = np.full((12, 10), 0.3, np.float32)
+    assert np.allclose(tc.snap(np.full((48, 40), 0.3), flat, 4, k=3.0), 0.3, atol=1e-6)
+    # Rounds pull the block means onto the input.
+    before = np.abs(sc.area_downsample(result, 4) - image).max()
+    after = np.abs(sc.area_downsample(tc.snap(result, image, 4, k=1.0), 4) - image).max()
+    assert after < 0.5 * before
+    # Snapping steepens a soft two-colour step where the window spans the contrast.
+    step = np.where(np.arange(10) < 5, 0.1, 0.9).astype(np.float32)[None].repeat(12, 0)
+    soft = np.clip(sc.as_unit_float(pixmig_cl.upsample(step, 4, method="bicubic")), 0, 1)
+    snapped = tc.snap(soft, step, 4, k=3.0, low=0.3, high=0.5, rounds=0)
+    assert np.abs(np.diff(snapped, axis=1)).max() > 1.5 * np.abs(np.diff(soft, axis=1)).max()
