@@ -12,7 +12,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .checks import check_bool, check_int, keyword_checked
+from .checks import ParameterError, check_bool, check_int, keyword_checked
 
 #: The classic filters, shown first so the eye has a reference.
 CLASSIC = ("nearest", "bilinear", "bicubic")
@@ -57,10 +57,10 @@ def _check_methods(methods, known) -> tuple[str, ...]:
         methods = [methods]
     methods = list(dict.fromkeys(methods))  # keep order, drop repeats
     if not methods:
-        raise ValueError(f"no methods given; choose from {', '.join(known)}")
+        raise ParameterError(f"no methods given; choose from {', '.join(known)}")
     unknown = [m for m in methods if m not in known]
     if unknown:
-        raise ValueError(f"unknown method(s) {', '.join(map(str, unknown))}; "
+        raise ParameterError(f"unknown method(s) {', '.join(map(str, unknown))}; "
                          f"choose from {', '.join(known)}")
     return tuple(methods)
 
@@ -73,7 +73,7 @@ def parse_crop(text: str) -> tuple[int, int, int, int]:
     except ValueError:
         values = ()
     if len(values) != 4:
-        raise ValueError(f"--crop wants ROW,COL,HEIGHT,WIDTH in input pixels "
+        raise ParameterError(f"--crop wants ROW,COL,HEIGHT,WIDTH in input pixels "
                          f"(four integers), got {text!r}")
     return values
 
@@ -84,12 +84,12 @@ def check_crop(crop, shape) -> tuple[int, int, int, int]:
     try:
         row, col, height, width = (int(v) for v in crop)
     except (TypeError, ValueError):
-        raise ValueError(f"crop must be (row, col, height, width), got {crop!r}") from None
+        raise ParameterError(f"crop must be (row, col, height, width), got {crop!r}") from None
     if height < 1 or width < 1:
-        raise ValueError(f"crop {row},{col},{height},{width}: height and width must be "
+        raise ParameterError(f"crop {row},{col},{height},{width}: height and width must be "
                          f"at least 1")
     if row < 0 or col < 0 or row + height > rows or col + width > cols:
-        raise ValueError(f"crop {row},{col},{height},{width} reaches outside the "
+        raise ParameterError(f"crop {row},{col},{height},{width} reaches outside the "
                          f"{cols}x{rows} image: rows 0-{rows - 1} and columns 0-{cols - 1} "
                          f"exist (ROW + HEIGHT <= {rows}, COL + WIDTH <= {cols})")
     return row, col, height, width
@@ -148,9 +148,9 @@ def auto_crop(image, size) -> tuple[int, int, int, int]:
 
     The score of a window is the gradient magnitude summed over it with tent
     weights (largest in the middle), so the strongest edge lands near the
-    crop's centre.  Among windows within 1e-9 of the best score (a straight
-    edge scores the same all along its length) the one nearest the image's
-    centre wins; a flat image gives the centred window.
+    crop's centre.  Among windows within 1e-6 of the best score, relative to
+    it (a straight edge scores the same all along its length), the one
+    nearest the image's centre wins; a flat image gives the centred window.
     """
     image = np.asarray(image)
     rows, cols = image.shape[:2]
@@ -197,8 +197,9 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     scale : int
         Upsampling factor U, 1-32.
     methods : sequence of str, optional
-        Methods of `pixmig_cl.METHODS`, or ``"thesis"`` (migrate with
-        ``preset="thesis"``), one panel each, in this order; default
+        Methods of `pixmig_cl.METHODS`, or a variant of migrate: ``"thesis"``
+        (``preset="thesis"``) or ``"exact"`` (``noise=0``); one panel each, in
+        this order (`panel_names`); default
         `default_methods()`: nearest, bilinear, bicubic, then migrate, roundup
         and geodesic, each with its default parameters.
     crop : (row, col, height, width), optional
@@ -207,7 +208,7 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     columns : int, optional
         Panels per row (at most one per method); default all in one row up to
         4 panels, else two rows.
-    device : str, optional
+    device : str or int, optional
         Device index or name substring; see `pixmig devices`.
     margin : int
         Input pixels of context upsampled around the crop and then cut away.
@@ -227,8 +228,9 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
 
     Raises
     ------
-    ValueError
-        An unknown method, or a crop that reaches outside the image.
+    ParameterError, ValueError
+        An unknown method, a crop that reaches outside the image, or another
+        bad keyword (ParameterError is a ValueError); an unsupported image.
     """
     from .tiling import _warn_if_mask_flattens, halo
 

@@ -37,7 +37,7 @@ import math
 import numpy as np
 
 from . import stages
-from .checks import check_float, check_int, keyword_checked
+from .checks import ParameterError, check_float, check_int, keyword_checked
 from .runtime import Runtime
 
 MAX_MASK = 256
@@ -98,8 +98,13 @@ def _use_block_kernel(rt: Runtime, scale: int, mask: int, channels: int) -> bool
 
 
 def check_settings(mask, gamma) -> tuple[int, float]:
-    """Validated (mask, gamma)."""
-    return check_int("mask", mask, low=1, high=MAX_MASK), check_float("gamma", gamma, low=0)
+    """Validated (mask, gamma); a gamma other than 1 with mask 1 (nothing grows,
+    so it would do nothing) is refused."""
+    mask, gamma = check_int("mask", mask, low=1, high=MAX_MASK), check_float("gamma", gamma, low=0)
+    if mask == 1 and gamma != 1.0:
+        raise ParameterError("gamma weighs the steps of a growing mask, and mask=1 is the "
+                             "seed pixel alone: leave gamma out, or use mask=2 or more")
+    return mask, gamma
 
 
 def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int, centres,
@@ -174,7 +179,8 @@ def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=
         around the seed (10 for 25, 17 for 100, 26 for 256).
     gamma : float, default 1.0
         Weight of the step distance |I(h) - I(g)| against the distance to the
-        centre colour |I(h) - I(0)| (Eq. 3.1); finite, >= 0.
+        centre colour |I(h) - I(0)| (Eq. 3.1); finite, >= 0.  With ``mask=1``
+        nothing grows, and a gamma other than 1 is refused.
     cross : bool, default True
         Grow the masks over the original's pixels, seeded at the original
         pixel nearest each output pixel, with the bicubic colour as I(0)

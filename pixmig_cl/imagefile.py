@@ -131,7 +131,8 @@ def check_output_size(rows: int, cols: int, scale: int, limit: int | None = None
         raise ImageFileError(
             f"{where}output would be {out_cols}x{out_rows} = {_megapixels(pixels)}{source}, "
             f"over the limit of {_megapixels(limit)}; {smaller}raise the limit with "
-            f"--max-output-pixels N (max_output_pixels= in Python; 0 = no limit)")
+            f"--max-output-pixels N (pixmig_cl.imagefile.set_limits(max_output_pixels=N) in "
+            f"Python; 0 = no limit)")
     if path is not None:
         fmt = image_format(path)
         side = _MAX_SIDE[fmt]

@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .checks import keyword_checked
+
 #: Side of the blocks whose mean squared second difference is one sample.
 BLOCK = 5
 #: The percentile of those samples read: the flattest blocks, which hold noise only.
@@ -181,6 +183,7 @@ def _without_constant_borders(colour: np.ndarray) -> np.ndarray:
     return colour[top:bottom, left:right]
 
 
+@keyword_checked
 def estimate_noise(image) -> float:
     """Standard deviation of the image's noise, as migrate's ``noise="auto"`` reads it.
 

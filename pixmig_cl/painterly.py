@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import stages
-from .checks import check_bool, check_float, check_int, check_seed, keyword_checked, warn_caller
+from .checks import (ParameterError, check_bool, check_float, check_int, check_seed,
+                     keyword_checked, warn_caller)
 from .runtime import Runtime, _cl, check_device_spec, get_runtime
 from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dtype, has_alpha
 
@@ -341,7 +342,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
         True with all three strengths 0 gives exactly the same result.
     paper : float, default 0.25
         Strength (>= 0) of the paper grain; 0 turns it off.  Used only with
-        ``full=True``, like `turbulence` and `edges`.
+        ``full=True``, like `turbulence`, `edges` and `seed`: without it, a
+        value other than the default is refused.
     turbulence : float, default 0.35
         Strength (>= 0) of the low-frequency pigment turbulence; 0 turns it off.
     edges : float, default 0.6
@@ -398,6 +400,15 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
                      edges=check_float("edges", edges, low=0))
     seed = check_seed(seed)
     full = check_bool("full", full)
+    if not full:  # the plain filter has no pigment layers: a setting of theirs does nothing
+        given = [name for name, value, default in (
+            ("paper", strengths["paper"], 0.25), ("turbulence", strengths["turbulence"], 0.35),
+            ("edges", strengths["edges"], 0.6), ("seed", seed, 0)) if value != default]
+        if given:
+            raise ParameterError(f"{', '.join(given)} appl{'ies' if len(given) == 1 else 'y'} "
+                                 "to full=True only: the plain filter has no paper or "
+                                 "pigment; pass full=True or leave "
+                                 f"{'it' if len(given) == 1 else 'them'} out")
     check_device_spec(device)
     colour, dtype, grey = _as_float_image(image)
     rows, cols, channels = colour.shape

@@ -557,8 +557,9 @@ class TiledUpsample:
 
     @staticmethod
     def _check_filter(method, params):
-        allowed = ({"mask", "region", "alpha", "passes", "cross", "prefilter", "edge_penalty"}
-                   if method == "roundup" else {"mask", "gamma", "cross"})
+        from .upsample import FILTER_OPTIONS
+
+        allowed = FILTER_OPTIONS[method]
         # Names first: a misspelt cross= must not read as cross left at its default
         # (passes=1 with an edge_penalty would then advise the very cross=False given).
         unknown = sorted(set(params) - allowed)

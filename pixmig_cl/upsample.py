@@ -268,6 +268,22 @@ def parse_migrate_param(text: str, base: MigrateParams | None = None) -> tuple[s
 
 #: `upsample`'s own keywords, offered where a parameter name is close to one.
 UPSAMPLE_OPTIONS = ("method", "preset", "device", "progress", "tile")
+# The stylized filters' options (upsample(method=...), roundup, geodesic).
+FILTER_OPTIONS = {"roundup": frozenset({"mask", "region", "alpha", "passes", "cross",
+                                        "prefilter", "edge_penalty"}),
+                  "geodesic": frozenset({"mask", "gamma", "cross"})}
+
+
+def _elsewhere(unknown, others) -> str:
+    """Where names unknown to migrate do belong, as advice ("" if nowhere known)."""
+    hints = []
+    for name in sorted(unknown):
+        methods = [m for m, names in FILTER_OPTIONS.items() if name in names]
+        if methods:
+            hints.append(f"{name} is an option of method={' or '.join(map(repr, methods))}")
+    if "method" in unknown and "method" not in others:
+        hints.append("this function is pixel migration only: leave method out")
+    return "; " + "; ".join(hints) if hints else ""
 
 
 def _params(preset: str | None, overrides: dict, others=UPSAMPLE_OPTIONS) -> MigrateParams:
@@ -279,8 +295,9 @@ def _params(preset: str | None, overrides: dict, others=UPSAMPLE_OPTIONS) -> Mig
     known = set(asdict(base))
     unknown = sorted(set(overrides) - known)
     if unknown:
-        raise ParameterError(unknown_names("migrate parameter", unknown, known,
-                                           others=others))
+        message = unknown_names("migrate parameter", unknown, known, others=others)
+        head, known_list, names = message.partition("; known: ")  # the advice first
+        raise ParameterError(head + _elsewhere(unknown, others) + known_list + names)
     return replace(base, **{k: v for k, v in overrides.items() if v is not None}).check()
 
 
@@ -325,7 +342,9 @@ def _as_float_image(image, name: str = "image") -> tuple[np.ndarray, np.dtype, b
                              f"{np.finfo(np.float32).max:.3g}; scale it into [0, 1] first")
         _warn_if_integer_scaled(data, name)
     else:
-        raise ValueError(f"unsupported {name} dtype {dtype}; use uint8, uint16 or float")
+        raise ValueError(f"unsupported {name} dtype {dtype}; use uint8, uint16, bool or float: "
+                         f"convert it first, e.g. {name}.astype(numpy.uint16) for values "
+                         f"0-65535, or a float scaled into [0, 1]")
     grey = data.ndim == 2
     if grey:
         data = data[:, :, None]

@@ -454,7 +454,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         Cross-bilateral smoothing of the spring parameters against the image.
     watercolor_size : int, default 5
         Diameter of the watercolor filter's disc structuring element, in px;
-        features narrower than it merge away, and 1 keeps them.
+        features narrower than it merge away, and 1 keeps them.  Refused with
+        ``style="none"`` unless left at 5.
     labels : ndarray of int, optional
         Precomputed regions (from `segment`), to skip the segmentation.  Any
         non-negative integers; numbers as large as the pixel count or larger
@@ -507,8 +508,14 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     known = {f.name for f in fields(WarpParams)}
     unknown = sorted(set(params) - known)
     if unknown:
-        raise ParameterError(unknown_names("warp parameter", unknown, known,
-                                           others=WARP_OPTIONS))
+        message = unknown_names("warp parameter", unknown, known, others=WARP_OPTIONS)
+        segmenter = sorted({"backend", "distance"} & set(unknown))
+        if segmenter:  # segment's, as the CLI's --segmenter and --slic-distance are
+            head, known_list, names = message.partition("; known: ")
+            message = (f"{head}; {' and '.join(segmenter)} belong{'s' if len(segmenter) == 1 else ''} to the segmentation: pass "
+                       f"labels=segment(image, {', '.join(n + '=...' for n in segmenter)})"
+                       f"{known_list}{names}")
+        raise ParameterError(message)
     settings = WarpParams(segment_size=segment_size, strength=strength, alpha=alpha,
                           iterations=iterations, smooth=smooth, **params).check()
     if seed is not None:
@@ -518,6 +525,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
 
     # Checked whatever the style: a bad value is a mistake even where unused.
     watercolor_size = check_size(watercolor_size, "watercolor_size")
+    if style == "none" and watercolor_size != 5:
+        raise ParameterError("watercolor_size applies to style 'watercolor' and "
+                             "'watercolor-full' only; leave it out with style='none'")
     check_device_spec(device)
     colour, dtype, grey = _as_float_image(image)
     rows, cols, _ = colour.shape

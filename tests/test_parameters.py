@@ -6,6 +6,7 @@ import pytest
 import pixmig_cl
 from pixmig_cl.checks import ParameterError
 from pixmig_cl import geodesic
+from pixmig_cl.compare import compare_sheet
 
 IMAGE = np.random.default_rng(3).integers(0, 256, (8, 9, 3), dtype=np.uint8)
 
@@ -431,3 +432,49 @@ def test_a_device_that_does_not_exist_is_an_error_where_it_goes_unused(call):
 
     with pytest.raises(DeviceNotFound, match="no OpenCL device matches 'no such device'"):
         call()
+
+
+@pytest.mark.parametrize("call, needle", [
+    # Options that would do nothing are refused in Python as the CLI refuses them.
+    (lambda: pixmig_cl.watercolor(IMAGE, seed=3), "seed applies to full=True only"),
+    (lambda: pixmig_cl.watercolor(IMAGE, paper=0.5, edges=0), "paper, edges apply to full=True"),
+    (lambda: geodesic(IMAGE, 2, mask=1, gamma=2.0), "mask=1 is the seed pixel alone"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, method="geodesic", mask=1, gamma=0.5),
+     "mask=1 is the seed pixel alone"),
+    (lambda: pixmig_cl.warp(IMAGE, style="none", watercolor_size=3),
+     "watercolor_size applies to style 'watercolor'"),
+    # Names that belong elsewhere say where.
+    (lambda: pixmig_cl.upsample(IMAGE, 2, mask=9),
+     "mask is an option of method='roundup' or 'geodesic'; known:"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, gamma=2),
+     "gamma is an option of method='geodesic'; known:"),
+    (lambda: pixmig_cl.migrate_lattice(IMAGE, 2, method="bicubic"),
+     "this function is pixel migration only: leave method out"),
+    (lambda: pixmig_cl.warp(IMAGE, backend="scikit-image"),
+     "backend belongs to the segmentation: pass labels=segment(image, backend=...)"),
+    (lambda: pixmig_cl.estimate_noise(IMAGE, channel_axis=-1),
+     "unknown estimate_noise option(s) channel_axis"),
+    (lambda: compare_sheet(IMAGE, 2, methods=[]), "no methods given"),
+    (lambda: compare_sheet(IMAGE, 2, methods=["foo"]), "unknown method(s) foo"),
+    (lambda: compare_sheet(IMAGE, 2, crop=(0, 0, 99, 2)), "reaches outside"),
+])
+def test_do_nothing_options_and_misplaced_names_are_parameter_errors(call, needle):
+    with pytest.raises(ParameterError) as caught:
+        call()
+    assert needle in str(caught.value)
+
+
+def test_the_defaults_of_the_refused_combinations_still_pass():
+    # Given at their defaults, the options above do nothing and are harmless.
+    assert pixmig_cl.watercolor(IMAGE, seed=0, paper=0.25).shape == IMAGE.shape
+    assert geodesic(IMAGE, 2, mask=1, gamma=1.0).shape == (16, 18, 3)
+    image = np.random.default_rng(0).integers(0, 256, (24, 24), dtype=np.uint8)
+    assert pixmig_cl.warp(image, style="none", watercolor_size=5, seed=1,
+                          segment_size=8).shape == (24, 24)
+
+
+def test_an_integer_dtype_we_cannot_read_says_how_to_convert_it():
+    with pytest.raises(ValueError, match=r"unsupported image dtype int32; use uint8, uint16, "
+                                         r"bool or float: convert it first, e\.g\. "
+                                         r"image\.astype\(numpy\.uint16\)"):
+        pixmig_cl.upsample(IMAGE.astype(np.int32), 2)

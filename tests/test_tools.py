@@ -404,7 +404,7 @@ def test_quality_prints_the_corner_and_text_figures(capsys):
     out = capsys.readouterr().out
     assert "corner cut px (4 corners)" in out
     shapes = out.split("extra shape figures at U=4")[1]
-    for row in ("corner cut, mean of 4 corners", "50 % contour distance RMS", "PSNR dB"):
+    for row in ("corner cut, unsigned, mean of 4 corners", "50 % contour distance RMS", "PSNR dB"):
         line = next(line for line in shapes.splitlines() if row in line)
         assert line.count("*") >= 1, line                    # bicubic is its own reference
 

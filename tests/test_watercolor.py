@@ -348,8 +348,9 @@ def test_hidden_colour_does_not_show(rng, full):
     image[shape] = (200, 30, 40, 255)
     white = image.copy()
     white[~shape, :3] = 255
-    np.testing.assert_array_equal(wc.watercolor(image, full=full, seed=4),
-                                  wc.watercolor(white, full=full, seed=4))
+    seed = {"seed": 4} if full else {}  # the plain filter has no seed (refused)
+    np.testing.assert_array_equal(wc.watercolor(image, full=full, **seed),
+                                  wc.watercolor(white, full=full, **seed))
 
 
 @pytest.mark.parametrize("full", [False, True])
@@ -360,8 +361,9 @@ def test_a_transparent_area_acts_as_the_image_edge(rng, full):
     picture = rng.integers(0, 256, (20, 24, 3), dtype=np.uint8)
     image = np.zeros((20, 40, 4), np.uint8)
     image[:, :24, :3], image[:, :24, 3] = picture, 255
-    want = wc.watercolor(picture, size=5, full=full, seed=3)
-    got = wc.watercolor(image, size=5, full=full, seed=3)
+    seed = {"seed": 3} if full else {}
+    want = wc.watercolor(picture, size=5, full=full, **seed)
+    got = wc.watercolor(image, size=5, full=full, **seed)
     np.testing.assert_array_equal(got[:, :24, :3], want)
     assert (got[:, :24, 3] == 255).all() and (got[:, 24:] == 0).all()
     style = "watercolor-full" if full else "watercolor"

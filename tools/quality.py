@@ -143,7 +143,8 @@ def corner_cuts(image, scene) -> list:
     """Per corner of the square, how far inside its true vertex the 50 % level
     is first crossed along the inward bisector (sampled bilinearly every 0.05
     px from 3 U outside), in output px: 0 for a sharp corner, r (sqrt 2 - 1)
-    for one rounded with radius r; nan if never crossed."""
+    for one rounded with radius r, negative where the shape reaches past its
+    vertex; nan if never crossed."""
     from scipy.ndimage import map_coordinates
 
     geometry, scale = scene.geometry, scene.scale
@@ -174,7 +175,7 @@ def corner_cuts(image, scene) -> list:
 
 def text_scene(scale: int, size: int = TEXT_SIZE) -> sc.Scene | None:
     """TEXT_LINES set in Pillow's built-in Aileron at `size` input px, rendered
-    at U with 4x4 supersampling (2x2 from 16x), as a Scene of kind "text"
+    anti-aliased at U with 4x4 supersampling (2x2 from 16x), as a Scene of kind "text"
     (rectangular: `size` is its width); None where Pillow cannot scale its
     built-in font (no FreeType, or Pillow < 10.1)."""
     from PIL import Image, ImageDraw, ImageFont
@@ -189,12 +190,13 @@ def text_scene(scale: int, size: int = TEXT_SIZE) -> sc.Scene | None:
         return None
     width = max(font.getbbox(line)[2] for line in TEXT_LINES) // fine + 2 * size
     rows, cols = (2 * len(TEXT_LINES) + 1) * size, width
-    canvas = Image.new("F", (cols * fine, rows * fine), TEXT_PAPER)
+    # "L", not "F": Pillow anti-aliases glyphs on 8-bit images only.
+    canvas = Image.new("L", (cols * fine, rows * fine), round(TEXT_PAPER * 255))
     draw = ImageDraw.Draw(canvas)
     for k, line in enumerate(TEXT_LINES):
-        draw.text((size * fine, (size // 2 + 2 * k * size) * fine), line, fill=TEXT_INK,
-                  font=font)
-    truth = sc.area_downsample(np.asarray(canvas, np.float64), supersample)
+        draw.text((size * fine, (size // 2 + 2 * k * size) * fine), line,
+                  fill=round(TEXT_INK * 255), font=font)
+    truth = sc.area_downsample(np.asarray(canvas, np.float64) / 255, supersample)
     return sc.Scene(f"text {size} px", "text", scale, cols * scale, truth.astype(np.float32),
                     dict(size=size))
 
@@ -329,7 +331,7 @@ def _shape_rows(scale):
     def no_worse(key, sign):
         return lambda v, f: sign * (v - f.get(("bicubic", key), np.nan)) <= 1e-9
     return [
-        ("square corner", "square 20 deg: corner cut, mean of 4 corners, px", "<= bicubic",
+        ("square corner", "square 20 deg: corner cut, unsigned, mean of 4 corners, px", "<= bicubic",
          no_worse("square corner", 1)),
         ("text contour", f"text {TEXT_SIZE} px: 50 % contour distance RMS, px",
          "<= bicubic", no_worse("text contour", 1)),
@@ -454,9 +456,9 @@ SCENE_LEGEND = {
               "sides; crooked: per side, the RMS "
               "about its best-fit line (offset and tilt removed); corner cut: per corner, how "
               "far inside the true vertex the 50 % level is first crossed along the bisector "
-              "(0 = sharp; radius r rounding reads 0.41 r)",
+              "(0 = sharp; radius r rounding reads 0.41 r; < 0: past the vertex)",
     "text": "dark text on a light ground (Pillow's built-in Aileron, font size in input "
-            "px, 4x4 supersampled, 2x2 from 16x); contour RMS / p95: distances between the result's 50 % "
+            "px, anti-aliased and 4x4 supersampled, 2x2 from 16x); contour RMS / p95: distances between the result's 50 % "
             "contour and the truth's, both ways (a lost stroke counts like a spurious one); "
             "input px: the RMS over U",
     "line": "cross-line profile (0.25 px bins), 1 = line level, 0 = background; contrast: "
@@ -543,7 +545,8 @@ def goal_figures(scene, metrics) -> dict:
     if scene.kind == "square":
         return {"square disp": metrics["disp_rms"],
                 "square crooked": float(np.nanmax(metrics["crooked"])),
-                "square corner": float(np.mean(metrics["corner_cut"]))}
+                # |cut|: a corner reaching past its vertex must not offset a cut one
+                "square corner": float(np.mean(np.abs(metrics["corner_cut"])))}
     if scene.kind == "text":
         return {"text contour": metrics["contour_rms"], "text psnr": metrics["psnr"]}
     if scene.kind == "bright_line":
@@ -692,6 +695,8 @@ def main(argv=None):
                         help="only the method rows whose label starts with one of these "
                              "(e.g. bicubic migrate)")
     parser.add_argument("--scenes", nargs="+", default=None, metavar="KIND",
+                        choices=("disk", "square", "bright_line", "line", "smooth", "text",
+                                 "noisy", "noisy_smooth", "noisy_disk"),
                         help="only these synthetic scenes: disk square bright_line line smooth "
                              "text noisy_smooth noisy_disk ('noisy': both noisy ones)")
     parser.add_argument("--learned", nargs="*", default=None, metavar="MODEL",

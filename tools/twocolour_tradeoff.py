@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Issue 6 prototype: two-colour snapping and an exact back-projection on top of migrate.
 
-    python tools/twocolour_tradeoff.py            # the table in docs/BENCHMARKS.md (~1 min)
+    python tools/twocolour_tradeoff.py            # the table in docs/BENCHMARKS.md (~25 s)
     python tools/twocolour_tradeoff.py --sweep    # every k and contrast band
 
 Each row post-processes the default migrate output at 8x in NumPy (not in
