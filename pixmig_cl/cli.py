@@ -43,7 +43,10 @@ class _Parser(argparse.ArgumentParser):
         parsed, extras = super().parse_known_args(args, namespace)
         # Only paths left over after an option ("IN -s 4 OUT") take the second,
         # intermixed parse: every other call, errors and "--" included, stays plain.
-        if not (self.intermixed and extras and not any(e.startswith("-") for e in extras)):
+        # A "--" ends the options: what follows it is paths, dashes or not.
+        cut = extras.index("--") if "--" in extras else len(extras)
+        if not (self.intermixed and extras
+                and not any(e.startswith("-") for e in extras[:cut])):
             return parsed, extras
         self._inside = True
         try:
@@ -733,10 +736,10 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     _check_paths(input_path, output_path, args.textures,
                  args=args if args.output_dir is None else None)
     _check_output_size(input_path, output_path, args.scale)
+    start = time.perf_counter()  # the report's time includes reading (a slow decode shows)
     image = _read_input(input_path, output_path, args.depth)
     check_format_holds(output_path, 1 if image.ndim == 2 else image.shape[2])
     profile, exif = read_icc_profile(input_path), read_exif(input_path)
-    start = time.perf_counter()
     quiet = args.quiet or not bars
 
     def run(device):
@@ -1112,6 +1115,14 @@ def _cmd_upsample(args) -> int:
     out_dir = Path(args.output_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise UsageError(f"-o {out_dir}: is a file; -o takes the folder the results go to")
+    from .imagefile import FORMATS
+
+    if not out_dir.exists() and out_dir.suffix.lower() in FORMATS:
+        # "-o big.png" (as compare -o takes a file) would make a folder named big.png.
+        single = (f"; for one result give IN OUT: pixmig upsample {args.paths[0]} {out_dir}"
+                  if len(args.paths) == 1 else "")
+        raise UsageError(f"-o {out_dir}: -o takes the folder the results go to, and this is "
+                         f"an image file's name{single} (or make the folder first)")
     inputs = batch_inputs(args.paths, recursive=args.recursive, skip=out_dir)
     if not inputs:
         raise UsageError(f"no image files in {' '.join(args.paths)}"

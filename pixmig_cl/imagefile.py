@@ -263,6 +263,23 @@ def _png_ihdr(path) -> tuple[int, int, int, int]:
 
 
 def _read_png16(path) -> np.ndarray:
+    # libpng through imagecodecs (a dependency) where pypng's pure-Python
+    # unfiltering would take seconds a megapixel (Paeth: ~4 s/MP).  pypng
+    # stays for what libpng's plain read does not do alike: a tRNS colour key,
+    # and Adam7 interlacing (libpng warns on stderr there).
+    with open(path, "rb") as handle:
+        head = handle.read(33)
+    interlaced = len(head) >= 33 and head[28] != 0
+    if not interlaced and b"tRNS" not in _png_scan(path, until=b"IDAT")[0]:
+        try:
+            import imagecodecs
+
+            with open(path, "rb") as handle:
+                image = imagecodecs.png_decode(handle.read())
+        except ImportError:
+            image = None
+        if image is not None and image.dtype == np.uint16:
+            return np.ascontiguousarray(image)
     import png
 
     reader = png.Reader(filename=str(path))

@@ -483,6 +483,26 @@ def test_batch_output_dir_that_is_a_file(tmp_path, photo, capsys):
     _assert_usage_error(code, err, "is a file; -o takes the folder")
 
 
+def test_an_output_folder_named_like_an_image_is_refused_not_made(tmp_path, photo, capsys):
+    # "-o big.png" (compare's -o takes a file) once made a folder named big.png.
+    path, _ = photo
+    code, _, err = run(["upsample", path, "-o", tmp_path / "big.png", "-s", "2"], capsys)
+    _assert_usage_error(code, err, "-o takes the folder the results go to, and this is an "
+                        "image file's name; for one result give IN OUT")
+    assert not (tmp_path / "big.png").exists()
+    (tmp_path / "made.png").mkdir()                   # a folder made on purpose still works
+    code, _, err = run(["upsample", path, "-o", tmp_path / "made.png", "-s", "2", "-q"], capsys)
+    assert code == 0 and (tmp_path / "made.png" / path.name).is_file()
+
+
+def test_a_double_dash_ends_the_options_after_an_option_too(tmp_path, photo, capsys):
+    path, image = photo
+    out = tmp_path / "-dash.png"
+    code, _, err = run(["upsample", path, "-s", "2", "-q", "--", out], capsys)
+    assert code == 0, err
+    assert read_image(out).shape == (24, 20, 3)
+
+
 def test_batch_goes_on_after_an_internal_error(tmp_path, rng, capsys, monkeypatch):
     for name in ("a.png", "b.png", "c.png"):
         write_image(tmp_path / name, rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))

@@ -1028,3 +1028,29 @@ def test_tiff_of_fewer_bits_is_read_on_its_own_scale(tmp_path, rng, capsys, bits
         from PIL import Image
 
         assert np.array_equal(result, np.asarray(Image.open(path)))
+
+
+@pytest.mark.parametrize("channels", [1, 2, 3, 4])
+@pytest.mark.parametrize("interlace", [False, True])
+def test_png16_is_read_exactly_by_libpng_or_pypng(tmp_path, rng, channels, interlace,
+                                                  monkeypatch):
+    """16-bit colour PNGs are decoded by libpng (imagecodecs): pypng's
+    pure-Python unfiltering took about 4 s a megapixel on Paeth-filtered files.
+    Interlaced ones still go through pypng; both read the samples exactly."""
+    import png
+    import pixmig_cl.imagefile as imagefile
+
+    values = rng.integers(0, 65536, (9, 11, channels)).astype(np.uint16)
+    buffer = io.BytesIO()
+    png.Writer(11, 9, greyscale=channels < 3, alpha=channels in (2, 4), bitdepth=16,
+               interlace=interlace).write(buffer, values.reshape(9, -1))
+    path = tmp_path / "sixteen.png"
+    path.write_bytes(buffer.getvalue())
+    calls = []
+    real = png.Reader
+    monkeypatch.setattr(png, "Reader", lambda *a, **k: calls.append(1) or real(*a, **k))
+    result = imagefile.read_image(path)
+    assert result.dtype == np.uint16
+    assert np.array_equal(result, values[..., 0] if channels == 1 else values)
+    # pypng only where libpng's plain read differs; 16-bit grey is Pillow's
+    assert bool(calls) == (interlace and channels > 1)
