@@ -119,7 +119,13 @@ def _file_texture(path) -> np.ndarray:
 
 @functools.lru_cache(maxsize=4)
 def _read_texture(path: str, *identity) -> np.ndarray:
-    tile = _grey_0_255(read_image(path))   # ImageFileError (a ValueError) if unreadable
+    from .imagefile import ImageFileError
+
+    try:
+        image = read_image(path)
+    except ImageFileError as error:  # said to be the texture, not the picture
+        raise ImageFileError(f"texture {error}") from None
+    tile = _grey_0_255(image)
     tile.setflags(write=False)
     return tile
 

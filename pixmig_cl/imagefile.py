@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".tif": "TIFF", ".tiff": "TIFF",
+FORMATS = {".png": "PNG", ".jpg": "JPEG", ".jpeg": "JPEG", ".jpe": "JPEG", ".jfif": "JPEG",
+           ".tif": "TIFF", ".tiff": "TIFF",
            ".bmp": "BMP", ".webp": "WebP"}
 # Depths each format stores; anything else is converted on writing.
 _DEPTHS = {"PNG": (np.uint8, np.uint16), "TIFF": (np.uint8, np.uint16, np.float32),

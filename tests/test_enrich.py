@@ -415,3 +415,16 @@ def test_a_texture_file_replaced_under_the_same_name_is_read_again(tmp_path, rng
 def test_an_empty_texture_name_is_a_parameter_error():
     with pytest.raises(ParameterError, match="a texture name is empty"):
         pixmig_cl.enrich(np.zeros((4, 4, 3), np.uint8), textures=["", "noise"])
+
+
+def test_an_unreadable_texture_file_is_named_as_the_texture(tmp_path, capsys):
+    from pixmig_cl import cli
+    from pixmig_cl.imagefile import write_image
+
+    picture = write_image(tmp_path / "in.png", np.zeros((8, 8, 3), np.uint8))
+    (tmp_path / "bad.png").write_bytes(b"not an image")
+    code = cli.main(["upsample", str(picture), str(tmp_path / "o.png"), "-s", "2", "-m",
+                     "bicubic", "--enrich", f"{tmp_path / 'bad.png'},noise"])
+    err = capsys.readouterr().err
+    assert code == 2 and f"texture {tmp_path / 'bad.png'}: cannot read image" in err, err
+    assert not (tmp_path / "o.png").exists()

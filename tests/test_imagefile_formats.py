@@ -1054,3 +1054,16 @@ def test_png16_is_read_exactly_by_libpng_or_pypng(tmp_path, rng, channels, inter
     assert np.array_equal(result, values[..., 0] if channels == 1 else values)
     # pypng only where libpng's plain read differs; 16-bit grey is Pillow's
     assert bool(calls) == (interlace and channels > 1)
+
+
+@pytest.mark.parametrize("suffix", [".jfif", ".jpe"])
+def test_browser_saved_jpeg_extensions_are_read_written_and_found_in_folders(tmp_path, rng,
+                                                                             suffix, capsys):
+    image = rng.integers(0, 256, (8, 8, 3), dtype=np.uint8)
+    (tmp_path / "in").mkdir()
+    path = write_image(tmp_path / "in" / f"photo{suffix}", image)
+    assert path.read_bytes()[:3] == b"\xff\xd8\xff"           # a JPEG, by its name
+    assert read_image(path).shape == (8, 8, 3)
+    assert cli.main(["upsample", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-s", "2",
+                     "-q"]) == 0                              # a batch folder finds it
+    assert read_image(tmp_path / "out" / f"photo{suffix}").shape == (16, 16, 3)
