@@ -545,12 +545,14 @@ def _while_showing_time(label: str, quiet: bool, work):
 
 def _write_output(args, image, sheet: bool = False):
     """`args.output` written atomically, with the ICC colour profile of `args.input`, and
-    its EXIF (camera, date...) unless the output is a `sheet` of several pictures."""
-    from .imagefile import read_exif, read_icc_profile, write_image
+    its EXIF (camera, date...) and print resolution unless the output is a
+    `sheet` of several pictures."""
+    from .imagefile import read_exif, read_icc_profile, read_resolution, write_image
 
     write_image(args.output, image, icc_profile=read_icc_profile(args.input),
                 exif=None if sheet else read_exif(args.input), quality=args.jpeg_quality,
-                compression=args.png_compression, lossless=args.webp_lossless)
+                compression=args.png_compression, lossless=args.webp_lossless,
+                dpi=None if sheet else read_resolution(args.input))
 
 
 def _read_input(input_path, output_path, depth=None):
@@ -728,7 +730,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     (parallel jobs).
     """
     from .imagefile import (check_format_holds, convert_depth, read_exif, read_icc_profile,
-                            write_image_bands)
+                            read_resolution, write_image_bands)
     from .runtime import with_cpu_fallback
     from .tiling import TiledUpsample
 
@@ -740,6 +742,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     image = _read_input(input_path, output_path, args.depth)
     check_format_holds(output_path, 1 if image.ndim == 2 else image.shape[2])
     profile, exif = read_icc_profile(input_path), read_exif(input_path)
+    dpi = read_resolution(input_path)  # kept: the result prints U times larger
     quiet = args.quiet or not bars
 
     def run(device):
@@ -773,7 +776,8 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
             bands = ((row, convert_depth(band, dtype)) for row, band in bands)
         write_image_bands(output_path, job.out_shape, dtype, (band for _, band in bands),
                           quality=args.jpeg_quality, compression=args.png_compression,
-                          icc_profile=profile, lossless=args.webp_lossless, exif=exif)
+                          icc_profile=profile, lossless=args.webp_lossless, exif=exif,
+                          dpi=dpi)
         return job
 
     job = with_cpu_fallback(run, args.device)

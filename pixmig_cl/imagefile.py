@@ -1022,6 +1022,42 @@ def read_exif(path) -> bytes | None:
     return data if len(data) > 8 else None
 
 
+def read_resolution(path) -> tuple[float, float] | None:
+    """The file's print resolution, (x, y) in pixels per inch, or None.
+
+    From a PNG's pHYs (in metres), a JPEG's JFIF density, a TIFF's or BMP's
+    resolution, as Pillow reads them from the header; None where the file
+    says nothing, gives only an aspect ratio, or gives a value that is not a
+    positive finite number.  Results keep it as it is: an image upsampled by
+    U then prints U times larger at the same density (`write_image`'s
+    ``dpi``).
+
+    Parameters
+    ----------
+    path : str or path-like
+        An image file.
+
+    Returns
+    -------
+    dpi : (float, float) or None
+        Pixels per inch across (x) and down (y), rounded to 2 decimals (a
+        PNG stores whole pixels per metre, 0.0254 dpi apart).
+    """
+    try:
+        with _quiet_decoders(), _open_pillow(Path(path), 0) as image:
+            dpi = image.info.get("dpi")
+            if dpi is None and image.format == "TIFF" and image.info.get("resolution"):
+                unit = image.tag_v2.get(296, 2)          # ResolutionUnit: 2 inch, 3 cm
+                if unit == 3:
+                    dpi = tuple(float(v) * 2.54 for v in image.info["resolution"])
+        x, y = (float(v) for v in dpi)
+    except Exception:  # noqa: BLE001 - no resolution is the safe answer
+        return None
+    if not (np.isfinite(x) and np.isfinite(y) and x > 0 and y > 0):
+        return None
+    return round(x, 2), round(y, 2)
+
+
 def _tiff_page_exif(path, image, first):
     """The EXIF of the TIFF page `read_image` reads, where it is not the first
     and has tags of its own that describe the photo; else `first` (the first
@@ -1421,7 +1457,7 @@ def leftover_temporaries(path) -> list[Path]:
 
 def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int = 3,
                 icc_profile: bytes | None = None, lossless: bool = False,
-                exif: bytes | None = None) -> Path:
+                exif: bytes | None = None, dpi: tuple[float, float] | None = None) -> Path:
     """Write `image` to `path` atomically: a temporary file, then a rename.
 
     A failure leaves no partial file behind.  Formats that cannot hold the
@@ -1447,6 +1483,10 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
         Lossless WebP (every format but JPEG is lossless anyway).
     exif : bytes, optional
         From `read_exif`; goes into PNG, JPEG and WebP files.
+    dpi : (float, float), optional
+        Print resolution (x, y) in pixels per inch, from `read_resolution`;
+        goes into PNG (pHYs), JPEG (JFIF), TIFF and BMP files. WebP has no
+        field for it.
 
     Returns
     -------
@@ -1482,6 +1522,7 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     >>> scratch.cleanup()
     """
     quality, compression, lossless = _check_encoding(quality, compression, lossless)
+    dpi = _check_dpi(dpi)
     path = Path(path)
     fmt = image_format(path)
     check_output_path(path)
@@ -1514,7 +1555,7 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     def write(handle):
         if fmt == "PNG":
             _write_png_rows(handle, image.shape, image.dtype, [image], compression, profile,
-                            exif)
+                            exif, dpi)
             return
         import imageio.v3 as iio
 
@@ -1532,6 +1573,10 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
             kwargs["exif"] = exif
         elif profile is not None and fmt == "TIFF":
             kwargs["iccprofile"] = profile
+        if dpi and fmt in ("JPEG", "BMP"):
+            kwargs["dpi"] = dpi
+        elif dpi and fmt == "TIFF":
+            kwargs.update(resolution=dpi, resolutionunit="INCH")
         plugin = "tifffile" if fmt == "TIFF" else "pillow"
         handle.write(iio.imwrite("<bytes>", image, extension=path.suffix.lower(),
                                  plugin=plugin, **kwargs))
@@ -1541,7 +1586,8 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
 
 def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
                       compression: int = 3, icc_profile: bytes | None = None,
-                      lossless: bool = False, exif: bytes | None = None) -> Path:
+                      lossless: bool = False, exif: bytes | None = None,
+                      dpi: tuple[float, float] | None = None) -> Path:
     """Write an image that arrives as row bands, top to bottom, atomically.
 
     PNG and TIFF are written band by band, so the whole image is never in
@@ -1558,7 +1604,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
     bands : iterable of ndarray
         Arrays of ``(band rows,) + shape[1:]``, top to bottom, rows adding
         up to ``shape[0]``.
-    quality, compression, icc_profile, lossless, exif
+    quality, compression, icc_profile, lossless, exif, dpi
         As for `write_image`, as are the depth conversion and the alpha rule.
 
     Returns
@@ -1585,6 +1631,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
     >>> scratch.cleanup()
     """
     quality, compression, lossless = _check_encoding(quality, compression, lossless)
+    dpi = _check_dpi(dpi)
     path = Path(path)
     fmt = image_format(path)
     check_output_path(path)
@@ -1598,7 +1645,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
             whole[row:row + len(band)] = band
             row += len(band)
         return write_image(path, whole, quality=quality, compression=compression,
-                           icc_profile=icc_profile, lossless=lossless, exif=exif)
+                           icc_profile=icc_profile, lossless=lossless, exif=exif, dpi=dpi)
     # The target depth (and the alpha check) as write_image decides them, warned once.
     target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
     converted = (convert_depth(np.asarray(band), target) for band in bands)
@@ -1607,9 +1654,9 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
 
     def write(handle):
         if fmt == "PNG":
-            _write_png_rows(handle, shape, target, converted, compression, profile, exif)
+            _write_png_rows(handle, shape, target, converted, compression, profile, exif, dpi)
         else:
-            _write_tiff_rows(handle, shape, target, converted, profile)
+            _write_tiff_rows(handle, shape, target, converted, profile, dpi)
 
     return _atomic_write(path, write)
 
@@ -1694,7 +1741,7 @@ def _png_pieces(shape, dtype, bands):
 
 
 def _write_png_rows(handle, shape, dtype, bands, compression: int, icc_profile=None,
-                    exif=None):
+                    exif=None, dpi=None):
     """PNG written band by band: 8 or 16 bits, grey, grey+alpha, RGB or RGBA.
 
     The zlib stream is made like pigz makes it: pieces of rows are deflated
@@ -1717,6 +1764,8 @@ def _write_png_rows(handle, shape, dtype, bands, compression: int, icc_profile=N
         _png_chunk(handle, b"iCCP", b"ICC profile\0\0" + zlib.compress(icc_profile))
     if exif:  # eXIf holds the TIFF-format block, without JPEG's "Exif\0\0" prefix
         _png_chunk(handle, b"eXIf", exif[6:] if exif.startswith(b"Exif\0\0") else exif)
+    if dpi:  # pixels per metre, unit 1
+        _png_chunk(handle, b"pHYs", struct.pack(">IIB", *(round(v / 0.0254) for v in dpi), 1))
     level = int(compression)
     workers = max(1, min(os.cpu_count() or 1, 8))
     checksum = 1
@@ -1748,7 +1797,7 @@ def _write_png_rows(handle, shape, dtype, bands, compression: int, icc_profile=N
 _TIFF_PIECE_BYTES = 4 << 20
 
 
-def _write_tiff_rows(handle, shape, dtype, bands, icc_profile=None):
+def _write_tiff_rows(handle, shape, dtype, bands, icc_profile=None, dpi=None):
     """Uncompressed TIFF (BigTIFF past 4 GB) written band by band with tifffile.
 
     The pixels reach tifffile as bytes, pieces of at most `_TIFF_PIECE_BYTES`,
@@ -1769,6 +1818,8 @@ def _write_tiff_rows(handle, shape, dtype, bands, icc_profile=None):
         extra["extrasamples"] = ("unassalpha",)
     if icc_profile:
         extra["iccprofile"] = icc_profile
+    if dpi:
+        extra.update(resolution=dpi, resolutionunit="INCH")
 
     def pieces():
         for band in bands:
@@ -1791,6 +1842,23 @@ def _write_tiff_rows(handle, shape, dtype, bands, icc_profile=None):
     if size < nbytes:
         raise OSError(errno.EIO, f"the file came out {size} bytes long, shorter than its "
                                  f"{nbytes} bytes of pixels (is the disk full?)")
+
+
+def _check_dpi(dpi):
+    """`dpi` as (x, y) floats, or None; a ParameterError unless two positive
+    finite numbers (a PNG stores whole pixels per metre up to 2**32 - 1)."""
+    if dpi is None:
+        return None
+    from .checks import ParameterError, _is_number
+
+    try:
+        x, y = dpi
+    except (TypeError, ValueError):
+        raise ParameterError(f"dpi must be (x, y) pixels per inch, got {dpi!r}") from None
+    if not all(_is_number(v) and np.isfinite(v) and 0 < v <= 1e6 for v in (x, y)):
+        raise ParameterError(f"dpi must be two numbers from 0 (exclusive) to 1e6, got "
+                             f"{dpi!r}")
+    return float(x), float(y)
 
 
 def _write_error(path, error: OSError) -> ImageWriteError:

@@ -1067,3 +1067,46 @@ def test_browser_saved_jpeg_extensions_are_read_written_and_found_in_folders(tmp
     assert cli.main(["upsample", str(tmp_path / "in"), "-o", str(tmp_path / "out"), "-s", "2",
                      "-q"]) == 0                              # a batch folder finds it
     assert read_image(tmp_path / "out" / f"photo{suffix}").shape == (16, 16, 3)
+
+
+@pytest.mark.parametrize("suffix", [".png", ".jpg", ".tif", ".bmp"])
+def test_print_resolution_is_read_and_written(tmp_path, rng, suffix):
+    from pixmig_cl.imagefile import read_resolution, write_image_bands
+
+    image = rng.integers(0, 256, (6, 8, 3), dtype=np.uint8)
+    whole = write_image(tmp_path / f"whole{suffix}", image, dpi=(300, 150))
+    bands = write_image_bands(tmp_path / f"bands{suffix}", image.shape, np.uint8,
+                              [image[:3], image[3:]], dpi=(300, 150))
+    for path in (whole, bands):
+        assert read_resolution(path) == pytest.approx((300, 150), abs=0.02), path
+    if suffix != ".bmp":  # Pillow's BMP header always holds one (96 dpi by default)
+        assert read_resolution(write_image(tmp_path / f"none{suffix}", image)) is None
+
+
+def test_print_resolution_in_centimetres_and_bad_values(tmp_path, rng):
+    import tifffile
+    from pixmig_cl.checks import ParameterError
+    from pixmig_cl.imagefile import read_resolution
+
+    tifffile.imwrite(tmp_path / "cm.tif", np.zeros((4, 4), np.uint8), resolution=(100, 100),
+                     resolutionunit="CENTIMETER")
+    assert read_resolution(tmp_path / "cm.tif") == pytest.approx((254, 254), abs=0.01)
+    assert read_resolution(write_image(tmp_path / "w.webp", np.zeros((4, 4, 3), np.uint8),
+                                       dpi=(300, 300))) is None      # WebP has no field
+    for bad in ((0, 300), (300,), "300", (float("nan"), 1)):
+        with pytest.raises(ParameterError, match="dpi must be"):
+            write_image(tmp_path / "b.png", np.zeros((4, 4), np.uint8), dpi=bad)
+
+
+def test_results_keep_the_inputs_print_resolution_but_sheets_do_not(tmp_path, rng, capsys):
+    from PIL import Image
+    from pixmig_cl.imagefile import read_resolution
+
+    source = tmp_path / "in.jpg"
+    Image.fromarray(rng.integers(0, 256, (16, 16, 3), dtype=np.uint8)).save(source,
+                                                                           dpi=(300, 300))
+    assert cli.main(["upsample", str(source), str(tmp_path / "up.png"), "-s", "2", "-q"]) == 0
+    assert read_resolution(tmp_path / "up.png") == (300, 300)   # prints twice as large
+    assert cli.main(["compare", str(source), "-s", "2", "-o", str(tmp_path / "sheet.png"),
+                     "--methods", "nearest,bicubic", "-q"]) == 0
+    assert read_resolution(tmp_path / "sheet.png") is None
