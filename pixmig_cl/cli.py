@@ -966,13 +966,17 @@ def _run_in_workers(args, params, todo, report):
     if stop and (pending or lost):  # once every file was done (the pool shutting down), nothing
         raise KeyboardInterrupt if stop[0] == signal.SIGINT else Terminated()
     # The pool is down and its workers gone: what did the files of a broken pool become?
-    for input_path, kind in lost:
+    # Which of them a dying worker held is not known, so they are told in input order
+    # and alike: not done, because the batch stopped.
+    order = {pair[0]: index for index, pair in enumerate(todo)}
+    for input_path, kind in sorted(lost, key=lambda item: order[item[0]]):
         output = outputs[input_path]
         _remove_temporaries(output)
         if output.exists() and output.stat().st_mtime >= started:
             report(input_path, f"wrote {output}", None)  # renamed into place, whole
         else:
-            report(input_path, None, f"{input_path}: internal error: a worker died ({kind})")
+            report(input_path, None, f"{input_path}: not done: a worker process died ({kind}), "
+                                     f"which stops a --jobs batch")
 
 
 def _remove_temporaries(output_path: Path):

@@ -24,7 +24,47 @@ class MigrateParams:
     The defaults follow the author's published experimental code where it
     differs from the thesis text (it is stable); ``PRESETS["thesis"]`` holds
     the thesis's own values.  ``tether_radius`` and ``max_offset`` are in
-    units of the scale U.
+    units of the scale U.  Any field can be given to `upsample` or
+    `migrate_lattice` as a keyword, or to the CLI as ``--param NAME=VALUE``;
+    docs/DESIGN.md explains each.
+
+    Attributes
+    ----------
+    iterations, time_step, max_step : int, float, float
+        Relaxation steps, the semi-implicit Euler step, and the most a node
+        moves in one step (px; 0 = no limit).
+    rank_top, rank_mid, rest_min, min_strength : float
+        The rank thresholds of Table 4.1 (rank <= rank_top: rest length
+        rest_min * U; up to rank_mid a ramp to U), and an absolute strength
+        below which a spring is weak whatever its rank (0 = off).
+    stiffness, stiffness_weak, damping, damping_weak, angular : float
+        K and mu of strong and weak springs, and alpha of the angular springs.
+    tether_radius, tether, max_offset, pinned : float, float, float, int
+        The pull home past tether_radius * U, the hard limit max_offset * U,
+        and how many border rings of nodes stay put.
+    mass_from_springs, spring_magnitude, angular_along_gradient : bool
+        Node mass from its springs; the thesis's literal Eq. 4.3 and Eq. 4.6
+        (on in the thesis preset).
+    edge_floor, edge_peak, edge_reach : float, float, int
+        The honest edge election: contrast floor (0-1), peak ratio, and the
+        reach of an elected spring (0 and 0: the rank alone).
+    anchor, anchor_gap : float
+        Sub-pixel edge anchors: stiffness at 8x (0 = off) and the gap either
+        side of the edge line, px.
+    backproject, backproject_scale, backproject_slack : int, int, float
+        Output-level back-projection: Jacobi steps (0 = off), the estimate's
+        scale, and the clamp's widening of each pixel's 3x3 range.
+    backproject_focus, backproject_focus_floor : bool, float
+        Weighting the correction by the output's gradient, and its floor.
+    fidelity, fidelity_scale, fidelity_gain : int, int, float
+        Lattice-level colour feedback (0 = off, the default).
+    home_pull, free_radius, free_contrast, free_coherence_low, free_coherence_high
+        The pull home away from strong coherent edges (0 = off) and the
+        window, contrast and coherence ramp that free a node.
+    noise, noise_floor, noise_shrink : float or "auto", float, float
+        The input's noise sigma (0-1; "auto" reads it, 0 = exact), and how
+        much it raises the election's floor and shrinks the
+        back-projection's target.
     """
     iterations: int = 50
     min_strength: float = 0.0

@@ -920,6 +920,10 @@ def test_a_dead_worker_fails_only_what_it_lost(tmp_path, rng):
     assert written + failed == 4 and failed >= 1 and len(names) == written, (names, err)
     for name in names:
         assert read_image(out / name).shape == (512, 512, 3)
+    # Told alike and in input order: which file the dead worker held is not known.
+    lost = re.findall(r"(\S+): not done: a worker process died \(\w+\), which stops a --jobs "
+                      r"batch", err)
+    assert len(lost) == failed and lost == sorted(lost), err
     assert _session_gone(proc.pid) == ""
 
 

@@ -478,3 +478,15 @@ def test_an_integer_dtype_we_cannot_read_says_how_to_convert_it():
                                          r"bool or float: convert it first, e\.g\. "
                                          r"image\.astype\(numpy\.uint16\)"):
         pixmig_cl.upsample(IMAGE.astype(np.int32), 2)
+
+
+def test_every_migrate_field_is_in_the_attributes_section():
+    # --help points to pixmig_cl.MigrateParams for the names: each must be there.
+    import dataclasses
+    import re
+
+    attributes = pixmig_cl.MigrateParams.__doc__.split("Attributes\n    ----------")[1]
+    entries = [line for line in attributes.splitlines() if re.match(r"    [a-z]", line)]
+    named = {name for line in entries for name in re.findall(r"[a-z_]+", line.split(":")[0])}
+    fields = {f.name for f in dataclasses.fields(pixmig_cl.MigrateParams)}
+    assert fields <= named, sorted(fields - named)
