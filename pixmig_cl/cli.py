@@ -17,6 +17,7 @@ import numpy as np
 
 from .compare import as_rgb8 as _as_rgb8, contact_sheet  # one sheet maker
 from .progress import say
+from .upsample import FILTER_OPTIONS  # the filters' options, in one place
 
 EXIT_OK, EXIT_INTERNAL, EXIT_USAGE = 0, 1, 2
 
@@ -670,10 +671,6 @@ def _migrate_params(args) -> dict:
     return params
 
 
-FILTER_OPTIONS = {
-    "roundup": {"mask", "region", "alpha", "passes", "cross", "edge_penalty", "prefilter"},
-    "geodesic": {"mask", "gamma", "cross"},
-}
 
 
 def _upsample_params(args) -> dict:
@@ -1127,8 +1124,11 @@ def _cmd_upsample(args) -> int:
 
     if not out_dir.exists() and out_dir.suffix.lower() in FORMATS:
         # "-o big.png" (as compare -o takes a file) would make a folder named big.png.
-        single = (f"; for one result give IN OUT: pixmig upsample {args.paths[0]} {out_dir}"
-                  if len(args.paths) == 1 else "")
+        import shlex
+
+        single = (f"; for one result give IN OUT: pixmig upsample "
+                  f"{shlex.quote(args.paths[0])} {shlex.quote(str(out_dir))} -s {args.scale}"
+                  if len(args.paths) == 1 and Path(args.paths[0]).is_file() else "")
         raise UsageError(f"-o {out_dir}: -o takes the folder the results go to, and this is "
                          f"an image file's name{single} (or make the folder first)")
     inputs = batch_inputs(args.paths, recursive=args.recursive, skip=out_dir)

@@ -442,8 +442,8 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
     for index, tile in enumerate(tiles[1:], 1):
         if tile.shape != tiles[0].shape:  # else cut or overlapping, without a word
             raise ParameterError(f"contact_sheet needs pictures of one size, got "
-                                 f"{tiles[0].shape[0]}x{tiles[0].shape[1]} first and "
-                                 f"{tile.shape[0]}x{tile.shape[1]} at {index}; resize or "
+                                 f"{tiles[0].shape[1]}x{tiles[0].shape[0]} first and "
+                                 f"{tile.shape[1]}x{tile.shape[0]} at {index}; resize or "
                                  f"crop them alike")
     columns, cell_px, sheet_rows, sheet_cols = _grid(tiles[0].shape, labels, columns,
                                                      font_size)

@@ -268,16 +268,23 @@ def _read_png16(path) -> np.ndarray:
     # unfiltering would take seconds a megapixel (Paeth: ~4 s/MP).  pypng
     # stays for what libpng's plain read does not do alike: a tRNS colour key,
     # and Adam7 interlacing (libpng warns on stderr there).
+    # libpng also refuses a side over 1,000,000 px (its user limit), which PNG
+    # allows and this package writes; its warnings would reach stderr, and an
+    # unknown critical chunk gave a message of garbage bytes.  Any of these:
+    # pypng decides, as before.
+    width, height, _, _ = _png_ihdr(path)
     with open(path, "rb") as handle:
         head = handle.read(33)
     interlaced = len(head) >= 33 and head[28] != 0
-    if not interlaced and b"tRNS" not in _png_scan(path, until=b"IDAT")[0]:
+    if (not interlaced and max(width, height) <= 1_000_000
+            and b"tRNS" not in _png_scan(path, until=b"IDAT")[0]):
+        image = None
         try:
             import imagecodecs
 
-            with open(path, "rb") as handle:
+            with open(path, "rb") as handle, contextlib.redirect_stderr(io.StringIO()):
                 image = imagecodecs.png_decode(handle.read())
-        except ImportError:
+        except Exception:  # noqa: BLE001 - pypng reads it or says what is wrong
             image = None
         if image is not None and image.dtype == np.uint16:
             return np.ascontiguousarray(image)
@@ -1025,11 +1032,13 @@ def read_exif(path) -> bytes | None:
 def read_resolution(path) -> tuple[float, float] | None:
     """The file's print resolution, (x, y) in pixels per inch, or None.
 
-    From a PNG's pHYs (in metres), a JPEG's JFIF density, a TIFF's or BMP's
-    resolution, as Pillow reads them from the header; None where the file
-    says nothing, gives only an aspect ratio, or gives a value that is not a
-    positive finite number.  Results keep it as it is: an image upsampled by
-    U then prints U times larger at the same density (`write_image`'s
+    From a PNG's pHYs (pixels per metre), a JPEG's JFIF density (else its
+    EXIF resolution tags), the resolution tags of the TIFF page `read_image`
+    reads, or a BMP's header; x and y are swapped where the EXIF orientation
+    turns the picture a quarter.  None where the file says nothing, gives
+    only an aspect ratio, or a value that `write_image` would refuse
+    (outside 1 to 1e6 dpi).  Results keep it as it is: an image upsampled
+    by U then prints U times larger at the same density (`write_image`'s
     ``dpi``).
 
     Parameters
@@ -1043,19 +1052,74 @@ def read_resolution(path) -> tuple[float, float] | None:
         Pixels per inch across (x) and down (y), rounded to 2 decimals (a
         PNG stores whole pixels per metre, 0.0254 dpi apart).
     """
+    path = Path(path)
     try:
-        with _quiet_decoders(), _open_pillow(Path(path), 0) as image:
+        found = _file_resolution(path)
+    except Exception:  # noqa: BLE001 - no resolution is the safe answer; read_image reports errors
+        return None
+    if found is None:
+        return None
+    (x, y), orientation = found
+    x, y = round(float(x), 2), round(float(y), 2)
+    if not all(np.isfinite(v) and _MIN_DPI <= v <= _MAX_DPI for v in (x, y)):
+        return None
+    return (y, x) if orientation in (5, 6, 7, 8) else (x, y)
+
+
+#: The print resolutions read and written, dpi (a PNG holds up to 2**32 - 1 px per
+#: metre; JPEG's JFIF whole numbers up to 65535, beyond which it is left out).
+_MIN_DPI, _MAX_DPI = 1.0, 1e6
+
+
+def _file_resolution(path: Path):
+    """((x, y) dpi as the file states it, EXIF orientation), or None."""
+    fmt = image_format(path)
+    if fmt == "PNG":
+        found = _png_scan(path, wanted=(b"pHYs",), until=b"IDAT")[1].get(b"pHYs")
+        if found is None or len(found) != 9 or found[8] != 1:  # unit 1: metre; 0: aspect only
+            return None
+        x, y = struct.unpack(">II", found[:8])
+        return (x * 0.0254, y * 0.0254), _png_orientation(path)
+    if fmt == "TIFF":
+        import tifffile
+
+        with tifffile.TiffFile(path) as tif:
+            page = tif.pages[_tiff_page_index(tif)]
+            if not hasattr(page, "tags"):
+                page = page.aspage()
+            tags = page.tags
+            if tags.get(282) is None or tags.get(283) is None:
+                return None
+            unit = int(getattr(tags.valueof(296), "value", tags.valueof(296) or 2))
+            per_inch = {2: 1.0, 3: 2.54}.get(unit)  # 1: no absolute unit
+            if per_inch is None:
+                return None
+            x, y = (_rational(tags.valueof(tag)) * per_inch for tag in (282, 283))
+            return (x, y), _tiff_orientation(page)
+    with _quiet_decoders(), _open_pillow(path, 0) as image:
+        orientation = _pillow_orientation(image)
+        if fmt == "JPEG":
+            unit, density = image.info.get("jfif_unit"), image.info.get("jfif_density")
+            if unit in (1, 2) and density:
+                per_inch = 1.0 if unit == 1 else 2.54
+                return tuple(float(v) * per_inch for v in density), orientation
+            exif = image.getexif()
+            unit = exif.get(296, 2)
+            if exif.get(282) is None or exif.get(283) is None or unit not in (2, 3):
+                return None
+            per_inch = 1.0 if unit == 2 else 2.54
+            return (float(exif[282]) * per_inch, float(exif[283]) * per_inch), orientation
+        if fmt == "BMP":
             dpi = image.info.get("dpi")
-            if dpi is None and image.format == "TIFF" and image.info.get("resolution"):
-                unit = image.tag_v2.get(296, 2)          # ResolutionUnit: 2 inch, 3 cm
-                if unit == 3:
-                    dpi = tuple(float(v) * 2.54 for v in image.info["resolution"])
-        x, y = (float(v) for v in dpi)
-    except Exception:  # noqa: BLE001 - no resolution is the safe answer
-        return None
-    if not (np.isfinite(x) and np.isfinite(y) and x > 0 and y > 0):
-        return None
-    return round(x, 2), round(y, 2)
+            return (tuple(dpi), orientation) if dpi else None
+    return None  # WebP: no field
+
+
+def _rational(value) -> float:
+    """A TIFF RATIONAL (a (numerator, denominator) pair, or a number) as a float."""
+    if isinstance(value, (tuple, list)) and len(value) == 2:
+        return value[0] / value[1] if value[1] else float("nan")
+    return float(value)
 
 
 def _tiff_page_exif(path, image, first):
@@ -1485,8 +1549,9 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
         From `read_exif`; goes into PNG, JPEG and WebP files.
     dpi : (float, float), optional
         Print resolution (x, y) in pixels per inch, from `read_resolution`;
-        goes into PNG (pHYs), JPEG (JFIF), TIFF and BMP files. WebP has no
-        field for it.
+        goes into PNG (pHYs), JPEG (JFIF: whole numbers, left out with a note
+        above 65535), TIFF and BMP files. WebP has no field for it. From 1
+        to 1e6.
 
     Returns
     -------
@@ -1573,7 +1638,12 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
             kwargs["exif"] = exif
         elif profile is not None and fmt == "TIFF":
             kwargs["iccprofile"] = profile
-        if dpi and fmt in ("JPEG", "BMP"):
+        if dpi and fmt == "JPEG" and max(dpi) > 65535:
+            from .progress import say
+
+            say(f"pixmig: note: {path}: a print resolution of {max(dpi):g} dpi is more than "
+                f"JPEG's JFIF header holds (65535), so it is left out")
+        elif dpi and fmt in ("JPEG", "BMP"):
             kwargs["dpi"] = dpi
         elif dpi and fmt == "TIFF":
             kwargs.update(resolution=dpi, resolutionunit="INCH")
@@ -1845,8 +1915,8 @@ def _write_tiff_rows(handle, shape, dtype, bands, icc_profile=None, dpi=None):
 
 
 def _check_dpi(dpi):
-    """`dpi` as (x, y) floats, or None; a ParameterError unless two positive
-    finite numbers (a PNG stores whole pixels per metre up to 2**32 - 1)."""
+    """`dpi` as (x, y) floats, or None; a ParameterError unless two numbers
+    from `_MIN_DPI` to `_MAX_DPI`."""
     if dpi is None:
         return None
     from .checks import ParameterError, _is_number
@@ -1855,9 +1925,10 @@ def _check_dpi(dpi):
         x, y = dpi
     except (TypeError, ValueError):
         raise ParameterError(f"dpi must be (x, y) pixels per inch, got {dpi!r}") from None
-    if not all(_is_number(v) and np.isfinite(v) and 0 < v <= 1e6 for v in (x, y)):
-        raise ParameterError(f"dpi must be two numbers from 0 (exclusive) to 1e6, got "
-                             f"{dpi!r}")
+    if not all(_is_number(v) and np.isfinite(v) and _MIN_DPI <= v <= _MAX_DPI
+               for v in (x, y)):
+        raise ParameterError(f"dpi must be two numbers from {_MIN_DPI:g} to {_MAX_DPI:g}, "
+                             f"got {dpi!r}")
     return float(x), float(y)
 
 
@@ -1956,7 +2027,8 @@ def same_file(a, b) -> bool:
         return False
 
 
-__all__ = ["check_format_holds", "stores_floats", "read_icc_profile", "read_exif", "read_image", "write_image", "write_image_bands",
+__all__ = ["check_format_holds", "stores_floats", "read_icc_profile", "read_exif",
+           "read_resolution", "read_image", "write_image", "write_image_bands",
            "convert_depth", "ImageFileError", "FORMATS", "same_file", "ImageWriteError", "image_size", "check_output_size",
            "check_output_path", "set_limits", "get_limits", "limits", "DEFAULT_MAX_PIXELS",
            "DEFAULT_MAX_OUTPUT_PIXELS"]

@@ -403,7 +403,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     if not full:  # the plain filter has no pigment layers: a setting of theirs does nothing
         given = [name for name, value, default in (
             ("paper", strengths["paper"], 0.25), ("turbulence", strengths["turbulence"], 0.35),
-            ("edges", strengths["edges"], 0.6), ("seed", seed, 0)) if value != default]
+            ("edges", strengths["edges"], 0.6), ("seed", seed, 0))
+            if np.float32(value) != np.float32(default)]  # the device's float32 decides
         if given:
             raise ParameterError(f"{', '.join(given)} appl{'ies' if len(given) == 1 else 'y'} "
                                  "to full=True only: the plain filter has no paper or "

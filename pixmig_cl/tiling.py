@@ -564,10 +564,13 @@ class TiledUpsample:
         # (passes=1 with an edge_penalty would then advise the very cross=False given).
         unknown = sorted(set(params) - allowed)
         if unknown:
-            from .upsample import UPSAMPLE_OPTIONS
+            from .upsample import UPSAMPLE_OPTIONS, elsewhere
 
-            raise ParameterError(unknown_names(f"{method} parameter", unknown, allowed,
-                                               others=UPSAMPLE_OPTIONS))
+            message = unknown_names(f"{method} parameter", unknown, allowed,
+                                    others=UPSAMPLE_OPTIONS)
+            head, known_list, names = message.partition("; known: ")  # the advice first
+            raise ParameterError(head + elsewhere(unknown, UPSAMPLE_OPTIONS, method)
+                                 + known_list + names)
         if method == "roundup":
             from .filtering import check_settings
 

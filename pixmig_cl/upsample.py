@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from typing import NamedTuple
 
 import numpy as np
@@ -26,17 +26,17 @@ class MigrateParams:
     the thesis's own values.  ``tether_radius`` and ``max_offset`` are in
     units of the scale U.  Any field can be given to `upsample` or
     `migrate_lattice` as a keyword, or to the CLI as ``--param NAME=VALUE``;
-    docs/DESIGN.md explains each.
+    docs/DESIGN.md explains the stages they belong to.
 
     Attributes
     ----------
     iterations, time_step, max_step : int, float, float
         Relaxation steps, the semi-implicit Euler step, and the most a node
-        moves in one step (px; 0 = no limit).
+        moves in one step (px, > 0; the thesis preset sets no limit).
     rank_top, rank_mid, rest_min, min_strength : float
         The rank thresholds of Table 4.1 (rank <= rank_top: rest length
-        rest_min * U; up to rank_mid a ramp to U), and an absolute strength
-        below which a spring is weak whatever its rank (0 = off).
+        rest_min, in output px; up to rank_mid a ramp to U), and an absolute
+        strength below which a spring is weak whatever its rank (0 = off).
     stiffness, stiffness_weak, damping, damping_weak, angular : float
         K and mu of strong and weak springs, and alpha of the angular springs.
     tether_radius, tether, max_offset, pinned : float, float, float, int
@@ -58,8 +58,8 @@ class MigrateParams:
         Weighting the correction by the output's gradient, and its floor.
     fidelity, fidelity_scale, fidelity_gain : int, int, float
         Lattice-level colour feedback (0 = off, the default).
-    home_pull, free_radius, free_contrast, free_coherence_low, free_coherence_high
-        The pull home away from strong coherent edges (0 = off) and the
+    home_pull, free_radius, free_contrast, free_coherence_low, free_coherence_high : float
+        (free_radius an int) The pull home away from strong coherent edges (0 = off) and the
         window, contrast and coherence ramp that free a node.
     noise, noise_floor, noise_shrink : float or "auto", float, float
         The input's noise sigma (0-1; "auto" reads it, 0 = exact), and how
@@ -314,13 +314,17 @@ FILTER_OPTIONS = {"roundup": frozenset({"mask", "region", "alpha", "passes", "cr
                   "geodesic": frozenset({"mask", "gamma", "cross"})}
 
 
-def _elsewhere(unknown, others) -> str:
-    """Where names unknown to migrate do belong, as advice ("" if nowhere known)."""
+def elsewhere(unknown, others, method: str = "migrate") -> str:
+    """Where names unknown to `method` do belong, as advice ("" if nowhere known)."""
     hints = []
+    migrate_fields = {f.name for f in fields(MigrateParams)}
     for name in sorted(unknown):
-        methods = [m for m, names in FILTER_OPTIONS.items() if name in names]
-        if methods:
-            hints.append(f"{name} is an option of method={' or '.join(map(repr, methods))}")
+        methods = [m for m, names in FILTER_OPTIONS.items() if name in names and m != method]
+        if method != "migrate" and name in migrate_fields:
+            hints.append(f"{name} is a parameter of upsample(method='migrate')")
+        elif methods:
+            hints.append(f"{name} is an option of upsample(method="
+                         f"{' or '.join(map(repr, methods))})")
     if "method" in unknown and "method" not in others:
         hints.append("this function is pixel migration only: leave method out")
     return "; " + "; ".join(hints) if hints else ""
@@ -337,7 +341,7 @@ def _params(preset: str | None, overrides: dict, others=UPSAMPLE_OPTIONS) -> Mig
     if unknown:
         message = unknown_names("migrate parameter", unknown, known, others=others)
         head, known_list, names = message.partition("; known: ")  # the advice first
-        raise ParameterError(head + _elsewhere(unknown, others) + known_list + names)
+        raise ParameterError(head + elsewhere(unknown, others) + known_list + names)
     return replace(base, **{k: v for k, v in overrides.items() if v is not None}).check()
 
 

@@ -404,7 +404,7 @@ def test_contact_sheet_refuses_pictures_of_different_sizes():
     grey, colour = np.zeros((10, 10), np.uint8), np.zeros((10, 10, 4), np.float32)
     assert contact_sheet([grey, colour], ["a", "b"]).dtype == np.uint8  # layouts may differ
     with pytest.raises(ParameterError, match="pictures of one size, got 10x10 first and "
-                                             "50x80 at 1"):
+                                             "80x50 at 1"):
         contact_sheet([grey, np.zeros((50, 80), np.uint8)], ["a", "b"])
 
 

@@ -1110,3 +1110,66 @@ def test_results_keep_the_inputs_print_resolution_but_sheets_do_not(tmp_path, rn
     assert cli.main(["compare", str(source), "-s", "2", "-o", str(tmp_path / "sheet.png"),
                      "--methods", "nearest,bicubic", "-q"]) == 0
     assert read_resolution(tmp_path / "sheet.png") is None
+
+
+def _png_with(data: bytes, *chunks: bytes) -> bytes:
+    """`data` (a PNG) with `chunks` (tag + body pairs, joined) inserted after IHDR."""
+    extra = b""
+    for chunk in chunks:
+        tag, body = chunk[:4], chunk[4:]
+        extra += struct.pack(">I", len(body)) + tag + body + struct.pack(
+            ">I", zlib.crc32(tag + body) & 0xFFFFFFFF)
+    return data[:33] + extra + data[33:]
+
+
+def test_png16_via_libpng_stays_quiet_and_falls_back_where_libpng_fails(tmp_path, rng, capfd):
+    values = rng.integers(0, 65536, (5, 6, 3)).astype(np.uint16)
+    data = write_image(tmp_path / "a.png", values).read_bytes()
+    gamma = b"gAMA" + struct.pack(">I", 45455)
+    (tmp_path / "dup.png").write_bytes(_png_with(data, gamma, gamma))   # libpng warns
+    (tmp_path / "crit.png").write_bytes(_png_with(data, b"XXXXabc"))   # libpng refuses
+    for name in ("dup.png", "crit.png"):
+        assert np.array_equal(read_image(tmp_path / name), values), name
+    assert capfd.readouterr().err == ""                          # no "PNG warning: ..."
+    wide = np.full((2, 1_000_001, 3), 1234, np.uint16)           # past libpng's side limit
+    assert np.array_equal(read_image(write_image(tmp_path / "wide.png", wide)), wide)
+
+
+def test_print_resolution_reads_only_what_the_file_states(tmp_path):
+    import tifffile
+    from PIL import Image
+    from pixmig_cl.imagefile import read_resolution
+
+    grey = np.zeros((8, 16), np.uint8)
+    Image.fromarray(grey).save(tmp_path / "pillow.tif")           # no resolution tags
+    Image.fromarray(grey).save(tmp_path / "plain.jpg")            # JFIF unit 0
+    assert read_resolution(tmp_path / "pillow.tif") is None
+    assert read_resolution(tmp_path / "plain.jpg") is None        # Pillow says 72
+    write_image(tmp_path / "f.tif", np.zeros((4, 4, 3), np.float32), dpi=(300, 300))
+    assert read_resolution(tmp_path / "f.tif") == (300, 300)      # Pillow cannot open it
+    with tifffile.TiffWriter(tmp_path / "preview.tif") as tif:    # the page read_image reads
+        tif.write(grey[:4, :4], subfiletype=1, resolution=(72, 72), resolutionunit="INCH")
+        tif.write(grey, resolution=(300, 300), resolutionunit="INCH")
+    assert read_resolution(tmp_path / "preview.tif") == (300, 300)
+    for value in (0.004, 2e6):                                    # absurd: left out
+        tifffile.imwrite(tmp_path / "odd.tif", grey, resolution=(value, value),
+                         resolutionunit="INCH")
+        assert read_resolution(tmp_path / "odd.tif") is None
+    picture = Image.fromarray(np.zeros((8, 16, 3), np.uint8))
+    exif = picture.getexif()
+    exif[0x0112] = 6                                              # turned a quarter
+    picture.save(tmp_path / "turned.jpg", dpi=(300, 150), exif=exif.tobytes())
+    assert read_image(tmp_path / "turned.jpg").shape == (16, 8, 3)
+    assert read_resolution(tmp_path / "turned.jpg") == (150, 300)
+    picture.save(tmp_path / "xy.jpg", dpi=(300, 200))
+    assert read_resolution(tmp_path / "xy.jpg") == (300, 200)
+
+
+def test_a_resolution_jpeg_cannot_hold_is_left_out_with_a_note(tmp_path, capsys):
+    from pixmig_cl.imagefile import read_resolution
+
+    path = write_image(tmp_path / "fine.jpg", np.zeros((4, 4, 3), np.uint8),
+                       dpi=(254000, 254000))
+    assert read_resolution(path) is None
+    assert "more than JPEG's JFIF header holds (65535), so it is left out" in \
+        capsys.readouterr().err

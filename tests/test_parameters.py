@@ -445,9 +445,13 @@ def test_a_device_that_does_not_exist_is_an_error_where_it_goes_unused(call):
      "watercolor_size applies to style 'watercolor'"),
     # Names that belong elsewhere say where.
     (lambda: pixmig_cl.upsample(IMAGE, 2, mask=9),
-     "mask is an option of method='roundup' or 'geodesic'; known:"),
+     "mask is an option of upsample(method='roundup' or 'geodesic'); known:"),
     (lambda: pixmig_cl.upsample(IMAGE, 2, gamma=2),
-     "gamma is an option of method='geodesic'; known:"),
+     "gamma is an option of upsample(method='geodesic'); known:"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, method="roundup", gamma=2),
+     "gamma is an option of upsample(method='geodesic'); known:"),
+    (lambda: pixmig_cl.upsample(IMAGE, 2, method="geodesic", iterations=5),
+     "iterations is a parameter of upsample(method='migrate'); known:"),
     (lambda: pixmig_cl.migrate_lattice(IMAGE, 2, method="bicubic"),
      "this function is pixel migration only: leave method out"),
     (lambda: pixmig_cl.warp(IMAGE, backend="scikit-image"),
@@ -465,8 +469,11 @@ def test_do_nothing_options_and_misplaced_names_are_parameter_errors(call, needl
 
 
 def test_the_defaults_of_the_refused_combinations_still_pass():
-    # Given at their defaults, the options above do nothing and are harmless.
+    # Given at their defaults, the options above do nothing and are harmless,
+    # also as the device's float32 (0.35 and 0.6 are not exact there).
     assert pixmig_cl.watercolor(IMAGE, seed=0, paper=0.25).shape == IMAGE.shape
+    assert pixmig_cl.watercolor(IMAGE, turbulence=np.float32(0.35),
+                                edges=np.float32(0.6)).shape == IMAGE.shape
     assert geodesic(IMAGE, 2, mask=1, gamma=1.0).shape == (16, 18, 3)
     image = np.random.default_rng(0).integers(0, 256, (24, 24), dtype=np.uint8)
     assert pixmig_cl.warp(image, style="none", watercolor_size=5, seed=1,

@@ -332,7 +332,7 @@ def test_robustness_metrics_read_seams_and_out_of_band_grain_and_quick_runs():
     assert "migrate, noise=4/255" in done.stdout and "estimate_noise x255" in done.stdout
 
 
-def test_corner_cut_reads_zero_for_a_sharp_corner_and_0_41_r_for_a_rounded_one():
+def test_corner_cut_reads_little_for_a_sharp_corner_and_0_41_r_for_a_rounded_one():
     # A corner rounded with radius r has its boundary r (sqrt 2 - 1) inside the
     # vertex along the bisector; the true square's anti-aliasing alone reads little.
     import _scenes as sc

@@ -142,9 +142,10 @@ def square_extra(image, scene, corner_keep: float = 0.75) -> dict:
 def corner_cuts(image, scene) -> list:
     """Per corner of the square, how far inside its true vertex the 50 % level
     is first crossed along the inward bisector (sampled bilinearly every 0.05
-    px from 3 U outside), in output px: 0 for a sharp corner, r (sqrt 2 - 1)
-    for one rounded with radius r, negative where the shape reaches past its
-    vertex; nan if never crossed."""
+    px from 3 U outside), in output px: r (sqrt 2 - 1) for a corner rounded
+    with radius r, negative where the shape reaches past its vertex, and
+    about 0.4 for the exact square itself (its anti-aliasing and the bilinear
+    sampling across the kink); nan if never crossed."""
     from scipy.ndimage import map_coordinates
 
     geometry, scale = scene.geometry, scene.scale
@@ -456,7 +457,7 @@ SCENE_LEGEND = {
               "sides; crooked: per side, the RMS "
               "about its best-fit line (offset and tilt removed); corner cut: per corner, how "
               "far inside the true vertex the 50 % level is first crossed along the bisector "
-              "(0 = sharp; radius r rounding reads 0.41 r; < 0: past the vertex)",
+              "(radius r rounding reads 0.41 r, the truth about 0.4; < 0: past the vertex)",
     "text": "dark text on a light ground (Pillow's built-in Aileron, font size in input "
             "px, anti-aliased and 4x4 supersampled, 2x2 from 16x); contour RMS / p95: distances between the result's 50 % "
             "contour and the truth's, both ways (a lost stroke counts like a spurious one); "
@@ -744,7 +745,8 @@ def main(argv=None):
     print(("- " if args.markdown else "") +
           f"scales: {' '.join(map(str, args.scales))}; synthetic input "
           f"{QUICK_INPUT if args.quick else FULL_INPUT} px, truth 8x8 supersampled "
-          f"(smooth field 2x2), {'uint8' if args.uint8_scenes else 'float32'}; noisy scenes: "
+          f"(smooth field 2x2; text {TEXT_SIZE} px, 4x4, 2x2 from 16x, full size even with "
+          f"--quick), {'uint8' if args.uint8_scenes else 'float32'}; noisy scenes: "
           + ", ".join(f"{k.split('_')[1]} sigma {n} levels seed {s}" for k, n, s in NOISY_SCENES)
           + "; photos uint8 RGB; "
           f"migrate {args.preset}: {pixmig_cl.PRESETS[args.preset]}"

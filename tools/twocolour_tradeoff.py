@@ -84,7 +84,7 @@ def measure(label, settings):
             m = quality.text_metrics(np.clip(out, 0, 1), scene)
             cells += [sc.fmt(m["psnr"], 2), sc.fmt(m["contour_rms"], 2)]
         else:
-            cells += [sc.fmt(float(np.mean(quality.corner_cuts(out, scene))), 2),
+            cells += [sc.fmt(float(np.mean(np.abs(quality.corner_cuts(out, scene)))), 2),
                       sc.fmt(quality.square_extra(out, scene)["disp_rms"], 2)]
     for name in sc.PHOTOS:
         original = sc.photo(name, SCALE)
