@@ -359,10 +359,12 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int, scal
         while keeps < max(1, seen // 4) and not flattens(keeps + 1):
             keeps += 1
         plane = f"{cols}x{rows}{' upsampled' * upsampled}"  # width x height, as elsewhere
+        advice = fix.format(keeps)
+        if keeps == 1 and method == "geodesic" and params.get("gamma", 1.0) not in (None, 1.0):
+            advice += " (without gamma: a mask of 1 grows nothing for it to weigh)"
         warn_caller(f"{method}: a {plane} image clips the {side}x{side} sampling window "
                     f"to {seen} sample{'s' * (seen != 1)}, so the mask of {mask} averages "
-                    f"{min(mask, seen)} of them and flattens the picture; "
-                    + fix.format(keeps))
+                    f"{min(mask, seen)} of them and flattens the picture; " + advice)
 
 
 def _render_into(rt, run, output, out_dtype, shape, alpha_bounds):

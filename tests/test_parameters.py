@@ -497,3 +497,11 @@ def test_every_migrate_field_is_in_the_attributes_section():
     named = {name for line in entries for name in re.findall(r"[a-z_]+", line.split(":")[0])}
     fields = {f.name for f in dataclasses.fields(pixmig_cl.MigrateParams)}
     assert fields <= named, sorted(fields - named)
+
+
+def test_the_flattening_advice_does_not_lead_into_the_gamma_refusal():
+    strip = (np.arange(12).reshape(1, 12) * 20).astype(np.uint8)
+    with pytest.warns(UserWarning, match=r"a mask of 1 or less keeps its detail \(without "
+                                         r"gamma: a mask of 1 grows nothing for it to weigh\)"):
+        pixmig_cl.upsample(strip, 2, method="geodesic", gamma=2)
+    assert pixmig_cl.upsample(strip, 2, method="geodesic", mask=1).shape == (2, 24)
