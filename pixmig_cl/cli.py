@@ -1126,8 +1126,9 @@ def _cmd_upsample(args) -> int:
         # "-o big.png" (as compare -o takes a file) would make a folder named big.png.
         import shlex
 
-        single = (f"; for one result give IN OUT: pixmig upsample "
-                  f"{shlex.quote(args.paths[0])} {shlex.quote(str(out_dir))} -s {args.scale}"
+        single = (f"; for one result give the output as the second path in place of -o, "
+                  f"with your other options: pixmig upsample {shlex.quote(args.paths[0])} "
+                  f"{shlex.quote(str(out_dir))} ..."
                   if len(args.paths) == 1 and Path(args.paths[0]).is_file() else "")
         raise UsageError(f"-o {out_dir}: -o takes the folder the results go to, and this is "
                          f"an image file's name{single} (or make the folder first)")

@@ -267,11 +267,10 @@ def _read_png16(path) -> np.ndarray:
     # libpng through imagecodecs (a dependency) where pypng's pure-Python
     # unfiltering would take seconds a megapixel (Paeth: ~4 s/MP).  pypng
     # stays for what libpng's plain read does not do alike: a tRNS colour key,
-    # and Adam7 interlacing (libpng warns on stderr there).
-    # libpng also refuses a side over 1,000,000 px (its user limit), which PNG
-    # allows and this package writes; its warnings would reach stderr, and an
-    # unknown critical chunk gave a message of garbage bytes.  Any of these:
-    # pypng decides, as before.
+    # Adam7 interlacing (libpng warns on stderr there), a side over 1,000,000
+    # px (libpng's user limit; PNG allows it and this package writes it), and
+    # an unknown critical chunk (libpng's message then came out as garbage
+    # bytes).  Other libpng errors (a damaged file) are reported as they are.
     width, height, _, _ = _png_ihdr(path)
     with open(path, "rb") as handle:
         head = handle.read(33)
@@ -282,10 +281,12 @@ def _read_png16(path) -> np.ndarray:
         try:
             import imagecodecs
 
-            with open(path, "rb") as handle, contextlib.redirect_stderr(io.StringIO()):
+            with open(path, "rb") as handle, _libpng_quiet():
                 image = imagecodecs.png_decode(handle.read())
-        except Exception:  # noqa: BLE001 - pypng reads it or says what is wrong
-            image = None
+        except ImportError:
+            pass
+        except UnicodeDecodeError:  # an unknown critical chunk: pypng names or reads it
+            pass
         if image is not None and image.dtype == np.uint16:
             return np.ascontiguousarray(image)
     import png
@@ -298,8 +299,51 @@ def _read_png16(path) -> np.ndarray:
     reader.sbit = None
     width, height, rows, info = reader.asDirect()
     planes = info["planes"]
-    image = np.vstack([np.asarray(row, np.uint16) for row in rows])
+    rows = [np.asarray(row, np.uint16) for row in rows]
+    if len(rows) != height:
+        raise ValueError(f"not enough image data: {len(rows)} of {height} rows")
+    image = np.vstack(rows)
     return image.reshape(height, width, planes) if planes > 1 else image.reshape(height, width)
+
+
+class _MutedStderr:
+    """sys.stderr's stand-in while libpng decodes: writes from a decoding thread
+    are dropped (libpng's warnings reach Python's sys.stderr), every other
+    thread's go to the stream it replaced."""
+
+    def __init__(self, stream):
+        self.stream, self.muted = stream, set()
+
+    def write(self, text):
+        if threading.get_ident() in self.muted:
+            return len(text)
+        return self.stream.write(text)
+
+    def __getattr__(self, name):
+        return getattr(self.stream, name)
+
+
+_MUTE_LOCK = threading.Lock()
+
+
+@contextlib.contextmanager
+def _libpng_quiet():
+    """libpng's warnings kept off stderr in this thread only; thread-safe."""
+    import sys
+
+    me = threading.get_ident()
+    with _MUTE_LOCK:
+        stand_in = sys.stderr if isinstance(sys.stderr, _MutedStderr) else None
+        if stand_in is None:
+            stand_in = sys.stderr = _MutedStderr(sys.stderr)
+        stand_in.muted.add(me)
+    try:
+        yield
+    finally:
+        with _MUTE_LOCK:
+            stand_in.muted.discard(me)
+            if not stand_in.muted and sys.stderr is stand_in:
+                sys.stderr = stand_in.stream
 
 
 #: Chunks that may carry an EXIF orientation as Pillow reads it (eXIf; ImageMagick's
@@ -1060,10 +1104,17 @@ def read_resolution(path) -> tuple[float, float] | None:
     if found is None:
         return None
     (x, y), orientation = found
-    x, y = round(float(x), 2), round(float(y), 2)
-    if not all(np.isfinite(v) and _MIN_DPI <= v <= _MAX_DPI for v in (x, y)):
+    # PNG and BMP store whole pixels per metre (0.0254 dpi apart): the ends of
+    # the range written come back a step outside it.
+    x, y = (min(max(round(float(v), 2), _MIN_DPI), _MAX_DPI)
+            if _MIN_DPI - 0.03 <= v <= _MAX_DPI + 0.03 else float("nan") for v in (x, y))
+    if not all(np.isfinite(v) for v in (x, y)):
         return None
-    return (y, x) if orientation in (5, 6, 7, 8) else (x, y)
+    try:
+        turned = x != y and orientation() in (5, 6, 7, 8)
+    except Exception:  # noqa: BLE001 - an unreadable orientation is not applied on reading
+        turned = False
+    return (y, x) if turned else (x, y)
 
 
 #: The print resolutions read and written, dpi (a PNG holds up to 2**32 - 1 px per
@@ -1072,32 +1123,36 @@ _MIN_DPI, _MAX_DPI = 1.0, 1e6
 
 
 def _file_resolution(path: Path):
-    """((x, y) dpi as the file states it, EXIF orientation), or None."""
+    """((x, y) dpi as the file states it, a function giving the EXIF
+    orientation: asked only where x and y differ), or None."""
     fmt = image_format(path)
     if fmt == "PNG":
         found = _png_scan(path, wanted=(b"pHYs",), until=b"IDAT")[1].get(b"pHYs")
         if found is None or len(found) != 9 or found[8] != 1:  # unit 1: metre; 0: aspect only
             return None
         x, y = struct.unpack(">II", found[:8])
-        return (x * 0.0254, y * 0.0254), _png_orientation(path)
+        return (x * 0.0254, y * 0.0254), lambda: _png_orientation(path)
     if fmt == "TIFF":
         import tifffile
 
-        with tifffile.TiffFile(path) as tif:
+        with _quiet_decoders(), tifffile.TiffFile(path) as tif:
             page = tif.pages[_tiff_page_index(tif)]
             if not hasattr(page, "tags"):
                 page = page.aspage()
             tags = page.tags
             if tags.get(282) is None or tags.get(283) is None:
                 return None
-            unit = int(getattr(tags.valueof(296), "value", tags.valueof(296) or 2))
-            per_inch = {2: 1.0, 3: 2.54}.get(unit)  # 1: no absolute unit
+            unit = tags.get(296)  # absent: inch, TIFF's default; 1: no absolute unit
+            unit = 2 if unit is None else int(getattr(unit.value, "value", unit.value))
+            per_inch = {2: 1.0, 3: 2.54}.get(unit)
             if per_inch is None:
                 return None
             x, y = (_rational(tags.valueof(tag)) * per_inch for tag in (282, 283))
-            return (x, y), _tiff_orientation(page)
+            turned = _tiff_orientation(page)
+            return (x, y), lambda: turned
     with _quiet_decoders(), _open_pillow(path, 0) as image:
-        orientation = _pillow_orientation(image)
+        turned = _pillow_orientation(image)
+        orientation = lambda: turned  # noqa: E731 - read while the file is open
         if fmt == "JPEG":
             unit, density = image.info.get("jfif_unit"), image.info.get("jfif_density")
             if unit in (1, 2) and density:

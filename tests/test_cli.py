@@ -488,11 +488,12 @@ def test_an_output_folder_named_like_an_image_is_refused_not_made(tmp_path, phot
     path, _ = photo
     code, _, err = run(["upsample", path, "-o", tmp_path / "big.png", "-s", "2"], capsys)
     _assert_usage_error(code, err, "-o takes the folder the results go to, and this is an "
-                        "image file's name; for one result give IN OUT")
-    assert f"{tmp_path / 'big.png'} -s 2 (or make" in err          # a command that runs
+                        "image file's name; for one result give the output as the second "
+                        "path in place of -o, with your other options: pixmig upsample")
+    assert f"{tmp_path / 'big.png'} ... (or make" in err
     assert not (tmp_path / "big.png").exists()
     code, _, err = run(["upsample", path.parent, "-o", tmp_path / "big.png", "-s", "2"], capsys)
-    assert code == 2 and "IN OUT" not in err                      # a folder has no one result
+    assert code == 2 and "second path" not in err                 # a folder has no one result
     (tmp_path / "made.png").mkdir()                   # a folder made on purpose still works
     code, _, err = run(["upsample", path, "-o", tmp_path / "made.png", "-s", "2", "-q"], capsys)
     assert code == 0 and (tmp_path / "made.png" / path.name).is_file()

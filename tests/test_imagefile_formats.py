@@ -1173,3 +1173,62 @@ def test_a_resolution_jpeg_cannot_hold_is_left_out_with_a_note(tmp_path, capsys)
     assert read_resolution(path) is None
     assert "more than JPEG's JFIF header holds (65535), so it is left out" in \
         capsys.readouterr().err
+
+
+def test_libpng_is_muted_in_its_own_thread_only_and_stderr_is_restored(tmp_path, rng):
+    import sys
+    import threading
+
+    values = rng.integers(0, 65536, (60, 80, 3)).astype(np.uint16)
+    data = write_image(tmp_path / "a.png", values).read_bytes()
+    gamma = b"gAMA" + struct.pack(">I", 45455)
+    (tmp_path / "dup.png").write_bytes(_png_with(data, gamma, gamma))
+    original, heard, results = sys.stderr, io.StringIO(), []
+    sys.stderr = heard
+    try:
+        def read():
+            for _ in range(5):
+                results.append(np.array_equal(read_image(tmp_path / "dup.png"), values))
+                print("tick", file=sys.stderr)       # another reader's output is kept
+
+        threads = [threading.Thread(target=read) for _ in range(4)]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join()
+        restored = sys.stderr
+    finally:
+        sys.stderr = original
+    assert restored is heard and all(results) and len(results) == 20
+    assert heard.getvalue() == "tick\n" * 20                   # and libpng's warnings are not
+
+
+def test_a_damaged_16_bit_png_is_one_line_from_libpng_not_a_slow_pypng_retry(tmp_path, rng):
+    import time
+
+    values = rng.integers(0, 65536, (400, 500, 3)).astype(np.uint16)
+    data = write_image(tmp_path / "a.png", values).read_bytes()
+    (tmp_path / "cut.png").write_bytes(data[:len(data) // 2])
+    start = time.perf_counter()
+    with pytest.raises(imagefile.ImageFileError, match=r"cut\.png: cannot read image") as caught:
+        read_image(tmp_path / "cut.png")
+    assert "\n" not in str(caught.value) and time.perf_counter() - start < 2.0
+
+
+def test_resolution_ends_round_trip_and_a_bad_tiff_unit_is_quiet(tmp_path, capfd):
+    import tifffile
+    from pixmig_cl.imagefile import read_resolution
+
+    for suffix in (".png", ".bmp", ".tif"):
+        for dpi in ((1, 1), (1e6, 1e6)):
+            path = write_image(tmp_path / f"end{suffix}", np.zeros((4, 4, 3), np.uint8), dpi=dpi)
+            assert read_resolution(path) == dpi, (suffix, dpi)
+    tifffile.imwrite(tmp_path / "unit7.tif", np.zeros((4, 4), np.uint8), resolution=(300, 300),
+                     resolutionunit="INCH")
+    data = (tmp_path / "unit7.tif").read_bytes()
+    entry = struct.pack("<HHIH", 296, 3, 1, 2)                  # ResolutionUnit = inch
+    assert data.count(entry) == 1
+    (tmp_path / "unit7.tif").write_bytes(data.replace(entry, struct.pack("<HHIH", 296, 3, 1, 7)))
+    capfd.readouterr()
+    assert read_resolution(tmp_path / "unit7.tif") is None
+    assert capfd.readouterr().err == ""
