@@ -51,7 +51,7 @@ def _seeds(folder: Path, rng) -> dict:
     add("png", "rgb8", rgb)
     add("png", "rgba8", alpha)
     add("png", "grey8", grey)
-    add("png", "rgb16", rgb.astype(np.uint16) * 257)  # pypng's decoder
+    add("png", "rgb16", rgb.astype(np.uint16) * 257)  # libpng (imagecodecs), pypng where it cannot
     from PIL import Image
 
     pal = folder / "palette.png"
