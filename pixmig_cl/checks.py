@@ -64,9 +64,15 @@ def keyword_checked(function):
             raise ParameterError(f"{function.__name__} takes no options; got "
                                  f"{', '.join(sorted(unknown))}")
         if unknown:
-            raise ParameterError(unknown_names(f"{function.__name__} option", unknown,
-                                               options or list(parameters),
-                                               others=list(parameters)))
+            message = unknown_names(f"{function.__name__} option", unknown,
+                                    options or list(parameters), others=list(parameters))
+            if function.__name__ in ("roundup", "geodesic"):  # say where a name belongs
+                from .upsample import elsewhere
+
+                head, known_list, names = message.partition("; known: ")
+                message = (head + elsewhere(unknown, list(parameters), function.__name__)
+                           + known_list + names)
+            raise ParameterError(message)
         return function(*args, **kwargs)
 
     return checked
