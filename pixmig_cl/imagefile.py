@@ -1023,6 +1023,8 @@ _EXIF_KEPT = (0x010E, 0x010F, 0x0110, 0x0132, 0x013B, 0x8298, 0x8769, 0x8825)
 #: ImageDescription written by a program, not a person: tifffile's shape JSON,
 #: OME-XML, ImageJ's header (they hold the old dimensions).
 _MACHINE_DESCRIPTIONS = ('{"shape"', "<?xml", "<OME", "ImageJ=")
+#: JPEG quality from which the colour is kept at full resolution (4:4:4).
+_FULL_CHROMA_QUALITY = 90
 #: JPEG's APP1 segment holds at most 65533 bytes, "Exif\0\0" included.
 _JPEG_EXIF_LIMIT = 65533
 #: ... and of the Exif directory, all but the old pixel dimensions.
@@ -1591,7 +1593,9 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
         bool, uint8, uint16 or float (0-1); 1 channel is grey, 2 grey +
         alpha, 3 RGB, 4 RGBA.
     quality : int, optional
-        JPEG and lossy WebP quality, 1-100.
+        JPEG and lossy WebP quality, 1-100.  From 90 up, JPEG keeps the
+        colour at full resolution (4:4:4); below, it halves it both ways
+        (4:2:0, Pillow's default).
     compression : int, optional
         PNG compression level, 0-9.
     icc_profile : bytes, optional
@@ -1684,6 +1688,10 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
             kwargs = {"lossless": True, "exact": True}  # keep colour under alpha 0 too
         elif fmt in ("JPEG", "WebP"):
             kwargs = {"quality": quality}
+            if fmt == "JPEG" and quality >= _FULL_CHROMA_QUALITY:
+                # An upsampler's colour edges are its point: 4:2:0 blurs them
+                # (an astronaut at 4x: 41.6 dB from the result against 44.6).
+                kwargs["subsampling"] = 0
         elif image.ndim == 3 and image.shape[2] == 2:  # grey + alpha, not 2-px pages
             kwargs = {"photometric": "minisblack", "planarconfig": "contig",
                       "extrasamples": ["unassalpha"]}

@@ -1232,3 +1232,13 @@ def test_resolution_ends_round_trip_and_a_bad_tiff_unit_is_quiet(tmp_path, capfd
     capfd.readouterr()
     assert read_resolution(tmp_path / "unit7.tif") is None
     assert capfd.readouterr().err == ""
+
+
+@pytest.mark.parametrize("quality, sampling", [(95, 0), (90, 0), (89, 2), (50, 2)])
+def test_jpeg_keeps_full_colour_resolution_at_high_quality(tmp_path, rng, quality, sampling):
+    from PIL import Image, JpegImagePlugin
+
+    image = rng.integers(0, 256, (16, 16, 3), dtype=np.uint8)
+    path = write_image(tmp_path / "q.jpg", image, quality=quality)
+    with Image.open(path) as written:
+        assert JpegImagePlugin.get_sampling(written) == sampling   # 0: 4:4:4, 2: 4:2:0
