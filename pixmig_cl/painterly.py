@@ -17,10 +17,13 @@ from .upsample import _as_float_image, _as_input_dtype, _check_fits, _device_dty
 
 MAX_SIZE = 63
 _SOURCE = "watercolor.cl"
-#: A filter that moves more of the pixels than this by over half their range
-#: has erased line art or text: 0.2 % at most on the photographs measured,
-#: 3.8-11.5 % on scanned text and 1-3 px line drawings (docs/DESIGN.md).
+#: A filter that moves more of the pixels than this by over half the picture's
+#: contrast has erased line art or text: 0.33 % at most on the photographs
+#: measured, 2-11 % on scanned text and line drawings (docs/DESIGN.md).
 ERASED_WARNING_FRACTION = 0.01
+#: The contrast below which pictures count as this contrasty (0-1 units): a
+#: nearly flat picture's small changes are not erased lines.
+MIN_CONTRAST = 0.2
 _MOVED_BLOCK = 64  # columns per count of kernels/watercolor.cl's count_moved
 
 
@@ -234,17 +237,46 @@ def erased_fraction(rt: Runtime, before, after, rows: int, cols: int, channels: 
     return int(moved.sum(dtype=np.int64)) / visible
 
 
+def picture_contrast(colour: np.ndarray) -> float:
+    """The 1st to 99th percentile of the colour channels' mean over the visible
+    pixels (alpha > 0), in the image's units: how far apart its ink and paper
+    are (a pencil drawing's 0.45 where the type's range is 1), sampled on at
+    most about a million pixels."""
+    colour = np.asarray(colour)
+    channels = colour.shape[2]
+    step = max(1, int(np.sqrt(colour.shape[0] * colour.shape[1] / 1e6)))
+    sample = colour[::step, ::step]
+    level = sample[..., :channels - has_alpha(channels)].mean(axis=2)
+    if has_alpha(channels):
+        level = level[sample[..., -1] > 0]
+    if level.size == 0:
+        return 0.0
+    low, high = np.percentile(level, [1, 99])
+    return float(high - low)
+
+
 def _warn_if_erased(rt: Runtime, before, after, rows, cols, channels, size, advice,
-                    value_range, hidden=None):
-    # Half the range: 0.5 for integer images (0-1) and for floats within 0-1.
+                    contrast, hidden=None):
+    # Half the picture's own contrast: a pencil drawing's lines move by all of it.
     fraction = erased_fraction(rt, before, after, rows, cols, channels,
-                               0.5 * max(1.0, value_range), hidden)
+                               0.5 * max(MIN_CONTRAST, contrast), hidden)
     if fraction > ERASED_WARNING_FRACTION:
         who, what = advice
         what_filter = "filter" if who == "watercolor" else "watercolor filter"
         warn_caller(f"{who}: the size-{size} {what_filter} erased thin features "
-                    f"({100 * fraction:.1f} % of the pixels moved by over half their range: "
-                    f"line art or text?); {what}")
+                    f"({100 * fraction:.1f} % of the pixels moved by over half the "
+                    f"picture's contrast: line art or text?); {what}")
+
+
+def warn_if_full_clips(colour: np.ndarray, who: str):
+    """The pigment model works on 0-1: say so where a float picture holds more."""
+    colour = np.asarray(colour)
+    shown = colour[..., :colour.shape[2] - has_alpha(colour.shape[2])]
+    low, high = float(shown.min()), float(shown.max())
+    if low < 0 or high > 1:
+        warn_caller(f"{who}: the full watercolor's pigment model clips colours to 0-1, and "
+                    f"this float picture holds {low:.3g} to {high:.3g}; scale it into 0-1 "
+                    f"first, or use the plain filter, which keeps the range")
 
 
 def noise_fields(rt: Runtime, rows: int, cols: int, seed: int):
@@ -275,7 +307,7 @@ def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, chann
                          size: int = 5, full: bool = False, paper: float = 0.25,
                          turbulence: float = 0.35, edges: float = 0.6, seed: int = 0,
                          erased_advice: tuple[str, str] | None = None,
-                         value_range: float = 1.0, sources=None):
+                         contrast: float = 1.0, sources=None):
     """`watercolor` on a float32 interleaved device buffer; returns a new one.
 
     `colour_buffer` is only read.  See `watercolor` for the options.  `sources`
@@ -283,8 +315,8 @@ def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, chann
     the image's edge: with the colour 0 they hold, the opening darkened a
     cut-out's rim (by up to 101/255 on chelsea).  With
     `erased_advice` ((who, what to do)), a filter that erases thin features
-    warns, as `erased_fraction` measures it against half of `value_range`
-    (the image's max - min; at least 1).
+    warns, as `erased_fraction` measures it against half of `contrast`
+    (`picture_contrast`; at least `MIN_CONTRAST`).
     """
     size = check_size(size)
     strengths = dict(paper=check_float("paper", paper, low=0),
@@ -304,7 +336,7 @@ def watercolor_on_device(rt: Runtime, colour_buffer, rows: int, cols: int, chann
     filtered = close_open(rt, colour_buffer, rows, cols, channels, size, sources)
     if erased_advice is not None and size > 1:
         _warn_if_erased(rt, colour_buffer, filtered, rows, cols, channels, size, erased_advice,
-                        value_range, hidden)
+                        contrast, hidden)
     if not full or not any(strengths.values()):
         return filtered
     return pigment_density(rt, filtered, rows, cols, channels, seed=seed, **strengths)
@@ -370,10 +402,12 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     Warns
     -----
     UserWarning
-        When the filter moved more than 1 % of the pixels by over half their
-        range (0-1: the integer type's, or a float image's own max - min when
-        that is wider): it merges away features narrower than `size`, so it
-        erases line art and text.  Photographs stay below 0.2 %.
+        When the filter moved more than 1 % of the pixels by over half the
+        picture's contrast (`picture_contrast`, at least 0.2): it merges away
+        features narrower than `size`, so it erases line art and text, pencil
+        and scans included.  Photographs measured stay below 0.4 %.  With
+        ``full=True``, also when a float picture holds colours outside 0-1,
+        which the pigment model clips.
 
     Notes
     -----
@@ -413,16 +447,18 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     check_device_spec(device)
     colour, dtype, grey = _as_float_image(image)
     rows, cols, channels = colour.shape
+    if full and np.issubdtype(dtype, np.floating):
+        warn_if_full_clips(colour, "watercolor")
     # What alpha 0 hides must not shape what shows, nor darken its rim.
     sources = hidden_sources(colour) if has_alpha(channels) else None
-    if has_alpha(channels):  # nor the erased warning (value_range; all hidden: no sources)
+    if has_alpha(channels):  # nor the erased warning (contrast; all hidden: no sources)
         colour[..., :-1][colour[..., -1] <= 0] = 0
     rt = get_runtime(device)
     _check_fits(rt, rows, cols, channels, 1, np.float32)
     result_buf = watercolor_on_device(rt, stages.to_device(rt, colour), rows, cols, channels,
                                       size=size, full=full, seed=seed, **strengths,
                                       erased_advice=("watercolor", "a smaller size keeps them"),
-                                      value_range=float(np.ptp(colour)), sources=sources)
+                                      contrast=picture_contrast(colour), sources=sources)
     result = stages.read_result(rt, result_buf, (rows, cols, channels), _device_dtype(dtype),
                                 alpha=has_alpha(channels))
     if grey:

@@ -360,6 +360,8 @@ def _warn_if_mask_flattens(method: str, params: dict, rows: int, cols: int, scal
             keeps += 1
         plane = f"{cols}x{rows}{' upsampled' * upsampled}"  # width x height, as elsewhere
         advice = fix.format(keeps)
+        if keeps == 1:  # no mask is smaller than 1
+            advice = advice.replace("of 1 or less", "of 1")
         if keeps == 1 and method == "geodesic" and params.get("gamma", 1.0) not in (None, 1.0):
             advice += " (without gamma: a mask of 1 grows nothing for it to weigh)"
         warn_caller(f"{method}: a {plane} image clips the {side}x{side} sampling window "

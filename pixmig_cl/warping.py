@@ -593,8 +593,11 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                                               moved.shape, np.float32,
                                               stages.to_device(rt, bounds))
     if style != "none":
-        from .painterly import hidden_sources, watercolor_on_device
+        from .painterly import (hidden_sources, picture_contrast, warn_if_full_clips,
+                                watercolor_on_device)
 
+        if style == "watercolor-full" and np.issubdtype(dtype, np.floating):
+            warn_if_full_clips(moved, "warp")
         # Transparent areas act as the image's edge (`painterly.hidden_sources`).
         sources = hidden_sources(stages.from_device(rt, result, moved.shape, np.float32)) \
             if has_alpha(channels) else None
@@ -603,7 +606,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
                                       seed=0 if seed is None else int(seed),
                                       erased_advice=("warp", "a smaller watercolor size, "
                                                              "or style none, keeps them"),
-                                      value_range=float(np.ptp(moved)))
+                                      contrast=picture_contrast(moved))
     out = stages.read_result(rt, result, (rows, cols, channels), _device_dtype(dtype),
                              alpha=has_alpha(channels))
     if grey:

@@ -505,7 +505,7 @@ def test_every_migrate_field_is_in_the_attributes_section():
 
 def test_the_flattening_advice_does_not_lead_into_the_gamma_refusal():
     strip = (np.arange(12).reshape(1, 12) * 20).astype(np.uint8)
-    with pytest.warns(UserWarning, match=r"a mask of 1 or less keeps its detail \(without "
+    with pytest.warns(UserWarning, match=r"a mask of 1 keeps its detail \(without "
                                          r"gamma: a mask of 1 grows nothing for it to weigh\)"):
         pixmig_cl.upsample(strip, 2, method="geodesic", gamma=2)
     assert pixmig_cl.upsample(strip, 2, method="geodesic", mask=1).shape == (2, 24)

@@ -254,7 +254,7 @@ def test_distance_table_is_exact(rt, rng, monkeypatch, scale, region):
 def test_images_smaller_than_the_window_get_a_warning(method, shape, kwargs):
     import pixmig_cl
 
-    with pytest.warns(UserWarning, match=f"{method}: a .* image clips the .* a mask of \\d+ or less"):
+    with pytest.warns(UserWarning, match=f"{method}: a .* image clips the .* a mask of \\d+( or less)? keeps"):
         pixmig_cl.upsample(np.zeros(shape, np.uint8), 2, method=method, **kwargs)
 
 
@@ -299,7 +299,8 @@ def test_the_warning_does_not_depend_on_cross_at_scale_1(method):
     crossed = _flattening_warnings(method, RAMP, 1)
     assert crossed == [f"{method}: a 9x1 image clips the {side}x{side} sampling window to 9 "
                        f"samples, so the mask of 25 averages 9 of them and flattens the "
-                       f"picture; a mask of {keeps} or less keeps its detail"]
+                       f"picture; a mask of {keeps}{' or less' * (keeps > 1)} keeps its "
+                       f"detail"]
     assert _flattening_warnings(method, RAMP, 1, cross=False) == crossed
     if method == "roundup":
         np.testing.assert_array_equal(filtering.roundup(RAMP, 1, cross=False),
@@ -336,7 +337,7 @@ def test_the_mask_the_warning_names_does_not_warn_again(method, shape, cross, ma
 
     first = said(mask)
     assert len(first) == 1
-    keeps = int(re.search(r"a mask of (\d+) or less keeps", first[0]).group(1))
+    keeps = int(re.search(r"a mask of (\d+)( or less)? keeps", first[0]).group(1))
     assert all(said(n) == [] for n in range(1, keeps + 1))
 
 

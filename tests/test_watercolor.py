@@ -385,13 +385,20 @@ def test_erasing_line_art_warns_and_photographs_do_not():
         warnings.simplefilter("error")
         wc.watercolor(drawing, size=1)  # the identity erases nothing
         wc.watercolor(data.chelsea(), size=5)  # a photograph: 0.00 % moved by over 0.5
-        # The threshold is 1 % of the pixels moved by over 0.5; one line of 80 is 1.25 %.
-        one_line = np.ones((80, 80), np.float32)
-        one_line[40, :] = 0.6  # moved by 0.4: not over half the range
+        # The threshold is 1 % of the pixels moved by over half the picture's
+        # contrast (1st to 99th percentile); one line of 80 is 1.25 %.
+        ramp = np.tile(np.linspace(0, 1, 80, dtype=np.float32), (80, 1))
+        ramp[40, :] = np.maximum(ramp[40, :] - 0.4, 0)  # moved by 0.4 of a contrast of 1
+        wc.watercolor(ramp, size=3)
+    one_line = np.ones((80, 80), np.float32)
+    one_line[40, :] = 0.6  # a faint line is all of its picture's contrast: erased
+    with pytest.warns(UserWarning, match=r"\(1\.2 % of the pixels moved by over half the "
+                                         r"picture's contrast"):
         wc.watercolor(one_line, size=3)
-    one_line[40, :] = 0.4
-    with pytest.warns(UserWarning, match=r"\(1\.2 % of the pixels"):
-        wc.watercolor(one_line, size=3)
+    pencil = np.full((256, 256), 255, np.uint8)       # mid-grey lines on white
+    pencil[:, 10::16], pencil[10::16, :] = 140, 140
+    with pytest.warns(UserWarning, match=r"erased thin features \(1[0-9]\.\d %"):
+        wc.watercolor(pencil)
 
 
 @pytest.mark.parametrize("shape, threshold", [
@@ -523,3 +530,31 @@ def test_the_edge_term_saturates_at_one(rt, channels):
     np.testing.assert_allclose(got[k, k], 0.25, rtol=0, atol=TOL_DENSITY)
     binary = grey != 0.5
     np.testing.assert_array_equal(got[binary], colour[binary])
+
+
+def test_the_full_filter_says_it_clips_a_float_picture_beyond_0_1():
+    from pixmig_cl import warp
+
+    hdr = np.linspace(-0.5, 2.8, 48 * 48 * 3, dtype=np.float32).reshape(48, 48, 3)
+    with pytest.warns(UserWarning, match=r"watercolor: the full watercolor's pigment model "
+                                         r"clips colours to 0-1, and this float picture "
+                                         r"holds -0\.5 to 2\.8"):
+        clipped = wc.watercolor(hdr, full=True)
+    assert clipped.min() >= 0 and clipped.max() <= 1
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        kept = wc.watercolor(hdr)                        # the plain filter keeps the range
+        wc.watercolor(np.clip(hdr, 0, 1), full=True)     # within 0-1: nothing to say
+    assert kept.max() > 2
+    with pytest.warns(UserWarning, match=r"warp: the full watercolor's pigment model clips"):
+        warp(hdr, seed=1, segment_size=12, style="watercolor-full")
+
+
+def test_picture_contrast_reads_ink_against_paper_on_the_visible_pixels():
+    pencil = np.full((64, 64, 1), 1.0)
+    pencil[::8] = 0.55                                   # 12.5 % of the rows: ink
+    assert wc.picture_contrast(pencil) == pytest.approx(0.45)
+    cut_out = np.zeros((64, 64, 4))
+    cut_out[:32, :, :3], cut_out[:32, :, 3] = 0.5, 1.0   # grey, half of it hidden
+    cut_out[32:, :, :3] = 1.0                            # white, but transparent
+    assert wc.picture_contrast(cut_out) == 0
