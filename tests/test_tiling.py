@@ -125,6 +125,19 @@ def test_lattice_strips_leave_room_for_the_back_projection_render(rt, rng, monke
     assert len(TiledUpsample(image, 8).strips) > 1
 
 
+def test_a_picture_too_wide_for_one_strip_is_refused_before_any_work(rng, monkeypatch):
+    # Strips are full-width with a floor of 64 rows: a panorama so wide that even
+    # that does not fit once ran into the device's allocation failure.
+    image = rng.integers(0, 256, (300, 2000, 3), dtype=np.uint8)
+    per_node = tiling.LATTICE_BYTES_PER_NODE + 4 * (4 * 4 * 3 + 4 * 4 + 10)
+    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 128 * 2000 * per_node - 1)
+    with pytest.raises(ValueError, match=r"migrate of a 2000x300 image: even a lattice strip "
+                                         r"of 64 rows .* the picture is too wide"):
+        TiledUpsample(image, 8)
+    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 128 * 2000 * per_node)
+    assert TiledUpsample(image, 8).strip_rows == 64          # just fits: 64 rows a strip
+
+
 def test_migrate_lattice_refuses_a_lattice_the_device_cannot_hold(rng, monkeypatch):
     """It relaxes one lattice of the whole image, as the warp does, but ran on
     into the device's allocation failure where the warp refuses up front;
