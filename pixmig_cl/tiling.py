@@ -557,14 +557,15 @@ class TiledUpsample:
                     self.rt.max_alloc() // (4 * samples_per_node))
         if rows * cols <= nodes:
             return rows
-        if (64 + 2 * LATTICE_HALO) * cols > nodes:  # strips are full-width: too wide for one
+        fit = nodes // cols - 2 * LATTICE_HALO
+        if fit < 1:  # strips are full-width: not even one row and its halo fits
             raise ValueError(
-                f"migrate of a {cols}x{rows} image: even a lattice strip of 64 rows (and "
+                f"migrate of a {cols}x{rows} image: even a lattice strip of one row (and "
                 f"{2 * LATTICE_HALO} rows of halo) across its {cols} columns needs more than "
                 f"{self.rt.entry.name} can give one lattice; the picture is too wide for "
                 f"this device: cut it into narrower pieces, downsample it, or use a device "
                 f"with more memory")
-        return max(nodes // cols - 2 * LATTICE_HALO, 64)
+        return fit  # thin strips only where the picture is very wide: slower, not worse
 
     @staticmethod
     def _check_filter(method, params):

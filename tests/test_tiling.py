@@ -126,16 +126,18 @@ def test_lattice_strips_leave_room_for_the_back_projection_render(rt, rng, monke
 
 
 def test_a_picture_too_wide_for_one_strip_is_refused_before_any_work(rng, monkeypatch):
-    # Strips are full-width with a floor of 64 rows: a panorama so wide that even
-    # that does not fit once ran into the device's allocation failure.
+    # Strips are full-width and had a floor of 64 rows whether or not it fitted: a
+    # panorama that wide ran into the device's allocation failure.  Now a strip is
+    # as many rows as fit with its halo, and a picture too wide for one is refused.
     image = rng.integers(0, 256, (300, 2000, 3), dtype=np.uint8)
     per_node = tiling.LATTICE_BYTES_PER_NODE + 4 * (4 * 4 * 3 + 4 * 4 + 10)
-    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 128 * 2000 * per_node - 1)
+    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 65 * 2000 * per_node - 1)
     with pytest.raises(ValueError, match=r"migrate of a 2000x300 image: even a lattice strip "
-                                         r"of 64 rows .* the picture is too wide"):
+                                         r"of one row .* the picture is too wide"):
         TiledUpsample(image, 8)
-    monkeypatch.setattr(tiling, "lattice_budget", lambda rt: 128 * 2000 * per_node)
-    assert TiledUpsample(image, 8).strip_rows == 64          # just fits: 64 rows a strip
+    for rows, strip in ((65, 1), (100, 36)):
+        monkeypatch.setattr(tiling, "lattice_budget", lambda rt, n=rows: n * 2000 * per_node)
+        assert TiledUpsample(image, 8).strip_rows == strip
 
 
 def test_migrate_lattice_refuses_a_lattice_the_device_cannot_hold(rng, monkeypatch):
@@ -332,8 +334,11 @@ def test_lattice_strips_match_the_whole_lattice(rng):
 
 def test_lattice_strips_when_the_device_is_small(rt, rng, monkeypatch):
     image = rng.integers(0, 256, (300, 200, 3), dtype=np.uint8)
-    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 200 * 100 * 64)
+    # The render at 2x: 2 * 2 * 3 floats a node and 2 * 2 + 10 for the focus, one
+    # buffer: 160 rows of 200 fit, so strips of 96 rows and their 64 of halo.
+    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 200 * 160 * 4 * 26)
     job = TiledUpsample(image, 2)
+    assert job.strip_rows == 96
     assert len(job.strips) > 1
     assert all(r1 - r0 <= job.strip_rows for r0, r1, _ in job.strips)
     assert job.run().shape == (600, 400, 3)
@@ -345,8 +350,7 @@ def test_lattice_strips_keep_the_render_under_the_largest_buffer(rt, rng, monkey
     monkeypatch.setattr(type(rt), "max_alloc", lambda self: render_bytes // 2)
     job = TiledUpsample(image, 8, backproject_scale=8)
     assert len(job.strips) > 1
-    assert (job.strip_rows + 2 * tiling.LATTICE_HALO) * 200 * 8 * 8 * 3 * 4 <= render_bytes // 2 \
-        or job.strip_rows == 64
+    assert (job.strip_rows + 2 * tiling.LATTICE_HALO) * 200 * 8 * 8 * 3 * 4 <= render_bytes // 2
 
 
 @pytest.mark.filterwarnings("ignore:roundup. a 4x4 image")  # small on purpose
