@@ -275,8 +275,11 @@ def _read_png16(path) -> np.ndarray:
     with open(path, "rb") as handle:
         head = handle.read(33)
     interlaced = len(head) >= 33 and head[28] != 0
-    if (not interlaced and max(width, height) <= 1_000_000
-            and b"tRNS" not in _png_scan(path, until=b"IDAT")[0]):
+    types = _png_scan(path, until=b"IDAT")[0]
+    unknown_critical = any(tag[:1].isupper() and tag not in (b"IHDR", b"PLTE", b"IDAT")
+                           for tag in types)
+    if (not interlaced and max(width, height) <= 1_000_000 and b"tRNS" not in types
+            and not unknown_critical):
         image = None
         try:
             import imagecodecs
@@ -285,7 +288,7 @@ def _read_png16(path) -> np.ndarray:
                 image = imagecodecs.png_decode(handle.read())
         except ImportError:
             pass
-        except UnicodeDecodeError:  # an unknown critical chunk: pypng names or reads it
+        except UnicodeDecodeError:  # a libpng message of garbage bytes: pypng says it
             pass
         if image is not None and image.dtype == np.uint16:
             return np.ascontiguousarray(image)
