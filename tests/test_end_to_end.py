@@ -132,13 +132,17 @@ def test_api_errors_say_how_to_fix():
 
 
 def test_output_beyond_the_largest_buffer_is_tiled(rt, rng, monkeypatch):
+    # At 8x the lattice's render (4 x 4 samples a node, 3 channels, and 26 floats of
+    # focus: 296 bytes) fits a buffer of 600 KB for these 1760 nodes, the output
+    # (64 floats a node and channel: 1.35 MB) does not.  At U <= 4 the render is the
+    # output plane, so a buffer too small for one is too small for the other.
     image = rng.integers(0, 256, (40, 44, 3), dtype=np.uint8)
-    whole = pixmig_cl.upsample(image, 4)
-    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 64 * 64 * 16)
+    whole = pixmig_cl.upsample(image, 8)
+    monkeypatch.setattr(type(rt), "max_alloc", lambda self: 600 * 1024)
     from pixmig_cl.tiling import TiledUpsample
 
-    job = TiledUpsample(image, 4)
-    assert job.tiles > 1
+    job = TiledUpsample(image, 8)
+    assert job.tiles > 1 and len(job.strips) == 1
     np.testing.assert_array_equal(job.run(), whole)
 
 
