@@ -46,10 +46,16 @@ def with_hints(unknown, names) -> str:
     return ", ".join(shown)
 
 
-def keyword_checked(function):
+def keyword_checked(function=None, *, advice=None):
     """`function`, with an unknown keyword argument reported as a ParameterError
     that names its keyword options and the closest one, instead of Python's
-    bare "got an unexpected keyword argument"."""
+    bare "got an unexpected keyword argument".
+
+    ``@keyword_checked(advice=f)``: ``f(unknown names)`` returns more advice
+    ("; gamma is an option of ...", or ""), put before the list of known names.
+    """
+    if function is None:
+        return lambda function: keyword_checked(function, advice=advice)
     import functools
     import inspect
 
@@ -66,12 +72,9 @@ def keyword_checked(function):
         if unknown:
             message = unknown_names(f"{function.__name__} option", unknown,
                                     options or list(parameters), others=list(parameters))
-            if function.__name__ in ("roundup", "geodesic"):  # say where a name belongs
-                from .upsample import elsewhere
-
+            if advice is not None:
                 head, known_list, names = message.partition("; known: ")
-                message = (head + elsewhere(unknown, list(parameters), function.__name__)
-                           + known_list + names)
+                message = head + advice(unknown) + known_list + names
             raise ParameterError(message)
         return function(*args, **kwargs)
 

@@ -197,7 +197,14 @@ def roundup_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int, 
     return current
 
 
-@keyword_checked
+def _misplaced(unknown) -> str:
+    """Where a name roundup does not take belongs (`upsample.elsewhere`)."""
+    from .upsample import elsewhere
+
+    return elsewhere(unknown, (), "roundup")
+
+
+@keyword_checked(advice=_misplaced)
 def roundup(image, scale, *, mask=25, region=None, alpha=0.15, passes=2, cross=True,
             prefilter=False, edge_penalty=0.0, device=None, tile=None):
     """Upsample by `scale` with bicubic interpolation and bilateral roundup filtering.

@@ -163,7 +163,14 @@ def geodesic_on_device(rt: Runtime, colour, rows: int, cols: int, channels: int,
                          out_dtype, output, progress)
 
 
-@keyword_checked
+def _misplaced(unknown) -> str:
+    """Where a name geodesic does not take belongs (`upsample.elsewhere`)."""
+    from .upsample import elsewhere
+
+    return elsewhere(unknown, (), "geodesic")
+
+
+@keyword_checked(advice=_misplaced)
 def geodesic(image, scale, *, mask=25, gamma=1.0, cross=True, device=None, tile=None):
     """Upsample by `scale` with bicubic interpolation and cumulative range geodesic filtering.
 

@@ -325,7 +325,7 @@ def elsewhere(unknown, others, method: str = "migrate") -> str:
         elif methods:
             hints.append(f"{name} is an option of upsample(method="
                          f"{' or '.join(map(repr, methods))})")
-    if "method" in unknown and "method" not in others:
+    if method == "migrate" and "method" in unknown and "method" not in others:
         hints.append("this function is pixel migration only: leave method out")
     return "; " + "; ".join(hints) if hints else ""
 
