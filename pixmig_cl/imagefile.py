@@ -1108,15 +1108,15 @@ def read_resolution(path) -> tuple[float, float] | None:
         return None
     if found is None:
         return None
-    (x, y), orientation = found
+    x, y = found
     # PNG and BMP store whole pixels per metre (0.0254 dpi apart): the ends of
     # the range written come back a step outside it.
     x, y = (min(max(round(float(v), 2), _MIN_DPI), _MAX_DPI)
             if _MIN_DPI - 0.03 <= v <= _MAX_DPI + 0.03 else float("nan") for v in (x, y))
     if not all(np.isfinite(v) for v in (x, y)):
         return None
-    try:
-        turned = x != y and orientation() in (5, 6, 7, 8)
+    try:  # only where it matters: a PNG's orientation may need Pillow to decode it
+        turned = x != y and _quarter_turned(path)
     except Exception:  # noqa: BLE001 - an unreadable orientation is not applied on reading
         turned = False
     return (y, x) if turned else (x, y)
@@ -1127,24 +1127,37 @@ def read_resolution(path) -> tuple[float, float] | None:
 _MIN_DPI, _MAX_DPI = 1.0, 1e6
 
 
+def _quarter_turned(path: Path) -> bool:
+    """Whether reading turns the picture a quarter (orientation 5-8), as `_header`
+    decides it."""
+    fmt = image_format(path)
+    with _quiet_decoders():
+        if fmt == "TIFF":
+            import tifffile
+
+            with tifffile.TiffFile(path) as tif:
+                page, _, _, stacked = _tiff_layout(path, tif)
+                return not stacked and _tiff_orientation(page) in (5, 6, 7, 8)
+        with _open_pillow(path, 0) as image:
+            orientation = (_png_orientation(path, image) if fmt == "PNG"
+                           else _pillow_orientation(image))
+    return orientation in (5, 6, 7, 8)
+
+
 def _file_resolution(path: Path):
-    """((x, y) dpi as the file states it, a function giving the EXIF
-    orientation: asked only where x and y differ), or None."""
+    """(x, y) dpi as the file states it, before any orientation, or None."""
     fmt = image_format(path)
     if fmt == "PNG":
         found = _png_scan(path, wanted=(b"pHYs",), until=b"IDAT")[1].get(b"pHYs")
         if found is None or len(found) != 9 or found[8] != 1:  # unit 1: metre; 0: aspect only
             return None
         x, y = struct.unpack(">II", found[:8])
-        return (x * 0.0254, y * 0.0254), lambda: _png_orientation(path)
+        return x * 0.0254, y * 0.0254
     if fmt == "TIFF":
         import tifffile
 
         with _quiet_decoders(), tifffile.TiffFile(path) as tif:
-            page = tif.pages[_tiff_page_index(tif)]
-            if not hasattr(page, "tags"):
-                page = page.aspage()
-            tags = page.tags
+            tags = _tiff_layout(path, tif)[0].tags  # the page read_image reads
             if tags.get(282) is None or tags.get(283) is None:
                 return None
             unit = tags.get(296)  # absent: inch, TIFF's default; 1: no absolute unit
@@ -1152,26 +1165,22 @@ def _file_resolution(path: Path):
             per_inch = {2: 1.0, 3: 2.54}.get(unit)
             if per_inch is None:
                 return None
-            x, y = (_rational(tags.valueof(tag)) * per_inch for tag in (282, 283))
-            turned = _tiff_orientation(page)
-            return (x, y), lambda: turned
+            return tuple(_rational(tags.valueof(tag)) * per_inch for tag in (282, 283))
     with _quiet_decoders(), _open_pillow(path, 0) as image:
-        turned = _pillow_orientation(image)
-        orientation = lambda: turned  # noqa: E731 - read while the file is open
         if fmt == "JPEG":
             unit, density = image.info.get("jfif_unit"), image.info.get("jfif_density")
             if unit in (1, 2) and density:
                 per_inch = 1.0 if unit == 1 else 2.54
-                return tuple(float(v) * per_inch for v in density), orientation
+                return tuple(float(v) * per_inch for v in density)
             exif = image.getexif()
             unit = exif.get(296, 2)
             if exif.get(282) is None or exif.get(283) is None or unit not in (2, 3):
                 return None
             per_inch = 1.0 if unit == 2 else 2.54
-            return (float(exif[282]) * per_inch, float(exif[283]) * per_inch), orientation
+            return float(exif[282]) * per_inch, float(exif[283]) * per_inch
         if fmt == "BMP":
             dpi = image.info.get("dpi")
-            return (tuple(dpi), orientation) if dpi else None
+            return tuple(dpi) if dpi else None
     return None  # WebP: no field
 
 
