@@ -24,13 +24,14 @@ class ParameterError(TypeError, ValueError):
     """
 
 
-def unknown_names(kind: str, unknown, known, *, others=()) -> str:
+def unknown_names(kind: str, unknown, known, *, others=(), advice: str = "") -> str:
     """The message for unknown option names: each with the closest name of
     `known` or `others` (the function's own keywords) where one is near
-    ("unknown roundup parameter(s) pases (did you mean passes?); known: ...")."""
+    ("unknown roundup parameter(s) pases (did you mean passes?); known: ..."),
+    and `advice` ("; gamma is an option of ...") before the known names."""
     known = sorted(known)
     return (f"unknown {kind}(s) {with_hints(unknown, known + sorted(set(others) - set(known)))}"
-            f"; known: {', '.join(known)}")
+            f"{advice}; known: {', '.join(known)}")
 
 
 def with_hints(unknown, names) -> str:
@@ -70,12 +71,9 @@ def keyword_checked(function=None, *, advice=None):
             raise ParameterError(f"{function.__name__} takes no options; got "
                                  f"{', '.join(sorted(unknown))}")
         if unknown:
-            message = unknown_names(f"{function.__name__} option", unknown,
-                                    options or list(parameters), others=list(parameters))
-            if advice is not None:
-                head, known_list, names = message.partition("; known: ")
-                message = head + advice(unknown) + known_list + names
-            raise ParameterError(message)
+            raise ParameterError(unknown_names(
+                f"{function.__name__} option", unknown, options or list(parameters),
+                others=list(parameters), advice=advice(unknown) if advice else ""))
         return function(*args, **kwargs)
 
     return checked

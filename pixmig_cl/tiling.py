@@ -578,11 +578,9 @@ class TiledUpsample:
         if unknown:
             from .upsample import UPSAMPLE_OPTIONS, elsewhere
 
-            message = unknown_names(f"{method} parameter", unknown, allowed,
-                                    others=UPSAMPLE_OPTIONS)
-            head, known_list, names = message.partition("; known: ")  # the advice first
-            raise ParameterError(head + elsewhere(unknown, UPSAMPLE_OPTIONS, method)
-                                 + known_list + names)
+            raise ParameterError(unknown_names(
+                f"{method} parameter", unknown, allowed, others=UPSAMPLE_OPTIONS,
+                advice=elsewhere(unknown, UPSAMPLE_OPTIONS, method)))
         if method == "roundup":
             from .filtering import check_settings
 

@@ -339,9 +339,8 @@ def _params(preset: str | None, overrides: dict, others=UPSAMPLE_OPTIONS) -> Mig
     known = set(asdict(base))
     unknown = sorted(set(overrides) - known)
     if unknown:
-        message = unknown_names("migrate parameter", unknown, known, others=others)
-        head, known_list, names = message.partition("; known: ")  # the advice first
-        raise ParameterError(head + elsewhere(unknown, others) + known_list + names)
+        raise ParameterError(unknown_names("migrate parameter", unknown, known, others=others,
+                                           advice=elsewhere(unknown, others)))
     return replace(base, **{k: v for k, v in overrides.items() if v is not None}).check()
 
 

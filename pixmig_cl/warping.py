@@ -508,14 +508,13 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     known = {f.name for f in fields(WarpParams)}
     unknown = sorted(set(params) - known)
     if unknown:
-        message = unknown_names("warp parameter", unknown, known, others=WARP_OPTIONS)
         segmenter = sorted({"backend", "distance"} & set(unknown))
-        if segmenter:  # segment's, as the CLI's --segmenter and --slic-distance are
-            head, known_list, names = message.partition("; known: ")
-            message = (f"{head}; {' and '.join(segmenter)} belong{'s' if len(segmenter) == 1 else ''} to the segmentation: pass "
-                       f"labels=segment(image, {', '.join(n + '=...' for n in segmenter)})"
-                       f"{known_list}{names}")
-        raise ParameterError(message)
+        # segment's, as the CLI's --segmenter and --slic-distance are
+        advice = (f"; {' and '.join(segmenter)} belong{'s' * (len(segmenter) == 1)} to the "
+                  f"segmentation: pass labels=segment(image, "
+                  f"{', '.join(n + '=...' for n in segmenter)})") if segmenter else ""
+        raise ParameterError(unknown_names("warp parameter", unknown, known, others=WARP_OPTIONS,
+                                           advice=advice))
     settings = WarpParams(segment_size=segment_size, strength=strength, alpha=alpha,
                           iterations=iterations, smooth=smooth, **params).check()
     if seed is not None:
