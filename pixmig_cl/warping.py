@@ -3,6 +3,7 @@ mass-spring relaxation on the original plane, then a painterly filter."""
 
 from __future__ import annotations
 
+import logging
 import warnings
 from dataclasses import dataclass, fields, replace
 
@@ -17,6 +18,9 @@ from .upsample import (_as_float_image, _as_input_dtype, _check_fits, _device_dt
                        colour_channels, has_alpha, premultiply)
 
 STYLES = ("none", "watercolor", "watercolor-full")
+
+#: Says which seed `warp` drew when it was given none, so the picture can be made again.
+log = logging.getLogger("pixmig_cl")
 
 
 #: Beyond it the stable steps (`_substeps`) would take too long: 100 needs 7 a step.
@@ -431,7 +435,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         with the colour, which is premultiplied by it.
     seed : int, optional
         Seed of the per-region random rest lengths; the same seed gives the
-        same picture. None draws a fresh one.
+        same picture. None draws a fresh one (`new_seed`) and logs it at INFO
+        level on the ``"pixmig_cl"`` logger, so that the picture can be made
+        again: ``logging.basicConfig(level=logging.INFO)`` shows it.
     segment_size : float, default 40.0
         Approximate superpixel diameter S in pixels (20-80 in the thesis).
     strength : float, default 2.0
@@ -539,6 +545,11 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     # The warp relaxes one lattice of the whole image (its output is the input's size).
     check_lattice_fits(rt, rows, cols, "the warp")
     _check_fits(rt, rows, cols, colour.shape[2], 1, np.float32)
+    if seed is None:
+        # Drawn once the call is known to be good, and used for every random part
+        # (the rest lengths and the watercolor's noise), so this seed remakes the picture.
+        seed = new_seed()
+        log.info("warp: drew seed %d; pass seed=%d to make this picture again", seed, seed)
     given_labels = labels is not None
     if given_labels:
         labels = _check_labels(labels, rows, cols)
@@ -602,7 +613,7 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
             if has_alpha(channels) else None
         result = watercolor_on_device(rt, result, rows, cols, channels, sources=sources,
                                       size=watercolor_size, full=style == "watercolor-full",
-                                      seed=0 if seed is None else int(seed),
+                                      seed=seed,
                                       erased_advice=("warp", "a smaller watercolor size, "
                                                              "or style none, keeps them"),
                                       contrast=picture_contrast(moved))

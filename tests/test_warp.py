@@ -1,6 +1,8 @@
 """Painterly warping (thesis ch. 5): kernels against references, and properties."""
 
 import dataclasses
+import logging
+import re
 
 import numpy as np
 import pytest
@@ -92,6 +94,18 @@ def test_same_seed_same_picture_and_other_seed_differs(rng):
     c = pixmig_cl.warp(image, seed=6, segment_size=16)
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
+
+
+def test_a_drawn_seed_is_logged_and_remakes_the_picture(rng, caplog):
+    """warp(seed=None) says which seed it drew; that seed gives the same picture,
+    the watercolor's paper and pigment noise included."""
+    image = (_photo(rng) * 255).astype(np.uint8)
+    with caplog.at_level(logging.INFO, logger="pixmig_cl"):
+        drawn = pixmig_cl.warp(image, segment_size=16, style="watercolor-full")
+    seeds = [int(m) for m in re.findall(r"drew seed (\d+)", caplog.text)]
+    assert len(seeds) == 1, caplog.text
+    assert np.array_equal(drawn, pixmig_cl.warp(image, seed=seeds[0], segment_size=16,
+                                                style="watercolor-full"))
 
 
 def test_strength_zero_leaves_the_image_unchanged(rng):
