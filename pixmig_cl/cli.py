@@ -507,11 +507,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _Progress(label: str, quiet: bool, unit: str = "iterations"):
+def _Progress(label: str, quiet: bool, unit: str = "iterations", per: int = 1):
     """Progress on stderr (`pixmig_cl.progress.Progress`) for work over a second."""
     from .progress import Progress
 
-    return Progress(label, unit, quiet=quiet)
+    return Progress(label, unit, quiet=quiet, per=per)
 
 
 def _while_showing_time(label: str, quiet: bool, work):
@@ -746,13 +746,18 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
         job = TiledUpsample(image, args.scale, method=args.method, preset=args.preset,
                             device=device, tile=args.tile, **params)
         # migrate reports its relaxation; roundup and geodesic their kernels in
-        # sixteenths of a pass (stages.PROGRESS_BANDS), where the job is one run
-        # (with more strips or tiles, their counts are thousandths, and the
-        # tiles' bar says enough).
+        # sixteenths of a pass (stages.PROGRESS_BANDS), where the job is one run.
+        # With more filter tiles the tiles' bar says enough; with more lattice
+        # strips each strip's relaxation (in thousandths) is a long wait that the
+        # tiles' bar would sit through unmoved, so a bar of strips shows it.
         progress = None
         if job.progress_parts == 1:
             progress = _Progress(str(input_path), quiet,
                                  "iterations" if args.method == "migrate" else "steps")
+        elif args.method == "migrate":
+            from .tiling import PROGRESS_UNITS
+
+            progress = _Progress(f"{input_path} lattice", quiet, "strips", PROGRESS_UNITS)
         bands = job.bands(progress=progress,
                           tile_progress=_Progress(str(input_path), quiet, "tiles"))
         if args.textures:

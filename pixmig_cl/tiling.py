@@ -383,6 +383,11 @@ def _render_into(rt, run, output, out_dtype, shape, alpha_bounds):
     stages.store_unpremultiplied(rt, floats, output, shape, out_dtype, alpha_bounds)
 
 
+#: Where a job's relaxation or filter runs more than once, its progress counts
+#: this many units per run (`_PartsProgress`).
+PROGRESS_UNITS = 1000
+
+
 class _PartsProgress:
     """One `progress(done, total)` over runs that each count from the start.
 
@@ -392,8 +397,6 @@ class _PartsProgress:
     every tile, and reached done == total many times).
     """
 
-    UNITS = 1000
-
     def __init__(self, progress, parts: int):
         self.progress, self.parts, self.reported = progress, parts, -1
 
@@ -402,10 +405,10 @@ class _PartsProgress:
             return self.progress
 
         def report(done, total):
-            value = index * self.UNITS + min(done, total) * self.UNITS // max(total, 1)
+            value = index * PROGRESS_UNITS + min(done, total) * PROGRESS_UNITS // max(total, 1)
             if value > self.reported:
                 self.reported = value
-                self.progress(value, self.parts * self.UNITS)
+                self.progress(value, self.parts * PROGRESS_UNITS)
 
         return report
 

@@ -206,3 +206,46 @@ def test_a_bar_keeps_its_clock_running_between_counts(monkeypatch):
     progress(1, 1)
     assert "00:01" in shown, shown
     assert progress._closed.is_set() and progress.bar is None
+
+
+def test_counts_in_parts_of_a_unit_show_as_units(monkeypatch):
+    """The lattice strips' bar counts thousandths of a strip and shows strips."""
+    stream = io.StringIO()
+    clock = iter([0.0, 31.0, 40.0])
+    monkeypatch.setattr("pixmig_cl.progress.time.monotonic", lambda: next(clock))
+    progress = Progress("pano.png lattice", "strips", stream=stream, per=1000)
+    progress(1500, 3000)
+    progress(3000, 3000)
+    assert stream.getvalue().splitlines() == [
+        "pano.png lattice: 1.50/3 strips (50 %, 31 s)", "pano.png lattice: 3/3 strips"]
+    monkeypatch.undo()  # the real clock for the bar
+    terminal = Terminal()
+    bar = Progress("pano.png lattice", "strips", stream=terminal, leave=True, per=1000)
+    bar.start -= 10
+    bar(1250, 3000)
+    bar.bar.refresh()  # tqdm draws at most every 0.1 s by itself
+    bar(3000, 3000)
+    assert "1.25/3 strips" in terminal.getvalue() and "3.00/3 strips" in terminal.getvalue()
+
+
+def test_a_lattice_in_strips_shows_each_strips_relaxation(tmp_path, rng, monkeypatch):
+    """With several lattice strips the CLI drew only the tiles' bar, which stood
+    still for 30-90 s while each later strip relaxed (12000^2 px at 4x)."""
+    import sys
+
+    import numpy as np
+
+    from pixmig_cl import cli, progress, tiling
+    from pixmig_cl.imagefile import write_image
+
+    monkeypatch.chdir(tmp_path)  # a short label: the bars fit the 80 columns
+    source = "tall.png"
+    write_image(source, (rng.random((60, 20, 3)) * 255).astype(np.uint8))
+    monkeypatch.setattr(tiling.TiledUpsample, "_strip_rows", lambda self, rows: 20)
+    monkeypatch.setattr(progress, "DELAY_S", 0.0)
+    stream = Terminal()
+    monkeypatch.setattr(sys, "stderr", stream)
+    assert cli.main(["upsample", source, "out.png", "--scale", "2", "--iterations", "5"]) == 0
+    shown = stream.getvalue()
+    assert "tall.png lattice:" in shown and "/3 strips" in shown, shown
+    assert "tall.png:" in shown and "0/3 [" in shown  # the tiles' bar, whole counts
