@@ -1264,7 +1264,8 @@ def _cmd_devices(args) -> int:
         mark = "*" if entry == chosen else " "
         print(f"{mark} {entry.index}: [{entry.kind}] {entry.label}  "
               f"({entry.compute_units} compute units, {entry.global_mem / 2**30:.1f} GiB, "
-              f"largest buffer {entry.max_alloc / 2**20:.0f} MiB)")
+              f"largest buffer {entry.max_alloc / 2**20:.0f} MiB)"
+              + (f"  unusable: {entry.unusable}" if entry.unusable else ""))
     print("(* = the device used; choose another with --device, PIXMIG_DEVICE or PYOPENCL_CTX)")
     if problem is not None:
         print(f"pixmig: error: {problem}", file=sys.stderr)

@@ -129,7 +129,10 @@ def geodesic_pass(rt: Runtime, samples, s_rows: int, s_cols: int, channels: int,
         options += (f"-DNODE_BAND={_node_band(mask)}",)
         item_work = 16 * mask * scale * scale
     else:
-        name, local, work = "geodesic", _LOCAL, (c_cols, c_rows)
+        # (8, 8) where the device takes it; a row of 64 on one whose groups are 1-D
+        # in practice (CL_DEVICE_MAX_WORK_ITEM_SIZES, e.g. 1024 x 1 x 1).
+        local = _LOCAL if stages.fits_items(rt, _LOCAL) else (64, 1)
+        name, work = "geodesic", (c_cols, c_rows)
         item_work = 16 * mask
     options += (f"-DLOCAL_X={local[0]}", f"-DLOCAL_Y={local[1]}")
     # gamma |I(h) - I(g)| for every right and down neighbour pair.

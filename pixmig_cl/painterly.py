@@ -97,10 +97,15 @@ def block_width(size: int) -> int:
     widths = runs[:, 1] - runs[:, 0] + 1
 
     def cost(block):
-        per_run = np.where(widths >= block, -(-widths // block), widths)
-        return (block > 1) * (_BLOCK_COST + block) + int(per_run.sum())
+        return (block > 1) * (_BLOCK_COST + block) + _run_reads(widths, block)
 
     return min(range(1, int(widths.max()) + 1), key=cost)
+
+
+def _run_reads(widths: np.ndarray, block: int) -> int:
+    """Reads the main pass makes per value: ceil(w / block) for each run of
+    w >= block pixels (its whole blocks), w for the others."""
+    return int(np.where(widths >= block, -(-widths // block), widths).sum())
 
 
 # Work-group shape of the passes.  Fixed, so that PoCL compiles each pass once
@@ -118,6 +123,7 @@ class _Runs:
         self.args = (np.int32(len(runs)), np.int32(first_dy), np.int32(runs[:, 0].min()),
                      np.int32(runs[:, 1].max()))
         self.block = block_width(size) if block is None else int(block)
+        self.lookups = _run_reads(runs[:, 1] - runs[:, 0] + 1, self.block)  # launch banding
 
 
 def _pass(rt: Runtime, source, target, rows, cols, channels, runs: _Runs, blocks,
@@ -131,13 +137,18 @@ def _pass(rt: Runtime, source, target, rows, cols, channels, runs: _Runs, blocks
     # After the kernels: their group limits count.
     grid, group = stages.launch(rt, -(-cols * channels // _MORPH_WIDTH), rows, _MORPH_GROUP)
     block = np.int32(runs.block)
+    # In bands of rows on a GPU, as roundup's and geodesic's launches: a large
+    # disc over a large picture would hold one launch past a display watchdog.
     if block_kernel is not None:
-        block_kernel(rt.queue, grid, group, source, blocks, np.int32(rows), np.int32(cols),
-                     block)
+        stages.enqueue_in_bands(rt, block_kernel, grid, group,
+                                (source, blocks, np.int32(rows), np.int32(cols), block),
+                                work_per_item=_MORPH_WIDTH * runs.block)
     else:
         blocks = source
-    kernel(rt.queue, grid, group, source, blocks, target, np.int32(rows),
-           np.int32(cols), runs.buffer, *runs.args, block)
+    stages.enqueue_in_bands(rt, kernel, grid, group,
+                            (source, blocks, target, np.int32(rows), np.int32(cols),
+                             runs.buffer, *runs.args, block),
+                            work_per_item=_MORPH_WIDTH * runs.lookups)
 
 
 def _blocks_buffer(rt: Runtime, runs: _Runs, nbytes: int):

@@ -135,13 +135,20 @@ class DeviceEntry:
     compute_units: int
     global_mem: int
     max_alloc: int
+    #: Shares host memory (an integrated GPU); compute units do not compare across
+    #: vendors (Intel counts EUs, NVIDIA SMs), so a discrete GPU is preferred first.
+    integrated: bool = False
+    #: Why pixmig cannot run on it ("" where it can): never chosen unless named.
+    unusable: str = ""
 
     @property
     def label(self) -> str:
         return f"{self.platform} / {self.name}"
 
 
-_KIND_SCORE = {"GPU": 3, "ACCELERATOR": 2, "CPU": 1}
+# An ACCELERATOR (FPGA boards, oneAPI's FPGA emulator) only where named: boards have no
+# online compiler, and the emulator is a slow CPU runtime.
+_KIND_SCORE = {"GPU": 3, "CPU": 2, "ACCELERATOR": 1}
 
 
 def _device_kind(device) -> str:
@@ -203,8 +210,31 @@ def list_devices() -> list[DeviceEntry]:
         entries.append(DeviceEntry(
             index=index, platform=platform.name.strip(), name=device.name.strip(),
             kind=_device_kind(device), compute_units=device.max_compute_units,
-            global_mem=device.global_mem_size, max_alloc=device.max_mem_alloc_size))
+            global_mem=device.global_mem_size, max_alloc=device.max_mem_alloc_size,
+            integrated=_query(device, "host_unified_memory", False),
+            unusable=_unusable(device)))
     return entries
+
+
+def _query(device, name: str, default):
+    """A device property, or `default` where the driver does not answer (a query
+    deprecated or never implemented)."""
+    try:
+        return getattr(device, name)
+    except Exception:  # noqa: BLE001 - pyopencl raises its own and LogicError kinds
+        return default
+
+
+def _unusable(device) -> str:
+    """Why the kernels cannot be built or run on `device`; "" where they can."""
+    if not _query(device, "available", True):
+        return "the driver says it is not available"
+    if not _query(device, "compiler_available", True):
+        return "it has no OpenCL C compiler (an offline-compiled FPGA board?)"
+    version = re.match(r"\s*OpenCL C (\d+)\.(\d+)", str(_query(device, "opencl_c_version", "")))
+    if version and (int(version[1]), int(version[2])) < (1, 2):
+        return f"it offers {version[0].strip()}, and pixmig's kernels need OpenCL C 1.2"
+    return ""
 
 
 def _match(spec: str, entries: list[DeviceEntry]) -> DeviceEntry:
@@ -227,7 +257,8 @@ def _match(spec: str, entries: list[DeviceEntry]) -> DeviceEntry:
 
 
 def _score(entry: DeviceEntry):
-    return (_KIND_SCORE.get(entry.kind, 0), entry.compute_units, -entry.index)
+    return (not entry.unusable, _KIND_SCORE.get(entry.kind, 0), not entry.integrated,
+            entry.compute_units, -entry.index)
 
 
 def check_device_spec(spec):
@@ -260,7 +291,9 @@ def choose_device(spec: str | None = None) -> DeviceEntry:
         A flat index from `list_devices` (``"1"``), pyopencl's
         platform:device form (``"0:1"``), a kind (``"gpu"``, ``"cpu"``) or
         part of the platform or device name, case-insensitive; among several
-        matches the GPU with the most compute units wins.
+        matches the best by `_score`: a usable device, then a GPU (a discrete
+        one before one that shares host memory), a CPU, an accelerator, then
+        the most compute units.
 
     Returns
     -------
@@ -413,6 +446,9 @@ class Runtime:
         #: The largest work-group every kernel built so far can take (stages.launch);
         #: a kernel's own limit may be below the device's where it needs many registers.
         self.group_limit = int(device.max_work_group_size)
+        #: The largest group side per dimension (CL_DEVICE_MAX_WORK_ITEM_SIZES): a
+        #: shape such as (8, 8) may pass group_limit yet be refused (Apple's CPU: 1024 x 1 x 1).
+        self.item_limits = tuple(int(n) for n in device.max_work_item_sizes)
 
     def kernel(self, filename: str, name: str, options: tuple[str, ...] = ()):
         """The cached `cl.Kernel` `name` of ``kernels/<filename>`` built with `options`.
@@ -539,6 +575,9 @@ def get_runtime(device: str | None = None) -> Runtime:
     device keeps its own context and built programs.
     """
     entry = choose_device(device)
+    if entry.unusable:
+        raise OpenCLUnavailable(f"{entry.label} cannot run pixmig: {entry.unusable}; choose "
+                                f"another device with --device (see `pixmig devices`)")
     with _runtime_lock:
         runtime = _runtimes.get(entry)
         if runtime is None:
@@ -556,6 +595,7 @@ def _device_failure(error: BaseException) -> bool:
         return any(code in text for code in ("OUT_OF_RESOURCES", "OUT_OF_HOST_MEMORY",
                                               "MEM_OBJECT_ALLOCATION_FAILURE",
                                               "BUILD_PROGRAM_FAILURE", "INVALID_BUFFER_SIZE",
+                                              "INVALID_WORK_ITEM_SIZE",
                                               # roundup's 16 x 1 and geodesic's 8 x 8 groups
                                               # on a kernel whose registers allow fewer
                                               "INVALID_WORK_GROUP_SIZE"))

@@ -142,9 +142,15 @@ def launch(rt: Runtime, cols: int, rows: int | None = None, group=None):
     if group is None:
         group = (LAUNCH_GROUP,) if rows is None else (LAUNCH_GROUP, 1)
     sizes = (cols,) if rows is None else (cols, rows)
-    if rt.group_limit < int(np.prod(group)):
+    if rt.group_limit < int(np.prod(group)) or not fits_items(rt, group):
         return tuple(max(int(n), 1) for n in sizes), None
     return tuple(-(-max(int(n), 1) // g) * g for n, g in zip(sizes, group)), tuple(group)
+
+
+def fits_items(rt: Runtime, group) -> bool:
+    """Whether every side of `group` is within the device's CL_DEVICE_MAX_WORK_ITEM_SIZES."""
+    limits = getattr(rt, "item_limits", None) or ()
+    return all(int(g) <= int(n) for g, n in zip(group, limits))
 
 
 #: Work one launch of a heavy kernel may hold, in the units of the callers'

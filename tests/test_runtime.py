@@ -1,5 +1,6 @@
 """Device choice, ICD registration, and the per-context program cache."""
 
+import dataclasses
 import os
 import re
 import sys
@@ -575,3 +576,74 @@ def test_a_platform_whose_device_query_fails_offers_none(monkeypatch):
     monkeypatch.setattr(runtime, "_platforms",
                         lambda: [SimpleNamespace(name="Broken", get_devices=refuse)])
     assert runtime.list_devices() == []
+
+
+def test_groups_fit_the_devices_work_item_sizes(monkeypatch):
+    """A device may take 1024 work-items a group yet only 1 in its second dimension
+    (CL_DEVICE_MAX_WORK_ITEM_SIZES 1024 x 1 x 1, as some CPU drivers report): an
+    8 x 8 group there is refused.  Every launch then fits, and gives the same picture."""
+    import numpy as np
+
+    import pixmig_cl
+    from pixmig_cl import geodesic_filter
+
+    # The per-pixel geodesic kernel and its 8 x 8 group (a CPU runs the block kernel).
+    monkeypatch.setattr(geodesic_filter, "_use_block_kernel", lambda *args: False)
+    jobs = _small_jobs()
+    image = np.dstack(np.mgrid[:20, :24] * 9 + 20).astype(np.uint8)[..., [0, 1, 1]]
+    geodesic = lambda: pixmig_cl.upsample(image, 2, method="geodesic",  # noqa: E731
+                                          device="cpu")
+    want = geodesic()
+    rt = runtime.Runtime(runtime.choose_device("cpu"))
+    rt.item_limits = (1024, 1, 1)
+    got = []
+    launches = _launches_with_a_small_kernel(monkeypatch, set(),
+                                             [*jobs.values(), lambda: got.append(geodesic())],
+                                             rt)
+    asked = {(name, local) for name, local in launches if local is not None}
+    assert any(name == "geodesic" for name, _ in asked)
+    assert all(all(n <= limit for n, limit in zip(local, rt.item_limits))
+               for _, local in asked), sorted(asked)
+    np.testing.assert_array_equal(got[0], want)
+
+
+def test_a_discrete_gpu_comes_before_an_integrated_one_and_a_cpu_before_an_fpga(monkeypatch):
+    """Compute units do not compare across vendors (Intel counts EUs, NVIDIA SMs): an
+    Iris Xe's 96 beat an RTX 4060's 24.  oneAPI's FPGA emulator (an ACCELERATOR) was
+    chosen over the CPU."""
+    for var in ("PIXMIG_DEVICE", "PYOPENCL_CTX"):
+        monkeypatch.delenv(var, raising=False)
+    iris = dataclasses.replace(_entry(0, "GPU", "Intel Iris Xe", 96), integrated=True)
+    rtx = _entry(1, "GPU", "NVIDIA RTX 4060 Laptop GPU", 24)
+    monkeypatch.setattr(runtime, "list_devices", lambda: [iris, rtx])
+    assert runtime.choose_device().name.startswith("NVIDIA")
+    monkeypatch.setattr(runtime, "list_devices", lambda: [iris])
+    assert runtime.choose_device().name == "Intel Iris Xe"
+    fpga = _entry(0, "ACCELERATOR", "Intel FPGA Emulation Device", 16)
+    cpu = _entry(1, "CPU", "pthread-Intel Core", 8)
+    monkeypatch.setattr(runtime, "list_devices", lambda: [fpga, cpu])
+    assert runtime.choose_device().kind == "CPU"
+    assert runtime.choose_device("fpga").kind == "ACCELERATOR"  # where named
+
+
+def test_a_device_that_cannot_build_the_kernels_is_never_chosen_unless_named(monkeypatch):
+    """OpenCL C 1.1 only (Mesa Clover), no compiler (FPGA boards): every build would fail."""
+    for var in ("PIXMIG_DEVICE", "PYOPENCL_CTX"):
+        monkeypatch.delenv(var, raising=False)
+    old = SimpleNamespace(available=True, compiler_available=True,
+                          opencl_c_version="OpenCL C 1.1 Mesa")
+    assert "OpenCL C 1.1" in runtime._unusable(old) and "1.2" in runtime._unusable(old)
+    board = SimpleNamespace(available=True, compiler_available=False,
+                            opencl_c_version="OpenCL C 1.2")
+    assert "no OpenCL C compiler" in runtime._unusable(board)
+    for fine in ("OpenCL C 1.2 pocl", "OpenCL C 3.0 ", "something else"):
+        assert runtime._unusable(SimpleNamespace(opencl_c_version=fine)) == ""  # unanswered: fine
+    clover = dataclasses.replace(_entry(0, "GPU", "AMD Radeon (Clover)", 64),
+                                 unusable=runtime._unusable(old))
+    cpu = _entry(1, "CPU", "pthread-Intel Core", 8)
+    monkeypatch.setattr(runtime, "list_devices", lambda: [clover, cpu])
+    assert runtime.choose_device().kind == "CPU"
+    with pytest.raises(runtime.OpenCLUnavailable,
+                       match=r"Plat0 / AMD Radeon \(Clover\) cannot run pixmig: it offers "
+                             r"OpenCL C 1.1.*--device"):
+        runtime.get_runtime("clover")

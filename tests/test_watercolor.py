@@ -109,6 +109,25 @@ def test_erosion_dilation_exact(rt, rng, channels):
                         err_msg=f"{(rows, cols)} size {size} max {take_max} block {block}")
 
 
+def test_banded_passes_give_the_same_output(rt, rng, monkeypatch):
+    """On a GPU the passes launch in bands of rows (display watchdogs): bit for bit
+    one launch, the block pass's included."""
+    colour = random_image(rng, 37, 70, 3)
+    for size in (5, 15):  # no block pass, then one
+        whole = device_close_open(rt, colour, size)
+        with monkeypatch.context() as patch:
+            patch.setattr(stages, "band_work", lambda rt: 1)  # one work-group row a launch
+            launches = []
+            real = stages.enqueue_in_bands
+            patch.setattr(stages, "enqueue_in_bands",
+                          lambda rt, kernel, grid, *rest, **kw: launches.append(grid) or
+                          real(rt, kernel, grid, *rest, **kw))
+            banded = device_close_open(rt, colour, size)
+        assert launches, "the passes did not go through enqueue_in_bands"
+        np.testing.assert_array_equal(banded, whole)
+        np.testing.assert_array_equal(banded, ref.close_open(colour, size))
+
+
 @pytest.mark.parametrize("channels", [1, 2, 3, 4])
 def test_close_open_random_exact(rt, rng, channels):
     for shape in MORPH_SHAPES:
