@@ -165,9 +165,25 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
             choose_device(device)
         return _segment_with_skimage(colour, segment_size, compactness)
     rt = get_runtime(device)
+    colour = seen_as_rgb(colour)
     _check_fits(rt, *colour.shape[:2], colour.shape[2], 1, np.float32)
     return segment_on_device(rt, stages.to_device(rt, colour), colour, segment_size,
                              compactness, summed=distance == "sum")
+
+
+#: The channels a grey (+alpha) picture is seen with by the warp's analysis.
+_RGB_CHANNELS = {1: (0, 0, 0), 2: (0, 0, 0, 1)}
+
+
+def seen_as_rgb(colour: np.ndarray) -> np.ndarray:
+    """A grey or grey+alpha float picture as RGB(A) with equal colour channels;
+    others as they are.
+
+    The colour distances of SLIC (Eq. 5.1) and of the springs' smoothing are
+    RGB distances, sqrt(3) |d| for a grey step: seen as grey (|d|), a grey
+    photograph saved as grey and as RGB gave two different paintings."""
+    channels = _RGB_CHANNELS.get(colour.shape[2])
+    return colour if channels is None else np.ascontiguousarray(colour[:, :, channels])
 
 
 def _segment_with_skimage(colour: np.ndarray, segment_size: float,
@@ -544,7 +560,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     rt = get_runtime(device)
     # The warp relaxes one lattice of the whole image (its output is the input's size).
     check_lattice_fits(rt, rows, cols, "the warp")
-    _check_fits(rt, rows, cols, colour.shape[2], 1, np.float32)
+    # Grey (+alpha) is analysed as RGB(A), `seen_as_rgb`: two more channels.
+    _check_fits(rt, rows, cols, colour.shape[2] + 2 * (colour.shape[2] < 3), 1, np.float32)
     if seed is None:
         # Drawn once the call is known to be good, and used for every random part
         # (the rest lengths and the watercolor's noise), so this seed remakes the picture.
@@ -555,9 +572,11 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         labels = _check_labels(labels, rows, cols)
     # Premultiplied alpha, see docs/DESIGN.md; `bounds` is the straight colour's range.
     bounds = premultiply(colour) if has_alpha(colour.shape[2]) else None
-    colour_buf = stages.to_device(rt, colour)
+    # The regions, springs and diagonals come from the picture seen as RGB(A).
+    guide = seen_as_rgb(colour)
+    guide_buf = stages.to_device(rt, guide)
     if not given_labels:
-        labels = segment_on_device(rt, colour_buf, colour, settings.segment_size,
+        labels = segment_on_device(rt, guide_buf, guide, settings.segment_size,
                                    settings.compactness)
     one_region = bool(labels.size) and labels.min() == labels.max()
     if settings.strength > 0 and labels.size and min(rows, cols) < 2:
@@ -577,7 +596,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
             message = one_region_message(rows, cols)
         warnings.warn(message, UserWarning, stacklevel=2)
     if picture is None:
-        moved, moved_buf = colour, colour_buf
+        moved = colour
+        moved_buf = guide_buf if guide is colour else stages.to_device(rt, colour)
     else:
         bounds = premultiply(moved) if has_alpha(moved.shape[2]) else None
         moved_buf = stages.to_device(rt, moved)
@@ -587,9 +607,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     # since a squeezed lattice grows the smoothing's float rounding into motion.
     ending = None if progress is None else stages.ProgressToEnd(progress)
     if rows >= 2 and cols >= 2 and not one_region:
-        position = warp_on_device(rt, colour_buf, colour, labels, seed, settings,
+        position = warp_on_device(rt, guide_buf, guide, labels, seed, settings,
                                   ending)
-        diagonal = stages.choose_diagonals(rt, colour_buf, rows, cols, colour.shape[2])
+        diagonal = stages.choose_diagonals(rt, guide_buf, rows, cols, guide.shape[2])
         stages.interpolate_lattice(rt, position, moved_buf, diagonal, rows, cols, channels, 1,
                                    np.float32, int(np.ceil(_max_offset(settings))) + 1,
                                    output=result)

@@ -108,6 +108,23 @@ def test_a_drawn_seed_is_logged_and_remakes_the_picture(rng, caplog):
                                                 style="watercolor-full"))
 
 
+@pytest.mark.parametrize("style", ["none", "watercolor-full"])
+def test_a_grey_picture_paints_as_its_rgb_copy(rng, style):
+    """A grey photograph saved as grey and as RGB gave two paintings (44 % of pixels
+    off, by up to 92 levels): grey colour distances were |d|, RGB's sqrt(3) |d|."""
+    grey = (_photo(rng, 40, 56, 1)[..., 0] * 255).astype(np.uint8)
+    rgb = np.dstack([grey] * 3)
+    np.testing.assert_array_equal(pixmig_cl.segment(grey, segment_size=12),
+                                  pixmig_cl.segment(rgb, segment_size=12))
+    painted = pixmig_cl.warp(rgb, seed=3, segment_size=12, style=style)
+    np.testing.assert_array_equal(pixmig_cl.warp(grey, seed=3, segment_size=12, style=style),
+                                  painted[..., 0])
+    alpha = (np.arange(56) * 4).astype(np.uint8)[None, :].repeat(40, 0)
+    grey_alpha = pixmig_cl.warp(np.dstack([grey, alpha]), seed=3, segment_size=12, style=style)
+    rgba = pixmig_cl.warp(np.dstack([rgb, alpha]), seed=3, segment_size=12, style=style)
+    np.testing.assert_array_equal(grey_alpha, rgba[..., [0, 3]])
+
+
 def test_strength_zero_leaves_the_image_unchanged(rng):
     image = (_photo(rng) * 65535).astype(np.uint16)
     out = pixmig_cl.warp(image, seed=1, segment_size=16, strength=0.0, style="none")
