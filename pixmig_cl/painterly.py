@@ -36,25 +36,21 @@ def footprint(size: int) -> np.ndarray:
     """The disc structuring element of diameter `size`: bool array (size, size).
 
     Pixel (i, j) belongs when its centre lies within r = (size - 1) / 2 of the
-    array's centre: (i - r)^2 + (j - r)^2 <= r^2, exact in floating point.
-    Odd sizes give scikit-image's ``disk((size - 1) // 2)`` (3 is a plus, 5
-    rows of 1, 3, 5, 3, 1 pixels).  Even sizes are centred between four
-    pixels, and scipy.ndimage's origin convention places them (see `spans`);
-    their first and last rows and columns stay empty, so 4 gives the central
-    2x2 block, 6 a 4x4 block and 8 a 6x6 block less its corners.  For size 2
-    no pixel centre is close enough (r = 0.5), which scipy rejects, so the
-    pixels nearest the centre (for even sizes, the central 2x2 block) always
-    belong; 2 is the only size that changes.
+    array's centre, with a quarter pixel squared to spare: (i - r)^2 + (j - r)^2
+    <= r^2 + 1/4, exact in floating point.  Odd sizes give scikit-image's
+    ``disk((size - 1) // 2)`` (3 is a plus, 5 rows of 1, 3, 5, 3, 1 pixels; the
+    quarter changes no odd size).  Even sizes are centred between four pixels,
+    and scipy.ndimage's origin convention places them (see `spans`); the
+    quarter makes their discs grow with the size: 2 is the 2x2 block, 4 has 12
+    pixels, 6 has 24 and 8 has 44, between the odd sizes' 5, 13, 29 and 49.
+    (Without it, 4 was the 2x2 block, as 2, and filtered less than 3.)
 
     The filter and the tests' scipy reference both use this array.
     """
     size = check_size(size)
     r = (size - 1) / 2
     d = np.arange(size) - r
-    disc = d[:, None] ** 2 + d[None, :] ** 2 <= r * r
-    middle = slice((size - 1) // 2, size // 2 + 1)
-    disc[middle, middle] = True
-    return disc
+    return d[:, None] ** 2 + d[None, :] ** 2 <= r * r + 0.25
 
 
 def spans(size: int) -> tuple[int, np.ndarray]:
@@ -65,8 +61,8 @@ def spans(size: int) -> tuple[int, np.ndarray]:
     convention, so that the passes match ``grey_erosion(footprint=F)``:
     footprint element (i, j) is the offset (i - size // 2, j - size // 2);
     dilation uses the reflected offsets (-dy, -dx), which differ only for even
-    sizes.  The empty rows of even sizes are left out, so no run is empty, and
-    every run holds dx = 0.
+    sizes.  Empty rows (none in today's discs) would be left out, so no run is
+    empty, and every run holds dx = 0.
     """
     disc = footprint(size)
     rows_in = np.flatnonzero(disc.any(axis=1))

@@ -7,8 +7,8 @@ conventions cannot hide a kernel change, plus structured inputs for the single
 erosion and dilation passes (before, only random ones) and analytic cases.
 
 Spec (pixmig_cl.painterly.footprint / spans): the footprint of diameter n holds
-pixel (i, j) when (i - r)^2 + (j - r)^2 <= r^2, r = (n - 1) / 2, plus the
-central 2x2 block for even n (so n = 2 is the 2x2 block); element (i, j) is the
+pixel (i, j) when (i - r)^2 + (j - r)^2 <= r^2 + 1/4, r = (n - 1) / 2 (so
+n = 2 is the 2x2 block, and 4 holds 12 pixels); element (i, j) is the
 offset o = (i - n // 2, j - n // 2).  Erosion: out(p) = min over o of in(p + o);
 dilation: out(p) = max over o of in(p - o); indices outside the image are
 clamped (edge replication).  closing = erosion(dilation), opening =
@@ -36,9 +36,7 @@ def plain_offsets(size):
     offsets = []
     for i in range(size):
         for j in range(size):
-            in_disc = (i - r) ** 2 + (j - r) ** 2 <= r * r
-            central = ((size - 1) // 2 <= i <= size // 2) and ((size - 1) // 2 <= j <= size // 2)
-            if in_disc or central:
+            if (i - r) ** 2 + (j - r) ** 2 <= r * r + 0.25:
                 offsets.append((i - size // 2, j - size // 2))
     return offsets
 
@@ -80,6 +78,7 @@ def test_plain_offsets_are_the_documented_footprint():
     assert sorted(plain_offsets(3)) == [(-1, 0), (0, -1), (0, 0), (0, 1), (1, 0)]
     assert sorted(plain_offsets(2)) == [(-1, -1), (-1, 0), (0, -1), (0, 0)]
     assert len(plain_offsets(5)) == 1 + 3 + 5 + 3 + 1
+    assert len(plain_offsets(4)) == 2 + 4 + 4 + 2
     for size in SIZES:
         disc = wc.footprint(size)
         assert len(plain_offsets(size)) == int(disc.sum())

@@ -62,9 +62,13 @@ def test_footprint_small_sizes():
     assert rows(5) == [1, 3, 5, 3, 1]
     assert rows(7) == [1, 5, 5, 7, 5, 5, 1]
     assert rows(2) == [2, 2]
-    assert rows(4) == [0, 2, 2, 0] and wc.footprint(4)[1:3, 1:3].all()
-    assert rows(6) == [0, 4, 4, 4, 4, 0]
-    assert rows(8) == [0, 4, 6, 6, 6, 6, 4, 0]
+    assert rows(4) == [2, 4, 4, 2]
+    assert rows(6) == [2, 4, 6, 6, 4, 2]
+    assert rows(8) == [2, 6, 6, 8, 8, 6, 6, 2]
+    # Larger sizes, larger discs: 4 was the 2x2 block of size 2, and filtered less than 3.
+    counts = [int(wc.footprint(size).sum()) for size in range(1, wc.MAX_SIZE + 1)]
+    assert counts[:9] == [1, 4, 5, 12, 13, 24, 29, 44, 49]
+    assert all(a < b for a, b in zip(counts, counts[1:])), counts
 
 
 @pytest.mark.parametrize("size", list(range(1, 10)) + [16, 31, wc.MAX_SIZE])

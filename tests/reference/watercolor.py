@@ -41,8 +41,7 @@ def footprint(size: int) -> np.ndarray:
     """The disc of diameter `size`, written out here rather than taken from the package."""
     r = (size - 1) / 2
     i, j = np.mgrid[0:size, 0:size]
-    disc = (i - r) ** 2 + (j - r) ** 2 <= r * r
-    return np.ones((2, 2), bool) if size == 2 else disc
+    return (i - r) ** 2 + (j - r) ** 2 <= r * r + 0.25
 
 
 def close_open(image: np.ndarray, size: int) -> np.ndarray:
