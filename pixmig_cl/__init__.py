@@ -14,12 +14,13 @@ def _is_the_command() -> bool:
 
 
 def _exit_while_loading(signum, frame):
-    """Ctrl-C or SIGTERM while the command loads: nothing is written yet, so it
+    """Ctrl-C, SIGTERM or SIGHUP while the command loads: nothing is written yet, so it
     ends at once with its one line (raising could be swallowed or re-wrapped
     by an import under way, and the command then went on or printed a traceback)."""
-    interrupted = signum == _signal.SIGINT
-    _os.write(2, b"pixmig: interrupted\n" if interrupted else b"pixmig: terminated\n")
-    _os._exit(130 if interrupted else 143)
+    words = {_signal.SIGINT: b"interrupted", _signal.SIGTERM: b"terminated"}.get(signum,
+                                                                                b"hung up")
+    _os.write(2, b"pixmig: " + words + b"\n")
+    _os._exit(130 if signum == _signal.SIGINT else 128 + signum)
 
 
 # In the command only (a library leaves signals alone), until `cli.main`
@@ -29,7 +30,10 @@ if _is_the_command():
     import signal as _signal
 
     for _sig, _default in ((_signal.SIGINT, _signal.default_int_handler),
-                           (_signal.SIGTERM, _signal.SIG_DFL)):
+                           (_signal.SIGTERM, _signal.SIG_DFL),
+                           (getattr(_signal, "SIGHUP", None), _signal.SIG_DFL)):
+        if _sig is None:  # Windows: no SIGHUP
+            continue
         if _signal.getsignal(_sig) is _default:
             _signal.signal(_sig, _exit_while_loading)
 

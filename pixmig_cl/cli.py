@@ -821,7 +821,7 @@ def _upsample_job(args, params, input_path, output_path, bars=False):
         # A worker is only signalled when everything stops (Ctrl-C, `timeout`, or its
         # parent's death): its temporary file is gone, and so is it.  Returning to
         # the executor's queue could wait forever on a parent that no longer exists.
-        os._exit(130 if isinstance(stopped, KeyboardInterrupt) else 128 + signal.SIGTERM)
+        os._exit(_stop_code(stopped))
     except (UsageError, ImageFileError, ValueError, OSError) as error:
         return None, _one_line(error)
     except Exception as error:  # noqa: BLE001 - reported per file, the batch goes on
@@ -854,7 +854,10 @@ def _stopped_batch_line(written: int, not_done: list, overwrite: bool) -> str:
     return (f"pixmig: stopped: {written} written, {len(not_done)} not done"
             + (f": {shown}" if not_done else "") + again)
 
-_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+#: Ctrl-C, SIGTERM, and SIGHUP (the terminal closed, ssh lost): each removes the
+#: temporary file being written and ends with 128 + its number.
+_STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM} | (
+    {signal.SIGHUP} if hasattr(signal, "SIGHUP") else set())
 
 
 def _worker_setup(stopped):
@@ -919,6 +922,7 @@ def _run_in_workers(args, params, todo, report):
     import multiprocessing
 
     context = multiprocessing.get_context("spawn")
+    _start_resource_tracker()
     stopped = context.Event()
     request_stop = _StopRequest(stopped)
     stop = request_stop.signals
@@ -966,7 +970,7 @@ def _run_in_workers(args, params, todo, report):
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if stop and (pending or lost):  # once every file was done (the pool shutting down), nothing
-        raise KeyboardInterrupt if stop[0] == signal.SIGINT else Terminated()
+        raise KeyboardInterrupt if stop[0] == signal.SIGINT else Terminated(stop[0])
     # The pool is down and its workers gone: what did the files of a broken pool become?
     # Which of them a dying worker held is not known, so they are told in input order
     # and alike: not done, because the batch stopped.
@@ -979,6 +983,22 @@ def _run_in_workers(args, params, todo, report):
         else:
             report(input_path, None, f"{input_path}: not done: a worker process died ({kind}), "
                                      f"which stops a --jobs batch")
+
+
+def _start_resource_tracker():
+    """Start multiprocessing's resource tracker (the pool's semaphores) with SIGHUP
+    ignored, as it ignores SIGINT and SIGTERM itself: a closed terminal killed it
+    with the batch, and its stand-in printed a traceback for every semaphore."""
+    from multiprocessing import resource_tracker
+
+    hangup = getattr(signal, "SIGHUP", None)
+    if hangup is None or threading.current_thread() is not threading.main_thread():
+        return
+    previous = signal.signal(hangup, signal.SIG_IGN)  # inherited through its exec
+    try:
+        resource_tracker.ensure_running()
+    finally:
+        signal.signal(hangup, signal.SIG_DFL if previous is None else previous)
 
 
 def _remove_temporaries(output_path: Path):
@@ -1514,11 +1534,25 @@ COMMANDS = {"upsample": _cmd_upsample, "lattice": _cmd_lattice, "devices": _cmd_
 
 
 class Terminated(BaseException):
-    """SIGTERM (``kill``, ``timeout``), raised so that temporary files are removed."""
+    """SIGTERM (``kill``, ``timeout``) or SIGHUP, raised so that temporary files are
+    removed; `signum` says which."""
+
+    def __init__(self, signum=signal.SIGTERM):
+        super().__init__(signum)
+        self.signum = int(signum)
+
+
+def _stop_code(stopped: BaseException) -> int:
+    """The exit status of a stop: 130 for Ctrl-C, 128 + the signal's number else."""
+    return 130 if isinstance(stopped, KeyboardInterrupt) else 128 + stopped.signum
+
+
+def _stop_words(signum: int) -> str:
+    return {signal.SIGINT: "interrupted", signal.SIGTERM: "terminated"}.get(signum, "hung up")
 
 
 def _stop(signum, frame):
-    """SIGINT or SIGTERM: stop the command.
+    """SIGINT, SIGTERM or SIGHUP: stop the command.
 
     Once a kernel has been made, the process ends right here, its unfinished
     outputs removed first: raising would unwind the stack, and that frees the
@@ -1532,7 +1566,7 @@ def _stop(signum, frame):
     # Never into pyopencl's import: an exception in its native module's set-up
     # aborts the process ("Critical nanobind error").
     if (not kernels_used() or building()) and not _loading("pyopencl"):
-        raise KeyboardInterrupt if interrupted else Terminated()
+        raise KeyboardInterrupt if interrupted else Terminated(signum)
     from .imagefile import remove_unfinished
 
     remove_unfinished()
@@ -1540,11 +1574,10 @@ def _stop(signum, frame):
         tqdm = sys.modules.get("tqdm")
         bars = tqdm is not None and getattr(tqdm.tqdm, "_instances", None)
         batch = _batch_stop_line() + "\n" if _batch_stop_line is not None else ""
-        sys.stderr.write(("\n" if bars else "") + batch
-                         + ("pixmig: interrupted\n" if interrupted else "pixmig: terminated\n"))
+        sys.stderr.write(("\n" if bars else "") + batch + f"pixmig: {_stop_words(signum)}\n")
     sys.stdout.flush()
     sys.stderr.flush()
-    os._exit(130 if interrupted else 128 + signal.SIGTERM)
+    os._exit(130 if interrupted else 128 + signum)
 
 
 def _loading(package: str) -> bool:
@@ -1632,9 +1665,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("pixmig: interrupted", file=sys.stderr)
         return 130
-    except Terminated:
-        print("pixmig: terminated", file=sys.stderr)
-        return 128 + signal.SIGTERM
+    except Terminated as stopped:
+        print(f"pixmig: {_stop_words(stopped.signum)}", file=sys.stderr)
+        return _stop_code(stopped)
     except (KernelBuildError, Exception) as error:  # noqa: BLE001 - last-resort report
         if os.environ.get("PIXMIG_DEBUG"):
             raise
@@ -1648,7 +1681,8 @@ def main(argv=None) -> int:
             warnings.showwarning = previous_showwarning
 
 
-EXIT_STOPPED = (130, 128 + signal.SIGTERM)
+EXIT_STOPPED = tuple(sorted(128 + int(sig) if sig != signal.SIGINT else 130
+                            for sig in _STOP_SIGNALS))
 
 
 def console_main() -> None:

@@ -13,9 +13,15 @@ import secrets
 import stat
 import struct
 import threading
+import time
 import warnings
 import zlib
 from pathlib import Path
+
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory locks, so no stale temporary is removed
+    fcntl = None
 
 import numpy as np
 
@@ -1483,8 +1489,9 @@ def _atomic_write(path: Path, write) -> Path:
     does: its target is replaced and the link stays.
     """
     path = _written_path(path)
+    _remove_stale_temporaries(path)
     prefix = _temporary_prefix(path)
-    temp_name = None
+    temp_name = lock = None
     try:
         while temp_name is None:
             # Registered before it exists, so that a stop at any moment finds it:
@@ -1494,10 +1501,11 @@ def _atomic_write(path: Path, write) -> Path:
                                           f"{path.suffix}")
             _WRITING.add(temp_name)
             try:
-                os.close(_create_exclusive(temp_name))
+                lock = _create_exclusive(temp_name)
             except FileExistsError:  # another's file: not ours to remove
                 _WRITING.discard(temp_name)
                 temp_name = None
+        _hold(lock)
         with open(temp_name, "wb") as handle:  # named: tifffile asks for the name
             write(handle)
             handle.flush()
@@ -1518,7 +1526,48 @@ def _atomic_write(path: Path, write) -> Path:
     finally:
         if temp_name is not None:
             _WRITING.discard(temp_name)
+        if lock is not None:
+            os.close(lock)
     return path
+
+
+#: A temporary file unchanged this long, and not locked by its writer, was left
+#: by a write that was killed (SIGKILL, the out-of-memory killer, a power cut).
+STALE_S = 60.0
+
+
+def _hold(descriptor: int) -> None:
+    """Lock a temporary file for as long as it is written, so that no other
+    pixmig takes it for a killed write's (`_remove_stale_temporaries`)."""
+    if fcntl is not None:
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:  # a file system without locks: such files are then kept
+            pass
+
+
+def _remove_stale_temporaries(path: Path) -> None:
+    """Remove the temporary files that killed writes to `path` left behind: hidden,
+    possibly gigabytes, and never otherwise found again (a batch skips hidden
+    files).  Only one that no writer holds locked and that is `STALE_S` old."""
+    if fcntl is None:
+        return
+    now = time.time()
+    for leftover in leftover_temporaries(path):
+        if str(leftover) in _WRITING:
+            continue
+        try:
+            descriptor = os.open(leftover, os.O_RDONLY | getattr(os, "O_CLOEXEC", 0))
+        except OSError:  # gone, or another user's
+            continue
+        try:
+            if now - os.fstat(descriptor).st_mtime >= STALE_S:
+                fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)  # OSError: held
+                os.unlink(leftover)
+        except OSError:
+            pass
+        finally:
+            os.close(descriptor)
 
 
 def _create_exclusive(name: str) -> int:

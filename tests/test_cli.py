@@ -548,10 +548,14 @@ def test_bad_pyopencl_ctx_is_a_usage_error(tmp_path, photo, capsys, monkeypatch)
     _assert_usage_error(code, err, "PYOPENCL_CTX='97'")
 
 
-def test_sigterm_mid_write_leaves_nothing_behind(tmp_path, rng):
-    """`kill` or `timeout` while the output streams: exit 143, no temporary file."""
+@pytest.mark.parametrize("stop", ["SIGTERM", "SIGHUP"])
+def test_a_stop_mid_write_leaves_nothing_behind(tmp_path, rng, stop):
+    """`kill` or `timeout` while the output streams: exit 143, no temporary file.
+    A closed terminal or a lost ssh session (SIGHUP) left the partial file: 129 now."""
     import signal
     import time
+
+    stop = getattr(signal, stop)
 
     write_image(tmp_path / "in.png", rng.integers(0, 256, (96, 96, 3), dtype=np.uint8))
     proc = subprocess.Popen([sys.executable, "-m", "pixmig_cl", "upsample", "in.png", "out.png",
@@ -563,10 +567,10 @@ def test_sigterm_mid_write_leaves_nothing_behind(tmp_path, rng):
             and time.monotonic() < deadline:
         time.sleep(0.05)
     assert proc.poll() is None, "finished before its output started: make the job longer"
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(stop)
     _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 128 + signal.SIGTERM, err
-    assert "pixmig: terminated" in err
+    assert proc.returncode == 128 + stop, err
+    assert ("pixmig: terminated" if stop == signal.SIGTERM else "pixmig: hung up") in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["in.png"]
 
 
@@ -766,21 +770,25 @@ def _start_batch(tmp_path, rng, jobs=2, files=4, quiet=True):
     return proc, out
 
 
-@pytest.mark.parametrize("group", [True, False])
-def test_stopping_a_parallel_batch(tmp_path, rng, group):
+@pytest.mark.parametrize("group, stop", [(True, "SIGTERM"), (False, "SIGTERM"),
+                                         (True, "SIGHUP")])
+def test_stopping_a_parallel_batch(tmp_path, rng, group, stop):
     """SIGTERM to the process group (Ctrl-C, `timeout`) stops the workers too; to the
     main process alone, the running files finish whole and the queued ones are
-    skipped.  Either way: exit 143, no temporary file, no worker left behind."""
+    skipped.  Either way: exit 143, no temporary file, no worker left behind.  A
+    closed terminal (SIGHUP to the group) left partial files: now as SIGTERM, 129."""
     import signal
 
+    stop = getattr(signal, stop)
     proc, out = _start_batch(tmp_path, rng, quiet=False)
     if group:
-        os.killpg(proc.pid, signal.SIGTERM)
+        os.killpg(proc.pid, stop)
     else:
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(stop)
     _, err = proc.communicate(timeout=90)
-    assert proc.returncode == 128 + signal.SIGTERM, err
-    assert err.strip().splitlines()[-1] == "pixmig: terminated"
+    assert proc.returncode == 128 + stop, err
+    assert err.strip().splitlines()[-1] == ("pixmig: terminated" if stop == signal.SIGTERM
+                                            else "pixmig: hung up")
     names = sorted(p.name for p in out.iterdir())
     assert not [n for n in names if n.startswith(".")], names
     for name in names:  # whatever was written is whole

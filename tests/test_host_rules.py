@@ -6,6 +6,7 @@ the warp's premultiplied picture and its seeded watercolor noise.
 """
 
 import importlib
+import os
 import struct
 from pathlib import Path
 
@@ -99,6 +100,35 @@ def test_only_the_writers_own_temporaries_are_leftovers(tmp_path):
     for name in (ours.name, ".x.bak.png", ".x.backup.png", ".x.abcd12345.png"):
         (tmp_path / name).write_bytes(b"")
     assert leftover_temporaries(target) == [ours]
+
+
+@pytest.mark.skipif(os.name == "nt", reason="no advisory locks: stale files are kept")
+def test_a_killed_writes_temporary_goes_with_the_next_write(tmp_path):
+    """A SIGKILL (the out-of-memory killer) mid-write left a hidden partial file
+    (27 MB in a review), which no later run removed.  The next write to that
+    name removes one that is old and unlocked; a live writer's, locked, stays,
+    and so does a young one (a writer between its bands)."""
+    import fcntl
+    import time
+
+    from pixmig_cl import imagefile
+
+    target = tmp_path / "x.png"
+    killed, live, young = (tmp_path / f".x.{tag}.png" for tag in ("dead0000", "live0000",
+                                                                   "new00000"))
+    for leftover in (killed, live, young):
+        leftover.write_bytes(b"partial")
+    old = time.time() - 2 * imagefile.STALE_S
+    for leftover in (killed, live):
+        os.utime(leftover, (old, old))
+    holder = os.open(live, os.O_RDONLY)  # a writer in another process holds its file
+    fcntl.flock(holder, fcntl.LOCK_EX)
+    try:
+        write_image(target, np.zeros((2, 2), np.uint8))
+    finally:
+        os.close(holder)
+    assert sorted(leftover_temporaries(target)) == sorted([live, young])
+    assert read_image(target).shape == (2, 2)
 
 
 # ---- parameters ----
