@@ -1062,7 +1062,8 @@ def _name_key(path: Path) -> str:
     return name.lower() if sys.platform == "darwin" else name
 
 
-def batch_inputs(paths, recursive: bool = False, skip: Path | None = None):
+def batch_inputs(paths, recursive: bool = False, skip: Path | None = None,
+                 other_files: list | None = None):
     """(file, output name) for the files named and the image files in the folders named.
 
     A folder gives the images directly inside it, named as they are; with
@@ -1070,7 +1071,8 @@ def batch_inputs(paths, recursive: bool = False, skip: Path | None = None):
     folder, so the results mirror the tree.  Hidden files and folders are left
     out, and so is `skip` (the output folder) where it lies inside a folder
     named: its results are not inputs.  A folder named that lies inside `skip`
-    (``pixmig upsample small -o .``) is read as any other.
+    (``pixmig upsample small -o .``) is read as any other.  The folders' other
+    files (not of a format pixmig reads) are added to `other_files`.
     """
     from .imagefile import FORMATS
 
@@ -1079,8 +1081,13 @@ def batch_inputs(paths, recursive: bool = False, skip: Path | None = None):
     def wanted(file: Path, top: Path, skipped: Path | None) -> bool:
         hidden = any(part.startswith(".") for part in file.relative_to(top).parts)
         inside_skip = skipped is not None and file.resolve().is_relative_to(skipped)
-        return (file.is_file() and file.suffix.lower() in FORMATS and not hidden
-                and not inside_skip)
+        if hidden or inside_skip or not file.is_file():
+            return False
+        if file.suffix.lower() in FORMATS:
+            return True
+        if other_files is not None:
+            other_files.append(file)
+        return False
 
     found = []
     for path in map(Path, paths):
@@ -1094,6 +1101,30 @@ def batch_inputs(paths, recursive: bool = False, skip: Path | None = None):
         else:
             found.append((path, Path(path.name)))
     return found
+
+
+def _not_this_result(input_path: Path, output_path: Path, scale: int) -> str | None:
+    """Why the existing `output_path` is not an earlier result of `input_path` at
+    `scale`, so that a batch must not skip it; None where it may be one.
+
+    Sizes only (headers): cameras reuse IMG_0001 on every card, and a re-run at
+    another --scale found every name taken and did nothing, with exit 0."""
+    from .imagefile import ImageFileError, image_size
+
+    try:
+        rows, cols = image_size(input_path)
+    except ImageFileError as error:  # the input's own fault, as without the output
+        return _one_line(error)
+    try:
+        have = image_size(output_path, max_pixels=0)
+    except ImageFileError as error:
+        return (f"{output_path} is already there but cannot be read ({_one_line(error)}); "
+                f"--overwrite replaces it")
+    if have == (rows * scale, cols * scale):
+        return None
+    return (f"{output_path} is already there at {have[1]}x{have[0]}, not {cols * scale}x"
+            f"{rows * scale} as this input at {scale}x (another picture or scale): "
+            f"--overwrite replaces it, or choose another -o")
 
 
 def _check_output_folder_inside_inputs(args, out_dir: Path, pairs):
@@ -1157,10 +1188,17 @@ def _cmd_upsample(args) -> int:
                   if len(args.paths) == 1 and Path(args.paths[0]).is_file() else "")
         raise UsageError(f"-o {out_dir}: -o takes the folder the results go to, and this is "
                          f"an image file's name{single} (or make the folder first)")
-    inputs = batch_inputs(args.paths, recursive=args.recursive, skip=out_dir)
+    other_files = []
+    inputs = batch_inputs(args.paths, recursive=args.recursive, skip=out_dir,
+                          other_files=other_files)
     if not inputs:
         raise UsageError(f"no image files in {' '.join(args.paths)}"
                          + ("" if args.recursive else " (-r looks into subfolders)"))
+    if other_files:  # a folder of JPEGs and HEICs would lose the HEICs without a word
+        shown = ", ".join(str(f) for f in other_files[:5]) + (", ..." if len(other_files) > 5
+                                                               else "")
+        say(f"pixmig: note: left out {_count(len(other_files), 'file')} of formats pixmig "
+            f"does not read ({shown}); it reads {' '.join(sorted(FORMATS))}")
     pairs = batch_outputs(inputs, out_dir)
     _check_encoding_options(args, [output for _, output in pairs], batch=True)
     _check_output_folder_inside_inputs(args, out_dir, pairs)
@@ -1174,11 +1212,22 @@ def _cmd_upsample(args) -> int:
     failed = []
     todo = []
     for input_path, output_path in pairs:
+        problem = None
         if output_path.is_dir():  # not a result already there
-            say(f"pixmig: error: {input_path}: its output {output_path} is a folder; move it")
-            failed.append(input_path)
+            problem = f"its output {output_path} is a folder; move it"
+        elif output_path.is_symlink() and (args.overwrite or not output_path.exists()):
+            problem = (f"its output {output_path} is a symbolic link (to "
+                       f"{os.readlink(output_path)}); a batch does not write through links, "
+                       f"which may lead out of -o {out_dir}: remove the link, or write "
+                       f"through it with IN OUT")
         elif output_path.exists() and not args.overwrite:
-            skipped += 1
+            problem = _not_this_result(input_path, output_path, args.scale)
+            if problem is None:
+                skipped += 1
+                continue
+        if problem is not None:
+            say(f"pixmig: error: {input_path}: {problem}")
+            failed.append(input_path)
         else:
             try:
                 output_path.parent.mkdir(parents=True, exist_ok=True)

@@ -369,6 +369,46 @@ def test_batch_mode_files_and_folders(tmp_path, rng, capsys):
     assert (out / "a.png").stat().st_mtime_ns == before
     code, _, err = run(["upsample", src, "-o", out, "-s", "2", "-q", "--overwrite"], capsys)
     assert code == 0 and "2 written" in err
+    assert "left out 1 file of formats pixmig does not read" in err and "notes.txt" in err
+
+
+def test_a_batch_skips_only_what_may_be_its_own_earlier_result(tmp_path, rng, capsys):
+    """Cameras reuse IMG_0001 on every card, and a re-run at another --scale found
+    every name taken: "0 written, 1 skipped", exit 0, nothing done."""
+    card1, card2, out = tmp_path / "card1", tmp_path / "card2", tmp_path / "big"
+    for card, shape in ((card1, (10, 15, 3)), (card2, (12, 8, 3))):
+        card.mkdir()
+        write_image(card / "IMG_0001.png", rng.integers(0, 256, shape, dtype=np.uint8))
+    assert run(["upsample", card1, "-o", out, "-s", "2", "-q", "-m", "bicubic"], capsys)[0] == 0
+    code, _, err = run(["upsample", card1, "-o", out, "-s", "2", "-q", "-m", "bicubic"], capsys)
+    assert code == 0 and "0 written, 1 skipped" in err, err  # the same run again: resumed
+    for argv in ([card2, "-s", "2"], [card1, "-s", "3"]):
+        code, _, err = run(["upsample", *argv, "-o", out, "-q", "-m", "bicubic"], capsys)
+        assert code == 2 and "0 written, 0 skipped, 1 failed" in err, err
+        assert "already there at 30x20, not" in err and "--overwrite replaces it" in err
+    assert read_image(out / "IMG_0001.png").shape == (20, 30, 3)  # untouched
+    (out / "IMG_0001.png").write_bytes(b"not a picture")
+    code, _, err = run(["upsample", card1, "-o", out, "-s", "2", "-q", "-m", "bicubic"], capsys)
+    assert code == 2 and "already there but cannot be read" in err, err
+
+
+def test_a_batch_does_not_write_through_a_link_in_its_folder(tmp_path, rng, capsys):
+    """--overwrite replaced a master outside DIR through a link DIR held."""
+    masters, selection, out = tmp_path / "masters", tmp_path / "sel", tmp_path / "out"
+    for folder in (masters, selection, out):
+        folder.mkdir()
+    master = rng.integers(0, 256, (6, 6, 3), dtype=np.uint8)
+    write_image(masters / "la.png", master)
+    write_image(selection / "la.png", rng.integers(0, 256, (3, 3, 3), dtype=np.uint8))
+    (out / "la.png").symlink_to(masters / "la.png")
+    (out / "gone.png").symlink_to(masters / "nothing-yet.png")
+    write_image(selection / "gone.png", rng.integers(0, 256, (3, 3, 3), dtype=np.uint8))
+    code, _, err = run(["upsample", selection, "-o", out, "-s", "2", "--overwrite", "-q"],
+                       capsys)
+    assert code == 2 and "0 written, 0 skipped, 2 failed" in err, err
+    assert err.count("a batch does not write through links") == 2, err
+    np.testing.assert_array_equal(read_image(masters / "la.png"), master)
+    assert not (masters / "nothing-yet.png").exists()
 
 
 def test_without_output_dir_exactly_in_and_out(tmp_path, photo, capsys):
@@ -1075,7 +1115,9 @@ def test_an_output_folder_inside_the_inputs_keeps_its_images(tmp_path, rng, caps
     _assert_usage_error(code, err, "--overwrite would replace 1 of them", "sub/a.png")
     assert "choose an output folder outside" in err
     code, _, err = run(base, capsys)
-    assert code == 0 and "the 2 images in it are not read as inputs" in err, err
+    assert "the 2 images in it are not read as inputs" in err, err
+    # Not skipped as a result already there either: it is not one (4x4, not 8x8).
+    assert code == 2 and "sub/a.png is already there at 4x4, not 8x8" in err, err
     assert (tmp_path / "ph" / "sub" / "a.png").read_bytes() == original
     # A re-run whose results replace none of the folder's images may overwrite.
     (tmp_path / "ph" / "sub" / "a.png").rename(tmp_path / "ph" / "sub" / "c.png")
