@@ -1771,11 +1771,18 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
             kwargs["dpi"] = dpi
         elif dpi and fmt == "TIFF":
             kwargs.update(resolution=dpi, resolutionunit="INCH")
+        if fmt == "TIFF":
+            kwargs.update(_TIFF_TAGS)
         plugin = "tifffile" if fmt == "TIFF" else "pillow"
         handle.write(iio.imwrite("<bytes>", image, extension=path.suffix.lower(),
                                  plugin=plugin, **kwargs))
 
     return _atomic_write(path, write)
+
+
+#: No tifffile description ('{"shape": [...]}', which photo tools show as the
+#: caption) and pixmig as the Software tag, not "tifffile.py".
+_TIFF_TAGS = {"metadata": None, "software": "pixmig-cl"}
 
 
 def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
@@ -2007,7 +2014,7 @@ def _write_tiff_rows(handle, shape, dtype, bands, icc_profile=None, dpi=None):
     nbytes = int(np.prod(shape)) * wire.itemsize
     row_bytes = max(1, nbytes // max(1, shape[0]))
     step = max(1, _TIFF_PIECE_BYTES // row_bytes)
-    extra = {}
+    extra = dict(_TIFF_TAGS)
     if channels in (2, 4):
         extra["extrasamples"] = ("unassalpha",)
     if icc_profile:

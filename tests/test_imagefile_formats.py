@@ -1242,3 +1242,24 @@ def test_jpeg_keeps_full_colour_resolution_at_high_quality(tmp_path, rng, qualit
     path = write_image(tmp_path / "q.jpg", image, quality=quality)
     with Image.open(path) as written:
         assert JpegImagePlugin.get_sampling(written) == sampling   # 0: 4:4:4, 2: 4:2:0
+
+
+@pytest.mark.parametrize("banded", [False, True])
+def test_tiffs_carry_no_machine_caption(tmp_path, rng, banded):
+    """tifffile wrote '{"shape": [302, 200, 3]}' as the ImageDescription, which
+    Lightroom, Bridge and exiftool show as the photo's caption."""
+    import tifffile
+
+    from pixmig_cl.imagefile import write_image, write_image_bands
+
+    image = rng.integers(0, 65536, (6, 5, 4), dtype=np.uint16)
+    path = tmp_path / "out.tif"
+    if banded:
+        write_image_bands(path, image.shape, image.dtype, [image[:3], image[3:]])
+    else:
+        write_image(path, image)
+    with tifffile.TiffFile(path) as tif:
+        tags = {tag.name: tag.value for tag in tif.pages[0].tags.values()}
+    assert "ImageDescription" not in tags, tags.get("ImageDescription")
+    assert tags["Software"] == "pixmig-cl"
+    np.testing.assert_array_equal(tifffile.imread(path), image)
