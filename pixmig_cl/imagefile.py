@@ -628,6 +628,12 @@ _CMYK_NOTE = ("CMYK converted to RGB by the simple formula R = (1 - C)(1 - K), w
               "colour management (approximate; convert it yourself for exact colours)")
 
 
+def _cmyk_note(profiled: bool) -> str:
+    """`_CMYK_NOTE`, and where the file has one, that its (CMYK) profile is not kept:
+    it describes the file's inks, not the RGB result."""
+    return _CMYK_NOTE + ("; its CMYK colour profile is left out" if profiled else "")
+
+
 def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS, page: int = 0) -> np.ndarray:
     image = _open_pillow(path, limit, formats)
     with image:
@@ -641,6 +647,7 @@ def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS, page: int = 0) -> 
             # MPO: previews; TIFF: noted by `_note_tiff_page`, as tifffile counts pages
             notes.append(f"{image.n_frames} frames; only the first is read")
         mode = image.mode
+        profiled = bool(image.info.get("icc_profile"))
         image.load()
         orientation = _pillow_orientation(image, notes)  # as ImageOps.exif_transpose
         if mode == "P" or mode == "PA":
@@ -666,7 +673,7 @@ def _read_pillow(path, limit, notes, formats=_PILLOW_FORMATS, page: int = 0) -> 
         array = np.asarray(image)
     if mode == "CMYK":
         array = _cmyk_to_rgb(array)
-        notes.append(_CMYK_NOTE)
+        notes.append(_cmyk_note(profiled))
     return _orient(array, orientation)
 
 
@@ -728,7 +735,7 @@ def _read_tiff(path, limit, notes) -> np.ndarray:
             notes.append("min-is-white TIFF inverted to ordinary grey (black = 0)")
         elif photometric == "SEPARATED":
             data = _cmyk_to_rgb(data)
-            notes.append(_CMYK_NOTE)
+            notes.append(_cmyk_note(page.tags.valueof(34675) is not None))  # InterColorProfile
         elif data.dtype == np.bool_:
             notes.append("1-bit image read as 8-bit grey (0 and 255)")
         return _orient(data, _tiff_orientation(page))
@@ -1247,9 +1254,14 @@ def _without_bulky_exif(data: bytes) -> bytes | None:
         return None
 
 
+def _profile_whole(profile: bytes | None) -> bool:
+    """Whether `profile` has an ICC header: 128 bytes, "acsp" at bytes 36-40."""
+    return bool(profile) and len(profile) >= 128 and profile[36:40] == b"acsp"
+
+
 def _profile_fits(profile: bytes | None, channels: int) -> bool:
     """Whether an ICC profile describes images of `channels` (its colour space, bytes 16-20)."""
-    if not profile or len(profile) < 128:
+    if not _profile_whole(profile):
         return False
     space = profile[16:20]
     return space == (b"GRAY" if channels <= 2 else b"RGB ")
@@ -1276,11 +1288,12 @@ def _output_profile(path, fmt: str, icc_profile: bytes | None, stored: int) -> b
         # A grey JPEG with an sRGB profile (some editors embed one), a Lab or CMYK
         # profile: it describes no result of these channels, so it is left out, and
         # said so (it had gone without a word).
-        space = icc_profile[16:20].decode("latin-1").strip() if len(icc_profile) >= 128 else ""
+        space = icc_profile[16:20].decode("latin-1").strip()
         kind = "grey" if stored <= 2 else "RGB"
         say(f"pixmig: note: {path}: the input's colour profile "
-            + (f"is for {space} images, not for this {kind} result" if space.isprintable()
-               and space else "is damaged")
+            + (f"is for {space} images, not for this {kind} result"
+               if _profile_whole(icc_profile) and space.isprintable() and space
+               else "is damaged (no ICC header)")
             + ", so it is left out")
     if profile is not None and fmt == "BMP":
         say(f"pixmig: warning: {path}: BMP cannot hold the input's colour profile (ICC, or "

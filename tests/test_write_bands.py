@@ -354,3 +354,26 @@ def test_a_profile_left_out_for_its_colour_space_is_named(tmp_path, rng, capsys)
     err = capsys.readouterr().err
     assert "the input's colour profile is for RGB images, not for this grey result" in err
     assert Image.open(out).info.get("icc_profile") is None
+
+
+def test_a_damaged_or_cmyk_profile_left_out_is_named_plainly(tmp_path, rng, capsys):
+    """A profile without an ICC header read "is for rbag images" (bytes 16-20 of
+    garbage); a CMYK file's profile went without a word."""
+    from PIL import Image
+
+    from pixmig_cl import cli
+
+    source = tmp_path / "bad.jpg"
+    garbage = bytes(rng.integers(97, 123, 200, dtype=np.uint8))  # lowercase letters
+    Image.fromarray(rng.integers(0, 256, (10, 12, 3), dtype=np.uint8)).save(
+        source, icc_profile=garbage)
+    assert cli.main(["upsample", str(source), str(tmp_path / "o.png"), "-s", "2",
+                     "-m", "nearest"]) == 0
+    err = capsys.readouterr().err
+    assert "the input's colour profile is damaged (no ICC header), so it is left out" in err, err
+    cmyk = tmp_path / "cmyk.jpg"
+    Image.fromarray(rng.integers(0, 256, (10, 12, 4), dtype=np.uint8), "CMYK").save(
+        cmyk, icc_profile=_profile(b"CMYK"))
+    assert cli.main(["upsample", str(cmyk), str(tmp_path / "c.png"), "-s", "2",
+                     "-m", "nearest"]) == 0
+    assert "its CMYK colour profile is left out" in capsys.readouterr().err
