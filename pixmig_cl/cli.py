@@ -550,10 +550,23 @@ def _write_output(args, image, sheet: bool = False):
     `sheet` of several pictures."""
     from .imagefile import read_exif, read_icc_profile, read_resolution, write_image
 
+    if not sheet:
+        _note_metadata_left_out(args.input)
     write_image(args.output, image, icc_profile=read_icc_profile(args.input),
                 exif=None if sheet else read_exif(args.input), quality=args.jpeg_quality,
                 compression=args.png_compression, lossless=args.webp_lossless,
                 dpi=None if sheet else read_resolution(args.input))
+
+
+def _note_metadata_left_out(input_path):
+    """A note where the input holds metadata that the result does not carry."""
+    from .imagefile import metadata_left_out
+
+    kinds = metadata_left_out(input_path)
+    if kinds:
+        say(f"pixmig: note: {input_path}: its {' and '.join(kinds)} metadata (ratings, "
+            f"keywords, captions, credit) is not carried to the result (the colour profile, "
+            f"EXIF and print resolution are, where its format holds them)")
 
 
 def _read_input(input_path, output_path, depth=None):
@@ -739,6 +752,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     image = _read_input(input_path, output_path, args.depth)
     check_format_holds(output_path, 1 if image.ndim == 2 else image.shape[2])
     profile, exif = read_icc_profile(input_path), read_exif(input_path)
+    _note_metadata_left_out(input_path)
     dpi = read_resolution(input_path)  # kept: the result prints U times larger
     quiet = args.quiet or not bars
 

@@ -1091,6 +1091,30 @@ def read_exif(path) -> bytes | None:
     return data if len(data) > 8 else None
 
 
+def metadata_left_out(path) -> list[str]:
+    """The kinds of the file's metadata that results do not carry: "XMP" and "IPTC"
+    (ratings, keywords, captions, credit) where the file holds them.
+
+    Only the header is read; an unreadable file gives [].  What is carried:
+    the colour profile (`read_icc_profile`), the EXIF that describes the photo
+    (`read_exif`) and the print resolution (`read_resolution`).  XMP would
+    need its own copies of the orientation and sizes mended first, which a
+    viewer may otherwise apply again.
+    """
+    try:
+        with _quiet_decoders(), _open_pillow(Path(path), 0) as image:
+            if image.format == "TIFF":
+                tags = image.tag_v2
+                xmp, iptc = 700 in tags, 33723 in tags  # XMLPacket, IPTC-NAA
+            else:
+                xmp = bool(image.info.get("xmp"))
+                iptc = bool(image.info.get("photoshop")) or any(
+                    marker == "APP13" for marker, _ in getattr(image, "applist", ()))
+    except Exception:  # noqa: BLE001 - read_image reports unreadable files
+        return []
+    return [kind for kind, held in (("XMP", xmp), ("IPTC", iptc)) if held]
+
+
 def read_resolution(path) -> tuple[float, float] | None:
     """The file's print resolution, (x, y) in pixels per inch, or None.
 

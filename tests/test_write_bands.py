@@ -377,3 +377,30 @@ def test_a_damaged_or_cmyk_profile_left_out_is_named_plainly(tmp_path, rng, caps
     assert cli.main(["upsample", str(cmyk), str(tmp_path / "c.png"), "-s", "2",
                      "-m", "nearest"]) == 0
     assert "its CMYK colour profile is left out" in capsys.readouterr().err
+
+
+def test_xmp_and_iptc_left_out_are_named(tmp_path, rng, capsys):
+    """Ratings, keywords and IPTC credit disappeared without a word."""
+    from PIL import Image
+
+    from pixmig_cl import cli
+    from pixmig_cl.imagefile import metadata_left_out
+
+    picture = Image.fromarray(rng.integers(0, 256, (10, 12, 3), dtype=np.uint8))
+    rated = tmp_path / "rated.jpg"
+    picture.save(rated, xmp=b'<x:xmpmeta xmlns:x="adobe:ns:meta/"><rdf:RDF/></x:xmpmeta>')
+    plain = tmp_path / "plain.jpg"
+    picture.save(plain)
+    tiff = tmp_path / "credit.tif"
+    picture.save(tiff, tiffinfo={33723: b"\x1c\x02\x74\x00\x03abc"})
+    assert metadata_left_out(rated) == ["XMP"]
+    assert metadata_left_out(plain) == []
+    assert metadata_left_out(tiff) == ["IPTC"]
+    assert cli.main(["upsample", str(rated), str(tmp_path / "o.jpg"), "-s", "2",
+                     "-m", "nearest"]) == 0
+    assert "rated.jpg: its XMP metadata (ratings, keywords" in capsys.readouterr().err
+    assert cli.main(["watercolor", str(tiff), str(tmp_path / "w.tif")]) == 0
+    assert "credit.tif: its IPTC metadata" in capsys.readouterr().err
+    assert cli.main(["upsample", str(plain), str(tmp_path / "p.jpg"), "-s", "2",
+                     "-m", "nearest"]) == 0
+    assert "metadata" not in capsys.readouterr().err
