@@ -1481,15 +1481,7 @@ def _cmd_warp(args) -> int:
     sheet_labels = [f"seed {s}" for s in seeds]
     _check_output_size(args.input, args.output, args.scale,
                        labels=sheet_labels if args.variations > 1 else None)
-    if args.scale > 1:  # the warp's lattice is the upsampled image's: refuse before upsampling
-        from .imagefile import image_size
-        from .runtime import get_runtime
-        from .tiling import check_lattice_fits
-
-        rows, cols = image_size(args.input)
-        check_lattice_fits(get_runtime(args.device), rows * args.scale, cols * args.scale,
-                           "the warp", advice=f"use a smaller --scale than {args.scale}, or "
-                                              f"a device with more memory")
+    _check_warp_fits(args, args.scale)
     image = _read_input(args.input, args.output) if args.variations == 1 \
         else read_image(args.input)  # a sheet is 8-bit RGB anyway
     if args.scale > 1:
@@ -1563,6 +1555,21 @@ def _cmd_enrich(args) -> int:
     return EXIT_OK
 
 
+def _check_warp_fits(args, scale: int):
+    """Refuse, from the input's header, a warp whose lattice (the input's size times
+    `scale`) the device cannot hold: before reading, upsampling and segmenting,
+    which took 50 s on a 10000 x 8000 photo before the warp refused it."""
+    from .imagefile import image_size
+    from .runtime import get_runtime
+    from .tiling import check_lattice_fits
+
+    rows, cols = image_size(args.input)
+    advice = (f"use a smaller --scale than {scale}, or a device with more memory" if scale > 1
+              else "downsample the image or use a device with more memory")
+    check_lattice_fits(get_runtime(args.device), rows * scale, cols * scale, "the warp",
+                       advice=advice)
+
+
 def _cmd_segments(args) -> int:
     from skimage.segmentation import find_boundaries
 
@@ -1575,6 +1582,7 @@ def _cmd_segments(args) -> int:
     sheet_labels = ["SLIC regions", f"warped (seed {args.seed})"]
     _check_output_size(args.input, args.output, 1, labels=sheet_labels, columns=2, limit=0,
                        sheet="the regions and the warp side by side")
+    _check_warp_fits(args, 1)
     image = read_image(args.input)
     labels = _while_showing_time(f"{args.input}: segments", args.quiet,
                                  lambda: _segment(image, args))

@@ -1463,6 +1463,25 @@ def test_warp_scale_is_refused_before_upsampling_when_the_lattice_cannot_fit(
     assert calls == [] and not (tmp_path / "out.png").exists()
 
 
+@pytest.mark.parametrize("command", ["warp", "segments"])
+def test_a_warp_too_large_is_refused_before_segmenting(tmp_path, rng, capsys, monkeypatch,
+                                                         command):
+    """At scale 1 the CLI segmented the whole picture first: 52 s on a 10000 x 8000
+    photo before the warp's own check refused it."""
+    from pixmig_cl import cli, tiling
+
+    src = tmp_path / "in.png"
+    write_image(src, rng.integers(0, 256, (30, 40, 3), dtype=np.uint8))
+    monkeypatch.setattr(tiling, "lattice_budget",
+                        lambda rt: 20 * 20 * tiling.LATTICE_BYTES_PER_NODE)
+    segmented = []
+    monkeypatch.setattr(cli, "_segment", lambda *a, **k: segmented.append(1))
+    code, _, err = run([command, src, tmp_path / "out.png", "--seed", "1"], capsys)
+    _assert_usage_error(code, err, "the warp of a 40x30 image needs about")
+    assert "downsample the image or use a device with more memory" in err
+    assert segmented == [] and not (tmp_path / "out.png").exists()
+
+
 def test_segments_takes_the_warps_lattice_options(tmp_path, rng, capsys):
     image = (np.kron(rng.integers(0, 256, (5, 6, 3)), np.ones((10, 10, 1)))
              + rng.integers(0, 20, (50, 60, 3))).astype(np.uint8)
