@@ -168,7 +168,8 @@ def _add_lattice_options(parser):
                              "Eq. 5.1 (boundaries follow texture more; opencl only)")
     parser.add_argument("--strength", type=float, default=2.0,
                         help="spring strength gamma, 0-100 (default 2; 0 = no warp; above "
-                             "about 4 slower)")
+                             "about 2.1 the relaxation takes 2 steps an iteration, above 8.5 "
+                             "more: slower)")
     parser.add_argument("--alpha", type=float, default=0.5,
                         help="rest-length exponent in [0, 1] (default 0.5)")
     parser.add_argument("--iterations", type=_integer, default=50,

@@ -457,9 +457,10 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     segment_size : float, default 40.0
         Approximate superpixel diameter S in pixels (20-80 in the thesis).
     strength : float, default 2.0
-        gamma of Eq. 5.3, 0 to 100; larger warps more (above about 4 the
+        gamma of Eq. 5.3, 0 to 100; larger warps more (above about 2.1 the
         relaxation takes more, smaller steps to stay stable, so it is slower:
-        2 steps an iteration at 5, 7 at 100).  0 does not move the image (with
+        2 steps an iteration from 2.1 to 8.5, the thesis's 3-4 included, 7 at
+        100).  0 does not move the image (with
         ``style="none"`` it comes back unchanged, except that fully
         transparent pixels come back with colour 0 and float64 is rounded
         to the device's float32).
