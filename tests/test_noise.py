@@ -230,7 +230,7 @@ def replace_noise(settings, value):
 
 def test_cli_noise_option(tmp_path, capsys):
     from pixmig_cl import cli
-    from pixmig_cl.imagefile import write_image
+    from pixmig_cl.imagefile import read_image, write_image
 
     rng = np.random.default_rng(3)
     source = tmp_path / "grain.png"
@@ -238,8 +238,14 @@ def test_cli_noise_option(tmp_path, capsys):
                                  * 255).astype(np.uint8))
     out = tmp_path / "out.png"
     assert cli.main(["upsample", str(source), str(out), "--scale", "2"]) == 0
-    read = re.search(r", noise (\d+\.\d)/255, ", capsys.readouterr().err)
+    read = re.search(r", noise (\d+\.\d)/255 = --noise ([0-9.e-]+), ", capsys.readouterr().err)
     assert read and 3.0 <= float(read.group(1)) <= 5.0
+    # The figure printed gives the same result again (0.8/255 typed back did not).
+    again = tmp_path / "again.png"
+    assert cli.main(["upsample", str(source), str(again), "--scale", "2", "--noise",
+                     read.group(2)]) == 0
+    np.testing.assert_array_equal(read_image(again), read_image(out))
+    assert "= --noise" not in capsys.readouterr().err  # given, not read
     for args, message in ((["--noise", "loud"], "--noise: noise must be 'auto'"),
                           (["--noise", "0.01", "--param", "noise=0.02"], "set noise twice"),
                           (["--noise", "0.01", "--method", "bicubic"], "migrate only"),
