@@ -462,8 +462,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         2 steps an iteration from 2.1 to 8.5, the thesis's 3-4 included, 7 at
         100).  0 does not move the image (with
         ``style="none"`` it comes back unchanged, except that fully
-        transparent pixels come back with colour 0 and float64 is rounded
-        to the device's float32).
+        transparent pixels come back with colour 0, float colour under
+        partial alpha may move by one float32 step (premultiplying), and
+        float64 is rounded to the device's float32).
     alpha : float, default 0.5
         Exponent of Eq. 5.2 in [0, 1]: lower values push rest lengths to the
         extremes.
