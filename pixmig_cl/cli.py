@@ -156,8 +156,9 @@ def _add_limits(parser, command: str):
 def _add_lattice_options(parser):
     """The regions and springs of the warp: `warp` and `segments` move pictures alike."""
     parser.add_argument("--segment-size", type=float, default=40.0,
-                        help="superpixel diameter S in px of the picture warped "
-                             "(default 40; thesis 20-80)")
+                        help="superpixel diameter S in px of the picture warped, 4-4000 "
+                             "(default 40; thesis 20-80 px of the photo: with --scale U, "
+                             "U times that)")
     parser.add_argument("--segmenter", choices=["opencl", "scikit-image"], default="opencl",
                         help="SLIC on the OpenCL device (default), or scikit-image's, which "
                              "pixmig used before 2026-12-13: a seed then gives the picture "

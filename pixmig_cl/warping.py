@@ -27,6 +27,9 @@ log = logging.getLogger("pixmig_cl")
 MAX_STRENGTH = 100.0
 MAX_SUBSTEPS = stages.MAX_SUBSTEPS
 MAX_UNBUCKLE = 64  # rounds of the unbuckling filter
+#: Thesis-sized regions (S = 20-80 input px) of `warp --scale U` are U times larger;
+#: the time does not grow with S (2048^2: 8.8 s at S 80, 7.5 s at 640).
+MAX_SEGMENT_SIZE = 4000.0
 
 
 @dataclass(frozen=True)
@@ -63,7 +66,7 @@ class WarpParams:
         """A copy with every field checked and typed; ParameterError names a bad one."""
         params = replace(
             self,
-            segment_size=check_float("segment_size", self.segment_size, low=4, high=400),
+            segment_size=check_float("segment_size", self.segment_size, low=4, high=MAX_SEGMENT_SIZE),
             compactness=check_float("compactness", self.compactness, above=0),
             rest_min=check_float("rest_min", self.rest_min, above=0),
             rest_spread=check_float("rest_spread", self.rest_spread, low=0),
@@ -100,7 +103,8 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
         premultiplied by it first: colour hidden under alpha 0 cannot shape
         the regions, and half-transparent colour counts half.
     segment_size : float, default 40.0
-        Approximate superpixel diameter S in pixels (the thesis uses 20-80).
+        Approximate superpixel diameter S in pixels, 4 to 4000 (the thesis
+        uses 20-80).
     compactness : float, default 150.0
         m of Eq. 5.1, for colours on the 0-255 scale.
     distance : {"quadrature", "sum"}, default "quadrature"
@@ -145,7 +149,7 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
     >>> labels.shape, int(labels.max()) + 1
     ((40, 60), 6)
     """
-    segment_size = check_float("segment_size", segment_size, low=4, high=400)
+    segment_size = check_float("segment_size", segment_size, low=4, high=MAX_SEGMENT_SIZE)
     compactness = check_float("compactness", compactness, above=0)
     if not isinstance(backend, str) or backend not in SEGMENT_BACKENDS:
         raise ParameterError(f"backend must be one of {', '.join(SEGMENT_BACKENDS)}, "
@@ -455,7 +459,8 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
         level on the ``"pixmig_cl"`` logger, so that the picture can be made
         again: ``logging.basicConfig(level=logging.INFO)`` shows it.
     segment_size : float, default 40.0
-        Approximate superpixel diameter S in pixels (20-80 in the thesis).
+        Approximate superpixel diameter S in pixels, 4 to 4000 (20-80 in the
+        thesis; a picture upsampled U times needs U times that).
     strength : float, default 2.0
         gamma of Eq. 5.3, 0 to 100; larger warps more (above about 2.1 the
         relaxation takes more, smaller steps to stay stable, so it is slower:

@@ -51,7 +51,7 @@ def test_scale_is_checked(scale):
     (dict(seed=-1), "seed must be an integer between 0 and 2**32 - 1, got -1"),
     (dict(seed=1.5), "seed must be an integer"),
     (dict(watercolor_size=0), "watercolor_size must be a whole number from 1 to 63"),
-    (dict(segment_size=0), "segment_size must be a finite number from 4 to 400"),
+    (dict(segment_size=0), "segment_size must be a finite number from 4 to 4000"),
     (dict(iterations=-1), "iterations must be a whole number >= 0"),
     (dict(style="oil"), "unknown style 'oil'"),
     (dict(labels=np.zeros((8, 9), np.float32)), "labels must be non-negative integers"),

@@ -449,9 +449,11 @@ def test_float_alpha_stays_within_its_range():
         assert out[..., 3].min() >= 0 and out[..., 3].max() <= 1
 
 
-def test_the_docstring_gives_the_steps_of_strength_5_and_100():
-    """Rest lengths reach x_min + 2 x_d, so k_max is 0.9 gamma: 7 steps at 100."""
+def test_the_docstring_gives_the_steps_of_the_strengths():
+    """Rest lengths reach x_min + 2 x_d, so k_max is 0.9 gamma: 2 steps from 2.1 (the
+    thesis's 3-4 included: the help once said "above about 4") to 8.5, 7 at 100."""
     steps = {g: W._substeps(0.9 * g, W.WarpParams().time_step, W.WarpParams().damping)
-             for g in (5, 100)}
-    assert steps == {5: 2, 100: 7}
-    assert "2 steps an iteration at 5, 7 at 100" in " ".join(W.warp.__doc__.split())
+             for g in (2.0, 2.1, 3, 4, 8.5, 9, 100)}
+    assert steps == {2.0: 1, 2.1: 2, 3: 2, 4: 2, 8.5: 2, 9: 3, 100: 7}
+    assert ("2 steps an iteration from 2.1 to 8.5, the thesis's 3-4 included, 7 at 100"
+            in " ".join(W.warp.__doc__.split()))
