@@ -1121,6 +1121,12 @@ def batch_inputs(paths, recursive: bool = False, skip: Path | None = None,
     return found
 
 
+def _link_refused(output_path: Path, out_dir: Path) -> str:
+    return (f"its output {output_path} is a symbolic link (to {os.readlink(output_path)}); "
+            f"a batch does not write through links, which may lead out of -o {out_dir}: "
+            f"remove the link, or write through it with IN OUT")
+
+
 def _not_this_result(input_path: Path, output_path: Path, scale: int) -> str | None:
     """Why the existing `output_path` is not an earlier result of `input_path` at
     `scale`, so that a batch must not skip it; None where it may be one.
@@ -1233,16 +1239,19 @@ def _cmd_upsample(args) -> int:
         problem = None
         if output_path.is_dir():  # not a result already there
             problem = f"its output {output_path} is a folder; move it"
+        elif not output_path.parent.resolve().is_relative_to(out_dir.resolve()):
+            problem = (f"its output's folder {output_path.parent} is a symbolic link out of "
+                       f"-o {out_dir} (to {output_path.parent.resolve()}); a batch writes "
+                       f"only inside -o: remove the link, or choose another -o")
         elif output_path.is_symlink() and (args.overwrite or not output_path.exists()):
-            problem = (f"its output {output_path} is a symbolic link (to "
-                       f"{os.readlink(output_path)}); a batch does not write through links, "
-                       f"which may lead out of -o {out_dir}: remove the link, or write "
-                       f"through it with IN OUT")
+            problem = _link_refused(output_path, out_dir)
         elif output_path.exists() and not args.overwrite:
             problem = _not_this_result(input_path, output_path, args.scale)
             if problem is None:
                 skipped += 1
                 continue
+            if output_path.is_symlink():  # --overwrite would not write through it either
+                problem = _link_refused(output_path, out_dir)
         if problem is not None:
             say(f"pixmig: error: {input_path}: {problem}")
             failed.append(input_path)

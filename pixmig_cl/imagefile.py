@@ -1671,7 +1671,9 @@ def leftover_temporaries(path) -> list[Path]:
     prefix = _temporary_prefix(path)
     length = len(prefix) + _RANDOM_PART + len(path.suffix)
     pattern = glob.escape(prefix) + "*" + glob.escape(path.suffix)  # a name may hold [ ] * ?
-    return [p for p in path.parent.glob(pattern) if len(p.name) == length]
+    # Only `secrets.token_hex`'s 8 hex digits: .photo.original.png is the user's own file.
+    return [p for p in path.parent.glob(pattern) if len(p.name) == length
+            and re.fullmatch(r"[0-9a-f]+", p.name[len(prefix):len(prefix) + _RANDOM_PART])]
 
 
 def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int = 3,

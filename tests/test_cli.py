@@ -399,7 +399,7 @@ def test_a_batch_does_not_write_through_a_link_in_its_folder(tmp_path, rng, caps
         folder.mkdir()
     master = rng.integers(0, 256, (6, 6, 3), dtype=np.uint8)
     write_image(masters / "la.png", master)
-    write_image(selection / "la.png", rng.integers(0, 256, (3, 3, 3), dtype=np.uint8))
+    write_image(selection / "la.png", rng.integers(0, 256, (4, 4, 3), dtype=np.uint8))
     (out / "la.png").symlink_to(masters / "la.png")
     (out / "gone.png").symlink_to(masters / "nothing-yet.png")
     write_image(selection / "gone.png", rng.integers(0, 256, (3, 3, 3), dtype=np.uint8))
@@ -409,6 +409,20 @@ def test_a_batch_does_not_write_through_a_link_in_its_folder(tmp_path, rng, caps
     assert err.count("a batch does not write through links") == 2, err
     np.testing.assert_array_equal(read_image(masters / "la.png"), master)
     assert not (masters / "nothing-yet.png").exists()
+    # Without --overwrite a link of another size is refused as a link: --overwrite
+    # would not write through it either.
+    code, _, err = run(["upsample", selection, "-o", out, "-s", "2", "-q"], capsys)
+    assert code == 2 and "la.png is a symbolic link" in err and "--overwrite" not in err, err
+    # -r: a subfolder of DIR that links out of it.
+    (selection / "sub").mkdir()
+    write_image(selection / "sub" / "a.png", rng.integers(0, 256, (3, 3, 3), dtype=np.uint8))
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (out / "sub").symlink_to(elsewhere)
+    code, _, err = run(["upsample", selection, "-r", "-o", out, "-s", "2", "--overwrite",
+                        "-q"], capsys)
+    assert code == 2 and "is a symbolic link out of -o" in err, err
+    assert list(elsewhere.iterdir()) == []
 
 
 def test_without_output_dir_exactly_in_and_out(tmp_path, photo, capsys):

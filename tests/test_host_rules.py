@@ -97,7 +97,8 @@ def test_limits_refuse_booleans():
 def test_only_the_writers_own_temporaries_are_leftovers(tmp_path):
     target = tmp_path / "x.png"
     ours = tmp_path / ".x.abcd1234.png"
-    for name in (ours.name, ".x.bak.png", ".x.backup.png", ".x.abcd12345.png"):
+    for name in (ours.name, ".x.bak.png", ".x.backup.png", ".x.abcd12345.png",
+                 ".x.original.png", ".x.backup_1.png", ".x.ABCD1234.png"):  # the user's own
         (tmp_path / name).write_bytes(b"")
     assert leftover_temporaries(target) == [ours]
 
@@ -114,12 +115,13 @@ def test_a_killed_writes_temporary_goes_with_the_next_write(tmp_path):
     from pixmig_cl import imagefile
 
     target = tmp_path / "x.png"
-    killed, live, young = (tmp_path / f".x.{tag}.png" for tag in ("dead0000", "live0000",
-                                                                   "new00000"))
-    for leftover in (killed, live, young):
+    killed, live, young = (tmp_path / f".x.{tag}.png" for tag in ("dead0000", "0123abcd",
+                                                                   "beef0000"))
+    own = tmp_path / ".x.original.png"  # the user's hidden file, not a temporary
+    for leftover in (killed, live, young, own):
         leftover.write_bytes(b"partial")
     old = time.time() - 2 * imagefile.STALE_S
-    for leftover in (killed, live):
+    for leftover in (killed, live, own):
         os.utime(leftover, (old, old))
     holder = os.open(live, os.O_RDONLY)  # a writer in another process holds its file
     fcntl.flock(holder, fcntl.LOCK_EX)
@@ -128,7 +130,7 @@ def test_a_killed_writes_temporary_goes_with_the_next_write(tmp_path):
     finally:
         os.close(holder)
     assert sorted(leftover_temporaries(target)) == sorted([live, young])
-    assert read_image(target).shape == (2, 2)
+    assert own.exists() and read_image(target).shape == (2, 2)
 
 
 # ---- parameters ----
