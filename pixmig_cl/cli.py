@@ -890,7 +890,8 @@ def _worker_setup(stopped):
 
 def _signals_end_the_process():
     for sig in _STOP_SIGNALS:  # quietly: no traceback from an idle worker
-        signal.signal(sig, signal.SIG_DFL)
+        if signal.getsignal(sig) is not signal.SIG_IGN:  # nohup's SIGHUP stays ignored
+            signal.signal(sig, signal.SIG_DFL)
 
 
 def _die_with_parent():
@@ -949,10 +950,12 @@ def _run_in_workers(args, params, todo, report):
     previous = {}
     if main_thread:
         for sig in _STOP_SIGNALS:
-            previous[sig] = signal.signal(sig, request_stop)
+            if signal.getsignal(sig) is not signal.SIG_IGN:  # nohup, `cmd &` in a script
+                previous[sig] = signal.signal(sig, request_stop)
     outputs = dict(todo)
     started = time.time()
     lost = []  # (input, exception name) of files whose worker died
+    unstarted = []  # files a worker had queued when the stop came: not done either
     try:
         # Spawned workers: each gets a fresh OpenCL runtime of its own.  They start
         # with the stop signals blocked, so a Ctrl-C then does not break their start.
@@ -973,6 +976,8 @@ def _run_in_workers(args, params, todo, report):
                 except Exception as error:  # noqa: BLE001 - a worker that died
                     lost.append((input_path, type(error).__name__))
                     continue
+                if error == NOT_STARTED:
+                    unstarted.append(input_path)
                 report(input_path, line, error)
 
         with pool:
@@ -987,7 +992,7 @@ def _run_in_workers(args, params, todo, report):
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    if stop and (pending or lost):  # once every file was done (the pool shutting down), nothing
+    if stop and (pending or lost or unstarted):  # all done (the pool shutting down): nothing
         raise KeyboardInterrupt if stop[0] == signal.SIGINT else Terminated(stop[0])
     # The pool is down and its workers gone: what did the files of a broken pool become?
     # Which of them a dying worker held is not known, so they are told in input order
@@ -1010,13 +1015,15 @@ def _start_resource_tracker():
     from multiprocessing import resource_tracker
 
     hangup = getattr(signal, "SIGHUP", None)
-    if hangup is None or threading.current_thread() is not threading.main_thread():
+    if hangup is None:
         return
-    previous = signal.signal(hangup, signal.SIG_IGN)  # inherited through its exec
+    # Blocked, not ignored: the block passes through the tracker's exec (it unblocks
+    # only SIGINT and SIGTERM), and a hangup meanwhile reaches this process after it.
+    signal.pthread_sigmask(signal.SIG_BLOCK, {hangup})
     try:
         resource_tracker.ensure_running()
     finally:
-        signal.signal(hangup, signal.SIG_DFL if previous is None else previous)
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {hangup})
 
 
 def _remove_temporaries(output_path: Path):

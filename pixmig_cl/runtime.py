@@ -188,7 +188,8 @@ def _all_devices():
     found = []
     for platform in _platforms():
         try:
-            devices = platform.get_devices()
+            with _keeping_sigterm_handler():  # PoCL takes the signals over here already
+                devices = platform.get_devices()
         except cl.Error:
             continue
         for device in devices:
@@ -372,18 +373,21 @@ def _match_pyopencl_ctx(spec: str, entries: list[DeviceEntry],
 
 @contextlib.contextmanager
 def _keeping_sigterm_handler():
-    """Put the SIGTERM and SIGINT handlers back after the block.
+    """Put the SIGTERM, SIGINT and SIGHUP handlers back after the block.
 
-    PoCL installs its own handlers for both, with SA_RESETHAND, when it
-    creates its first context: a second SIGTERM (``timeout`` sends one to the
+    PoCL installs its own handlers for these, with SA_RESETHAND, when it
+    first lists its devices (or creates its first context): a second SIGTERM (``timeout`` sends one to the
     process and one to its group) then killed the process before `pixmig`
     could remove its temporary file, and a SIGINT that the shell had told the
     process to ignore (``cmd &`` in a script, nohup) broke a kernel build
     ("1 error generated.") instead of being ignored.
     """
     main = threading.current_thread() is threading.main_thread()
-    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)} \
-        if main else {}
+    # SIGHUP too: PoCL takes it over alike, and under nohup a hangup then broke the
+    # kernel builds of a --jobs batch's workers.
+    kept = (signal.SIGTERM, signal.SIGINT) + ((signal.SIGHUP,) if hasattr(signal, "SIGHUP")
+                                              else ())
+    previous = {sig: signal.getsignal(sig) for sig in kept} if main else {}
     try:
         yield
     finally:

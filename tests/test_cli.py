@@ -804,7 +804,8 @@ def test_recursive_batch_mirrors_the_folders(tmp_path, rng, capsys):
     assert code == 0 and sorted(p.name for p in (tmp_path / "flat").iterdir()) == ["a.png"]
 
 
-def _start_batch(tmp_path, rng, jobs=2, files=4, quiet=True):
+def _start_batch(tmp_path, rng, jobs=2, files=4, quiet=True, nohup=False):
+    import signal
     import time
 
     src = tmp_path / "src"
@@ -816,7 +817,9 @@ def _start_batch(tmp_path, rng, jobs=2, files=4, quiet=True):
                              str(out), "-s", "8", "--tile", "1", "--jobs", str(jobs)]
                             + ["-q"] * quiet,
                             stderr=subprocess.PIPE, text=True, start_new_session=True,
-                            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])})
+                            env={**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])},
+                            preexec_fn=(lambda: signal.signal(signal.SIGHUP, signal.SIG_IGN))
+                            if nohup else None)
     deadline = time.monotonic() + 90
     while not list(out.glob(".p*")) and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
@@ -824,17 +827,19 @@ def _start_batch(tmp_path, rng, jobs=2, files=4, quiet=True):
     return proc, out
 
 
-@pytest.mark.parametrize("group, stop", [(True, "SIGTERM"), (False, "SIGTERM"),
-                                         (True, "SIGHUP")])
-def test_stopping_a_parallel_batch(tmp_path, rng, group, stop):
+@pytest.mark.parametrize("group, stop, files", [(True, "SIGTERM", 4), (False, "SIGTERM", 4),
+                                                (False, "SIGTERM", 3), (True, "SIGHUP", 4)])
+def test_stopping_a_parallel_batch(tmp_path, rng, group, stop, files):
     """SIGTERM to the process group (Ctrl-C, `timeout`) stops the workers too; to the
     main process alone, the running files finish whole and the queued ones are
     skipped.  Either way: exit 143, no temporary file, no worker left behind.  A
-    closed terminal (SIGHUP to the group) left partial files: now as SIGTERM, 129."""
+    closed terminal (SIGHUP to the group) left partial files: now as SIGTERM, 129.
+    With 3 files for 2 workers the third sat in a worker's queue, could not be
+    cancelled and came back "not started": the batch exited 0 without it."""
     import signal
 
     stop = getattr(signal, stop)
-    proc, out = _start_batch(tmp_path, rng, quiet=False)
+    proc, out = _start_batch(tmp_path, rng, quiet=False, files=files)
     if group:
         os.killpg(proc.pid, stop)
     else:
@@ -851,7 +856,20 @@ def test_stopping_a_parallel_batch(tmp_path, rng, group, stop):
     for name in names:  # and said so: the files running at the signal ended whole
         assert f"wrote {out / name}" in err, (name, err)
     assert _session_gone(proc.pid) == ""  # workers and the resource tracker follow it
-    _assert_stop_line_names_the_rest(err, out, names, files=4)
+    _assert_stop_line_names_the_rest(err, out, names, files=files)
+
+
+def test_nohup_keeps_a_parallel_batch_going(tmp_path, rng):
+    """Under nohup (SIGHUP ignored) a hangup must not stop the batch: the --jobs
+    parent once took SIGHUP over anyway and ended with a file missing, exit 0."""
+    import signal
+
+    proc, out = _start_batch(tmp_path, rng, quiet=False, files=3, nohup=True)
+    os.killpg(proc.pid, signal.SIGHUP)
+    _, err = proc.communicate(timeout=180)
+    assert proc.returncode == 0, err
+    assert "3 written, 0 skipped, 0 failed" in err, err
+    assert sorted(p.name for p in out.iterdir()) == ["p0.png", "p1.png", "p2.png"]
 
 
 def _assert_stop_line_names_the_rest(err, out, written, files):
