@@ -2048,6 +2048,12 @@ def _write_tiff_rows(handle, shape, dtype, bands, icc_profile=None, dpi=None):
     """
     import tifffile
 
+    shape = tuple(shape)
+    if len(shape) == 3 and shape[2] == 1:
+        # One grey page: without tifffile's description a (rows, cols, 1) shape
+        # reads back as `rows` pages of (cols, 1).
+        shape = shape[:2]
+        bands = (np.asarray(band).reshape(np.shape(band)[:2]) for band in bands)
     channels = 1 if len(shape) == 2 else shape[2]
     wire = np.dtype(dtype).newbyteorder("<")
     nbytes = int(np.prod(shape)) * wire.itemsize

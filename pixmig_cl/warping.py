@@ -116,7 +116,8 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
         "opencl" (default) runs pixmig's SLIC kernels on the device;
         "scikit-image" runs ``skimage.segmentation.slic`` (quadrature only), as
         pixmig did before 2026-12-13: the same seed then gives the same
-        picture as it did.
+        picture of a colour image as it did (a grey one is seen as its RGB
+        copy since 2026-12-14, `seen_as_rgb`).
     device : str or int, optional
         The OpenCL device, as in `upsample`; only for the "opencl" backend.
 
@@ -164,12 +165,12 @@ def segment(image, *, segment_size=40.0, compactness=150.0, distance="quadrature
     colour, _, _ = _as_float_image(image)
     if has_alpha(colour.shape[2]):
         premultiply(colour)  # hidden colour under alpha 0 must not shape the regions
+    colour = seen_as_rgb(colour)  # either backend: a grey picture segments as its RGB copy
     if backend == "scikit-image":
         if device is not None:  # unused, but one that does not exist is an error here too
             choose_device(device)
         return _segment_with_skimage(colour, segment_size, compactness)
     rt = get_runtime(device)
-    colour = seen_as_rgb(colour)
     _check_fits(rt, *colour.shape[:2], colour.shape[2], 1, np.float32)
     return segment_on_device(rt, stages.to_device(rt, colour), colour, segment_size,
                              compactness, summed=distance == "sum")

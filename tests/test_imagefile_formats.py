@@ -1252,14 +1252,20 @@ def test_tiffs_carry_no_machine_caption(tmp_path, rng, banded):
 
     from pixmig_cl.imagefile import write_image, write_image_bands
 
-    image = rng.integers(0, 65536, (6, 5, 4), dtype=np.uint16)
-    path = tmp_path / "out.tif"
-    if banded:
-        write_image_bands(path, image.shape, image.dtype, [image[:3], image[3:]])
-    else:
-        write_image(path, image)
-    with tifffile.TiffFile(path) as tif:
-        tags = {tag.name: tag.value for tag in tif.pages[0].tags.values()}
-    assert "ImageDescription" not in tags, tags.get("ImageDescription")
-    assert tags["Software"] == "pixmig-cl"
-    np.testing.assert_array_equal(tifffile.imread(path), image)
+    from pixmig_cl.imagefile import read_image
+
+    for channels in (4, 1):  # (rows, cols, 1) read back as rows pages of (cols, 1)
+        image = rng.integers(0, 65536, (6, 5, channels), dtype=np.uint16)
+        path = tmp_path / f"out{channels}.tif"
+        if banded:
+            write_image_bands(path, image.shape, image.dtype, [image[:3], image[3:]])
+        else:
+            write_image(path, image)
+        with tifffile.TiffFile(path) as tif:
+            tags = {tag.name: tag.value for tag in tif.pages[0].tags.values()}
+            assert len(tif.pages) == 1
+        assert "ImageDescription" not in tags, tags.get("ImageDescription")
+        assert tags["Software"] == "pixmig-cl"
+        got = read_image(path)
+        np.testing.assert_array_equal(got.reshape(image.shape), image)
+        assert got.shape[:2] == (6, 5)

@@ -114,8 +114,9 @@ def test_a_grey_picture_paints_as_its_rgb_copy(rng, style):
     off, by up to 92 levels): grey colour distances were |d|, RGB's sqrt(3) |d|."""
     grey = (_photo(rng, 40, 56, 1)[..., 0] * 255).astype(np.uint8)
     rgb = np.dstack([grey] * 3)
-    np.testing.assert_array_equal(pixmig_cl.segment(grey, segment_size=12),
-                                  pixmig_cl.segment(rgb, segment_size=12))
+    for backend in ("opencl", "scikit-image"):
+        np.testing.assert_array_equal(pixmig_cl.segment(grey, segment_size=12, backend=backend),
+                                      pixmig_cl.segment(rgb, segment_size=12, backend=backend))
     painted = pixmig_cl.warp(rgb, seed=3, segment_size=12, style=style)
     np.testing.assert_array_equal(pixmig_cl.warp(grey, seed=3, segment_size=12, style=style),
                                   painted[..., 0])
