@@ -403,7 +403,8 @@ def build_parser() -> argparse.ArgumentParser:
                            "watercolor-full adds paper, pigment and edge darkening)")
     warp.add_argument("--watercolor-size", type=_integer, default=None,
                       help="diameter in px of the watercolor filter's disc (default 5; "
-                           "features narrower than it merge away; 1 keeps them)")
+                           "features narrower than the disc merge away, which is the size "
+                           "wide, or 1 px less for an even size; 1 keeps them)")
     warp.add_argument("--variations", type=_integer, default=1,
                       help="write a contact sheet of this many seeds instead of one picture")
     warp.add_argument("--scale", "-s", type=_integer, default=1,

@@ -35,22 +35,25 @@ def check_size(size, name: str = "size") -> int:
 def footprint(size: int) -> np.ndarray:
     """The disc structuring element of diameter `size`: bool array (size, size).
 
-    Pixel (i, j) belongs when its centre lies within r = (size - 1) / 2 of the
-    array's centre, with a quarter pixel squared to spare: (i - r)^2 + (j - r)^2
-    <= r^2 + 1/4, exact in floating point.  Odd sizes give scikit-image's
-    ``disk((size - 1) // 2)`` (3 is a plus, 5 rows of 1, 3, 5, 3, 1 pixels; the
-    quarter changes no odd size).  Even sizes are centred between four pixels,
-    and scipy.ndimage's origin convention places them (see `spans`); the
-    quarter makes their discs grow with the size: 2 is the 2x2 block, 4 has 12
-    pixels, 6 has 24 and 8 has 44, between the odd sizes' 5, 13, 29 and 49.
-    (Without it, 4 was the 2x2 block, as 2, and filtered less than 3.)
+    Pixel (i, j) belongs when its offset (i - c, j - c) from the centre pixel
+    c = size // 2 has dy^2 + dx^2 <= floor((size - 1)^2 / 4).  Odd sizes give
+    scikit-image's ``disk((size - 1) // 2)`` (3 is a plus, 5 rows of 1, 3, 5,
+    3, 1 pixels).  An even size is the disc between its odd neighbours, 1 px
+    narrower than its size (its first row and column stay empty): 4 is the
+    3x3 square, 6 has 21 pixels and 8 has 37, between 5, 13, 29 and 49.  So
+    each size holds the one below (from 3 up) and filters at least as much:
+    until 2026-12-14 4 was size 2's block, which kept 2-px lines that 3
+    erased, and then a 12-pixel disc that erased dots 5 keeps.  Size 2 is
+    the central 2x2 block (scipy.ndimage's origin convention places it, see
+    `spans`), which no pixel-centred disc between 1 and the plus can be.
 
     The filter and the tests' scipy reference both use this array.
     """
     size = check_size(size)
-    r = (size - 1) / 2
-    d = np.arange(size) - r
-    return d[:, None] ** 2 + d[None, :] ** 2 <= r * r + 0.25
+    if size == 2:
+        return np.ones((2, 2), bool)
+    d = np.arange(size) - size // 2
+    return d[:, None] ** 2 + d[None, :] ** 2 <= (size - 1) ** 2 // 4
 
 
 def spans(size: int) -> tuple[int, np.ndarray]:
@@ -61,7 +64,7 @@ def spans(size: int) -> tuple[int, np.ndarray]:
     convention, so that the passes match ``grey_erosion(footprint=F)``:
     footprint element (i, j) is the offset (i - size // 2, j - size // 2);
     dilation uses the reflected offsets (-dy, -dx), which differ only for even
-    sizes.  Empty rows (none in today's discs) would be left out, so no run is
+    sizes.  The empty first row of even sizes is left out, so no run is
     empty, and every run holds dx = 0.
     """
     disc = footprint(size)
@@ -411,7 +414,8 @@ def watercolor(image, *, size=5, full=False, paper=0.25, turbulence=0.35, edges=
     UserWarning
         When the filter moved more than 1 % of the pixels by over half the
         picture's contrast (`picture_contrast`, at least 0.2): it merges away
-        features narrower than `size`, so it erases line art and text, pencil
+        features narrower than its disc (`size` px, or `size` - 1 for an
+        even size), so it erases line art and text, pencil
         and scans included.  Photographs measured stay below 0.4 %.  With
         ``full=True``, also when a float picture holds colours outside 0-1,
         which the pigment model clips.

@@ -483,8 +483,9 @@ def warp(image, *, seed=None, segment_size=40.0, strength=2.0, alpha=0.5, iterat
     smooth : bool, default True
         Cross-bilateral smoothing of the spring parameters against the image.
     watercolor_size : int, default 5
-        Diameter of the watercolor filter's disc structuring element, in px;
-        features narrower than it merge away, and 1 keeps them.  Refused with
+        Diameter of the watercolor filter's disc structuring element, in px
+        (an even size's disc is 1 px narrower, `painterly.footprint`);
+        features narrower than the disc merge away, and 1 keeps them.  Refused with
         ``style="none"`` unless left at 5.
     labels : ndarray of int, optional
         Precomputed regions (from `segment`), to skip the segmentation.  Any

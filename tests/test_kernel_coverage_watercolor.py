@@ -7,8 +7,8 @@ conventions cannot hide a kernel change, plus structured inputs for the single
 erosion and dilation passes (before, only random ones) and analytic cases.
 
 Spec (pixmig_cl.painterly.footprint / spans): the footprint of diameter n holds
-pixel (i, j) when (i - r)^2 + (j - r)^2 <= r^2 + 1/4, r = (n - 1) / 2 (so
-n = 2 is the 2x2 block, and 4 holds 12 pixels); element (i, j) is the
+pixel (i, j) when (i - n // 2)^2 + (j - n // 2)^2 <= floor((n - 1)^2 / 4), but
+n = 2 is the 2x2 block (and 4 is the 3x3 square in a 4x4 array); element (i, j) is the
 offset o = (i - n // 2, j - n // 2).  Erosion: out(p) = min over o of in(p + o);
 dilation: out(p) = max over o of in(p - o); indices outside the image are
 clamped (edge replication).  closing = erosion(dilation), opening =
@@ -32,11 +32,11 @@ PATTERNS = ("vstep", "diagstep", "disk", "checker", "ramp")
 
 
 def plain_offsets(size):
-    r = (size - 1) / 2
     offsets = []
     for i in range(size):
         for j in range(size):
-            if (i - r) ** 2 + (j - r) ** 2 <= r * r + 0.25:
+            dy, dx = i - size // 2, j - size // 2
+            if size == 2 or dy * dy + dx * dx <= (size - 1) ** 2 // 4:
                 offsets.append((i - size // 2, j - size // 2))
     return offsets
 
@@ -78,7 +78,7 @@ def test_plain_offsets_are_the_documented_footprint():
     assert sorted(plain_offsets(3)) == [(-1, 0), (0, -1), (0, 0), (0, 1), (1, 0)]
     assert sorted(plain_offsets(2)) == [(-1, -1), (-1, 0), (0, -1), (0, 0)]
     assert len(plain_offsets(5)) == 1 + 3 + 5 + 3 + 1
-    assert len(plain_offsets(4)) == 2 + 4 + 4 + 2
+    assert sorted(plain_offsets(4)) == [(dy, dx) for dy in (-1, 0, 1) for dx in (-1, 0, 1)]
     for size in SIZES:
         disc = wc.footprint(size)
         assert len(plain_offsets(size)) == int(disc.sum())

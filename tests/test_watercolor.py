@@ -46,9 +46,12 @@ def test_footprint_is_the_disc(size):
     disc = wc.footprint(size)
     assert disc.shape == (size, size) and disc.dtype == bool
     np.testing.assert_array_equal(disc, ref.footprint(size))  # size 2: the 2x2 block
-    # A disc: symmetric, and each row one run (what the kernels' spans need).
-    for view in (disc[::-1], disc[:, ::-1], disc.T):
-        np.testing.assert_array_equal(view, disc)
+    # A disc: symmetric about its centre pixel (even sizes from 4: row and column 0
+    # stay empty), and each row one run (what the kernels' spans need).
+    core = disc if size % 2 or size == 2 else disc[1:, 1:]
+    assert core.sum() == disc.sum()
+    for view in (core[::-1], core[:, ::-1], core.T):
+        np.testing.assert_array_equal(view, core)
     for line in disc[disc.any(axis=1)]:
         assert np.all(np.diff(np.flatnonzero(line)) == 1)
 
@@ -62,13 +65,37 @@ def test_footprint_small_sizes():
     assert rows(5) == [1, 3, 5, 3, 1]
     assert rows(7) == [1, 5, 5, 7, 5, 5, 1]
     assert rows(2) == [2, 2]
-    assert rows(4) == [2, 4, 4, 2]
-    assert rows(6) == [2, 4, 6, 6, 4, 2]
-    assert rows(8) == [2, 6, 6, 8, 8, 6, 6, 2]
-    # Larger sizes, larger discs: 4 was the 2x2 block of size 2, and filtered less than 3.
-    counts = [int(wc.footprint(size).sum()) for size in range(1, wc.MAX_SIZE + 1)]
-    assert counts[:9] == [1, 4, 5, 12, 13, 24, 29, 44, 49]
-    assert all(a < b for a, b in zip(counts, counts[1:])), counts
+    assert rows(4) == [0, 3, 3, 3]  # the 3x3 square
+    assert rows(6) == [0, 3, 5, 5, 5, 3]
+    assert rows(8) == [0, 3, 5, 7, 7, 7, 5, 3]
+    counts = [int(wc.footprint(size).sum()) for size in range(1, 10)]
+    assert counts == [1, 4, 5, 9, 13, 21, 29, 37, 49]
+
+
+def _offsets(size):
+    disc = wc.footprint(size)
+    return {(i - size // 2, j - size // 2) for i, j in np.argwhere(disc)}
+
+
+def test_each_size_holds_the_one_below_and_filters_at_least_as_much():
+    """Size 4 once kept 2-px lines that 3 erased (it was size 2's block), and then
+    erased 5-px dots that 5 keeps (a 12-px disc not inside size 5's): the discs
+    must nest, and so must what they erase."""
+    for size in range(4, wc.MAX_SIZE + 1):
+        assert _offsets(size - 1) <= _offsets(size), size
+    field = np.zeros((40, 40, 1))
+    kept = {}
+    for width in range(1, 10):
+        dot = field.copy()
+        dot[20 - width // 2:20 - width // 2 + width, 20 - width // 2:20 - width // 2 + width] \
+            = ref.footprint(width)[..., None] if width != 2 else 1.0
+        line = field.copy()
+        line[:, 20:20 + width] = 1.0
+        for name, feature in ((f"dot {width}", dot), (f"line {width}", line)):
+            kept[name] = [bool(ref.close_open(feature, size).max() > 0.5)
+                          for size in range(3, 10)]
+    for name, by_size in kept.items():  # kept by a size: kept by every smaller one
+        assert by_size == sorted(by_size, reverse=True), (name, by_size)
 
 
 @pytest.mark.parametrize("size", list(range(1, 10)) + [16, 31, wc.MAX_SIZE])

@@ -39,9 +39,10 @@ TURBULENCE_MEAN = 0.357  # kernels/watercolor.cl (measured; see there)
 
 def footprint(size: int) -> np.ndarray:
     """The disc of diameter `size`, written out here rather than taken from the package."""
-    r = (size - 1) / 2
-    i, j = np.mgrid[0:size, 0:size]
-    return (i - r) ** 2 + (j - r) ** 2 <= r * r + 0.25
+    if size == 2:
+        return np.ones((2, 2), bool)  # the central 2x2 block
+    i, j = np.mgrid[0:size, 0:size] - size // 2
+    return i ** 2 + j ** 2 <= (size - 1) ** 2 // 4
 
 
 def close_open(image: np.ndarray, size: int) -> np.ndarray:
