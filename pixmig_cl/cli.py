@@ -807,7 +807,7 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
     if job.settings is not None and job.settings.noise > 0:
         levels = job.settings.noise * 255
         noise = f", noise {levels:.1f}/255" if levels >= 0.1 else f", noise {levels:.2g}/255"
-        if args.noise in (None, "auto"):  # read: what `--noise` makes this result again
+        if params.get("noise", "auto") == "auto":  # read: the option that gives it again
             noise += f" = --noise {job.settings.noise!r}"
     line = (f"wrote {output_path} ({job.out_shape[1]}x{job.out_shape[0]}, {args.method}, "
             f"{args.scale}x{tiles}{noise}, {elapsed:.2f} s)")

@@ -1108,8 +1108,11 @@ def metadata_left_out(path) -> list[str]:
                 xmp, iptc = 700 in tags, 33723 in tags  # XMLPacket, IPTC-NAA
             else:
                 xmp = bool(image.info.get("xmp"))
-                iptc = bool(image.info.get("photoshop")) or any(
-                    marker == "APP13" for marker, _ in getattr(image, "applist", ()))
+                # Photoshop's APP13 holds IPTC only in its resource 0x0404; its other
+                # resources (the resolution, 0x03ED, in every Photoshop JPEG) are not.
+                iptc = 0x0404 in (image.info.get("photoshop") or {}) or any(
+                    marker == "APP13" and b"8BIM\x04\x04" in data
+                    for marker, data in getattr(image, "applist", ()))
     except Exception:  # noqa: BLE001 - read_image reports unreadable files
         return []
     return [kind for kind, held in (("XMP", xmp), ("IPTC", iptc)) if held]

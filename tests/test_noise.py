@@ -246,6 +246,10 @@ def test_cli_noise_option(tmp_path, capsys):
                      read.group(2)]) == 0
     np.testing.assert_array_equal(read_image(again), read_image(out))
     assert "= --noise" not in capsys.readouterr().err  # given, not read
+    assert cli.main(["upsample", str(source), str(again), "--scale", "2", "--param",
+                     "noise=0.01"]) == 0
+    err = capsys.readouterr().err
+    assert ", noise 2.6/255, " in err and "= --noise" not in err, err  # 0.01 x 255
     for args, message in ((["--noise", "loud"], "--noise: noise must be 'auto'"),
                           (["--noise", "0.01", "--param", "noise=0.02"], "set noise twice"),
                           (["--noise", "0.01", "--method", "bicubic"], "migrate only"),

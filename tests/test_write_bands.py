@@ -396,6 +396,18 @@ def test_xmp_and_iptc_left_out_are_named(tmp_path, rng, capsys):
     assert metadata_left_out(rated) == ["XMP"]
     assert metadata_left_out(plain) == []
     assert metadata_left_out(tiff) == ["IPTC"]
+
+    def with_app13(resource):  # a Photoshop APP13 holding one 8BIM resource
+        block = b"8BIM" + resource.to_bytes(2, "big") + b"\0\0" + (6).to_bytes(4, "big")
+        segment = b"Photoshop 3.0\0" + block + b"\x1c\x02\x74\0\x01a"
+        data = plain.read_bytes()
+        path = tmp_path / f"ps{resource:04x}.jpg"
+        path.write_bytes(data[:2] + b"\xff\xed" + (len(segment) + 2).to_bytes(2, "big")
+                         + segment + data[2:])
+        return path
+
+    assert metadata_left_out(with_app13(0x0404)) == ["IPTC"]
+    assert metadata_left_out(with_app13(0x03ED)) == []  # Photoshop's resolution: no IPTC
     assert cli.main(["upsample", str(rated), str(tmp_path / "o.jpg"), "-s", "2",
                      "-m", "nearest"]) == 0
     assert "rated.jpg: its XMP metadata (ratings, keywords" in capsys.readouterr().err
