@@ -159,8 +159,35 @@ def _device_kind(device) -> str:
     return "OTHER"
 
 
+#: Whether this process has asked OpenCL for its platforms, and whether it is a
+#: child forked after that: a driver's threads and locks (PoCL's) do not survive a
+#: fork, and such a child hung for ever in its first wait for the device.
+_opencl_started = False
+_forked_after_start = False
+
+FORKED_MESSAGE = (
+    "OpenCL was set up in this process before it was forked (os.fork, or "
+    "multiprocessing's default 'fork' start method on Linux), and its driver does not "
+    "survive a fork: the child would hang; start the workers with "
+    "multiprocessing.get_context('spawn') (concurrent.futures.ProcessPoolExecutor("
+    "mp_context=...)), or fork before the first pixmig_cl call")
+
+
+def _after_fork_in_child():
+    global _forked_after_start
+    _forked_after_start = _forked_after_start or _opencl_started
+
+
+if hasattr(os, "register_at_fork"):  # POSIX
+    os.register_at_fork(after_in_child=_after_fork_in_child)
+
+
 def _platforms():
+    global _opencl_started
+    if _forked_after_start:
+        raise OpenCLUnavailable(FORKED_MESSAGE)
     cl = _cl()
+    _opencl_started = True
     try:
         return cl.get_platforms()
     except cl.Error:  # the ICD loader reports "no platform" as an error

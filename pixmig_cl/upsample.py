@@ -394,6 +394,10 @@ def _as_float_image(image, name: str = "image") -> tuple[np.ndarray, np.dtype, b
     return np.ascontiguousarray(data), dtype, grey
 
 
+#: A float picture whose median is above this is taken for 0-255 or 0-65535 data.
+_SCALED_MEDIAN = 4.0
+
+
 def _warn_if_integer_scaled(data: np.ndarray, name: str):
     """Floats are 0-1; whole numbers from 16 up to 255 or 65535 are 8- or 16-bit data.
 
@@ -407,12 +411,17 @@ def _warn_if_integer_scaled(data: np.ndarray, name: str):
         return
     flat = data.reshape(-1)
     sample = flat[::max(1, flat.size // 4096)]
-    if not np.array_equal(sample, np.floor(sample)) or not np.array_equal(flat, np.floor(flat)):
-        return
     full, bits = (255, 8) if top <= 255 else (65535, 16)
-    warn_caller(f"{name} holds floats that are whole numbers up to {top:g}: floats are taken "
-                f"as 0-1, so it looks like {bits}-bit data; scale it by 1/{full} first, or "
-                f"store it as {bits}-bit (uint{bits})")
+    if np.array_equal(sample, np.floor(sample)) and np.array_equal(flat, np.floor(flat)):
+        warn_caller(f"{name} holds floats that are whole numbers up to {top:g}: floats are "
+                    f"taken as 0-1, so it looks like {bits}-bit data; scale it by 1/{full} "
+                    f"first, or store it as {bits}-bit (uint{bits})")
+    elif float(np.median(sample)) > _SCALED_MEDIAN:
+        # skimage's resize(..., preserve_range=True) of 8-bit data: 0-255, not whole.  HDR
+        # radiance in 0-1 units has most of its pixels below 1, its highlights above.
+        warn_caller(f"{name} holds floats up to {top:g}, half of them above "
+                    f"{_SCALED_MEDIAN:g}: floats are taken as 0-1 (HDR highlights above 1), "
+                    f"so it looks like data on a 0-{full} scale; scale it by 1/{full} first")
 
 
 def _device_dtype(dtype: np.dtype) -> np.dtype:

@@ -306,6 +306,26 @@ def test_whole_number_floats_are_taken_for_8_or_16_bit_data():
         pixmig_cl.upsample(np.ones((4, 4), np.float32), 2, method="nearest")  # 0 and 1 only
         classes = np.arange(12, dtype=np.float32).reshape(3, 4) % 5  # a class map, 0-4
         pixmig_cl.upsample(classes, 2, method="nearest")
+        hdr = np.full((8, 8), 0.4, np.float32)
+        hdr[2:4, 2:4] = 900.0  # the sun in a linear HDR picture: most of it below 1
+        pixmig_cl.upsample(hdr, 2, method="nearest")
+
+
+def test_floats_on_a_0_255_scale_are_named_whole_numbers_or_not(rng):
+    """skimage's resize(..., preserve_range=True) gives 0-255 floats that are not whole
+    numbers: they went through silently (67/255 off migrate's result of x / 255), and
+    estimate_noise read 0.395 instead of 0.0016."""
+    import pixmig_cl
+    from skimage.transform import resize
+
+    photo = resize(rng.integers(0, 256, (16, 16)).astype(np.uint8), (20, 20),
+                   preserve_range=True)
+    assert photo.max() > 16 and not np.array_equal(photo, np.floor(photo))
+    for call in (lambda: pixmig_cl.upsample(photo, 2, method="nearest"),
+                 lambda: pixmig_cl.estimate_noise(photo)):
+        with pytest.warns(UserWarning, match=r"half of them above 4: floats are taken as 0-1 "
+                                             r".*0-255 scale; scale it by 1/255 first"):
+            call()
 
 
 def test_bad_texture_lists_are_parameter_errors():

@@ -647,3 +647,32 @@ def test_a_device_that_cannot_build_the_kernels_is_never_chosen_unless_named(mon
                        match=r"Plat0 / AMD Radeon \(Clover\) cannot run pixmig: it offers "
                              r"OpenCL C 1.1.*--device"):
         runtime.get_runtime("clover")
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="no fork")
+def test_a_child_forked_after_opencl_started_is_told_to_spawn():
+    """multiprocessing's default 'fork' pool after any pixmig call hung for ever in
+    the child's first wait: PoCL's threads do not survive a fork."""
+    import select
+
+    runtime.get_runtime("cpu")  # OpenCL started in this process
+    read_end, write_end = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the child: Python only, no OpenCL call can get through
+        try:
+            try:
+                runtime.get_runtime("cpu")
+                os.write(write_end, b"no error")
+            except runtime.OpenCLUnavailable as error:
+                os.write(write_end, str(error).encode())
+        finally:
+            os._exit(0)
+    os.close(write_end)
+    try:
+        ready, _, _ = select.select([read_end], [], [], 60)
+        said = os.read(read_end, 4096).decode() if ready else "the child hung"
+    finally:
+        os.close(read_end)
+        os.waitpid(pid, 0)
+    assert said == runtime.FORKED_MESSAGE, said
+    assert "multiprocessing.get_context('spawn')" in said
