@@ -7,6 +7,7 @@ sheet maker of the package (``pixmig demo``, ``pixmig warp --variations`` and
 
 from __future__ import annotations
 
+import numbers
 import warnings
 from typing import NamedTuple
 
@@ -82,9 +83,15 @@ def check_crop(crop, shape) -> tuple[int, int, int, int]:
     """`crop` (row, col, height, width) as ints, or ValueError if it leaves the image."""
     rows, cols = shape[:2]
     try:
-        row, col, height, width = (int(v) for v in crop)
-    except (TypeError, ValueError):
-        raise ParameterError(f"crop must be (row, col, height, width), got {crop!r}") from None
+        values = tuple(crop)
+    except TypeError:
+        values = ()
+    # Whole numbers only: int(1.5) would move a crop of 1.5 rows to row 1 in silence.
+    if len(values) != 4 or not all(isinstance(v, numbers.Integral)
+                                   and not isinstance(v, (bool, np.bool_)) for v in values):
+        raise ParameterError(f"crop must be (row, col, height, width), four whole numbers "
+                             f"of input pixels, got {crop!r}")
+    row, col, height, width = (int(v) for v in values)
     if height < 1 or width < 1:
         raise ParameterError(f"crop {row},{col},{height},{width}: height and width must be "
                          f"at least 1")
@@ -172,11 +179,16 @@ def upsample_crop(image, scale, crop, method, *, margin=MARGIN, device=None,
     the default migrate, so that it reads what upsampling the whole image reads."""
     from .upsample import upsample
 
+    # Checked here too: a crop outside the image came back empty or cut short.
+    row, col, height, width = check_crop(crop, np.shape(image))
+    if not isinstance(method, str):
+        raise ParameterError(f"method must be one name of {', '.join(panel_names())}, "
+                             f"got {method!r}")
+    _check_methods(method, panel_names())
     method, _, settings = VARIANTS.get(method, (method, method, {}))
     if method == "migrate" and noise is not None and not settings:
         settings = {"noise": noise}
     rows, cols = image.shape[:2]
-    row, col, height, width = crop
     top, left = max(row - margin, 0), max(col - margin, 0)
     bottom, right = min(row + height + margin, rows), min(col + width + margin, cols)
     big = upsample(image[top:bottom, left:right], scale, method=method, device=device,

@@ -415,3 +415,23 @@ def test_contact_sheet_default_columns_are_a_near_square_grid():
     sheet = contact_sheet([np.zeros((10, 60), np.uint8)] * 6, [str(k) for k in range(6)])
     assert sheet.shape[:2] == (2 * (10 + label_height(None) + GAP) + GAP, 3 * (60 + GAP) + GAP)
     assert "ceil(sqrt(len(pictures)))" in contact_sheet.__doc__
+
+
+def test_upsample_crop_checks_its_crop_and_method(rng):
+    """A crop reaching past the image came back (20, 20, 3) instead of (40, 40, 3),
+    one above it (0, 20, 3), and a float crop 1.5 was cut to 1 without a word."""
+    from pixmig_cl.checks import ParameterError
+
+    image = rng.integers(0, 256, (40, 40, 3), dtype=np.uint8)
+    assert compare.upsample_crop(image, 2, (30, 30, 10, 10), "nearest").shape == (20, 20, 3)
+    for crop, message in (((30, 30, 20, 20), "reaches outside the 40x40 image"),
+                          ((-5, 0, 10, 10), "reaches outside"),
+                          ((100, 100, 5, 5), "reaches outside"),
+                          ((1.5, 0, 8, 8), "four whole numbers"),
+                          ((0, 0, 8), "four whole numbers")):
+        with pytest.raises(ParameterError, match=message):
+            compare.upsample_crop(image, 2, crop, "nearest")
+    with pytest.raises(ParameterError, match="four whole numbers"):
+        compare.compare_sheet(image, 2, crop=(1.5, 0, 8, 8), methods=["nearest"])
+    with pytest.raises(ParameterError, match="unknown method"):
+        compare.upsample_crop(image, 2, (0, 0, 8, 8), "lanczos")
