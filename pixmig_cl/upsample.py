@@ -333,6 +333,10 @@ def elsewhere(unknown, others, method: str = "migrate") -> str:
 def _params(preset: str | None, overrides: dict, others=UPSAMPLE_OPTIONS) -> MigrateParams:
     if preset is None:
         preset = "default"
+    if isinstance(preset, MigrateParams):  # a natural guess: say how to pass one
+        raise ParameterError("preset takes a name, one of " + ", ".join(PRESETS) + "; to use "
+                             "a MigrateParams, pass its fields: upsample(image, scale, "
+                             "**dataclasses.asdict(params))")
     if not isinstance(preset, str) or preset not in PRESETS:
         raise ParameterError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
     base = PRESETS[preset]

@@ -311,6 +311,19 @@ def test_whole_number_floats_are_taken_for_8_or_16_bit_data():
         pixmig_cl.upsample(hdr, 2, method="nearest")
 
 
+def test_a_migrate_params_given_as_preset_says_how_to_pass_it():
+    import dataclasses
+
+    import pixmig_cl
+
+    params = dataclasses.replace(pixmig_cl.MigrateParams(), iterations=5)
+    with pytest.raises(ParameterError, match=r"pass its fields: upsample\(image, scale, "
+                                             r"\*\*dataclasses.asdict\(params\)\)"):
+        pixmig_cl.upsample(IMAGE, 2, preset=params)
+    assert pixmig_cl.upsample(IMAGE, 2, **dataclasses.asdict(params)).shape[:2] == (
+        2 * IMAGE.shape[0], 2 * IMAGE.shape[1])
+
+
 def test_floats_on_a_0_255_scale_are_named_whole_numbers_or_not(rng):
     """skimage's resize(..., preserve_range=True) gives 0-255 floats that are not whole
     numbers: they went through silently (67/255 off migrate's result of x / 255), and
