@@ -1700,8 +1700,12 @@ _warning_prefix = ""
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
-    """Library warnings on one line, like the command's own."""
-    say(f"pixmig: warning: {_warning_prefix}{message}", file)
+    """Library warnings on one line, like the command's own (a file's own warning
+    names its file already)."""
+    from .imagefile import ImageFileWarning
+
+    prefix = "" if issubclass(category, ImageFileWarning) else _warning_prefix
+    say(f"pixmig: warning: {prefix}{message}", file)
 
 
 def _restore_stop_signals(previous):

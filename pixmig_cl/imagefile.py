@@ -1323,8 +1323,8 @@ def _output_profile(path, fmt: str, icc_profile: bytes | None, stored: int) -> b
                else "is damaged (no ICC header)")
             + ", so it is left out")
     if profile is not None and fmt == "BMP":
-        say(f"pixmig: warning: {path}: BMP cannot hold the input's colour profile (ICC, or "
-            f"a PNG's gAMA/cHRM), so it is left out; write PNG, TIFF, JPEG or WebP to keep it")
+        _warn(f"{path}: BMP cannot hold the input's colour profile (ICC, or a PNG's "
+              f"gAMA/cHRM), so it is left out; write PNG, TIFF, JPEG or WebP to keep it")
         return None
     return profile
 
@@ -1438,6 +1438,18 @@ def _finite_floats(path, image: np.ndarray) -> np.ndarray:
     return image
 
 
+class ImageFileWarning(UserWarning):
+    """A conversion or a loss on writing a file, whose message names the file first."""
+
+
+def _warn(message: str):
+    """An `ImageFileWarning` at the caller's line (`checks.warn_caller`): catchable and
+    filterable in Python, one ``pixmig: warning:`` line in the CLI."""
+    from .checks import warn_caller
+
+    warn_caller(message, ImageFileWarning)
+
+
 def _check_writable(path, image: np.ndarray, fmt: str):
     """Refuse, before anything is written, an array that is no image `write_image`
     can store: the encoders wrote a channels-first or 5-channel array as a
@@ -1474,10 +1486,16 @@ def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
     check_format_holds(path, channels)
     if image.dtype.type not in _DEPTHS[fmt]:
         target = _DEPTHS[fmt][-1] if fmt != "TIFF" else np.float32
-        from .progress import say
-
-        say(f"pixmig: warning: {path}: {fmt} stores {np.dtype(target).name}; "
-            f"converting from {image.dtype.name}")
+        if image.dtype == np.bool_:  # two levels: 8 bits hold them (0 and 255)
+            target = np.uint8
+        clipped = ""
+        if image.dtype.kind == "f" and np.dtype(target).kind in "ui":
+            outside = int(np.count_nonzero((image < 0) | (image > 1)))
+            if outside:
+                clipped = (f"; {outside} samples ({100 * outside / image.size:.2g} %) lie "
+                           f"outside 0-1 and are clipped")
+        _warn(f"{path}: {fmt} stores {np.dtype(target).name}; converting from "
+              f"{image.dtype.name}{clipped}")
         image = convert_depth(image, target)
     if fmt == "WebP" and channels == 2:
         grey, alpha = image[..., 0], image[..., 1]
@@ -1765,18 +1783,15 @@ def write_image(path, image: np.ndarray, *, quality: int = 95, compression: int 
     channels = 1 if image.ndim == 2 else image.shape[2]
     profile = _output_profile(path, fmt, icc_profile, 3 if fmt == "WebP" else channels)
     if exif and fmt == "JPEG" and len(exif) > _JPEG_EXIF_LIMIT:
-        from .progress import say
-
         slim = _without_bulky_exif(exif)
         if slim is not None and len(slim) <= _JPEG_EXIF_LIMIT:
-            say(f"pixmig: warning: {path}: the input's EXIF ({len(exif)} bytes) is larger "
-                f"than JPEG can hold ({_JPEG_EXIF_LIMIT}), so its maker notes and user "
-                f"comment are left out and the rest is kept; write PNG or WebP to keep all")
+            _warn(f"{path}: the input's EXIF ({len(exif)} bytes) is larger than JPEG can "
+                  f"hold ({_JPEG_EXIF_LIMIT}), so its maker notes and user comment are left "
+                  f"out and the rest is kept; write PNG or WebP to keep all")
             exif = slim
         else:
-            say(f"pixmig: warning: {path}: the input's EXIF ({len(exif)} bytes) is larger "
-                f"than JPEG can hold ({_JPEG_EXIF_LIMIT}), so it is left out; write PNG or "
-                f"WebP to keep it")
+            _warn(f"{path}: the input's EXIF ({len(exif)} bytes) is larger than JPEG can "
+                  f"hold ({_JPEG_EXIF_LIMIT}), so it is left out; write PNG or WebP to keep it")
             exif = None
 
     def write(handle):

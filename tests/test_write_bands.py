@@ -46,11 +46,17 @@ def test_other_formats_are_assembled(tmp_path, rng):
     np.testing.assert_array_equal(read_image(path), image)
 
 
-def test_depth_is_converted_once_with_a_warning(tmp_path, rng, capsys):
+def test_depth_is_converted_once_with_a_warning(tmp_path, rng):
+    import warnings
+
     image = _image(rng, (12, 10, 3), np.float32)
-    path = write_image_bands(tmp_path / "out.png", image.shape, image.dtype, _bands(image, 4))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        path = write_image_bands(tmp_path / "out.png", image.shape, image.dtype,
+                                 _bands(image, 4))
     assert read_image(path).dtype == np.uint16
-    assert capsys.readouterr().err.count("warning") == 1
+    assert [str(w.message).count("PNG stores uint16; converting from float32")
+            for w in caught] == [1], caught
 
 
 def test_a_failing_band_leaves_nothing(tmp_path, rng):
