@@ -1473,45 +1473,31 @@ def test_warp_unbuckle_reaches_the_api(tmp_path, rng, capsys):
     assert not np.array_equal(read_image(tmp_path / "u0.png"), read_image(tmp_path / "u3.png"))
 
 
-def test_warp_scale_is_refused_before_upsampling_when_the_lattice_cannot_fit(
-        tmp_path, rng, capsys, monkeypatch):
+@pytest.mark.parametrize("command, scale", [("warp", 4), ("warp", 1), ("segments", 1)])
+def test_a_warp_too_large_is_refused_before_any_work(tmp_path, rng, capsys, monkeypatch,
+                                                     command, scale):
+    """Refused from the header, before upsampling (--scale) or segmenting: at scale 1
+    the CLI segmented the whole picture first, 52 s on a 10000 x 8000 photo."""
     import importlib
 
-    from pixmig_cl import tiling
-
-    upsample_module = importlib.import_module("pixmig_cl.upsample")  # not the function
-
-    src = tmp_path / "in.png"
-    write_image(src, rng.integers(0, 256, (30, 40, 3), dtype=np.uint8))
-    # The 40x30 input fits, its 160x120 upsample does not.
-    monkeypatch.setattr(tiling, "lattice_budget",
-                        lambda rt: 50 * 50 * tiling.LATTICE_BYTES_PER_NODE)
-    calls = []
-    monkeypatch.setattr(upsample_module, "upsample", lambda *a, **k: calls.append(1))
-    code, _, err = run(["warp", src, tmp_path / "out.png", "--scale", "4", "--seed", "1"],
-                       capsys)
-    _assert_usage_error(code, err, "the warp of a 160x120 image needs about")
-    assert "use a smaller --scale than 4, or a device with more memory" in err
-    assert calls == [] and not (tmp_path / "out.png").exists()
-
-
-@pytest.mark.parametrize("command", ["warp", "segments"])
-def test_a_warp_too_large_is_refused_before_segmenting(tmp_path, rng, capsys, monkeypatch,
-                                                         command):
-    """At scale 1 the CLI segmented the whole picture first: 52 s on a 10000 x 8000
-    photo before the warp's own check refused it."""
     from pixmig_cl import cli, tiling
 
+    upsample_module = importlib.import_module("pixmig_cl.upsample")  # not the function
     src = tmp_path / "in.png"
     write_image(src, rng.integers(0, 256, (30, 40, 3), dtype=np.uint8))
+    # At 4x the 40x30 input fits and its 160x120 upsample does not; at 1x it does not fit.
+    side = 50 if scale > 1 else 20
     monkeypatch.setattr(tiling, "lattice_budget",
-                        lambda rt: 20 * 20 * tiling.LATTICE_BYTES_PER_NODE)
-    segmented = []
-    monkeypatch.setattr(cli, "_segment", lambda *a, **k: segmented.append(1))
-    code, _, err = run([command, src, tmp_path / "out.png", "--seed", "1"], capsys)
-    _assert_usage_error(code, err, "the warp of a 40x30 image needs about")
-    assert "downsample the image or use a device with more memory" in err
-    assert segmented == [] and not (tmp_path / "out.png").exists()
+                        lambda rt: side * side * tiling.LATTICE_BYTES_PER_NODE)
+    calls = []
+    monkeypatch.setattr(upsample_module, "upsample", lambda *a, **k: calls.append("upsample"))
+    monkeypatch.setattr(cli, "_segment", lambda *a, **k: calls.append("segment"))
+    argv = [command, src, tmp_path / "out.png", "--seed", "1"]
+    code, _, err = run(argv + (["--scale", str(scale)] if scale > 1 else []), capsys)
+    _assert_usage_error(code, err, f"the warp of a {40 * scale}x{30 * scale} image needs about")
+    assert ("use a smaller --scale than 4, or a device with more memory" if scale > 1
+            else "downsample the image or use a device with more memory") in err
+    assert calls == [] and not (tmp_path / "out.png").exists()
 
 
 def test_segments_takes_the_warps_lattice_options(tmp_path, rng, capsys):
