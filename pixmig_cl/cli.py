@@ -668,9 +668,9 @@ def _migrate_params(args) -> dict:
         if key in given and given[key] != text:
             raise UsageError(f"--param {given[key]} and --param {text} set {key} twice; "
                              f"give it once")
-        params[key], given[key] = value, text
+        given[key] = text
         try:  # the value's own range, named as the user typed it
-            check_migrate_field(key, value)
+            params[key] = check_migrate_field(key, value)  # "Auto" as "auto"
         except ValueError as error:
             raise UsageError(f"--param {text}: {error}") from None
     for name in ("iterations", "noise"):
@@ -786,9 +786,15 @@ def _upsample_file(args, params, input_path, output_path, bars: bool = True) -> 
             # One clamp range for every band (the input's, widened to 0-1): no seams.
             value_range = (colour_range(np.asarray(image, np.float32)) if image.dtype.kind == "f"
                            else (0.0, 1.0))
-            bands = ((row, enrich(band, textures=names, strength=strength, seed=seed,
-                                  device=device, row_offset=row, value_range=value_range))
-                     for row, band in bands)
+            def enriched(band, row):
+                from .upsample import ScaledFloatWarning
+
+                with warnings.catch_warnings():  # said of the whole input, not per band
+                    warnings.filterwarnings("ignore", category=ScaledFloatWarning)
+                    return enrich(band, textures=names, strength=strength, seed=seed,
+                                  device=device, row_offset=row, value_range=value_range)
+
+            bands = ((row, enriched(band, row)) for row, band in bands)
         dtype = job.dtype
         if args.depth:
             dtype = np.dtype(DEPTHS[args.depth])

@@ -86,9 +86,10 @@ def check_crop(crop, shape) -> tuple[int, int, int, int]:
         values = tuple(crop)
     except TypeError:
         values = ()
-    # Whole numbers only: int(1.5) would move a crop of 1.5 rows to row 1 in silence.
-    if len(values) != 4 or not all(isinstance(v, numbers.Integral)
-                                   and not isinstance(v, (bool, np.bool_)) for v in values):
+    # Whole numbers only (8.0 is one): int(1.5) would move a crop of 1.5 rows to row 1.
+    if len(values) != 4 or not all(isinstance(v, numbers.Real)
+                                   and not isinstance(v, (bool, np.bool_))
+                                   and np.isfinite(v) and float(v).is_integer() for v in values):
         raise ParameterError(f"crop must be (row, col, height, width), four whole numbers "
                              f"of input pixels, got {crop!r}")
     row, col, height, width = (int(v) for v in values)
@@ -260,9 +261,13 @@ def compare_sheet(image, scale, *, methods=None, crop=None, columns=None, device
     # With context as wide as the filters reach, a crop flattens only where the
     # whole image would: warn once with the image's size, not the crop's.
     whole = all(margin >= halo(m, scale, {}) for m in filters)
+    from .upsample import ScaledFloatWarning
+
     with warnings.catch_warnings():
         if whole:
             warnings.filterwarnings("ignore", r".* image clips the \d+x\d+ sampling window")
+        # Said of the whole image above: a crop of a bright sky would look like 0-255 data.
+        warnings.filterwarnings("ignore", category=ScaledFloatWarning)
         # The whole image's noise level (upsample reads it so): not the crop's.
         noise = None
         if "migrate" in methods:
@@ -438,9 +443,11 @@ def contact_sheet(pictures, labels, columns=None, *, font_size=None) -> np.ndarr
     for index, label in enumerate(labels):
         if not isinstance(label, str):
             raise ParameterError(f"labels must be strings, got {label!r} at {index}")
+    from .upsample import ScaledFloatWarning
+
     with warnings.catch_warnings():
         # Its 0-255 floats warning is the caller's upsample's or warp's to give.
-        warnings.filterwarnings("ignore", r".* holds floats that are whole numbers")
+        warnings.filterwarnings("ignore", category=ScaledFloatWarning)
         for index, picture in enumerate(pictures):
             # upsample's shape, dtype and NaN checks: else a 5-channel or channels-first
             # array lost channels, NaN drew noise and int32 saturated, without a word.

@@ -1676,14 +1676,19 @@ def _name_max(folder: Path) -> int:
         return _NAME_MAX
 
 
+#: Marks pixmig's temporary names: ".photo.20240101.png" is the user's own backup.
+_TEMPORARY_MARK = "pixmig-"
+
+
 def _temporary_prefix(path: Path) -> str:
-    """"." + `path`'s stem + ".", the stem cut where a temporary name
-    (prefix, 8 random characters, suffix) would be longer than the folder takes."""
+    """"." + `path`'s stem + ".pixmig-", the stem cut where a temporary name
+    (prefix, 8 random hex digits, suffix) would be longer than the folder takes."""
     stem = path.stem
-    room = _name_max(path.parent) - _name_bytes(path.suffix) - 2 - _RANDOM_PART
+    room = (_name_max(path.parent) - _name_bytes(path.suffix) - 2 - len(_TEMPORARY_MARK)
+            - _RANDOM_PART)
     while stem and _name_bytes(stem) > room:
         stem = stem[:-1]  # a whole character, or one undecodable byte
-    return f".{stem}."
+    return f".{stem}.{_TEMPORARY_MARK}"
 
 
 def leftover_temporaries(path) -> list[Path]:
@@ -1692,7 +1697,7 @@ def leftover_temporaries(path) -> list[Path]:
     prefix = _temporary_prefix(path)
     length = len(prefix) + _RANDOM_PART + len(path.suffix)
     pattern = glob.escape(prefix) + "*" + glob.escape(path.suffix)  # a name may hold [ ] * ?
-    # Only `secrets.token_hex`'s 8 hex digits: .photo.original.png is the user's own file.
+    # The mark and `secrets.token_hex`'s 8 hex digits only: others are the user's files.
     return [p for p in path.parent.glob(pattern) if len(p.name) == length
             and re.fullmatch(r"[0-9a-f]+", p.name[len(prefix):len(prefix) + _RANDOM_PART])]
 
@@ -1906,17 +1911,30 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
                            icc_profile=icc_profile, lossless=lossless, exif=exif, dpi=dpi)
     # The target depth (and the alpha check) as write_image decides them, warned once.
     target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
-    converted = (convert_depth(np.asarray(band), target) for band in bands)
+    clipping = np.dtype(dtype).kind == "f" and target.kind in "ui"
+    clipped = [0]
+
+    def converted():
+        for band in bands:
+            band = np.asarray(band)
+            if clipping:  # counted as the bands pass: write_image's message says how many
+                clipped[0] += int(np.count_nonzero((band < 0) | (band > 1)))
+            yield convert_depth(band, target)
+
     channels = 1 if len(shape) == 2 else shape[2]
     profile = _output_profile(path, fmt, icc_profile, channels)
 
     def write(handle):
         if fmt == "PNG":
-            _write_png_rows(handle, shape, target, converted, compression, profile, exif, dpi)
+            _write_png_rows(handle, shape, target, converted(), compression, profile, exif, dpi)
         else:
-            _write_tiff_rows(handle, shape, target, converted, profile, dpi)
+            _write_tiff_rows(handle, shape, target, converted(), profile, dpi)
 
-    return _atomic_write(path, write)
+    written = _atomic_write(path, write)
+    if clipped[0]:
+        _warn(f"{path}: {clipped[0]} samples ({100 * clipped[0] / max(np.prod(shape), 1):.2g} "
+              f"%) lay outside 0-1 and were clipped")
+    return written
 
 
 def _checked_bands(bands, shape, path):

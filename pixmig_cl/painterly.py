@@ -41,7 +41,7 @@ def footprint(size: int) -> np.ndarray:
     3, 1 pixels).  An even size is the disc between its odd neighbours, 1 px
     narrower than its size (its first row and column stay empty): 4 is the
     3x3 square, 6 has 21 pixels and 8 has 37, between 5, 13, 29 and 49.  So
-    each size holds the one below (from 3 up) and filters at least as much:
+    each size from 4 up holds the one below and filters at least as much:
     until 2026-12-14 4 was size 2's block, which kept 2-px lines that 3
     erased, and then a 12-pixel disc that erased dots 5 keeps.  Size 2 is
     the central 2x2 block (scipy.ndimage's origin convention places it, see

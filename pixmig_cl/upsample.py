@@ -402,30 +402,45 @@ def _as_float_image(image, name: str = "image") -> tuple[np.ndarray, np.dtype, b
 _SCALED_MEDIAN = 4.0
 
 
+class ScaledFloatWarning(UserWarning):
+    """A float picture that looks like 8- or 16-bit data: floats are taken as 0-1."""
+
+
 def _warn_if_integer_scaled(data: np.ndarray, name: str):
-    """Floats are 0-1; whole numbers from 16 up to 255 or 65535 are 8- or 16-bit data.
+    """Floats are 0-1; whole numbers from 16 up to 255 or 65535 are 8- or 16-bit data,
+    and so is a picture whose median is above `_SCALED_MEDIAN`, whole or not (skimage's
+    ``resize(..., preserve_range=True)``; a cubic zoom overshoots below 0 and past 255).
 
     Outputs are then clipped to 0-1 where a filter clips, and thresholds meant
     for 0-1 (the watercolor's erased-lines check) misfire.  A class map (0-4)
-    or a mask (0 and 1) is left alone; a sample of 4096 values rules out most
-    real-valued images before the whole array is compared.
+    or a mask (0 and 1) is left alone, and so is HDR radiance in 0-1 units,
+    most of whose pixels lie below 1; a sample of 4096 values rules out most
+    real-valued images before the whole array is compared.  Check the whole
+    picture, once: a band or a crop of an HDR sky would look like 0-255 data.
     """
-    top = float(data.max()) if data.size else 0.0
-    if not 16 <= top <= 65535 or float(data.min()) < 0:
+    if not data.size:
         return
+    top = float(data.max())
     flat = data.reshape(-1)
     sample = flat[::max(1, flat.size // 4096)]
-    full, bits = (255, 8) if top <= 255 else (65535, 16)
-    if np.array_equal(sample, np.floor(sample)) and np.array_equal(flat, np.floor(flat)):
+    if 16 <= top <= 65535 and float(data.min()) >= 0 and np.array_equal(
+            sample, np.floor(sample)) and np.array_equal(flat, np.floor(flat)):
+        full, bits = (255, 8) if top <= 255 else (65535, 16)
         warn_caller(f"{name} holds floats that are whole numbers up to {top:g}: floats are "
                     f"taken as 0-1, so it looks like {bits}-bit data; scale it by 1/{full} "
-                    f"first, or store it as {bits}-bit (uint{bits})")
-    elif float(np.median(sample)) > _SCALED_MEDIAN:
-        # skimage's resize(..., preserve_range=True) of 8-bit data: 0-255, not whole.  HDR
-        # radiance in 0-1 units has most of its pixels below 1, its highlights above.
-        warn_caller(f"{name} holds floats up to {top:g}, half of them above "
-                    f"{_SCALED_MEDIAN:g}: floats are taken as 0-1 (HDR highlights above 1), "
-                    f"so it looks like data on a 0-{full} scale; scale it by 1/{full} first")
+                    f"first, or store it as {bits}-bit (uint{bits})", ScaledFloatWarning)
+        return
+    finite = sample[np.isfinite(sample)]
+    if not finite.size or float(np.median(finite)) <= _SCALED_MEDIAN:
+        return
+    # Which scale: from the bulk, not the extremes that resampling overshoots.
+    high = float(np.percentile(finite, 99))
+    full = 255 if high <= 1.25 * 255 else 65535
+    if high > 1.25 * 65535:
+        return  # neither: radiance in other units, say nothing
+    warn_caller(f"{name} holds floats up to {top:g}, half of them above {_SCALED_MEDIAN:g}: "
+                f"floats are taken as 0-1 (HDR highlights above 1), so it looks like data "
+                f"on a 0-{full} scale; scale it by 1/{full} first", ScaledFloatWarning)
 
 
 def _device_dtype(dtype: np.dtype) -> np.dtype:

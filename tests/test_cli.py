@@ -1080,11 +1080,13 @@ def test_bad_enrichment_values_are_one_error_named_by_option(tmp_path, rng, caps
 def test_dead_workers_temporaries_are_found_whatever_the_name(tmp_path):
     from pixmig_cl.cli import _remove_temporaries
 
-    for name in (".img[1].abcd1234.png", ".img1.abcd1234.png", ".a*b.abcd1234.tif"):
+    for name in (".img[1].pixmig-abcd1234.png", ".img1.pixmig-abcd1234.png",
+                 ".a*b.pixmig-abcd1234.tif", ".img[1].20240101.png"):
         (tmp_path / name).write_bytes(b"partial")
     _remove_temporaries(tmp_path / "img[1].png")
     _remove_temporaries(tmp_path / "a*b.tif")
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".img1.abcd1234.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".img1.pixmig-abcd1234.png",
+                                                          ".img[1].20240101.png"]
 
 
 def test_names_near_the_file_systems_limit_are_written(tmp_path, rng, capsys, monkeypatch):
@@ -1178,6 +1180,7 @@ def test_a_name_with_undecodable_bytes_is_written(tmp_path, rng, capsys):
     assert run(["upsample", source, long_out, "-s", "2", "-m", "bicubic", "-q"],
                capsys)[0] == 0
     assert len(os.fsencode(imagefile._temporary_prefix(long_out))) + 8 + 4 <= 255
+    assert imagefile._temporary_prefix(long_out).endswith(".pixmig-")
 
 
 def test_scale_one_commands_check_only_the_formats_sides(tmp_path, monkeypatch):

@@ -435,3 +435,6 @@ def test_upsample_crop_checks_its_crop_and_method(rng):
         compare.compare_sheet(image, 2, crop=(1.5, 0, 8, 8), methods=["nearest"])
     with pytest.raises(ParameterError, match="unknown method"):
         compare.upsample_crop(image, 2, (0, 0, 8, 8), "lanczos")
+    # Whole numbers of any type are whole numbers (8.0 worked before the check).
+    assert compare.upsample_crop(image, 2, (8.0, np.int64(0), np.float32(8), 8),
+                                 "nearest").shape == (16, 16, 3)

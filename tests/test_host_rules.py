@@ -96,9 +96,10 @@ def test_limits_refuse_booleans():
 
 def test_only_the_writers_own_temporaries_are_leftovers(tmp_path):
     target = tmp_path / "x.png"
-    ours = tmp_path / ".x.abcd1234.png"
-    for name in (ours.name, ".x.bak.png", ".x.backup.png", ".x.abcd12345.png",
-                 ".x.original.png", ".x.backup_1.png", ".x.ABCD1234.png"):  # the user's own
+    ours = tmp_path / ".x.pixmig-abcd1234.png"
+    for name in (ours.name, ".x.bak.png", ".x.backup.png", ".x.pixmig-abcd12345.png",
+                 ".x.original.png", ".x.backup_1.png", ".x.pixmig-ABCD1234.png",
+                 ".x.20240101.png", ".x.abcd1234.png"):  # the user's own, a dated backup too
         (tmp_path / name).write_bytes(b"")
     assert leftover_temporaries(target) == [ours]
 
@@ -115,9 +116,9 @@ def test_a_killed_writes_temporary_goes_with_the_next_write(tmp_path):
     from pixmig_cl import imagefile
 
     target = tmp_path / "x.png"
-    killed, live, young = (tmp_path / f".x.{tag}.png" for tag in ("dead0000", "0123abcd",
-                                                                   "beef0000"))
-    own = tmp_path / ".x.original.png"  # the user's hidden file, not a temporary
+    killed, live, young = (tmp_path / f".x.pixmig-{tag}.png"
+                           for tag in ("dead0000", "0123abcd", "beef0000"))
+    own = tmp_path / ".x.20240101.png"  # the user's dated hidden backup, not a temporary
     for leftover in (killed, live, young, own):
         leftover.write_bytes(b"partial")
     old = time.time() - 2 * imagefile.STALE_S
@@ -356,10 +357,11 @@ def test_a_temporary_name_taken_by_another_file_is_left_alone(tmp_path, monkeypa
     write takes another name."""
     from pixmig_cl import imagefile
 
-    taken = tmp_path / ".out.00000000.png"
+    taken = tmp_path / ".out.pixmig-00000000.png"
     taken.write_bytes(b"someone else's")
     names = iter(["00000000", "11111111"])
     monkeypatch.setattr(imagefile.secrets, "token_hex", lambda n: next(names))
     imagefile.write_image(tmp_path / "out.png", np.zeros((4, 4), np.uint8))
-    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.00000000.png", "out.png"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".out.pixmig-00000000.png",
+                                                          "out.png"]
     assert taken.read_bytes() == b"someone else's"

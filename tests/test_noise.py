@@ -250,6 +250,9 @@ def test_cli_noise_option(tmp_path, capsys):
                      "noise=0.01"]) == 0
     err = capsys.readouterr().err
     assert ", noise 2.6/255, " in err and "= --noise" not in err, err  # 0.01 x 255
+    assert cli.main(["upsample", str(source), str(again), "--scale", "2", "--param",
+                     "noise=Auto"]) == 0  # read, as "auto" is
+    assert "= --noise " in capsys.readouterr().err
     for args, message in ((["--noise", "loud"], "--noise: noise must be 'auto'"),
                           (["--noise", "0.01", "--param", "noise=0.02"], "set noise twice"),
                           (["--noise", "0.01", "--method", "bicubic"], "migrate only"),

@@ -339,6 +339,30 @@ def test_floats_on_a_0_255_scale_are_named_whole_numbers_or_not(rng):
         with pytest.warns(UserWarning, match=r"half of them above 4: floats are taken as 0-1 "
                                              r".*0-255 scale; scale it by 1/255 first"):
             call()
+    # A cubic zoom overshoots below 0 and past 255: still 0-255 data, not 0-65535.
+    from scipy import ndimage
+
+    zoomed = ndimage.zoom(rng.integers(0, 256, (16, 16)).astype(float), 1.5, order=3)
+    assert zoomed.min() < 0 and zoomed.max() > 255
+    with pytest.warns(UserWarning, match=r"0-255 scale; scale it by 1/255 first"):
+        pixmig_cl.upsample(zoomed, 2, method="nearest")
+
+
+def test_an_hdr_picture_is_not_taken_for_0_255_data_by_its_parts(rng):
+    """A band or a crop of a bright sky looked like 0-255 data: the per-band enrich
+    and the compare sheet's crops warned where the whole picture did not."""
+    import warnings
+
+    import pixmig_cl
+    from pixmig_cl import compare
+    from pixmig_cl.upsample import ScaledFloatWarning
+
+    hdr = np.full((48, 48), 0.34, np.float32)
+    hdr[12:40, 12:40] = 20.0  # a bright region, a third of the picture
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ScaledFloatWarning)
+        pixmig_cl.upsample(hdr, 2, method="nearest")
+        compare.compare_sheet(hdr, 2, crop=(16, 16, 20, 20), methods=["nearest", "bicubic"])
 
 
 def test_bad_texture_lists_are_parameter_errors():

@@ -422,3 +422,14 @@ def test_xmp_and_iptc_left_out_are_named(tmp_path, rng, capsys):
     assert cli.main(["upsample", str(plain), str(tmp_path / "p.jpg"), "-s", "2",
                      "-m", "nearest"]) == 0
     assert "metadata" not in capsys.readouterr().err
+
+
+def test_banded_writes_count_the_floats_they_clip(tmp_path, rng):
+    """The banded writer (the CLI's) checked the depth on a 1x1 probe of zeros, so
+    its message could never say how many samples were clipped."""
+    image = rng.random((12, 10), dtype=np.float32) * 1.5 - 0.25
+    outside = int(np.count_nonzero((image < 0) | (image > 1)))
+    with pytest.warns(UserWarning) as caught:
+        write_image_bands(tmp_path / "out.png", image.shape, image.dtype, _bands(image, 4))
+    said = [str(w.message) for w in caught]
+    assert any(f"{outside} samples" in m and "were clipped" in m for m in said), said
