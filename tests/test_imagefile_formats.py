@@ -856,6 +856,7 @@ def test_a_png_chunk_longer_than_the_file_is_not_read_into_memory(tmp_path, rng)
     assert peak < 4 << 20
 
 
+@pytest.mark.filterwarnings("ignore:.*stores uint8; converting from uint16")
 @pytest.mark.parametrize("suffix", [".png", ".tif", ".jpg", ".webp", ".bmp"])
 def test_big_endian_samples_are_written_as_their_values(tmp_path, suffix):
     """Review finding: '>u2' failed the encoders' uint16 tests: PNG got its low
