@@ -1017,7 +1017,7 @@ def _run_in_workers(args, params, todo, report):
 
 def _start_resource_tracker():
     """Start multiprocessing's resource tracker (the pool's semaphores) with SIGHUP
-    ignored, as it ignores SIGINT and SIGTERM itself: a closed terminal killed it
+    blocked, as it ignores SIGINT and SIGTERM itself: a closed terminal killed it
     with the batch, and its stand-in printed a traceback for every semaphore."""
     from multiprocessing import resource_tracker
 

@@ -403,11 +403,12 @@ def _keeping_sigterm_handler():
     """Put the SIGTERM, SIGINT and SIGHUP handlers back after the block.
 
     PoCL installs its own handlers for these, with SA_RESETHAND, when it
-    first lists its devices (or creates its first context): a second SIGTERM (``timeout`` sends one to the
-    process and one to its group) then killed the process before `pixmig`
-    could remove its temporary file, and a SIGINT that the shell had told the
-    process to ignore (``cmd &`` in a script, nohup) broke a kernel build
-    ("1 error generated.") instead of being ignored.
+    first lists its devices (or creates its first context): a second SIGTERM
+    (``timeout`` sends one to the process and one to its group) then killed the
+    process before `pixmig` could remove its temporary file, and a SIGINT or
+    SIGHUP that the shell had told the process to ignore (``cmd &`` in a
+    script, nohup) broke a kernel build ("1 error generated.") instead of
+    being ignored.
     """
     main = threading.current_thread() is threading.main_thread()
     # SIGHUP too: PoCL takes it over alike, and under nohup a hangup then broke the

@@ -66,7 +66,8 @@ class WarpParams:
         """A copy with every field checked and typed; ParameterError names a bad one."""
         params = replace(
             self,
-            segment_size=check_float("segment_size", self.segment_size, low=4, high=MAX_SEGMENT_SIZE),
+            segment_size=check_float("segment_size", self.segment_size, low=4,
+                                     high=MAX_SEGMENT_SIZE),
             compactness=check_float("compactness", self.compactness, above=0),
             rest_min=check_float("rest_min", self.rest_min, above=0),
             rest_spread=check_float("rest_spread", self.rest_spread, low=0),
