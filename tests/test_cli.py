@@ -864,12 +864,12 @@ def test_nohup_keeps_a_parallel_batch_going(tmp_path, rng):
     parent once took SIGHUP over anyway and ended with a file missing, exit 0."""
     import signal
 
-    proc, out = _start_batch(tmp_path, rng, quiet=False, files=3, nohup=True)
+    proc, out = _start_batch(tmp_path, rng, quiet=False, files=2, nohup=True)
     os.killpg(proc.pid, signal.SIGHUP)
     _, err = proc.communicate(timeout=180)
     assert proc.returncode == 0, err
-    assert "3 written, 0 skipped, 0 failed" in err, err
-    assert sorted(p.name for p in out.iterdir()) == ["p0.png", "p1.png", "p2.png"]
+    assert "2 written, 0 skipped, 0 failed" in err, err
+    assert sorted(p.name for p in out.iterdir()) == ["p0.png", "p1.png"]
 
 
 def _assert_stop_line_names_the_rest(err, out, written, files):

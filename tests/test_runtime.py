@@ -597,8 +597,10 @@ def test_groups_fit_the_devices_work_item_sizes(monkeypatch):
     rt = runtime.Runtime(runtime.choose_device("cpu"))
     rt.item_limits = (1024, 1, 1)
     got = []
+    # migrate's launches (most kernels) and the geodesic's 8 x 8 group: roundup and the
+    # warp launch as migrate does, and would only add their cold builds to the suite.
     launches = _launches_with_a_small_kernel(monkeypatch, set(),
-                                             [*jobs.values(), lambda: got.append(geodesic())],
+                                             [jobs["migrate"], lambda: got.append(geodesic())],
                                              rt)
     asked = {(name, local) for name, local in launches if local is not None}
     assert any(name == "geodesic" for name, _ in asked)
