@@ -79,6 +79,18 @@ def parse_crop(text: str) -> tuple[int, int, int, int]:
     return values
 
 
+def _whole_number(value) -> bool:
+    """An int of any size or type, or a float that is one (8.0); not a bool."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        return False
+    if isinstance(value, numbers.Integral):
+        return True
+    try:
+        return float(value).is_integer()  # False for inf and NaN
+    except (OverflowError, TypeError, ValueError):
+        return False
+
+
 def check_crop(crop, shape) -> tuple[int, int, int, int]:
     """`crop` (row, col, height, width) as ints, or ValueError if it leaves the image."""
     rows, cols = shape[:2]
@@ -87,9 +99,7 @@ def check_crop(crop, shape) -> tuple[int, int, int, int]:
     except TypeError:
         values = ()
     # Whole numbers only (8.0 is one): int(1.5) would move a crop of 1.5 rows to row 1.
-    if len(values) != 4 or not all(isinstance(v, numbers.Real)
-                                   and not isinstance(v, (bool, np.bool_))
-                                   and np.isfinite(v) and float(v).is_integer() for v in values):
+    if len(values) != 4 or not all(_whole_number(v) for v in values):
         raise ParameterError(f"crop must be (row, col, height, width), four whole numbers "
                              f"of input pixels, got {crop!r}")
     row, col, height, width = (int(v) for v in values)

@@ -1492,7 +1492,7 @@ def _fit_to_format(image: np.ndarray, fmt: str, path) -> np.ndarray:
         if image.dtype.kind == "f" and np.dtype(target).kind in "ui":
             outside = int(np.count_nonzero((image < 0) | (image > 1)))
             if outside:
-                clipped = (f"; {outside} samples ({100 * outside / image.size:.2g} %) lie "
+                clipped = (f"; {outside} samples ({100 * outside / image.size:.3g} %) lie "
                            f"outside 0-1 and are clipped")
         _warn(f"{path}: {fmt} stores {np.dtype(target).name}; converting from "
               f"{image.dtype.name}{clipped}")
@@ -1911,13 +1911,12 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
                            icc_profile=icc_profile, lossless=lossless, exif=exif, dpi=dpi)
     # The target depth (and the alpha check) as write_image decides them, warned once.
     target = _fit_to_format(np.zeros((1, 1) + shape[2:], dtype), fmt, path).dtype
-    clipping = np.dtype(dtype).kind == "f" and target.kind in "ui"
     clipped = [0]
 
     def converted():
         for band in bands:
             band = np.asarray(band)
-            if clipping:  # counted as the bands pass: write_image's message says how many
+            if band.dtype.kind == "f" and target.kind in "ui":  # as convert_depth sees it
                 clipped[0] += int(np.count_nonzero((band < 0) | (band > 1)))
             yield convert_depth(band, target)
 
@@ -1932,7 +1931,7 @@ def write_image_bands(path, shape, dtype, bands, *, quality: int = 95,
 
     written = _atomic_write(path, write)
     if clipped[0]:
-        _warn(f"{path}: {clipped[0]} samples ({100 * clipped[0] / max(np.prod(shape), 1):.2g} "
+        _warn(f"{path}: {clipped[0]} samples ({100 * clipped[0] / max(np.prod(shape), 1):.3g} "
               f"%) lay outside 0-1 and were clipped")
     return written
 

@@ -422,14 +422,19 @@ def _warn_if_integer_scaled(data: np.ndarray, name: str):
         return
     top = float(data.max())
     flat = data.reshape(-1)
-    sample = flat[::max(1, flat.size // 4096)]
-    if 16 <= top <= 65535 and float(data.min()) >= 0 and np.array_equal(
-            sample, np.floor(sample)) and np.array_equal(flat, np.floor(flat)):
+    # Whole pixels, every channel: a step of whole samples read only red (or alpha)
+    # where it was a multiple of the channel count (1920 x 1080 RGB).
+    pixels = data.reshape(-1, data.shape[-1]) if data.ndim == 3 else flat[:, None]
+    sample = pixels[::max(1, len(pixels) // 4096)].reshape(-1)
+    whole = np.array_equal(sample, np.floor(sample)) and np.array_equal(flat, np.floor(flat))
+    if whole and 16 <= top <= 65535 and float(data.min()) >= 0:
         full, bits = (255, 8) if top <= 255 else (65535, 16)
         warn_caller(f"{name} holds floats that are whole numbers up to {top:g}: floats are "
                     f"taken as 0-1, so it looks like {bits}-bit data; scale it by 1/{full} "
                     f"first, or store it as {bits}-bit (uint{bits})", ScaledFloatWarning)
         return
+    if whole and top < 16:
+        return  # a label or class map (0-9), not a picture
     finite = sample[np.isfinite(sample)]
     if not finite.size or float(np.median(finite)) <= _SCALED_MEDIAN:
         return

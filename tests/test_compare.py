@@ -438,3 +438,16 @@ def test_upsample_crop_checks_its_crop_and_method(rng):
     # Whole numbers of any type are whole numbers (8.0 worked before the check).
     assert compare.upsample_crop(image, 2, (8.0, np.int64(0), np.float32(8), 8),
                                  "nearest").shape == (16, 16, 3)
+
+
+def test_a_crop_of_huge_or_odd_numbers_is_refused_in_one_line():
+    from fractions import Fraction
+
+    from pixmig_cl.checks import ParameterError
+
+    with pytest.raises(ParameterError, match="reaches outside"):
+        compare.check_crop((0, 0, 10**400, 8), (32, 32, 3))
+    assert compare.check_crop((Fraction(8), 0, 8, 8), (32, 32, 3)) == (8, 0, 8, 8)
+    for bad in (Fraction(3, 2), float("nan"), float("inf"), np.True_, True):
+        with pytest.raises(ParameterError, match="four whole numbers"):
+            compare.check_crop((bad, 0, 8, 8), (32, 32, 3))

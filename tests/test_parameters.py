@@ -566,3 +566,21 @@ def test_the_flattening_advice_does_not_lead_into_the_gamma_refusal():
                                          r"gamma: a mask of 1 grows nothing for it to weigh\)"):
         pixmig_cl.upsample(strip, 2, method="geodesic", gamma=2)
     assert pixmig_cl.upsample(strip, 2, method="geodesic", mask=1).shape == (2, 24)
+
+
+def test_the_0_255_reading_samples_every_channel_and_spares_label_maps(rng):
+    """A step of whole samples that was a multiple of 3 read only red (1080 x 1920
+    RGB); a 0-9 label map of whole numbers was taken for 0-255 data."""
+    import warnings
+
+    import pixmig_cl
+    from pixmig_cl.upsample import ScaledFloatWarning, _warn_if_integer_scaled
+
+    picture = np.dstack([rng.random((1080, 1920)) * 3, 60 + rng.random((1080, 1920)) * 120,
+                         150 + rng.random((1080, 1920)) * 100])
+    with pytest.warns(ScaledFloatWarning, match="0-255 scale"):
+        _warn_if_integer_scaled(picture, "image")
+    labels = (np.arange(64, dtype=np.float32).reshape(8, 8) % 10)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ScaledFloatWarning)
+        pixmig_cl.upsample(labels, 2, method="nearest")

@@ -433,3 +433,16 @@ def test_banded_writes_count_the_floats_they_clip(tmp_path, rng):
         write_image_bands(tmp_path / "out.png", image.shape, image.dtype, _bands(image, 4))
     said = [str(w.message) for w in caught]
     assert any(f"{outside} samples" in m and "were clipped" in m for m in said), said
+
+
+def test_the_clip_count_follows_the_bands_own_type(tmp_path):
+    """Bands of uint8 declared float32 were counted as clipped (48 samples, "1e+02 %")
+    though nothing was."""
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        write_image_bands(tmp_path / "o.png", (4, 4, 3), np.float32,
+                          [np.full((4, 4, 3), 200, np.uint8)])
+    assert not [w for w in caught if "clipped" in str(w.message)], [str(w.message)
+                                                                    for w in caught]
